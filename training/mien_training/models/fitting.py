@@ -1,0 +1,104 @@
+"""Fitting codes of a (multi)linear model to registered meshes.
+
+Multilinear model: x = mean + U (C x2 w_id x3 w_exp). Restricted to a vertex subset S,
+with U_S = Q R (thin QR), ||x_S - mean_S - U_S m||^2 = ||Q^T (x_S - mean_S) - R m||^2 + const,
+so alternating least squares (Vlasic et al. 2005: fix one factor, solve the other) runs in
+the r-dimensional space with the effective core R C. Optional Tikhonov prior (thesis eq.
+3.11): sum_k ((w(k) - mean(k)) / std(k))^2 times ``reg`` for each factor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def region_rows(n_region_vertices: int | None, n_vertices: int) -> np.ndarray:
+    nv = n_vertices if n_region_vertices is None else n_region_vertices
+    return np.arange(3 * nv)
+
+
+class MultilinearFitter:
+    def __init__(self, mean: np.ndarray, basis: np.ndarray, core: np.ndarray, *, region_vertices: int | None = None,
+                 dtype=torch.float64) -> None:
+        n3, r = basis.shape
+        rows = region_rows(region_vertices, n3 // 3)
+        u = torch.as_tensor(basis[rows], dtype=dtype)
+        q, rr = torch.linalg.qr(u)
+        self.q = q
+        self.mean = torch.as_tensor(mean[rows], dtype=dtype)
+        self.core = torch.einsum("rs,sie->rie", rr, torch.as_tensor(core, dtype=dtype))  # R C
+        self.rows = rows
+        self.dtype = dtype
+        # residual of the target outside span(U_S) is constant; kept for error computation only
+
+    def project(self, x_flat: torch.Tensor) -> torch.Tensor:
+        """x_flat (N, 3n) full vertices -> (N, r) coordinates Q^T (x_S - mean_S)."""
+        xs = torch.as_tensor(x_flat, dtype=self.dtype)[:, self.rows]
+        return (xs - self.mean) @ self.q
+
+    def fit(self, x_flat, *, w_id0: torch.Tensor, w_exp0: torch.Tensor, iters: int = 10, reg: float = 0.0,
+            prior: dict | None = None, shared_identity: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """ALS. shared_identity: optional (N,) group ids; samples of a group share one w_id."""
+        y = self.project(x_flat)  # (N, r)
+        w_id = torch.as_tensor(w_id0, dtype=self.dtype).clone()
+        w_exp = torch.as_tensor(w_exp0, dtype=self.dtype).clone()
+        d_id, d_exp = self.core.shape[1], self.core.shape[2]
+        if prior is not None:
+            mi = torch.as_tensor(prior["identity_mean"], dtype=self.dtype)
+            si = torch.as_tensor(prior["identity_std"], dtype=self.dtype)
+            me = torch.as_tensor(prior["expression_mean"], dtype=self.dtype)
+            se = torch.as_tensor(prior["expression_std"], dtype=self.dtype)
+        for _ in range(iters):
+            # identity step: y ~ A_id w_id, A_id = C x3 w_exp : (N, r, d_id)
+            a = torch.einsum("rie,ne->nri", self.core, w_exp)
+            if shared_identity is None:
+                w_id = _solve(a, y, reg, None if prior is None else (mi, si))
+            else:
+                w_id = _solve_shared(a, y, reg, None if prior is None else (mi, si), shared_identity)
+            b = torch.einsum("rie,ni->nre", self.core, w_id)
+            w_exp = _solve(b, y, reg, None if prior is None else (me, se))
+        return w_id, w_exp
+
+    def residual_error(self, x_flat, w_id, w_exp) -> torch.Tensor:
+        """Per-vertex Euclidean error (N, n_S) over the region, full space (mm)."""
+        xs = torch.as_tensor(x_flat, dtype=self.dtype)[:, self.rows]
+        m = torch.einsum("rie,ni,ne->nr", self.core, torch.as_tensor(w_id, dtype=self.dtype),
+                         torch.as_tensor(w_exp, dtype=self.dtype))
+        pred = self.mean + m @ self.q.T
+        return torch.linalg.norm((pred - xs).reshape(xs.shape[0], -1, 3), dim=-1)
+
+
+def _solve(a: torch.Tensor, y: torch.Tensor, reg: float, prior) -> torch.Tensor:
+    ata = a.transpose(1, 2) @ a
+    aty = (a.transpose(1, 2) @ y.unsqueeze(-1)).squeeze(-1)
+    d = ata.shape[-1]
+    if prior is not None and reg > 0:
+        mu, sd = prior
+        p = reg / sd**2
+        ata = ata + torch.diag_embed(p.expand(a.shape[0], d))
+        aty = aty + p * mu
+    else:
+        ata = ata + 1e-9 * torch.eye(d, dtype=a.dtype)
+    return torch.linalg.solve(ata, aty)
+
+
+def _solve_shared(a, y, reg, prior, groups) -> torch.Tensor:
+    groups = np.asarray(groups)
+    out = torch.zeros(a.shape[0], a.shape[2], dtype=a.dtype)
+    ata = a.transpose(1, 2) @ a
+    aty = (a.transpose(1, 2) @ y.unsqueeze(-1)).squeeze(-1)
+    d = a.shape[2]
+    for g in np.unique(groups):
+        sel = torch.as_tensor(np.nonzero(groups == g)[0])
+        m = ata[sel].sum(0)
+        v = aty[sel].sum(0)
+        if prior is not None and reg > 0:
+            mu, sd = prior
+            p = reg / sd**2
+            m = m + torch.diag(p)
+            v = v + p * mu
+        else:
+            m = m + 1e-9 * torch.eye(d, dtype=a.dtype)
+        out[sel] = torch.linalg.solve(m, v)
+    return out

@@ -1,0 +1,141 @@
+"""Multilinear decoder x = mean + U (C x2 w_id x3 w_exp)  (thesis eq. 3.1/3.4).
+
+The core tensor M of eq. 3.1 is stored factored as U (3n x r, the vertex mode compressed
+to rank r) times a small core C (r x d_id x d_exp): M_(1) = U C_(1). Both U and C are
+learnable parameters; they are initialised from a HOSVD of the complete
+identity x expression training tensor (``hosvd_init``), the mean face is a fixed buffer.
+
+Shapes: vertices are xyz-interleaved, i.e. x[3*v + c] is coordinate c of vertex v, so
+``x.reshape(B, n, 3)`` gives vertex positions (mm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class HosvdInit:
+    """Result of a truncated HOSVD of a complete (n_id, n_exp, n, 3) tensor.
+
+    mean: (3n,) mean face; basis: (3n, r) orthonormal vertex-mode factor U;
+    core: (r, d_id, d_exp); id_factor: (n_id, d_id) rows = identity codes of the tensor
+    subjects; exp_factor: (n_exp, d_exp) rows = expression codes of the tensor expressions.
+    """
+
+    mean: np.ndarray
+    basis: np.ndarray
+    core: np.ndarray
+    id_factor: np.ndarray
+    exp_factor: np.ndarray
+
+    def reconstruct(self) -> np.ndarray:
+        """HOSVD reconstruction of the whole tensor, (n_id, n_exp, 3n)."""
+        m = np.einsum("rie,ai,be->abr", self.core, self.id_factor, self.exp_factor)
+        return self.mean[None, None, :] + m @ self.basis.T
+
+
+def _leading_left_singular(mat: np.ndarray, k: int) -> np.ndarray:
+    """First k left singular vectors of mat (rows x cols), via the smaller Gram matrix."""
+    rows, cols = mat.shape
+    if rows <= cols:
+        g = mat @ mat.T
+        w, v = np.linalg.eigh(g)
+        order = np.argsort(w)[::-1][:k]
+        return v[:, order]
+    g = mat.T @ mat
+    w, v = np.linalg.eigh(g)
+    order = np.argsort(w)[::-1][:k]
+    w = np.maximum(w[order], 1e-30)
+    u = (mat @ v[:, order]) / np.sqrt(w)[None, :]
+    # re-orthonormalise (numerical safety for tiny singular values)
+    q, _ = np.linalg.qr(u)
+    return q * np.sign(np.sum(q * u, axis=0, keepdims=True) + 1e-30)
+
+
+def hosvd_init(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int) -> HosvdInit:
+    """Truncated HOSVD (De Lathauwer 2000) of a complete data tensor.
+
+    tensor: (n_id, n_exp, n, 3) or (n_id, n_exp, 3n), in mm. The mean face over all
+    entries is subtracted; modes are truncated to d_id (identity), d_exp (expression) and
+    ``rank`` (vertex mode). Computed in float64.
+    """
+    t = np.asarray(tensor, dtype=np.float64)
+    n_id, n_exp = t.shape[:2]
+    t = t.reshape(n_id, n_exp, -1)
+    if d_id > n_id or d_exp > n_exp:
+        raise ValueError(f"HOSVD dims ({d_id}, {d_exp}) exceed tensor size ({n_id}, {n_exp})")
+    mean = t.mean(axis=(0, 1))
+    c = t - mean
+    rank = min(rank, n_id * n_exp, c.shape[2])
+    id_f = _leading_left_singular(c.reshape(n_id, -1), d_id)                       # (n_id, d_id)
+    exp_f = _leading_left_singular(c.transpose(1, 0, 2).reshape(n_exp, -1), d_exp)  # (n_exp, d_exp)
+    u = _leading_left_singular(c.reshape(n_id * n_exp, -1).T, rank)                # (3n, r)
+    core = np.einsum("abv,vr->rab", c, u)
+    core = np.einsum("rab,ai,be->rie", core, id_f, exp_f)
+    return HosvdInit(mean=mean, basis=u, core=core, id_factor=id_f, exp_factor=exp_f)
+
+
+class MultilinearDecoder(nn.Module):
+    """codes (w_id (B, d_id), w_exp (B, d_exp)) -> vertices (B, n, 3) in mm."""
+
+    def __init__(self, *, n_vertices: int, d_id: int, d_exp: int, rank: int) -> None:
+        super().__init__()
+        self.n_vertices = n_vertices
+        self.d_id = d_id
+        self.d_exp = d_exp
+        self.rank = rank
+        self.register_buffer("mean", torch.zeros(3 * n_vertices))
+        self.basis = nn.Parameter(torch.zeros(3 * n_vertices, rank))
+        self.core = nn.Parameter(torch.zeros(rank, d_id, d_exp))
+
+    @classmethod
+    def from_hosvd(cls, init: HosvdInit) -> "MultilinearDecoder":
+        n3, r = init.basis.shape
+        _, d_id, d_exp = init.core.shape
+        dec = cls(n_vertices=n3 // 3, d_id=d_id, d_exp=d_exp, rank=r)
+        dec.load_hosvd(init)
+        return dec
+
+    @torch.no_grad()
+    def load_hosvd(self, init: HosvdInit) -> None:
+        self.mean.copy_(torch.as_tensor(init.mean, dtype=torch.float32))
+        self.basis.copy_(torch.as_tensor(init.basis, dtype=torch.float32))
+        self.core.copy_(torch.as_tensor(init.core, dtype=torch.float32))
+
+    def latent(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:
+        """C x2 w_id x3 w_exp: (B, r)."""
+        t = torch.matmul(w_id, self.core.permute(1, 0, 2).reshape(self.d_id, -1))  # (B, r*d_exp)
+        t = t.reshape(-1, self.rank, self.d_exp)
+        return torch.bmm(t, w_exp.unsqueeze(-1)).squeeze(-1)
+
+    def forward_flat(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:
+        """(B, 3n) xyz-interleaved."""
+        return self.mean + self.latent(w_id, w_exp) @ self.basis.t()
+
+    def forward(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:
+        return self.forward_flat(w_id, w_exp).reshape(-1, self.n_vertices, 3)
+
+    # --- helpers for fitting / evaluation -------------------------------------------------
+    @torch.no_grad()
+    def identity_basis(self, w_exp: torch.Tensor) -> torch.Tensor:
+        """For fixed expression codes (B, d_exp): linear map w_id -> offset, (B, 3n, d_id)."""
+        ce = torch.einsum("rie,be->bri", self.core, w_exp)
+        return torch.einsum("vr,bri->bvi", self.basis, ce)
+
+    @torch.no_grad()
+    def expression_basis(self, w_id: torch.Tensor) -> torch.Tensor:
+        """For fixed identity codes (B, d_id): linear map w_exp -> offset, (B, 3n, d_exp)."""
+        ci = torch.einsum("rie,bi->bre", self.core, w_id)
+        return torch.einsum("vr,bre->bve", self.basis, ci)
+
+    def numpy_tensors(self) -> dict[str, np.ndarray]:
+        return {
+            "mean": self.mean.detach().cpu().numpy().astype(np.float32),
+            "basis": self.basis.detach().cpu().numpy().astype(np.float32),
+            "core": self.core.detach().cpu().numpy().astype(np.float32),
+        }

@@ -1,0 +1,417 @@
+"""Train the multilinear autoencoder (thesis ch. 3).
+
+    python -m mien_training.train_mae --run training/runs/mae [--resume] [--pretrain-steps N] ...
+
+Stage 0 (data): build the corpus, initialise the decoder by HOSVD of the complete
+  identity x expression tensor of the training identities (vertex mode compressed to
+  ``rank``), and render a fixed pool of ``pool_copies`` heightmaps per training sample
+  (copy 0 clean, the others augmented), cached in the run folder.
+Stage 1 (pretrain): encoder only, decoder fixed; generative loss (eq. 3.5) on the pool,
+  plus ``code_weight`` x MSE of standardised codes towards the HOSVD codes of the
+  labelled tensor samples.
+Stage 2 (finetune): encoder + decoder on all training samples (labelled or not),
+  L_G + lambda L_L (eq. 3.7-3.10) with a bank of the codes of the whole training set.
+Checkpoints every ``checkpoint_every_s`` seconds and at the end of each stage; ``--resume``
+continues from ``<run>/last.pt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .losses import LatentBank, generative_loss, latent_loss
+from .models import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init
+from .models.corpus_adapter import MaeData, load_mae_data
+from .models.heightmap_pool import AugmentConfig, HeightmapSpec, build_pool
+
+TRAINING_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    run_dir: Path = TRAINING_ROOT / "runs" / "mae"
+    d_id: int = 65
+    d_exp: int = 20
+    rank: int = 256
+    width: int = 32
+    input_pool: int = 2
+    pool_copies: int = 4
+    batch_size: int = 64
+    pretrain_steps: int = 3000
+    finetune_steps: int = 1500
+    optimizer: str = "adam"          # "adam" | "adadelta"
+    lr_pretrain: float = 1e-3         # adadelta: 0.01 (thesis)
+    lr_finetune: float = 2e-4         # adadelta: 1.0 (thesis)
+    lr_decoder_scale: float = 0.25    # decoder lr = lr_finetune * this (adam)
+    code_weight: float = 10.0
+    latent_lambda: float = 1.0
+    bf16: bool = True
+    threads: int = 2
+    seed: int = 0
+    checkpoint_every_s: float = 180.0
+    log_every: int = 25
+    prefer_corpus: bool = True
+    heightmap: HeightmapSpec | None = None   # None: the corpus default spec
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    small: bool = False               # tiny corpus (tests)
+
+
+def config_dict(cfg: TrainConfig) -> dict:
+    def conv(v):
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, Path):
+            return str(v)
+        if isinstance(v, tuple):
+            return list(v)
+        return v
+    return conv(cfg)
+
+
+class Logger:
+    def __init__(self, path: Path | None) -> None:
+        self.f = open(path, "a") if path is not None else None
+
+    def __call__(self, msg: str) -> None:
+        line = f"[{time.strftime('%H:%M:%S')}] {msg}"
+        print(line, flush=True)
+        if self.f:
+            self.f.write(line + "\n")
+            self.f.flush()
+
+
+# ------------------------------------------------------------------------------------------
+@dataclass
+class Prepared:
+    data: MaeData
+    spec: HeightmapSpec
+    train_idx: np.ndarray           # corpus indices of training samples
+    val_idx: np.ndarray
+    pool: np.ndarray                # (n_train, copies, R, R) uint16
+    val_pool: np.ndarray            # (n_val, 2, R, R) uint16: clean + augmented
+    init_codes_id: np.ndarray       # (n_train, d_id) HOSVD codes (NaN where not a tensor sample)
+    init_codes_exp: np.ndarray
+    hosvd: object
+
+
+def _tensor_codes(data: MaeData, init, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    row_of = {int(i): r for r, i in enumerate(data.tensor_identities)}
+    n_exp = data.tensor.shape[1]
+    cid = np.full((len(idx), init.id_factor.shape[1]), np.nan, np.float32)
+    cex = np.full((len(idx), init.exp_factor.shape[1]), np.nan, np.float32)
+    for k, i in enumerate(idx):
+        r = row_of.get(int(data.identity[i]))
+        e = int(data.tensor_expression[i]) if data.tensor_expression is not None else -1
+        if r is not None and 0 <= e < n_exp:
+            cid[k] = init.id_factor[r]
+            cex[k] = init.exp_factor[e]
+    return cid, cex
+
+
+def scaled_hosvd(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int):
+    """HOSVD with factor rows scaled so codes have unit mean square per dimension."""
+    init = hosvd_init(tensor, d_id=d_id, d_exp=d_exp, rank=rank)
+    n_id, n_exp = init.id_factor.shape[0], init.exp_factor.shape[0]
+    si, se = math.sqrt(n_id), math.sqrt(n_exp)
+    return dataclasses.replace(init, id_factor=init.id_factor * si, exp_factor=init.exp_factor * se,
+                               core=init.core / (si * se))
+
+
+def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
+    cache = cfg.run_dir / "data_cache.npz"
+    data = load_mae_data(prefer_corpus=cfg.prefer_corpus, small=cfg.small)
+    spec = cfg.heightmap or data.heightmap_spec or HeightmapSpec()
+    train_idx = np.nonzero(data.split == "train")[0]
+    val_idx = np.nonzero(data.split == "val")[0]
+    log(f"corpus: source={data.source} N={len(data.split)} train={len(train_idx)} val={len(val_idx)} "
+        f"tensor={tuple(data.tensor.shape)}")
+    t0 = time.time()
+    init = scaled_hosvd(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank)
+    log(f"HOSVD {cfg.d_id}x{cfg.d_exp} rank {init.basis.shape[1]}: {time.time() - t0:.1f}s")
+    cid, cex = _tensor_codes(data, init, train_idx)
+    if cache.exists():
+        z = np.load(cache)
+        pool, val_pool = z["pool"], z["val_pool"]
+        log(f"heightmap pool from cache {pool.shape}")
+    else:
+        t0 = time.time()
+        pool = data.render_pool(train_idx, copies=cfg.pool_copies, spec=spec, aug=cfg.augment, seed=cfg.seed, log=log)
+        val_pool = data.render_pool(val_idx, copies=2, spec=spec, aug=cfg.augment, seed=cfg.seed + 1, log=log)
+        cfg.run_dir.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, pool=pool, val_pool=val_pool)
+        log(f"heightmap pool {pool.shape} rendered in {time.time() - t0:.0f}s")
+    return Prepared(data=data, spec=spec, train_idx=train_idx, val_idx=val_idx, pool=pool, val_pool=val_pool,
+                    init_codes_id=cid, init_codes_exp=cex, hosvd=init)
+
+
+def build_model(cfg: TrainConfig, prep: Prepared) -> MultilinearAutoencoder:
+    dec = MultilinearDecoder.from_hosvd(prep.hosvd)
+    enc = HeightmapEncoder(d_id=cfg.d_id, d_exp=cfg.d_exp, width=cfg.width, input_pool=cfg.input_pool)
+    m = np.isfinite(prep.init_codes_id[:, 0])
+    codes = np.concatenate([prep.init_codes_id[m], prep.init_codes_exp[m]], 1)
+    enc.set_code_stats(torch.as_tensor(codes.mean(0)), torch.as_tensor(codes.std(0)))
+    return MultilinearAutoencoder(enc, dec)
+
+
+def make_optimizer(cfg: TrainConfig, model: MultilinearAutoencoder, stage: str) -> torch.optim.Optimizer:
+    if stage == "pretrain":
+        groups = [{"params": list(model.encoder.parameters()), "lr": cfg.lr_pretrain}]
+    else:
+        groups = [{"params": list(model.encoder.parameters()), "lr": cfg.lr_finetune},
+                  {"params": list(model.decoder.parameters()),
+                   "lr": cfg.lr_finetune * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)}]
+    if cfg.optimizer == "adadelta":
+        return torch.optim.Adadelta(groups)
+    return torch.optim.Adam(groups)
+
+
+def lr_factor(step: int, total: int) -> float:
+    """Short linear warm-up, then cosine decay to 5 %."""
+    warm = min(100, max(total // 20, 1))
+    if step < warm:
+        return (step + 1) / warm
+    p = (step - warm) / max(total - warm, 1)
+    return 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
+
+
+def save_checkpoint(path: Path, *, model, opt, stage: str, step: int, cfg: TrainConfig, bank: LatentBank | None,
+                    history: list, rng_state) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save({"model": model.state_dict(), "opt": opt.state_dict() if opt is not None else None, "stage": stage,
+                "step": step, "config": config_dict(cfg), "bank": None if bank is None else bank.codes,
+                "history": history, "rng": rng_state}, tmp)
+    tmp.replace(path)
+
+
+def load_checkpoint(path: Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def heightmap_batch(pool: np.ndarray, rows: np.ndarray, copies: np.ndarray) -> torch.Tensor:
+    h = torch.from_numpy(pool[rows, copies].astype(np.float32) * (1.0 / 65535.0)).unsqueeze(1)
+    return h.contiguous(memory_format=torch.channels_last)
+
+
+@torch.no_grad()
+def encode_pool(model, pool: np.ndarray, copy: int, *, batch: int = 128, bf16: bool = True):
+    model.eval()
+    ids, exps = [], []
+    for s in range(0, pool.shape[0], batch):
+        rows = np.arange(s, min(s + batch, pool.shape[0]))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            a, b = model.encoder(heightmap_batch(pool, rows, np.full(len(rows), copy)))
+        ids.append(a.float()); exps.append(b.float())
+    model.train()
+    return torch.cat(ids), torch.cat(exps)
+
+
+@torch.no_grad()
+def validate(model, prep: Prepared, cfg: TrainConfig) -> dict:
+    out = {}
+    verts = torch.from_numpy(np.asarray(prep.data.vertices[prep.val_idx], np.float32))
+    nr = prep.data.eval_vertices
+    for copy, name in ((0, "clean"), (1, "aug")):
+        a, b = encode_pool(model, prep.val_pool, copy, bf16=cfg.bf16)
+        pred = model.decoder(a, b)
+        err = torch.linalg.norm(pred[:, :nr] - verts[:, :nr], dim=-1)
+        out[f"val_{name}_mean_mm"] = float(err.mean())
+        out[f"val_{name}_median_mm"] = float(err.median())
+    return out
+
+
+def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None = None) -> Path:
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    cfg.run_dir.mkdir(parents=True, exist_ok=True)
+    log = Logger(cfg.run_dir / "train.log")
+    (cfg.run_dir / "config.json").write_text(json.dumps(config_dict(cfg), indent=2))
+    prep = prepare(cfg, log)
+    model = build_model(cfg, prep)
+    model.encoder.to(memory_format=torch.channels_last)
+    ckpt_path = cfg.run_dir / "last.pt"
+    stage, step, history, bank_codes = "pretrain", 0, [], None
+    state = None
+    if resume and ckpt_path.exists():
+        state = load_checkpoint(ckpt_path)
+        model.load_state_dict(state["model"])
+        stage, step, history, bank_codes = state["stage"], state["step"], state["history"], state["bank"]
+        log(f"resumed {stage} step {step}")
+    t_start = time.time()
+    rng = np.random.default_rng(cfg.seed + 1000 + step + (0 if stage == "pretrain" else 10**6))
+    data = prep.data
+    n_train = len(prep.train_idx)
+    verts_all = data.vertices
+    has_code = np.isfinite(prep.init_codes_id[:, 0])
+    cstd = model.encoder.code_std.clone()
+    cid_t = torch.from_numpy(np.nan_to_num(prep.init_codes_id))
+    cex_t = torch.from_numpy(np.nan_to_num(prep.init_codes_exp))
+    timed_out = False
+
+    def time_up() -> bool:
+        return max_seconds is not None and time.time() - t_start > max_seconds
+
+    # ---------------- stage 1: pretrain the encoder, decoder fixed ----------------
+    if stage == "pretrain":
+        model.decoder.requires_grad_(False)
+        opt = make_optimizer(cfg, model, "pretrain")
+        if state is not None and state["stage"] == "pretrain" and state["opt"] is not None:
+            opt.load_state_dict(state["opt"])
+        last_ck = time.time()
+        model.train()
+        while step < cfg.pretrain_steps:
+            if time_up():
+                timed_out = True
+                break
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps)
+            rows = rng.integers(0, n_train, cfg.batch_size)
+            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
+            x = heightmap_batch(prep.pool, rows, copies)
+            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                a, b = model.encoder(x)
+            a, b = a.float(), b.float()
+            pred = model.decoder(a, b)
+            lg = generative_loss(pred, target)
+            hc = torch.from_numpy(has_code[rows])
+            if cfg.code_weight > 0 and bool(hc.any()):
+                za = (a[hc] - cid_t[rows][hc]) / cstd[: cfg.d_id]
+                zb = (b[hc] - cex_t[rows][hc]) / cstd[cfg.d_id:]
+                lc = torch.cat([za, zb], 1).pow(2).mean()
+            else:
+                lc = lg * 0
+            loss = lg + cfg.code_weight * lc
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            if step % cfg.log_every == 0:
+                rec = {"stage": "pretrain", "step": step, "L_G": float(lg), "L_code": float(lc),
+                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
+                history.append(rec)
+                log(json.dumps(rec))
+            if time.time() - last_ck > cfg.checkpoint_every_s:
+                save_checkpoint(ckpt_path, model=model, opt=opt, stage="pretrain", step=step, cfg=cfg, bank=None,
+                                history=history, rng_state=None)
+                last_ck = time.time()
+        if not timed_out:
+            v = validate(model, prep, cfg)
+            history.append({"stage": "pretrain_end", **v})
+            log(f"pretrain done: {v}")
+            torch.save(model.state_dict(), cfg.run_dir / "pretrained.pt")
+            stage, step = "finetune", 0
+            state = None
+            save_checkpoint(ckpt_path, model=model, opt=None, stage=stage, step=0, cfg=cfg, bank=None,
+                            history=history, rng_state=None)
+
+    # ---------------- stage 2: finetune encoder + decoder, L_G + lambda L_L ----------------
+    if stage == "finetune" and not timed_out:
+        model.decoder.requires_grad_(True)
+        opt = make_optimizer(cfg, model, "finetune")
+        if state is not None and state["stage"] == "finetune" and state["opt"] is not None:
+            opt.load_state_dict(state["opt"])
+        labels = {"identity": torch.as_tensor(data.identity_label[prep.train_idx]),
+                  "expression": torch.as_tensor(data.expression[prep.train_idx])}
+        bank = LatentBank(labels=labels, dims={"identity": cfg.d_id, "expression": cfg.d_exp})
+        if bank_codes is not None:
+            bank.codes = bank_codes
+        else:
+            a, b = encode_pool(model, prep.pool, 0, bf16=cfg.bf16)
+            bank.codes = {"identity": a.clone(), "expression": b.clone()}
+            log("latent bank initialised from clean heightmaps")
+        last_ck = time.time()
+        model.train()
+        while step < cfg.finetune_steps:
+            if time_up():
+                timed_out = True
+                break
+            f = lr_factor(step, cfg.finetune_steps)
+            opt.param_groups[0]["lr"] = cfg.lr_finetune * f
+            opt.param_groups[1]["lr"] = cfg.lr_finetune * f * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)
+            rows = rng.integers(0, n_train, cfg.batch_size)
+            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
+            x = heightmap_batch(prep.pool, rows, copies)
+            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                a, b = model.encoder(x)
+            a, b = a.float(), b.float()
+            pred = model.decoder(a, b)
+            lg = generative_loss(pred, target)
+            bl = {"identity": labels["identity"][rows], "expression": labels["expression"][rows]}
+            stats = {m: bank.group_stats(m) for m in ("identity", "expression")}
+            ll, ll_val = latent_loss({"identity": a, "expression": b}, bl, group_stats=stats)
+            loss = lg + cfg.latent_lambda * ll
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            rt = torch.as_tensor(rows)
+            bank.update("identity", rt, a)
+            bank.update("expression", rt, b)
+            step += 1
+            if step % cfg.log_every == 0:
+                rec = {"stage": "finetune", "step": step, "L_G": float(lg), "L_L": float(ll_val),
+                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
+                history.append(rec)
+                log(json.dumps(rec))
+            if time.time() - last_ck > cfg.checkpoint_every_s:
+                save_checkpoint(ckpt_path, model=model, opt=opt, stage="finetune", step=step, cfg=cfg, bank=bank,
+                                history=history, rng_state=None)
+                last_ck = time.time()
+        if not timed_out:
+            v = validate(model, prep, cfg)
+            history.append({"stage": "finetune_end", **v})
+            log(f"finetune done: {v}")
+            stage = "done"
+        save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=bank,
+                        history=history, rng_state=None)
+    elif timed_out:
+        save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=None,
+                        history=history, rng_state=None)
+    if stage == "done":
+        torch.save({"model": model.state_dict(), "config": config_dict(cfg), "history": history,
+                    "heightmap": prep.spec.as_dict() if hasattr(prep.spec, "as_dict") else prep.spec.to_manifest()},
+                   cfg.run_dir / "final.pt")
+        log("saved final.pt")
+    return ckpt_path
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, default=TrainConfig().run_dir)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--pretrain-steps", type=int)
+    p.add_argument("--finetune-steps", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--optimizer", choices=["adam", "adadelta"])
+    p.add_argument("--width", type=int)
+    p.add_argument("--pool-copies", type=int)
+    p.add_argument("--latent-lambda", type=float)
+    p.add_argument("--fallback-corpus", action="store_true", help="use the built-in ICT synthesis")
+    p.add_argument("--small", action="store_true")
+    p.add_argument("--max-seconds", type=float)
+    a = p.parse_args(argv)
+    kw = {"run_dir": a.run}
+    for k in ("pretrain_steps", "finetune_steps", "batch_size", "optimizer", "width", "pool_copies", "latent_lambda"):
+        if getattr(a, k) is not None:
+            kw[k] = getattr(a, k)
+    if a.optimizer == "adadelta":
+        kw.setdefault("lr_pretrain", 0.01)
+        kw.setdefault("lr_finetune", 1.0)
+    if a.fallback_corpus:
+        kw["prefer_corpus"] = False
+    kw["small"] = a.small
+    train(TrainConfig(**kw), resume=a.resume, max_seconds=a.max_seconds)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
