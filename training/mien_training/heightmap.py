@@ -126,21 +126,25 @@ def render_heightmaps(vertices: np.ndarray, triangles: np.ndarray, *, spec: Heig
 
 
 # ------------------------------------------------------------------------------------------
-# The bundle's default window, chosen from the aligned full corpus (see default_heightmap_spec
-# and training/reports/corpus.md): every sample's full face area (vertices 0-9408) fits with a
-# margin of >= 4 % of the extent on each side, z_near 15 mm in front of the most protruding
-# point, z_far 10 mm behind the deepest one.
-DEFAULT_HEIGHTMAP_SPEC = HeightmapSpec(resolution=128, center_mm=(0.0, -21.0), extent_mm=315.0,
-                                       z_near_mm=79.0, z_far_mm=-117.0)
+# The bundle's default window, chosen from the aligned full corpus (CorpusConfig(), 8530
+# samples): default_heightmap_spec(corpus, region="eval"). Every sample's evaluation region
+# (narrow face, vertices 0-6705) fits with a margin of >= 4 % of the extent on each side;
+# z_near is 15 mm in front of the most protruding point, z_far 10 mm behind the deepest
+# narrow-face point. 2.11 mm per pixel at 128. The periphery of the full face area (neck,
+# top of the forehead, ears of the widest heads) may fall outside: fitting the full area of
+# every sample would need a 380 mm window (2.97 mm/px), see training/reports/corpus.md.
+DEFAULT_HEIGHTMAP_SPEC = HeightmapSpec(resolution=128, center_mm=(-1.0, -17.0), extent_mm=270.0,
+                                       z_near_mm=108.0, z_far_mm=-84.0)
 
 
 def default_heightmap_spec(corpus=None, *, bbox_min=None, bbox_max=None, resolution: int = 128,
                            margin: float = 0.04, z_front_mm: float = 15.0, z_back_mm: float = 10.0,
-                           region: str = "full") -> HeightmapSpec:
+                           region: str = "eval") -> HeightmapSpec:
     """Window fitted to a corpus' aligned samples (``corpus.stats["bbox_mm"]``) or to an
     explicit bounding box: square, centred on the (x, y) box, side = larger box side / (1 - 2
     margin) rounded up to 5 mm, centre rounded to 1 mm; z range with the given clearances,
-    rounded outwards to 1 mm. ``region`` "full" (vertices 0-9408) or "eval" (0-6705)."""
+    rounded outwards to 1 mm. ``region``: "eval" (vertices 0-6705, the bundle default) or
+    "full" (the full face area 0-9408)."""
     if corpus is not None:
         bb = corpus.stats["bbox_mm"]
         bbox_min = bb[f"{region}_min"]

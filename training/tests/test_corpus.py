@@ -220,3 +220,39 @@ def test_corpus_expression_deltas_depend_on_identity(small_corpus):
     diff = np.linalg.norm(d[0] - d[1], axis=1)
     mag = np.linalg.norm(d[0], axis=1)
     assert 0.05 < diff.mean() < 0.5 * mag.mean()
+
+
+# ---------------------------------------------------------------------------- loaders
+def test_facex_folder_loader(tmp_path):
+    """The original ICT-FaceKit layout (FaceXModel/ of OBJs) loads like the packed npz."""
+    from mien_training.corpus.ict import load_ict
+
+    import json
+
+    folder = tmp_path / "ICT-FaceKit" / "FaceXModel"
+    folder.mkdir(parents=True)
+    base = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.5]], float)
+
+    def write(name, pos, faces=True):
+        lines = [f"v {x} {y} {z}" for x, y, z in pos]
+        if faces:
+            lines += ["vt 0 0", "vt 1 0", "vt 1 1", "vt 0 1", "f 1/1 2/2 3/3 4/4"]
+        (folder / f"{name}.obj").write_text("\n".join(lines) + "\n")
+
+    write("generic_neutral_mesh", base)
+    for k in range(3):
+        write(f"identity{k:03d}", base + 0.1 * (k + 1))
+    names = ["jawOpen", "mouthSmile_L"]
+    for j, n in enumerate(names):
+        write(n, base + [0, -0.2 * (j + 1), 0])
+    (folder / "vertex_indices.json").write_text(json.dumps({
+        "expressions": names, "idx_to_landmark_verts": [0, 1], "idx_to_rigid_verts": [3]}))
+    m = load_ict(path=tmp_path / "ICT-FaceKit", cache_dir=tmp_path / "cache")
+    assert m.source == "facex" and m.identity_modes.shape == (3, 4, 3) and m.expression_modes.shape == (2, 4, 3)
+    np.testing.assert_allclose(m.neutral, base * 10)                        # cm -> mm
+    np.testing.assert_allclose(m.identity_modes[1], np.full((4, 3), 2.0), atol=1e-5)
+    np.testing.assert_allclose(m.expression_modes[1][:, 1], -4.0, atol=1e-5)
+    assert m.expression_names == tuple(names) and m.mesh.triangles.tolist() == [[0, 1, 2], [0, 2, 3]]
+    assert list((tmp_path / "cache").glob("ict-facex-*.npz"))                 # parsed once, cached
+    m2 = load_ict(path=folder, cache_dir=tmp_path / "cache")
+    np.testing.assert_array_equal(m2.identity_modes, m.identity_modes)

@@ -118,14 +118,18 @@ def test_default_spec_fits_the_corpus(small_corpus):
     s = DEFAULT_HEIGHTMAP_SPEC
     assert HeightmapSpec.from_manifest(s.to_manifest()) == s
     bb = small_corpus.stats["bbox_mm"]
-    lo, hi = np.asarray(bb["full_min"]), np.asarray(bb["full_max"])
+    lo, hi = np.asarray(bb["eval_min"]), np.asarray(bb["eval_max"])
     half = s.extent_mm / 2
-    margin = 0.03 * s.extent_mm
+    margin = 0.04 * s.extent_mm
     assert lo[0] > s.center_mm[0] - half + margin and hi[0] < s.center_mm[0] + half - margin
     assert lo[1] > s.center_mm[1] - half + margin and hi[1] < s.center_mm[1] + half - margin
     assert s.z_far_mm < lo[2] and hi[2] < s.z_near_mm
-    img = render_heightmap(np.asarray(small_corpus.vertices[0]), small_corpus.template.triangles, spec=s)
-    assert img[0].max() == 0 and img[-1].max() > 0 or img[:, 0].max() == 0   # window border clear at the sides
+    tri = small_corpus.template.triangles
+    narrow = tri[(tri < small_corpus.eval_vertex_count).all(axis=1)]
+    for k in (0, small_corpus.sample_count - 1):
+        img = render_heightmap(np.asarray(small_corpus.vertices[k]), narrow, spec=s)
+        assert img[[0, -1]].max() == 0 and img[:, [0, -1]].max() == 0    # the narrow face stays inside
+        assert (img > 0).mean() > 0.2
 
 
 # ---------------------------------------------------------------------------- augmentation

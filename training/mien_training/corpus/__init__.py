@@ -8,8 +8,9 @@ Call::
     corpus = build_corpus(config=CorpusConfig())          # full corpus (cached on disk)
     corpus = build_corpus(config=CorpusConfig.small())    # tiny one for tests
 
-``build_corpus`` builds once (about 4 minutes for the full corpus on 2 cores) and afterwards
-loads from ``training/.cache/corpus-<hash>/`` in a second; ``vertices`` is then a read-only
+``build_corpus`` builds once (11 minutes for the full corpus on 2 shared cores, about 2.6 s
+per identity for the deformation transfer) and afterwards loads from
+``training/.cache/corpus-<hash>/`` in about 2 s; ``vertices`` is then a read-only
 ``np.memmap`` (copy slices with ``np.asarray(corpus.vertices[idx])``).
 
 What a :class:`Corpus` holds (N samples, n = 9409 vertices, K identities):

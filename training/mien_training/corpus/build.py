@@ -177,12 +177,17 @@ def plan_samples(ids: IdentityTable, *, config: CorpusConfig, arkit_names: tuple
 
 
 # ------------------------------------------------------------------------------------------
+_PIPELINE_MODULES = ("align.py", "build.py", "expressions.py", "ict.py", "split.py", "template.py", "transfer.py",
+                     "visemes.py")
+
+
 def _source_digest() -> str:
     """Hash of this package's sources: editing the corpus code invalidates cached corpora."""
     import hashlib
 
     h = hashlib.sha256()
-    for p in sorted(Path(__file__).parent.glob("*.py")):
+    for name in _PIPELINE_MODULES:
+        p = Path(__file__).parent / name
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
