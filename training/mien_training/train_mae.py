@@ -45,10 +45,14 @@ class TrainConfig:
     rank: int = 256
     width: int = 32
     input_pool: int = 2
-    pool_copies: int = 4
+    pool_copies: int = 2
     batch_size: int = 64
     pretrain_steps: int = 3000
     finetune_steps: int = 1500
+    # optional wall-clock budgets per stage (s): a stage ends at its step count or its budget,
+    # whichever comes first, and the lr schedule follows max(step fraction, time fraction)
+    pretrain_seconds: float | None = None
+    finetune_seconds: float | None = None
     optimizer: str = "adam"          # "adam" | "adadelta"
     lr_pretrain: float = 1e-3         # adadelta: 0.01 (thesis)
     lr_finetune: float = 2e-4         # adadelta: 1.0 (thesis)
@@ -61,7 +65,7 @@ class TrainConfig:
     checkpoint_every_s: float = 180.0
     log_every: int = 25
     prefer_corpus: bool = True
-    heightmap: HeightmapSpec | None = None   # None: the corpus default spec
+    heightmap: HeightmapSpec | None = None   # None: the corpus' heightmap.DEFAULT_HEIGHTMAP_SPEC
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     small: bool = False               # tiny corpus (tests)
 
@@ -127,6 +131,34 @@ def scaled_hosvd(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int):
                                core=init.core / (si * se))
 
 
+_POOL_DATA = None
+
+
+def _pool_chunk(args):
+    idx, copies, spec, aug, seed = args
+    return _POOL_DATA.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed)
+
+
+def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec, aug, seed: int, workers: int = 2,
+                         log=None) -> np.ndarray:
+    """data.render_pool over ``workers`` forked processes (chunks get seeds seed*1000 + k)."""
+    global _POOL_DATA
+    idx = np.asarray(idx)
+    if workers <= 1 or len(idx) < 64:
+        return data.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed, log=log)
+    import multiprocessing as mp
+    _POOL_DATA = data
+    chunks = np.array_split(idx, workers * 4)
+    with mp.get_context("fork").Pool(workers) as pool:
+        parts = []
+        for k, part in enumerate(pool.imap(_pool_chunk, [(c, copies, spec, aug, seed * 1000 + k) for k, c in enumerate(chunks)])):
+            parts.append(part)
+            if log is not None:
+                log(f"pool chunk {k + 1}/{len(chunks)}")
+    _POOL_DATA = None
+    return np.concatenate(parts, 0)
+
+
 def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
     cache = cfg.run_dir / "data_cache.npz"
     data = load_mae_data(prefer_corpus=cfg.prefer_corpus, small=cfg.small)
@@ -145,8 +177,10 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
         log(f"heightmap pool from cache {pool.shape}")
     else:
         t0 = time.time()
-        pool = data.render_pool(train_idx, copies=cfg.pool_copies, spec=spec, aug=cfg.augment, seed=cfg.seed, log=log)
-        val_pool = data.render_pool(val_idx, copies=2, spec=spec, aug=cfg.augment, seed=cfg.seed + 1, log=log)
+        pool = render_pool_parallel(data, train_idx, copies=cfg.pool_copies, spec=spec, aug=cfg.augment, seed=cfg.seed,
+                                    workers=cfg.threads, log=log)
+        val_pool = render_pool_parallel(data, val_idx, copies=2, spec=spec, aug=cfg.augment, seed=cfg.seed + 1,
+                                        workers=cfg.threads)
         cfg.run_dir.mkdir(parents=True, exist_ok=True)
         np.savez(cache, pool=pool, val_pool=val_pool)
         log(f"heightmap pool {pool.shape} rendered in {time.time() - t0:.0f}s")
@@ -175,21 +209,29 @@ def make_optimizer(cfg: TrainConfig, model: MultilinearAutoencoder, stage: str) 
     return torch.optim.Adam(groups)
 
 
-def lr_factor(step: int, total: int) -> float:
-    """Short linear warm-up, then cosine decay to 5 %."""
-    warm = min(100, max(total // 20, 1))
+def lr_factor(step: int, total: int, progress: float | None = None) -> float:
+    """Short linear warm-up (50 steps), then cosine decay to 5 % over ``progress`` in [0, 1]
+    (default: step / total)."""
+    warm = min(50, max(total // 20, 1))
     if step < warm:
         return (step + 1) / warm
-    p = (step - warm) / max(total - warm, 1)
+    p = step / max(total, 1) if progress is None else progress
     return 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(p, 1.0)))
 
 
+def stage_progress(step: int, steps: int, elapsed: float, seconds: float | None) -> float:
+    p = step / max(steps, 1)
+    if seconds:
+        p = max(p, elapsed / seconds)
+    return p
+
+
 def save_checkpoint(path: Path, *, model, opt, stage: str, step: int, cfg: TrainConfig, bank: LatentBank | None,
-                    history: list, rng_state) -> None:
+                    history: list, rng_state, stage_elapsed: float = 0.0) -> None:
     tmp = path.with_suffix(".tmp")
     torch.save({"model": model.state_dict(), "opt": opt.state_dict() if opt is not None else None, "stage": stage,
                 "step": step, "config": config_dict(cfg), "bank": None if bank is None else bank.codes,
-                "history": history, "rng": rng_state}, tmp)
+                "history": history, "rng": rng_state, "stage_elapsed": stage_elapsed}, tmp)
     tmp.replace(path)
 
 
@@ -268,12 +310,18 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             opt.load_state_dict(state["opt"])
         last_ck = time.time()
         model.train()
-        while step < cfg.pretrain_steps:
+        elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "pretrain" else 0.0
+        t_stage = time.time()
+        while True:
+            elapsed = elapsed0 + time.time() - t_stage
+            prog = stage_progress(step, cfg.pretrain_steps, elapsed, cfg.pretrain_seconds)
+            if prog >= 1.0:
+                break
             if time_up():
                 timed_out = True
                 break
             for g in opt.param_groups:
-                g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps)
+                g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps, prog)
             rows = rng.integers(0, n_train, cfg.batch_size)
             copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
             x = heightmap_batch(prep.pool, rows, copies)
@@ -302,7 +350,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
                 log(json.dumps(rec))
             if time.time() - last_ck > cfg.checkpoint_every_s:
                 save_checkpoint(ckpt_path, model=model, opt=opt, stage="pretrain", step=step, cfg=cfg, bank=None,
-                                history=history, rng_state=None)
+                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
                 last_ck = time.time()
         if not timed_out:
             v = validate(model, prep, cfg)
@@ -331,11 +379,17 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             log("latent bank initialised from clean heightmaps")
         last_ck = time.time()
         model.train()
-        while step < cfg.finetune_steps:
+        elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "finetune" else 0.0
+        t_stage = time.time()
+        while True:
+            elapsed = elapsed0 + time.time() - t_stage
+            prog = stage_progress(step, cfg.finetune_steps, elapsed, cfg.finetune_seconds)
+            if prog >= 1.0:
+                break
             if time_up():
                 timed_out = True
                 break
-            f = lr_factor(step, cfg.finetune_steps)
+            f = lr_factor(step, cfg.finetune_steps, prog)
             opt.param_groups[0]["lr"] = cfg.lr_finetune * f
             opt.param_groups[1]["lr"] = cfg.lr_finetune * f * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)
             rows = rng.integers(0, n_train, cfg.batch_size)
@@ -365,7 +419,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
                 log(json.dumps(rec))
             if time.time() - last_ck > cfg.checkpoint_every_s:
                 save_checkpoint(ckpt_path, model=model, opt=opt, stage="finetune", step=step, cfg=cfg, bank=bank,
-                                history=history, rng_state=None)
+                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
                 last_ck = time.time()
         if not timed_out:
             v = validate(model, prep, cfg)
@@ -373,10 +427,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             log(f"finetune done: {v}")
             stage = "done"
         save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=bank,
-                        history=history, rng_state=None)
+                        history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
     elif timed_out:
         save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=None,
-                        history=history, rng_state=None)
+                        history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
     if stage == "done":
         torch.save({"model": model.state_dict(), "config": config_dict(cfg), "history": history,
                     "heightmap": prep.spec.as_dict() if hasattr(prep.spec, "as_dict") else prep.spec.to_manifest()},
@@ -398,10 +452,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--latent-lambda", type=float)
     p.add_argument("--fallback-corpus", action="store_true", help="use the built-in ICT synthesis")
     p.add_argument("--small", action="store_true")
-    p.add_argument("--max-seconds", type=float)
+    p.add_argument("--max-seconds", type=float, help="stop (and checkpoint) after this many seconds of this invocation")
+    p.add_argument("--pretrain-seconds", type=float)
+    p.add_argument("--finetune-seconds", type=float)
     a = p.parse_args(argv)
     kw = {"run_dir": a.run}
-    for k in ("pretrain_steps", "finetune_steps", "batch_size", "optimizer", "width", "pool_copies", "latent_lambda"):
+    for k in ("pretrain_steps", "finetune_steps", "batch_size", "optimizer", "width", "pool_copies", "latent_lambda",
+              "pretrain_seconds", "finetune_seconds"):
         if getattr(a, k) is not None:
             kw[k] = getattr(a, k)
     if a.optimizer == "adadelta":
@@ -411,6 +468,22 @@ def main(argv: list[str] | None = None) -> None:
         kw["prefer_corpus"] = False
     kw["small"] = a.small
     train(TrainConfig(**kw), resume=a.resume, max_seconds=a.max_seconds)
+
+
+
+def load_trained(run_dir: Path, *, checkpoint: str = "final.pt") -> tuple[MultilinearAutoencoder, dict]:
+    """Rebuild the autoencoder of a run from its checkpoint (``final.pt`` or ``last.pt``)."""
+    st = torch.load(Path(run_dir) / checkpoint, map_location="cpu", weights_only=False)
+    cfg = st["config"]
+    sd = st["model"]
+    n3, rank = sd["decoder.basis"].shape
+    _, d_id, d_exp = sd["decoder.core"].shape
+    dec = MultilinearDecoder(n_vertices=n3 // 3, d_id=d_id, d_exp=d_exp, rank=rank)
+    enc = HeightmapEncoder(d_id=d_id, d_exp=d_exp, width=cfg["width"], input_pool=cfg["input_pool"])
+    m = MultilinearAutoencoder(enc, dec)
+    m.load_state_dict(sd)
+    m.eval()
+    return m, st
 
 
 if __name__ == "__main__":

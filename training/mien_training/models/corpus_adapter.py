@@ -51,6 +51,8 @@ class MaeData:
     identity_label: np.ndarray | None = None      # (N,) identity label for the latent loss (-1 = none)
     heightmap_spec: object | None = None          # the corpus' HeightmapSpec (None: models.heightmap_pool default)
     pool_renderer: object | None = None           # callable(idx, copies, spec, aug, seed, log) -> uint16 pool
+    emotion_class: np.ndarray | None = None       # (N,) 0..6 emotion of the sample at any intensity, -1 if none
+    intensity: np.ndarray | None = None           # (N,) emotion intensity in (0, 1] (0 for neutral / none)
 
     def __post_init__(self) -> None:
         if self.tensor_expression is None:
@@ -174,18 +176,18 @@ def _fallback(*, seed: int = 0, n_identities: int = 100, n_test: int = 10, n_val
     split_of[perm[:n_test]] = "test"
     split_of[perm[n_test:n_test + n_val]] = "val"
     id_off = np.einsum("ik,kvc->ivc", a, idm)  # (n_id, n, 3)
-    V, I, E, S, EM, W = [], [], [], [], [], []
+    V, I, E, S, EM, W, EC, IN = [], [], [], [], [], [], [], []
     for i in range(n_identities):
         for e in range(len(exp_w)):
             V.append(neutral + id_off[i] + np.einsum("k,kvc->vc", exp_w[e], exm))
             I.append(i); E.append(e); S.append(split_of[i]); EM.append(exp_emotion[e] if exp_w[e].max() >= 0.999 or e == 0 else -1)
-            W.append(exp_w[e])
+            W.append(exp_w[e]); EC.append(exp_emotion[e]); IN.append(0.0 if e == 0 else INTENSITIES[(e - 1) % 4])
         for _ in range(n_unlabelled_per_id):
             w = np.zeros(len(names))
             k = rng.choice(len(names), size=rng.integers(2, 7), replace=False)
             w[k] = rng.uniform(0.2, 1.0, size=k.size)
             V.append(neutral + id_off[i] + np.einsum("k,kvc->vc", w, exm))
-            I.append(i); E.append(-1); S.append(split_of[i]); EM.append(-1); W.append(w)
+            I.append(i); E.append(-1); S.append(split_of[i]); EM.append(-1); W.append(w); EC.append(-1); IN.append(0.0)
     V = np.asarray(V, np.float32)
     W_arr = np.asarray(W)
     X = (neutral_x[None] + np.einsum("sk,kvc->svc", a[np.asarray(I)], idm_x)
@@ -205,7 +207,7 @@ def _fallback(*, seed: int = 0, n_identities: int = 100, n_test: int = 10, n_val
         settings={"seed": seed, "n_identities": n_identities, "n_test": n_test, "n_val": n_val,
                   "n_unlabelled_per_id": n_unlabelled_per_id, "intensities": INTENSITIES,
                   "emotion_recipes": EMOTION_RECIPES},
-        extra_vertices=X, extra_triangles=tris_ext,
+        extra_vertices=X, extra_triangles=tris_ext, emotion_class=np.asarray(EC), intensity=np.asarray(IN),
     )
 
 
@@ -218,11 +220,133 @@ def load_mae_data(*, prefer_corpus: bool = True, small: bool = False, **fallback
         except Exception:  # corpus module not landed / broken: use the fallback
             pass
         else:
-            return _adapt_corpus(small=small)
+            return _adapt_corpus(small=small)[0]
     if small:
         fallback_kwargs = {"n_identities": 12, "n_test": 2, "n_val": 2, "n_unlabelled_per_id": 2, **fallback_kwargs}
     return _fallback(**fallback_kwargs)
 
 
-def _adapt_corpus(*, small: bool = False) -> MaeData:  # filled in once mien_training.corpus lands
-    raise NotImplementedError
+def _adapt_corpus(*, small: bool = False) -> MaeData:
+    """MaeData view of ``mien_training.corpus.build_corpus`` (no copy of the vertices)."""
+    from mien_training.config import CorpusConfig
+    from mien_training.corpus import build_corpus
+
+    cfg = CorpusConfig.small() if small else CorpusConfig()
+    c = _load_cached_corpus(cfg) or build_corpus(config=cfg)
+    tpl = c.template
+    n_t = c.tensor_expression_count
+    lab = np.asarray(c.expression_label)
+    tensor_exp = np.where((lab >= 0) & (lab < n_t), lab, -1)
+    emo = np.asarray(c.emotion).astype(np.int64)
+    inten = np.asarray(c.intensity).astype(np.float64) / 4.0
+    apex = np.where((emo == 0) | ((emo > 0) & (np.asarray(c.intensity) == 4)), emo, -1)
+    try:
+        from mien_training.heightmap import DEFAULT_HEIGHTMAP_SPEC as cs
+        from .heightmap_pool import HeightmapSpec as MaeSpec
+        spec = MaeSpec(resolution=cs.resolution, center_mm=tuple(cs.center_mm), extent_mm=cs.extent_mm,
+                       z_near_mm=cs.z_near_mm, z_far_mm=cs.z_far_mm)
+    except Exception:  # pragma: no cover
+        spec = None
+    renderer = None
+    try:
+        from mien_training import augment as _aug  # noqa: F401
+        renderer = _corpus_pool_renderer(c)
+    except Exception:
+        renderer = None
+    visemes = {}
+    try:
+        from mien_training.corpus import VISEME_NAMES, VISEME_RECIPES
+        visemes = {v: dict(VISEME_RECIPES[v]) for v in VISEME_NAMES}
+    except Exception:
+        pass
+    return MaeData(
+        source="mien_training.corpus", template_vertices=np.asarray(tpl.positions, np.float32),
+        triangles=np.asarray(tpl.triangles, np.int64), uvs=np.asarray(tpl.uvs, np.float64),
+        landmarks=np.asarray(tpl.landmarks, np.int64), eval_vertices=int(tpl.eval_vertex_count),
+        vertices=c.vertices, identity=np.asarray(c.identity_id, np.int64), expression=lab.astype(np.int64),
+        split=np.asarray(c.split).astype(str), expression_names=list(c.expression_names), emotion=apex,
+        tensor=c.tensor, tensor_identities=np.asarray(c.tensor_identity_ids, np.int64),
+        arkit_names=list(c.arkit_names), arkit_units=c.arkit_units, visemes=visemes,
+        ict_weights={"identity": np.asarray(c.identity_weights), "expression_of_sample": np.asarray(c.expression_weights)},
+        settings={"corpus_config": _cfg_dict(cfg), "stats_keys": sorted(c.stats)[:20]},
+        tensor_expression=tensor_exp, identity_label=np.asarray(c.identity_id, np.int64), heightmap_spec=spec,
+        pool_renderer=renderer, emotion_class=emo, intensity=inten,
+    ), c
+
+
+def _load_cached_corpus(cfg):
+    """Load the cached corpus of this config. The corpus cache key also hashes the corpus
+    source code, so an edit there invalidates it; to avoid a rebuild (minutes) in the middle of
+    training/evaluation, a complete cache whose stats.json records the same config is reused
+    (the newest one). Returns None if there is none."""
+    import os
+    from mien_training.config import config_to_dict
+    from mien_training.corpus import build as cb
+    from mien_training.corpus.ict import load_ict
+
+    if cfg.cache_dir is None:
+        return None
+    ict = load_ict(path=cfg.ict_path, cache_dir=cfg.cache_dir)
+    exact = Path(cfg.cache_dir) / f"corpus-{cb._cache_key(cfg, ict)}"
+    if (exact / "stats.json").is_file():
+        return cb._load(cfg, exact)
+    want = config_to_dict(cfg)
+    for k in ("cache_dir", "ict_path"):
+        want.pop(k, None)
+    cands = []
+    for d in Path(cfg.cache_dir).glob("corpus-*"):
+        st = d / "stats.json"
+        if ".tmp" in d.name or not st.is_file() or not (d / "vertices.npy").is_file():
+            continue
+        try:
+            got = json.loads(st.read_text()).get("config", {})
+        except Exception:
+            continue
+        for k in ("cache_dir", "ict_path"):
+            got.pop(k, None)
+        if json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True):
+            cands.append((os.path.getmtime(st), d))
+    if not cands:
+        return None
+    folder = max(cands)[1]
+    print(f"[corpus_adapter] reusing corpus cache {folder.name} (same config, older corpus source)", flush=True)
+    return cb._load(cfg, folder)
+
+
+def _cfg_dict(cfg) -> dict:
+    try:
+        from mien_training.config import config_to_dict
+        return config_to_dict(cfg)
+    except Exception:
+        return {}
+
+
+def _corpus_pool_renderer(c):
+    """Pool renderer on the corpus engineer's heightmap.py / augment.py (their AugmentConfig())."""
+    from mien_training.augment import augmented_heightmap
+    from mien_training.config import AugmentConfig as CAug
+    from mien_training.config import HeightmapSpec as CSpec
+    from mien_training.heightmap import render_heightmap
+
+    tris = np.asarray(c.template.triangles, np.int64)
+
+    def render(idx, *, copies, spec, aug, seed, log=None):
+        cs = CSpec(resolution=spec.resolution, center_mm=tuple(spec.center_mm), extent_mm=spec.extent_mm,
+                   z_near_mm=spec.z_near_mm, z_far_mm=spec.z_far_mm)
+        ca = CAug()
+        rng = np.random.default_rng(seed)
+        r = spec.resolution
+        out = np.zeros((len(idx), copies, r, r), np.uint16)
+        for k, i in enumerate(idx):
+            v = np.asarray(c.vertices[i], np.float64)
+            for j in range(copies):
+                if j == 0:
+                    h = render_heightmap(v, tris, spec=cs)
+                else:
+                    h, _ = augmented_heightmap(v, tris, spec=cs, rng=rng, config=ca)
+                out[k, j] = np.round(np.clip(h, 0, 1) * 65535.0).astype(np.uint16)
+            if log is not None and k % 1000 == 0:
+                log(f"pool {k}/{len(idx)}")
+        return out
+
+    return render

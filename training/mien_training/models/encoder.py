@@ -74,7 +74,9 @@ class HeightmapEncoder(nn.Module):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
         for blk in self.stages:
             nn.init.zeros_(blk.bn2.weight)  # zero-init residual: stable start
-        nn.init.zeros_(self.head[-1].weight)
+        # small (not zero) last layer: zero codes are a saddle of the bilinear decoder
+        with torch.no_grad():
+            self.head[-1].weight.mul_(0.1)
         nn.init.zeros_(self.head[-1].bias)
 
     @torch.no_grad()

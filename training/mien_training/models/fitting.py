@@ -60,6 +60,36 @@ class MultilinearFitter:
             w_exp = _solve(b, y, reg, None if prior is None else (me, se))
         return w_id, w_exp
 
+    def fit_multistart(self, x_flat, *, starts_exp: np.ndarray, w_id0=None, probe_iters: int = 3, iters: int = 20,
+                       reg: float = 0.0, prior: dict | None = None, shared_identity=None):
+        """ALS from several expression starts (K, d_exp): each sample keeps the start with the
+        lowest residual after ``probe_iters`` iterations, then continues for ``iters``.
+        (ALS for a bilinear model is slow to leave a poor start; this avoids that swamp.)"""
+        n = len(x_flat)
+        d_id = self.core.shape[1]
+        best = None
+        for k in range(len(starts_exp)):
+            a, b = self.fit(x_flat, w_id0=np.zeros((n, d_id)) if w_id0 is None else w_id0,
+                            w_exp0=np.tile(starts_exp[k], (n, 1)), iters=probe_iters, reg=reg, prior=prior,
+                            shared_identity=shared_identity)
+            e = self.residual_error(x_flat, a, b).pow(2).mean(1)
+            if shared_identity is not None:  # pick per group
+                g = np.asarray(shared_identity)
+                eg = torch.zeros_like(e)
+                for u in np.unique(g):
+                    sel = torch.as_tensor(np.nonzero(g == u)[0])
+                    eg[sel] = e[sel].mean()
+                e = eg
+            if best is None:
+                best = [e, a, b]
+            else:
+                m = e < best[0]
+                best[0] = torch.where(m, e, best[0])
+                best[1] = torch.where(m[:, None], a, best[1])
+                best[2] = torch.where(m[:, None], b, best[2])
+        return self.fit(x_flat, w_id0=best[1], w_exp0=best[2], iters=iters, reg=reg, prior=prior,
+                        shared_identity=shared_identity)
+
     def residual_error(self, x_flat, w_id, w_exp) -> torch.Tensor:
         """Per-vertex Euclidean error (N, n_S) over the region, full space (mm)."""
         xs = torch.as_tensor(x_flat, dtype=self.dtype)[:, self.rows]

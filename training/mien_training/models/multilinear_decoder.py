@@ -35,7 +35,7 @@ class HosvdInit:
 
     def reconstruct(self) -> np.ndarray:
         """HOSVD reconstruction of the whole tensor, (n_id, n_exp, 3n)."""
-        m = np.einsum("rie,ai,be->abr", self.core, self.id_factor, self.exp_factor)
+        m = np.einsum("rie,ai,be->abr", self.core, self.id_factor, self.exp_factor, optimize=True)
         return self.mean[None, None, :] + m @ self.basis.T
 
 
@@ -75,8 +75,8 @@ def hosvd_init(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int) -> Hosvd
     id_f = _leading_left_singular(c.reshape(n_id, -1), d_id)                       # (n_id, d_id)
     exp_f = _leading_left_singular(c.transpose(1, 0, 2).reshape(n_exp, -1), d_exp)  # (n_exp, d_exp)
     u = _leading_left_singular(c.reshape(n_id * n_exp, -1).T, rank)                # (3n, r)
-    core = np.einsum("abv,vr->rab", c, u)
-    core = np.einsum("rab,ai,be->rie", core, id_f, exp_f)
+    core = np.einsum("abv,vr->rab", c, u, optimize=True)
+    core = np.einsum("rab,ai,be->rie", core, id_f, exp_f, optimize=True)
     return HosvdInit(mean=mean, basis=u, core=core, id_factor=id_f, exp_factor=exp_f)
 
 

@@ -1,0 +1,358 @@
+"""Evaluate the multilinear autoencoder against HOSVD, HOOI and an additive linear model.
+
+    python -m mien_training.evaluate_mae --run training/runs/mae
+
+One command, one table (``training/reports/mae.md``), every row measured in this run
+(thesis §3.4.3 protocol, adapted; differences are listed in the report):
+
+* generalization: median per-vertex error (mm) over the evaluation region of all samples
+  of the held-out test identities, codes by alternating least squares (10 iterations)
+  initialised with the encoder (MAE) or the prior mean (baselines);
+* specificity: 1000 codes drawn from each model's N(mean, std) prior (per-label medoids of
+  the fitted training codes), each decoded face's minimum mean-vertex distance to the
+  training samples, averaged (mm);
+* expression transfer: the 7 apex expressions of each test identity are fitted jointly
+  (one shared identity code, Tikhonov prior eq. 3.11), each identity's expression codes are
+  transferred to every other test identity and an external normal-map CNN classifies the
+  results (% correct); the classifier's own accuracy on the ground-truth test samples is
+  reported too;
+* encoder only: decoding the encoder's codes of augmented heightmaps of the test samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .classifier.expression_classifier import ClassifierConfig, train_classifier
+from .models.corpus_adapter import load_mae_data
+from .models.eval_models import LinearEval, MultilinearEval, hooi
+from .models.priors import medoid_prior
+from .train_mae import TRAINING_ROOT, Logger, encode_pool, load_trained, scaled_hosvd
+from .export.onnx_export import round_weights_fp16
+
+REPORT = TRAINING_ROOT / "reports" / "mae.md"
+
+
+def linear_model(data, train_idx: np.ndarray, *, d_id: int, d_exp: int, region: int) -> LinearEval:
+    """Additive 3DMM: identity PCA of the training identities' neutral faces, expression PCA
+    of (sample - same identity's neutral) offsets over all training samples."""
+    v = np.asarray(data.vertices[train_idx], np.float64).reshape(len(train_idx), -1)
+    ids = data.identity[train_idx]
+    neutral_of = {}
+    neut = (data.expression[train_idx] == 0) if data.tensor_expression is None else (data.tensor_expression[train_idx] == 0)
+    for k in np.nonzero(neut)[0]:
+        neutral_of.setdefault(int(ids[k]), v[k])
+    keep = np.array([int(i) in neutral_of for i in ids])
+    nm = np.stack([neutral_of[i] for i in sorted(neutral_of)])
+    mean = nm.mean(0)
+    _, _, vt = np.linalg.svd(nm - mean, full_matrices=False)
+    s_id = np.linalg.svd(nm - mean, compute_uv=False)
+    a_id = vt[:d_id].T * (s_id[:d_id] / np.sqrt(len(nm)))          # unit-variance codes
+    off = v[keep] - np.stack([neutral_of[int(i)] for i in ids[keep]])
+    g = off @ off.T
+    w, u = np.linalg.eigh(g)
+    order = np.argsort(w)[::-1][:d_exp]
+    s = np.sqrt(np.maximum(w[order], 1e-12))
+    basis = (off.T @ u[:, order]) / s
+    a_exp = basis * (s / np.sqrt(len(off)))
+    return LinearEval("Linear (additive)", mean, a_id, a_exp, region_vertices=region)
+
+
+def fit_training_codes(model, x_flat: np.ndarray, init, *, iters: int = 10, starts=None):
+    out_a, out_b = [], []
+    for s in range(0, len(x_flat), 1024):
+        if starts is not None:
+            a, b = model.fit(x_flat[s:s + 1024], w_id0=None, w_exp0=None, iters=iters, starts_exp=starts)
+        else:
+            a, b = model.fit(x_flat[s:s + 1024], w_id0=init[0][s:s + 1024], w_exp0=init[1][s:s + 1024], iters=iters)
+        out_a.append(a); out_b.append(b)
+    return np.concatenate(out_a), np.concatenate(out_b)
+
+
+def specificity(model, prior: dict, train_region: torch.Tensor, *, n: int = 1000, seed: int = 0, topk: int = 8) -> float:
+    rng = np.random.default_rng(seed)
+    w_id = prior["identity_mean"] + rng.standard_normal((n, model.d_id)) * prior["identity_std"]
+    w_exp = prior["expression_mean"] + rng.standard_normal((n, model.d_exp)) * prior["expression_std"]
+    samples = torch.as_tensor(model.decode_region(w_id, w_exp).reshape(n, -1), dtype=torch.float32)
+    tr = train_region
+    tr_sq = (tr**2).sum(1)
+    best = []
+    for s in range(0, n, 100):
+        q = samples[s:s + 100]
+        d2 = (q**2).sum(1, keepdim=True) - 2 * q @ tr.T + tr_sq[None]
+        cand = torch.topk(d2, k=min(topk, tr.shape[0]), dim=1, largest=False).indices
+        qq = q.reshape(len(q), 1, -1, 3)
+        tt = tr[cand].reshape(len(q), cand.shape[1], -1, 3)
+        md = torch.linalg.norm(qq - tt, dim=-1).mean(-1)  # (q, k) mean vertex distance
+        best.append(md.min(1).values)
+    return float(torch.cat(best).mean())
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, default=TRAINING_ROOT / "runs" / "mae")
+    p.add_argument("--report", type=Path, default=REPORT)
+    p.add_argument("--classifier-steps", type=int, default=600)
+    p.add_argument("--hooi-iters", type=int, default=5)
+    p.add_argument("--reg", type=float, default=10.0, help="Tikhonov weight (eq. 3.11) for the transfer fits")
+    a = p.parse_args(argv)
+    torch.set_num_threads(2)
+    t_all = time.time()
+    log = Logger(a.run / "evaluate.log")
+    model, st = load_trained(a.run)
+    cfg = st["config"]
+    round_weights_fp16(model)                      # evaluate exactly the exported (fp16-weight) model
+    data = load_mae_data(prefer_corpus=cfg.get("prefer_corpus", True), small=cfg.get("small", False))
+    region = int(data.eval_vertices)
+    d_id, d_exp, rank = cfg["d_id"], cfg["d_exp"], cfg["rank"]
+    train_idx = np.nonzero(data.split == "train")[0]
+    test_idx = np.nonzero(data.split == "test")[0]
+    log(f"eval: source={data.source} train={len(train_idx)} test={len(test_idx)} region={region}")
+    x_train = np.asarray(data.vertices[train_idx], np.float32).reshape(len(train_idx), -1)
+    x_test = np.asarray(data.vertices[test_idx], np.float32).reshape(len(test_idx), -1)
+
+    # ---- models ----
+    dt = model.decoder.numpy_tensors()
+    mae = MultilinearEval("MAE (ours)", dt["mean"], dt["basis"], dt["core"], region_vertices=region)
+    init = scaled_hosvd(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank)
+    hos = MultilinearEval("HOSVD", init.mean, init.basis, init.core, region_vertices=region)
+    t0 = time.time()
+    hm, hu, hc, _, hoo_exp = hooi(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, iters=a.hooi_iters)
+    hoo = MultilinearEval("HOOI", hm, hu, hc, region_vertices=region)
+    log(f"HOOI {time.time() - t0:.0f}s")
+    lin = linear_model(data, train_idx, d_id=d_id, d_exp=d_exp, region=region)
+    models = [mae, hos, hoo, lin]
+
+    # ---- encoder codes (clean and augmented heightmaps of test samples) ----
+    from .models.heightmap_pool import HeightmapSpec, AugmentConfig
+    hs = st["heightmap"]
+    spec = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]), extent_mm=hs["extent_mm"],
+                         z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
+    aug_cfg = AugmentConfig()
+    if "augment" in cfg and isinstance(cfg["augment"], dict):
+        try:
+            aug_cfg = AugmentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["augment"].items()})
+        except TypeError:
+            pass
+    t0 = time.time()
+    test_pool = data.render_pool(test_idx, copies=2, spec=spec, aug=aug_cfg, seed=12345)
+    log(f"test heightmaps {time.time() - t0:.0f}s")
+    enc_clean = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 0)]
+    enc_aug = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 1)]
+    train_pool_cache = a.run / "data_cache.npz"
+    if train_pool_cache.exists():
+        tp = np.load(train_pool_cache)["pool"]
+        enc_train = [x.numpy().astype(np.float64) for x in encode_pool(model, tp, 0)]
+        del tp
+    else:
+        enc_train = None
+
+    # ---- training codes and priors ----
+    ident_lab = data.identity_label[train_idx]
+    exp_lab = data.expression[train_idx]
+    priors, train_codes = {}, {}
+    # ALS start for the multilinear models: w_exp = the neutral expression's code (the mean
+    # code is degenerate for a mean-subtracted multilinear model: x(w_id, 0) = mean for all w_id)
+    mae.neutral_exp = init.exp_factor[0]
+    hos.neutral_exp = init.exp_factor[0]
+    hoo.neutral_exp = hoo_exp[0]
+    if enc_train is not None:
+        neut = data.expression[train_idx] == 0
+        mae.neutral_exp = enc_train[1][neut].mean(0)
+    # multi-start ALS: the neutral + 6 apex-emotion codes of each model as expression starts
+    start_labels = np.array([e for e in range(data.tensor.shape[1]) if e == 0 or e % 4 == 0])
+    hos.starts = init.exp_factor[start_labels]
+    hoo.starts = hoo_exp[start_labels]
+    for m in models:
+        t0 = time.time()
+        if m.kind == "linear":
+            c = m.fit(x_train)
+        elif m is mae and enc_train is not None:
+            c = fit_training_codes(m, x_train, (enc_train[0], enc_train[1]))
+        elif m is mae:
+            c = fit_training_codes(m, x_train, (np.zeros((len(train_idx), m.d_id)), np.tile(m.neutral_exp, (len(train_idx), 1))))
+        else:
+            c = fit_training_codes(m, x_train, None, starts=m.starts)
+        if m is mae:
+            te = data.tensor_expression[train_idx]
+            mae.starts = np.stack([c[1][te == e].mean(0) for e in start_labels])
+        train_codes[m.name] = c
+        pi = medoid_prior(c[0], ident_lab)
+        pe = medoid_prior(c[1], exp_lab)
+        neutral_code = c[1][exp_lab == 0].mean(0)
+        priors[m.name] = {"identity_mean": pi[0], "identity_std": pi[1], "expression_mean": pe[0], "expression_std": pe[1],
+                          "expression_neutral": neutral_code}
+        log(f"{m.name}: training codes fitted in {time.time() - t0:.0f}s")
+
+    results = {m.name: {} for m in models}
+    # ---- generalization ----
+    for m in models:
+        t0 = time.time()
+        pr = priors[m.name]
+        if m.kind == "linear":
+            c = m.fit(x_test)
+        elif m is mae:
+            c = m.fit(x_test, w_id0=enc_clean[0], w_exp0=enc_clean[1], iters=20)
+        else:
+            c = m.fit(x_test, w_id0=None, w_exp0=None, iters=20, starts_exp=m.starts)
+        pred = m.decode_region(*c)
+        err = np.linalg.norm(pred - x_test.reshape(len(test_idx), -1, 3)[:, :region], axis=-1)
+        results[m.name]["generalization_median_mm"] = float(np.median(err))
+        results[m.name]["generalization_mean_mm"] = float(err.mean())
+        log(f"{m.name}: generalization median {np.median(err):.3f} mm ({time.time() - t0:.0f}s)")
+    # MAE: also iterative fitting from the mean (thesis Table 3.6 row 2)
+    pr = priors[mae.name]
+    c = mae.fit(x_test, w_id0=None, w_exp0=None, iters=20, starts_exp=mae.starts)
+    err = np.linalg.norm(mae.decode_region(*c) - x_test.reshape(len(test_idx), -1, 3)[:, :region], axis=-1)
+    results[mae.name]["generalization_mean_init_median_mm"] = float(np.median(err))
+
+    # ---- encoder only ----
+    gt = x_test.reshape(len(test_idx), -1, 3)[:, :region]
+    for key, codes in (("encoder_aug", enc_aug), ("encoder_clean", enc_clean)):
+        err = np.linalg.norm(mae.decode_region(*codes) - gt, axis=-1)
+        results[mae.name][f"{key}_median_mm"] = float(np.median(err))
+        results[mae.name][f"{key}_mean_mm"] = float(err.mean())
+    log(f"encoder only (augmented): median {results[mae.name]['encoder_aug_median_mm']:.3f} mm")
+
+    # ---- specificity ----
+    tr_region = torch.as_tensor(x_train.reshape(len(train_idx), -1, 3)[:, :region].reshape(len(train_idx), -1))
+    for m in models:
+        t0 = time.time()
+        results[m.name]["specificity_mm"] = specificity(m, priors[m.name], tr_region)
+        log(f"{m.name}: specificity {results[m.name]['specificity_mm']:.3f} mm ({time.time() - t0:.0f}s)")
+    del tr_region
+
+    # ---- expression classifier ----
+    emo = data.emotion_class
+    inten = data.intensity
+    cls_train = np.nonzero((data.split == "train") & (emo >= 0) & ((inten >= 0.74) | (emo == 0)))[0]
+    t0 = time.time()
+    clf = train_classifier(np.asarray(data.vertices[cls_train]), emo[cls_train], triangles=data.triangles,
+                           region_vertices=region, reference=data.template_vertices,
+                           cfg=ClassifierConfig(steps=a.classifier_steps), log=log)
+    apex = np.nonzero((data.split == "test") & (data.emotion >= 0))[0]
+    # one sample per (identity, emotion)
+    seen, sel = set(), []
+    for i in apex:
+        k = (int(data.identity[i]), int(data.emotion[i]))
+        if k not in seen:
+            seen.add(k); sel.append(i)
+    apex = np.asarray(sel)
+    pred = clf.predict(np.asarray(data.vertices[apex]))
+    clf_acc = float((pred == data.emotion[apex]).mean())
+    log(f"classifier: trained on {len(cls_train)} renders in {time.time() - t0:.0f}s; held-out accuracy {clf_acc:.3f}")
+    # ---- expression transfer ----
+    x_apex = np.asarray(data.vertices[apex], np.float32).reshape(len(apex), -1)
+    groups = data.identity[apex]
+    pos_in_test = {int(i): k for k, i in enumerate(test_idx)}
+    for m in models:
+        t0 = time.time()
+        pr = priors[m.name]
+        if m.kind == "linear":
+            wi, we = m.fit(x_apex, reg=a.reg, prior=pr, shared_identity=groups)
+        elif m is mae:
+            rows = [pos_in_test[int(i)] for i in apex]
+            wi, we = m.fit(x_apex, w_id0=enc_clean[0][rows], w_exp0=enc_clean[1][rows], iters=20, reg=a.reg, prior=pr,
+                           shared_identity=groups)
+        else:
+            wi, we = m.fit(x_apex, w_id0=None, w_exp0=None, iters=20, reg=a.reg, prior=pr, shared_identity=groups,
+                           starts_exp=m.starts)
+        uid = np.unique(groups)
+        id_code = {g: wi[np.nonzero(groups == g)[0][0]] for g in uid}
+        tw_id, tw_exp, tlab = [], [], []
+        for src in uid:
+            for k in np.nonzero(groups == src)[0]:
+                for tgt in uid:
+                    if tgt == src:
+                        continue
+                    tw_id.append(id_code[tgt]); tw_exp.append(we[k]); tlab.append(int(data.emotion[apex[k]]))
+        verts = m.decode_region(np.asarray(tw_id), np.asarray(tw_exp)).astype(np.float32)
+        full = np.zeros((len(verts), data.vertices.shape[1], 3), np.float32)
+        full[:, :region] = verts
+        p_ = clf.predict(full)
+        results[m.name]["expression_transfer_pct"] = float(100.0 * (p_ == np.asarray(tlab)).mean())
+        results[m.name]["expression_transfer_n"] = int(len(tlab))
+        log(f"{m.name}: expression transfer {results[m.name]['expression_transfer_pct']:.1f}% ({time.time() - t0:.0f}s)")
+
+    meta = {"source": data.source, "n_train": int(len(train_idx)), "n_test": int(len(test_idx)),
+            "n_test_identities": int(len(np.unique(data.identity[test_idx]))), "region_vertices": region,
+            "classifier_heldout_accuracy": clf_acc, "classifier_train_renders": int(len(cls_train)),
+            "classifier_test_renders": int(len(apex)), "reg": a.reg, "hooi_iters": a.hooi_iters,
+            "dims": [d_id, d_exp], "rank": rank, "seconds": round(time.time() - t_all),
+            "train_config": cfg, "history_tail": st.get("history", [])[-6:]}
+    write_report(a.report, results, meta)
+    (a.report.with_suffix(".json")).write_text(json.dumps({"results": results, "meta": meta}, indent=2, default=float))
+    # priors of the MAE for the bundle
+    np.savez(a.run / "mae_priors.npz", **{k: v for k, v in priors[mae.name].items()})
+    log(f"report written to {a.report} ({time.time() - t_all:.0f}s)")
+
+
+def write_report(path: Path, results: dict, meta: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tc = meta["train_config"]
+    lines = [
+        "# Multilinear autoencoder: evaluation",
+        "",
+        f"Generated by `python -m mien_training.evaluate_mae` in one run ({meta['seconds']} s on the CPU); every row",
+        "below was measured in that run. Corpus: "
+        f"{meta['source']}; {meta['n_train']} training samples, {meta['n_test']} test samples of "
+        f"{meta['n_test_identities']} held-out test identities; evaluation region: vertices 0..{meta['region_vertices'] - 1}"
+        " (narrow face). All models have identity/expression dimensions "
+        f"{meta['dims'][0]}/{meta['dims'][1]} (thesis Table 3.3); the multilinear ones a vertex-mode rank of {meta['rank']}.",
+        "",
+        "| model | generalization, median (mm) | specificity (mm) | expression transfer (% correct) | encoder only, augmented (median / mean mm) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        enc = (f"{r['encoder_aug_median_mm']:.2f} / {r['encoder_aug_mean_mm']:.2f}" if "encoder_aug_median_mm" in r else "—")
+        lines.append(f"| {name} | {r['generalization_median_mm']:.3f} | {r['specificity_mm']:.2f} | "
+                     f"{r['expression_transfer_pct']:.1f} | {enc} |")
+    mae = results.get("MAE (ours)", {})
+    lines += [
+        "",
+        f"External expression classifier (normal-map CNN, 7 classes): accuracy on the ground-truth apex samples of the "
+        f"test identities {100 * meta['classifier_heldout_accuracy']:.1f}% ({meta['classifier_test_renders']} renders; "
+        f"trained on {meta['classifier_train_renders']} renders of training identities). Expression transfer: "
+        f"{mae.get('expression_transfer_n', 0)} transferred faces per model.",
+        "",
+        "MAE details: generalization with iterative fitting started like the baselines (multi-start) instead of by the encoder: "
+        f"{mae.get('generalization_mean_init_median_mm', float('nan')):.3f} mm; encoder only on clean heightmaps: "
+        f"{mae.get('encoder_clean_median_mm', float('nan')):.2f} mm median / {mae.get('encoder_clean_mean_mm', float('nan')):.2f} mm mean.",
+        "",
+        "## Protocol and differences from the thesis (§3.4.3)",
+        "",
+        "- Data: a synthetic corpus built from the ICT Face Model (not BU-3DFE/Bosphorus scans); registrations are exact, so no border"
+        " vertices are excluded beyond restricting errors to the narrow-face evaluation region.",
+        "- Generalization: median per-vertex Euclidean error over all samples of the test identities after 20 alternating least-squares"
+        " iterations (fix one factor, solve the other, Vlasic et al. 2005), unregularised; MAE initialised with its encoder on clean"
+        " heightmaps. Baselines (and the MAE 'without encoder' variant) start from each of the 7 codes of the neutral and the six"
+        " apex emotions (3 probe iterations, best kept): the thesis' 'average weights' start is degenerate for a mean-subtracted"
+        " multilinear model (a zero-mean expression code decodes every identity to the mean face) and bilinear ALS from a single"
+        " poor start stalls for many iterations. The additive linear model is fitted by one joint least-squares solve.",
+        "- Specificity: 1000 codes from N(mean, std) per factor, mean/std over per-label medoids of each model's fitted training codes"
+        " (identity labels; expression labels, unlabelled samples excluded); distance = mean vertex distance over the evaluation region"
+        " to the closest training sample (exact distance on the 8 nearest candidates by squared L2).",
+        f"- Expression transfer: apex samples (neutral + 6 emotions at full intensity) of each test identity fitted jointly with one shared"
+        f" identity code and the Tikhonov prior of eq. 3.11 (weight {meta['reg']}); each identity's 7 expression codes are transferred"
+        " to every other test identity. The classifier is our own small CNN on 64x64 normal maps of the narrow face, trained on"
+        " intensity >= 0.75 emotion samples and neutrals of training identities (thesis: trained on BU-3DFE + Bosphorus renders).",
+        "- HOOI: 5 iterations from the HOSVD initialisation, same ranks. HOSVD/HOOI are computed on the complete tensor of the"
+        " training identities only; the MAE additionally trains on the incomplete, partly unlabelled samples.",
+        "- Encoder only: codes of the encoder for augmented heightmaps (rotation, scale, noise, holes, clutter) of the test samples,"
+        " decoded without any fitting.",
+        f"- Training budget (CPU, 2 shared cores): pretrain {tc['pretrain_steps']} steps, finetune {tc['finetune_steps']} steps of"
+        f" batch {tc['batch_size']} (thesis: 100 + 200 epochs on a GPU); optimizer {tc['optimizer']}; encoder width {tc['width']},"
+        f" input average-pooled x{tc['input_pool']}.",
+    ]
+    path.write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
