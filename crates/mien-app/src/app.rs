@@ -1,0 +1,1080 @@
+//! The eframe application: window setup, panels, menus, shortcuts, drag-and-drop, the
+//! file dialog, error toasts and the `--screenshot` mode.
+//!
+//! UI code never mutates the document directly: it sends [`Command`]s to the
+//! [`Editor`] and runs the [`Effect`]s that come back (background loads).
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, anyhow, bail};
+use eframe::wgpu;
+use egui::{Color32, CornerRadius, Key, KeyboardShortcut, Modifiers, RichText, Stroke, Vec2};
+
+use crate::cli::CliOptions;
+use crate::commands::{Command, Editor, Effect};
+use crate::document::{Document, MeshEntry, Slot, UnitSetting};
+use crate::loader::Loader;
+use crate::status::{self, FrameTimer, StatusInfo, format_count, format_duration, format_size_mm};
+use crate::viewport::{Viewport, ViewportOptions};
+
+/// File extensions the loaders understand.
+pub const MESH_EXTENSIONS: [&str; 4] = ["obj", "ply", "glb", "gltf"];
+
+/// How long `--screenshot` waits for the mesh to load and draw.
+pub const SCREENSHOT_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Frames drawn with the final mesh before the screenshot is taken.
+const SCREENSHOT_SETTLE_FRAMES: u32 = 3;
+
+/// Options of one run of the app (built from the command line).
+#[derive(Debug, Clone, Default)]
+pub struct AppOptions {
+    pub cli: CliOptions,
+}
+
+/// Runs the window until it is closed. In screenshot mode returns an error when the
+/// screenshot could not be taken.
+pub fn run(options: AppOptions) -> anyhow::Result<()> {
+    let size = options.cli.size.unwrap_or_default();
+    let screenshot_mode = options.cli.screenshot.is_some();
+    let outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>> = Arc::new(Mutex::new(None));
+
+    if screenshot_mode {
+        start_watchdog(SCREENSHOT_TIMEOUT + Duration::from_secs(15));
+    }
+
+    let native_options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("mien")
+            .with_app_id("mien")
+            .with_inner_size(Vec2::new(size.width as f32, size.height as f32))
+            .with_min_inner_size(Vec2::new(480.0, 320.0))
+            .with_drag_and_drop(true),
+        centered: !screenshot_mode,
+        wgpu_options: wgpu_configuration(),
+        ..Default::default()
+    };
+
+    let app_outcome = outcome.clone();
+    eframe::run_native(
+        "mien",
+        native_options,
+        Box::new(move |cc| {
+            let app = MienApp::new(cc, options, app_outcome).map_err(|e| format!("{e:#}"))?;
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| anyhow!("{e}"))
+    .context("could not open the mien window")?;
+
+    if screenshot_mode {
+        let result = outcome
+            .lock()
+            .map_err(|_| anyhow!("screenshot state poisoned"))?
+            .take();
+        match result {
+            Some(Ok(path)) => {
+                log::info!("screenshot saved to {}", path.display());
+                Ok(())
+            }
+            Some(Err(e)) => Err(e),
+            None => bail!("the window closed before the screenshot was taken"),
+        }
+    } else {
+        Ok(())
+    }
+}
+
+/// eframe's wgpu setup, adjusted for the mesh renderer: primary backends only (the
+/// renderer pulls vertices from storage buffers, which GL cannot do in vertex shaders;
+/// `WGPU_BACKEND` still overrides) and the adapter's buffer-size limits so large scans fit.
+fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
+    let mut config = egui_wgpu::WgpuConfiguration::default();
+    if let egui_wgpu::WgpuSetup::CreateNew(create) = &mut config.wgpu_setup {
+        create.instance_descriptor.backends =
+            wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
+        create.device_descriptor = Arc::new(|adapter| {
+            let adapter_limits = adapter.limits();
+            wgpu::DeviceDescriptor {
+                label: Some("mien device"),
+                required_limits: wgpu::Limits {
+                    max_texture_dimension_2d: adapter_limits.max_texture_dimension_2d.min(8192),
+                    max_storage_buffer_binding_size: adapter_limits
+                        .max_storage_buffer_binding_size,
+                    max_buffer_size: adapter_limits.max_buffer_size,
+                    ..wgpu::Limits::default()
+                }
+                .using_resolution(adapter_limits.clone())
+                .using_alignment(adapter_limits),
+                ..Default::default()
+            }
+        });
+    }
+    config
+}
+
+/// Kills the process if the screenshot mode hangs (e.g. no adapter ever appears).
+fn start_watchdog(after: Duration) {
+    let spawned = std::thread::Builder::new()
+        .name("mien-watchdog".to_owned())
+        .spawn(move || {
+            std::thread::sleep(after);
+            eprintln!(
+                "mien: error: --screenshot timed out after {} s (the window never finished drawing)",
+                after.as_secs()
+            );
+            std::process::exit(3);
+        });
+    if let Err(e) = spawned {
+        log::warn!("could not start the screenshot watchdog: {e}");
+    }
+}
+
+/// State of the `--screenshot` run.
+struct ScreenshotJob {
+    out: PathBuf,
+    started: Instant,
+    /// Set once the screenshot has been requested from the backend.
+    requested: bool,
+    /// Filled by the backend's callback.
+    image: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
+    outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>>,
+    done: bool,
+}
+
+/// A file dialog running on its own thread.
+struct PendingDialog {
+    slot: Slot,
+    started: Instant,
+    rx: Receiver<Option<PathBuf>>,
+}
+
+/// The mien editor.
+pub struct MienApp {
+    editor: Editor,
+    loader: Loader,
+    viewport: Option<Viewport>,
+    /// Why the viewport could not be created (no wgpu backend).
+    viewport_error: Option<String>,
+    adapter_label: Option<String>,
+    frame_timer: FrameTimer,
+    /// Typed path for the fallback "open by path" field.
+    path_text: String,
+    path_field_focus: bool,
+    dialog: Option<PendingDialog>,
+    /// Set when a dialog returned at once without a file: no dialog is available.
+    dialog_unavailable: bool,
+    screenshot: Option<ScreenshotJob>,
+    /// Last title sent to the window (sent again only when it changes).
+    window_title: String,
+}
+
+impl MienApp {
+    fn new(
+        cc: &eframe::CreationContext<'_>,
+        options: AppOptions,
+        outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>>,
+    ) -> anyhow::Result<Self> {
+        apply_theme(&cc.egui_ctx);
+
+        let (viewport, viewport_error, adapter_label) = match cc.wgpu_render_state.as_ref() {
+            Some(rs) => {
+                let info = rs.adapter.get_info();
+                let label = format!("{} ({:?})", info.name, info.backend);
+                match Viewport::new(rs, &ViewportOptions::default()) {
+                    Ok(v) => (Some(v), None, Some(label)),
+                    Err(e) => (None, Some(format!("{e:#}")), Some(label)),
+                }
+            }
+            None => (
+                None,
+                Some("eframe did not provide a wgpu render state".to_owned()),
+                None,
+            ),
+        };
+        if let Some(err) = &viewport_error
+            && options.cli.screenshot.is_some()
+        {
+            bail!("the 3D viewport could not start: {err}");
+        }
+
+        let mut app = Self {
+            editor: Editor::new(Document::with_default_face(), options.cli.units),
+            loader: Loader::default(),
+            viewport,
+            viewport_error,
+            adapter_label,
+            frame_timer: FrameTimer::default(),
+            path_text: String::new(),
+            path_field_focus: false,
+            dialog: None,
+            dialog_unavailable: false,
+            window_title: "mien".to_owned(),
+            screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
+                out,
+                started: Instant::now(),
+                requested: false,
+                image: Arc::new(Mutex::new(None)),
+                outcome,
+                done: false,
+            }),
+        };
+        if let Some(path) = options.cli.path {
+            app.path_text = path.display().to_string();
+            app.command(
+                &cc.egui_ctx,
+                Command::OpenFile {
+                    path,
+                    slot: Slot::Primary,
+                },
+            );
+        }
+        Ok(app)
+    }
+
+    /// Applies a command and runs its effects.
+    fn command(&mut self, ctx: &egui::Context, command: Command) {
+        let effects = self.editor.apply(command);
+        self.run_effects(ctx, effects);
+    }
+
+    fn run_effects(&mut self, ctx: &egui::Context, effects: Vec<Effect>) {
+        for effect in effects {
+            match effect {
+                Effect::StartLoad(request) => {
+                    let ctx = ctx.clone();
+                    self.loader.spawn(request, move || ctx.request_repaint());
+                }
+                Effect::MeshChanged(slot) => {
+                    if slot == Slot::Primary
+                        && let Some(v) = &mut self.viewport
+                    {
+                        v.request_frame_all();
+                    }
+                }
+            }
+        }
+    }
+
+    fn undo(&mut self, ctx: &egui::Context) {
+        let effects = self.editor.undo();
+        self.run_effects(ctx, effects);
+    }
+
+    fn redo(&mut self, ctx: &egui::Context) {
+        let effects = self.editor.redo();
+        self.run_effects(ctx, effects);
+    }
+
+    /// Opens a path typed by the user or dropped on the window.
+    fn open_path(&mut self, ctx: &egui::Context, path: PathBuf, slot: Slot) {
+        self.path_text = path.display().to_string();
+        self.command(ctx, Command::OpenFile { path, slot });
+    }
+
+    fn open_dialog(&mut self, slot: Slot) {
+        if self.dialog.is_some() {
+            return;
+        }
+        let (tx, rx) = channel();
+        let spawned = std::thread::Builder::new()
+            .name("mien-file-dialog".to_owned())
+            .spawn(move || {
+                let picked = rfd::FileDialog::new()
+                    .set_title("Open mesh")
+                    .add_filter("Meshes (OBJ, PLY, GLB, glTF)", &MESH_EXTENSIONS)
+                    .add_filter("All files", &["*"])
+                    .pick_file();
+                let _ = tx.send(picked);
+            });
+        match spawned {
+            Ok(_) => {
+                self.dialog = Some(PendingDialog {
+                    slot,
+                    started: Instant::now(),
+                    rx,
+                });
+            }
+            Err(e) => {
+                log::warn!("could not start the file dialog: {e}");
+                self.dialog_unavailable = true;
+                self.path_field_focus = true;
+            }
+        }
+    }
+
+    fn poll_dialog(&mut self, ctx: &egui::Context) {
+        let Some(dialog) = &self.dialog else { return };
+        match dialog.rx.try_recv() {
+            Ok(Some(path)) => {
+                let slot = dialog.slot;
+                self.dialog = None;
+                self.dialog_unavailable = false;
+                self.open_path(ctx, path, slot);
+            }
+            Ok(None) => {
+                // A dialog that "returns" within half a second was never shown: most
+                // likely no desktop portal is running. Offer the path field instead.
+                if dialog.started.elapsed() < Duration::from_millis(500) {
+                    self.dialog_unavailable = true;
+                    self.path_field_focus = true;
+                }
+                self.dialog = None;
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                ctx.request_repaint_after(Duration::from_millis(100));
+            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                self.dialog = None;
+                self.dialog_unavailable = true;
+                self.path_field_focus = true;
+            }
+        }
+    }
+
+    fn handle_dropped_files(&mut self, ctx: &egui::Context) {
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .collect()
+        });
+        // First file → mesh, a second one → overlay.
+        for (i, path) in dropped.into_iter().take(2).enumerate() {
+            let slot = if i == 0 { Slot::Primary } else { Slot::Overlay };
+            self.open_path(ctx, path, slot);
+        }
+    }
+
+    fn handle_shortcuts(&mut self, ctx: &egui::Context) {
+        let open = KeyboardShortcut::new(Modifiers::COMMAND, Key::O);
+        let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
+        let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+        let redo_y = KeyboardShortcut::new(Modifiers::COMMAND, Key::Y);
+        let (do_open, do_redo, do_undo) = ctx.input_mut(|i| {
+            let o = i.consume_shortcut(&open);
+            let r = i.consume_shortcut(&redo) || i.consume_shortcut(&redo_y);
+            let u = i.consume_shortcut(&undo);
+            (o, r, u)
+        });
+        if do_open {
+            self.open_dialog(Slot::Primary);
+        }
+        if do_redo {
+            self.redo(ctx);
+        } else if do_undo {
+            self.undo(ctx);
+        }
+
+        // Single-key shortcuts only when no text field has the keyboard.
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        let (f, one, three, w, o) = ctx.input(|i| {
+            let plain = i.modifiers.is_none();
+            (
+                plain && i.key_pressed(Key::F),
+                plain && i.key_pressed(Key::Num1),
+                plain && i.key_pressed(Key::Num3),
+                plain && i.key_pressed(Key::W),
+                plain && i.key_pressed(Key::O),
+            )
+        });
+        if let Some(v) = &mut self.viewport {
+            if f {
+                v.request_frame_all();
+            }
+            if one {
+                v.front_view();
+            }
+            if three {
+                v.side_view();
+            }
+        }
+        if w {
+            self.command(ctx, Command::ToggleWireframe);
+        }
+        if o {
+            self.command(ctx, Command::ToggleOverlay);
+        }
+    }
+
+    fn poll_loader(&mut self, ctx: &egui::Context) {
+        for outcome in self.loader.poll() {
+            let failed = outcome.result.as_ref().err().map(|e| format!("{e:#}"));
+            let effects = self.editor.finish_load(outcome);
+            self.run_effects(ctx, effects);
+            if let (Some(message), Some(job)) = (failed, &mut self.screenshot)
+                && !job.done
+            {
+                finish_screenshot(ctx, job, Err(anyhow!(message)));
+            }
+        }
+        if self.loader.is_busy() {
+            // Keep the spinner turning.
+            ctx.request_repaint_after(Duration::from_millis(50));
+        }
+    }
+
+    fn busy_label(&self) -> Option<String> {
+        if !self.editor.is_loading() {
+            return None;
+        }
+        self.loader.in_flight().last().map(|j| {
+            format!(
+                "{}… {:.0} s",
+                j.label,
+                j.started.elapsed().as_secs_f32().floor()
+            )
+        })
+    }
+
+    // ---------------------------------------------------------------------------------
+    // Panels
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui
+                    .add(egui::Button::new("Open…").shortcut_text("Ctrl+O"))
+                    .clicked()
+                {
+                    self.open_dialog(Slot::Primary);
+                }
+                if ui.button("Open overlay…").clicked() {
+                    self.open_dialog(Slot::Overlay);
+                }
+                if ui
+                    .add_enabled(
+                        self.editor.document.overlay.is_some(),
+                        egui::Button::new("Close overlay"),
+                    )
+                    .clicked()
+                {
+                    self.command(
+                        &ctx,
+                        Command::ReplaceMesh {
+                            slot: Slot::Overlay,
+                            entry: None,
+                        },
+                    );
+                }
+                ui.separator();
+                if ui.button("Quit").clicked() {
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("Edit", |ui| {
+                let undo_text = match self.editor.undo_label() {
+                    Some(l) => format!("Undo: {l}"),
+                    None => "Undo".to_owned(),
+                };
+                if ui
+                    .add_enabled(
+                        self.editor.can_undo(),
+                        egui::Button::new(undo_text).shortcut_text("Ctrl+Z"),
+                    )
+                    .clicked()
+                {
+                    self.undo(&ctx);
+                }
+                let redo_text = match self.editor.redo_label() {
+                    Some(l) => format!("Redo: {l}"),
+                    None => "Redo".to_owned(),
+                };
+                if ui
+                    .add_enabled(
+                        self.editor.can_redo(),
+                        egui::Button::new(redo_text).shortcut_text("Ctrl+Shift+Z"),
+                    )
+                    .clicked()
+                {
+                    self.redo(&ctx);
+                }
+            });
+            ui.menu_button("View", |ui| {
+                let has_viewport = self.viewport.is_some();
+                if ui
+                    .add_enabled(has_viewport, egui::Button::new("Frame all").shortcut_text("F"))
+                    .clicked()
+                    && let Some(v) = &mut self.viewport
+                {
+                    v.request_frame_all();
+                }
+                if ui
+                    .add_enabled(has_viewport, egui::Button::new("Front view").shortcut_text("1"))
+                    .clicked()
+                    && let Some(v) = &mut self.viewport
+                {
+                    v.front_view();
+                }
+                if ui
+                    .add_enabled(has_viewport, egui::Button::new("Side view").shortcut_text("3"))
+                    .clicked()
+                    && let Some(v) = &mut self.viewport
+                {
+                    v.side_view();
+                }
+                ui.separator();
+                let mut wire = self.editor.view.wireframe;
+                if ui.checkbox(&mut wire, "Wireframe  (W)").changed() {
+                    self.command(&ctx, Command::SetWireframe(wire));
+                }
+                let mut overlay = self.editor.view.show_overlay;
+                if ui.checkbox(&mut overlay, "Overlay  (O)").changed() {
+                    self.command(&ctx, Command::SetShowOverlay(overlay));
+                }
+            });
+        });
+    }
+
+    fn side_panel(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            ui.add_space(4.0);
+            section(ui, "File", |ui| self.file_section(ui, &ctx));
+            section(ui, "View", |ui| self.view_section(ui, &ctx));
+            section(ui, "Mesh info", |ui| {
+                match self.editor.document.primary.clone() {
+                    Some(entry) => mesh_info(ui, &entry, "mesh_info_primary"),
+                    None => {
+                        ui.weak("No mesh loaded.");
+                    }
+                }
+                if let Some(overlay) = self.editor.document.overlay.clone() {
+                    ui.add_space(6.0);
+                    ui.label(RichText::new("Overlay").strong());
+                    mesh_info(ui, &overlay, "mesh_info_overlay");
+                }
+            });
+        });
+    }
+
+    fn file_section(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        let dialog_open = self.dialog.is_some();
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(!dialog_open, egui::Button::new("📂 Open…"))
+                .on_hover_text("Open an OBJ, PLY, GLB or glTF file (Ctrl+O); or drop one on the window")
+                .clicked()
+            {
+                self.open_dialog(Slot::Primary);
+            }
+            if ui
+                .add_enabled(!dialog_open, egui::Button::new("Overlay…"))
+                .on_hover_text("Open a second mesh drawn translucently on top")
+                .clicked()
+            {
+                self.open_dialog(Slot::Overlay);
+            }
+            if dialog_open {
+                ui.add(egui::Spinner::new().size(14.0));
+            }
+        });
+        if self.dialog_unavailable {
+            ui.label(
+                RichText::new("No file dialog is available here — type a path:")
+                    .small()
+                    .color(Color32::from_rgb(230, 180, 90)),
+            );
+        }
+        ui.horizontal(|ui| {
+            let field = egui::TextEdit::singleline(&mut self.path_text)
+                .hint_text("/path/to/mesh.ply")
+                .desired_width(ui.available_width() - 52.0);
+            let response = ui.add(field);
+            if self.path_field_focus {
+                response.request_focus();
+                self.path_field_focus = false;
+            }
+            let enter = response.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+            let clicked = ui
+                .add_enabled(!self.path_text.trim().is_empty(), egui::Button::new("Open"))
+                .clicked();
+            if (enter || clicked) && !self.path_text.trim().is_empty() {
+                let path = PathBuf::from(self.path_text.trim());
+                self.open_path(ctx, path, Slot::Primary);
+            }
+        });
+
+        ui.add_space(6.0);
+        egui::Grid::new("units_grid")
+            .num_columns(2)
+            .spacing([8.0, 4.0])
+            .show(ui, |ui| {
+                ui.label("Units");
+                let mut chosen = self.editor.units;
+                egui::ComboBox::from_id_salt("units_combo")
+                    .selected_text(chosen.label())
+                    .width(80.0)
+                    .show_ui(ui, |ui| {
+                        for setting in UnitSetting::ALL {
+                            ui.selectable_value(&mut chosen, setting, setting.label());
+                        }
+                    })
+                    .response
+                    .on_hover_text(
+                        "Length unit of the file. Auto detects it from the size of the mesh; \
+                         everything inside mien is millimetres.",
+                    );
+                if chosen != self.editor.units {
+                    self.command(ctx, Command::SetUnits(chosen));
+                }
+                ui.end_row();
+                if let Some(entry) = &self.editor.document.primary {
+                    ui.label("");
+                    ui.label(RichText::new(entry.units.describe()).small().weak());
+                    ui.end_row();
+                }
+            });
+
+        if let Some(label) = self.busy_label() {
+            ui.add_space(4.0);
+            ui.horizontal(|ui| {
+                ui.add(egui::Spinner::new().size(14.0));
+                ui.label(label);
+            });
+        }
+    }
+
+    fn view_section(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        ui.horizontal(|ui| {
+            let enabled = self.viewport.is_some();
+            if ui
+                .add_enabled(enabled, egui::Button::new("Frame all"))
+                .on_hover_text("F")
+                .clicked()
+                && let Some(v) = &mut self.viewport
+            {
+                v.request_frame_all();
+            }
+            if ui
+                .add_enabled(enabled, egui::Button::new("Front"))
+                .on_hover_text("1")
+                .clicked()
+                && let Some(v) = &mut self.viewport
+            {
+                v.front_view();
+            }
+            if ui
+                .add_enabled(enabled, egui::Button::new("Side"))
+                .on_hover_text("3")
+                .clicked()
+                && let Some(v) = &mut self.viewport
+            {
+                v.side_view();
+            }
+        });
+        let mut wire = self.editor.view.wireframe;
+        if ui
+            .checkbox(&mut wire, "Wireframe")
+            .on_hover_text("W")
+            .changed()
+        {
+            self.command(ctx, Command::SetWireframe(wire));
+        }
+        let has_overlay = self.editor.document.overlay.is_some();
+        let mut overlay = self.editor.view.show_overlay;
+        if ui
+            .add_enabled(has_overlay, egui::Checkbox::new(&mut overlay, "Overlay"))
+            .on_hover_text("O — show the overlay mesh (File › Open overlay…)")
+            .on_disabled_hover_text("No overlay mesh: use Overlay… or drop two files")
+            .changed()
+        {
+            self.command(ctx, Command::SetShowOverlay(overlay));
+        }
+        ui.add_space(2.0);
+        ui.label(
+            RichText::new("Left drag: orbit · Right/middle or Shift+left: pan · Wheel: zoom")
+                .small()
+                .weak(),
+        );
+    }
+
+    fn central_panel(&mut self, ui: &mut egui::Ui, frame: &eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        let rect = ui.available_rect_before_wrap();
+        match (&mut self.viewport, frame.wgpu_render_state()) {
+            (Some(viewport), Some(rs)) => {
+                if let Err(e) = viewport.show(ui, rs, &self.editor.document, &self.editor.view) {
+                    // Show the failure once per distinct message.
+                    let message = format!("{e:#}");
+                    if !self.editor.errors.iter().any(|r| r.message() == message) {
+                        self.editor.report_error(&e);
+                    }
+                }
+            }
+            _ => {
+                ui.centered_and_justified(|ui| {
+                    ui.label(
+                        RichText::new(format!(
+                            "The 3D viewport is not available:\n{}",
+                            self.viewport_error.as_deref().unwrap_or("no GPU")
+                        ))
+                        .color(Color32::from_rgb(230, 120, 100)),
+                    );
+                });
+            }
+        }
+
+        // Loading indicator over the viewport.
+        if let Some(label) = self.busy_label() {
+            egui::Area::new(egui::Id::unique("loading_badge"))
+                .order(egui::Order::Foreground)
+                .fixed_pos(rect.left_top() + Vec2::new(12.0, 12.0))
+                .interactable(false)
+                .show(&ctx, |ui| {
+                    badge_frame().show(ui, |ui| {
+                        ui.horizontal(|ui| {
+                            ui.add(egui::Spinner::new().size(16.0));
+                            ui.label(RichText::new(label).color(Color32::from_gray(230)));
+                        });
+                    });
+                });
+        }
+
+        // Drop hint while files hover over the window.
+        let hovering = ctx.input(|i| !i.raw.hovered_files.is_empty());
+        if hovering {
+            let painter = ctx.layer_painter(egui::LayerId::new(
+                egui::Order::Foreground,
+                egui::Id::unique("drop_hint"),
+            ));
+            painter.rect_filled(rect, 0.0, Color32::from_black_alpha(140));
+            painter.rect_stroke(
+                rect.shrink(6.0),
+                CornerRadius::same(8),
+                Stroke::new(2.0, accent()),
+                egui::StrokeKind::Inside,
+            );
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Drop to open (a second file opens as overlay)",
+                egui::FontId::proportional(20.0),
+                Color32::WHITE,
+            );
+        }
+
+        self.error_toasts(&ctx, rect);
+    }
+
+    fn error_toasts(&mut self, ctx: &egui::Context, rect: egui::Rect) {
+        if self.editor.errors.is_empty() {
+            return;
+        }
+        let mut dismiss = Vec::new();
+        egui::Area::new(egui::Id::unique("error_toasts"))
+            .order(egui::Order::Foreground)
+            .fixed_pos(rect.right_top() + Vec2::new(-12.0, 12.0))
+            .pivot(egui::Align2::RIGHT_TOP)
+            .show(ctx, |ui| {
+                ui.set_max_width(460.0_f32.min(rect.width() - 24.0).max(200.0));
+                for report in &self.editor.errors {
+                    egui::Frame::new()
+                        .fill(Color32::from_rgb(58, 24, 26))
+                        .stroke(Stroke::new(1.0, Color32::from_rgb(170, 60, 60)))
+                        .corner_radius(CornerRadius::same(6))
+                        .inner_margin(egui::Margin::same(10))
+                        .show(ui, |ui| {
+                            ui.horizontal(|ui| {
+                                ui.label(
+                                    RichText::new("⚠ Error")
+                                        .strong()
+                                        .color(Color32::from_rgb(255, 140, 130)),
+                                );
+                                ui.with_layout(
+                                    egui::Layout::right_to_left(egui::Align::Center),
+                                    |ui| {
+                                        if ui.small_button("✕").on_hover_text("Dismiss").clicked()
+                                        {
+                                            dismiss.push(report.id);
+                                        }
+                                        if ui
+                                            .small_button("Copy")
+                                            .on_hover_text("Copy the message")
+                                            .clicked()
+                                        {
+                                            ui.ctx().copy_text(report.message());
+                                        }
+                                    },
+                                );
+                            });
+                            ui.label(RichText::new(&report.title).color(Color32::WHITE));
+                            for cause in report.chain.iter().skip(1) {
+                                ui.label(
+                                    RichText::new(format!("↳ {cause}"))
+                                        .small()
+                                        .color(Color32::from_gray(210)),
+                                );
+                            }
+                        });
+                    ui.add_space(6.0);
+                }
+            });
+        for id in dismiss {
+            self.editor.dismiss_error(id);
+        }
+    }
+
+    // ---------------------------------------------------------------------------------
+    // Screenshot mode
+
+    fn drive_screenshot(&mut self, ctx: &egui::Context) {
+        let Some(job) = &mut self.screenshot else {
+            return;
+        };
+        if job.done {
+            return;
+        }
+        ctx.request_repaint();
+
+        if job.started.elapsed() > SCREENSHOT_TIMEOUT {
+            let secs = SCREENSHOT_TIMEOUT.as_secs();
+            finish_screenshot(
+                ctx,
+                job,
+                Err(anyhow!(
+                    "timed out after {secs} s waiting for the mesh to load and draw"
+                )),
+            );
+            return;
+        }
+
+        // Image arrived?
+        let image = job.image.lock().ok().and_then(|mut g| g.take());
+        if let Some(image) = image {
+            let result = save_color_image(&image, &job.out).map(|()| job.out.clone());
+            finish_screenshot(ctx, job, result);
+            return;
+        }
+
+        if job.requested {
+            return;
+        }
+        let ready = !self.editor.is_loading()
+            && self.editor.document.primary.as_ref().is_some_and(|entry| {
+                self.viewport
+                    .as_ref()
+                    .is_some_and(|v| v.frames_drawn_with(entry.id) >= SCREENSHOT_SETTLE_FRAMES)
+            });
+        if ready {
+            let slot = job.image.clone();
+            let repaint_ctx = ctx.clone();
+            ctx.request_screenshot(move |image| {
+                if let Ok(mut guard) = slot.lock() {
+                    *guard = Some(image);
+                }
+                repaint_ctx.request_repaint();
+            });
+            job.requested = true;
+        }
+    }
+}
+
+fn finish_screenshot(ctx: &egui::Context, job: &mut ScreenshotJob, result: anyhow::Result<PathBuf>) {
+    job.done = true;
+    if let Err(e) = &result {
+        eprintln!("mien: error: {e:#}");
+    }
+    if let Ok(mut guard) = job.outcome.lock() {
+        *guard = Some(result);
+    }
+    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+}
+
+/// Writes an egui screenshot as PNG.
+pub fn save_color_image(image: &egui::ColorImage, path: &Path) -> anyhow::Result<()> {
+    let [w, h] = image.size;
+    let mut bytes = Vec::with_capacity(w * h * 4);
+    for c in &image.pixels {
+        bytes.extend_from_slice(&c.to_srgba_unmultiplied());
+    }
+    let buffer = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
+        .ok_or_else(|| anyhow!("screenshot has inconsistent size {w}×{h}"))?;
+    if let Some(parent) = path.parent()
+        && !parent.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("could not create {}", parent.display()))?;
+    }
+    buffer
+        .save_with_format(path, image::ImageFormat::Png)
+        .with_context(|| format!("could not write the screenshot {}", path.display()))
+}
+
+impl eframe::App for MienApp {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        if let Some(cpu) = frame.info().cpu_usage {
+            self.frame_timer.add_sample(cpu * 1000.0);
+        }
+        self.poll_loader(&ctx);
+        self.poll_dialog(&ctx);
+        self.handle_dropped_files(&ctx);
+        self.handle_shortcuts(&ctx);
+
+        let title = match &self.editor.document.primary {
+            Some(e) if e.path().is_some() => format!("{} — mien", e.name),
+            _ => "mien".to_owned(),
+        };
+        if title != self.window_title {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
+            self.window_title = title;
+        }
+
+        egui::Panel::top("menu_bar")
+            .frame(
+                egui::Frame::side_top_panel(&ctx.global_style())
+                    .inner_margin(egui::Margin::symmetric(8, 4)),
+            )
+            .show(ui, |ui| self.menu_bar(ui));
+
+        egui::Panel::bottom("status_bar")
+            .frame(
+                egui::Frame::side_top_panel(&ctx.global_style())
+                    .fill(Color32::from_rgb(22, 24, 28))
+                    .inner_margin(egui::Margin::symmetric(10, 4)),
+            )
+            .exact_size(26.0)
+            .show(ui, |ui| {
+                let busy = self.busy_label();
+                status::status_bar(
+                    ui,
+                    &StatusInfo {
+                        mesh: self.editor.document.primary.as_deref(),
+                        busy,
+                        frame_ms: self.frame_timer.smoothed_ms(),
+                        adapter: self.adapter_label.as_deref(),
+                    },
+                );
+            });
+
+        egui::Panel::left("side_panel")
+            .default_size(290.0)
+            .min_size(220.0)
+            .max_size(480.0)
+            .frame(
+                egui::Frame::side_top_panel(&ctx.global_style())
+                    .inner_margin(egui::Margin::symmetric(10, 6)),
+            )
+            .show(ui, |ui| self.side_panel(ui));
+
+        egui::CentralPanel::no_frame().show(ui, |ui| self.central_panel(ui, frame));
+
+        self.drive_screenshot(&ctx);
+    }
+
+    fn clear_color(&self, _visuals: &egui::Visuals) -> [f32; 4] {
+        Color32::from_rgb(18, 19, 22).to_normalized_gamma_f32()
+    }
+}
+
+
+/// A titled, collapsible side-panel section.
+fn section(ui: &mut egui::Ui, title: &str, add: impl FnOnce(&mut egui::Ui)) {
+    egui::CollapsingHeader::new(RichText::new(title).strong().size(14.0))
+        .default_open(true)
+        .show(ui, |ui| {
+            ui.add_space(2.0);
+            add(ui);
+            ui.add_space(4.0);
+        });
+    ui.separator();
+}
+
+fn mesh_info(ui: &mut egui::Ui, entry: &MeshEntry, id: &str) {
+    egui::Grid::new(id)
+        .num_columns(2)
+        .spacing([12.0, 3.0])
+        .striped(true)
+        .show(ui, |ui| {
+            let row = |ui: &mut egui::Ui, k: &str, v: String| {
+                ui.label(RichText::new(k).weak());
+                ui.label(v);
+                ui.end_row();
+            };
+            row(ui, "Name", entry.name.clone());
+            let source = match entry.path() {
+                Some(p) => p.display().to_string(),
+                None => "built-in".to_owned(),
+            };
+            ui.label(RichText::new("Source").weak());
+            ui.add(egui::Label::new(source.clone()).truncate())
+                .on_hover_text(source);
+            ui.end_row();
+            row(ui, "Vertices", format_count(entry.mesh.vertex_count()));
+            row(ui, "Triangles", format_count(entry.mesh.triangle_count()));
+            if let Some(b) = entry.bounds {
+                row(ui, "Size", format_size_mm(b.size()));
+            }
+            row(ui, "Units", entry.units.describe());
+            let mut attrs = Vec::new();
+            if entry.mesh.normals.is_some() {
+                attrs.push("normals");
+            }
+            if entry.mesh.uvs.is_some() {
+                attrs.push("UVs");
+            }
+            if entry.mesh.tangents.is_some() {
+                attrs.push("tangents");
+            }
+            if entry.mesh.colors.is_some() {
+                attrs.push("colours");
+            }
+            row(
+                ui,
+                "Attributes",
+                if attrs.is_empty() {
+                    "positions only".to_owned()
+                } else {
+                    attrs.join(", ")
+                },
+            );
+            if entry.path().is_some() {
+                row(ui, "Load time", format_duration(entry.load_time));
+            }
+        });
+    for w in &entry.warnings {
+        ui.label(
+            RichText::new(format!("⚠ {w}"))
+                .small()
+                .color(Color32::from_rgb(230, 180, 90)),
+        );
+    }
+}
+
+fn accent() -> Color32 {
+    Color32::from_rgb(86, 156, 214)
+}
+
+fn badge_frame() -> egui::Frame {
+    egui::Frame::new()
+        .fill(Color32::from_rgba_unmultiplied(20, 22, 26, 220))
+        .stroke(Stroke::new(1.0, Color32::from_gray(70)))
+        .corner_radius(CornerRadius::same(6))
+        .inner_margin(egui::Margin::symmetric(10, 6))
+}
+
+/// Dark theme with a blue accent.
+fn apply_theme(ctx: &egui::Context) {
+    ctx.set_theme(egui::Theme::Dark);
+    ctx.style_mut_of(egui::Theme::Dark, |style| {
+        let v = &mut style.visuals;
+        v.panel_fill = Color32::from_rgb(30, 32, 36);
+        v.window_fill = Color32::from_rgb(34, 36, 41);
+        v.extreme_bg_color = Color32::from_rgb(20, 21, 24);
+        v.faint_bg_color = Color32::from_rgb(36, 38, 43);
+        v.selection.bg_fill = accent().gamma_multiply(0.6);
+        v.selection.stroke = Stroke::new(1.0, accent());
+        v.hyperlink_color = accent();
+        v.widgets.noninteractive.bg_stroke = Stroke::new(1.0, Color32::from_gray(52));
+        style.spacing.item_spacing = Vec2::new(8.0, 5.0);
+        style.spacing.button_padding = Vec2::new(8.0, 3.0);
+    });
+}

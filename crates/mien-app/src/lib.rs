@@ -1,0 +1,22 @@
+//! `mien-app`: the mien desktop editor (eframe/egui), binary `mien`.
+//!
+//! Owns the window, the panels and menus, the 3D viewport widget (which embeds
+//! `mien-render` through an egui-wgpu native texture), edit commands with undo/redo,
+//! background loading of mesh files, the status bar and the command-line flags.
+//! Geometry lives in `mien-mesh`, GPU drawing in `mien-render`; this crate only wires
+//! them to the UI.
+//!
+//! Modules: [`app`] (eframe application and `--screenshot` mode), [`viewport`] (3D
+//! widget), [`document`] (loaded meshes and their units), [`commands`] (the `Command`
+//! enum, undo/redo), [`loader`] (worker threads), [`mesh_io`] (bridge to `mien-mesh`),
+//! [`status`] (status bar), [`cli`] (argument parsing), [`runtime`] (start-up hooks).
+
+pub mod app;
+pub mod cli;
+pub mod commands;
+pub mod document;
+pub mod loader;
+pub mod mesh_io;
+pub mod runtime;
+pub mod status;
+pub mod viewport;

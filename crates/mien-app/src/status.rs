@@ -1,0 +1,134 @@
+//! The status bar: mesh statistics, unit, frame time and GPU adapter, plus the number
+//! formatting it uses.
+
+use std::time::Duration;
+
+use egui::{Color32, RichText};
+use glam::Vec3;
+
+use crate::document::MeshEntry;
+
+/// `1234567` → `"1,234,567"`.
+pub fn format_count(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// A box size in millimetres: `"152.3 × 210.0 × 180.2 mm"`.
+pub fn format_size_mm(size: Vec3) -> String {
+    let prec = |v: f32| {
+        if v.abs() >= 1000.0 {
+            format!("{v:.0}")
+        } else {
+            format!("{v:.1}")
+        }
+    };
+    format!("{} × {} × {} mm", prec(size.x), prec(size.y), prec(size.z))
+}
+
+/// `"12.3 ms"` / `"1.24 s"`.
+pub fn format_duration(d: Duration) -> String {
+    let s = d.as_secs_f64();
+    if s < 1.0 {
+        format!("{:.1} ms", s * 1000.0)
+    } else {
+        format!("{s:.2} s")
+    }
+}
+
+/// Exponentially smoothed frame time.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameTimer {
+    smoothed_ms: Option<f32>,
+    /// Weight of a new sample, in (0, 1].
+    pub alpha: f32,
+}
+
+impl Default for FrameTimer {
+    fn default() -> Self {
+        Self {
+            smoothed_ms: None,
+            alpha: 0.1,
+        }
+    }
+}
+
+impl FrameTimer {
+    pub fn add_sample(&mut self, ms: f32) {
+        if !ms.is_finite() || ms < 0.0 {
+            return;
+        }
+        self.smoothed_ms = Some(match self.smoothed_ms {
+            None => ms,
+            Some(prev) => prev + self.alpha * (ms - prev),
+        });
+    }
+
+    pub fn smoothed_ms(&self) -> Option<f32> {
+        self.smoothed_ms
+    }
+}
+
+/// What the status bar shows.
+#[derive(Debug, Clone, Default)]
+pub struct StatusInfo<'a> {
+    pub mesh: Option<&'a MeshEntry>,
+    /// Spinner text while a job runs.
+    pub busy: Option<String>,
+    pub frame_ms: Option<f32>,
+    pub adapter: Option<&'a str>,
+}
+
+/// Draws the status bar contents (one row).
+pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
+    let dim = ui.visuals().weak_text_color();
+    let sep = |ui: &mut egui::Ui| {
+        ui.label(RichText::new("│").color(dim.gamma_multiply(0.6)));
+    };
+    ui.horizontal_centered(|ui| {
+        ui.spacing_mut().item_spacing.x = 8.0;
+        if let Some(busy) = &info.busy {
+            ui.add(egui::Spinner::new().size(12.0));
+            ui.label(busy);
+            sep(ui);
+        }
+        match info.mesh {
+            Some(entry) => {
+                ui.label(RichText::new(&entry.name).strong());
+                sep(ui);
+                ui.label(format!("{} vertices", format_count(entry.mesh.vertex_count())));
+                ui.label(format!("{} triangles", format_count(entry.mesh.triangle_count())));
+                sep(ui);
+                if let Some(b) = entry.bounds {
+                    ui.label(format_size_mm(b.size()));
+                    sep(ui);
+                }
+                ui.label(entry.units.describe())
+                    .on_hover_text("Length unit of the file; change it in the side panel");
+            }
+            None => {
+                ui.label(RichText::new("no mesh").color(dim));
+            }
+        }
+        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+            ui.spacing_mut().item_spacing.x = 8.0;
+            if let Some(adapter) = info.adapter {
+                ui.label(RichText::new(adapter).color(dim));
+                sep(ui);
+            }
+            let frame = info
+                .frame_ms
+                .map(|ms| format!("{ms:.1} ms"))
+                .unwrap_or_else(|| "– ms".to_owned());
+            ui.label(RichText::new(frame).monospace().color(Color32::from_gray(200)))
+                .on_hover_text("Frame time (CPU, smoothed)");
+        });
+    });
+}

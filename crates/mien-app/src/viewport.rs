@@ -1,0 +1,362 @@
+//! The 3D viewport widget.
+//!
+//! Renders the document's meshes with `mien-render` into its own [`RenderTarget`], sized
+//! to the widget in physical pixels (points × pixels-per-point), registers the resolved
+//! colour texture with egui-wgpu as a native texture and paints it as an image. The
+//! target is recreated (and the texture re-registered under the same id) whenever the
+//! widget's pixel size changes.
+//!
+//! Navigation: left drag orbits, right or middle drag (or shift + left drag) pans, the
+//! wheel or a pinch zooms, double-click frames the mesh.
+
+use anyhow::Context as _;
+use eframe::wgpu;
+use egui::{Color32, CursorIcon, PointerButton, Rect, Sense, Vec2};
+use mien_render::{MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, SceneStyle};
+
+use crate::commands::ViewSettings;
+use crate::document::{Document, Slot};
+
+/// Options of the viewport.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewportOptions {
+    /// MSAA samples (1 or 4).
+    pub sample_count: u32,
+    /// Radians of orbit per point of drag.
+    pub orbit_speed: f32,
+    /// Zoom factor exponent per point of wheel scroll.
+    pub wheel_zoom_speed: f32,
+    /// Vertical field of view, degrees.
+    pub fov_y_deg: f32,
+}
+
+impl Default for ViewportOptions {
+    fn default() -> Self {
+        Self {
+            sample_count: 4,
+            orbit_speed: 0.008,
+            wheel_zoom_speed: 0.0025,
+            fov_y_deg: 30.0,
+        }
+    }
+}
+
+/// The texture format egui-wgpu expects for native textures (it samples raw bytes as
+/// sRGB-encoded values); mien-render writes sRGB-encoded values into `Unorm` targets.
+const VIEWPORT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// What the user did in the viewport this frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ViewportInteraction {
+    pub orbiting: bool,
+    pub panning: bool,
+}
+
+/// The 3D viewport: renderer, render target, camera.
+pub struct Viewport {
+    options: ViewportOptions,
+    renderer: Renderer,
+    renderer_options: RendererOptions,
+    target: Option<RenderTarget>,
+    texture_id: Option<egui::TextureId>,
+    camera: OrbitCamera,
+    /// Ids of the document entries uploaded to the GPU, per slot.
+    uploaded: [Option<u64>; 2],
+    frame_all_pending: bool,
+    /// (primary entry id, frames drawn with it), for `--screenshot`.
+    drawn: (Option<u64>, u32),
+}
+
+impl std::fmt::Debug for Viewport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Viewport")
+            .field("camera", &self.camera)
+            .field("target", &self.target.as_ref().map(RenderTarget::size))
+            .finish_non_exhaustive()
+    }
+}
+
+fn slot_index(slot: Slot) -> usize {
+    match slot {
+        Slot::Primary => 0,
+        Slot::Overlay => 1,
+    }
+}
+
+fn render_slot(slot: Slot) -> MeshSlot {
+    match slot {
+        Slot::Primary => MeshSlot::Primary,
+        Slot::Overlay => MeshSlot::Overlay,
+    }
+}
+
+impl Viewport {
+    /// Builds the renderer on eframe's device.
+    pub fn new(rs: &egui_wgpu::RenderState, options: &ViewportOptions) -> anyhow::Result<Self> {
+        let renderer_options = RendererOptions {
+            color_format: VIEWPORT_FORMAT,
+            sample_count: options.sample_count,
+        };
+        let renderer = Renderer::new(&rs.device, &renderer_options)
+            .context("could not build the 3D renderer")?;
+        let camera = OrbitCamera {
+            fov_y: options.fov_y_deg.to_radians(),
+            ..OrbitCamera::default()
+        };
+        Ok(Self {
+            options: options.clone(),
+            renderer,
+            renderer_options,
+            target: None,
+            texture_id: None,
+            camera,
+            uploaded: [None, None],
+            frame_all_pending: true,
+            drawn: (None, 0),
+        })
+    }
+
+    /// Frames the primary mesh on the next draw.
+    pub fn request_frame_all(&mut self) {
+        self.frame_all_pending = true;
+    }
+
+    pub fn front_view(&mut self) {
+        self.camera.front_view();
+    }
+
+    pub fn side_view(&mut self) {
+        self.camera.side_view();
+    }
+
+    pub fn camera(&self) -> &OrbitCamera {
+        &self.camera
+    }
+
+    /// How many frames have been drawn showing the primary entry `entry_id`.
+    pub fn frames_drawn_with(&self, entry_id: u64) -> u32 {
+        match self.drawn {
+            (Some(id), n) if id == entry_id => n,
+            _ => 0,
+        }
+    }
+
+    /// Lays out the viewport over all available space, handles navigation, renders and
+    /// paints. Errors (GPU upload failures) are returned for the app to report; the
+    /// viewport still paints what it has.
+    pub fn show(
+        &mut self,
+        ui: &mut egui::Ui,
+        rs: &egui_wgpu::RenderState,
+        document: &Document,
+        view: &ViewSettings,
+    ) -> anyhow::Result<ViewportInteraction> {
+        let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
+        let interaction = self.handle_input(ui, &response, rect);
+
+        let upload = self.sync_meshes(rs, document);
+
+        if self.frame_all_pending {
+            if let Some(bounds) = document.primary.as_ref().and_then(|e| e.bounds) {
+                self.camera.frame(&bounds);
+            }
+            self.frame_all_pending = false;
+        }
+
+        let ppp = ui.ctx().pixels_per_point();
+        let width = (rect.width() * ppp).round().max(1.0) as u32;
+        let height = (rect.height() * ppp).round().max(1.0) as u32;
+        let texture_id = self.ensure_target(rs, width, height);
+
+        if let Some(target) = &self.target {
+            let style = SceneStyle {
+                wireframe: view.wireframe,
+                show_overlay: view.show_overlay,
+                overlay_opacity: view.overlay_opacity,
+                ..SceneStyle::default()
+            };
+            if let Err(e) = self
+                .renderer
+                .try_render(&rs.device, &rs.queue, target, &self.camera, &style)
+            {
+                log::error!("viewport frame skipped: {e}");
+            }
+        }
+
+        let painter = ui.painter_at(rect);
+        match texture_id {
+            Some(id) => {
+                let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+                painter.image(id, rect, uv, Color32::WHITE);
+            }
+            None => {
+                painter.rect_filled(rect, 0.0, Color32::from_rgb(18, 19, 22));
+            }
+        }
+        if document.primary.is_none() {
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Drop a mesh here or use File › Open",
+                egui::FontId::proportional(18.0),
+                Color32::from_gray(140),
+            );
+        }
+        self.paint_axis_gizmo(&painter, rect);
+
+        let primary_id = document.primary.as_ref().map(|e| e.id);
+        if self.drawn.0 == primary_id && self.uploaded[0] == primary_id {
+            self.drawn.1 = self.drawn.1.saturating_add(1);
+        } else {
+            self.drawn = (primary_id, u32::from(self.uploaded[0] == primary_id));
+        }
+
+        upload.map(|()| interaction)
+    }
+
+    /// Uploads meshes whose document entry changed since the last frame.
+    fn sync_meshes(&mut self, rs: &egui_wgpu::RenderState, document: &Document) -> anyhow::Result<()> {
+        let mut result = Ok(());
+        for slot in [Slot::Primary, Slot::Overlay] {
+            let entry = document.get(slot);
+            let id = entry.map(|e| e.id);
+            let i = slot_index(slot);
+            if self.uploaded[i] == id {
+                continue;
+            }
+            // Mark as handled even on failure, so a bad mesh is reported once.
+            self.uploaded[i] = id;
+            if let Err(e) = self.renderer.set_mesh(
+                &rs.device,
+                &rs.queue,
+                render_slot(slot),
+                entry.map(|e| e.mesh.as_ref()),
+            ) {
+                let name = entry.map(|e| e.name.as_str()).unwrap_or("mesh");
+                if result.is_ok() {
+                    result = Err(anyhow::Error::new(e)
+                        .context(format!("Could not upload {name} to the GPU")));
+                }
+            }
+        }
+        result
+    }
+
+    /// Makes sure the target has `width × height` pixels and is registered with egui.
+    fn ensure_target(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        width: u32,
+        height: u32,
+    ) -> Option<egui::TextureId> {
+        let up_to_date = self
+            .target
+            .as_ref()
+            .is_some_and(|t| t.size() == (width, height));
+        if !up_to_date {
+            let target = RenderTarget::new(&rs.device, width, height, &self.renderer_options);
+            let mut egui_renderer = rs.renderer.write();
+            match self.texture_id {
+                Some(id) => egui_renderer.update_egui_texture_from_wgpu_texture(
+                    &rs.device,
+                    target.color_view(),
+                    wgpu::FilterMode::Linear,
+                    id,
+                ),
+                None => {
+                    self.texture_id = Some(egui_renderer.register_native_texture(
+                        &rs.device,
+                        target.color_view(),
+                        wgpu::FilterMode::Linear,
+                    ));
+                }
+            }
+            self.target = Some(target);
+        }
+        self.texture_id
+    }
+
+    fn handle_input(
+        &mut self,
+        ui: &egui::Ui,
+        response: &egui::Response,
+        rect: Rect,
+    ) -> ViewportInteraction {
+        let mut interaction = ViewportInteraction::default();
+        let ppp = ui.ctx().pixels_per_point();
+        let shift = ui.input(|i| i.modifiers.shift);
+        let delta = response.drag_delta();
+
+        let panning = response.dragged_by(PointerButton::Secondary)
+            || response.dragged_by(PointerButton::Middle)
+            || (shift && response.dragged_by(PointerButton::Primary));
+        let orbiting = !panning && response.dragged_by(PointerButton::Primary);
+
+        if panning && delta != Vec2::ZERO {
+            self.camera
+                .pan(delta.x * ppp, delta.y * ppp, rect.height() * ppp);
+            interaction.panning = true;
+        } else if orbiting && delta != Vec2::ZERO {
+            // Grab-and-turn: dragging right turns the face to its left (camera yaw −).
+            self.camera.orbit(
+                -delta.x * self.options.orbit_speed,
+                delta.y * self.options.orbit_speed,
+            );
+            interaction.orbiting = true;
+        }
+        if panning {
+            ui.ctx().set_cursor_icon(CursorIcon::Move);
+        } else if orbiting {
+            ui.ctx().set_cursor_icon(CursorIcon::Grabbing);
+        }
+
+        if response.double_clicked() {
+            self.frame_all_pending = true;
+        }
+
+        if response.hovered() {
+            let (scroll, zoom) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta()));
+            let mut factor = zoom;
+            if scroll != 0.0 {
+                factor *= (scroll * self.options.wheel_zoom_speed).exp();
+            }
+            if factor != 1.0 && factor.is_finite() && factor > 0.0 {
+                self.camera.zoom(factor);
+            }
+        }
+        interaction
+    }
+
+    /// A small orientation gizmo (x red, y green, z blue) in the bottom-left corner.
+    fn paint_axis_gizmo(&self, painter: &egui::Painter, rect: Rect) {
+        let view = self.camera.view_from_world();
+        let origin = rect.left_bottom() + Vec2::new(34.0, -34.0);
+        let len = 22.0;
+        let axes = [
+            (glam::Vec3::X, Color32::from_rgb(230, 90, 80), "x"),
+            (glam::Vec3::Y, Color32::from_rgb(120, 200, 90), "y"),
+            (glam::Vec3::Z, Color32::from_rgb(90, 140, 240), "z"),
+        ];
+        // Draw the axes pointing away from the viewer first.
+        let mut projected: Vec<(f32, Vec2, Color32, &str)> = axes
+            .iter()
+            .map(|(axis, color, label)| {
+                let v = view.transform_vector3(*axis);
+                (v.z, Vec2::new(v.x, -v.y) * len, *color, *label)
+            })
+            .collect();
+        projected.sort_by(|a, b| a.0.total_cmp(&b.0));
+        painter.circle_filled(origin, len + 8.0, Color32::from_black_alpha(70));
+        for (_, d, color, label) in projected {
+            let tip = origin + d;
+            painter.line_segment([origin, tip], egui::Stroke::new(2.0, color));
+            painter.text(
+                origin + d * 1.3,
+                egui::Align2::CENTER_CENTER,
+                label,
+                egui::FontId::proportional(11.0),
+                color,
+            );
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! The real `mien` window under Xvfb: open a face-like OBJ, take a `--screenshot`, and
+//! check that the viewport shows a lit mesh on the background.
+//!
+//! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Window size passed with `--size` (logical pixels; the test forces scale factor 1).
+const WIDTH: u32 = 1000;
+const HEIGHT: u32 = 680;
+/// Default side-panel width of the app, in points (the viewport starts right of it).
+const SIDE_PANEL: u32 = 290;
+
+/// Kills Xvfb when dropped, whatever happens in the test.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn which(program: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(program))
+        .find(|p| p.is_file())
+}
+
+/// Starts Xvfb on a free display (it picks one itself with `-displayfd`).
+fn start_xvfb(xvfb: &Path) -> Xvfb {
+    let mut child = Command::new(xvfb)
+        .args([
+            "-displayfd",
+            "1",
+            "-screen",
+            "0",
+            "1280x800x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start Xvfb");
+    let stdout = child.stdout.take().expect("Xvfb stdout");
+    // Read the display number on a thread so a silent Xvfb cannot hang the test.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let mut guard = Xvfb {
+        child,
+        display: String::new(),
+    };
+    let line = rx
+        .recv_timeout(Duration::from_secs(20))
+        .expect("Xvfb did not report a display number within 20 s");
+    let number = line.trim();
+    assert!(
+        !number.is_empty() && number.chars().all(|c| c.is_ascii_digit()),
+        "Xvfb reported {line:?}"
+    );
+    guard.display = format!(":{number}");
+    guard
+}
+
+/// A face-like OBJ in centimetres (so unit detection converts it).
+fn write_face_obj(path: &Path) {
+    let mesh = mien_mesh::procedural::face_like(60);
+    let mut s = String::from("# face-like test mesh, centimetres\n");
+    for p in &mesh.positions {
+        s.push_str(&format!("v {} {} {}\n", p.x / 10.0, p.y / 10.0, p.z / 10.0));
+    }
+    for t in &mesh.triangles {
+        s.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+    }
+    std::fs::write(path, s).expect("write OBJ");
+}
+
+fn wait_with_timeout(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
+    let start = Instant::now();
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn luma(p: &image::Rgba<u8>) -> f32 {
+    0.2126 * f32::from(p[0]) + 0.7152 * f32::from(p[1]) + 0.0722 * f32::from(p[2])
+}
+
+fn color_distance(a: &image::Rgba<u8>, b: &image::Rgba<u8>) -> i32 {
+    (0..3)
+        .map(|i| (i32::from(a[i]) - i32::from(b[i])).abs())
+        .sum()
+}
+
+#[test]
+fn window_draws_mesh_and_saves_screenshot() {
+    let require = std::env::var("MIEN_REQUIRE_XVFB").is_ok_and(|v| v == "1");
+    let Some(xvfb) = which("Xvfb") else {
+        assert!(
+            !require,
+            "MIEN_REQUIRE_XVFB=1 but Xvfb is not installed (scripts/setup.sh --dev installs it)"
+        );
+        eprintln!(
+            "SKIPPED window_draws_mesh_and_saves_screenshot: Xvfb not found \
+             (install it with scripts/setup.sh --dev; set MIEN_REQUIRE_XVFB=1 to fail instead)"
+        );
+        return;
+    };
+
+    let dir = std::env::temp_dir().join(format!("mien-window-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let obj = dir.join("face.obj");
+    let png = dir.join("shot.png");
+    let _ = std::fs::remove_file(&png);
+    write_face_obj(&obj);
+
+    let server = start_xvfb(&xvfb);
+
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
+    cmd.arg(&obj)
+        .arg("--screenshot")
+        .arg(&png)
+        .arg("--size")
+        .arg(format!("{WIDTH}x{HEIGHT}"))
+        .env("DISPLAY", &server.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("WINIT_X11_SCALE_FACTOR", "1")
+        .env("WGPU_BACKEND", "vulkan")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut child = cmd.spawn().expect("start mien");
+    // Drain the pipes on threads so a chatty child cannot block.
+    let mut out = child.stdout.take().expect("stdout");
+    let mut err = child.stderr.take().expect("stderr");
+    let out_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let err_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let status = wait_with_timeout(&mut child, Duration::from_secs(120));
+    let stdout = out_thread.join().unwrap_or_default();
+    let stderr = err_thread.join().unwrap_or_default();
+    let status = status.unwrap_or_else(|| {
+        panic!("mien did not exit within 120 s\nstdout:\n{stdout}\nstderr:\n{stderr}")
+    });
+    assert!(
+        status.success(),
+        "mien --screenshot failed with {status}\nstdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+
+    let img = image::open(&png)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}\nstderr:\n{stderr}", png.display()))
+        .to_rgba8();
+    let (w, h) = img.dimensions();
+    assert!(
+        w >= WIDTH / 2 && h >= HEIGHT / 2,
+        "screenshot is {w}×{h}, expected about {WIDTH}×{HEIGHT}"
+    );
+    // Physical pixels per logical pixel (1 with WINIT_X11_SCALE_FACTOR=1).
+    let scale = w as f32 / WIDTH as f32;
+    let side = (SIDE_PANEL as f32 * scale) as u32;
+
+    // Viewport: right of the side panel, between the menu bar and the status bar.
+    let vx0 = side + (8.0 * scale) as u32;
+    let vx1 = w - 1;
+    let vy0 = (40.0 * scale) as u32;
+    let vy1 = h - (40.0 * scale) as u32;
+    let cx = (vx0 + vx1) / 2;
+    let cy = (vy0 + vy1) / 2;
+
+    // Background: the top-right corner of the viewport.
+    let bg = *img.get_pixel(vx1 - (10.0 * scale) as u32, vy0 + (10.0 * scale) as u32);
+    let bg2 = *img.get_pixel(vx1 - (30.0 * scale) as u32, vy1 - (10.0 * scale) as u32);
+    assert!(
+        color_distance(&bg, &bg2) <= 12,
+        "viewport corners should both be background: {bg:?} vs {bg2:?}"
+    );
+    assert!(luma(&bg) < 90.0, "dark background expected, got {bg:?}");
+
+    // Centre: the lit mesh, clearly brighter than the background.
+    let mut lit = 0;
+    let mut total = 0;
+    let mut lumas = Vec::new();
+    for y in (cy - 20)..=(cy + 20) {
+        for x in (cx - 20)..=(cx + 20) {
+            let p = img.get_pixel(x, y);
+            total += 1;
+            if color_distance(p, &bg) > 40 && luma(p) > luma(&bg) + 25.0 {
+                lit += 1;
+            }
+            lumas.push(luma(p));
+        }
+    }
+    assert!(
+        lit * 10 >= total * 9,
+        "centre of the viewport should show the lit mesh: {lit}/{total} lit pixels, \
+         centre pixel {:?}, background {bg:?}",
+        img.get_pixel(cx, cy)
+    );
+
+    // The mesh covers a good part of the viewport (it was framed).
+    let mut covered = 0u64;
+    let mut samples = 0u64;
+    for y in (vy0..vy1).step_by(4) {
+        for x in (vx0..vx1).step_by(4) {
+            samples += 1;
+            if color_distance(img.get_pixel(x, y), &bg) > 40 {
+                covered += 1;
+            }
+        }
+    }
+    let fraction = covered as f64 / samples as f64;
+    assert!(
+        (0.05..0.95).contains(&fraction),
+        "mesh should cover part of the viewport, covers {:.1} %",
+        fraction * 100.0
+    );
+
+    let _ = std::fs::remove_dir_all(&dir);
+    drop(server);
+}
