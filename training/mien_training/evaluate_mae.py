@@ -56,11 +56,11 @@ def linear_model(data, train_idx: np.ndarray, *, d_id: int, d_exp: int, region: 
     s_id = np.linalg.svd(nm - mean, compute_uv=False)
     a_id = vt[:d_id].T * (s_id[:d_id] / np.sqrt(len(nm)))          # unit-variance codes
     off = v[keep] - np.stack([neutral_of[int(i)] for i in ids[keep]])
-    g = off @ off.T
-    w, u = np.linalg.eigh(g)
-    order = np.argsort(w)[::-1][:d_exp]
-    s = np.sqrt(np.maximum(w[order], 1e-12))
-    basis = (off.T @ u[:, order]) / s
+    # leading principal directions of the (uncentred) expression offsets, randomized SVD
+    torch.manual_seed(0)
+    _, s, vv = torch.svd_lowrank(torch.as_tensor(off), q=d_exp + 20, niter=6)
+    basis = vv[:, :d_exp].numpy()
+    s = s[:d_exp].numpy()
     a_exp = basis * (s / np.sqrt(len(off)))
     return LinearEval("Linear (additive)", mean, a_id, a_exp, region_vertices=region)
 
@@ -99,10 +99,19 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", type=Path, default=TRAINING_ROOT / "runs" / "mae")
     p.add_argument("--report", type=Path, default=REPORT)
-    p.add_argument("--classifier-steps", type=int, default=600)
-    p.add_argument("--hooi-iters", type=int, default=5)
+    p.add_argument("--classifier-steps", type=int, default=400)
+    p.add_argument("--hooi-iters", type=int, default=3)
     p.add_argument("--reg", type=float, default=10.0, help="Tikhonov weight (eq. 3.11) for the transfer fits")
+    p.add_argument("--rewrite-only", action="store_true",
+                   help="re-render the report from its .json (no new measurement; for wording changes only)")
     a = p.parse_args(argv)
+    if a.rewrite_only:
+        d = json.loads(a.report.with_suffix(".json").read_text())
+        if "trained" not in d["meta"]:
+            d["meta"]["trained"] = trained_summary(torch.load(a.run / "final.pt", map_location="cpu", weights_only=False))
+            a.report.with_suffix(".json").write_text(json.dumps(d, indent=2, default=float))
+        write_report(a.report, d["results"], d["meta"])
+        return
     torch.set_num_threads(2)
     t_all = time.time()
     log = Logger(a.run / "evaluate.log")
@@ -286,7 +295,7 @@ def main(argv: list[str] | None = None) -> None:
             "classifier_heldout_accuracy": clf_acc, "classifier_train_renders": int(len(cls_train)),
             "classifier_test_renders": int(len(apex)), "reg": a.reg, "hooi_iters": a.hooi_iters,
             "dims": [d_id, d_exp], "rank": rank, "seconds": round(time.time() - t_all),
-            "train_config": cfg, "history_tail": st.get("history", [])[-6:]}
+            "train_config": cfg, "history_tail": st.get("history", [])[-6:], "trained": trained_summary(st)}
     write_report(a.report, results, meta)
     (a.report.with_suffix(".json")).write_text(json.dumps({"results": results, "meta": meta}, indent=2, default=float))
     # priors of the MAE for the bundle
@@ -294,9 +303,30 @@ def main(argv: list[str] | None = None) -> None:
     log(f"report written to {a.report} ({time.time() - t_all:.0f}s)")
 
 
+def trained_summary(st: dict) -> dict:
+    """Steps actually trained per stage (history), including a warm-start run's pretraining."""
+    out = {"pretrain_steps": 0, "finetune_steps": 0, "pretrain_s": 0.0, "finetune_s": 0.0, "warm_start_pretrain_steps": 0}
+    for h in st.get("history", []):
+        if h.get("stage") in ("pretrain", "finetune"):
+            out[f"{h['stage']}_steps"] = max(out[f"{h['stage']}_steps"], int(h["step"]))
+    cfg = st["config"]
+    out["pretrain_s"] = cfg.get("pretrain_seconds")
+    out["finetune_s"] = cfg.get("finetune_seconds")
+    init = cfg.get("init_state")
+    if init:
+        try:
+            prev = torch.load(Path(init).parent / "final.pt", map_location="cpu", weights_only=False)
+            out["warm_start_pretrain_steps"] = trained_summary(prev)["pretrain_steps"] + \
+                trained_summary(prev)["warm_start_pretrain_steps"]
+        except Exception:
+            pass
+    return out
+
+
 def write_report(path: Path, results: dict, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tc = meta["train_config"]
+    tr = meta.get("trained", {})
     lines = [
         "# Multilinear autoencoder: evaluation",
         "",
@@ -343,13 +373,16 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         f" identity code and the Tikhonov prior of eq. 3.11 (weight {meta['reg']}); each identity's 7 expression codes are transferred"
         " to every other test identity. The classifier is our own small CNN on 64x64 normal maps of the narrow face, trained on"
         " intensity >= 0.75 emotion samples and neutrals of training identities (thesis: trained on BU-3DFE + Bosphorus renders).",
-        "- HOOI: 5 iterations from the HOSVD initialisation, same ranks. HOSVD/HOOI are computed on the complete tensor of the"
+        f"- HOOI: {meta['hooi_iters']} iterations from the HOSVD initialisation, same ranks. HOSVD/HOOI are computed on the complete tensor of the"
         " training identities only; the MAE additionally trains on the incomplete, partly unlabelled samples.",
         "- Encoder only: codes of the encoder for augmented heightmaps (rotation, scale, noise, holes, clutter) of the test samples,"
         " decoded without any fitting.",
-        f"- Training budget (CPU, 2 shared cores): pretrain {tc['pretrain_steps']} steps, finetune {tc['finetune_steps']} steps of"
-        f" batch {tc['batch_size']} (thesis: 100 + 200 epochs on a GPU); optimizer {tc['optimizer']}; encoder width {tc['width']},"
-        f" input average-pooled x{tc['input_pool']}.",
+        f"- Training budget (CPU, 2 cores shared with other jobs): pretrain {tr.get('pretrain_steps', '?') + tr.get('warm_start_pretrain_steps', 0)}"
+        f" steps, finetune {tr.get('finetune_steps', '?')} steps of batch {tc['batch_size']} (about"
+        f" {(tr.get('pretrain_steps', 0) + tr.get('warm_start_pretrain_steps', 0)) * tc['batch_size'] / 7000:.1f} +"
+        f" {tr.get('finetune_steps', 0) * tc['batch_size'] / 7000:.1f} epochs of the 7000 training samples; thesis: 100 + 200 epochs"
+        f" on a GPU); optimizer {tc['optimizer']} (lr {tc['lr_pretrain']} / {tc['lr_finetune']}, decoder x{tc['lr_decoder_scale']});"
+        f" encoder width {tc['width']}, input average-pooled x{tc['input_pool']}.",
     ]
     path.write_text("\n".join(lines) + "\n")
 

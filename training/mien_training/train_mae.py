@@ -68,6 +68,7 @@ class TrainConfig:
     heightmap: HeightmapSpec | None = None   # None: the corpus' heightmap.DEFAULT_HEIGHTMAP_SPEC
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     small: bool = False               # tiny corpus (tests)
+    init_state: Path | None = None    # warm start: model state dict (e.g. <run>/pretrained.pt) loaded before stage 1
 
 
 def config_dict(cfg: TrainConfig) -> dict:
@@ -283,6 +284,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
     ckpt_path = cfg.run_dir / "last.pt"
     stage, step, history, bank_codes = "pretrain", 0, [], None
     state = None
+    if cfg.init_state is not None and not (resume and ckpt_path.exists()):
+        model.load_state_dict(torch.load(cfg.init_state, map_location="cpu", weights_only=False))
+        log(f"warm start from {cfg.init_state}")
     if resume and ckpt_path.exists():
         state = load_checkpoint(ckpt_path)
         model.load_state_dict(state["model"])
@@ -452,6 +456,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--latent-lambda", type=float)
     p.add_argument("--fallback-corpus", action="store_true", help="use the built-in ICT synthesis")
     p.add_argument("--small", action="store_true")
+    p.add_argument("--init-run", type=Path, help="warm start from <run>/pretrained.pt, reusing its heightmap spec and pool")
     p.add_argument("--max-seconds", type=float, help="stop (and checkpoint) after this many seconds of this invocation")
     p.add_argument("--pretrain-seconds", type=float)
     p.add_argument("--finetune-seconds", type=float)
@@ -467,6 +472,15 @@ def main(argv: list[str] | None = None) -> None:
     if a.fallback_corpus:
         kw["prefer_corpus"] = False
     kw["small"] = a.small
+    if a.init_run is not None:
+        import shutil
+        kw["init_state"] = a.init_run / "pretrained.pt"
+        hs = torch.load(a.init_run / "final.pt", map_location="cpu", weights_only=False)["heightmap"]
+        kw["heightmap"] = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]),
+                                        extent_mm=hs["extent_mm"], z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
+        a.run.mkdir(parents=True, exist_ok=True)
+        if not (a.run / "data_cache.npz").exists():
+            shutil.copy(a.init_run / "data_cache.npz", a.run / "data_cache.npz")
     train(TrainConfig(**kw), resume=a.resume, max_seconds=a.max_seconds)
 
 

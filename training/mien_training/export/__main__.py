@@ -87,7 +87,8 @@ def _spec_kwargs(d: dict) -> dict:
             "extent_mm": float(d["extent_mm"]), "z_near_mm": float(d["z_near_mm"]), "z_far_mm": float(d["z_far_mm"])}
 
 
-def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, spec: dict, sizes: dict) -> str:
+def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, spec: dict, sizes: dict,
+               trained: dict) -> str:
     cs = data.settings.get("corpus_config", {})
     r = (metrics or {}).get("results", {})
     meta = (metrics or {}).get("meta", {})
@@ -126,15 +127,15 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         f" mean square); encoder: ResNet-18 layout (2 BasicBlocks x 4 stages), width {cfg['width']} (channels"
         f" {cfg['width']}-{8 * cfg['width']}, 256-d pooled feature), 3 FC layers, input heightmap {spec['resolution']}^2"
         f" average-pooled x{cfg['input_pool']} (CPU budget);",
-        f"- stage 1: {cfg['pretrain_steps']} steps, batch {cfg['batch_size']}, encoder only, generative loss (eq. 3.5) +"
+        f"- stage 1: {trained['pretrain_steps'] + trained.get('warm_start_pretrain_steps', 0)} steps, batch {cfg['batch_size']}, encoder only, generative loss (eq. 3.5) +"
         f" {cfg['code_weight']} x standardised-code MSE to the HOSVD codes of tensor samples; {cfg['optimizer']}"
         f" lr {cfg['lr_pretrain']} (cosine);",
-        f"- stage 2: {cfg['finetune_steps']} steps, encoder + decoder on all training samples, L_G + {cfg['latent_lambda']}"
+        f"- stage 2: {trained['finetune_steps']} steps, encoder + decoder on all training samples, L_G + {cfg['latent_lambda']}"
         f" L_L (eq. 3.7-3.10, identity and expression labels, memory bank of all training codes); {cfg['optimizer']}"
         f" lr {cfg['lr_finetune']} (decoder x{cfg['lr_decoder_scale']});",
         f"- encoder inputs: a fixed pool of {cfg['pool_copies']} heightmaps per training sample (1 clean, the rest"
         " augmented: rotation +-10 deg about 3 axes, scale 0.95-1.05, depth noise, holes, neck/shoulder/hair clutter);",
-        "- CPU only (2 shared cores), bf16 autocast, about 0.5 h in total.",
+        "- CPU only (2 cores shared with other jobs), bf16 autocast; a few epochs only (the thesis: 100 + 200 epochs on a GPU).",
         "",
         "## Measured metrics (training/reports/mae.md)",
         "",
@@ -226,14 +227,15 @@ def main(argv: list[str] | None = None) -> None:
     y = sd.run(None, {"identity": wi.numpy(), "expression": we.numpy()})[0]
     checks["ort_decoder_max_mm"] = float(np.abs(y - v16.numpy()).max())
     se = ort_session(a.out / "encoder.onnx")
-    oi, oe = se.run(None, {"heightmap": hm})
+    oi, oe = se.run(None, {"heightmap": hm[:, None]})
     checks["ort_encoder_code_max"] = float(max(np.abs(oi - a16[0].numpy()).max(), np.abs(oe - a16[1].numpy()).max()))
     with torch.no_grad():
         dv = model.decoder(torch.from_numpy(oi), torch.from_numpy(oe)).double()
     checks["ort_encoder_vertex_max_mm"] = float((dv - d16).abs().max())
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}
+    from ..evaluate_mae import trained_summary
     (a.out / "MODEL_CARD.md").write_text(model_card(data=data, cfg=cfg, metrics=metrics, export_checks=checks,
-                                                    spec=spec.as_dict(), sizes=sizes))
+                                                    spec=spec.as_dict(), sizes=sizes, trained=trained_summary(st)))
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}
     write_fixture(a.fixture, model, pr, presets, a.out)
     (TRAINING_ROOT / "reports" / "mae_export.json").write_text(json.dumps({"checks": checks, "sizes": sizes}, indent=2))
