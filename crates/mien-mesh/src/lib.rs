@@ -9,6 +9,7 @@
 //! registration code and the command-line tools.
 
 mod error;
+pub mod heightmap;
 mod mesh;
 
 pub use error::MeshError;

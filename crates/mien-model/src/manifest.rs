@@ -1,0 +1,275 @@
+//! `manifest.json` of a model bundle, format v1 (docs/bundle-format.md), as serde types.
+//!
+//! This module only parses: it maps the JSON onto Rust types and nothing else. The rules
+//! (dimensions, finiteness, names) are checked in `validate.rs`.
+//!
+//! Units: every length in mm. Shapes are lists of `i64` where `-1` is a dynamic
+//! dimension (the batch). Codes, priors and preset codes are `f32`, one value per
+//! component of their factor.
+//!
+//! Python's `json.dump` writes `NaN`, `Infinity` and `-Infinity` as bare words, which are
+//! not JSON. [`Manifest::parse`] accepts them inside number lists (as non-finite `f32`s) so
+//! that validation can reject them with a message naming the field, instead of failing
+//! with a bare syntax error.
+
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// The whole manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Must be `"mien-bundle"`.
+    pub format: String,
+    /// Must be `1`.
+    pub format_version: u32,
+    /// Bundle id (by convention the folder name).
+    pub id: String,
+    #[serde(default)]
+    pub display_name: String,
+    /// `"multilinear_autoencoder"`, `"gan"`, `"linear"`, ...
+    #[serde(default)]
+    pub kind: String,
+    /// Must be `"mm"`.
+    pub units: String,
+    /// File name of the model card, relative to the bundle folder.
+    #[serde(default)]
+    pub model_card: Option<String>,
+    pub template: TemplateSpec,
+    pub factors: Vec<FactorSpec>,
+    #[serde(default)]
+    pub presets: Vec<PresetSpec>,
+    pub graphs: Graphs,
+    /// Encoder input definition (docs/heightmap.md); required when there is an encoder.
+    #[serde(default)]
+    pub heightmap: Option<HeightmapParams>,
+    /// Optional tensors for the native (ort-free) decoder.
+    #[serde(default)]
+    pub native: Option<NativeSpec>,
+}
+
+/// `template`: the reference mesh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TemplateSpec {
+    /// OBJ file name, positions in mm, one `vt` per vertex.
+    pub mesh: String,
+    pub vertex_count: usize,
+    pub triangle_count: usize,
+    /// Vertex indices (68 in Multi-PIE order for ICT models).
+    #[serde(default)]
+    pub landmarks: Vec<u64>,
+    #[serde(default)]
+    pub evaluation_region: Option<EvaluationRegion>,
+}
+
+/// `template.evaluation_region`: vertices `0..vertex_count` of the template.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvaluationRegion {
+    pub name: String,
+    pub vertex_count: usize,
+}
+
+/// One latent factor (`identity`, `expression`, ...).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FactorSpec {
+    pub name: String,
+    pub dim: usize,
+    #[serde(default)]
+    pub description: String,
+    pub prior: Prior,
+}
+
+/// Diagonal Gaussian prior of a factor: `dim` means and `dim` standard deviations (> 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Prior {
+    #[serde(deserialize_with = "lenient_floats")]
+    pub mean: Vec<f32>,
+    #[serde(deserialize_with = "lenient_floats")]
+    pub std: Vec<f32>,
+}
+
+/// A named full code of one factor (not a delta).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PresetSpec {
+    pub name: String,
+    /// `"emotion"`, `"viseme"`, `"arkit"`, `"identity"`, ...
+    #[serde(default)]
+    pub group: String,
+    pub factor: String,
+    #[serde(deserialize_with = "lenient_floats")]
+    pub code: Vec<f32>,
+    #[serde(default)]
+    pub description: String,
+}
+
+/// `graphs`: the decoder (required) and the encoder (optional).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Graphs {
+    pub decoder: GraphSpec,
+    #[serde(default)]
+    pub encoder: Option<GraphSpec>,
+}
+
+/// One ONNX graph file and its declared inputs and outputs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphSpec {
+    pub file: String,
+    pub inputs: Vec<TensorSpec>,
+    pub outputs: Vec<TensorSpec>,
+}
+
+/// One graph input or output: name, shape (`-1` = dynamic) and element type.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TensorSpec {
+    pub name: String,
+    pub shape: Vec<i64>,
+    /// Only `"float32"` in v1.
+    pub dtype: String,
+    #[serde(default)]
+    pub meaning: String,
+}
+
+/// `heightmap`: the parameters of docs/heightmap.md, in mm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeightmapParams {
+    pub resolution: usize,
+    pub center_mm: [f64; 2],
+    pub extent_mm: f64,
+    pub z_near_mm: f64,
+    pub z_far_mm: f64,
+}
+
+/// `native`: tensors for `x = mean + U (C ×2 w_id ×3 w_exp)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NativeSpec {
+    /// Only `"multilinear"` in v1.
+    pub kind: String,
+    pub file: String,
+    pub tensors: NativeTensors,
+}
+
+/// The three tensors of the native multilinear decoder inside `native.file`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NativeTensors {
+    /// `[3 n]`, xyz interleaved, mm.
+    pub mean: TensorLocation,
+    /// `[3 n, rank]`, row-major.
+    pub basis: TensorLocation,
+    /// `[rank, dim_0, dim_1]`, row-major.
+    pub core: TensorLocation,
+}
+
+/// Where a little-endian float32 row-major tensor lies in a file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TensorLocation {
+    /// Byte offset from the start of the file.
+    pub offset: u64,
+    pub shape: Vec<u64>,
+}
+
+impl Manifest {
+    /// Parses manifest text. Bare `NaN` / `Infinity` / `-Infinity` (Python's `json.dump`)
+    /// are read as non-finite numbers; everything else must be strict JSON.
+    pub fn parse(text: &str) -> Result<Manifest, serde_json::Error> {
+        serde_json::from_str(&quote_non_finite(text))
+    }
+
+    /// The factor called `name`, with its index.
+    pub fn factor(&self, name: &str) -> Option<(usize, &FactorSpec)> {
+        self.factors.iter().enumerate().find(|(_, f)| f.name == name)
+    }
+}
+
+/// Rewrites the bare words `NaN`, `Infinity`, `-Infinity` outside strings as the strings
+/// `"NaN"`, `"Infinity"`, `"-Infinity"`, which [`lenient_floats`] understands.
+fn quote_non_finite(text: &str) -> String {
+    const WORDS: [&str; 3] = ["-Infinity", "Infinity", "NaN"];
+    let bytes = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut i = 0;
+    let mut copied_to = 0;
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if b == b'\\' {
+                escaped = true;
+            } else if b == b'"' {
+                in_string = false;
+            }
+            i += 1;
+            continue;
+        }
+        if b == b'"' {
+            in_string = true;
+            i += 1;
+            continue;
+        }
+        if let Some(word) = WORDS.iter().find(|w| bytes[i..].starts_with(w.as_bytes())) {
+            out.push_str(&text[copied_to..i]);
+            out.push('"');
+            out.push_str(word);
+            out.push('"');
+            i += word.len();
+            copied_to = i;
+            continue;
+        }
+        i += 1;
+    }
+    out.push_str(&text[copied_to..]);
+    out
+}
+
+/// A list of numbers where `"NaN"`, `"Infinity"`, `"-Infinity"` and `null` are accepted
+/// as non-finite values (rejected later by validation, with the field named).
+fn lenient_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<f32>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Num {
+        Number(f64),
+        Word(String),
+        Null(()),
+    }
+    let raw: Vec<Num> = Vec::deserialize(deserializer)?;
+    raw.into_iter()
+        .map(|n| match n {
+            Num::Number(v) => Ok(v as f32),
+            Num::Null(()) => Ok(f32::NAN),
+            Num::Word(w) => match w.as_str() {
+                "NaN" => Ok(f32::NAN),
+                "Infinity" => Ok(f32::INFINITY),
+                "-Infinity" => Ok(f32::NEG_INFINITY),
+                other => Err(serde::de::Error::custom(format!("expected a number, found the string {other:?}"))),
+            },
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoting_leaves_strings_alone() {
+        let s = r#"{"a": NaN, "b": "NaN \" Infinity", "c": [-Infinity, Infinity, 1.5]}"#;
+        assert_eq!(
+            quote_non_finite(s),
+            r#"{"a": "NaN", "b": "NaN \" Infinity", "c": ["-Infinity", "Infinity", 1.5]}"#
+        );
+    }
+
+    #[test]
+    fn lenient_floats_reads_python_words() {
+        #[derive(Deserialize)]
+        struct T {
+            #[serde(deserialize_with = "lenient_floats")]
+            v: Vec<f32>,
+        }
+        let t: T = serde_json::from_str(&quote_non_finite(r#"{"v": [1, NaN, -Infinity, null]}"#)).unwrap();
+        assert_eq!(t.v[0], 1.0);
+        assert!(t.v[1].is_nan());
+        assert_eq!(t.v[2], f32::NEG_INFINITY);
+        assert!(t.v[3].is_nan());
+    }
+}
