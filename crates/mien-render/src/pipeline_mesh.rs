@@ -1,0 +1,169 @@
+//! Bind-group layouts and the two render pipelines of `shaders/mesh.wgsl`.
+//!
+//! Group 0: frame uniform (camera, lights, wire style). Group 1: one mesh slot (slot
+//! uniform + six read-only storage buffers, pulled in the vertex stage). Group 2: the
+//! normal map and its sampler.
+//!
+//! Both pipelines draw triangle lists, counter-clockwise front faces, no culling (open
+//! scans are two-sided), into `Depth32Float` with depth cleared to 1 and `Less` tests
+//! (wgpu depth range 0..1, near = 0). The opaque pipeline writes depth; the overlay
+//! pipeline alpha-blends with depth test on and depth write off, and is drawn after the
+//! opaque primary.
+
+use crate::{RenderError, RendererOptions};
+
+/// Depth format of every target.
+pub(crate) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Storage buffers the vertex stage binds (indices, positions, normals, uvs, tangents,
+/// scalars).
+const VERTEX_STORAGE_BUFFERS: u32 = 6;
+
+pub(crate) struct MeshPipelines {
+    pub frame_layout: wgpu::BindGroupLayout,
+    pub slot_layout: wgpu::BindGroupLayout,
+    pub texture_layout: wgpu::BindGroupLayout,
+    pub opaque: wgpu::RenderPipeline,
+    pub overlay: wgpu::RenderPipeline,
+}
+
+fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::VERTEX,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: true },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl MeshPipelines {
+    pub(crate) fn new(device: &wgpu::Device, options: &RendererOptions) -> Result<Self, RenderError> {
+        let limits = device.limits();
+        if limits.max_storage_buffers_per_shader_stage < VERTEX_STORAGE_BUFFERS {
+            return Err(RenderError::Unsupported(format!(
+                "the mesh pipeline needs {VERTEX_STORAGE_BUFFERS} storage buffers in the vertex stage, the device allows {}",
+                limits.max_storage_buffers_per_shader_stage
+            )));
+        }
+        if !matches!(options.sample_count, 1 | 4) {
+            return Err(RenderError::Unsupported(format!(
+                "sample_count {} (use 1 or 4)",
+                options.sample_count
+            )));
+        }
+
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("mien frame"),
+            entries: &[uniform_entry(0)],
+        });
+        let slot_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("mien mesh slot"),
+            entries: &[
+                uniform_entry(0),
+                storage_entry(1),
+                storage_entry(2),
+                storage_entry(3),
+                storage_entry(4),
+                storage_entry(5),
+                storage_entry(6),
+            ],
+        });
+        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("mien normal map"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("mien mesh"),
+            bind_group_layouts: &[Some(&frame_layout), Some(&slot_layout), Some(&texture_layout)],
+            immediate_size: 0,
+        });
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("mesh.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/mesh.wgsl").into()),
+        });
+
+        let make = |label: &str, blend: Option<wgpu::BlendState>, depth_write: bool| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    strip_index_format: None,
+                    front_face: wgpu::FrontFace::Ccw,
+                    cull_mode: None,
+                    unclipped_depth: false,
+                    polygon_mode: wgpu::PolygonMode::Fill,
+                    conservative: false,
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(depth_write),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: wgpu::StencilState::default(),
+                    bias: wgpu::DepthBiasState::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: options.sample_count,
+                    mask: !0,
+                    alpha_to_coverage_enabled: false,
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: options.color_format,
+                        blend,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let opaque = make("mien mesh opaque", None, true);
+        let overlay = make("mien mesh overlay", Some(wgpu::BlendState::ALPHA_BLENDING), false);
+
+        Ok(Self { frame_layout, slot_layout, texture_layout, opaque, overlay })
+    }
+}
