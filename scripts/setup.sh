@@ -30,7 +30,10 @@ ORT_LIB="third_party/onnxruntime/lib/libonnxruntime.so.${ORT_VERSION}"
 
 # --- system packages (Debian/Ubuntu) ------------------------------------------------
 need_pkgs=(mesa-vulkan-drivers libvulkan1 libxkbcommon-x11-0 libx11-xcb1 libxcursor1 libxrandr2 libxi6 unzip)
-[ "$dev" = 1 ] && need_pkgs+=(xvfb xauth)
+if [ "$dev" = 1 ]; then
+  need_pkgs+=(xvfb xauth blender)      # window tests; Blender imports exported GLBs headless
+  command -v npm >/dev/null 2>&1 || need_pkgs+=(nodejs npm)   # the glTF validator
+fi
 missing=()
 if command -v dpkg-query >/dev/null 2>&1; then
   for p in "${need_pkgs[@]}"; do
@@ -91,6 +94,15 @@ if [ "$dev" = 1 ]; then
     .venv/bin/python -m pip install --quiet --upgrade pip
     .venv/bin/python -m pip install --quiet -r training/requirements.txt
     echo "$want" > "$stamp"
+  fi
+  # Khronos glTF validator (pinned in tools/gltf-validator/package-lock.json).
+  if [ ! -d tools/gltf-validator/node_modules/gltf-validator ]; then
+    if command -v npm >/dev/null 2>&1; then
+      say "installing the Khronos glTF validator (npm ci)"
+      npm ci --silent --no-audit --no-fund --prefix tools/gltf-validator >/dev/null
+    else
+      say "npm not found: the glTF export tests need Node.js and npm"
+    fi
   fi
 fi
 say "done"
