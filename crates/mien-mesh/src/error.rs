@@ -19,6 +19,12 @@ pub enum MeshError {
     UnsupportedFormat(String),
     #[error("the file is too large: {what} = {count} exceeds the limit of {limit}")]
     TooLarge { what: &'static str, count: u64, limit: u64 },
+    #[error("{what}: needs at least {needed} points, got {got}")]
+    TooFewPoints { what: &'static str, needed: usize, got: usize },
+    #[error("{what} and {other} have different lengths ({len} and {other_len})")]
+    LengthMismatch { what: &'static str, len: usize, other: &'static str, other_len: usize },
+    #[error("degenerate input: {0}")]
+    Degenerate(String),
     #[error("{0}")]
     Invalid(String),
 }

@@ -103,7 +103,38 @@ impl TriangleMesh {
         if let Some(i) = self.normals.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
             return Err(MeshError::NonFinite { what: "normal", index: i });
         }
+        if let Some(i) = self.tangents.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
+            return Err(MeshError::NonFinite { what: "tangent", index: i });
+        }
+        if let Some(i) = self.colors.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
+            return Err(MeshError::NonFinite { what: "color", index: i });
+        }
         Ok(())
+    }
+
+    /// Number of degenerate triangles: repeated indices, or an area below
+    /// `1e-12 · (longest edge)²` (zero-area slivers). Out-of-range indices count as
+    /// degenerate too (use [`TriangleMesh::validate`] to reject them).
+    pub fn count_degenerate_triangles(&self) -> usize {
+        self.triangles
+            .iter()
+            .filter(|t| {
+                if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                    return true;
+                }
+                let (Some(a), Some(b), Some(c)) = (
+                    self.positions.get(t[0] as usize),
+                    self.positions.get(t[1] as usize),
+                    self.positions.get(t[2] as usize),
+                ) else {
+                    return true;
+                };
+                let (a, b, c) = (a.as_dvec3(), b.as_dvec3(), c.as_dvec3());
+                let double_area = (b - a).cross(c - a).length();
+                let longest = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+                double_area <= 2e-12 * longest
+            })
+            .count()
     }
 
     /// Multiplies every position by `factor` (e.g. 10 to go from cm to mm).
