@@ -51,7 +51,7 @@ def main():
         expected = json.load(f)
 
     import numpy
-    if not hasattr(numpy, "bool"):
+    if "bool" not in vars(numpy):
         numpy.bool = bool  # Blender 3.4's glTF importer still uses it
     import bpy
 
@@ -90,9 +90,12 @@ def main():
           "first %s" % keys[:4] if keys == want else "got %s, expected %s" % (keys, want))
 
     if "dimensions_m" in expected:
-        # The importer turns glTF's +y up into Blender's +z up: (x, y, z) -> (x, -z, y).
-        d = ob.dimensions
-        gltf_dims = [d.x, d.z, d.y]
+        # The basis mesh's own vertices: ob.dimensions would include the shape keys that
+        # the imported animation drives at the current frame. The importer turns glTF's
+        # +y up into Blender's +z up, (x, y, z) -> (x, -z, y), so glTF's size is (x, z, y).
+        cos = [v.co for v in me.vertices]
+        size = [max(c[i] for c in cos) - min(c[i] for c in cos) for i in range(3)]
+        gltf_dims = [size[0], size[2], size[1]]
         tol = expected.get("dimensions_tolerance_m", 1e-4)
         ok = all(abs(a - b) <= tol for a, b in zip(gltf_dims, expected["dimensions_m"]))
         check("dimensions (m)", ok, "%s (expected %s)" % (

@@ -62,8 +62,11 @@ fn khronos_validator_reports_no_errors() {
         }
         assert_eq!(issues["numErrors"], 0, "{name}: validator errors:\n{stdout}");
         assert!(out.status.success(), "{name}: validate.mjs exited with {}", out.status);
-        assert_eq!(report["info"]["morphedPrimitivesCount"], 1, "{name}");
-        assert_eq!(report["info"]["animationCount"], 1, "{name}");
+        let info = &report["info"];
+        assert_eq!(info["hasMorphTargets"], true, "{name}");
+        assert_eq!(info["hasTextures"], true, "{name}");
+        assert_eq!(info["animationCount"], 1, "{name}");
+        assert_eq!(info["totalVertexCount"], mesh.vertex_count(), "{name}");
     }
 }
 
