@@ -13,7 +13,10 @@ error in mm^2). Samples can share one identity code (``identity_groups``: the th
 
 Speed: a model exposes ``reduced(vertex_count)``: an orthonormal basis Q of the span of its
 region rows, so the residual splits into a constant (outside span Q) plus a small k-dim
-problem; all iterations run on k-dim projections (k = 256 for a rank-256 vertex basis).
+problem; all iterations run on k-dim projections (k = 256 for a rank-256 vertex basis), and
+the normal equations of each half-step are built from the precomputed core Gram matrix
+(``_Normal``), never from per-sample design matrices. 1000 meshes x 30 iterations at 65/20
+take a few seconds per start on 2 cores.
 """
 
 from __future__ import annotations
@@ -64,6 +67,14 @@ class Reduced:
     lin_id: np.ndarray | None     # (k, d_id)
     lin_exp: np.ndarray | None    # (k, d_exp)
     vertex_count: int
+    gram: np.ndarray | None = None  # (d_id, d_exp, d_id, d_exp) = core^T core, computed if absent
+
+    def core_gram(self) -> np.ndarray:
+        if self.gram is not None:
+            return self.gram
+        k, d_id, d_exp = self.core.shape
+        cm = self.core.reshape(k, d_id * d_exp)
+        return (cm.T @ cm).reshape(d_id, d_exp, d_id, d_exp)
 
 
 class FittableModel(Protocol):
@@ -76,42 +87,61 @@ class FittableModel(Protocol):
     def reduced(self, vertex_count: int) -> Reduced: ...
 
 
-def _design(red: Reduced, other: np.ndarray, which: str) -> tuple[np.ndarray, np.ndarray]:
-    """A (B, k, d) and c (B, k) with g = A w + c for the code ``which`` given the other code."""
-    b = other.shape[0]
-    k = red.q.shape[1]
-    if which == "id":
-        a = np.einsum("kie,be->bki", red.core, other) if red.core is not None else 0.0
-        if red.lin_id is not None:
-            a = a + red.lin_id[None]
-        c = other @ red.lin_exp.T if red.lin_exp is not None else np.zeros((b, k))
-    else:
-        a = np.einsum("kie,bi->bke", red.core, other) if red.core is not None else 0.0
-        if red.lin_exp is not None:
-            a = a + red.lin_exp[None]
-        c = other @ red.lin_id.T if red.lin_id is not None else np.zeros((b, k))
-    a = np.broadcast_to(a, (b,) + np.shape(a)[-2:]) if np.ndim(a) == 2 else a
-    return np.asarray(a), c
+class _Normal:
+    """Normal equations of the two half-steps without forming per-sample design matrices:
+    with H = core^T core (precomputed) and YC = y^T core, A^T A and A^T y of either code are
+    small matrix products of the other code's outer product with H."""
+
+    def __init__(self, red: Reduced, y: np.ndarray):
+        self.y2 = (y * y).sum(axis=1)
+        if red.core is not None:
+            k, d_id, d_exp = red.core.shape
+            h = red.core_gram()
+            self.g_id = np.ascontiguousarray(h.transpose(0, 2, 1, 3).reshape(d_id * d_id, d_exp * d_exp))
+            self.g_exp = np.ascontiguousarray(h.transpose(1, 3, 0, 2).reshape(d_exp * d_exp, d_id * d_id))
+            self.yc = (y @ red.core.reshape(k, -1)).reshape(len(y), d_id, d_exp)
+            self.d = (d_id, d_exp)
+            self.core = True
+        else:
+            self.core = False
+            self.lii = red.lin_id.T @ red.lin_id
+            self.lee = red.lin_exp.T @ red.lin_exp
+            self.lie = red.lin_id.T @ red.lin_exp
+            self.yi = y @ red.lin_id
+            self.ye = y @ red.lin_exp
+
+    def id_step(self, w_exp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        b = len(w_exp)
+        if self.core:
+            d_id = self.d[0]
+            w2 = (w_exp[:, :, None] * w_exp[:, None, :]).reshape(b, -1)
+            return (w2 @ self.g_id.T).reshape(b, d_id, d_id), np.einsum("bie,be->bi", self.yc, w_exp)
+        return np.broadcast_to(self.lii, (b,) + self.lii.shape), self.yi - w_exp @ self.lie.T
+
+    def exp_step(self, w_id: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A^T A, A^T (y - c) and ||y - c||^2 for the expression code."""
+        b = len(w_id)
+        if self.core:
+            d_exp = self.d[1]
+            w2 = (w_id[:, :, None] * w_id[:, None, :]).reshape(b, -1)
+            return (w2 @ self.g_exp.T).reshape(b, d_exp, d_exp), np.einsum("bie,bi->be", self.yc, w_id), self.y2
+        rr = self.y2 - 2 * (w_id * self.yi).sum(1) + np.einsum("bi,ij,bj->b", w_id, self.lii, w_id)
+        return np.broadcast_to(self.lee, (b,) + self.lee.shape), self.ye - w_id @ self.lie, rr
 
 
-def _solve(a: np.ndarray, rhs: np.ndarray, prior: Prior, lam: float, groups: np.ndarray | None,
+def _solve(ata: np.ndarray, atb: np.ndarray, prior: Prior, lam: float, groups: np.ndarray | None,
            n_groups: int) -> np.ndarray:
-    """min_w ||A w - rhs||^2 / V' + lam ||(w - mu)/sd||^2 per sample or per group (V' folded in lam)."""
-    ata = np.einsum("bki,bkj->bij", a, a)
-    atb = np.einsum("bki,bk->bi", a, rhs)
+    """min_w ||A w - rhs||^2 + lam ||(w - mu)/sd||^2 per sample or per group, from A^T A, A^T rhs."""
     if groups is not None:
         g_ata = np.zeros((n_groups,) + ata.shape[1:])
         g_atb = np.zeros((n_groups, atb.shape[1]))
         np.add.at(g_ata, groups, ata)
         np.add.at(g_atb, groups, atb)
-        ata, atb = g_ata, g_atb
-        reg_scale = np.ones(n_groups)  # one prior term per group (one identity code)
-    else:
-        reg_scale = np.ones(ata.shape[0])
+        ata, atb = g_ata, g_atb            # one prior term per group (one identity code)
     p = 1.0 / prior.std ** 2
     d = ata.shape[1]
-    ata = ata + (lam * reg_scale)[:, None, None] * np.diag(p)[None]
-    atb = atb + (lam * reg_scale)[:, None] * (p * prior.mean)[None]
+    ata = ata + lam * np.diag(p)[None]
+    atb = atb + lam * (p * prior.mean)[None]
     # tiny ridge for rank-deficient designs (e.g. a zero code on the other side)
     ata = ata + 1e-12 * np.trace(ata, axis1=1, axis2=2)[:, None, None] / d * np.eye(d)[None]
     w = np.linalg.solve(ata, atb[..., None])[..., 0]
@@ -212,16 +242,17 @@ def _kronecker_start(model: FittableModel, red: Reduced, y: np.ndarray, groups, 
 def _als(model, red, y, const, v, reg_weight, n_iter, tol, w_id, w_exp, groups, n_groups) -> FitResult:
     b = len(y)
     lam = float(reg_weight) * v
+    ne = _Normal(red, y)
     prev = np.inf
     it = 0
     obj = np.full(b, np.inf)
     for it in range(1, n_iter + 1):
-        a, c = _design(red, w_exp, "id")
-        w_id = _solve(a, y - c, model.prior_id, lam, groups, n_groups)
-        a, c = _design(red, w_id, "exp")
-        w_exp = _solve(a, y - c, model.prior_exp, lam, None, 0)
-        r = np.einsum("bke,be->bk", a, w_exp) + c - y
-        data = ((r * r).sum(axis=1) + const) / v
+        ata, atb = ne.id_step(w_exp)
+        w_id = _solve(ata, atb, model.prior_id, lam, groups, n_groups)
+        ata, atb, rr = ne.exp_step(w_id)
+        w_exp = _solve(ata, atb, model.prior_exp, lam, None, 0)
+        resid = np.einsum("bi,bij,bj->b", w_exp, ata, w_exp) - 2 * (w_exp * atb).sum(1) + rr
+        data = (np.maximum(resid, 0.0) + const) / v
         reg = (((w_id - model.prior_id.mean) / model.prior_id.std) ** 2).sum(1) + \
               (((w_exp - model.prior_exp.mean) / model.prior_exp.std) ** 2).sum(1)
         obj = data + reg_weight * reg

@@ -74,7 +74,10 @@ class MultilinearModel:
         else:
             q, r = np.linalg.qr(self.basis[:rows])
             core = np.tensordot(r, self.core, axes=(1, 0))
-        red = Reduced(q=q, mean=self.mean[:key].reshape(-1), core=core, lin_id=None, lin_exp=None, vertex_count=key)
+        cm = core.reshape(core.shape[0], -1)
+        gram = (cm.T @ cm).reshape(self.d_id, self.d_exp, self.d_id, self.d_exp)
+        red = Reduced(q=q, mean=self.mean[:key].reshape(-1), core=core, lin_id=None, lin_exp=None, vertex_count=key,
+                      gram=gram)
         self._reduced_cache[key] = red
         return red
 

@@ -119,8 +119,7 @@ def run_baselines(corpus, *, config: BaselineConfig = BaselineConfig(), sweep: t
             g = generalization(m, vertices=xt, eval_vertex_count=ev, reg_weight=lam, n_iter=30)
             rec[f"generalization_median_mm_reg{lam:g}"] = g.median_mm
             rec[f"generalization_mean_mm_reg{lam:g}"] = g.mean_mm
-        per_kind = {}
-        g = generalization(m, vertices=xt, eval_vertex_count=ev, reg_weight=reg_weight, n_iter=30)
+        per_kind = {}          # g: the fit with the prior
         for kd in ("tensor", "arkit", "viseme", "mixture"):
             sel = corpus.kind[test] == kd
             if sel.any():

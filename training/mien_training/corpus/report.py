@@ -125,6 +125,13 @@ def write_report(corpus, *, baselines: dict | None, out: Path, commands: list[st
       f"{cfg.samples.extra_mixtures_per_identity} mixtures: an incomplete, partly labelled tensor. Identity codes "
       "N(0, I) over the 100 ICT modes; split by identity with fixed seeds (`SplitConfig`).")
     a("")
+    tr = corpus.split == "train"
+    lab = corpus.expression_label[tr]
+    cnt = np.bincount(lab[lab >= 0], minlength=len(corpus.expression_names))
+    groups = {"tensor": cnt[:25], "arkit": cnt[25:78], "viseme": cnt[78:]}
+    a("Train samples per label: " + "; ".join(f"{k} labels {v.min()}-{v.max()} each" for k, v in groups.items())
+      + f"; unlabelled train samples {int((lab < 0).sum())}.")
+    a("")
     a("## Timings")
     a("")
     a("| step | seconds |")
@@ -135,7 +142,7 @@ def write_report(corpus, *, baselines: dict | None, out: Path, commands: list[st
     a("")
     a(f"Deformation transfer: {tm['transfer_s'] / sz['identities']:.2f} s per identity (one sparse LU of the "
       f"{s['transfer']['domain_vertices'] - s['transfer']['pinned_vertices']}-unknown Poisson system + one solve "
-      "with 159 right-hand sides). A cached corpus loads in about a second.")
+      "with 159 right-hand sides). A cached corpus loads in about 2 s.")
     a("")
     a("## Template")
     a("")
@@ -273,6 +280,22 @@ def write_report(corpus, *, baselines: dict | None, out: Path, commands: list[st
         for name, m in b["models"].items():
             pk = m["generalization_per_kind_median_of_sample_medians_mm"]
             a(f"| {name} | " + " | ".join(f"{pk[k]:.3f}" for k in kinds) + " |")
+        a("")
+        ms = b["models"]
+        lam = b["reg_weight"]
+        a(f"Reading: the identity x expression interaction the transfer creates is real but small (about "
+          f"{it['overall_emotion_mean_mm']:.2f} mm mean on the emotions, 10-14 % of the expression deltas), so the "
+          f"additive linear model with {r['identity']} + {r['expression']} codes is a strong baseline on "
+          f"generalisation ({ms['linear']['generalization_median_mm_reg0']:.3f} vs "
+          f"{ms['hosvd']['generalization_median_mm_reg0']:.3f} mm for HOSVD without prior), while the multilinear "
+          f"models transfer expressions closer to the ground truth ({ms['hosvd']['transfer_gt_median_mm']:.3f} vs "
+          f"{ms['linear']['transfer_gt_median_mm']:.3f} mm): they model the identity-dependence of the deltas that "
+          "an additive model cannot. HOOI changes HOSVD only in the fourth decimal at these ranks (it stops after "
+          f"{ms['hooi'].get('iterations', '?')} sweeps). Vertex rank 256 costs "
+          f"{b['vertex_rank_sweep'][3]['rms_vertex_error_mm'] - b['vertex_rank_sweep'][-1]['rms_vertex_error_mm']:.4f} mm "
+          "RMS over the uncompressed vertex mode (rank 1300 = 65 x 20, the most the core can use) and 128 costs "
+          f"{b['vertex_rank_sweep'][2]['rms_vertex_error_mm'] - b['vertex_rank_sweep'][-1]['rms_vertex_error_mm']:.4f} mm, "
+          "so 256 is lossless in practice at a fifth of the parameters.")
         a("")
         a(f"Fitting times: HOSVD {b['hosvd_s']:.1f} s, HOOI {b['hooi_s']:.1f} s "
           f"({b['models']['hooi'].get('iterations', '?')} sweeps), linear {b['linear_s']:.1f} s; evaluation "
