@@ -9,7 +9,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use glam::{DQuat, DVec3, Vec3};
 use mien_mesh::procedural::face_like;
 use mien_mesh::{
-    Bvh, IcpOptions, IcpTarget, IcpWorkspace, LoadOptions, PlyWriteOptions, RigidTransform, icp_point_to_plane, load_mesh,
+    Bvh, IcpOptions, IcpTarget, IcpWorkspace, LoadOptions, PlyWriteOptions, RigidTransform,
+    icp_point_to_plane, load_mesh,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -71,12 +72,30 @@ fn icp_iteration(c: &mut Criterion) {
         DQuat::from_axis_angle(DVec3::new(0.2, 1.0, 0.1).normalize(), 2f64.to_radians()),
         DVec3::new(1.5, 0.0, 0.5),
     );
-    let source: Vec<Vec3> = face_like(173).positions.iter().map(|&p| motion.apply(p)).collect();
-    let options = IcpOptions { max_iterations: 1, point_to_point_iterations: 0, ..IcpOptions::default() };
+    let source: Vec<Vec3> = face_like(173)
+        .positions
+        .iter()
+        .map(|&p| motion.apply(p))
+        .collect();
+    let options = IcpOptions {
+        max_iterations: 1,
+        point_to_point_iterations: 0,
+        ..IcpOptions::default()
+    };
     let mut ws = IcpWorkspace::with_capacity(source.len());
     c.bench_function("icp_one_point_to_plane_iteration_30k_points", |bench| {
         bench.iter(|| {
-            black_box(icp_point_to_plane(&icp_target, &source, None, &RigidTransform::IDENTITY, &options, &mut ws).unwrap())
+            black_box(
+                icp_point_to_plane(
+                    &icp_target,
+                    &source,
+                    None,
+                    &RigidTransform::IDENTITY,
+                    &options,
+                    &mut ws,
+                )
+                .unwrap(),
+            )
         })
     });
 }

@@ -87,14 +87,23 @@ impl Bvh {
             return Err(MeshError::Empty);
         }
         if u32::try_from(triangles.len()).is_err() {
-            return Err(MeshError::TooLarge { what: "BVH triangles", count: triangles.len() as u64, limit: u64::from(u32::MAX) });
+            return Err(MeshError::TooLarge {
+                what: "BVH triangles",
+                count: triangles.len() as u64,
+                limit: u64::from(u32::MAX),
+            });
         }
         let mut items = Vec::with_capacity(triangles.len());
         for (t, tri) in triangles.iter().enumerate() {
             let c = fetch_corners(positions, tri, t)?;
             let min = c[0].min(c[1]).min(c[2]);
             let max = c[0].max(c[1]).max(c[2]);
-            items.push(BuildTriangle { min, max, centroid: (c[0] + c[1] + c[2]) / 3.0, id: t as u32 });
+            items.push(BuildTriangle {
+                min,
+                max,
+                centroid: (c[0] + c[1] + c[2]) / 3.0,
+                id: t as u32,
+            });
         }
         let mut nodes = Vec::with_capacity(2 * triangles.len() / MAX_LEAF_TRIANGLES + 1);
         build_node(&mut items, 0, 0, &mut nodes);
@@ -106,7 +115,11 @@ impl Bvh {
             vertex_count: positions.len(),
         };
         for &id in &bvh.triangle_ids {
-            bvh.corners.push(fetch_corners(positions, &triangles[id as usize], id as usize)?);
+            bvh.corners.push(fetch_corners(
+                positions,
+                &triangles[id as usize],
+                id as usize,
+            )?);
         }
         Ok(bvh)
     }
@@ -129,7 +142,10 @@ impl Bvh {
             });
         }
         for (slot, &id) in self.corners.iter_mut().zip(&self.triangle_ids) {
-            let tri = self.triangles.get(id as usize).ok_or_else(|| MeshError::Invalid("BVH is corrupt".into()))?;
+            let tri = self
+                .triangles
+                .get(id as usize)
+                .ok_or_else(|| MeshError::Invalid("BVH is corrupt".into()))?;
             *slot = fetch_corners(positions, tri, id as usize)?;
         }
         // Children always follow their parent, so a reverse sweep sees children first.
@@ -146,7 +162,10 @@ impl Bvh {
                 }
                 (min, max)
             } else {
-                let (l, r) = (self.nodes.get(i + 1), self.nodes.get(node.right_or_first as usize));
+                let (l, r) = (
+                    self.nodes.get(i + 1),
+                    self.nodes.get(node.right_or_first as usize),
+                );
                 match (l, r) {
                     (Some(l), Some(r)) => (l.min.min(r.min), l.max.max(r.max)),
                     _ => return Err(MeshError::Invalid("BVH is corrupt".into())),
@@ -170,7 +189,16 @@ impl Bvh {
 
     /// Bounds of the whole mesh.
     pub fn bounds(&self) -> Aabb {
-        self.nodes.first().map_or(Aabb { min: Vec3::ZERO, max: Vec3::ZERO }, |n| Aabb { min: n.min, max: n.max })
+        self.nodes.first().map_or(
+            Aabb {
+                min: Vec3::ZERO,
+                max: Vec3::ZERO,
+            },
+            |n| Aabb {
+                min: n.min,
+                max: n.max,
+            },
+        )
     }
 
     /// Maximum depth of the built tree (root = 0).
@@ -182,7 +210,9 @@ impl Bvh {
             len -= 1;
             let (i, d) = stack[len];
             max_depth = max_depth.max(d);
-            let Some(node) = self.nodes.get(i as usize) else { continue };
+            let Some(node) = self.nodes.get(i as usize) else {
+                continue;
+            };
             if !node.is_leaf() && len + 2 <= TRAVERSAL_STACK_SIZE {
                 stack[len] = (i + 1, d + 1);
                 stack[len + 1] = (node.right_or_first, d + 1);
@@ -199,9 +229,16 @@ fn fetch_corners(positions: &[Vec3], tri: &[u32; 3], t: usize) -> Result<[Vec3; 
     for (slot, &v) in out.iter_mut().zip(tri) {
         let p = *positions
             .get(v as usize)
-            .ok_or(MeshError::IndexOutOfRange { triangle: t, index: u64::from(v), vertex_count: n })?;
+            .ok_or(MeshError::IndexOutOfRange {
+                triangle: t,
+                index: u64::from(v),
+                vertex_count: n,
+            })?;
         if !p.is_finite() {
-            return Err(MeshError::NonFinite { what: "position", index: v as usize });
+            return Err(MeshError::NonFinite {
+                what: "position",
+                index: v as usize,
+            });
         }
         *slot = p;
     }
@@ -209,7 +246,12 @@ fn fetch_corners(positions: &[Vec3], tri: &[u32; 3], t: usize) -> Result<[Vec3; 
 }
 
 /// Builds the subtree over `items` (which it reorders) and returns its node index.
-fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &mut Vec<BvhNode>) -> usize {
+fn build_node(
+    items: &mut [BuildTriangle],
+    first: usize,
+    depth: usize,
+    nodes: &mut Vec<BvhNode>,
+) -> usize {
     let mut min = Vec3::splat(f32::INFINITY);
     let mut max = Vec3::splat(f32::NEG_INFINITY);
     let mut cmin = Vec3::splat(f32::INFINITY);
@@ -221,7 +263,12 @@ fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &m
         cmax = cmax.max(it.centroid);
     }
     let index = nodes.len();
-    nodes.push(BvhNode { min, max, right_or_first: first as u32, count: items.len() as u32 });
+    nodes.push(BvhNode {
+        min,
+        max,
+        right_or_first: first as u32,
+        count: items.len() as u32,
+    });
     if items.len() <= MAX_LEAF_TRIANGLES || depth >= MAX_DEPTH {
         return index;
     }
@@ -242,7 +289,8 @@ fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &m
     let mut bin_count = [0usize; SAH_BINS];
     let mut bin_min = [Vec3::splat(f32::INFINITY); SAH_BINS];
     let mut bin_max = [Vec3::splat(f32::NEG_INFINITY); SAH_BINS];
-    let bin_of = |c: f32| -> usize { (((c - lo) / span * SAH_BINS as f32) as usize).min(SAH_BINS - 1) };
+    let bin_of =
+        |c: f32| -> usize { (((c - lo) / span * SAH_BINS as f32) as usize).min(SAH_BINS - 1) };
     for it in items.iter() {
         let b = bin_of(it.centroid[axis]);
         bin_count[b] += 1;
@@ -252,7 +300,11 @@ fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &m
     // Sweep from the right to get the cost of each right part.
     let mut right_area = [0.0f32; SAH_BINS];
     let mut right_count = [0usize; SAH_BINS];
-    let (mut rmin, mut rmax, mut rc) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0usize);
+    let (mut rmin, mut rmax, mut rc) = (
+        Vec3::splat(f32::INFINITY),
+        Vec3::splat(f32::NEG_INFINITY),
+        0usize,
+    );
     for b in (1..SAH_BINS).rev() {
         rmin = rmin.min(bin_min[b]);
         rmax = rmax.max(bin_max[b]);
@@ -260,7 +312,11 @@ fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &m
         right_area[b] = surface_area(rmin, rmax);
         right_count[b] = rc;
     }
-    let (mut lmin, mut lmax, mut lc) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY), 0usize);
+    let (mut lmin, mut lmax, mut lc) = (
+        Vec3::splat(f32::INFINITY),
+        Vec3::splat(f32::NEG_INFINITY),
+        0usize,
+    );
     let mut best = (f32::INFINITY, 0usize);
     for split in 1..SAH_BINS {
         lmin = lmin.min(bin_min[split - 1]);
@@ -269,7 +325,8 @@ fn build_node(items: &mut [BuildTriangle], first: usize, depth: usize, nodes: &m
         if lc == 0 || right_count[split] == 0 {
             continue;
         }
-        let cost = surface_area(lmin, lmax) * lc as f32 + right_area[split] * right_count[split] as f32;
+        let cost =
+            surface_area(lmin, lmax) * lc as f32 + right_area[split] * right_count[split] as f32;
         if cost < best.0 {
             best = (cost, split);
         }
@@ -343,6 +400,9 @@ mod tests {
         let bvh = Bvh::build(&p, &tris).unwrap();
         assert_eq!(bvh.triangle_count(), 100);
         let bad = [Vec3::ZERO, Vec3::NAN, Vec3::X];
-        assert!(matches!(Bvh::build(&bad, &[[0, 1, 2]]), Err(MeshError::NonFinite { index: 1, .. })));
+        assert!(matches!(
+            Bvh::build(&bad, &[[0, 1, 2]]),
+            Err(MeshError::NonFinite { index: 1, .. })
+        ));
     }
 }

@@ -10,10 +10,13 @@ pub fn solve_spd<const N: usize>(a: &[[f64; N]; N], b: &[f64; N]) -> Option<[f64
     let mut l = [[0.0_f64; N]; N];
     for i in 0..N {
         for j in 0..=i {
-            let mut sum = a[i][j];
-            for k in 0..j {
-                sum -= l[i][k] * l[j][k];
-            }
+            let (li, lj) = (&l[i], &l[j]);
+            let sum = a[i][j]
+                - li[..j]
+                    .iter()
+                    .zip(&lj[..j])
+                    .map(|(x, y)| x * y)
+                    .sum::<f64>();
             if i == j {
                 if sum <= 0.0 || !sum.is_finite() {
                     return None;

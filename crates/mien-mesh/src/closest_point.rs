@@ -150,14 +150,19 @@ impl Bvh {
         let mut len = 1usize;
         while len > 0 {
             len -= 1;
-            let Some(node) = self.nodes.get(stack[len] as usize) else { continue };
+            let Some(node) = self.nodes.get(stack[len] as usize) else {
+                continue;
+            };
             if node.distance_sq(query) > best_d2 {
                 continue;
             }
             if node.is_leaf() {
                 let start = node.right_or_first as usize;
                 let end = start + node.count as usize;
-                let (Some(corners), Some(ids)) = (self.corners.get(start..end), self.triangle_ids.get(start..end)) else {
+                let (Some(corners), Some(ids)) = (
+                    self.corners.get(start..end),
+                    self.triangle_ids.get(start..end),
+                ) else {
                     continue;
                 };
                 for (c, &id) in corners.iter().zip(ids) {
@@ -165,16 +170,31 @@ impl Bvh {
                     let d2 = (point - query).length_squared();
                     if d2 <= best_d2 && best.is_none_or(|b| d2 < b.distance_sq) {
                         best_d2 = d2;
-                        best = Some(ClosestHit { point, triangle: id, barycentric, distance_sq: d2 });
+                        best = Some(ClosestHit {
+                            point,
+                            triangle: id,
+                            barycentric,
+                            distance_sq: d2,
+                        });
                     }
                 }
                 continue;
             }
             let left = stack[len] + 1;
             let right = node.right_or_first;
-            let dl = self.nodes.get(left as usize).map_or(f32::INFINITY, |n| n.distance_sq(query));
-            let dr = self.nodes.get(right as usize).map_or(f32::INFINITY, |n| n.distance_sq(query));
-            let (near, d_near, far, d_far) = if dl <= dr { (left, dl, right, dr) } else { (right, dr, left, dl) };
+            let dl = self
+                .nodes
+                .get(left as usize)
+                .map_or(f32::INFINITY, |n| n.distance_sq(query));
+            let dr = self
+                .nodes
+                .get(right as usize)
+                .map_or(f32::INFINITY, |n| n.distance_sq(query));
+            let (near, d_near, far, d_far) = if dl <= dr {
+                (left, dl, right, dr)
+            } else {
+                (right, dr, left, dl)
+            };
             if len + 2 > TRAVERSAL_STACK_SIZE {
                 // Unreachable: the build bounds the depth below the stack size.
                 return self.closest_point_brute_force(query, max_distance);
@@ -203,7 +223,12 @@ impl Bvh {
             let d2 = (point - query).length_squared();
             if d2 <= best_d2 && best.is_none_or(|b| d2 < b.distance_sq) {
                 best_d2 = d2;
-                best = Some(ClosestHit { point, triangle: id, barycentric, distance_sq: d2 });
+                best = Some(ClosestHit {
+                    point,
+                    triangle: id,
+                    barycentric,
+                    distance_sq: d2,
+                });
             }
         }
         best
@@ -234,7 +259,8 @@ mod tests {
         let (p, bc) = closest_point_on_triangle(Vec3::ONE, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
         assert_eq!(p, Vec3::ZERO);
         assert!(bc.is_finite());
-        let (p, bc) = closest_point_on_triangle(Vec3::new(0.5, 1.0, 0.0), Vec3::ZERO, Vec3::X, Vec3::X * 2.0);
+        let (p, bc) =
+            closest_point_on_triangle(Vec3::new(0.5, 1.0, 0.0), Vec3::ZERO, Vec3::X, Vec3::X * 2.0);
         assert!((p - Vec3::new(0.5, 0.0, 0.0)).length() < 1e-6, "{p}");
         assert!(bc.is_finite());
     }

@@ -36,7 +36,10 @@ pub struct CotanOptions {
 
 impl Default for CotanOptions {
     fn default() -> Self {
-        Self { degenerate_area_ratio: 1e-12, max_abs_cotangent: 1e5 }
+        Self {
+            degenerate_area_ratio: 1e-12,
+            max_abs_cotangent: 1e5,
+        }
     }
 }
 
@@ -54,7 +57,11 @@ pub struct CotanLaplacian {
 }
 
 /// Builds the stiffness matrix and lumped mass (see the module documentation).
-pub fn cotan_laplacian(positions: &[Vec3], triangles: &[[u32; 3]], options: &CotanOptions) -> Result<CotanLaplacian, MeshError> {
+pub fn cotan_laplacian(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    options: &CotanOptions,
+) -> Result<CotanLaplacian, MeshError> {
     let n = positions.len();
     if n == 0 || triangles.is_empty() {
         return Err(MeshError::Empty);
@@ -68,9 +75,16 @@ pub fn cotan_laplacian(positions: &[Vec3], triangles: &[[u32; 3]], options: &Cot
         let mut p = [DVec3::ZERO; 3];
         for k in 0..3 {
             let v = tri[k] as usize;
-            let pos = positions.get(v).ok_or(MeshError::IndexOutOfRange { triangle: t, index: u64::from(tri[k]), vertex_count: n })?;
+            let pos = positions.get(v).ok_or(MeshError::IndexOutOfRange {
+                triangle: t,
+                index: u64::from(tri[k]),
+                vertex_count: n,
+            })?;
             if !pos.is_finite() {
-                return Err(MeshError::NonFinite { what: "position", index: v });
+                return Err(MeshError::NonFinite {
+                    what: "position",
+                    index: v,
+                });
             }
             idx[k] = v;
             p[k] = pos.as_dvec3();
@@ -80,7 +94,10 @@ pub fn cotan_laplacian(positions: &[Vec3], triangles: &[[u32; 3]], options: &Cot
             continue;
         }
         let double_area = (p[1] - p[0]).cross(p[2] - p[0]).length();
-        let longest_sq = (p[1] - p[0]).length_squared().max((p[2] - p[1]).length_squared()).max((p[0] - p[2]).length_squared());
+        let longest_sq = (p[1] - p[0])
+            .length_squared()
+            .max((p[2] - p[1]).length_squared())
+            .max((p[0] - p[2]).length_squared());
         if double_area <= 2.0 * options.degenerate_area_ratio * longest_sq {
             degenerate_triangles += 1;
             continue;
@@ -115,7 +132,12 @@ pub fn cotan_laplacian(positions: &[Vec3], triangles: &[[u32; 3]], options: &Cot
     }
     let stiffness = SparseColMat::try_new_from_triplets(n, n, &triplets)
         .map_err(|e| MeshError::Invalid(format!("cannot assemble the cotangent matrix: {e:?}")))?;
-    Ok(CotanLaplacian { stiffness, mass, degenerate_triangles, clamped_triangles })
+    Ok(CotanLaplacian {
+        stiffness,
+        mass,
+        degenerate_triangles,
+        clamped_triangles,
+    })
 }
 
 impl CotanLaplacian {
@@ -128,7 +150,12 @@ impl CotanLaplacian {
     pub fn apply_stiffness(&self, x: &[f64], out: &mut [f64]) -> Result<(), MeshError> {
         let n = self.vertex_count();
         if x.len() != n || out.len() != n {
-            return Err(MeshError::LengthMismatch { what: "vector", len: x.len().min(out.len()), other: "Laplacian", other_len: n });
+            return Err(MeshError::LengthMismatch {
+                what: "vector",
+                len: x.len().min(out.len()),
+                other: "Laplacian",
+                other_len: n,
+            });
         }
         out.fill(0.0);
         let c = self.stiffness.as_ref();
@@ -146,8 +173,14 @@ impl CotanLaplacian {
     /// The diagonal lumped mass matrix `M` as a sparse matrix.
     pub fn mass_matrix(&self) -> Result<SparseColMat<usize, f64>, MeshError> {
         let n = self.vertex_count();
-        let triplets: Vec<_> = self.mass.iter().enumerate().map(|(i, &m)| Triplet::new(i, i, m)).collect();
-        SparseColMat::try_new_from_triplets(n, n, &triplets).map_err(|e| MeshError::Invalid(format!("cannot assemble the mass matrix: {e:?}")))
+        let triplets: Vec<_> = self
+            .mass
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| Triplet::new(i, i, m))
+            .collect();
+        SparseColMat::try_new_from_triplets(n, n, &triplets)
+            .map_err(|e| MeshError::Invalid(format!("cannot assemble the mass matrix: {e:?}")))
     }
 
     /// `L = −M⁻¹ C`, the (negative semi-definite) Laplace–Beltrami matrix in mm⁻².
@@ -161,7 +194,8 @@ impl CotanLaplacian {
                 triplets.push(Triplet::new(t.row, t.col, -*t.val / m));
             }
         }
-        SparseColMat::try_new_from_triplets(n, n, &triplets).map_err(|e| MeshError::Invalid(format!("cannot assemble the Laplacian: {e:?}")))
+        SparseColMat::try_new_from_triplets(n, n, &triplets)
+            .map_err(|e| MeshError::Invalid(format!("cannot assemble the Laplacian: {e:?}")))
     }
 }
 
@@ -183,7 +217,13 @@ mod tests {
 
     #[test]
     fn degenerate_triangles_do_not_produce_nan() {
-        let p = [Vec3::ZERO, Vec3::X, Vec3::X * 2.0, Vec3::new(1.0, 1e-7, 0.0), Vec3::Y];
+        let p = [
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::X * 2.0,
+            Vec3::new(1.0, 1e-7, 0.0),
+            Vec3::Y,
+        ];
         let tris = [[0, 1, 2], [0, 0, 1], [0, 2, 3], [0, 1, 4]];
         let l = cotan_laplacian(&p, &tris, &CotanOptions::default()).unwrap();
         assert!(l.stiffness.val().iter().all(|v| v.is_finite()));

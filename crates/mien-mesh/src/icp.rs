@@ -174,8 +174,14 @@ fn find_pairs(
     let mut sum_sq_distance = 0.0;
     for (i, &s) in source.iter().enumerate() {
         let p = target_from_source.apply(s);
-        let Some(hit) = target.bvh.closest_point_within(p, options.max_distance_mm) else { continue };
-        let n = target.face_normals.get(hit.triangle as usize).copied().unwrap_or(Vec3::Z);
+        let Some(hit) = target.bvh.closest_point_within(p, options.max_distance_mm) else {
+            continue;
+        };
+        let n = target
+            .face_normals
+            .get(hit.triangle as usize)
+            .copied()
+            .unwrap_or(Vec3::Z);
         if let (Some(limit), Some(normals)) = (cos_limit, source_normals)
             && let Some(&sn) = normals.get(i)
             && target_from_source.apply_to_direction(sn).dot(n) < limit
@@ -187,7 +193,10 @@ fn find_pairs(
         ws.normal.push(n);
         sum_sq_distance += f64::from(hit.distance_sq);
     }
-    Pairs { count: ws.source.len(), sum_sq_distance }
+    Pairs {
+        count: ws.source.len(),
+        sum_sq_distance,
+    }
 }
 
 /// One linearised point-to-plane step; returns the update and a bound on how far it moves
@@ -238,7 +247,11 @@ fn point_to_plane_step<const N: usize>(ws: &IcpWorkspace) -> Option<(RigidTransf
         return None;
     }
     // x ↦ c + s R (x − c) + t
-    let update = RigidTransform { rotation, translation: centroid + t - scale * (rotation * centroid), scale };
+    let update = RigidTransform {
+        rotation,
+        translation: centroid + t - scale * (rotation * centroid),
+        scale,
+    };
     let moved = t.length() + (omega.length() + sigma.abs()) * radius;
     Some((update, moved))
 }
@@ -262,10 +275,18 @@ pub fn icp_point_to_plane(
     if let Some(n) = source_normals
         && n.len() != source.len()
     {
-        return Err(MeshError::LengthMismatch { what: "source", len: source.len(), other: "source normals", other_len: n.len() });
+        return Err(MeshError::LengthMismatch {
+            what: "source",
+            len: source.len(),
+            other: "source normals",
+            other_len: n.len(),
+        });
     }
     if let Some(i) = source.iter().position(|p| !p.is_finite()) {
-        return Err(MeshError::NonFinite { what: "source point", index: i });
+        return Err(MeshError::NonFinite {
+            what: "source point",
+            index: i,
+        });
     }
     if workspace.source.capacity() < source.len() {
         workspace.reserve(source.len());
@@ -275,13 +296,22 @@ pub fn icp_point_to_plane(
     let mut stop = IcpStop::MaxIterations;
     let mut iterations = 0;
     while iterations < options.max_iterations {
-        let pairs = find_pairs(target, source, source_normals, &transform, options, workspace);
+        let pairs = find_pairs(
+            target,
+            source,
+            source_normals,
+            &transform,
+            options,
+            workspace,
+        );
         if pairs.count < min_inliers {
             stop = IcpStop::TooFewInliers;
             break;
         }
         let step = if iterations < options.point_to_point_iterations {
-            let kabsch_options = KabschOptions { allow_scale: options.allow_scale };
+            let kabsch_options = KabschOptions {
+                allow_scale: options.allow_scale,
+            };
             match kabsch(&workspace.source, &workspace.target, None, &kabsch_options) {
                 Ok(k) => {
                     let u = k.target_from_source;
@@ -310,8 +340,19 @@ pub fn icp_point_to_plane(
             break;
         }
     }
-    let pairs = find_pairs(target, source, source_normals, &transform, options, workspace);
-    let rmse = if pairs.count > 0 { (pairs.sum_sq_distance / pairs.count as f64).sqrt() } else { f64::INFINITY };
+    let pairs = find_pairs(
+        target,
+        source,
+        source_normals,
+        &transform,
+        options,
+        workspace,
+    );
+    let rmse = if pairs.count > 0 {
+        (pairs.sum_sq_distance / pairs.count as f64).sqrt()
+    } else {
+        f64::INFINITY
+    };
     Ok(IcpResult {
         converged: stop == IcpStop::Converged,
         stop,

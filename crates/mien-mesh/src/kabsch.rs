@@ -19,9 +19,9 @@
 
 use glam::{DMat3, DQuat, DVec3, Vec3};
 
+use crate::MeshError;
 use crate::rigid_transform::RigidTransform;
 use crate::svd3::svd3;
-use crate::MeshError;
 
 /// Options of [`kabsch`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -54,17 +54,35 @@ pub fn kabsch(
 ) -> Result<KabschResult, MeshError> {
     let n = source.len();
     if target.len() != n {
-        return Err(MeshError::LengthMismatch { what: "source", len: n, other: "target", other_len: target.len() });
+        return Err(MeshError::LengthMismatch {
+            what: "source",
+            len: n,
+            other: "target",
+            other_len: target.len(),
+        });
     }
     if let Some(w) = weights
         && w.len() != n
     {
-        return Err(MeshError::LengthMismatch { what: "source", len: n, other: "weights", other_len: w.len() });
+        return Err(MeshError::LengthMismatch {
+            what: "source",
+            len: n,
+            other: "weights",
+            other_len: w.len(),
+        });
     }
     if n < 3 {
-        return Err(MeshError::TooFewPoints { what: "Kabsch alignment", needed: 3, got: n });
+        return Err(MeshError::TooFewPoints {
+            what: "Kabsch alignment",
+            needed: 3,
+            got: n,
+        });
     }
-    let weight = |i: usize| -> f64 { weights.and_then(|w| w.get(i)).map_or(1.0, |&w| f64::from(w)) };
+    let weight = |i: usize| -> f64 {
+        weights
+            .and_then(|w| w.get(i))
+            .map_or(1.0, |&w| f64::from(w))
+    };
 
     // Pass 1: centroids.
     let mut total = 0.0_f64;
@@ -73,21 +91,32 @@ pub fn kabsch(
     for i in 0..n {
         let w = weight(i);
         if !w.is_finite() || w < 0.0 {
-            return Err(MeshError::NonFinite { what: "weight (negative or non-finite)", index: i });
+            return Err(MeshError::NonFinite {
+                what: "weight (negative or non-finite)",
+                index: i,
+            });
         }
         let (p, q) = (source[i].as_dvec3(), target[i].as_dvec3());
         if !p.is_finite() {
-            return Err(MeshError::NonFinite { what: "source point", index: i });
+            return Err(MeshError::NonFinite {
+                what: "source point",
+                index: i,
+            });
         }
         if !q.is_finite() {
-            return Err(MeshError::NonFinite { what: "target point", index: i });
+            return Err(MeshError::NonFinite {
+                what: "target point",
+                index: i,
+            });
         }
         total += w;
         p_sum += w * p;
         q_sum += w * q;
     }
     if total <= 0.0 {
-        return Err(MeshError::Degenerate("Kabsch alignment: the weights sum to zero".into()));
+        return Err(MeshError::Degenerate(
+            "Kabsch alignment: the weights sum to zero".into(),
+        ));
     }
     let p_mean = p_sum / total;
     let q_mean = q_sum / total;
@@ -110,18 +139,26 @@ pub fn kabsch(
     let rotation = DQuat::from_mat3(&rotation_matrix).normalize();
     let scale = if options.allow_scale {
         if p_spread <= f64::MIN_POSITIVE {
-            return Err(MeshError::Degenerate("Kabsch alignment: source points coincide, scale is undefined".into()));
+            return Err(MeshError::Degenerate(
+                "Kabsch alignment: source points coincide, scale is undefined".into(),
+            ));
         }
         let s = (svd.sigma.x + svd.sigma.y + svd.sigma.z) / p_spread;
         if s <= 0.0 || !s.is_finite() {
-            return Err(MeshError::Degenerate(format!("Kabsch alignment: estimated scale {s} is not positive")));
+            return Err(MeshError::Degenerate(format!(
+                "Kabsch alignment: estimated scale {s} is not positive"
+            )));
         }
         s
     } else {
         1.0
     };
     let translation = q_mean - scale * (rotation * p_mean);
-    let target_from_source = RigidTransform { rotation, translation, scale };
+    let target_from_source = RigidTransform {
+        rotation,
+        translation,
+        scale,
+    };
 
     // Pass 3: residual.
     let mut sq = 0.0_f64;
@@ -129,7 +166,11 @@ pub fn kabsch(
         let r = target_from_source.apply_f64(source[i].as_dvec3()) - target[i].as_dvec3();
         sq += weight(i) * r.length_squared();
     }
-    Ok(KabschResult { target_from_source, rmse: (sq / total).sqrt(), total_weight: total })
+    Ok(KabschResult {
+        target_from_source,
+        rmse: (sq / total).sqrt(),
+        total_weight: total,
+    })
 }
 
 #[cfg(test)]
@@ -139,8 +180,14 @@ mod tests {
     #[test]
     fn too_few_and_mismatched() {
         let a = [Vec3::ZERO, Vec3::X];
-        assert!(matches!(kabsch(&a, &a, None, &KabschOptions::default()), Err(MeshError::TooFewPoints { .. })));
+        assert!(matches!(
+            kabsch(&a, &a, None, &KabschOptions::default()),
+            Err(MeshError::TooFewPoints { .. })
+        ));
         let b = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        assert!(matches!(kabsch(&b, &a, None, &KabschOptions::default()), Err(MeshError::LengthMismatch { .. })));
+        assert!(matches!(
+            kabsch(&b, &a, None, &KabschOptions::default()),
+            Err(MeshError::LengthMismatch { .. })
+        ));
     }
 }

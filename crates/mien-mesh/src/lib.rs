@@ -36,8 +36,8 @@ pub use cotan_laplacian::{CotanLaplacian, CotanOptions, cotan_laplacian};
 pub use error::MeshError;
 pub use icp::{IcpOptions, IcpResult, IcpStop, IcpTarget, IcpWorkspace, icp_point_to_plane};
 pub use io::{
-    LoadOptions, LoadedMesh, MeshFormat, ObjWriteOptions, PlyEncoding, PlyWriteOptions, load_mesh, load_mesh_from_bytes,
-    save_obj, save_ply, write_obj, write_ply,
+    LoadOptions, LoadedMesh, MeshFormat, ObjWriteOptions, PlyEncoding, PlyWriteOptions, load_mesh,
+    load_mesh_from_bytes, save_obj, save_ply, write_obj, write_ply,
 };
 pub use kabsch::{KabschOptions, KabschResult, kabsch};
 pub use mesh::{Aabb, TriangleMesh};

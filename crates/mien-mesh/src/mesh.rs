@@ -19,7 +19,10 @@ impl Aabb {
     /// The box of a point set; `None` for an empty set.
     pub fn from_points(points: &[Vec3]) -> Option<Self> {
         let first = *points.first()?;
-        let mut b = Aabb { min: first, max: first };
+        let mut b = Aabb {
+            min: first,
+            max: first,
+        };
         for &p in &points[1..] {
             b.min = b.min.min(p);
             b.max = b.max.max(p);
@@ -78,18 +81,33 @@ impl TriangleMesh {
         }
         let n = self.positions.len();
         if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
-            return Err(MeshError::NonFinite { what: "position", index: i });
+            return Err(MeshError::NonFinite {
+                what: "position",
+                index: i,
+            });
         }
         for (t, tri) in self.triangles.iter().enumerate() {
             for &v in tri {
                 if v as usize >= n {
-                    return Err(MeshError::IndexOutOfRange { triangle: t, index: v as u64, vertex_count: n });
+                    return Err(MeshError::IndexOutOfRange {
+                        triangle: t,
+                        index: v as u64,
+                        vertex_count: n,
+                    });
                 }
             }
         }
-        fn check_len<T>(what: &'static str, attr: &Option<Vec<T>>, n: usize) -> Result<(), MeshError> {
+        fn check_len<T>(
+            what: &'static str,
+            attr: &Option<Vec<T>>,
+            n: usize,
+        ) -> Result<(), MeshError> {
             match attr {
-                Some(a) if a.len() != n => Err(MeshError::AttributeLength { what, len: a.len(), vertex_count: n }),
+                Some(a) if a.len() != n => Err(MeshError::AttributeLength {
+                    what,
+                    len: a.len(),
+                    vertex_count: n,
+                }),
                 _ => Ok(()),
             }
         }
@@ -97,17 +115,45 @@ impl TriangleMesh {
         check_len("normal", &self.normals, n)?;
         check_len("tangent", &self.tangents, n)?;
         check_len("color", &self.colors, n)?;
-        if let Some(i) = self.uvs.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
-            return Err(MeshError::NonFinite { what: "uv", index: i });
+        if let Some(i) = self
+            .uvs
+            .as_ref()
+            .and_then(|a| a.iter().position(|x| !x.is_finite()))
+        {
+            return Err(MeshError::NonFinite {
+                what: "uv",
+                index: i,
+            });
         }
-        if let Some(i) = self.normals.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
-            return Err(MeshError::NonFinite { what: "normal", index: i });
+        if let Some(i) = self
+            .normals
+            .as_ref()
+            .and_then(|a| a.iter().position(|x| !x.is_finite()))
+        {
+            return Err(MeshError::NonFinite {
+                what: "normal",
+                index: i,
+            });
         }
-        if let Some(i) = self.tangents.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
-            return Err(MeshError::NonFinite { what: "tangent", index: i });
+        if let Some(i) = self
+            .tangents
+            .as_ref()
+            .and_then(|a| a.iter().position(|x| !x.is_finite()))
+        {
+            return Err(MeshError::NonFinite {
+                what: "tangent",
+                index: i,
+            });
         }
-        if let Some(i) = self.colors.as_ref().and_then(|a| a.iter().position(|x| !x.is_finite())) {
-            return Err(MeshError::NonFinite { what: "color", index: i });
+        if let Some(i) = self
+            .colors
+            .as_ref()
+            .and_then(|a| a.iter().position(|x| !x.is_finite()))
+        {
+            return Err(MeshError::NonFinite {
+                what: "color",
+                index: i,
+            });
         }
         Ok(())
     }
@@ -131,7 +177,10 @@ impl TriangleMesh {
                 };
                 let (a, b, c) = (a.as_dvec3(), b.as_dvec3(), c.as_dvec3());
                 let double_area = (b - a).cross(c - a).length();
-                let longest = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+                let longest = (b - a)
+                    .length_squared()
+                    .max((c - b).length_squared())
+                    .max((a - c).length_squared());
                 double_area <= 2e-12 * longest
             })
             .count()

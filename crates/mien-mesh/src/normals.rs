@@ -28,7 +28,11 @@ fn corners(positions: &[Vec3], tri: &[u32; 3], t: usize) -> Result<[Vec3; 3], Me
         positions
             .get(v as usize)
             .copied()
-            .ok_or(MeshError::IndexOutOfRange { triangle: t, index: u64::from(v), vertex_count: n })
+            .ok_or(MeshError::IndexOutOfRange {
+                triangle: t,
+                index: u64::from(v),
+                vertex_count: n,
+            })
     };
     Ok([get(tri[0])?, get(tri[1])?, get(tri[2])?])
 }
@@ -38,9 +42,17 @@ fn corners(positions: &[Vec3], tri: &[u32; 3], t: usize) -> Result<[Vec3; 3], Me
 ///
 /// Errors: [`MeshError::AttributeLength`] if `out` has the wrong length,
 /// [`MeshError::IndexOutOfRange`] for a bad index (then `out` holds partial sums).
-pub fn compute_vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]], out: &mut [Vec3]) -> Result<(), MeshError> {
+pub fn compute_vertex_normals(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    out: &mut [Vec3],
+) -> Result<(), MeshError> {
     if out.len() != positions.len() {
-        return Err(MeshError::AttributeLength { what: "normal", len: out.len(), vertex_count: positions.len() });
+        return Err(MeshError::AttributeLength {
+            what: "normal",
+            len: out.len(),
+            vertex_count: positions.len(),
+        });
     }
     out.fill(Vec3::ZERO);
     for (t, tri) in triangles.iter().enumerate() {
@@ -61,13 +73,24 @@ pub fn compute_vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]], out: &
 
 /// Writes the unit normal of every triangle into `out` (`out.len()` must equal
 /// `triangles.len()`). Degenerate triangles get [`FALLBACK_NORMAL`]. Allocation-free.
-pub fn compute_face_normals(positions: &[Vec3], triangles: &[[u32; 3]], out: &mut [Vec3]) -> Result<(), MeshError> {
+pub fn compute_face_normals(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    out: &mut [Vec3],
+) -> Result<(), MeshError> {
     if out.len() != triangles.len() {
-        return Err(MeshError::AttributeLength { what: "face normal", len: out.len(), vertex_count: triangles.len() });
+        return Err(MeshError::AttributeLength {
+            what: "face normal",
+            len: out.len(),
+            vertex_count: triangles.len(),
+        });
     }
     for (t, (tri, slot)) in triangles.iter().zip(out.iter_mut()).enumerate() {
         let [a, b, c] = corners(positions, tri, t)?;
-        *slot = (b - a).cross(c - a).try_normalize().unwrap_or(FALLBACK_NORMAL);
+        *slot = (b - a)
+            .cross(c - a)
+            .try_normalize()
+            .unwrap_or(FALLBACK_NORMAL);
     }
     Ok(())
 }
@@ -121,7 +144,11 @@ mod tests {
         let mut out = [Vec3::ZERO; 3];
         assert!(matches!(
             compute_vertex_normals(&p, &[[0, 1, 7]], &mut out),
-            Err(MeshError::IndexOutOfRange { triangle: 0, index: 7, .. })
+            Err(MeshError::IndexOutOfRange {
+                triangle: 0,
+                index: 7,
+                ..
+            })
         ));
     }
 

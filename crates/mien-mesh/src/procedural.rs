@@ -36,10 +36,13 @@ fn gaussian(x: f32, y: f32, cx: f32, cy: f32, sx: f32, sy: f32) -> f32 {
 /// `r2` the squared normalised radius of the point in the elliptical footprint.
 fn face_height(x: f32, y: f32, r2: f32) -> f32 {
     let cap = FACE_DEPTH_MM * (1.0 - 0.85 * r2).max(0.0).sqrt();
-    let nose = 22.0 * gaussian(x, y, 0.0, -5.0, 11.0, 28.0) + 6.0 * gaussian(x, y, 0.0, -28.0, 8.0, 8.0);
-    let eyes = -9.0 * (gaussian(x, y, -33.0, 22.0, 15.0, 10.0) + gaussian(x, y, 33.0, 22.0, 15.0, 10.0));
+    let nose =
+        22.0 * gaussian(x, y, 0.0, -5.0, 11.0, 28.0) + 6.0 * gaussian(x, y, 0.0, -28.0, 8.0, 8.0);
+    let eyes =
+        -9.0 * (gaussian(x, y, -33.0, 22.0, 15.0, 10.0) + gaussian(x, y, 33.0, 22.0, 15.0, 10.0));
     let brow = 4.0 * gaussian(x, y, 0.0, 38.0, 45.0, 6.0);
-    let lips = 4.0 * gaussian(x, y, 0.0, -52.0, 22.0, 5.0) - 2.0 * gaussian(x, y, 0.0, -52.0, 18.0, 1.5);
+    let lips =
+        4.0 * gaussian(x, y, 0.0, -52.0, 22.0, 5.0) - 2.0 * gaussian(x, y, 0.0, -52.0, 18.0, 1.5);
     let chin = 6.0 * gaussian(x, y, 0.0, -85.0, 20.0, 12.0);
     // A slight left/right asymmetry so that no mirror symmetry can fool registration.
     let cheek = 3.0 * gaussian(x, y, 40.0, -30.0, 18.0, 18.0);
@@ -86,7 +89,14 @@ pub fn face_like(resolution: u32) -> TriangleMesh {
         }
     }
     let normals = vertex_normals(&positions, &triangles).ok();
-    TriangleMesh { positions, triangles, uvs: Some(uvs), normals, tangents: None, colors: None }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        normals,
+        tangents: None,
+        colors: None,
+    }
 }
 
 /// A closed icosphere of `radius_mm` centred at the origin, with outward normals and no
@@ -155,7 +165,14 @@ pub fn icosphere(radius_mm: f32, subdivisions: u32) -> TriangleMesh {
     for p in &mut positions {
         *p *= radius_mm;
     }
-    TriangleMesh { positions, triangles, uvs: None, normals: Some(normals), tangents: None, colors: None }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: None,
+        normals: Some(normals),
+        tangents: None,
+        colors: None,
+    }
 }
 
 #[cfg(test)]

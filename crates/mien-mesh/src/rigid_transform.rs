@@ -30,11 +30,19 @@ impl Default for RigidTransform {
 
 impl RigidTransform {
     /// The identity transform.
-    pub const IDENTITY: Self = Self { rotation: DQuat::IDENTITY, translation: DVec3::ZERO, scale: 1.0 };
+    pub const IDENTITY: Self = Self {
+        rotation: DQuat::IDENTITY,
+        translation: DVec3::ZERO,
+        scale: 1.0,
+    };
 
     /// A rigid transform (scale 1).
     pub fn from_rotation_translation(rotation: DQuat, translation: DVec3) -> Self {
-        Self { rotation: rotation.normalize(), translation, scale: 1.0 }
+        Self {
+            rotation: rotation.normalize(),
+            translation,
+            scale: 1.0,
+        }
     }
 
     /// The rotation as a 3 × 3 matrix.
@@ -70,12 +78,20 @@ impl RigidTransform {
     pub fn inverse(&self) -> Self {
         let inv_rotation = self.rotation.conjugate();
         let inv_scale = 1.0 / self.scale;
-        Self { rotation: inv_rotation, translation: -(inv_scale * (inv_rotation * self.translation)), scale: inv_scale }
+        Self {
+            rotation: inv_rotation,
+            translation: -(inv_scale * (inv_rotation * self.translation)),
+            scale: inv_scale,
+        }
     }
 
     /// The 4 × 4 homogeneous matrix in f64 (column vectors: `M · [x, 1]`).
     pub fn to_dmat4(&self) -> DMat4 {
-        DMat4::from_scale_rotation_translation(DVec3::splat(self.scale), self.rotation, self.translation)
+        DMat4::from_scale_rotation_translation(
+            DVec3::splat(self.scale),
+            self.rotation,
+            self.translation,
+        )
     }
 
     /// The 4 × 4 homogeneous matrix in f32, e.g. for the renderer.

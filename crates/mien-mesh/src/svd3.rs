@@ -76,11 +76,19 @@ pub fn svd3(h: DMat3) -> Svd3 {
     let u0 = if s0 > 0.0 { b[0] / s0 } else { DVec3::X };
     let b1 = b[1] - u0 * u0.dot(b[1]);
     let s1_len = b1.length();
-    let u1 = if s1_len > 1e-300 && s1_len > 1e-14 * s0 { b1 / s1_len } else { any_orthogonal(u0) };
+    let u1 = if s1_len > 1e-300 && s1_len > 1e-14 * s0 {
+        b1 / s1_len
+    } else {
+        any_orthogonal(u0)
+    };
     let s1 = b[1].dot(u1);
     let u2 = u0.cross(u1);
     let s2 = b2.dot(u2);
-    Svd3 { u: DMat3::from_cols(u0, u1, u2), sigma: DVec3::new(s0, s1, s2), v: DMat3::from_cols(v[0], v[1], v[2]) }
+    Svd3 {
+        u: DMat3::from_cols(u0, u1, u2),
+        sigma: DVec3::new(s0, s1, s2),
+        v: DMat3::from_cols(v[0], v[1], v[2]),
+    }
 }
 
 #[cfg(test)]
@@ -90,24 +98,46 @@ mod tests {
     fn check(h: DMat3) {
         let d = svd3(h);
         let rebuilt = d.u * DMat3::from_diagonal(d.sigma) * d.v.transpose();
-        let err = (rebuilt - h).to_cols_array().iter().map(|x| x.abs()).fold(0.0, f64::max);
-        let norm = h.to_cols_array().iter().map(|x| x.abs()).fold(0.0, f64::max).max(1.0);
+        let err = (rebuilt - h)
+            .to_cols_array()
+            .iter()
+            .map(|x| x.abs())
+            .fold(0.0, f64::max);
+        let norm = h
+            .to_cols_array()
+            .iter()
+            .map(|x| x.abs())
+            .fold(0.0, f64::max)
+            .max(1.0);
         assert!(err < 1e-12 * norm, "reconstruction error {err} for {h:?}");
         assert!((d.u.determinant() - 1.0).abs() < 1e-12);
         assert!((d.v.determinant() - 1.0).abs() < 1e-12);
         assert!(d.sigma.x >= d.sigma.y - 1e-12 && d.sigma.y >= d.sigma.z.abs() - 1e-12);
-        assert_eq!(d.sigma.z < -1e-12, h.determinant() < -1e-12 * norm * norm * norm);
+        assert_eq!(
+            d.sigma.z < -1e-12,
+            h.determinant() < -1e-12 * norm * norm * norm
+        );
     }
 
     #[test]
     fn reconstructs_general_and_degenerate_matrices() {
-        check(DMat3::from_cols_array(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0]));
-        check(DMat3::from_cols_array(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]));
+        check(DMat3::from_cols_array(&[
+            1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0,
+        ]));
+        check(DMat3::from_cols_array(&[
+            1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0,
+        ]));
         check(DMat3::from_diagonal(DVec3::new(1.0, -2.0, 3.0)));
         check(DMat3::from_diagonal(DVec3::new(1.0, 1.0, -1.0)));
         check(DMat3::ZERO);
-        check(DMat3::from_cols(DVec3::new(1.0, 2.0, 3.0), DVec3::ZERO, DVec3::ZERO));
-        check(DMat3::from_cols_array(&[0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]));
+        check(DMat3::from_cols(
+            DVec3::new(1.0, 2.0, 3.0),
+            DVec3::ZERO,
+            DVec3::ZERO,
+        ));
+        check(DMat3::from_cols_array(&[
+            0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ]));
         check(DMat3::IDENTITY * 1e6);
     }
 }

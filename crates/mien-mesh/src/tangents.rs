@@ -31,7 +31,10 @@ struct Geometry<'a> {
 
 impl Geometry<'_> {
     fn vertex(&self, face: usize, vert: usize) -> usize {
-        self.triangles.get(face).and_then(|t| t.get(vert)).map_or(0, |&v| v as usize)
+        self.triangles
+            .get(face)
+            .and_then(|t| t.get(vert))
+            .map_or(0, |&v| v as usize)
     }
 }
 
@@ -43,13 +46,19 @@ impl mikktspace::Geometry for Geometry<'_> {
         3
     }
     fn position(&self, face: usize, vert: usize) -> [f32; 3] {
-        self.positions.get(self.vertex(face, vert)).map_or([0.0; 3], |p| p.to_array())
+        self.positions
+            .get(self.vertex(face, vert))
+            .map_or([0.0; 3], |p| p.to_array())
     }
     fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
-        self.normals.get(self.vertex(face, vert)).map_or([0.0, 0.0, 1.0], |n| n.to_array())
+        self.normals
+            .get(self.vertex(face, vert))
+            .map_or([0.0, 0.0, 1.0], |n| n.to_array())
     }
     fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
-        self.uvs.get(self.vertex(face, vert)).map_or([0.0; 2], |t| t.to_array())
+        self.uvs
+            .get(self.vertex(face, vert))
+            .map_or([0.0; 2], |t| t.to_array())
     }
     fn set_tangent_encoded(&mut self, tangent: [f32; 4], face: usize, vert: usize) {
         let v = self.vertex(face, vert);
@@ -75,24 +84,45 @@ pub fn compute_tangents(
         return Err(MeshError::Empty);
     }
     if normals.len() != n {
-        return Err(MeshError::AttributeLength { what: "normal", len: normals.len(), vertex_count: n });
+        return Err(MeshError::AttributeLength {
+            what: "normal",
+            len: normals.len(),
+            vertex_count: n,
+        });
     }
     if uvs.len() != n {
-        return Err(MeshError::AttributeLength { what: "uv", len: uvs.len(), vertex_count: n });
+        return Err(MeshError::AttributeLength {
+            what: "uv",
+            len: uvs.len(),
+            vertex_count: n,
+        });
     }
     for (t, tri) in triangles.iter().enumerate() {
         if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
-            return Err(MeshError::IndexOutOfRange { triangle: t, index: u64::from(v), vertex_count: n });
+            return Err(MeshError::IndexOutOfRange {
+                triangle: t,
+                index: u64::from(v),
+                vertex_count: n,
+            });
         }
     }
     if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-        return Err(MeshError::NonFinite { what: "position", index: i });
+        return Err(MeshError::NonFinite {
+            what: "position",
+            index: i,
+        });
     }
     if let Some(i) = normals.iter().position(|p| !p.is_finite()) {
-        return Err(MeshError::NonFinite { what: "normal", index: i });
+        return Err(MeshError::NonFinite {
+            what: "normal",
+            index: i,
+        });
     }
     if let Some(i) = uvs.iter().position(|p| !p.is_finite()) {
-        return Err(MeshError::NonFinite { what: "uv", index: i });
+        return Err(MeshError::NonFinite {
+            what: "uv",
+            index: i,
+        });
     }
     let mut geometry = Geometry {
         positions,
@@ -102,11 +132,21 @@ pub fn compute_tangents(
         tangent_sum: vec![Vec3::ZERO; n],
         sign_sum: vec![0.0; n],
     };
-    let generated = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| mikktspace::generate_tangents(&mut geometry)));
+    let generated = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        mikktspace::generate_tangents(&mut geometry)
+    }));
     match generated {
         Ok(true) => {}
-        Ok(false) => return Err(MeshError::Degenerate("MikkTSpace could not generate tangents for this geometry".into())),
-        Err(_) => return Err(MeshError::Invalid("MikkTSpace failed internally on this geometry".into())),
+        Ok(false) => {
+            return Err(MeshError::Degenerate(
+                "MikkTSpace could not generate tangents for this geometry".into(),
+            ));
+        }
+        Err(_) => {
+            return Err(MeshError::Invalid(
+                "MikkTSpace failed internally on this geometry".into(),
+            ));
+        }
     }
     let tangents = geometry
         .tangent_sum
@@ -116,7 +156,9 @@ pub fn compute_tangents(
         .map(|((&t, &s), &nrm)| {
             let nrm = nrm.try_normalize().unwrap_or(Vec3::Z);
             let ortho = t - nrm * nrm.dot(t);
-            let dir = ortho.try_normalize().unwrap_or_else(|| nrm.any_orthonormal_vector());
+            let dir = ortho
+                .try_normalize()
+                .unwrap_or_else(|| nrm.any_orthonormal_vector());
             dir.extend(if s < 0.0 { -1.0 } else { 1.0 })
         })
         .collect();
@@ -131,9 +173,16 @@ impl TriangleMesh {
             self.recompute_normals()?;
         }
         let (Some(normals), Some(uvs)) = (&self.normals, &self.uvs) else {
-            return Err(MeshError::Invalid("tangents need UVs, and this mesh has none".into()));
+            return Err(MeshError::Invalid(
+                "tangents need UVs, and this mesh has none".into(),
+            ));
         };
-        self.tangents = Some(compute_tangents(&self.positions, normals, uvs, &self.triangles)?);
+        self.tangents = Some(compute_tangents(
+            &self.positions,
+            normals,
+            uvs,
+            &self.triangles,
+        )?);
         Ok(())
     }
 }

@@ -44,7 +44,11 @@ pub enum LengthUnit {
 
 impl LengthUnit {
     /// All units, largest last.
-    pub const ALL: [LengthUnit; 3] = [LengthUnit::Millimetre, LengthUnit::Centimetre, LengthUnit::Metre];
+    pub const ALL: [LengthUnit; 3] = [
+        LengthUnit::Millimetre,
+        LengthUnit::Centimetre,
+        LengthUnit::Metre,
+    ];
 
     /// Millimetres per one of this unit (1, 10 or 1000).
     pub fn mm_per_unit(self) -> f32 {

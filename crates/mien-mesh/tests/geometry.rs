@@ -6,8 +6,8 @@ mod common;
 use glam::{DQuat, DVec3, Vec3};
 use mien_mesh::procedural::{face_like, icosphere};
 use mien_mesh::{
-    Bvh, CotanOptions, IcpOptions, IcpStop, IcpTarget, IcpWorkspace, KabschOptions, RigidTransform, cotan_laplacian,
-    icp_point_to_plane, kabsch, vertex_normals,
+    Bvh, CotanOptions, IcpOptions, IcpStop, IcpTarget, IcpWorkspace, KabschOptions, RigidTransform,
+    cotan_laplacian, icp_point_to_plane, kabsch, vertex_normals,
 };
 use rand::Rng;
 
@@ -26,12 +26,23 @@ fn laplacian_of_constant_is_zero_and_matrix_is_symmetric_on_irregular_mesh() {
     let mut obtuse_entries = 0;
     for t in l.stiffness.triplet_iter() {
         let other = l.stiffness.get(t.col, t.row).copied().unwrap_or(0.0);
-        assert!((other - *t.val).abs() <= 1e-12 * t.val.abs().max(1.0), "C[{},{}] = {} but C[{},{}] = {other}", t.row, t.col, t.val, t.col, t.row);
+        assert!(
+            (other - *t.val).abs() <= 1e-12 * t.val.abs().max(1.0),
+            "C[{},{}] = {} but C[{},{}] = {other}",
+            t.row,
+            t.col,
+            t.val,
+            t.col,
+            t.row
+        );
         if t.row != t.col && *t.val > 0.0 {
             obtuse_entries += 1;
         }
     }
-    assert!(obtuse_entries > 0, "the test mesh should contain obtuse configurations");
+    assert!(
+        obtuse_entries > 0,
+        "the test mesh should contain obtuse configurations"
+    );
     assert!(l.stiffness.val().iter().all(|v| v.is_finite()));
     assert!(l.mass.iter().all(|&m| m > 0.0));
 }
@@ -78,13 +89,22 @@ fn closest_point_agrees_with_brute_force_on_1000_random_queries() {
         let fast = bvh.closest_point(query).unwrap();
         let slow = bvh.closest_point_brute_force(query, f32::INFINITY).unwrap();
         let tol = 1e-5 * slow.distance_sq.max(1.0);
-        assert!((fast.distance_sq - slow.distance_sq).abs() <= tol, "query {q}: {} vs {}", fast.distance_sq, slow.distance_sq);
+        assert!(
+            (fast.distance_sq - slow.distance_sq).abs() <= tol,
+            "query {q}: {} vs {}",
+            fast.distance_sq,
+            slow.distance_sq
+        );
         assert!(((fast.point - query).length_squared() - fast.distance_sq).abs() <= tol);
         // The barycentric coordinates reproduce the point on the reported triangle.
         let tri = mesh.triangles[fast.triangle as usize].map(|v| mesh.positions[v as usize]);
-        let rebuilt = tri[0] * fast.barycentric.x + tri[1] * fast.barycentric.y + tri[2] * fast.barycentric.z;
+        let rebuilt =
+            tri[0] * fast.barycentric.x + tri[1] * fast.barycentric.y + tri[2] * fast.barycentric.z;
         assert!((rebuilt - fast.point).length() < 1e-3, "query {q}");
-        assert!(fast.barycentric.min_element() >= -1e-6 && (fast.barycentric.element_sum() - 1.0).abs() < 1e-5);
+        assert!(
+            fast.barycentric.min_element() >= -1e-6
+                && (fast.barycentric.element_sum() - 1.0).abs() < 1e-5
+        );
     }
 }
 
@@ -103,13 +123,24 @@ fn closest_point_respects_max_distance() {
 fn bvh_refit_after_deformation_matches_rebuild() {
     let mesh = face_like(30);
     let mut bvh = Bvh::from_mesh(&mesh).unwrap();
-    let moved: Vec<Vec3> = mesh.positions.iter().map(|p| *p + Vec3::new(0.0, 0.0, 0.01 * p.x * p.x)).collect();
+    let moved: Vec<Vec3> = mesh
+        .positions
+        .iter()
+        .map(|p| *p + Vec3::new(0.0, 0.0, 0.01 * p.x * p.x))
+        .collect();
     bvh.refit(&moved).unwrap();
     let fresh = Bvh::build(&moved, &mesh.triangles).unwrap();
     let mut r = common::rng(9);
     for _ in 0..200 {
-        let q = Vec3::new(r.random_range(-100.0..100.0), r.random_range(-120.0..120.0), r.random_range(-50.0..150.0));
-        let (a, b) = (bvh.closest_point(q).unwrap(), fresh.closest_point(q).unwrap());
+        let q = Vec3::new(
+            r.random_range(-100.0..100.0),
+            r.random_range(-120.0..120.0),
+            r.random_range(-50.0..150.0),
+        );
+        let (a, b) = (
+            bvh.closest_point(q).unwrap(),
+            fresh.closest_point(q).unwrap(),
+        );
         assert!((a.distance_sq - b.distance_sq).abs() <= 1e-4 * b.distance_sq.max(1.0));
     }
     assert!(bvh.refit(&moved[1..]).is_err());
@@ -143,7 +174,11 @@ fn kabsch_recovers_a_similarity_transform_with_scale() {
     let truth = known_transform(1.37);
     let dst: Vec<Vec3> = src.iter().map(|&p| truth.apply(p)).collect();
     let k = kabsch(&src, &dst, None, &KabschOptions { allow_scale: true }).unwrap();
-    assert!((k.target_from_source.scale - 1.37).abs() < 1e-6, "scale {}", k.target_from_source.scale);
+    assert!(
+        (k.target_from_source.scale - 1.37).abs() < 1e-6,
+        "scale {}",
+        k.target_from_source.scale
+    );
     assert!(k.target_from_source.rotation.angle_between(truth.rotation) < 1e-6);
     assert!(k.rmse < 1e-4);
     // Without allow_scale the scale stays 1 and the residual is not zero.
@@ -198,7 +233,10 @@ fn normals_of_a_sphere_point_outward() {
     }
     let faces = mien_mesh::face_normals(&sphere.positions, &sphere.triangles).unwrap();
     for (t, n) in sphere.triangles.iter().zip(&faces) {
-        let c = (sphere.positions[t[0] as usize] + sphere.positions[t[1] as usize] + sphere.positions[t[2] as usize]) / 3.0;
+        let c = (sphere.positions[t[0] as usize]
+            + sphere.positions[t[1] as usize]
+            + sphere.positions[t[2] as usize])
+            / 3.0;
         assert!(n.dot(c.normalize()) > 0.98);
     }
 }
@@ -213,7 +251,11 @@ fn tangents_are_unit_orthogonal_to_normals_with_unit_handedness() {
     assert_eq!(tangents.len(), mesh.positions.len());
     for (i, (t, n)) in tangents.iter().zip(normals).enumerate() {
         let t3 = t.truncate();
-        assert!((t3.length() - 1.0).abs() < 1e-4, "vertex {i}: |t| = {}", t3.length());
+        assert!(
+            (t3.length() - 1.0).abs() < 1e-4,
+            "vertex {i}: |t| = {}",
+            t3.length()
+        );
         assert!(t3.dot(*n).abs() < 1e-4, "vertex {i}: t·n = {}", t3.dot(*n));
         assert!(t.w == 1.0 || t.w == -1.0);
     }
@@ -233,7 +275,11 @@ fn tangents_without_uvs_are_an_error() {
 // ---------------------------------------------------------------- ICP
 
 fn rms_error(t: &RigidTransform, source: &[Vec3], truth: &[Vec3]) -> f64 {
-    let sum: f64 = source.iter().zip(truth).map(|(s, q)| (t.apply_f64(s.as_dvec3()) - q.as_dvec3()).length_squared()).sum();
+    let sum: f64 = source
+        .iter()
+        .zip(truth)
+        .map(|(s, q)| (t.apply_f64(s.as_dvec3()) - q.as_dvec3()).length_squared())
+        .sum();
     (sum / source.len() as f64).sqrt()
 }
 
@@ -250,11 +296,26 @@ fn icp_recovers_a_known_rigid_motion_of_a_face_like_mesh() {
     assert!(target.vertex_count() > 10_000);
     let target_from_source_truth = motion_5deg_3mm();
     let source_from_target = target_from_source_truth.inverse();
-    let source: Vec<Vec3> = target.positions.iter().map(|&p| source_from_target.apply(p)).collect();
+    let source: Vec<Vec3> = target
+        .positions
+        .iter()
+        .map(|&p| source_from_target.apply(p))
+        .collect();
     let icp_target = IcpTarget::from_mesh(&target).unwrap();
     let mut ws = IcpWorkspace::with_capacity(source.len());
-    let options = IcpOptions { max_distance_mm: 20.0, ..IcpOptions::default() };
-    let result = icp_point_to_plane(&icp_target, &source, None, &RigidTransform::IDENTITY, &options, &mut ws).unwrap();
+    let options = IcpOptions {
+        max_distance_mm: 20.0,
+        ..IcpOptions::default()
+    };
+    let result = icp_point_to_plane(
+        &icp_target,
+        &source,
+        None,
+        &RigidTransform::IDENTITY,
+        &options,
+        &mut ws,
+    )
+    .unwrap();
     let err = rms_error(&result.target_from_source, &source, &target.positions);
     println!("ICP: {result:?}, vertex RMS error {err:.2e} mm");
     assert!(result.converged, "{result:?}");
@@ -269,17 +330,39 @@ fn icp_rejects_outliers_and_uses_source_normals() {
     let truth = motion_5deg_3mm();
     let inv = truth.inverse();
     let mut source: Vec<Vec3> = target.positions.iter().map(|&p| inv.apply(p)).collect();
-    let mut normals: Vec<Vec3> = target.normals.clone().unwrap().iter().map(|&n| inv.apply_to_direction(n)).collect();
+    let mut normals: Vec<Vec3> = target
+        .normals
+        .clone()
+        .unwrap()
+        .iter()
+        .map(|&n| inv.apply_to_direction(n))
+        .collect();
     let clean = source.len();
     let mut r = common::rng(4);
     for _ in 0..clean / 20 {
-        source.push(Vec3::new(r.random_range(-80.0..80.0), r.random_range(-100.0..100.0), r.random_range(60.0..120.0)));
+        source.push(Vec3::new(
+            r.random_range(-80.0..80.0),
+            r.random_range(-100.0..100.0),
+            r.random_range(60.0..120.0),
+        ));
         normals.push(Vec3::Z);
     }
     let icp_target = IcpTarget::from_mesh(&target).unwrap();
     let mut ws = IcpWorkspace::new();
-    let result = icp_point_to_plane(&icp_target, &source, Some(&normals), &RigidTransform::IDENTITY, &IcpOptions::default(), &mut ws).unwrap();
-    let err = rms_error(&result.target_from_source, &source[..clean], &target.positions);
+    let result = icp_point_to_plane(
+        &icp_target,
+        &source,
+        Some(&normals),
+        &RigidTransform::IDENTITY,
+        &IcpOptions::default(),
+        &mut ws,
+    )
+    .unwrap();
+    let err = rms_error(
+        &result.target_from_source,
+        &source[..clean],
+        &target.positions,
+    );
     assert!(result.converged, "{result:?}");
     assert!(err < 1e-3, "vertex RMS error {err} mm");
     assert!(result.inlier_count >= clean && result.inlier_count < source.len());
@@ -293,21 +376,57 @@ fn icp_with_scale_recovers_a_similarity() {
     let inv = truth.inverse();
     let source: Vec<Vec3> = target.positions.iter().map(|&p| inv.apply(p)).collect();
     let icp_target = IcpTarget::from_mesh(&target).unwrap();
-    let options = IcpOptions { allow_scale: true, max_distance_mm: 20.0, ..IcpOptions::default() };
-    let result = icp_point_to_plane(&icp_target, &source, None, &RigidTransform::IDENTITY, &options, &mut IcpWorkspace::new()).unwrap();
+    let options = IcpOptions {
+        allow_scale: true,
+        max_distance_mm: 20.0,
+        ..IcpOptions::default()
+    };
+    let result = icp_point_to_plane(
+        &icp_target,
+        &source,
+        None,
+        &RigidTransform::IDENTITY,
+        &options,
+        &mut IcpWorkspace::new(),
+    )
+    .unwrap();
     assert!(result.converged, "{result:?}");
-    assert!((result.target_from_source.scale - 1.03).abs() < 1e-5, "{result:?}");
+    assert!(
+        (result.target_from_source.scale - 1.03).abs() < 1e-5,
+        "{result:?}"
+    );
     assert!(rms_error(&result.target_from_source, &source, &target.positions) < 1e-3);
 }
 
 #[test]
 fn icp_with_no_overlap_stops_with_too_few_inliers() {
     let target = face_like(20);
-    let source: Vec<Vec3> = target.positions.iter().map(|&p| p + Vec3::new(0.0, 0.0, 500.0)).collect();
+    let source: Vec<Vec3> = target
+        .positions
+        .iter()
+        .map(|&p| p + Vec3::new(0.0, 0.0, 500.0))
+        .collect();
     let icp_target = IcpTarget::from_mesh(&target).unwrap();
-    let result =
-        icp_point_to_plane(&icp_target, &source, None, &RigidTransform::IDENTITY, &IcpOptions::default(), &mut IcpWorkspace::new()).unwrap();
+    let result = icp_point_to_plane(
+        &icp_target,
+        &source,
+        None,
+        &RigidTransform::IDENTITY,
+        &IcpOptions::default(),
+        &mut IcpWorkspace::new(),
+    )
+    .unwrap();
     assert_eq!(result.stop, IcpStop::TooFewInliers);
     assert!(!result.converged);
-    assert!(icp_point_to_plane(&icp_target, &[], None, &RigidTransform::IDENTITY, &IcpOptions::default(), &mut IcpWorkspace::new()).is_err());
+    assert!(
+        icp_point_to_plane(
+            &icp_target,
+            &[],
+            None,
+            &RigidTransform::IDENTITY,
+            &IcpOptions::default(),
+            &mut IcpWorkspace::new()
+        )
+        .is_err()
+    );
 }

@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use glam::{Mat4, Quat, Vec3};
 use mien_mesh::{
-    LengthUnit, LoadOptions, MeshError, MeshFormat, ObjWriteOptions, PlyEncoding, PlyWriteOptions, TriangleMesh, UnitChoice,
-    UnitSource, load_mesh, load_mesh_from_bytes, write_obj, write_ply,
+    LengthUnit, LoadOptions, MeshError, MeshFormat, ObjWriteOptions, PlyEncoding, PlyWriteOptions,
+    TriangleMesh, UnitChoice, UnitSource, load_mesh, load_mesh_from_bytes, write_obj, write_ply,
 };
 use rand::Rng;
 
@@ -20,7 +20,15 @@ fn obj_bytes(mesh: &TriangleMesh) -> Vec<u8> {
 
 fn ply_bytes(mesh: &TriangleMesh, encoding: PlyEncoding) -> Vec<u8> {
     let mut out = Vec::new();
-    write_ply(&mut out, mesh, &PlyWriteOptions { encoding, ..Default::default() }).unwrap();
+    write_ply(
+        &mut out,
+        mesh,
+        &PlyWriteOptions {
+            encoding,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     out
 }
 
@@ -41,7 +49,10 @@ fn assert_same_mesh(a: &TriangleMesh, b: &TriangleMesh, pos_tol: f32) {
     }
     assert_eq!(a.colors.is_some(), b.colors.is_some());
     if let (Some(x), Some(y)) = (&a.colors, &b.colors) {
-        assert!(x.iter().zip(y).all(|(p, q)| (*p - *q).length() < 1e-6), "colours differ");
+        assert!(
+            x.iter().zip(y).all(|(p, q)| (*p - *q).length() < 1e-6),
+            "colours differ"
+        );
     }
 }
 
@@ -67,14 +78,22 @@ fn ply_ascii_round_trip() {
 #[test]
 fn ply_binary_little_endian_round_trip() {
     let mesh = common::small_mesh_with_attributes();
-    let loaded = load(&ply_bytes(&mesh, PlyEncoding::BinaryLittleEndian), MeshFormat::Ply).unwrap();
+    let loaded = load(
+        &ply_bytes(&mesh, PlyEncoding::BinaryLittleEndian),
+        MeshFormat::Ply,
+    )
+    .unwrap();
     assert_same_mesh(&mesh, &loaded.mesh, 0.0);
 }
 
 #[test]
 fn ply_binary_big_endian_round_trip() {
     let mesh = common::small_mesh_with_attributes();
-    let loaded = load(&ply_bytes(&mesh, PlyEncoding::BinaryBigEndian), MeshFormat::Ply).unwrap();
+    let loaded = load(
+        &ply_bytes(&mesh, PlyEncoding::BinaryBigEndian),
+        MeshFormat::Ply,
+    )
+    .unwrap();
     assert_same_mesh(&mesh, &loaded.mesh, 0.0);
 }
 
@@ -83,10 +102,18 @@ fn glb_round_trip_in_metres() {
     let mut mesh = common::small_mesh_with_attributes();
     let mut in_metres = mesh.clone();
     in_metres.scale(0.001);
-    let loaded = load(&common::write_glb(&in_metres, Mat4::IDENTITY), MeshFormat::Glb).unwrap();
+    let loaded = load(
+        &common::write_glb(&in_metres, Mat4::IDENTITY),
+        MeshFormat::Glb,
+    )
+    .unwrap();
     assert_eq!(loaded.source_units, LengthUnit::Metre);
     assert_eq!(loaded.unit_source, UnitSource::FormatSpecification);
-    mesh.colors = loaded.mesh.colors.clone().map(|_| mesh.colors.clone().unwrap());
+    mesh.colors = loaded
+        .mesh
+        .colors
+        .clone()
+        .map(|_| mesh.colors.clone().unwrap());
     assert_same_mesh(&mesh, &loaded.mesh, 1e-3);
 }
 
@@ -95,9 +122,17 @@ fn glb_applies_node_transform() {
     let mesh = mien_mesh::procedural::face_like(6);
     let mut in_metres = mesh.clone();
     in_metres.scale(0.001);
-    let node = Mat4::from_scale_rotation_translation(Vec3::splat(2.0), Quat::from_rotation_y(0.5), Vec3::new(0.1, 0.0, -0.05));
+    let node = Mat4::from_scale_rotation_translation(
+        Vec3::splat(2.0),
+        Quat::from_rotation_y(0.5),
+        Vec3::new(0.1, 0.0, -0.05),
+    );
     let loaded = load(&common::write_glb(&in_metres, node), MeshFormat::Glb).unwrap();
-    let expected: Vec<Vec3> = in_metres.positions.iter().map(|&p| node.transform_point3(p) * 1000.0).collect();
+    let expected: Vec<Vec3> = in_metres
+        .positions
+        .iter()
+        .map(|&p| node.transform_point3(p) * 1000.0)
+        .collect();
     assert!(common::max_distance(&expected, &loaded.mesh.positions) < 1e-3);
     let n0 = loaded.mesh.normals.as_ref().unwrap()[0];
     let expected_n = Quat::from_rotation_y(0.5) * mesh.normals.as_ref().unwrap()[0];
@@ -130,7 +165,14 @@ fn gltf_with_adjacent_buffer_file_loads_from_path() {
 fn save_obj_and_save_ply_files_load_back_through_load_mesh() {
     let mesh = common::small_mesh_with_attributes();
     let dir = common::temp_dir("save_files");
-    mien_mesh::save_obj(dir.join("a.obj"), &mesh, &ObjWriteOptions { units: LengthUnit::Centimetre }).unwrap();
+    mien_mesh::save_obj(
+        dir.join("a.obj"),
+        &mesh,
+        &ObjWriteOptions {
+            units: LengthUnit::Centimetre,
+        },
+    )
+    .unwrap();
     mien_mesh::save_ply(dir.join("a.ply"), &mesh, &PlyWriteOptions::default()).unwrap();
     let obj = load_mesh(dir.join("a.obj"), &LoadOptions::default()).unwrap();
     assert_eq!(obj.source_units, LengthUnit::Centimetre);
@@ -189,7 +231,11 @@ fn scaled_obj(factor: f32) -> Vec<u8> {
 #[test]
 fn units_are_detected_for_m_cm_and_mm_versions_of_the_same_mesh() {
     let reference = mien_mesh::procedural::face_like(10);
-    for (factor, unit) in [(0.001, LengthUnit::Metre), (0.1, LengthUnit::Centimetre), (1.0, LengthUnit::Millimetre)] {
+    for (factor, unit) in [
+        (0.001, LengthUnit::Metre),
+        (0.1, LengthUnit::Centimetre),
+        (1.0, LengthUnit::Millimetre),
+    ] {
         let loaded = load(&scaled_obj(factor), MeshFormat::Obj).unwrap();
         assert_eq!(loaded.detected_units, unit, "factor {factor}");
         assert_eq!(loaded.source_units, unit);
@@ -202,7 +248,10 @@ fn units_are_detected_for_m_cm_and_mm_versions_of_the_same_mesh() {
 
 #[test]
 fn unit_override_wins_over_detection() {
-    let options = LoadOptions { units: UnitChoice::Fixed(LengthUnit::Millimetre), ..Default::default() };
+    let options = LoadOptions {
+        units: UnitChoice::Fixed(LengthUnit::Millimetre),
+        ..Default::default()
+    };
     let loaded = load_mesh_from_bytes(&scaled_obj(0.1), MeshFormat::Obj, &options).unwrap();
     assert_eq!(loaded.detected_units, LengthUnit::Centimetre);
     assert_eq!(loaded.source_units, LengthUnit::Millimetre);
@@ -224,7 +273,10 @@ fn gltf_defaults_to_metres_unless_overridden() {
     assert_eq!(auto.source_units, LengthUnit::Metre);
     assert_eq!(auto.detected_units, LengthUnit::Millimetre);
     assert!(auto.warnings.iter().any(|w| w.contains("by specification")));
-    let options = LoadOptions { units: UnitChoice::Fixed(LengthUnit::Millimetre), ..Default::default() };
+    let options = LoadOptions {
+        units: UnitChoice::Fixed(LengthUnit::Millimetre),
+        ..Default::default()
+    };
     let fixed = load_mesh_from_bytes(&glb, MeshFormat::Glb, &options).unwrap();
     assert!(common::max_distance(&fixed.mesh.positions, &mesh.positions) < 1e-4);
 }
@@ -232,7 +284,11 @@ fn gltf_defaults_to_metres_unless_overridden() {
 // ---------------------------------------------------------------- bad input, one case per test
 
 fn never_panics(format: MeshFormat, inputs: impl Iterator<Item = Vec<u8>>) {
-    let options = LoadOptions { max_triangles: 1 << 20, max_vertices: 1 << 20, ..Default::default() };
+    let options = LoadOptions {
+        max_triangles: 1 << 20,
+        max_vertices: 1 << 20,
+        ..Default::default()
+    };
     for bytes in inputs {
         if let Ok(loaded) = load_mesh_from_bytes(&bytes, format, &options) {
             loaded.mesh.validate().unwrap();
@@ -272,7 +328,10 @@ fn mutations(bytes: Vec<u8>, seed: u64) -> impl Iterator<Item = Vec<u8>> {
 #[test]
 fn obj_random_bytes_never_panic() {
     never_panics(MeshFormat::Obj, random_buffers(1, b""));
-    never_panics(MeshFormat::Obj, random_buffers(2, b"v 1 2 3\nv 4 5 6\nv 7 8 9\nf "));
+    never_panics(
+        MeshFormat::Obj,
+        random_buffers(2, b"v 1 2 3\nv 4 5 6\nv 7 8 9\nf "),
+    );
 }
 
 #[test]
@@ -284,7 +343,13 @@ fn obj_truncated_and_mutated_never_panic() {
 
 #[test]
 fn obj_huge_relative_and_zero_indices_are_errors() {
-    for face in ["f 1/-1000000000000000000 2 3", "f 0 1 2", "f 1 2 99999999999999999999", "f -4 1 2", "f 1/1/1/1 2 3"] {
+    for face in [
+        "f 1/-1000000000000000000 2 3",
+        "f 0 1 2",
+        "f 1 2 99999999999999999999",
+        "f -4 1 2",
+        "f 1/1/1/1 2 3",
+    ] {
         let text = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n{face}\n");
         assert!(load(text.as_bytes(), MeshFormat::Obj).is_err(), "{face}");
     }
@@ -313,11 +378,30 @@ fn ply_truncated_ascii_never_panics() {
 
 #[test]
 fn ply_truncated_binary_is_an_error() {
-    for encoding in [PlyEncoding::BinaryLittleEndian, PlyEncoding::BinaryBigEndian] {
+    for encoding in [
+        PlyEncoding::BinaryLittleEndian,
+        PlyEncoding::BinaryBigEndian,
+    ] {
         let bytes = ply_bytes(&common::small_mesh_with_attributes(), encoding);
-        let header_end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
-        for cut in [0, 3, header_end - 5, header_end, header_end + 1, bytes.len() / 2, bytes.len() - 1] {
-            assert!(load(&bytes[..cut], MeshFormat::Ply).is_err(), "cut at {cut} of {}", bytes.len());
+        let header_end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        for cut in [
+            0,
+            3,
+            header_end - 5,
+            header_end,
+            header_end + 1,
+            bytes.len() / 2,
+            bytes.len() - 1,
+        ] {
+            assert!(
+                load(&bytes[..cut], MeshFormat::Ply).is_err(),
+                "cut at {cut} of {}",
+                bytes.len()
+            );
         }
         never_panics(MeshFormat::Ply, truncations(bytes.clone()));
         never_panics(MeshFormat::Ply, mutations(bytes, 8));
@@ -329,7 +413,11 @@ fn ply_header_claiming_10e12_vertices_fails_fast_without_allocating() {
     let text = "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\0\0\0\0";
     let start = Instant::now();
     let err = load(text.as_bytes(), MeshFormat::Ply).unwrap_err();
-    assert!(start.elapsed().as_millis() < 100, "took {:?}", start.elapsed());
+    assert!(
+        start.elapsed().as_millis() < 100,
+        "took {:?}",
+        start.elapsed()
+    );
     assert!(err.to_string().contains("1000000000000"), "{err}");
     // Same in ASCII, and with an absurd face count.
     let ascii = text.replace("binary_little_endian", "ascii");
@@ -389,14 +477,20 @@ fn ply_skips_unknown_elements_and_list_properties() {
     assert_eq!(m.vertex_count(), 4);
     assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
     assert_eq!(m.positions[3], Vec3::new(0.0, 100.0, 5.0));
-    assert_eq!(m.colors.as_ref().unwrap()[1], glam::Vec4::new(0.0, 1.0, 0.0, 1.0));
+    assert_eq!(
+        m.colors.as_ref().unwrap()[1],
+        glam::Vec4::new(0.0, 1.0, 0.0, 1.0)
+    );
 }
 
 #[test]
 fn glb_random_bytes_never_panic() {
     never_panics(MeshFormat::Glb, random_buffers(9, b""));
     never_panics(MeshFormat::Glb, random_buffers(10, b"glTF\x02\0\0\0"));
-    never_panics(MeshFormat::Gltf, random_buffers(11, b"{\"asset\":{\"version\":\"2.0\"},"));
+    never_panics(
+        MeshFormat::Gltf,
+        random_buffers(11, b"{\"asset\":{\"version\":\"2.0\"},"),
+    );
 }
 
 #[test]
@@ -405,7 +499,10 @@ fn glb_truncated_and_mutated_never_panic() {
     mesh.scale(0.001);
     let bytes = common::write_glb(&mesh, Mat4::IDENTITY);
     for cut in [0, 4, 11, 12, 19, 20, bytes.len() / 2, bytes.len() - 1] {
-        assert!(load(&bytes[..cut], MeshFormat::Glb).is_err(), "cut at {cut}");
+        assert!(
+            load(&bytes[..cut], MeshFormat::Glb).is_err(),
+            "cut at {cut}"
+        );
     }
     never_panics(MeshFormat::Glb, truncations(bytes.clone()));
     never_panics(MeshFormat::Glb, mutations(bytes, 12));
@@ -428,7 +525,11 @@ fn glb_accessor_out_of_bounds_is_an_error() {
     let (json, bin) = common::gltf_parts(&mesh, Mat4::IDENTITY, None);
     // Claim more positions than the buffer view holds.
     let n = mesh.vertex_count();
-    let bad = json.replacen(&format!("\"count\":{n},"), &format!("\"count\":{},", n * 1000), 1);
+    let bad = json.replacen(
+        &format!("\"count\":{n},"),
+        &format!("\"count\":{},", n * 1000),
+        1,
+    );
     assert_ne!(bad, json);
     let mut glb_json = bad.into_bytes();
     while glb_json.len() % 4 != 0 {
@@ -450,43 +551,101 @@ fn glb_accessor_out_of_bounds_is_an_error() {
 #[test]
 fn nan_coordinates_are_an_error_naming_the_vertex() {
     let err = load(b"v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", MeshFormat::Obj).unwrap_err();
-    assert!(matches!(err, MeshError::NonFinite { what: "position", index: 2 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            MeshError::NonFinite {
+                what: "position",
+                index: 2
+            }
+        ),
+        "{err}"
+    );
 }
 
 #[test]
 fn infinite_coordinates_are_an_error_naming_the_vertex() {
     let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n";
     let err = load(text.as_bytes(), MeshFormat::Ply).unwrap_err();
-    assert!(matches!(err, MeshError::NonFinite { what: "position", index: 1 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            MeshError::NonFinite {
+                what: "position",
+                index: 1
+            }
+        ),
+        "{err}"
+    );
     // 1e39 overflows f32 to infinity.
     let err = load(b"v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n", MeshFormat::Obj).unwrap_err();
-    assert!(matches!(err, MeshError::NonFinite { index: 1, .. }), "{err}");
+    assert!(
+        matches!(err, MeshError::NonFinite { index: 1, .. }),
+        "{err}"
+    );
 }
 
 #[test]
 fn empty_meshes_are_an_error() {
     assert!(matches!(load(b"", MeshFormat::Obj), Err(MeshError::Empty)));
-    assert!(matches!(load(b"# only a comment\nv 1 2 3\n", MeshFormat::Obj), Err(MeshError::Empty)));
+    assert!(matches!(
+        load(b"# only a comment\nv 1 2 3\n", MeshFormat::Obj),
+        Err(MeshError::Empty)
+    ));
     let ply = "ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n";
-    assert!(matches!(load(ply.as_bytes(), MeshFormat::Ply), Err(MeshError::Empty)));
+    assert!(matches!(
+        load(ply.as_bytes(), MeshFormat::Ply),
+        Err(MeshError::Empty)
+    ));
     let json = r#"{"asset":{"version":"2.0"}}"#;
-    assert!(matches!(load(json.as_bytes(), MeshFormat::Gltf), Err(MeshError::Empty)));
+    assert!(matches!(
+        load(json.as_bytes(), MeshFormat::Gltf),
+        Err(MeshError::Empty)
+    ));
 }
 
 #[test]
 fn out_of_range_indices_are_an_error_naming_the_triangle() {
-    let err = load(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n", MeshFormat::Obj).unwrap_err();
-    assert!(matches!(err, MeshError::IndexOutOfRange { triangle: 1, index: 3, vertex_count: 3 }), "{err}");
+    let err = load(
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n",
+        MeshFormat::Obj,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            MeshError::IndexOutOfRange {
+                triangle: 1,
+                index: 3,
+                vertex_count: 3
+            }
+        ),
+        "{err}"
+    );
     let ply = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 7\n";
     let err = load(ply.as_bytes(), MeshFormat::Ply).unwrap_err();
-    assert!(matches!(err, MeshError::IndexOutOfRange { triangle: 1, index: 7, vertex_count: 3 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            MeshError::IndexOutOfRange {
+                triangle: 1,
+                index: 7,
+                vertex_count: 3
+            }
+        ),
+        "{err}"
+    );
     let negative = ply.replace("3 0 1 7", "3 0 -1 2");
     assert!(load(negative.as_bytes(), MeshFormat::Ply).is_err());
 }
 
 #[test]
 fn degenerate_triangles_are_kept_and_counted() {
-    let loaded = load(b"v 0 0 0\nv 100 0 0\nv 0 100 0\nv 200 0 0\nf 1 2 3\nf 1 1 2\nf 1 2 4\n", MeshFormat::Obj).unwrap();
+    let loaded = load(
+        b"v 0 0 0\nv 100 0 0\nv 0 100 0\nv 200 0 0\nf 1 2 3\nf 1 1 2\nf 1 2 4\n",
+        MeshFormat::Obj,
+    )
+    .unwrap();
     assert_eq!(loaded.mesh.triangle_count(), 3);
     assert_eq!(loaded.degenerate_triangles, 2);
     assert!(loaded.warnings.iter().any(|w| w.contains("degenerate")));
@@ -494,22 +653,41 @@ fn degenerate_triangles_are_kept_and_counted() {
 
 #[test]
 fn triangle_limit_is_enforced() {
-    let bytes = ply_bytes(&mien_mesh::procedural::face_like(20), PlyEncoding::BinaryLittleEndian);
-    let options = LoadOptions { max_triangles: 100, ..Default::default() };
+    let bytes = ply_bytes(
+        &mien_mesh::procedural::face_like(20),
+        PlyEncoding::BinaryLittleEndian,
+    );
+    let options = LoadOptions {
+        max_triangles: 100,
+        ..Default::default()
+    };
     let err = load_mesh_from_bytes(&bytes, MeshFormat::Ply, &options).unwrap_err();
     assert!(matches!(err, MeshError::TooLarge { .. }), "{err}");
     let obj = obj_bytes(&mien_mesh::procedural::face_like(20));
-    assert!(matches!(load_mesh_from_bytes(&obj, MeshFormat::Obj, &options), Err(MeshError::TooLarge { .. })));
+    assert!(matches!(
+        load_mesh_from_bytes(&obj, MeshFormat::Obj, &options),
+        Err(MeshError::TooLarge { .. })
+    ));
 }
 
 #[test]
 fn unknown_extension_and_missing_file_are_errors() {
     let dir = common::temp_dir("unknown_ext");
     std::fs::write(dir.join("mesh.stl"), b"solid x\nendsolid x\n").unwrap();
-    assert!(matches!(load_mesh(dir.join("mesh.stl"), &LoadOptions::default()), Err(MeshError::UnsupportedFormat(_))));
-    assert!(matches!(load_mesh(dir.join("missing.obj"), &LoadOptions::default()), Err(MeshError::Io { .. })));
+    assert!(matches!(
+        load_mesh(dir.join("mesh.stl"), &LoadOptions::default()),
+        Err(MeshError::UnsupportedFormat(_))
+    ));
+    assert!(matches!(
+        load_mesh(dir.join("missing.obj"), &LoadOptions::default()),
+        Err(MeshError::Io { .. })
+    ));
     // Content wins over a wrong extension.
-    std::fs::write(dir.join("really_ply.obj"), ply_bytes(&mien_mesh::procedural::face_like(4), PlyEncoding::Ascii)).unwrap();
+    std::fs::write(
+        dir.join("really_ply.obj"),
+        ply_bytes(&mien_mesh::procedural::face_like(4), PlyEncoding::Ascii),
+    )
+    .unwrap();
     let loaded = load_mesh(dir.join("really_ply.obj"), &LoadOptions::default()).unwrap();
     assert_eq!(loaded.format, MeshFormat::Ply);
     assert!(!loaded.warnings.is_empty());
@@ -523,8 +701,12 @@ fn multi_million_triangle_binary_ply_loads() {
     let dir = common::temp_dir("large_ply");
     let path = dir.join("big.ply");
     let side = 1001u32; // 1 002 001 vertices, 2 000 000 triangles
-    let mut mesh = TriangleMesh::default();
-    mesh.positions = (0..side * side).map(|i| Vec3::new((i % side) as f32 * 0.3, (i / side) as f32 * 0.3, 0.0)).collect();
+    let mut mesh = TriangleMesh {
+        positions: (0..side * side)
+            .map(|i| Vec3::new((i % side) as f32 * 0.3, (i / side) as f32 * 0.3, 0.0))
+            .collect(),
+        ..TriangleMesh::default()
+    };
     for j in 0..side - 1 {
         for i in 0..side - 1 {
             let a = j * side + i;
@@ -537,11 +719,21 @@ fn multi_million_triangle_binary_ply_loads() {
     let size = std::fs::metadata(&path).unwrap().len();
     let start = Instant::now();
     let loaded = load_mesh(&path, &LoadOptions::default()).unwrap();
-    println!("loaded {} triangles ({size} bytes) in {:?} (debug build)", loaded.mesh.triangle_count(), start.elapsed());
+    println!(
+        "loaded {} triangles ({size} bytes) in {:?} (debug build)",
+        loaded.mesh.triangle_count(),
+        start.elapsed()
+    );
     assert_eq!(loaded.mesh.triangle_count(), 2_000_000);
     assert_eq!(loaded.mesh.vertex_count(), (side * side) as usize);
-    let options = LoadOptions { max_triangles: 1_000_000, ..Default::default() };
-    assert!(matches!(load_mesh(&path, &options), Err(MeshError::TooLarge { .. })));
+    let options = LoadOptions {
+        max_triangles: 1_000_000,
+        ..Default::default()
+    };
+    assert!(matches!(
+        load_mesh(&path, &options),
+        Err(MeshError::TooLarge { .. })
+    ));
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -569,7 +761,12 @@ fn ict_facekit_generic_neutral_mesh_is_detected_as_centimetres() {
     assert!(loaded.mesh.vertex_count() >= 26719);
     assert_eq!(loaded.mesh.triangle_count(), 548 + 2 * 25836);
     assert!(loaded.mesh.uvs.is_some());
-    assert!(loaded.source_vertex[..26719].iter().enumerate().all(|(i, &s)| s as usize == i));
+    assert!(
+        loaded.source_vertex[..26719]
+            .iter()
+            .enumerate()
+            .all(|(i, &s)| s as usize == i)
+    );
     let diag_mm = loaded.mesh.bounds().unwrap().diagonal();
     assert!((150.0..700.0).contains(&diag_mm), "{diag_mm} mm");
 }

@@ -42,11 +42,16 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), MeshError> {
     }
     let version = u32_at(bytes, 4).ok_or_else(|| bad("truncated header"))?;
     if version != 2 {
-        return Err(bad(&format!("version {version} is not supported (only glTF 2)")));
+        return Err(bad(&format!(
+            "version {version} is not supported (only glTF 2)"
+        )));
     }
     let length = u32_at(bytes, 8).ok_or_else(|| bad("truncated header"))? as usize;
     if length < 20 || length > bytes.len() {
-        return Err(bad(&format!("declared length {length} does not match the file size {}", bytes.len())));
+        return Err(bad(&format!(
+            "declared length {length} does not match the file size {}",
+            bytes.len()
+        )));
     }
     let data = &bytes[..length];
     let mut offset = 12usize;
@@ -56,7 +61,10 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), MeshError> {
         let chunk_len = u32_at(data, offset).ok_or_else(|| bad("truncated chunk header"))? as usize;
         let chunk_type = u32_at(data, offset + 4).ok_or_else(|| bad("truncated chunk header"))?;
         let start = offset + 8;
-        let end = start.checked_add(chunk_len).filter(|&e| e <= data.len()).ok_or_else(|| bad("a chunk runs past the end of the file"))?;
+        let end = start
+            .checked_add(chunk_len)
+            .filter(|&e| e <= data.len())
+            .ok_or_else(|| bad("a chunk runs past the end of the file"))?;
         let chunk = &data[start..end];
         match (chunk_type, json.is_some()) {
             (0x4E4F_534A, false) => json = Some(chunk), // "JSON"
@@ -66,7 +74,10 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), MeshError> {
             _ => {} // unknown chunks must be ignored
         }
         // Chunks are 4-byte aligned.
-        offset = end.checked_add(3).map(|e| e & !3).ok_or_else(|| bad("chunk length overflow"))?;
+        offset = end
+            .checked_add(3)
+            .map(|e| e & !3)
+            .ok_or_else(|| bad("chunk length overflow"))?;
     }
     Ok((json.ok_or_else(|| bad("no JSON chunk"))?, bin))
 }
@@ -94,7 +105,11 @@ fn component(bytes: &[u8], t: DataType, normalized: bool) -> f32 {
         }
         DataType::I16 => {
             let v = f32::from(i16::from_le_bytes([b(0), b(1)]));
-            if normalized { (v / 32767.0).max(-1.0) } else { v }
+            if normalized {
+                (v / 32767.0).max(-1.0)
+            } else {
+                v
+            }
         }
         DataType::U16 => {
             let v = f32::from(u16::from_le_bytes([b(0), b(1)]));
@@ -114,15 +129,25 @@ fn accessor_bytes<'a>(
     if accessor.sparse().is_some() {
         return Err(bad("sparse accessors are not supported".into()));
     }
-    let view = accessor.view().ok_or_else(|| bad("has no buffer view".into()))?;
-    let buffer = buffers.get(view.buffer().index()).ok_or_else(|| bad("refers to a missing buffer".into()))?;
+    let view = accessor
+        .view()
+        .ok_or_else(|| bad("has no buffer view".into()))?;
+    let buffer = buffers
+        .get(view.buffer().index())
+        .ok_or_else(|| bad("refers to a missing buffer".into()))?;
     let elem = component_size(accessor.data_type()) * accessor.dimensions().multiplicity();
     let stride = view.stride().unwrap_or(elem);
     if stride < elem {
-        return Err(bad(format!("byte stride {stride} is smaller than the element size {elem}")));
+        return Err(bad(format!(
+            "byte stride {stride} is smaller than the element size {elem}"
+        )));
     }
-    let view_end = view.offset().checked_add(view.length()).filter(|&e| e <= buffer.len());
-    let view_end = view_end.ok_or_else(|| bad("its buffer view runs past the end of the buffer".into()))?;
+    let view_end = view
+        .offset()
+        .checked_add(view.length())
+        .filter(|&e| e <= buffer.len());
+    let view_end =
+        view_end.ok_or_else(|| bad("its buffer view runs past the end of the buffer".into()))?;
     let view_bytes = &buffer[view.offset()..view_end];
     let count = accessor.count();
     if count == 0 {
@@ -146,7 +171,10 @@ fn read_vectors(
     allowed: &[Dimensions],
 ) -> Result<Vec<[f32; 4]>, MeshError> {
     if !allowed.contains(&accessor.dimensions()) {
-        return Err(parse_error(FORMAT, format!("{what} accessor has type {:?}", accessor.dimensions())));
+        return Err(parse_error(
+            FORMAT,
+            format!("{what} accessor has type {:?}", accessor.dimensions()),
+        ));
     }
     let (bytes, stride, _) = accessor_bytes(accessor, buffers, what)?;
     let t = accessor.data_type();
@@ -165,7 +193,10 @@ fn read_vectors(
     Ok(out)
 }
 
-fn read_indices(accessor: &gltf::Accessor<'_>, buffers: &[gltf::buffer::Data]) -> Result<Vec<u32>, MeshError> {
+fn read_indices(
+    accessor: &gltf::Accessor<'_>,
+    buffers: &[gltf::buffer::Data],
+) -> Result<Vec<u32>, MeshError> {
     if accessor.dimensions() != Dimensions::Scalar {
         return Err(parse_error(FORMAT, "the index accessor is not scalar"));
     }
@@ -181,7 +212,14 @@ fn read_indices(accessor: &gltf::Accessor<'_>, buffers: &[gltf::buffer::Data]) -
         }
     };
     (0..accessor.count())
-        .map(|i| read(i).ok_or_else(|| parse_error(FORMAT, format!("index component type {t:?} is not an unsigned integer"))))
+        .map(|i| {
+            read(i).ok_or_else(|| {
+                parse_error(
+                    FORMAT,
+                    format!("index component type {t:?} is not an unsigned integer"),
+                )
+            })
+        })
         .collect()
 }
 
@@ -205,11 +243,15 @@ fn add_primitive(
     options: &LoadOptions,
 ) -> Result<(), MeshError> {
     if primitive.mode() != gltf::mesh::Mode::Triangles {
-        b.warnings.push(format!("a primitive with mode {:?} was skipped (only triangles are read)", primitive.mode()));
+        b.warnings.push(format!(
+            "a primitive with mode {:?} was skipped (only triangles are read)",
+            primitive.mode()
+        ));
         return Ok(());
     }
     let Some(pos_accessor) = primitive.get(&Semantic::Positions) else {
-        b.warnings.push("a primitive without positions was skipped".into());
+        b.warnings
+            .push("a primitive without positions was skipped".into());
         return Ok(());
     };
     if pos_accessor.data_type() != DataType::F32 {
@@ -217,32 +259,61 @@ fn add_primitive(
     }
     let positions = read_vectors(&pos_accessor, buffers, "position", &[Dimensions::Vec3])?;
     let base = b.mesh.positions.len();
-    check_limit("vertices", (base + positions.len()) as u64, options.max_vertices.min(u64::from(u32::MAX)))?;
+    check_limit(
+        "vertices",
+        (base + positions.len()) as u64,
+        options.max_vertices.min(u64::from(u32::MAX)),
+    )?;
     let local_count = positions.len();
     let indices = match primitive.indices() {
         Some(a) => read_indices(&a, buffers)?,
         None => (0..local_count as u32).collect(),
     };
     if indices.len() % 3 != 0 {
-        b.warnings.push(format!("{} trailing index(es) of a triangle list were ignored", indices.len() % 3));
+        b.warnings.push(format!(
+            "{} trailing index(es) of a triangle list were ignored",
+            indices.len() % 3
+        ));
     }
-    check_limit("triangles", (b.mesh.triangles.len() + indices.len() / 3) as u64, options.max_triangles)?;
+    check_limit(
+        "triangles",
+        (b.mesh.triangles.len() + indices.len() / 3) as u64,
+        options.max_triangles,
+    )?;
     let m3 = DMat3::from_mat4(*world);
-    let normal_matrix = if m3.determinant().abs() > 1e-300 { m3.inverse().transpose() } else { m3 };
+    let normal_matrix = if m3.determinant().abs() > 1e-300 {
+        m3.inverse().transpose()
+    } else {
+        m3
+    };
     let mirrored = m3.determinant() < 0.0;
     for p in &positions {
-        let w = world.transform_point3(DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])));
+        let w = world.transform_point3(DVec3::new(
+            f64::from(p[0]),
+            f64::from(p[1]),
+            f64::from(p[2]),
+        ));
         b.mesh.positions.push(w.as_vec3());
     }
     for tri in indices.chunks_exact(3) {
         let t = b.mesh.triangles.len();
         for &i in tri {
             if i as usize >= local_count {
-                return Err(MeshError::IndexOutOfRange { triangle: t, index: u64::from(i), vertex_count: local_count });
+                return Err(MeshError::IndexOutOfRange {
+                    triangle: t,
+                    index: u64::from(i),
+                    vertex_count: local_count,
+                });
             }
         }
-        let (a, c1, c2) = (tri[0] + base as u32, tri[1] + base as u32, tri[2] + base as u32);
-        b.mesh.triangles.push(if mirrored { [a, c2, c1] } else { [a, c1, c2] });
+        let (a, c1, c2) = (
+            tri[0] + base as u32,
+            tri[1] + base as u32,
+            tri[2] + base as u32,
+        );
+        b.mesh
+            .triangles
+            .push(if mirrored { [a, c2, c1] } else { [a, c1, c2] });
     }
     // Attributes: pad with defaults so every primitive contributes `local_count` entries.
     let normals = match primitive.get(&Semantic::Normals) {
@@ -250,20 +321,44 @@ fn add_primitive(
         None => None,
     };
     let uvs = match primitive.get(&Semantic::TexCoords(0)) {
-        Some(a) => Some(read_vectors(&a, buffers, "texture coordinate", &[Dimensions::Vec2])?),
+        Some(a) => Some(read_vectors(
+            &a,
+            buffers,
+            "texture coordinate",
+            &[Dimensions::Vec2],
+        )?),
         None => None,
     };
     let colors = match primitive.get(&Semantic::Colors(0)) {
-        Some(a) => Some(read_vectors(&a, buffers, "colour", &[Dimensions::Vec3, Dimensions::Vec4])?),
+        Some(a) => Some(read_vectors(
+            &a,
+            buffers,
+            "colour",
+            &[Dimensions::Vec3, Dimensions::Vec4],
+        )?),
         None => None,
     };
     for k in 0..local_count {
-        let n = normals.as_ref().and_then(|v| v.get(k)).map_or(Vec3::ZERO, |n| {
-            (normal_matrix * DVec3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2]))).as_vec3().normalize_or_zero()
-        });
+        let n = normals
+            .as_ref()
+            .and_then(|v| v.get(k))
+            .map_or(Vec3::ZERO, |n| {
+                (normal_matrix * DVec3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2])))
+                    .as_vec3()
+                    .normalize_or_zero()
+            });
         b.normals.push(n);
-        b.uvs.push(uvs.as_ref().and_then(|v| v.get(k)).map_or(Vec2::ZERO, |t| Vec2::new(t[0], 1.0 - t[1])));
-        b.colors.push(colors.as_ref().and_then(|v| v.get(k)).map_or(Vec4::ONE, |c| Vec4::from_array(*c)));
+        b.uvs.push(
+            uvs.as_ref()
+                .and_then(|v| v.get(k))
+                .map_or(Vec2::ZERO, |t| Vec2::new(t[0], 1.0 - t[1])),
+        );
+        b.colors.push(
+            colors
+                .as_ref()
+                .and_then(|v| v.get(k))
+                .map_or(Vec4::ONE, |c| Vec4::from_array(*c)),
+        );
     }
     b.any_normal |= normals.is_some();
     b.any_uv |= uvs.is_some();
@@ -273,10 +368,20 @@ fn add_primitive(
 
 /// Parses glTF/GLB bytes (see the module documentation). `base` is the directory of the
 /// file for external buffers; `None` allows only embedded buffers.
-pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOptions) -> Result<ParsedMesh, MeshError> {
-    let (json_bytes, blob) = if bytes.starts_with(b"glTF") { split_glb(bytes)? } else { (bytes, None) };
-    let root = gltf::json::Root::from_slice(json_bytes).map_err(|e| parse_error(FORMAT, format!("invalid JSON: {e}")))?;
-    let document = gltf::Document::from_json(root).map_err(|e| parse_error(FORMAT, format!("invalid document: {e}")))?;
+pub(crate) fn parse_gltf(
+    bytes: &[u8],
+    base: Option<&Path>,
+    options: &LoadOptions,
+) -> Result<ParsedMesh, MeshError> {
+    let (json_bytes, blob) = if bytes.starts_with(b"glTF") {
+        split_glb(bytes)?
+    } else {
+        (bytes, None)
+    };
+    let root = gltf::json::Root::from_slice(json_bytes)
+        .map_err(|e| parse_error(FORMAT, format!("invalid JSON: {e}")))?;
+    let document = gltf::Document::from_json(root)
+        .map_err(|e| parse_error(FORMAT, format!("invalid document: {e}")))?;
     let buffers = gltf::import_buffers(&document, base, blob.map(<[u8]>::to_vec))
         .map_err(|e| parse_error(FORMAT, format!("cannot load buffers: {e}")))?;
 
@@ -284,7 +389,10 @@ pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOption
     let node_count = document.nodes().len();
     let mut visited = vec![false; node_count];
     let mut stack: Vec<(gltf::Node<'_>, DMat4)> = Vec::new();
-    match document.default_scene().or_else(|| document.scenes().next()) {
+    match document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+    {
         Some(scene) => stack.extend(scene.nodes().map(|n| (n, DMat4::IDENTITY))),
         None => {
             let mut is_child = vec![false; node_count];
@@ -295,9 +403,15 @@ pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOption
                     }
                 }
             }
-            stack.extend(document.nodes().filter(|n| !is_child[n.index()]).map(|n| (n, DMat4::IDENTITY)));
+            stack.extend(
+                document
+                    .nodes()
+                    .filter(|n| !is_child[n.index()])
+                    .map(|n| (n, DMat4::IDENTITY)),
+            );
             if node_count == 0 && document.meshes().len() > 0 {
-                b.warnings.push("the file has meshes but no nodes; they are read untransformed".into());
+                b.warnings
+                    .push("the file has meshes but no nodes; they are read untransformed".into());
                 for mesh in document.meshes() {
                     for primitive in mesh.primitives() {
                         add_primitive(&mut b, &primitive, &DMat4::IDENTITY, &buffers, options)?;
@@ -308,9 +422,14 @@ pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOption
     }
     stack.reverse();
     while let Some((node, parent)) = stack.pop() {
-        let Some(seen) = visited.get_mut(node.index()) else { continue };
+        let Some(seen) = visited.get_mut(node.index()) else {
+            continue;
+        };
         if *seen {
-            b.warnings.push(format!("node {} is reachable twice (cycle or shared node); visited once", node.index()));
+            b.warnings.push(format!(
+                "node {} is reachable twice (cycle or shared node); visited once",
+                node.index()
+            ));
             continue;
         }
         *seen = true;
@@ -328,12 +447,31 @@ pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOption
         }
     }
 
-    let Builder { mut mesh, uvs, normals, colors, any_uv, any_normal, any_color, warnings } = b;
+    let Builder {
+        mut mesh,
+        uvs,
+        normals,
+        colors,
+        any_uv,
+        any_normal,
+        any_color,
+        warnings,
+    } = b;
     if any_normal {
-        if normals.iter().any(|n| *n == Vec3::ZERO) {
+        if normals.contains(&Vec3::ZERO) {
             let mut computed = vec![Vec3::ZERO; mesh.positions.len()];
-            crate::normals::compute_vertex_normals(&mesh.positions, &mesh.triangles, &mut computed)?;
-            mesh.normals = Some(normals.iter().zip(computed).map(|(&n, c)| if n == Vec3::ZERO { c } else { n }).collect());
+            crate::normals::compute_vertex_normals(
+                &mesh.positions,
+                &mesh.triangles,
+                &mut computed,
+            )?;
+            mesh.normals = Some(
+                normals
+                    .iter()
+                    .zip(computed)
+                    .map(|(&n, c)| if n == Vec3::ZERO { c } else { n })
+                    .collect(),
+            );
         } else {
             mesh.normals = Some(normals);
         }
@@ -341,5 +479,11 @@ pub(crate) fn parse_gltf(bytes: &[u8], base: Option<&Path>, options: &LoadOption
     mesh.uvs = any_uv.then_some(uvs);
     mesh.colors = any_color.then_some(colors);
     let count = mesh.positions.len();
-    Ok(ParsedMesh { mesh, source_vertex: Vec::new(), source_vertex_count: count, declared_unit: Some(LengthUnit::Metre), warnings })
+    Ok(ParsedMesh {
+        mesh,
+        source_vertex: Vec::new(),
+        source_vertex_count: count,
+        declared_unit: Some(LengthUnit::Metre),
+        warnings,
+    })
 }

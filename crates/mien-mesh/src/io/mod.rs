@@ -23,7 +23,9 @@
 
 use std::path::Path;
 
-use crate::units::{LengthUnit, UnitChoice, UnitSource, detect_length_unit, is_plausible_face_diagonal_mm};
+use crate::units::{
+    LengthUnit, UnitChoice, UnitSource, detect_length_unit, is_plausible_face_diagonal_mm,
+};
 use crate::{MeshError, TriangleMesh};
 
 pub mod glb;
@@ -96,7 +98,12 @@ pub struct LoadOptions {
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        Self { units: UnitChoice::Auto, max_triangles: 20_000_000, max_vertices: 20_000_000, max_file_bytes: 4 << 30 }
+        Self {
+            units: UnitChoice::Auto,
+            max_triangles: 20_000_000,
+            max_vertices: 20_000_000,
+            max_file_bytes: 4 << 30,
+        }
     }
 }
 
@@ -156,28 +163,44 @@ pub(crate) struct ParsedMesh {
 }
 
 pub(crate) fn parse_error(format: &'static str, message: impl Into<String>) -> MeshError {
-    MeshError::Parse { format, message: message.into() }
+    MeshError::Parse {
+        format,
+        message: message.into(),
+    }
 }
 
 pub(crate) fn check_limit(what: &'static str, count: u64, limit: u64) -> Result<(), MeshError> {
-    if count > limit { Err(MeshError::TooLarge { what, count, limit }) } else { Ok(()) }
+    if count > limit {
+        Err(MeshError::TooLarge { what, count, limit })
+    } else {
+        Ok(())
+    }
 }
 
 /// Loads a mesh file. The format is recognised from the content (PLY, GLB, glTF JSON)
 /// or else from the extension; a `.gltf` file may reference buffers next to it.
 pub fn load_mesh(path: impl AsRef<Path>, options: &LoadOptions) -> Result<LoadedMesh, MeshError> {
     let path = path.as_ref();
-    let io_err = |source| MeshError::Io { path: path.display().to_string(), source };
+    let io_err = |source| MeshError::Io {
+        path: path.display().to_string(),
+        source,
+    };
     let size = std::fs::metadata(path).map_err(io_err)?.len();
     check_limit("file bytes", size, options.max_file_bytes)?;
     let bytes = std::fs::read(path).map_err(io_err)?;
-    let by_extension = path.extension().and_then(|e| e.to_str()).and_then(MeshFormat::from_extension);
+    let by_extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .and_then(MeshFormat::from_extension);
     let sniffed = MeshFormat::sniff(&bytes);
     let format = match (sniffed, by_extension) {
         (Some(f), _) => f,
         (None, Some(MeshFormat::Obj)) => MeshFormat::Obj,
         (None, Some(f)) => {
-            return Err(parse_error(f.name(), format!("{} does not start like a {} file", path.display(), f.name())));
+            return Err(parse_error(
+                f.name(),
+                format!("{} does not start like a {} file", path.display(), f.name()),
+            ));
         }
         (None, None) => {
             return Err(MeshError::UnsupportedFormat(format!(
@@ -186,23 +209,42 @@ pub fn load_mesh(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Loaded
             )));
         }
     };
-    let base = path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p });
+    let base = path.parent().map(|p| {
+        if p.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            p
+        }
+    });
     let mut loaded = load_impl(&bytes, format, base, options)?;
     if let (Some(s), Some(e)) = (sniffed, by_extension)
         && s != e
     {
-        loaded.warnings.push(format!("the file extension says {} but the content is {}", e.name(), s.name()));
+        loaded.warnings.push(format!(
+            "the file extension says {} but the content is {}",
+            e.name(),
+            s.name()
+        ));
     }
     Ok(loaded)
 }
 
 /// Loads a mesh from bytes in a known format. glTF JSON must embed its buffers (data URIs).
-pub fn load_mesh_from_bytes(bytes: &[u8], format: MeshFormat, options: &LoadOptions) -> Result<LoadedMesh, MeshError> {
+pub fn load_mesh_from_bytes(
+    bytes: &[u8],
+    format: MeshFormat,
+    options: &LoadOptions,
+) -> Result<LoadedMesh, MeshError> {
     check_limit("file bytes", bytes.len() as u64, options.max_file_bytes)?;
     load_impl(bytes, format, None, options)
 }
 
-fn load_impl(bytes: &[u8], format: MeshFormat, base: Option<&Path>, options: &LoadOptions) -> Result<LoadedMesh, MeshError> {
+fn load_impl(
+    bytes: &[u8],
+    format: MeshFormat,
+    base: Option<&Path>,
+    options: &LoadOptions,
+) -> Result<LoadedMesh, MeshError> {
     let parsed = match format {
         MeshFormat::Obj => obj::parse_obj(bytes, options)?,
         MeshFormat::Ply => ply::parse_ply(bytes, options)?,
@@ -211,14 +253,34 @@ fn load_impl(bytes: &[u8], format: MeshFormat, base: Option<&Path>, options: &Lo
     finish(parsed, format, options)
 }
 
-fn finish(parsed: ParsedMesh, format: MeshFormat, options: &LoadOptions) -> Result<LoadedMesh, MeshError> {
-    let ParsedMesh { mut mesh, mut source_vertex, source_vertex_count, declared_unit, mut warnings } = parsed;
-    check_limit("vertices", mesh.positions.len() as u64, options.max_vertices)?;
-    check_limit("triangles", mesh.triangles.len() as u64, options.max_triangles)?;
+fn finish(
+    parsed: ParsedMesh,
+    format: MeshFormat,
+    options: &LoadOptions,
+) -> Result<LoadedMesh, MeshError> {
+    let ParsedMesh {
+        mut mesh,
+        mut source_vertex,
+        source_vertex_count,
+        declared_unit,
+        mut warnings,
+    } = parsed;
+    check_limit(
+        "vertices",
+        mesh.positions.len() as u64,
+        options.max_vertices,
+    )?;
+    check_limit(
+        "triangles",
+        mesh.triangles.len() as u64,
+        options.max_triangles,
+    )?;
     mesh.validate()?;
     let raw_diagonal = mesh.bounds().map_or(0.0, |b| b.diagonal());
     if !raw_diagonal.is_finite() {
-        return Err(MeshError::Invalid("the mesh is too large to measure (coordinates overflow)".into()));
+        return Err(MeshError::Invalid(
+            "the mesh is too large to measure (coordinates overflow)".into(),
+        ));
     }
     let detected_units = detect_length_unit(raw_diagonal);
     let (source_units, unit_source) = match (options.units, declared_unit) {

@@ -40,27 +40,47 @@ const MISSING: u32 = u32::MAX;
 type Corner = [u32; 3];
 
 fn parse_f32(token: &str, line: usize, what: &str) -> Result<f32, MeshError> {
-    token.parse::<f32>().map_err(|_| parse_error(FORMAT, format!("line {line}: cannot read {what} value {token:?}")))
+    token.parse::<f32>().map_err(|_| {
+        parse_error(
+            FORMAT,
+            format!("line {line}: cannot read {what} value {token:?}"),
+        )
+    })
 }
 
 /// Resolves one OBJ index (1-based, or negative = relative to the current count).
 fn resolve_index(token: &str, count: usize, line: usize, what: &str) -> Result<u32, MeshError> {
-    let raw: i64 =
-        token.parse().map_err(|_| parse_error(FORMAT, format!("line {line}: cannot read {what} index {token:?}")))?;
+    let raw: i64 = token.parse().map_err(|_| {
+        parse_error(
+            FORMAT,
+            format!("line {line}: cannot read {what} index {token:?}"),
+        )
+    })?;
     let resolved = if raw > 0 {
         raw - 1
     } else if raw < 0 {
         (count as i64).checked_add(raw).unwrap_or(-1)
     } else {
-        return Err(parse_error(FORMAT, format!("line {line}: {what} index 0 is not valid (OBJ indices start at 1)")));
+        return Err(parse_error(
+            FORMAT,
+            format!("line {line}: {what} index 0 is not valid (OBJ indices start at 1)"),
+        ));
     };
     if resolved < 0 {
-        return Err(parse_error(FORMAT, format!("line {line}: relative {what} index {raw} points before the first {what}")));
+        return Err(parse_error(
+            FORMAT,
+            format!("line {line}: relative {what} index {raw} points before the first {what}"),
+        ));
     }
     u32::try_from(resolved)
         .ok()
         .filter(|&v| v != MISSING)
-        .ok_or_else(|| parse_error(FORMAT, format!("line {line}: {what} index {raw} is too large")))
+        .ok_or_else(|| {
+            parse_error(
+                FORMAT,
+                format!("line {line}: {what} index {raw} is too large"),
+            )
+        })
 }
 
 fn parse_corner(token: &str, counts: [usize; 3], line: usize) -> Result<Corner, MeshError> {
@@ -75,7 +95,10 @@ fn parse_corner(token: &str, counts: [usize; 3], line: usize) -> Result<Corner, 
         }
     }
     if parts.next().is_some() {
-        return Err(parse_error(FORMAT, format!("line {line}: face corner {token:?} has more than three indices")));
+        return Err(parse_error(
+            FORMAT,
+            format!("line {line}: face corner {token:?} has more than three indices"),
+        ));
     }
     Ok(corner)
 }
@@ -97,30 +120,44 @@ pub(crate) fn parse_obj(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
             Ok(t) => t,
             // Non-UTF-8 text only matters in the lines we read.
             Err(_) => {
-                let start = raw_line.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(raw_line.len());
+                let start = raw_line
+                    .iter()
+                    .position(|b| !b.is_ascii_whitespace())
+                    .unwrap_or(raw_line.len());
                 match raw_line.get(start..start + 2) {
                     Some(b"v ") | Some(b"vt") | Some(b"vn") | Some(b"f ") => {
-                        return Err(parse_error(FORMAT, format!("line {line} is not valid UTF-8 text")));
+                        return Err(parse_error(
+                            FORMAT,
+                            format!("line {line} is not valid UTF-8 text"),
+                        ));
                     }
                     _ => continue,
                 }
             }
         };
         let mut tokens = text.split_ascii_whitespace();
-        let Some(keyword) = tokens.next() else { continue };
+        let Some(keyword) = tokens.next() else {
+            continue;
+        };
         match keyword {
             "v" => {
                 let mut vals = [0.0f32; 7];
                 let mut n = 0;
                 for t in tokens {
                     if n == 7 {
-                        return Err(parse_error(FORMAT, format!("line {line}: too many values on a vertex line")));
+                        return Err(parse_error(
+                            FORMAT,
+                            format!("line {line}: too many values on a vertex line"),
+                        ));
                     }
                     vals[n] = parse_f32(t, line, "vertex")?;
                     n += 1;
                 }
                 if n < 3 {
-                    return Err(parse_error(FORMAT, format!("line {line}: a vertex needs three coordinates")));
+                    return Err(parse_error(
+                        FORMAT,
+                        format!("line {line}: a vertex needs three coordinates"),
+                    ));
                 }
                 check_limit("vertices", positions.len() as u64 + 1, options.max_vertices)?;
                 positions.push(Vec3::new(vals[0], vals[1], vals[2]));
@@ -146,20 +183,33 @@ pub(crate) fn parse_obj(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                 }
             }
             "vt" => {
-                let u = tokens.next().map(|t| parse_f32(t, line, "texture")).transpose()?;
-                let v = tokens.next().map(|t| parse_f32(t, line, "texture")).transpose()?;
+                let u = tokens
+                    .next()
+                    .map(|t| parse_f32(t, line, "texture"))
+                    .transpose()?;
+                let v = tokens
+                    .next()
+                    .map(|t| parse_f32(t, line, "texture"))
+                    .transpose()?;
                 let Some(u) = u else {
-                    return Err(parse_error(FORMAT, format!("line {line}: a texture coordinate needs a value")));
+                    return Err(parse_error(
+                        FORMAT,
+                        format!("line {line}: a texture coordinate needs a value"),
+                    ));
                 };
-                check_limit("texture coordinates", texcoords.len() as u64 + 1, options.max_vertices)?;
+                check_limit(
+                    "texture coordinates",
+                    texcoords.len() as u64 + 1,
+                    options.max_vertices,
+                )?;
                 texcoords.push(Vec2::new(u, v.unwrap_or(0.0)));
             }
             "vn" => {
                 let mut vals = [0.0f32; 3];
                 for slot in &mut vals {
-                    let t = tokens
-                        .next()
-                        .ok_or_else(|| parse_error(FORMAT, format!("line {line}: a normal needs three values")))?;
+                    let t = tokens.next().ok_or_else(|| {
+                        parse_error(FORMAT, format!("line {line}: a normal needs three values"))
+                    })?;
                     *slot = parse_f32(t, line, "normal")?;
                 }
                 check_limit("normals", normals.len() as u64 + 1, options.max_vertices)?;
@@ -175,7 +225,11 @@ pub(crate) fn parse_obj(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                     skipped_points_lines += 1;
                     continue;
                 }
-                check_limit("triangles", (corners.len() + polygon.len() - 2) as u64, options.max_triangles)?;
+                check_limit(
+                    "triangles",
+                    (corners.len() + polygon.len() - 2) as u64,
+                    options.max_triangles,
+                )?;
                 for k in 1..polygon.len() - 1 {
                     corners.push([polygon[0], polygon[k], polygon[k + 1]]);
                 }
@@ -187,10 +241,14 @@ pub(crate) fn parse_obj(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
 
     let mut parsed = build_mesh(positions, colors, texcoords, normals, &corners)?;
     if skipped_points_lines > 0 {
-        parsed.warnings.push(format!("{skipped_points_lines} point/line element(s) were skipped"));
+        parsed.warnings.push(format!(
+            "{skipped_points_lines} point/line element(s) were skipped"
+        ));
     }
     if color_mismatch {
-        parsed.warnings.push("only some vertices have colours; the others are white".into());
+        parsed
+            .warnings
+            .push("only some vertices have colours; the others are white".into());
     }
     Ok(parsed)
 }
@@ -218,13 +276,31 @@ fn build_mesh(
         for (slot, c) in out.iter_mut().zip(tri) {
             let v = c[0] as usize;
             if v >= n {
-                return Err(MeshError::IndexOutOfRange { triangle: t, index: u64::from(c[0]), vertex_count: n });
+                return Err(MeshError::IndexOutOfRange {
+                    triangle: t,
+                    index: u64::from(c[0]),
+                    vertex_count: n,
+                });
             }
             if c[1] != MISSING && c[1] as usize >= texcoords.len() {
-                return Err(parse_error(FORMAT, format!("triangle {t} refers to texture coordinate {} of {}", c[1] + 1, texcoords.len())));
+                return Err(parse_error(
+                    FORMAT,
+                    format!(
+                        "triangle {t} refers to texture coordinate {} of {}",
+                        c[1] + 1,
+                        texcoords.len()
+                    ),
+                ));
             }
             if c[2] != MISSING && c[2] as usize >= file_normals.len() {
-                return Err(parse_error(FORMAT, format!("triangle {t} refers to normal {} of {}", c[2] + 1, file_normals.len())));
+                return Err(parse_error(
+                    FORMAT,
+                    format!(
+                        "triangle {t} refers to normal {} of {}",
+                        c[2] + 1,
+                        file_normals.len()
+                    ),
+                ));
             }
             missing_uv += usize::from(has_uv && c[1] == MISSING);
             missing_normal += usize::from(has_normal && c[2] == MISSING);
@@ -238,8 +314,13 @@ fn build_mesh(
                 Some(_) => match extra.get(c) {
                     Some(&e) => e,
                     None => {
-                        let index = u32::try_from(n + extra_corners.len())
-                            .map_err(|_| MeshError::TooLarge { what: "vertices", count: (n + extra_corners.len()) as u64, limit: u64::from(u32::MAX) })?;
+                        let index = u32::try_from(n + extra_corners.len()).map_err(|_| {
+                            MeshError::TooLarge {
+                                what: "vertices",
+                                count: (n + extra_corners.len()) as u64,
+                                limit: u64::from(u32::MAX),
+                            }
+                        })?;
                         extra.insert(*c, index);
                         extra_corners.push(*c);
                         index
@@ -258,7 +339,8 @@ fn build_mesh(
     for c in &extra_corners {
         all_positions.push(all_positions[c[0] as usize]);
     }
-    let attribute_of = |key_of: &dyn Fn(usize) -> u32| -> Vec<u32> { (0..total).map(key_of).collect() };
+    let attribute_of =
+        |key_of: &dyn Fn(usize) -> u32| -> Vec<u32> { (0..total).map(key_of).collect() };
     let key_of_vertex = |v: usize, k: usize| -> u32 {
         if v < n {
             first_key[v].map_or(MISSING, |(t, nrm)| if k == 1 { t } else { nrm })
@@ -276,9 +358,13 @@ fn build_mesh(
         let ids = attribute_of(&|v| key_of_vertex(v, 2));
         let mut out: Vec<Vec3> = ids
             .iter()
-            .map(|&i| file_normals.get(i as usize).map_or(Vec3::ZERO, |nrm| nrm.normalize_or_zero()))
+            .map(|&i| {
+                file_normals
+                    .get(i as usize)
+                    .map_or(Vec3::ZERO, |nrm| nrm.normalize_or_zero())
+            })
             .collect();
-        if out.iter().any(|nrm| *nrm == Vec3::ZERO) {
+        if out.contains(&Vec3::ZERO) {
             // Fill the gaps (corners without `vn`, unused vertices) with computed normals.
             let mut computed = vec![Vec3::ZERO; total];
             compute_vertex_normals(&all_positions, &triangles, &mut computed)?;
@@ -292,16 +378,32 @@ fn build_mesh(
     } else {
         None
     };
-    let colors = (!colors.is_empty()).then(|| source_vertex.iter().map(|&v| colors.get(v as usize).copied().unwrap_or(Vec4::ONE)).collect());
+    let colors = (!colors.is_empty()).then(|| {
+        source_vertex
+            .iter()
+            .map(|&v| colors.get(v as usize).copied().unwrap_or(Vec4::ONE))
+            .collect()
+    });
     let mut warnings = Vec::new();
     if missing_uv > 0 {
-        warnings.push(format!("{missing_uv} face corner(s) have no texture coordinate; they get (0, 0)"));
+        warnings.push(format!(
+            "{missing_uv} face corner(s) have no texture coordinate; they get (0, 0)"
+        ));
     }
     if missing_normal > 0 {
-        warnings.push(format!("{missing_normal} face corner(s) have no normal; computed normals are used there"));
+        warnings.push(format!(
+            "{missing_normal} face corner(s) have no normal; computed normals are used there"
+        ));
     }
     Ok(ParsedMesh {
-        mesh: TriangleMesh { positions: all_positions, triangles, uvs, normals, tangents: None, colors },
+        mesh: TriangleMesh {
+            positions: all_positions,
+            triangles,
+            uvs,
+            normals,
+            tangents: None,
+            colors,
+        },
         source_vertex,
         source_vertex_count: n,
         declared_unit: None,
@@ -318,8 +420,15 @@ pub struct ObjWriteOptions {
 
 /// Writes `mesh` as OBJ text: `v` (with colours when present), `vt`, `vn` and one `f`
 /// line per triangle, every attribute sharing the vertex index.
-pub fn write_obj(writer: &mut impl Write, mesh: &TriangleMesh, options: &ObjWriteOptions) -> Result<(), MeshError> {
-    let io = |source| MeshError::Io { path: "<OBJ writer>".into(), source };
+pub fn write_obj(
+    writer: &mut impl Write,
+    mesh: &TriangleMesh,
+    options: &ObjWriteOptions,
+) -> Result<(), MeshError> {
+    let io = |source| MeshError::Io {
+        path: "<OBJ writer>".into(),
+        source,
+    };
     let inv = 1.0 / options.units.mm_per_unit();
     writeln!(writer, "# written by mien-mesh; units: {}", options.units).map_err(io)?;
     for (i, p) in mesh.positions.iter().enumerate() {
@@ -355,9 +464,16 @@ pub fn write_obj(writer: &mut impl Write, mesh: &TriangleMesh, options: &ObjWrit
 }
 
 /// Writes `mesh` to an OBJ file (see [`write_obj`]).
-pub fn save_obj(path: impl AsRef<Path>, mesh: &TriangleMesh, options: &ObjWriteOptions) -> Result<(), MeshError> {
+pub fn save_obj(
+    path: impl AsRef<Path>,
+    mesh: &TriangleMesh,
+    options: &ObjWriteOptions,
+) -> Result<(), MeshError> {
     let path = path.as_ref();
-    let io = |source| MeshError::Io { path: path.display().to_string(), source };
+    let io = |source| MeshError::Io {
+        path: path.display().to_string(),
+        source,
+    };
     let file = std::fs::File::create(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(file);
     write_obj(&mut w, mesh, options)?;

@@ -134,8 +134,15 @@ impl Role {
 
 #[derive(Debug, Clone)]
 enum Property {
-    Scalar { name: String, ty: Scalar },
-    List { name: String, count: Scalar, item: Scalar },
+    Scalar {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -184,9 +191,13 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
         }
     }
     let Some((header_end, body_start)) = end else {
-        return Err(parse_error(FORMAT, "no \"end_header\" line (truncated or not a PLY file)"));
+        return Err(parse_error(
+            FORMAT,
+            "no \"end_header\" line (truncated or not a PLY file)",
+        ));
     };
-    let text = std::str::from_utf8(&bytes[..header_end]).map_err(|_| parse_error(FORMAT, "the header is not ASCII text"))?;
+    let text = std::str::from_utf8(&bytes[..header_end])
+        .map_err(|_| parse_error(FORMAT, "the header is not ASCII text"))?;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
     for (n, line) in text.lines().enumerate().skip(1) {
@@ -199,23 +210,46 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                     Some("ascii") => Encoding::Ascii,
                     Some("binary_little_endian") => Encoding::BinaryLittleEndian,
                     Some("binary_big_endian") => Encoding::BinaryBigEndian,
-                    other => return Err(parse_error(FORMAT, format!("header line {line_no}: unknown format {other:?}"))),
+                    other => {
+                        return Err(parse_error(
+                            FORMAT,
+                            format!("header line {line_no}: unknown format {other:?}"),
+                        ));
+                    }
                 });
             }
             Some("element") => {
                 let (Some(name), Some(count)) = (tokens.next(), tokens.next()) else {
-                    return Err(parse_error(FORMAT, format!("header line {line_no}: \"element\" needs a name and a count")));
+                    return Err(parse_error(
+                        FORMAT,
+                        format!("header line {line_no}: \"element\" needs a name and a count"),
+                    ));
                 };
-                let count: u64 = count
-                    .parse()
-                    .map_err(|_| parse_error(FORMAT, format!("header line {line_no}: bad element count {count:?}")))?;
-                elements.push(Element { name: name.to_owned(), count, properties: Vec::new() });
+                let count: u64 = count.parse().map_err(|_| {
+                    parse_error(
+                        FORMAT,
+                        format!("header line {line_no}: bad element count {count:?}"),
+                    )
+                })?;
+                elements.push(Element {
+                    name: name.to_owned(),
+                    count,
+                    properties: Vec::new(),
+                });
             }
             Some("property") => {
                 let Some(element) = elements.last_mut() else {
-                    return Err(parse_error(FORMAT, format!("header line {line_no}: property before any element")));
+                    return Err(parse_error(
+                        FORMAT,
+                        format!("header line {line_no}: property before any element"),
+                    ));
                 };
-                let bad = || parse_error(FORMAT, format!("header line {line_no}: malformed property {line:?}"));
+                let bad = || {
+                    parse_error(
+                        FORMAT,
+                        format!("header line {line_no}: malformed property {line:?}"),
+                    )
+                };
                 let first = tokens.next().ok_or_else(bad)?;
                 let property = if first == "list" {
                     let count = tokens.next().and_then(Scalar::parse).ok_or_else(bad)?;
@@ -223,20 +257,35 @@ fn parse_header(bytes: &[u8]) -> Result<Header, MeshError> {
                     if count.is_float() {
                         return Err(bad());
                     }
-                    Property::List { name: tokens.next().ok_or_else(bad)?.to_owned(), count, item }
+                    Property::List {
+                        name: tokens.next().ok_or_else(bad)?.to_owned(),
+                        count,
+                        item,
+                    }
                 } else {
                     let ty = Scalar::parse(first).ok_or_else(bad)?;
-                    Property::Scalar { name: tokens.next().ok_or_else(bad)?.to_owned(), ty }
+                    Property::Scalar {
+                        name: tokens.next().ok_or_else(bad)?.to_owned(),
+                        ty,
+                    }
                 };
                 element.properties.push(property);
             }
             Some(other) => {
-                return Err(parse_error(FORMAT, format!("header line {line_no}: unknown keyword {other:?}")));
+                return Err(parse_error(
+                    FORMAT,
+                    format!("header line {line_no}: unknown keyword {other:?}"),
+                ));
             }
         }
     }
-    let encoding = encoding.ok_or_else(|| parse_error(FORMAT, "the header has no \"format\" line"))?;
-    Ok(Header { encoding, elements, body_start })
+    let encoding =
+        encoding.ok_or_else(|| parse_error(FORMAT, "the header has no \"format\" line"))?;
+    Ok(Header {
+        encoding,
+        elements,
+        body_start,
+    })
 }
 
 /// Reads values from the body, binary or ASCII.
@@ -252,11 +301,21 @@ impl<'a> Reader<'a> {
     }
 
     fn truncated(&self) -> MeshError {
-        parse_error(FORMAT, format!("unexpected end of data at byte {} (file truncated?)", self.pos))
+        parse_error(
+            FORMAT,
+            format!(
+                "unexpected end of data at byte {} (file truncated?)",
+                self.pos
+            ),
+        )
     }
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], MeshError> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or_else(|| self.truncated())?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.data.len())
+            .ok_or_else(|| self.truncated())?;
         let s = &self.data[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -270,7 +329,11 @@ impl<'a> Reader<'a> {
         while self.pos < self.data.len() && !self.data[self.pos].is_ascii_whitespace() {
             self.pos += 1;
         }
-        if start == self.pos { Err(self.truncated()) } else { Ok(&self.data[start..self.pos]) }
+        if start == self.pos {
+            Err(self.truncated())
+        } else {
+            Ok(&self.data[start..self.pos])
+        }
     }
 
     fn binary<const N: usize>(&mut self) -> Result<[u8; N], MeshError> {
@@ -288,7 +351,12 @@ impl<'a> Reader<'a> {
         if self.encoding == Encoding::Ascii {
             let t = self.token()?;
             let s = std::str::from_utf8(t).map_err(|_| parse_error(FORMAT, "non-ASCII number"))?;
-            return s.parse::<f64>().map_err(|_| parse_error(FORMAT, format!("cannot read number {s:?} at byte {}", self.pos)));
+            return s.parse::<f64>().map_err(|_| {
+                parse_error(
+                    FORMAT,
+                    format!("cannot read number {s:?} at byte {}", self.pos),
+                )
+            });
         }
         Ok(match ty {
             Scalar::I8 => f64::from(i8::from_le_bytes(self.binary::<1>()?)),
@@ -310,9 +378,14 @@ impl<'a> Reader<'a> {
             if let Ok(v) = s.parse::<i64>() {
                 return Ok(v);
             }
-            let f = s.parse::<f64>().map_err(|_| parse_error(FORMAT, format!("cannot read integer {s:?}")))?;
+            let f = s
+                .parse::<f64>()
+                .map_err(|_| parse_error(FORMAT, format!("cannot read integer {s:?}")))?;
             if f.fract() != 0.0 || !f.is_finite() || f.abs() > 9.0e18 {
-                return Err(parse_error(FORMAT, format!("expected an integer, found {s:?}")));
+                return Err(parse_error(
+                    FORMAT,
+                    format!("expected an integer, found {s:?}"),
+                ));
             }
             return Ok(f as i64);
         }
@@ -326,7 +399,10 @@ impl<'a> Reader<'a> {
             Scalar::F32 | Scalar::F64 => {
                 let f = self.real(ty)?;
                 if f.fract() != 0.0 || !f.is_finite() || f.abs() > 9.0e18 {
-                    return Err(parse_error(FORMAT, "a list count or index is not an integer"));
+                    return Err(parse_error(
+                        FORMAT,
+                        "a list count or index is not an integer",
+                    ));
                 }
                 f as i64
             }
@@ -335,7 +411,11 @@ impl<'a> Reader<'a> {
 
     /// Minimum bytes `count` values of `ty` occupy.
     fn min_bytes(&self, count: u64, ty: Scalar) -> u64 {
-        if self.encoding == Encoding::Ascii { count.saturating_mul(2).saturating_sub(1) } else { count.saturating_mul(ty.size() as u64) }
+        if self.encoding == Encoding::Ascii {
+            count.saturating_mul(2).saturating_sub(1)
+        } else {
+            count.saturating_mul(ty.size() as u64)
+        }
     }
 
     /// Reads a list length and checks the list can fit in the remaining data.
@@ -346,7 +426,13 @@ impl<'a> Reader<'a> {
         }
         let len = len as u64;
         if len > 0 && self.min_bytes(len, item) > self.remaining() as u64 + 1 {
-            return Err(parse_error(FORMAT, format!("a list claims {len} entries but only {} bytes remain", self.remaining())));
+            return Err(parse_error(
+                FORMAT,
+                format!(
+                    "a list claims {len} entries but only {} bytes remain",
+                    self.remaining()
+                ),
+            ));
         }
         usize::try_from(len).map_err(|_| self.truncated())
     }
@@ -367,7 +453,10 @@ impl<'a> Reader<'a> {
                         self.token()?;
                     }
                 } else {
-                    self.take(len.checked_mul(item.size()).ok_or_else(|| self.truncated())?)?;
+                    self.take(
+                        len.checked_mul(item.size())
+                            .ok_or_else(|| self.truncated())?,
+                    )?;
                 }
             }
         }
@@ -376,7 +465,11 @@ impl<'a> Reader<'a> {
 
     /// Checks that `element.count` elements can fit in the remaining data.
     fn check_fits(&self, element: &Element) -> Result<(), MeshError> {
-        let per = if self.encoding == Encoding::Ascii { 2 * element.properties.len() as u64 } else { element.min_binary_size() };
+        let per = if self.encoding == Encoding::Ascii {
+            2 * element.properties.len() as u64
+        } else {
+            element.min_binary_size()
+        };
         let needed = element.count.saturating_mul(per);
         let available = self.remaining() as u64 + 1;
         if needed > available {
@@ -397,7 +490,11 @@ impl<'a> Reader<'a> {
 /// Parses PLY bytes (see the module documentation).
 pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMesh, MeshError> {
     let header = parse_header(bytes)?;
-    let mut reader = Reader { data: bytes, pos: header.body_start, encoding: header.encoding };
+    let mut reader = Reader {
+        data: bytes,
+        pos: header.body_start,
+        encoding: header.encoding,
+    };
     let mut warnings = Vec::new();
     let mut positions: Vec<Vec3> = Vec::new();
     let mut normals: Option<Vec<Vec3>> = None;
@@ -418,7 +515,11 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
         match element.name.as_str() {
             "vertex" if !seen_vertex => {
                 seen_vertex = true;
-                check_limit("vertices", element.count, options.max_vertices.min(u64::from(u32::MAX)))?;
+                check_limit(
+                    "vertices",
+                    element.count,
+                    options.max_vertices.min(u64::from(u32::MAX)),
+                )?;
                 let count = element.count as usize;
                 let roles: Vec<Role> = element
                     .properties
@@ -457,13 +558,20 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                     let v = |r: Role| values[r as usize] as f32;
                     positions.push(Vec3::new(v(Role::X), v(Role::Y), v(Role::Z)));
                     if with_normals {
-                        n_buf.push(Vec3::new(v(Role::Nx), v(Role::Ny), v(Role::Nz)).normalize_or_zero());
+                        n_buf.push(
+                            Vec3::new(v(Role::Nx), v(Role::Ny), v(Role::Nz)).normalize_or_zero(),
+                        );
                     }
                     if with_uvs {
                         uv_buf.push(Vec2::new(v(Role::U), v(Role::V)));
                     }
                     if with_colors {
-                        c_buf.push(Vec4::new(v(Role::Red), v(Role::Green), v(Role::Blue), v(Role::Alpha)));
+                        c_buf.push(Vec4::new(
+                            v(Role::Red),
+                            v(Role::Green),
+                            v(Role::Blue),
+                            v(Role::Alpha),
+                        ));
                     }
                 }
                 normals = with_normals.then_some(n_buf);
@@ -477,7 +585,10 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                     matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index")
                 });
                 let Some(index_property) = index_property else {
-                    return Err(parse_error(FORMAT, "the face element has no vertex_indices list"));
+                    return Err(parse_error(
+                        FORMAT,
+                        "the face element has no vertex_indices list",
+                    ));
                 };
                 triangles.reserve(element.count as usize);
                 for _ in 0..element.count {
@@ -497,23 +608,31 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                             if index < 0 {
                                 return Err(parse_error(
                                     FORMAT,
-                                    format!("face {} has a negative vertex index {index}", triangles.len()),
+                                    format!(
+                                        "face {} has a negative vertex index {index}",
+                                        triangles.len()
+                                    ),
                                 ));
                             }
-                            let index = u32::try_from(index).ok().filter(|&i| i != u32::MAX).ok_or_else(|| {
-                                MeshError::IndexOutOfRange {
+                            let index = u32::try_from(index)
+                                .ok()
+                                .filter(|&i| i != u32::MAX)
+                                .ok_or_else(|| MeshError::IndexOutOfRange {
                                     triangle: triangles.len(),
                                     index: index as u64,
                                     vertex_count: element_count(&header, "vertex"),
-                                }
-                            })?;
+                                })?;
                             polygon.push(index);
                         }
                         if polygon.len() < 3 {
                             skipped_polygons += 1;
                             continue;
                         }
-                        check_limit("triangles", (triangles.len() + polygon.len() - 2) as u64, options.max_triangles)?;
+                        check_limit(
+                            "triangles",
+                            (triangles.len() + polygon.len() - 2) as u64,
+                            options.max_triangles,
+                        )?;
                         for i in 1..polygon.len() - 1 {
                             triangles.push([polygon[0], polygon[i], polygon[i + 1]]);
                         }
@@ -524,7 +643,10 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
                 if element.name == "vertex" || element.name == "face" {
                     warnings.push(format!("a second \"{}\" element was skipped", element.name));
                 }
-                let fixed = element.properties.iter().all(|p| matches!(p, Property::Scalar { .. }));
+                let fixed = element
+                    .properties
+                    .iter()
+                    .all(|p| matches!(p, Property::Scalar { .. }));
                 if fixed && reader.encoding != Encoding::Ascii {
                     let bytes = element.count.saturating_mul(element.min_binary_size());
                     reader.take(usize::try_from(bytes).map_err(|_| reader.truncated())?)?;
@@ -542,11 +664,20 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
         return Err(parse_error(FORMAT, "the file has no vertex element"));
     }
     if skipped_polygons > 0 {
-        warnings.push(format!("{skipped_polygons} face(s) with fewer than three vertices were skipped"));
+        warnings.push(format!(
+            "{skipped_polygons} face(s) with fewer than three vertices were skipped"
+        ));
     }
     let count = positions.len();
     Ok(ParsedMesh {
-        mesh: TriangleMesh { positions, triangles, uvs, normals, tangents: None, colors },
+        mesh: TriangleMesh {
+            positions,
+            triangles,
+            uvs,
+            normals,
+            tangents: None,
+            colors,
+        },
         source_vertex: Vec::new(),
         source_vertex_count: count,
         declared_unit: None,
@@ -555,7 +686,11 @@ pub(crate) fn parse_ply(bytes: &[u8], options: &LoadOptions) -> Result<ParsedMes
 }
 
 fn element_count(header: &Header, name: &str) -> usize {
-    header.elements.iter().find(|e| e.name == name).map_or(0, |e| e.count.min(usize::MAX as u64) as usize)
+    header
+        .elements
+        .iter()
+        .find(|e| e.name == name)
+        .map_or(0, |e| e.count.min(usize::MAX as u64) as usize)
 }
 
 /// Encoding of a written PLY file.
@@ -577,8 +712,15 @@ pub struct PlyWriteOptions {
 
 /// Writes `mesh` as PLY: `x y z` float, `nx ny nz` float, `s t` float and
 /// `red green blue alpha` uchar when present, faces as `list uchar int vertex_indices`.
-pub fn write_ply(writer: &mut impl Write, mesh: &TriangleMesh, options: &PlyWriteOptions) -> Result<(), MeshError> {
-    let io = |source| MeshError::Io { path: "<PLY writer>".into(), source };
+pub fn write_ply(
+    writer: &mut impl Write,
+    mesh: &TriangleMesh,
+    options: &PlyWriteOptions,
+) -> Result<(), MeshError> {
+    let io = |source| MeshError::Io {
+        path: "<PLY writer>".into(),
+        source,
+    };
     let format = match options.encoding {
         PlyEncoding::Ascii => "ascii",
         PlyEncoding::BinaryLittleEndian => "binary_little_endian",
@@ -596,16 +738,25 @@ pub fn write_ply(writer: &mut impl Write, mesh: &TriangleMesh, options: &PlyWrit
         header.push_str("property float s\nproperty float t\n");
     }
     if mesh.colors.is_some() {
-        header.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n");
+        header.push_str(
+            "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n",
+        );
     }
-    header.push_str(&format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", mesh.triangles.len()));
+    header.push_str(&format!(
+        "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.triangles.len()
+    ));
     writer.write_all(header.as_bytes()).map_err(io)?;
     let inv = 1.0 / options.units.mm_per_unit();
     let to_u8 = |c: f32| (c.clamp(0.0, 1.0) * 255.0).round() as u8;
     let mut buf: Vec<u8> = Vec::with_capacity(64);
     let big = options.encoding == PlyEncoding::BinaryBigEndian;
     let put_f32 = |buf: &mut Vec<u8>, v: f32| {
-        buf.extend_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+        buf.extend_from_slice(&if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        });
     };
     for i in 0..mesh.positions.len() {
         buf.clear();
@@ -628,11 +779,24 @@ pub fn write_ply(writer: &mut impl Write, mesh: &TriangleMesh, options: &PlyWrit
                 nf += 1;
             }
         }
-        let color = mesh.colors.as_ref().map(|a| a.get(i).copied().unwrap_or(Vec4::ONE));
+        let color = mesh
+            .colors
+            .as_ref()
+            .map(|a| a.get(i).copied().unwrap_or(Vec4::ONE));
         if options.encoding == PlyEncoding::Ascii {
-            let mut line = floats[..nf].iter().map(|v| v.to_string()).collect::<Vec<_>>().join(" ");
+            let mut line = floats[..nf]
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(" ");
             if let Some(c) = color {
-                line.push_str(&format!(" {} {} {} {}", to_u8(c.x), to_u8(c.y), to_u8(c.z), to_u8(c.w)));
+                line.push_str(&format!(
+                    " {} {} {} {}",
+                    to_u8(c.x),
+                    to_u8(c.y),
+                    to_u8(c.z),
+                    to_u8(c.w)
+                ));
             }
             line.push('\n');
             writer.write_all(line.as_bytes()).map_err(io)?;
@@ -654,7 +818,11 @@ pub fn write_ply(writer: &mut impl Write, mesh: &TriangleMesh, options: &PlyWrit
             buf.push(3);
             for &v in tri {
                 let v = v as i32;
-                buf.extend_from_slice(&if big { v.to_be_bytes() } else { v.to_le_bytes() });
+                buf.extend_from_slice(&if big {
+                    v.to_be_bytes()
+                } else {
+                    v.to_le_bytes()
+                });
             }
             writer.write_all(&buf).map_err(io)?;
         }
@@ -663,9 +831,16 @@ pub fn write_ply(writer: &mut impl Write, mesh: &TriangleMesh, options: &PlyWrit
 }
 
 /// Writes `mesh` to a PLY file (see [`write_ply`]).
-pub fn save_ply(path: impl AsRef<Path>, mesh: &TriangleMesh, options: &PlyWriteOptions) -> Result<(), MeshError> {
+pub fn save_ply(
+    path: impl AsRef<Path>,
+    mesh: &TriangleMesh,
+    options: &PlyWriteOptions,
+) -> Result<(), MeshError> {
     let path = path.as_ref();
-    let io = |source| MeshError::Io { path: path.display().to_string(), source };
+    let io = |source| MeshError::Io {
+        path: path.display().to_string(),
+        source,
+    };
     let file = std::fs::File::create(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(file);
     write_ply(&mut w, mesh, options)?;

@@ -22,7 +22,9 @@ pub fn temp_dir(name: &str) -> PathBuf {
 
 /// `shared/data/...` next to the repository, if present.
 pub fn shared_data(relative: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(relative);
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(relative);
     p.exists().then_some(p)
 }
 
@@ -67,8 +69,16 @@ pub fn planar_irregular_grid(side: u32, seed: u64) -> TriangleMesh {
     for j in 0..side {
         for i in 0..side {
             let interior = i > 0 && j > 0 && i + 1 < side && j + 1 < side;
-            let (dx, dy) = if interior { (r.random_range(-0.2..0.2), r.random_range(-0.2..0.2)) } else { (0.0, 0.0) };
-            mesh.positions.push(Vec3::new((i as f32 + dx) * spacing, (j as f32 + dy) * spacing, 0.0));
+            let (dx, dy) = if interior {
+                (r.random_range(-0.2..0.2), r.random_range(-0.2..0.2))
+            } else {
+                (0.0, 0.0)
+            };
+            mesh.positions.push(Vec3::new(
+                (i as f32 + dx) * spacing,
+                (j as f32 + dy) * spacing,
+                0.0,
+            ));
         }
     }
     for j in 0..side - 1 {
@@ -86,7 +96,7 @@ pub fn planar_irregular_grid(side: u32, seed: u64) -> TriangleMesh {
 }
 
 fn pad4(v: &mut Vec<u8>, fill: u8) {
-    while v.len() % 4 != 0 {
+    while !v.len().is_multiple_of(4) {
         v.push(fill);
     }
 }
@@ -95,16 +105,29 @@ fn pad4(v: &mut Vec<u8>, fill: u8) {
 /// TEXCOORD_0 / COLOR_0 / u32 indices when present), one node with `node_matrix`.
 /// Positions are written as given (glTF metres); UV v is flipped to glTF's top-left
 /// origin. Returns (JSON text, binary buffer).
-pub fn gltf_parts(mesh: &TriangleMesh, node_matrix: Mat4, buffer_uri: Option<&str>) -> (String, Vec<u8>) {
+pub fn gltf_parts(
+    mesh: &TriangleMesh,
+    node_matrix: Mat4,
+    buffer_uri: Option<&str>,
+) -> (String, Vec<u8>) {
     let mut bin: Vec<u8> = Vec::new();
     let mut views = Vec::new();
     let mut accessors = Vec::new();
     let mut attributes = Vec::new();
-    let mut push = |bin: &mut Vec<u8>, data: Vec<u8>, count: usize, ty: &str, component: u32, extra: String, target: u32| {
+    let mut push = |bin: &mut Vec<u8>,
+                    data: Vec<u8>,
+                    count: usize,
+                    ty: &str,
+                    component: u32,
+                    extra: String,
+                    target: u32| {
         let offset = bin.len();
         bin.extend_from_slice(&data);
         pad4(bin, 0);
-        views.push(format!(r#"{{"buffer":0,"byteOffset":{offset},"byteLength":{},"target":{target}}}"#, data.len()));
+        views.push(format!(
+            r#"{{"buffer":0,"byteOffset":{offset},"byteLength":{},"target":{target}}}"#,
+            data.len()
+        ));
         accessors.push(format!(
             r#"{{"bufferView":{},"componentType":{component},"count":{count},"type":"{ty}"{extra}}}"#,
             views.len() - 1
@@ -115,7 +138,10 @@ pub fn gltf_parts(mesh: &TriangleMesh, node_matrix: Mat4, buffer_uri: Option<&st
     let n = mesh.positions.len();
     let b = mesh.bounds().unwrap();
     let pos: Vec<f32> = mesh.positions.iter().flat_map(|p| p.to_array()).collect();
-    let extra = format!(r#","min":[{},{},{}],"max":[{},{},{}]"#, b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z);
+    let extra = format!(
+        r#","min":[{},{},{}],"max":[{},{},{}]"#,
+        b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+    );
     let a = push(&mut bin, floats(&pos), n, "VEC3", 5126, extra, 34962);
     attributes.push(format!(r#""POSITION":{a}"#));
     if let Some(normals) = &mesh.normals {
@@ -133,10 +159,30 @@ pub fn gltf_parts(mesh: &TriangleMesh, node_matrix: Mat4, buffer_uri: Option<&st
         let a = push(&mut bin, floats(&v), n, "VEC4", 5126, String::new(), 34962);
         attributes.push(format!(r#""COLOR_0":{a}"#));
     }
-    let idx: Vec<u8> = mesh.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-    let ia = push(&mut bin, idx, mesh.triangles.len() * 3, "SCALAR", 5125, String::new(), 34963);
-    let matrix = node_matrix.to_cols_array().iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",");
-    let uri = buffer_uri.map(|u| format!(r#","uri":"{u}""#)).unwrap_or_default();
+    let idx: Vec<u8> = mesh
+        .triangles
+        .iter()
+        .flatten()
+        .flat_map(|i| i.to_le_bytes())
+        .collect();
+    let ia = push(
+        &mut bin,
+        idx,
+        mesh.triangles.len() * 3,
+        "SCALAR",
+        5125,
+        String::new(),
+        34963,
+    );
+    let matrix = node_matrix
+        .to_cols_array()
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
+    let uri = buffer_uri
+        .map(|u| format!(r#","uri":"{u}""#))
+        .unwrap_or_default();
     let json = format!(
         r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0,"matrix":[{matrix}]}}],"meshes":[{{"primitives":[{{"attributes":{{{}}},"indices":{ia},"mode":4}}]}}],"buffers":[{{"byteLength":{}{uri}}}],"bufferViews":[{}],"accessors":[{}]}}"#,
         attributes.join(","),
@@ -170,11 +216,25 @@ pub fn write_glb(mesh: &TriangleMesh, node_matrix: Mat4) -> Vec<u8> {
 pub fn small_mesh_with_attributes() -> TriangleMesh {
     let mut m = mien_mesh::procedural::face_like(6);
     let n = m.positions.len();
-    m.colors = Some((0..n).map(|i| glam::Vec4::new((i % 256) as f32 / 255.0, 0.5 * 255.0_f32.recip() * 2.0, 1.0, 1.0)).collect());
+    m.colors = Some(
+        (0..n)
+            .map(|i| {
+                glam::Vec4::new(
+                    (i % 256) as f32 / 255.0,
+                    0.5 * 255.0_f32.recip() * 2.0,
+                    1.0,
+                    1.0,
+                )
+            })
+            .collect(),
+    );
     m
 }
 
 pub fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (*x - *y).length()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x - *y).length())
+        .fold(0.0, f32::max)
 }
