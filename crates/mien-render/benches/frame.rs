@@ -18,10 +18,10 @@ const HEIGHT: u32 = 800;
 const RES: u32 = 100;
 
 fn wait(ctx: &GpuContext, submission: wgpu::SubmissionIndex) {
-    if let Err(e) = ctx
-        .device
-        .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
-    {
+    if let Err(e) = ctx.device.poll(wgpu::PollType::Wait {
+        submission_index: Some(submission),
+        timeout: None,
+    }) {
         panic!("poll failed: {e}");
     }
 }
@@ -51,8 +51,15 @@ fn frame(c: &mut Criterion) {
     let target = RenderTarget::new(&ctx.device, WIDTH, HEIGHT, &options);
     let camera = common::camera_for(&mesh, 25.0);
     let style = SceneStyle::default();
-    let wire = SceneStyle { wireframe: true, ..SceneStyle::default() };
-    eprintln!("mesh: {} vertices, {} triangles", mesh.vertex_count(), mesh.triangle_count());
+    let wire = SceneStyle {
+        wireframe: true,
+        ..SceneStyle::default()
+    };
+    eprintln!(
+        "mesh: {} vertices, {} triangles",
+        mesh.vertex_count(),
+        mesh.triangle_count()
+    );
 
     let mut group = c.benchmark_group("frame_1280x800_msaa4_10k");
     group.bench_function("render_submit_wait", |b| {
@@ -94,7 +101,9 @@ fn frame(c: &mut Criterion) {
             renderer
                 .try_render(&ctx.device, &ctx.queue, &target, &camera, &style)
                 .expect("render");
-            std::hint::black_box(read_target_to_image(&ctx.device, &ctx.queue, &target).expect("readback"));
+            std::hint::black_box(
+                read_target_to_image(&ctx.device, &ctx.queue, &target).expect("readback"),
+            );
         })
     });
     group.finish();

@@ -135,13 +135,14 @@ impl OrbitCamera {
     /// of (`dx_px`, `dy_px`) screen pixels (x right, y down) in a viewport
     /// `viewport_height_px` tall.
     pub fn pan(&mut self, dx_px: f32, dy_px: f32, viewport_height_px: f32) {
-        if !(dx_px.is_finite() && dy_px.is_finite())
-            || !(viewport_height_px.is_finite() && viewport_height_px > 0.0)
-        {
+        let valid = dx_px.is_finite()
+            && dy_px.is_finite()
+            && viewport_height_px.is_finite()
+            && viewport_height_px > 0.0;
+        if !valid {
             return;
         }
-        let mm_per_px =
-            2.0 * self.safe_distance() * (0.5 * self.fov_y).tan() / viewport_height_px;
+        let mm_per_px = 2.0 * self.safe_distance() * (0.5 * self.fov_y).tan() / viewport_height_px;
         let (right, up, _) = self.basis();
         self.target += (-dx_px * right + dy_px * up) * mm_per_px;
     }

@@ -39,7 +39,11 @@ impl ScalarRange {
 }
 
 fn viridis_srgb(t: f32) -> [f32; 3] {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let mut out = [0.0; 3];
     for (ch, o) in out.iter_mut().enumerate() {
         let mut acc = VIRIDIS[6][ch];
@@ -89,9 +93,21 @@ mod tests {
     fn end_points_match_viridis() {
         // matplotlib viridis: t=0 → #440154, t=0.5 → #21918c, t=1 → #fde725.
         let close = |a: [u8; 3], b: [u8; 3]| a.iter().zip(b).all(|(x, y)| x.abs_diff(y) <= 6);
-        assert!(close(colormap(0.0), [0x44, 0x01, 0x54]), "{:?}", colormap(0.0));
-        assert!(close(colormap(0.5), [0x21, 0x91, 0x8c]), "{:?}", colormap(0.5));
-        assert!(close(colormap(1.0), [0xfd, 0xe7, 0x25]), "{:?}", colormap(1.0));
+        assert!(
+            close(colormap(0.0), [0x44, 0x01, 0x54]),
+            "{:?}",
+            colormap(0.0)
+        );
+        assert!(
+            close(colormap(0.5), [0x21, 0x91, 0x8c]),
+            "{:?}",
+            colormap(0.5)
+        );
+        assert!(
+            close(colormap(1.0), [0xfd, 0xe7, 0x25]),
+            "{:?}",
+            colormap(1.0)
+        );
         assert_eq!(colormap(-3.0), colormap(0.0));
         assert_eq!(colormap(f32::NAN), colormap(0.0));
     }
@@ -120,10 +136,18 @@ mod tests {
 
     #[test]
     fn range_normalize() {
-        let r = ScalarRange { min: 1.0, max: 3.0, label: "error (mm)".into() };
+        let r = ScalarRange {
+            min: 1.0,
+            max: 3.0,
+            label: "error (mm)".into(),
+        };
         assert_eq!(r.normalize(2.0), 0.5);
         assert_eq!(r.normalize(10.0), 1.0);
-        let empty = ScalarRange { min: 1.0, max: 1.0, label: String::new() };
+        let empty = ScalarRange {
+            min: 1.0,
+            max: 1.0,
+            label: String::new(),
+        };
         assert_eq!(empty.normalize(1.0), 0.5);
     }
 }

@@ -53,7 +53,14 @@ impl GpuContext {
                     apply_limit_buckets: false,
                 })
                 .await
-                .map_err(|second| RenderError::NoAdapter(format!("{first}; fallback: {second}")))?,
+                .map_err(|second| {
+                    let (first, second) = (first.to_string(), second.to_string());
+                    RenderError::NoAdapter(if first == second {
+                        first
+                    } else {
+                        format!("{first}; software fallback: {second}")
+                    })
+                })?,
         };
 
         let adapter_limits = adapter.limits();

@@ -7,12 +7,15 @@
 //! only when one was reallocated. Slider updates (`write_positions`, `write_scalars`) go
 //! through `queue.write_buffer` into the existing buffers and never allocate, except the
 //! first time normals have to be recomputed (the scratch vector is then reused).
+//!
+//! Missing attributes are filled by `mien-mesh`: area-weighted normals
+//! ([`mien_mesh::normals::compute_vertex_normals`]) and MikkTSpace tangents
+//! ([`mien_mesh::compute_tangents`]) when the mesh has UVs but no tangents.
 
 use glam::{Vec3, Vec4};
 use mien_mesh::TriangleMesh;
 
 use crate::RenderError;
-use crate::geometry::{compute_tangents, compute_vertex_normals_into};
 use crate::uniforms::SlotUniforms;
 
 /// Smallest buffer we create: bindings must not be empty.
@@ -27,20 +30,35 @@ struct GrowBuffer {
 
 impl GrowBuffer {
     fn new(device: &wgpu::Device, label: &'static str, bytes: u64) -> Self {
-        let capacity = bytes.max(MIN_BUFFER_BYTES).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+        let capacity = bytes
+            .max(MIN_BUFFER_BYTES)
+            .next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
             size: capacity,
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Self { label, buffer, capacity }
+        Self {
+            label,
+            buffer,
+            capacity,
+        }
     }
 
     /// Makes room for `bytes`; returns true if the buffer was reallocated.
-    fn ensure(&mut self, device: &wgpu::Device, bytes: u64, limit: u64) -> Result<bool, RenderError> {
+    fn ensure(
+        &mut self,
+        device: &wgpu::Device,
+        bytes: u64,
+        limit: u64,
+    ) -> Result<bool, RenderError> {
         if bytes > limit {
-            return Err(RenderError::MeshTooLarge { what: self.label, bytes, limit });
+            return Err(RenderError::MeshTooLarge {
+                what: self.label,
+                bytes,
+                limit,
+            });
         }
         if bytes <= self.capacity {
             return Ok(false);
@@ -56,7 +74,9 @@ impl GrowBuffer {
 /// Storage-buffer limit of the device (binding size and buffer size).
 fn buffer_limit(device: &wgpu::Device) -> u64 {
     let limits = device.limits();
-    limits.max_storage_buffer_binding_size.min(limits.max_buffer_size)
+    limits
+        .max_storage_buffer_binding_size
+        .min(limits.max_buffer_size)
 }
 
 /// The mesh of one slot, resident on the GPU.
@@ -99,7 +119,7 @@ impl GpuMesh {
         let normals: &[Vec3] = match &mesh.normals {
             Some(nrm) => nrm,
             None => {
-                compute_vertex_normals_into(&mesh.positions, &mesh.triangles, &mut normals_owned);
+                normals_into(&mesh.positions, &mesh.triangles, &mut normals_owned)?;
                 &normals_owned
             }
         };
@@ -109,7 +129,8 @@ impl GpuMesh {
             (Some(t), _) => Some(t),
             (None, Some(uvs)) => {
                 tangents_computed = true;
-                tangents_owned = compute_tangents(&mesh.positions, normals, uvs, &mesh.triangles);
+                tangents_owned =
+                    mien_mesh::compute_tangents(&mesh.positions, normals, uvs, &mesh.triangles)?;
                 Some(&tangents_owned)
             }
             (None, None) => None,
@@ -153,8 +174,15 @@ impl GpuMesh {
                 let tangents_buf = GrowBuffer::new(device, "tangents", tangent_bytes);
                 let scalar_buf = GrowBuffer::new(device, "scalars", scalar_bytes);
                 let bind_group = create_bind_group(
-                    device, layout, &uniform, &indices, &positions, &normals_buf, &uvs,
-                    &tangents_buf, &scalar_buf,
+                    device,
+                    layout,
+                    &uniform,
+                    &indices,
+                    &positions,
+                    &normals_buf,
+                    &uvs,
+                    &tangents_buf,
+                    &scalar_buf,
                 );
                 let this = Self {
                     vertex_count: 0,
@@ -178,13 +206,28 @@ impl GpuMesh {
         };
         if rebind {
             this.bind_group = create_bind_group(
-                device, layout, &this.uniform, &this.indices, &this.positions, &this.normals,
-                &this.uvs, &this.tangents, &this.scalar_buf,
+                device,
+                layout,
+                &this.uniform,
+                &this.indices,
+                &this.positions,
+                &this.normals,
+                &this.uvs,
+                &this.tangents,
+                &this.scalar_buf,
             );
         }
 
-        queue.write_buffer(&this.indices.buffer, 0, bytemuck::cast_slice(&mesh.triangles));
-        queue.write_buffer(&this.positions.buffer, 0, bytemuck::cast_slice(&mesh.positions));
+        queue.write_buffer(
+            &this.indices.buffer,
+            0,
+            bytemuck::cast_slice(&mesh.triangles),
+        );
+        queue.write_buffer(
+            &this.positions.buffer,
+            0,
+            bytemuck::cast_slice(&mesh.positions),
+        );
         queue.write_buffer(&this.normals.buffer, 0, bytemuck::cast_slice(normals));
         if let Some(uvs) = &mesh.uvs {
             queue.write_buffer(&this.uvs.buffer, 0, bytemuck::cast_slice(uvs));
@@ -247,15 +290,27 @@ impl GpuMesh {
     ) -> Result<(), RenderError> {
         let n = self.vertex_count;
         if positions.len() != n {
-            return Err(RenderError::VertexCountMismatch { what: "positions", expected: n, got: positions.len() });
+            return Err(RenderError::VertexCountMismatch {
+                what: "positions",
+                expected: n,
+                got: positions.len(),
+            });
         }
         if !normals.is_empty() && normals.len() != n {
-            return Err(RenderError::VertexCountMismatch { what: "normals", expected: n, got: normals.len() });
+            return Err(RenderError::VertexCountMismatch {
+                what: "normals",
+                expected: n,
+                got: normals.len(),
+            });
         }
         queue.write_buffer(&self.positions.buffer, 0, bytemuck::cast_slice(positions));
         if normals.is_empty() {
-            compute_vertex_normals_into(positions, &self.triangles, &mut self.scratch_normals);
-            queue.write_buffer(&self.normals.buffer, 0, bytemuck::cast_slice(&self.scratch_normals));
+            normals_into(positions, &self.triangles, &mut self.scratch_normals)?;
+            queue.write_buffer(
+                &self.normals.buffer,
+                0,
+                bytemuck::cast_slice(&self.scratch_normals),
+            );
         } else {
             queue.write_buffer(&self.normals.buffer, 0, bytemuck::cast_slice(normals));
         }
@@ -286,6 +341,18 @@ impl GpuMesh {
     }
 }
 
+/// Area-weighted vertex normals into `out`, resized to the vertex count (a reused `out`
+/// does not allocate).
+fn normals_into(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    out: &mut Vec<Vec3>,
+) -> Result<(), RenderError> {
+    out.resize(positions.len(), Vec3::ZERO);
+    mien_mesh::normals::compute_vertex_normals(positions, triangles, out)?;
+    Ok(())
+}
+
 /// `t = (s - min) · inv + offset`, the same as [`crate::ScalarRange::normalize`]: an
 /// empty or non-finite range maps everything to the middle of the colour map.
 fn scalar_mapping(range: &crate::ScalarRange) -> [f32; 3] {
@@ -313,13 +380,34 @@ fn create_bind_group(
         label: Some("mien mesh slot"),
         layout,
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: indices.buffer.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: positions.buffer.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: normals.buffer.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 4, resource: uvs.buffer.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 5, resource: tangents.buffer.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 6, resource: scalars.buffer.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: indices.buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: positions.buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 3,
+                resource: normals.buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: uvs.buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 5,
+                resource: tangents.buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 6,
+                resource: scalars.buffer.as_entire_binding(),
+            },
         ],
     })
 }

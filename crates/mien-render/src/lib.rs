@@ -28,7 +28,6 @@ mod color;
 mod colormap;
 mod context;
 mod error;
-mod geometry;
 mod gpu_mesh;
 mod lighting;
 mod normal_map;

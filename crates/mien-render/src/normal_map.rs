@@ -26,7 +26,10 @@ impl NormalMapTexture {
         sampler: &wgpu::Sampler,
     ) -> Self {
         let texture = create_texture(device, 1, 1, 1);
-        Self { bind_group: bind_group(device, layout, sampler, &texture), is_map: false }
+        Self {
+            bind_group: bind_group(device, layout, sampler, &texture),
+            is_map: false,
+        }
     }
 
     /// Uploads `image` with a full mip chain.
@@ -71,21 +74,41 @@ impl NormalMapTexture {
                     aspect: wgpu::TextureAspect::All,
                 },
                 level_image.as_raw(),
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * lw), rows_per_image: Some(lh) },
-                wgpu::Extent3d { width: lw, height: lh, depth_or_array_layers: 1 },
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(4 * lw),
+                    rows_per_image: Some(lh),
+                },
+                wgpu::Extent3d {
+                    width: lw,
+                    height: lh,
+                    depth_or_array_layers: 1,
+                },
             );
             if level + 1 < mip_level_count {
                 level_image = downsample_normals(&level_image);
             }
         }
-        Self { bind_group: bind_group(device, layout, sampler, &texture), is_map: true }
+        Self {
+            bind_group: bind_group(device, layout, sampler, &texture),
+            is_map: true,
+        }
     }
 }
 
-fn create_texture(device: &wgpu::Device, width: u32, height: u32, mip_level_count: u32) -> wgpu::Texture {
+fn create_texture(
+    device: &wgpu::Device,
+    width: u32,
+    height: u32,
+    mip_level_count: u32,
+) -> wgpu::Texture {
     device.create_texture(&wgpu::TextureDescriptor {
         label: Some("mien normal map"),
-        size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
         mip_level_count,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
@@ -106,8 +129,14 @@ fn bind_group(
         label: Some("mien normal map"),
         layout,
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
-            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::Sampler(sampler),
+            },
         ],
     })
 }
@@ -135,14 +164,20 @@ fn downsample_normals(src: &RgbaImage) -> RgbaImage {
         let mut n = [0.0f32; 3];
         let mut a = 0.0f32;
         for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let p = src.get_pixel((2 * x + dx).min(w - 1), (2 * y + dy).min(h - 1)).0;
+            let p = src
+                .get_pixel((2 * x + dx).min(w - 1), (2 * y + dy).min(h - 1))
+                .0;
             for c in 0..3 {
                 n[c] += p[c] as f32 / 127.5 - 1.0;
             }
             a += p[3] as f32;
         }
         let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let n = if len > 1e-6 { n.map(|c| c / len) } else { [0.0, 0.0, 1.0] };
+        let n = if len > 1e-6 {
+            n.map(|c| c / len)
+        } else {
+            [0.0, 0.0, 1.0]
+        };
         let enc = |c: f32| ((c * 0.5 + 0.5) * 255.0).round().clamp(0.0, 255.0) as u8;
         image::Rgba([enc(n[0]), enc(n[1]), enc(n[2]), (a / 4.0).round() as u8])
     })

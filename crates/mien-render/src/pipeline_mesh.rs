@@ -54,7 +54,10 @@ fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
 }
 
 impl MeshPipelines {
-    pub(crate) fn new(device: &wgpu::Device, options: &RendererOptions) -> Result<Self, RenderError> {
+    pub(crate) fn new(
+        device: &wgpu::Device,
+        options: &RendererOptions,
+    ) -> Result<Self, RenderError> {
         let limits = device.limits();
         if limits.max_storage_buffers_per_shader_stage < VERTEX_STORAGE_BUFFERS {
             return Err(RenderError::Unsupported(format!(
@@ -108,7 +111,11 @@ impl MeshPipelines {
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("mien mesh"),
-            bind_group_layouts: &[Some(&frame_layout), Some(&slot_layout), Some(&texture_layout)],
+            bind_group_layouts: &[
+                Some(&frame_layout),
+                Some(&slot_layout),
+                Some(&texture_layout),
+            ],
             immediate_size: 0,
         });
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -162,8 +169,18 @@ impl MeshPipelines {
             })
         };
         let opaque = make("mien mesh opaque", None, true);
-        let overlay = make("mien mesh overlay", Some(wgpu::BlendState::ALPHA_BLENDING), false);
+        let overlay = make(
+            "mien mesh overlay",
+            Some(wgpu::BlendState::ALPHA_BLENDING),
+            false,
+        );
 
-        Ok(Self { frame_layout, slot_layout, texture_layout, opaque, overlay })
+        Ok(Self {
+            frame_layout,
+            slot_layout,
+            texture_layout,
+            opaque,
+            overlay,
+        })
     }
 }

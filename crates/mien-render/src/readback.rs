@@ -43,7 +43,11 @@ pub fn read_target_to_image(
     let bgra = match format {
         F::Rgba8Unorm | F::Rgba8UnormSrgb => false,
         F::Bgra8Unorm | F::Bgra8UnormSrgb => true,
-        other => return Err(RenderError::Readback(format!("unsupported colour format {other:?}"))),
+        other => {
+            return Err(RenderError::Readback(format!(
+                "unsupported colour format {other:?}"
+            )));
+        }
     };
     let (width, height) = target.size();
     let stride = padded_bytes_per_row(width);
@@ -68,7 +72,11 @@ pub fn read_target_to_image(
                 rows_per_image: Some(height),
             },
         },
-        wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+        wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
     );
     let submission = queue.submit(Some(encoder.finish()));
 
@@ -78,7 +86,10 @@ pub fn read_target_to_image(
         let _ = tx.send(result);
     });
     device
-        .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
+        .poll(wgpu::PollType::Wait {
+            submission_index: Some(submission),
+            timeout: None,
+        })
         .map_err(|e| RenderError::Readback(format!("waiting for the GPU: {e}")))?;
     rx.recv()
         .map_err(|_| RenderError::Readback("the map callback never ran".into()))?

@@ -15,7 +15,8 @@ use crate::normal_map::{NormalMapTexture, create_sampler};
 use crate::pipeline_mesh::MeshPipelines;
 use crate::uniforms::{FrameUniforms, LightUniform, SlotUniforms, flags};
 use crate::{
-    OrbitCamera, RenderError, RenderTarget, RendererOptions, ScalarRange, SceneStyle, WireframeStyle,
+    OrbitCamera, RenderError, RenderTarget, RendererOptions, ScalarRange, SceneStyle,
+    WireframeStyle,
 };
 
 /// Brightness factor of back faces (two-sided lighting for open scans).
@@ -65,8 +66,14 @@ impl std::fmt::Debug for Renderer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Renderer")
             .field("options", &self.options)
-            .field("primary_vertices", &self.primary.as_ref().map(GpuMesh::vertex_count))
-            .field("overlay_vertices", &self.overlay.as_ref().map(GpuMesh::vertex_count))
+            .field(
+                "primary_vertices",
+                &self.primary.as_ref().map(GpuMesh::vertex_count),
+            )
+            .field(
+                "overlay_vertices",
+                &self.overlay.as_ref().map(GpuMesh::vertex_count),
+            )
             .finish_non_exhaustive()
     }
 }
@@ -90,7 +97,10 @@ impl Renderer {
         let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("mien frame"),
             layout: &pipelines.frame_layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: frame_uniform.as_entire_binding() }],
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: frame_uniform.as_entire_binding(),
+            }],
         });
         let sampler = create_sampler(device);
         let normal_map = NormalMapTexture::placeholder(device, &pipelines.texture_layout, &sampler);
@@ -185,7 +195,10 @@ impl Renderer {
         slot: MeshSlot,
         scalars: Option<(&[f32], ScalarRange)>,
     ) -> Result<(), RenderError> {
-        let mesh = self.slot_mut(slot).as_mut().ok_or(RenderError::EmptySlot(slot))?;
+        let mesh = self
+            .slot_mut(slot)
+            .as_mut()
+            .ok_or(RenderError::EmptySlot(slot))?;
         match scalars {
             Some((values, range)) => mesh.write_scalars(queue, Some((values, &range))),
             None => mesh.write_scalars(queue, None),
@@ -202,8 +215,16 @@ impl Renderer {
         image: Option<&image::RgbaImage>,
     ) -> Result<(), RenderError> {
         self.normal_map = match image {
-            Some(img) => NormalMapTexture::new(device, queue, &self.pipelines.texture_layout, &self.sampler, img)?,
-            None => NormalMapTexture::placeholder(device, &self.pipelines.texture_layout, &self.sampler),
+            Some(img) => NormalMapTexture::new(
+                device,
+                queue,
+                &self.pipelines.texture_layout,
+                &self.sampler,
+                img,
+            )?,
+            None => {
+                NormalMapTexture::placeholder(device, &self.pipelines.texture_layout, &self.sampler)
+            }
         };
         if let NormalMapStatus::MissingUvs = self.normal_map_status() {
             log::warn!("normal map set, but the primary mesh has no UVs: the map is skipped");
@@ -219,7 +240,9 @@ impl Renderer {
         match &self.primary {
             None => NormalMapStatus::NoMesh,
             Some(m) if !m.has_uv() || !m.has_tangent() => NormalMapStatus::MissingUvs,
-            Some(m) => NormalMapStatus::Active { computed_tangents: m.tangents_computed() },
+            Some(m) => NormalMapStatus::Active {
+                computed_tangents: m.tangents_computed(),
+            },
         }
     }
 
@@ -259,7 +282,9 @@ impl Renderer {
         style: &SceneStyle,
     ) -> Result<wgpu::SubmissionIndex, RenderError> {
         let to = target.options();
-        if to.color_format != self.options.color_format || to.sample_count != self.options.sample_count {
+        if to.color_format != self.options.color_format
+            || to.sample_count != self.options.sample_count
+        {
             return Err(RenderError::TargetMismatch {
                 target_format: to.color_format,
                 target_samples: to.sample_count,
@@ -268,7 +293,11 @@ impl Renderer {
             });
         }
 
-        queue.write_buffer(&self.frame_uniform, 0, bytemuck::bytes_of(&self.frame_uniforms(target, camera, style)));
+        queue.write_buffer(
+            &self.frame_uniform,
+            0,
+            bytemuck::bytes_of(&self.frame_uniforms(target, camera, style)),
+        );
         let draw_primary = self.primary.is_some();
         let draw_overlay = style.show_overlay && self.overlay.is_some();
         if let Some(m) = &self.primary {
@@ -294,7 +323,11 @@ impl Renderer {
                     ops: wgpu::Operations {
                         load: wgpu::LoadOp::Clear(self.clear_color(style.background)),
                         // The MSAA samples are not needed after the resolve.
-                        store: if resolve_target.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                        store: if resolve_target.is_some() {
+                            wgpu::StoreOp::Discard
+                        } else {
+                            wgpu::StoreOp::Store
+                        },
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
@@ -329,18 +362,35 @@ impl Renderer {
     /// pre-encoded otherwise.
     fn clear_color(&self, bg: [f32; 4]) -> wgpu::Color {
         let enc = |c: f32| {
-            let c = if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.0 };
-            if self.options.shader_encodes_srgb() { crate::linear_to_srgb(c) } else { c }
+            let c = if c.is_finite() {
+                c.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            if self.options.shader_encodes_srgb() {
+                crate::linear_to_srgb(c)
+            } else {
+                c
+            }
         };
         wgpu::Color {
             r: f64::from(enc(bg[0])),
             g: f64::from(enc(bg[1])),
             b: f64::from(enc(bg[2])),
-            a: f64::from(if bg[3].is_finite() { bg[3].clamp(0.0, 1.0) } else { 1.0 }),
+            a: f64::from(if bg[3].is_finite() {
+                bg[3].clamp(0.0, 1.0)
+            } else {
+                1.0
+            }),
         }
     }
 
-    fn frame_uniforms(&self, target: &RenderTarget, camera: &OrbitCamera, style: &SceneStyle) -> FrameUniforms {
+    fn frame_uniforms(
+        &self,
+        target: &RenderTarget,
+        camera: &OrbitCamera,
+        style: &SceneStyle,
+    ) -> FrameUniforms {
         let lights = style.lighting.lights().map(|l| {
             let dir = l.direction.normalize_or(Vec3::Z);
             LightUniform {
@@ -356,7 +406,11 @@ impl Renderer {
             wire: [w.color[0], w.color[1], w.color[2], w.width_px.max(0.0)],
             params: [
                 style.lighting.ambient.max(0.0),
-                if self.options.shader_encodes_srgb() { 1.0 } else { 0.0 },
+                if self.options.shader_encodes_srgb() {
+                    1.0
+                } else {
+                    0.0
+                },
                 BACK_FACE_BRIGHTNESS,
                 0.0,
             ],
@@ -383,16 +437,26 @@ impl Renderer {
                 if style.wireframe {
                     bits |= flags::WIREFRAME;
                 }
-                if style.use_normal_map && matches!(self.normal_map_status(), NormalMapStatus::Active { .. }) {
+                if style.use_normal_map
+                    && matches!(self.normal_map_status(), NormalMapStatus::Active { .. })
+                {
                     bits |= flags::NORMAL_MAP;
                 }
                 (style.base_color, 1.0)
             }
             MeshSlot::Overlay => {
-                let a = if style.overlay_opacity.is_finite() { style.overlay_opacity.clamp(0.0, 1.0) } else { 0.5 };
+                let a = if style.overlay_opacity.is_finite() {
+                    style.overlay_opacity.clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
                 (self.overlay_color, a)
             }
         };
-        SlotUniforms { color: [rgb[0], rgb[1], rgb[2], alpha], scalar_range: scalar, flags: [bits, 0, 0, 0] }
+        SlotUniforms {
+            color: [rgb[0], rgb[1], rgb[2], alpha],
+            scalar_range: scalar,
+            flags: [bits, 0, 0, 0],
+        }
     }
 }

@@ -66,8 +66,14 @@ mod tests {
 
     #[test]
     fn sizes_match_the_shader() {
-        assert_eq!(wgsl_struct_size("Frame") as usize, size_of::<FrameUniforms>());
+        assert_eq!(
+            wgsl_struct_size("Frame") as usize,
+            size_of::<FrameUniforms>()
+        );
         assert_eq!(wgsl_struct_size("Slot") as usize, size_of::<SlotUniforms>());
-        assert_eq!(wgsl_struct_size("Light") as usize, size_of::<LightUniform>());
+        assert_eq!(
+            wgsl_struct_size("Light") as usize,
+            size_of::<LightUniform>()
+        );
     }
 }

@@ -12,7 +12,8 @@ use mien_render::{
 
 fn setup(ctx: &mien_render::GpuContext, mesh: &TriangleMesh) -> Renderer {
     let mut r = Renderer::new(&ctx.device, &RendererOptions::default()).expect("renderer");
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(mesh)).expect("mesh");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(mesh))
+        .expect("mesh");
     r
 }
 
@@ -27,16 +28,47 @@ fn update_positions_checks_counts_and_moves_the_mesh() {
     let before = render_image(ctx, &mut r, &opts, &cam, &style);
 
     let err = r.update_positions(&ctx.queue, MeshSlot::Overlay, &mesh.positions, &[]);
-    assert!(matches!(err, Err(RenderError::EmptySlot(MeshSlot::Overlay))), "{err:?}");
+    assert!(
+        matches!(err, Err(RenderError::EmptySlot(MeshSlot::Overlay))),
+        "{err:?}"
+    );
     let err = r.update_positions(&ctx.queue, MeshSlot::Primary, &mesh.positions[1..], &[]);
-    assert!(matches!(err, Err(RenderError::VertexCountMismatch { what: "positions", .. })), "{err:?}");
+    assert!(
+        matches!(
+            err,
+            Err(RenderError::VertexCountMismatch {
+                what: "positions",
+                ..
+            })
+        ),
+        "{err:?}"
+    );
     let normals = mesh.normals.clone().expect("normals");
-    let err = r.update_positions(&ctx.queue, MeshSlot::Primary, &mesh.positions, &normals[2..]);
-    assert!(matches!(err, Err(RenderError::VertexCountMismatch { what: "normals", .. })), "{err:?}");
+    let err = r.update_positions(
+        &ctx.queue,
+        MeshSlot::Primary,
+        &mesh.positions,
+        &normals[2..],
+    );
+    assert!(
+        matches!(
+            err,
+            Err(RenderError::VertexCountMismatch {
+                what: "normals",
+                ..
+            })
+        ),
+        "{err:?}"
+    );
 
     // Move the sphere 30 mm to the right, recomputing normals on the CPU.
-    let moved: Vec<_> = mesh.positions.iter().map(|p| *p + glam::Vec3::new(30.0, 0.0, 0.0)).collect();
-    r.update_positions(&ctx.queue, MeshSlot::Primary, &moved, &[]).expect("update");
+    let moved: Vec<_> = mesh
+        .positions
+        .iter()
+        .map(|p| *p + glam::Vec3::new(30.0, 0.0, 0.0))
+        .collect();
+    r.update_positions(&ctx.queue, MeshSlot::Primary, &moved, &[])
+        .expect("update");
     let after = render_image(ctx, &mut r, &opts, &cam, &style);
     let bg = background_bytes(&style);
     let centroid_x = |img: &image::RgbaImage| {
@@ -52,7 +84,8 @@ fn update_positions_checks_counts_and_moves_the_mesh() {
     assert!(centroid_x(&after) > centroid_x(&before) + 10.0);
 
     // Moving back with the original normals reproduces the first image.
-    r.update_positions(&ctx.queue, MeshSlot::Primary, &mesh.positions, &normals).expect("update");
+    r.update_positions(&ctx.queue, MeshSlot::Primary, &mesh.positions, &normals)
+        .expect("update");
     let back = render_image(ctx, &mut r, &opts, &cam, &style);
     assert_eq!(back, before);
 }
@@ -62,14 +95,33 @@ fn scalar_errors() {
     let Some(ctx) = gpu() else { return };
     let mesh = uv_sphere(60.0, 16, 8);
     let mut r = setup(ctx, &mesh);
-    let range = ScalarRange { min: 0.0, max: 1.0, label: "error (mm)".into() };
-    let err = r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&[0.0; 3], range.clone())));
-    assert!(matches!(err, Err(RenderError::VertexCountMismatch { what: "scalars", .. })), "{err:?}");
+    let range = ScalarRange {
+        min: 0.0,
+        max: 1.0,
+        label: "error (mm)".into(),
+    };
+    let err = r.set_scalars(
+        &ctx.queue,
+        MeshSlot::Primary,
+        Some((&[0.0; 3], range.clone())),
+    );
+    assert!(
+        matches!(
+            err,
+            Err(RenderError::VertexCountMismatch {
+                what: "scalars",
+                ..
+            })
+        ),
+        "{err:?}"
+    );
     let err = r.set_scalars(&ctx.queue, MeshSlot::Overlay, None);
     assert!(matches!(err, Err(RenderError::EmptySlot(_))), "{err:?}");
     let values = vec![0.5; mesh.vertex_count()];
-    r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&values, range))).expect("scalars");
-    r.set_scalars(&ctx.queue, MeshSlot::Primary, None).expect("clear");
+    r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&values, range)))
+        .expect("scalars");
+    r.set_scalars(&ctx.queue, MeshSlot::Primary, None)
+        .expect("clear");
 }
 
 #[test]
@@ -84,7 +136,10 @@ fn invalid_mesh_is_rejected() {
     let err = r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&bad));
     assert!(matches!(err, Err(RenderError::InvalidMesh(_))), "{err:?}");
     let empty = TriangleMesh::default();
-    assert!(r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&empty)).is_err());
+    assert!(
+        r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&empty))
+            .is_err()
+    );
 }
 
 #[test]
@@ -92,10 +147,22 @@ fn mismatched_target_is_an_error() {
     let Some(ctx) = gpu() else { return };
     let mesh = uv_sphere(60.0, 16, 8);
     let mut r = setup(ctx, &mesh);
-    let other = RendererOptions { sample_count: 1, ..RendererOptions::default() };
+    let other = RendererOptions {
+        sample_count: 1,
+        ..RendererOptions::default()
+    };
     let target = RenderTarget::new(&ctx.device, 32, 32, &other);
-    let err = r.try_render(&ctx.device, &ctx.queue, &target, &camera_for(&mesh, 0.0), &SceneStyle::default());
-    assert!(matches!(err, Err(RenderError::TargetMismatch { .. })), "{err:?}");
+    let err = r.try_render(
+        &ctx.device,
+        &ctx.queue,
+        &target,
+        &camera_for(&mesh, 0.0),
+        &SceneStyle::default(),
+    );
+    assert!(
+        matches!(err, Err(RenderError::TargetMismatch { .. })),
+        "{err:?}"
+    );
 }
 
 #[test]
@@ -103,24 +170,45 @@ fn formats_and_sample_counts_agree() {
     let Some(ctx) = gpu() else { return };
     let mesh = face_cap(64);
     let cam = camera_for(&mesh, 25.0);
-    let style = SceneStyle { wireframe: true, ..SceneStyle::default() };
+    let style = SceneStyle {
+        wireframe: true,
+        ..SceneStyle::default()
+    };
     let render_with = |opts: RendererOptions| {
         let mut r = Renderer::new(&ctx.device, &opts).expect("renderer");
-        r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
+        r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+            .expect("mesh");
         render_image(ctx, &mut r, &opts, &cam, &style)
     };
     let reference = render_with(RendererOptions::default());
     for opts in [
-        RendererOptions { color_format: wgpu::TextureFormat::Bgra8Unorm, sample_count: 4 },
-        RendererOptions { color_format: wgpu::TextureFormat::Rgba8Unorm, sample_count: 4 },
-        RendererOptions { color_format: wgpu::TextureFormat::Bgra8UnormSrgb, sample_count: 4 },
+        RendererOptions {
+            color_format: wgpu::TextureFormat::Bgra8Unorm,
+            sample_count: 4,
+        },
+        RendererOptions {
+            color_format: wgpu::TextureFormat::Rgba8Unorm,
+            sample_count: 4,
+        },
+        RendererOptions {
+            color_format: wgpu::TextureFormat::Bgra8UnormSrgb,
+            sample_count: 4,
+        },
     ] {
         let img = render_with(opts);
         let (mean, frac) = diff_stats(&reference, &img);
-        assert!(mean < 2.0 / 255.0 && frac < 0.01, "{opts:?}: mean {} /255, {} % off", mean * 255.0, frac * 100.0);
+        assert!(
+            mean < 2.0 / 255.0 && frac < 0.01,
+            "{opts:?}: mean {} /255, {} % off",
+            mean * 255.0,
+            frac * 100.0
+        );
     }
     // Without MSAA the interior matches; only edges differ.
-    let single = render_with(RendererOptions { sample_count: 1, ..RendererOptions::default() });
+    let single = render_with(RendererOptions {
+        sample_count: 1,
+        ..RendererOptions::default()
+    });
     let (mean, _) = diff_stats(&reference, &single);
     assert!(mean < 4.0 / 255.0, "1× vs 4×: mean {} /255", mean * 255.0);
 }
@@ -135,20 +223,23 @@ fn clearing_and_regrowing_slots() {
     let cam = camera_for(&big, 0.0);
     let style = SceneStyle::default();
     // Reusing the slot for a larger mesh grows its buffers; the result equals a fresh upload.
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&big)).expect("big");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&big))
+        .expect("big");
     assert_eq!(r.vertex_count(MeshSlot::Primary), big.vertex_count());
     let regrown = render_image(ctx, &mut r, &opts, &cam, &style);
     let mut fresh = setup(ctx, &big);
     assert_eq!(regrown, render_image(ctx, &mut fresh, &opts, &cam, &style));
     // And a smaller mesh into the big buffers.
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&small)).expect("small");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&small))
+        .expect("small");
     let mut fresh_small = setup(ctx, &small);
     assert_eq!(
         render_image(ctx, &mut r, &opts, &cam, &style),
         render_image(ctx, &mut fresh_small, &opts, &cam, &style)
     );
     // Clearing leaves only the background.
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, None).expect("clear");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, None)
+        .expect("clear");
     assert_eq!(r.vertex_count(MeshSlot::Primary), 0);
     let empty = render_image(ctx, &mut r, &opts, &cam, &style);
     let bg = background_bytes(&style);
@@ -161,13 +252,18 @@ fn mesh_without_uvs_skips_the_normal_map() {
     let mut mesh = uv_sphere(60.0, 16, 8);
     mesh.uvs = None;
     let mut r = setup(ctx, &mesh);
-    r.set_normal_map(&ctx.device, &ctx.queue, Some(&bump_normal_map(64, 4))).expect("map");
-    assert_eq!(r.normal_map_status(), mien_render::NormalMapStatus::MissingUvs);
+    r.set_normal_map(&ctx.device, &ctx.queue, Some(&bump_normal_map(64, 4)))
+        .expect("map");
+    assert_eq!(
+        r.normal_map_status(),
+        mien_render::NormalMapStatus::MissingUvs
+    );
     let empty = image::RgbaImage::new(0, 0);
     assert!(matches!(
         r.set_normal_map(&ctx.device, &ctx.queue, Some(&empty)),
         Err(RenderError::InvalidNormalMap(_))
     ));
-    r.set_normal_map(&ctx.device, &ctx.queue, None).expect("clear");
+    r.set_normal_map(&ctx.device, &ctx.queue, None)
+        .expect("clear");
     assert_eq!(r.normal_map_status(), mien_render::NormalMapStatus::NoMap);
 }

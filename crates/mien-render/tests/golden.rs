@@ -9,7 +9,9 @@ mod common;
 
 use common::*;
 use image::RgbaImage;
-use mien_render::{MeshSlot, NormalMapStatus, Renderer, RendererOptions, ScalarRange, SceneStyle, colormap};
+use mien_render::{
+    MeshSlot, NormalMapStatus, Renderer, RendererOptions, ScalarRange, SceneStyle, colormap,
+};
 
 fn renderer(ctx: &mien_render::GpuContext) -> Renderer {
     Renderer::new(&ctx.device, &RendererOptions::default()).expect("renderer")
@@ -40,7 +42,10 @@ fn mean_luma(img: &RgbaImage, bg: [u8; 4], x0: u32, y0: u32, x1: u32, y1: u32) -
 fn assert_framed(img: &RgbaImage, style: &SceneStyle) {
     let bg = background_bytes(style);
     let c = SIZE / 2;
-    assert!(covered(img.get_pixel(c, c), bg), "centre pixel shows the background");
+    assert!(
+        covered(img.get_pixel(c, c), bg),
+        "centre pixel shows the background"
+    );
     for (x, y) in [(0, 0), (SIZE - 1, 0), (0, SIZE - 1), (SIZE - 1, SIZE - 1)] {
         let p = img.get_pixel(x, y).0;
         assert!(
@@ -53,8 +58,15 @@ fn assert_framed(img: &RgbaImage, style: &SceneStyle) {
 fn lit_sphere(ctx: &mien_render::GpuContext, style: &SceneStyle) -> RgbaImage {
     let mesh = uv_sphere(80.0, 64, 32);
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
-    render_image(ctx, &mut r, &RendererOptions::default(), &camera_for(&mesh, 0.0), style)
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    render_image(
+        ctx,
+        &mut r,
+        &RendererOptions::default(),
+        &camera_for(&mesh, 0.0),
+        style,
+    )
 }
 
 #[test]
@@ -68,7 +80,10 @@ fn lit_sphere_golden() {
     // inside-out sphere or flipped normals would invert this.
     let upper_left = mean_luma(&img, bg, 80, 80, 110, 110);
     let lower_right = mean_luma(&img, bg, 146, 146, 176, 176);
-    assert!(upper_left > lower_right + 0.1, "key side {upper_left} vs far side {lower_right}");
+    assert!(
+        upper_left > lower_right + 0.1,
+        "key side {upper_left} vs far side {lower_right}"
+    );
     let centre = luma(img.get_pixel(SIZE / 2, SIZE / 2));
     assert!(centre > 0.35, "centre too dark: {centre}");
     check_golden("lit_sphere", &img);
@@ -80,8 +95,15 @@ fn lit_face_golden() {
     let mesh = face_cap(96);
     let style = SceneStyle::default();
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
-    let img = render_image(ctx, &mut r, &RendererOptions::default(), &camera_for(&mesh, 25.0), &style);
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let img = render_image(
+        ctx,
+        &mut r,
+        &RendererOptions::default(),
+        &camera_for(&mesh, 25.0),
+        &style,
+    );
     assert_framed(&img, &style);
     let bg = background_bytes(&style);
     let lit = mean_luma(&img, bg, 0, 0, SIZE, SIZE);
@@ -95,14 +117,33 @@ fn face_from_behind_is_shaded_not_black() {
     let mesh = face_cap(96);
     let style = SceneStyle::default();
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
-    let front = render_image(ctx, &mut r, &RendererOptions::default(), &camera_for(&mesh, 0.0), &style);
-    let back = render_image(ctx, &mut r, &RendererOptions::default(), &camera_for(&mesh, 180.0), &style);
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let front = render_image(
+        ctx,
+        &mut r,
+        &RendererOptions::default(),
+        &camera_for(&mesh, 0.0),
+        &style,
+    );
+    let back = render_image(
+        ctx,
+        &mut r,
+        &RendererOptions::default(),
+        &camera_for(&mesh, 180.0),
+        &style,
+    );
     assert_framed(&back, &style);
     let bg = background_bytes(&style);
-    let (lf, lb) = (mean_luma(&front, bg, 0, 0, SIZE, SIZE), mean_luma(&back, bg, 0, 0, SIZE, SIZE));
+    let (lf, lb) = (
+        mean_luma(&front, bg, 0, 0, SIZE, SIZE),
+        mean_luma(&back, bg, 0, 0, SIZE, SIZE),
+    );
     assert!(lb > 0.12, "back faces are (nearly) black: {lb}");
-    assert!(lb < lf, "back faces ({lb}) should be darker than front faces ({lf})");
+    assert!(
+        lb < lf,
+        "back faces ({lb}) should be darker than front faces ({lf})"
+    );
     check_golden("face_back", &back);
 }
 
@@ -111,9 +152,13 @@ fn wireframe_golden() {
     let Some(ctx) = gpu() else { return };
     let mesh = uv_sphere(80.0, 24, 12);
     let plain_style = SceneStyle::default();
-    let wire_style = SceneStyle { wireframe: true, ..SceneStyle::default() };
+    let wire_style = SceneStyle {
+        wireframe: true,
+        ..SceneStyle::default()
+    };
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
     let cam = camera_for(&mesh, 20.0);
     let plain = render_image(ctx, &mut r, &RendererOptions::default(), &cam, &plain_style);
     let wire = render_image(ctx, &mut r, &RendererOptions::default(), &cam, &wire_style);
@@ -140,11 +185,23 @@ fn heatmap_golden() {
     let mesh = face_cap(res);
     let style = SceneStyle::default();
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
     let scalars = face_cap_scalars(res);
-    let range = ScalarRange { min: -4.0, max: 12.0, label: "error (mm)".into() };
-    r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&scalars, range))).expect("scalars");
-    let img = render_image(ctx, &mut r, &RendererOptions::default(), &camera_for(&mesh, 0.0), &style);
+    let range = ScalarRange {
+        min: -4.0,
+        max: 12.0,
+        label: "error (mm)".into(),
+    };
+    r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&scalars, range)))
+        .expect("scalars");
+    let img = render_image(
+        ctx,
+        &mut r,
+        &RendererOptions::default(),
+        &camera_for(&mesh, 0.0),
+        &style,
+    );
     assert_framed(&img, &style);
     // Both ends of the colour map appear (the nose clamps to 1, the eye sockets to 0);
     // shading only scales brightness, so match the colour direction and a bright enough
@@ -162,7 +219,10 @@ fn heatmap_golden() {
             let cos = (q[0] * c[0] + q[1] * c[1] + q[2] * c[2]) / (qn * cn).max(1e-6);
             cos > 0.995 && qn > 0.75 * cn && qn < 1.03 * cn
         });
-        assert!(hits > 50, "colour map end t={t} ({c:?}) found in only {hits} pixels");
+        assert!(
+            hits > 50,
+            "colour map end t={t} ({c:?}) found in only {hits} pixels"
+        );
     }
     // Switching scalars off in the style restores the plain look.
     let plain = render_image(
@@ -170,7 +230,10 @@ fn heatmap_golden() {
         &mut r,
         &RendererOptions::default(),
         &camera_for(&mesh, 0.0),
-        &SceneStyle { show_scalars: false, ..SceneStyle::default() },
+        &SceneStyle {
+            show_scalars: false,
+            ..SceneStyle::default()
+        },
     );
     assert!(diff_stats(&plain, &img).0 > 0.02);
     check_golden("heatmap_face", &img);
@@ -187,22 +250,39 @@ fn overlay_golden() {
     }
     let style = SceneStyle::default();
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&primary)).expect("primary");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&primary))
+        .expect("primary");
     let cam = camera_for(&primary, 0.0);
     let opts = RendererOptions::default();
     let plain = render_image(ctx, &mut r, &opts, &cam, &style);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Overlay, Some(&overlay)).expect("overlay");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Overlay, Some(&overlay))
+        .expect("overlay");
     let img = render_image(ctx, &mut r, &opts, &cam, &style);
-    let hidden = render_image(ctx, &mut r, &opts, &cam, &SceneStyle { show_overlay: false, ..style.clone() });
+    let hidden = render_image(
+        ctx,
+        &mut r,
+        &opts,
+        &cam,
+        &SceneStyle {
+            show_overlay: false,
+            ..style.clone()
+        },
+    );
     assert_framed(&img, &style);
-    assert_eq!(hidden, plain, "show_overlay = false must give the plain image");
+    assert_eq!(
+        hidden, plain,
+        "show_overlay = false must give the plain image"
+    );
     let bg = background_bytes(&style);
     // Overlay-only pixels (right of the primary): a blend of background and blue.
     let only_overlay = img
         .enumerate_pixels()
         .filter(|(x, y, p)| !covered(plain.get_pixel(*x, *y), bg) && covered(p, bg))
         .count();
-    assert!(only_overlay > 500, "overlay-only region too small: {only_overlay}");
+    assert!(
+        only_overlay > 500,
+        "overlay-only region too small: {only_overlay}"
+    );
     // Where the overlay is in front of the primary it tints it toward blue but lets it
     // show through (the primary's shading still varies underneath).
     let blueness = |p: &image::Rgba<u8>| i32::from(p.0[2]) - i32::from(p.0[0]);
@@ -213,7 +293,10 @@ fn overlay_golden() {
             covered(q, bg) && blueness(p) > blueness(q) + 20 && luma(p) > 0.25
         })
         .count();
-    assert!(tinted > 3000, "overlay tints too few primary pixels: {tinted}");
+    assert!(
+        tinted > 3000,
+        "overlay tints too few primary pixels: {tinted}"
+    );
     check_golden("overlay_face", &img);
 }
 
@@ -223,13 +306,20 @@ fn normal_map_golden() {
     let mesh = uv_sphere(80.0, 64, 32);
     let style = SceneStyle::default();
     let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh)).expect("mesh");
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
     let cam = camera_for(&mesh, 0.0);
     let opts = RendererOptions::default();
     let plain = render_image(ctx, &mut r, &opts, &cam, &style);
     assert_eq!(r.normal_map_status(), NormalMapStatus::NoMap);
-    r.set_normal_map(&ctx.device, &ctx.queue, Some(&bump_normal_map(256, 8))).expect("map");
-    assert_eq!(r.normal_map_status(), NormalMapStatus::Active { computed_tangents: true });
+    r.set_normal_map(&ctx.device, &ctx.queue, Some(&bump_normal_map(256, 8)))
+        .expect("map");
+    assert_eq!(
+        r.normal_map_status(),
+        NormalMapStatus::Active {
+            computed_tangents: true
+        }
+    );
     let img = render_image(ctx, &mut r, &opts, &cam, &style);
     assert_framed(&img, &style);
     let bg = background_bytes(&style);
@@ -238,11 +328,27 @@ fn normal_map_golden() {
         .enumerate_pixels()
         .filter(|(x, y, p)| covered(plain.get_pixel(*x, *y), bg) != covered(p, bg))
         .count();
-    assert!(silhouette_changes < 50, "normal map changed the silhouette ({silhouette_changes} px)");
+    assert!(
+        silhouette_changes < 50,
+        "normal map changed the silhouette ({silhouette_changes} px)"
+    );
     let (mean, _) = diff_stats(&plain, &img);
-    assert!(mean > 3.0 / 255.0, "normal map had little effect: mean diff {}", mean * 255.0);
+    assert!(
+        mean > 3.0 / 255.0,
+        "normal map had little effect: mean diff {}",
+        mean * 255.0
+    );
     // use_normal_map = false restores the plain look.
-    let off = render_image(ctx, &mut r, &opts, &cam, &SceneStyle { use_normal_map: false, ..style.clone() });
+    let off = render_image(
+        ctx,
+        &mut r,
+        &opts,
+        &cam,
+        &SceneStyle {
+            use_normal_map: false,
+            ..style.clone()
+        },
+    );
     assert_eq!(off, plain);
     check_golden("normal_map_sphere", &img);
 }

@@ -24,12 +24,14 @@ pub const SIZE: u32 = 256;
 pub fn gpu() -> Option<&'static GpuContext> {
     static CTX: OnceLock<Result<GpuContext, String>> = OnceLock::new();
     let ctx = CTX.get_or_init(|| {
-        GpuContext::new_headless().map_err(|e| e.to_string()).inspect(|c| {
-            eprintln!(
-                "GPU adapter: {} ({:?}, {:?})",
-                c.adapter_info.name, c.adapter_info.backend, c.adapter_info.device_type
-            )
-        })
+        GpuContext::new_headless()
+            .map_err(|e| e.to_string())
+            .inspect(|c| {
+                eprintln!(
+                    "GPU adapter: {} ({:?}, {:?})",
+                    c.adapter_info.name, c.adapter_info.backend, c.adapter_info.device_type
+                )
+            })
     });
     match ctx {
         Ok(c) => Some(c),
@@ -57,10 +59,17 @@ pub fn uv_sphere(radius: f32, segments: u32, rings: u32) -> TriangleMesh {
         for j in 0..=segments {
             // φ = 0 faces +z (the camera of the front view), grows toward +x.
             let phi = std::f32::consts::TAU * j as f32 / segments as f32 - std::f32::consts::PI;
-            let d = Vec3::new(theta.sin() * phi.sin(), theta.cos(), theta.sin() * phi.cos());
+            let d = Vec3::new(
+                theta.sin() * phi.sin(),
+                theta.cos(),
+                theta.sin() * phi.cos(),
+            );
             positions.push(radius * d);
             normals.push(d);
-            uvs.push(Vec2::new(j as f32 / segments as f32, 1.0 - i as f32 / rings as f32));
+            uvs.push(Vec2::new(
+                j as f32 / segments as f32,
+                1.0 - i as f32 / rings as f32,
+            ));
         }
     }
     let row = segments + 1;
@@ -77,7 +86,13 @@ pub fn uv_sphere(radius: f32, segments: u32, rings: u32) -> TriangleMesh {
             }
         }
     }
-    TriangleMesh { positions, triangles, uvs: Some(uvs), normals: Some(normals), ..Default::default() }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        normals: Some(normals),
+        ..Default::default()
+    }
 }
 
 /// Radial relief (mm) of the face cap at yaw `a` and pitch `b` (radians): nose, brow,
@@ -119,7 +134,12 @@ pub fn face_cap(res: u32) -> TriangleMesh {
             triangles.push([tl, br, tr]);
         }
     }
-    TriangleMesh { positions, triangles, uvs: Some(uvs), ..Default::default() }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        ..Default::default()
+    }
 }
 
 /// The per-vertex "error" of the heatmap test: the relief of each face-cap vertex.
