@@ -722,6 +722,10 @@ impl MienApp {
             }
         }
 
+        if self.viewport.is_some() {
+            self.viewport_toolbar(&ctx, rect);
+        }
+
         // Loading indicator over the viewport.
         if let Some(label) = self.busy_label() {
             egui::Area::new(egui::Id::unique("loading_badge"))
@@ -762,6 +766,50 @@ impl MienApp {
         }
 
         self.error_toasts(&ctx, rect);
+    }
+
+    /// Floating buttons at the top centre of the viewport.
+    fn viewport_toolbar(&mut self, ctx: &egui::Context, rect: egui::Rect) {
+        egui::Area::new(egui::Id::unique("viewport_toolbar"))
+            .order(egui::Order::Middle)
+            .fixed_pos(rect.center_top() + Vec2::new(0.0, 10.0))
+            .pivot(egui::Align2::CENTER_TOP)
+            .show(ctx, |ui| {
+                badge_frame().show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        ui.spacing_mut().item_spacing.x = 4.0;
+                        let Some(v) = &mut self.viewport else { return };
+                        if ui.button("⛶ Frame").on_hover_text("Frame all (F)").clicked() {
+                            v.request_frame_all();
+                        }
+                        if ui.button("Front").on_hover_text("Front view (1)").clicked() {
+                            v.front_view();
+                        }
+                        if ui.button("Side").on_hover_text("Side view (3)").clicked() {
+                            v.side_view();
+                        }
+                        ui.separator();
+                        let wire = self.editor.view.wireframe;
+                        if ui
+                            .selectable_label(wire, "Wireframe")
+                            .on_hover_text("Toggle wireframe (W)")
+                            .clicked()
+                        {
+                            self.command(ctx, Command::SetWireframe(!wire));
+                        }
+                        let overlay = self.editor.view.show_overlay;
+                        let has_overlay = self.editor.document.overlay.is_some();
+                        if ui
+                            .add_enabled(has_overlay, egui::Button::selectable(overlay && has_overlay, "Overlay"))
+                            .on_hover_text("Toggle overlay (O)")
+                            .on_disabled_hover_text("No overlay mesh loaded")
+                            .clicked()
+                        {
+                            self.command(ctx, Command::SetShowOverlay(!overlay));
+                        }
+                    });
+                });
+            });
     }
 
     fn error_toasts(&mut self, ctx: &egui::Context, rect: egui::Rect) {

@@ -28,6 +28,35 @@ pub struct ViewportOptions {
     pub wheel_zoom_speed: f32,
     /// Vertical field of view, degrees.
     pub fov_y_deg: f32,
+    /// Background gradient behind the meshes.
+    pub background: BackgroundGradient,
+}
+
+/// A vertical background gradient (sRGB colours).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackgroundGradient {
+    pub top: Color32,
+    pub bottom: Color32,
+}
+
+impl Default for BackgroundGradient {
+    fn default() -> Self {
+        Self {
+            top: Color32::from_rgb(58, 62, 70),
+            bottom: Color32::from_rgb(22, 23, 27),
+        }
+    }
+}
+
+fn paint_gradient(painter: &egui::Painter, rect: Rect, gradient: &BackgroundGradient) {
+    let mut mesh = egui::Mesh::default();
+    mesh.colored_vertex(rect.left_top(), gradient.top);
+    mesh.colored_vertex(rect.right_top(), gradient.top);
+    mesh.colored_vertex(rect.right_bottom(), gradient.bottom);
+    mesh.colored_vertex(rect.left_bottom(), gradient.bottom);
+    mesh.add_triangle(0, 1, 2);
+    mesh.add_triangle(0, 2, 3);
+    painter.add(egui::Shape::mesh(mesh));
 }
 
 impl Default for ViewportOptions {
@@ -37,6 +66,7 @@ impl Default for ViewportOptions {
             orbit_speed: 0.008,
             wheel_zoom_speed: 0.0025,
             fov_y_deg: 30.0,
+            background: BackgroundGradient::default(),
         }
     }
 }
@@ -173,6 +203,9 @@ impl Viewport {
                 wireframe: view.wireframe,
                 show_overlay: view.show_overlay,
                 overlay_opacity: view.overlay_opacity,
+                // Transparent: the widget paints its gradient underneath (the resolved
+                // texture is premultiplied, as egui expects).
+                background: [0.0, 0.0, 0.0, 0.0],
                 ..SceneStyle::default()
             };
             if let Err(e) = self
@@ -184,14 +217,10 @@ impl Viewport {
         }
 
         let painter = ui.painter_at(rect);
-        match texture_id {
-            Some(id) => {
-                let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-                painter.image(id, rect, uv, Color32::WHITE);
-            }
-            None => {
-                painter.rect_filled(rect, 0.0, Color32::from_rgb(18, 19, 22));
-            }
+        paint_gradient(&painter, rect, &self.options.background);
+        if let Some(id) = texture_id {
+            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+            painter.image(id, rect, uv, Color32::WHITE);
         }
         if document.primary.is_none() {
             painter.text(

@@ -195,40 +195,47 @@ fn window_draws_mesh_and_saves_screenshot() {
     let cx = (vx0 + vx1) / 2;
     let cy = (vy0 + vy1) / 2;
 
-    // Background: the top-right corner of the viewport.
-    let bg = *img.get_pixel(vx1 - (10.0 * scale) as u32, vy0 + (10.0 * scale) as u32);
-    let bg2 = *img.get_pixel(vx1 - (30.0 * scale) as u32, vy1 - (10.0 * scale) as u32);
+    // Background: the viewport's right edge (a vertical gradient, so per row), away
+    // from the centred mesh.
+    let edge_x = vx1 - (6.0 * scale) as u32;
+    let bg_at = |y: u32| *img.get_pixel(edge_x, y);
+    let top = bg_at(vy0 + (10.0 * scale) as u32);
+    let bottom = bg_at(vy1 - (10.0 * scale) as u32);
     assert!(
-        color_distance(&bg, &bg2) <= 12,
-        "viewport corners should both be background: {bg:?} vs {bg2:?}"
+        luma(&top) < 110.0 && luma(&bottom) < 110.0,
+        "viewport corners should show the dark background: {top:?} / {bottom:?}"
     );
-    assert!(luma(&bg) < 90.0, "dark background expected, got {bg:?}");
+    assert!(
+        luma(&top) + 2.0 >= luma(&bottom),
+        "background gradient runs light (top) to dark (bottom): {top:?} / {bottom:?}"
+    );
 
-    // Centre: the lit mesh, clearly brighter than the background.
+    // Centre: the lit mesh, clearly different from and brighter than the background.
     let mut lit = 0;
     let mut total = 0;
-    let mut lumas = Vec::new();
     for y in (cy - 20)..=(cy + 20) {
+        let bg = bg_at(y);
         for x in (cx - 20)..=(cx + 20) {
             let p = img.get_pixel(x, y);
             total += 1;
             if color_distance(p, &bg) > 40 && luma(p) > luma(&bg) + 25.0 {
                 lit += 1;
             }
-            lumas.push(luma(p));
         }
     }
     assert!(
         lit * 10 >= total * 9,
         "centre of the viewport should show the lit mesh: {lit}/{total} lit pixels, \
-         centre pixel {:?}, background {bg:?}",
-        img.get_pixel(cx, cy)
+         centre pixel {:?}, background there {:?}",
+        img.get_pixel(cx, cy),
+        bg_at(cy)
     );
 
-    // The mesh covers a good part of the viewport (it was framed).
+    // The mesh covers a good part of the viewport (it was framed), not all of it.
     let mut covered = 0u64;
     let mut samples = 0u64;
     for y in (vy0..vy1).step_by(4) {
+        let bg = bg_at(y);
         for x in (vx0..vx1).step_by(4) {
             samples += 1;
             if color_distance(img.get_pixel(x, y), &bg) > 40 {
