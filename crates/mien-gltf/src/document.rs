@@ -3,9 +3,15 @@
 //! Layout: one buffer, one scene with one node holding one mesh with one triangle
 //! primitive. Attributes:
 //! - `POSITION`: mm → **metres** (× 0.001), with `min`/`max`;
-//! - `NORMAL`: the mesh's normals re-normalised, or area-weighted normals;
+//! - `NORMAL`: the mesh's normals re-normalised, or area-weighted normals
+//!   ([`mien_mesh::compute_vertex_normals`]);
 //! - `TEXCOORD_0`: OBJ-convention UVs flipped to glTF's top-left origin (`v' = 1 − v`);
-//! - `TANGENT`: the mesh's tangents (xyz re-normalised, w forced to ±1), when present;
+//! - `TANGENT`: the mesh's tangents (xyz re-normalised, w forced to ±1), or — for a
+//!   normal-mapped export of a mesh without them — MikkTSpace tangents from
+//!   [`mien_mesh::compute_tangents`]. Both are in the mesh's own UV convention (v up), as
+//!   Blender's exporter writes them: the bitangent points towards the image's top, which
+//!   is glTF's (OpenGL-style, +y green up) normal-map convention, so flipping v for
+//!   `TEXCOORD_0` does not flip w;
 //! - `COLOR_0`: the mesh's colours clamped to [0, 1], when present and enabled;
 //! - indices: `u16` when every index fits below the primitive-restart value 65535,
 //!   else `u32`.
@@ -22,7 +28,6 @@ use std::collections::BTreeMap;
 
 use crate::buffer::BinBuffer;
 use crate::input::MM_TO_M;
-use crate::normals::{area_weighted_normals, unit_or};
 use crate::{GltfError, GltfExport, GltfOptions, animation, material, morph};
 
 /// The JSON root and the BIN chunk content.
@@ -50,10 +55,10 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
         bin.push_accessor(&mut root, &positions, Some(Target::ArrayBuffer), true),
     );
 
-    let mut computed_normals = Vec::new();
-    area_weighted_normals(&mesh.positions, &mesh.triangles, &mut computed_normals);
+    let mut computed_normals = vec![Vec3::ZERO; n];
+    mien_mesh::compute_vertex_normals(&mesh.positions, &mesh.triangles, &mut computed_normals)?;
     let normals: Vec<Vec3> = match &mesh.normals {
-        Some(given) => given.iter().zip(&computed_normals).map(|(&g, &c)| unit_or(g, c)).collect(),
+        Some(given) => given.iter().zip(&computed_normals).map(|(&g, &c)| g.try_normalize().unwrap_or(c)).collect(),
         None => computed_normals.clone(),
     };
     attributes.insert(
@@ -69,12 +74,18 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
         );
     }
 
-    if let Some(tangents) = &mesh.tangents {
+    let computed_tangents = match (&mesh.tangents, &export.normal_map, &mesh.uvs) {
+        (None, Some(_), Some(uvs)) if options.compute_tangents => {
+            Some(mien_mesh::compute_tangents(&mesh.positions, &normals, uvs, &mesh.triangles)?)
+        }
+        _ => None,
+    };
+    if let Some(tangents) = mesh.tangents.as_ref().or(computed_tangents.as_ref()) {
         let fixed: Vec<Vec4> = tangents
             .iter()
             .zip(&normals)
             .map(|(t, &n)| {
-                let xyz = unit_or(t.truncate(), n.any_orthonormal_vector());
+                let xyz = t.truncate().try_normalize().unwrap_or_else(|| n.any_orthonormal_vector());
                 xyz.extend(if t.w < 0.0 { -1.0 } else { 1.0 })
             })
             .collect();
@@ -104,7 +115,11 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     let material = material::push_material(&mut root, &mut bin, export, options);
 
     let has_targets = !export.morph_targets.is_empty();
-    let targets = has_targets.then(|| morph::push_morph_targets(&mut root, &mut bin, export, options, &computed_normals));
+    let targets = if has_targets {
+        Some(morph::push_morph_targets(&mut root, &mut bin, export, options, &computed_normals)?)
+    } else {
+        None
+    };
 
     let json_mesh = root.push(json::Mesh {
         extensions: None,

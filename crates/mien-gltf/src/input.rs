@@ -21,8 +21,9 @@ pub struct GltfExport<'a> {
     /// Name of the mesh and of its scene node.
     pub name: String,
     /// The base (neutral) face, positions in mm. NORMAL is written from its normals, or
-    /// from area-weighted normals computed here when it has none; TANGENT only when it
-    /// has tangents (compute them with MikkTSpace before, for normal-mapped exports).
+    /// from area-weighted normals computed here when it has none; TANGENT from its
+    /// tangents, or MikkTSpace tangents computed here for a normal-mapped export (see
+    /// [`GltfOptions::compute_tangents`]).
     pub mesh: &'a TriangleMesh,
     /// Blendshapes, each a full face with the same vertex count (absolute positions).
     pub morph_targets: Vec<MorphTarget>,
@@ -117,6 +118,9 @@ pub struct GltfOptions {
     pub sparse_position_epsilon_mm: f32,
     /// The same for normal deltas (unit-vector components).
     pub sparse_normal_epsilon: f32,
+    /// For a normal-mapped export of a mesh without tangents, compute MikkTSpace
+    /// tangents and write them as TANGENT (otherwise viewers compute their own).
+    pub compute_tangents: bool,
     /// Write the mesh's vertex colours as `COLOR_0` when it has them.
     pub vertex_colors: bool,
     /// `asset.generator`.
@@ -133,6 +137,7 @@ impl Default for GltfOptions {
             morph_storage: MorphStorage::Auto,
             sparse_position_epsilon_mm: 1e-5,
             sparse_normal_epsilon: 1e-6,
+            compute_tangents: true,
             vertex_colors: true,
             generator: concat!("mien-gltf ", env!("CARGO_PKG_VERSION")).to_owned(),
         }

@@ -48,7 +48,6 @@ mod glb;
 mod input;
 mod material;
 mod morph;
-mod normals;
 mod obj;
 mod validate;
 
@@ -58,7 +57,8 @@ pub use error::GltfError;
 pub use input::{
     DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NormalMap, WeightAnimation,
 };
-pub use obj::{ObjOptions, ObjUnit, export_obj, write_obj};
+pub use mien_mesh::LengthUnit;
+pub use obj::{ObjOptions, export_obj, write_obj};
 pub use validate::validate;
 
 /// Exports `export` as a GLB 2.0 file in memory (validated first).

@@ -2,8 +2,10 @@
 //!
 //! Inputs are absolute target positions in **mm**; glTF stores per-vertex displacements
 //! from the base in **metres**: `delta = (target − base) · 0.001`. NORMAL deltas are the
-//! area-weighted normals of the target minus those of the base (both computed the same
-//! way, so an untouched region has exactly zero delta).
+//! area-weighted normals of the target minus those of the base (both computed by
+//! [`mien_mesh::compute_vertex_normals`]; a vertex normal depends only on its own
+//! triangles, bit for bit, so an untouched region has exactly zero delta and sparse
+//! NORMAL deltas stay sparse).
 //!
 //! Each delta accessor is dense (one VEC3 per vertex) or sparse (only the vertices whose
 //! delta exceeds the epsilon of [`crate::GltfOptions`], over an all-zero base), whichever
@@ -21,7 +23,6 @@ use json::{Accessor, Index, Root};
 
 use crate::buffer::{self, BinBuffer};
 use crate::input::{MM_TO_M, MorphStorage};
-use crate::normals::area_weighted_normals;
 use crate::{GltfError, GltfExport, GltfOptions};
 
 /// Pushes the accessors of every target of `export` and returns the primitive's
@@ -32,7 +33,7 @@ pub(crate) fn push_morph_targets(
     export: &GltfExport<'_>,
     options: &GltfOptions,
     base_normals: &[Vec3],
-) -> Vec<json::mesh::MorphTarget> {
+) -> Result<Vec<json::mesh::MorphTarget>, GltfError> {
     let base = &export.mesh.positions;
     let triangles = &export.mesh.triangles;
     let mut deltas: Vec<Vec3> = Vec::with_capacity(base.len());
@@ -44,16 +45,19 @@ pub(crate) fn push_morph_targets(
         deltas.extend(target.positions.iter().zip(base).map(|(&t, &b)| (t - b) * MM_TO_M));
         let positions = push_deltas(root, bin, &deltas, position_epsilon_m, options.morph_storage);
 
-        let normals = options.morph_normals.then(|| {
-            area_weighted_normals(&target.positions, triangles, &mut target_normals);
+        let normals = if options.morph_normals {
+            target_normals.resize(base.len(), Vec3::ZERO);
+            mien_mesh::compute_vertex_normals(&target.positions, triangles, &mut target_normals)?;
             deltas.clear();
             deltas.extend(target_normals.iter().zip(base_normals).map(|(&t, &b)| t - b));
-            push_deltas(root, bin, &deltas, options.sparse_normal_epsilon.max(0.0), options.morph_storage)
-        });
+            Some(push_deltas(root, bin, &deltas, options.sparse_normal_epsilon.max(0.0), options.morph_storage))
+        } else {
+            None
+        };
 
         out.push(json::mesh::MorphTarget { positions: Some(positions), normals, tangents: None });
     }
-    out
+    Ok(out)
 }
 
 /// `{"targetNames": [...]}` for `mesh.extras`.

@@ -96,6 +96,34 @@ fn blender_imports_shape_keys_by_name() {
     assert!(report.contains("RESULT: PASS"), "Blender check failed:\n{report}");
 }
 
+#[test]
+fn blender_renames_reserved_and_long_target_names_as_the_check_expects() {
+    if !tool_works("blender", "--version") && common::missing_tool("blender (Debian package `blender`)") {
+        return;
+    }
+    let root = common::repo_root();
+    let mesh = common::face(9);
+    let mut export = GltfExport::new("names", &mesh);
+    export.morph_targets = common::local_targets(&mesh, 4, 40.0);
+    let long = "x".repeat(70);
+    for (target, name) in export.morph_targets.iter_mut().zip(["Basis", long.as_str(), "sourire_gauche_é", "jawOpen"]) {
+        target.name = name.to_owned();
+    }
+    let dir = common::scratch("blender-names");
+    let glb = dir.join("names.glb");
+    write_glb(&glb, &export, &GltfOptions::default()).unwrap();
+    let expected = serde_json::json!({
+        "vertex_count": mesh.vertex_count(),
+        "target_names": ["Basis", long, "sourire_gauche_é", "jawOpen"],
+    });
+    let expected_path = dir.join("expected.json");
+    std::fs::write(&expected_path, serde_json::to_vec(&expected).unwrap()).unwrap();
+    let report = run_blender(&root.join("scripts/blender_check_glb.py"), &glb, &expected_path);
+    assert!(report.contains("RESULT: PASS"), "Blender check failed:\n{report}");
+    // Blender's own names: "Basis" is reserved, names are cut to 63 bytes.
+    assert!(report.contains("'Basis', 'Basis.001', 'xxxxxxxx"), "{report}");
+}
+
 fn run_blender(script: &Path, glb: &Path, expected: &Path) -> String {
     let out = Command::new("blender")
         .args(["-b", "--factory-startup", "--python-exit-code", "1", "--python"])

@@ -3,7 +3,7 @@
 mod common;
 
 use glam::{Vec2, Vec3};
-use mien_gltf::{GltfError, ObjOptions, ObjUnit, export_obj, write_obj};
+use mien_gltf::{GltfError, LengthUnit, ObjOptions, export_obj, write_obj};
 
 fn floats(line: &str) -> Vec<f32> {
     line.split_whitespace().skip(1).map(|s| s.parse().unwrap()).collect()
@@ -12,9 +12,8 @@ fn floats(line: &str) -> Vec<f32> {
 #[test]
 fn millimetres_by_default_with_uvs_and_normals() {
     let mesh = common::face(5);
-    let text = export_obj(&mesh, &ObjOptions { object_name: Some("face".into()), ..Default::default() }).unwrap();
-    assert!(text.starts_with("# mien face, positions in millimetres"));
-    assert!(text.contains("\no face\n"));
+    let text = String::from_utf8(export_obj(&mesh, &ObjOptions::default()).unwrap()).unwrap();
+    assert!(text.lines().next().unwrap().ends_with("units: mm"), "{}", text.lines().next().unwrap());
     let v: Vec<Vec3> = text.lines().filter(|l| l.starts_with("v ")).map(|l| Vec3::from_slice(&floats(l))).collect();
     assert_eq!(v, mesh.positions, "shortest round-trip formatting is exact");
     let vt: Vec<Vec2> = text.lines().filter(|l| l.starts_with("vt ")).map(|l| Vec2::from_slice(&floats(l))).collect();
@@ -28,12 +27,22 @@ fn millimetres_by_default_with_uvs_and_normals() {
 }
 
 #[test]
+fn given_normals_are_kept_and_uvs_can_be_left_out() {
+    let mut mesh = common::face(5);
+    mesh.normals = Some(vec![Vec3::new(0.0, 0.6, 0.8); mesh.vertex_count()]);
+    let text = String::from_utf8(export_obj(&mesh, &ObjOptions { uvs: false, ..Default::default() }).unwrap()).unwrap();
+    assert!(text.lines().filter(|l| l.starts_with("vn ")).all(|l| l == "vn 0 0.6 0.8"));
+    assert!(!text.contains("\nvt "));
+    assert!(text.contains("//"));
+}
+
+#[test]
 fn metres_option_and_plain_faces() {
     let mut mesh = common::face(5);
     mesh.uvs = None;
-    let options = ObjOptions { unit: ObjUnit::Metres, normals: false, ..Default::default() };
-    let text = export_obj(&mesh, &options).unwrap();
-    assert!(text.contains("positions in metres"));
+    let options = ObjOptions { unit: LengthUnit::Metre, normals: false, ..Default::default() };
+    let text = String::from_utf8(export_obj(&mesh, &options).unwrap()).unwrap();
+    assert!(text.lines().next().unwrap().ends_with("units: m"));
     let v: Vec<Vec3> = text.lines().filter(|l| l.starts_with("v ")).map(|l| Vec3::from_slice(&floats(l))).collect();
     for (got, want) in v.iter().zip(&mesh.positions) {
         assert!((*got * 1000.0 - *want).abs().max_element() < 1e-4);

@@ -252,3 +252,35 @@ fn write_glb_writes_the_file_and_a_refused_export_leaves_it_alone() {
     assert_eq!(std::fs::read(&path).unwrap(), first, "the previous file is untouched");
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "no temporary file left");
 }
+
+#[test]
+fn normal_mapped_mesh_without_tangents_gets_mikktspace_tangents() {
+    let mesh = common::face(9);
+    assert!(mesh.tangents.is_none());
+    let mut export = GltfExport::new("face", &mesh);
+    let plain = export_glb(&export, &GltfOptions::default()).unwrap();
+    let (doc, _, _) = import(&plain);
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    assert!(prim.get(&gltf::Semantic::Tangents).is_none(), "no normal map, no tangents");
+
+    export.normal_map = Some(common::normal_map_png());
+    let glb = export_glb(&export, &GltfOptions::default()).unwrap();
+    let (doc, buffers, _) = import(&glb);
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let reader = prim.reader(|b| Some(&buffers[b.index()]));
+    let normals: Vec<Vec3> = reader.read_normals().unwrap().map(Vec3::from).collect();
+    let tangents: Vec<[f32; 4]> = reader.read_tangents().expect("computed TANGENT").collect();
+    for (t, n) in tangents.iter().zip(&normals) {
+        let xyz = Vec3::new(t[0], t[1], t[2]);
+        assert!((xyz.length() - 1.0).abs() < 1e-4 && xyz.dot(*n).abs() < 1e-3 && t[3].abs() == 1.0);
+        // u runs along +x on the grid: the tangent follows it; v runs along +y (OBJ
+        // convention) with a front-facing normal, so the frame is right-handed (w = +1).
+        assert!(xyz.x > 0.5, "tangent {t:?}");
+        assert_eq!(t[3], 1.0);
+    }
+
+    let off = GltfOptions { compute_tangents: false, ..Default::default() };
+    let (doc, _, _) = import(&export_glb(&export, &off).unwrap());
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    assert!(prim.get(&gltf::Semantic::Tangents).is_none());
+}
