@@ -17,7 +17,10 @@ fn face() -> TriangleMesh {
         for i in 0..SIDE {
             let (u, v) = (i as f32 / (SIDE - 1) as f32, j as f32 / (SIDE - 1) as f32);
             let (x, y) = (u * 160.0 - 80.0, v * 220.0 - 110.0);
-            let z = 90.0 * (1.0 - (x / 100.0).powi(2) - (y / 140.0).powi(2)).max(0.0).sqrt();
+            let z = 90.0
+                * (1.0 - (x / 100.0).powi(2) - (y / 140.0).powi(2))
+                    .max(0.0)
+                    .sqrt();
             positions.push(Vec3::new(x, y, z));
             uvs.push(Vec2::new(u, v));
         }
@@ -31,7 +34,12 @@ fn face() -> TriangleMesh {
             triangles.push([a, c, d]);
         }
     }
-    TriangleMesh { positions, triangles, uvs: Some(uvs), ..Default::default() }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        ..Default::default()
+    }
 }
 
 fn targets(mesh: &TriangleMesh, count: usize) -> Vec<MorphTarget> {
@@ -43,10 +51,17 @@ fn targets(mesh: &TriangleMesh, count: usize) -> Vec<MorphTarget> {
                 .iter()
                 .map(|&p| {
                     let d = (p - centre).length();
-                    if d < 30.0 { p + Vec3::new(0.0, 0.5, 3.0) * (1.0 - d / 30.0) } else { p }
+                    if d < 30.0 {
+                        p + Vec3::new(0.0, 0.5, 3.0) * (1.0 - d / 30.0)
+                    } else {
+                        p
+                    }
                 })
                 .collect();
-            MorphTarget { name: format!("shape_{k:02}"), positions }
+            MorphTarget {
+                name: format!("shape_{k:02}"),
+                positions,
+            }
         })
         .collect()
 }
@@ -57,7 +72,10 @@ fn bench(c: &mut Criterion) {
     export.morph_targets = targets(&mesh, 60);
     let options = GltfOptions::default();
     let size = export_glb(&export, &options).map(|g| g.len()).unwrap_or(0);
-    eprintln!("GLB size: {size} bytes ({} vertices, 60 targets)", mesh.vertex_count());
+    eprintln!(
+        "GLB size: {size} bytes ({} vertices, 60 targets)",
+        mesh.vertex_count()
+    );
     c.bench_function("export_glb 9409 v, 60 targets", |b| {
         b.iter(|| export_glb(black_box(&export), black_box(&options)))
     });

@@ -125,7 +125,9 @@ pub(crate) struct BinBuffer {
 impl BinBuffer {
     /// Reserves room for `bytes` more bytes.
     pub(crate) fn with_capacity(bytes: usize) -> Self {
-        BinBuffer { data: Vec::with_capacity(bytes) }
+        BinBuffer {
+            data: Vec::with_capacity(bytes),
+        }
     }
 
     /// Appends raw bytes as a new buffer view (padded with zeros to 4 bytes).
@@ -154,7 +156,12 @@ impl BinBuffer {
         self.view(root, offset, target)
     }
 
-    fn view(&mut self, root: &mut Root, offset: usize, target: Option<Target>) -> Index<json::buffer::View> {
+    fn view(
+        &mut self,
+        root: &mut Root,
+        offset: usize,
+        target: Option<Target>,
+    ) -> Index<json::buffer::View> {
         let length = self.data.len() - offset;
         while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
@@ -181,14 +188,22 @@ impl BinBuffer {
         with_bounds: bool,
     ) -> Index<Accessor> {
         let view = self.push_view(root, values.iter().copied(), target);
-        let (min, max) = if with_bounds { min_max(values.iter().copied()) } else { (Vec::new(), Vec::new()) };
+        let (min, max) = if with_bounds {
+            min_max(values.iter().copied())
+        } else {
+            (Vec::new(), Vec::new())
+        };
         root.push(accessor::<T>(Some(view), values.len(), bounds(min, max)))
     }
 }
 
 /// `Some((min, max))` as JSON arrays when both are non-empty.
 pub(crate) fn bounds(min: Vec<f64>, max: Vec<f64>) -> Option<(Value, Value)> {
-    if min.is_empty() || max.is_empty() { None } else { Some((json_array(min), json_array(max))) }
+    if min.is_empty() || max.is_empty() {
+        None
+    } else {
+        Some((json_array(min), json_array(max)))
+    }
 }
 
 /// An accessor of `count` elements of type `T` (sparse is set by the caller).

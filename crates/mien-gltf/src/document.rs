@@ -20,10 +20,10 @@
 
 use glam::{Vec2, Vec3, Vec4};
 use gltf_json as json;
+use json::Root;
 use json::buffer::Target;
 use json::mesh::{Mode, Primitive, Semantic};
 use json::validation::{Checked, USize64};
-use json::Root;
 use std::collections::BTreeMap;
 
 use crate::buffer::BinBuffer;
@@ -41,11 +41,16 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     let mesh = export.mesh;
     let n = mesh.vertex_count();
     let mut root = Root {
-        asset: json::Asset { generator: Some(options.generator.clone()), ..Default::default() },
+        asset: json::Asset {
+            generator: Some(options.generator.clone()),
+            ..Default::default()
+        },
         ..Default::default()
     };
     let mut bin = BinBuffer::with_capacity(
-        n * (12 + 12 + 8 + 16) + mesh.triangle_count() * 12 + export.normal_map.as_ref().map_or(0, |m| m.png.len()),
+        n * (12 + 12 + 8 + 16)
+            + mesh.triangle_count() * 12
+            + export.normal_map.as_ref().map_or(0, |m| m.png.len()),
     );
 
     let mut attributes = BTreeMap::new();
@@ -58,7 +63,11 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     let mut computed_normals = vec![Vec3::ZERO; n];
     mien_mesh::compute_vertex_normals(&mesh.positions, &mesh.triangles, &mut computed_normals)?;
     let normals: Vec<Vec3> = match &mesh.normals {
-        Some(given) => given.iter().zip(&computed_normals).map(|(&g, &c)| g.try_normalize().unwrap_or(c)).collect(),
+        Some(given) => given
+            .iter()
+            .zip(&computed_normals)
+            .map(|(&g, &c)| g.try_normalize().unwrap_or(c))
+            .collect(),
         None => computed_normals.clone(),
     };
     attributes.insert(
@@ -75,9 +84,9 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     }
 
     let computed_tangents = match (&mesh.tangents, &export.normal_map, &mesh.uvs) {
-        (None, Some(_), Some(uvs)) if options.compute_tangents => {
-            Some(mien_mesh::compute_tangents(&mesh.positions, &normals, uvs, &mesh.triangles)?)
-        }
+        (None, Some(_), Some(uvs)) if options.compute_tangents => Some(
+            mien_mesh::compute_tangents(&mesh.positions, &normals, uvs, &mesh.triangles)?,
+        ),
         _ => None,
     };
     if let Some(tangents) = mesh.tangents.as_ref().or(computed_tangents.as_ref()) {
@@ -85,7 +94,10 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
             .iter()
             .zip(&normals)
             .map(|(t, &n)| {
-                let xyz = t.truncate().try_normalize().unwrap_or_else(|| n.any_orthonormal_vector());
+                let xyz = t
+                    .truncate()
+                    .try_normalize()
+                    .unwrap_or_else(|| n.any_orthonormal_vector());
                 xyz.extend(if t.w < 0.0 { -1.0 } else { 1.0 })
             })
             .collect();
@@ -96,7 +108,10 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     }
 
     if let (Some(colors), true) = (&mesh.colors, options.vertex_colors) {
-        let clamped: Vec<Vec4> = colors.iter().map(|c| c.clamp(Vec4::ZERO, Vec4::ONE)).collect();
+        let clamped: Vec<Vec4> = colors
+            .iter()
+            .map(|c| c.clamp(Vec4::ZERO, Vec4::ONE))
+            .collect();
         attributes.insert(
             Checked::Valid(Semantic::Colors(0)),
             bin.push_accessor(&mut root, &clamped, Some(Target::ArrayBuffer), false),
@@ -116,14 +131,24 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
 
     let has_targets = !export.morph_targets.is_empty();
     let targets = if has_targets {
-        Some(morph::push_morph_targets(&mut root, &mut bin, export, options, &computed_normals)?)
+        Some(morph::push_morph_targets(
+            &mut root,
+            &mut bin,
+            export,
+            options,
+            &computed_normals,
+        )?)
     } else {
         None
     };
 
     let json_mesh = root.push(json::Mesh {
         extensions: None,
-        extras: if has_targets { morph::target_names_extras(export)? } else { None },
+        extras: if has_targets {
+            morph::target_names_extras(export)?
+        } else {
+            None
+        },
         name: Some(export.name.clone()),
         primitives: vec![Primitive {
             attributes,
@@ -137,8 +162,17 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
         weights: has_targets.then(|| vec![0.0; export.morph_targets.len()]),
     });
 
-    let node = root.push(json::Node { mesh: Some(json_mesh), name: Some(export.name.clone()), ..Default::default() });
-    let scene = root.push(json::Scene { extensions: None, extras: None, name: Some(export.name.clone()), nodes: vec![node] });
+    let node = root.push(json::Node {
+        mesh: Some(json_mesh),
+        name: Some(export.name.clone()),
+        ..Default::default()
+    });
+    let scene = root.push(json::Scene {
+        extensions: None,
+        extras: None,
+        name: Some(export.name.clone()),
+        nodes: vec![node],
+    });
     root.scene = Some(scene);
 
     if let Some(anim) = &export.animation {
@@ -147,7 +181,11 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
 
     let bin = bin.data;
     if bin.len() > u32::MAX as usize {
-        return Err(GltfError::TooLarge { what: "the binary buffer", size: bin.len() as u64, limit: u32::MAX as u64 });
+        return Err(GltfError::TooLarge {
+            what: "the binary buffer",
+            size: bin.len() as u64,
+            limit: u32::MAX as u64,
+        });
     }
     root.buffers.push(json::Buffer {
         byte_length: USize64::from(bin.len()),

@@ -25,8 +25,14 @@ pub enum GltfError {
     Mesh(#[from] MeshError),
 
     /// A morph target does not have one position per mesh vertex.
-    #[error("morph target \"{target}\" has {len} positions, but the mesh has {vertex_count} vertices")]
-    MorphVertexCount { target: String, len: usize, vertex_count: usize },
+    #[error(
+        "morph target \"{target}\" has {len} positions, but the mesh has {vertex_count} vertices"
+    )]
+    MorphVertexCount {
+        target: String,
+        len: usize,
+        vertex_count: usize,
+    },
 
     /// A morph target has an empty (or all-whitespace) name.
     #[error("morph target {index} has an empty name")]
@@ -34,7 +40,11 @@ pub enum GltfError {
 
     /// Two morph targets share a name (Blender and three.js address targets by name).
     #[error("morph targets {first} and {second} are both named \"{name}\"")]
-    DuplicateTargetName { name: String, first: usize, second: usize },
+    DuplicateTargetName {
+        name: String,
+        first: usize,
+        second: usize,
+    },
 
     /// The normal map is not a PNG file (signature or header missing).
     #[error("the normal map is not a PNG image: {reason}")]
@@ -54,7 +64,11 @@ pub enum GltfError {
 
     /// The result would not fit a GLB container (32-bit lengths) or a glTF index.
     #[error("the export is too large: {what} is {size}, the limit is {limit}")]
-    TooLarge { what: &'static str, size: u64, limit: u64 },
+    TooLarge {
+        what: &'static str,
+        size: u64,
+        limit: u64,
+    },
 
     /// Serialising the glTF JSON failed.
     #[error("cannot serialise the glTF JSON: {0}")]

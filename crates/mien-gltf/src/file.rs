@@ -13,7 +13,10 @@ use crate::GltfError;
 
 /// Writes `bytes` to `path` atomically (temporary file, fsync, rename).
 pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), GltfError> {
-    let io = |source| GltfError::Io { path: path.to_path_buf(), source };
+    let io = |source| GltfError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let tmp = temporary_path(path);
     let result = (|| {
         let mut file = fs::File::create(&tmp)?;
@@ -31,7 +34,10 @@ pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), GltfErro
 }
 
 fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "export".to_owned());
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "export".to_owned());
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
@@ -54,7 +60,12 @@ mod tests {
 
     #[test]
     fn missing_folder_is_an_io_error() {
-        let path = std::env::temp_dir().join("mien-gltf-no-such-dir-xyz").join("a.glb");
-        assert!(matches!(write_atomically(&path, b"x"), Err(GltfError::Io { .. })));
+        let path = std::env::temp_dir()
+            .join("mien-gltf-no-such-dir-xyz")
+            .join("a.glb");
+        assert!(matches!(
+            write_atomically(&path, b"x"),
+            Err(GltfError::Io { .. })
+        ));
     }
 }

@@ -53,11 +53,17 @@ mod tests {
         let glb = encode(b"{\"a\":1}", &[1, 2, 3, 4, 5]).unwrap();
         assert_eq!(&glb[0..4], b"glTF");
         assert_eq!(u32::from_le_bytes(glb[4..8].try_into().unwrap()), 2);
-        assert_eq!(u32::from_le_bytes(glb[8..12].try_into().unwrap()) as usize, glb.len());
+        assert_eq!(
+            u32::from_le_bytes(glb[8..12].try_into().unwrap()) as usize,
+            glb.len()
+        );
         assert_eq!(u32::from_le_bytes(glb[12..16].try_into().unwrap()), 8);
         assert_eq!(&glb[20..28], b"{\"a\":1} ");
         let bin_at = 28;
-        assert_eq!(u32::from_le_bytes(glb[bin_at..bin_at + 4].try_into().unwrap()), 8);
+        assert_eq!(
+            u32::from_le_bytes(glb[bin_at..bin_at + 4].try_into().unwrap()),
+            8
+        );
         assert_eq!(&glb[bin_at + 4..bin_at + 8], b"BIN\0");
         assert_eq!(&glb[bin_at + 8..], &[1, 2, 3, 4, 5, 0, 0, 0]);
         assert_eq!(glb.len() % 4, 0);

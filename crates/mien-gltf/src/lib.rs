@@ -55,7 +55,8 @@ use std::path::Path;
 
 pub use error::GltfError;
 pub use input::{
-    DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NormalMap, WeightAnimation,
+    DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NormalMap,
+    WeightAnimation,
 };
 pub use mien_mesh::LengthUnit;
 pub use obj::{ObjOptions, export_obj, write_obj};
@@ -71,7 +72,11 @@ pub fn export_glb(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Vec<
 
 /// Exports `export` and writes it to `path` atomically (temporary file, then rename);
 /// on any error the file at `path` is left as it was.
-pub fn write_glb(path: impl AsRef<Path>, export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), GltfError> {
+pub fn write_glb(
+    path: impl AsRef<Path>,
+    export: &GltfExport<'_>,
+    options: &GltfOptions,
+) -> Result<(), GltfError> {
     let glb = export_glb(export, options)?;
     file::write_atomically(path.as_ref(), &glb)
 }

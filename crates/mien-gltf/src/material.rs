@@ -48,7 +48,13 @@ pub(crate) fn push_material(
             extensions: None,
             extras: None,
         });
-        NormalTexture { index: texture, scale: map.scale, tex_coord: 0, extensions: None, extras: None }
+        NormalTexture {
+            index: texture,
+            scale: map.scale,
+            tex_coord: 0,
+            extensions: None,
+            extras: None,
+        }
     });
 
     root.push(Material {

@@ -42,27 +42,58 @@ pub(crate) fn push_morph_targets(
     let position_epsilon_m = options.sparse_position_epsilon_mm.max(0.0) * MM_TO_M;
     for target in &export.morph_targets {
         deltas.clear();
-        deltas.extend(target.positions.iter().zip(base).map(|(&t, &b)| (t - b) * MM_TO_M));
-        let positions = push_deltas(root, bin, &deltas, position_epsilon_m, options.morph_storage);
+        deltas.extend(
+            target
+                .positions
+                .iter()
+                .zip(base)
+                .map(|(&t, &b)| (t - b) * MM_TO_M),
+        );
+        let positions = push_deltas(
+            root,
+            bin,
+            &deltas,
+            position_epsilon_m,
+            options.morph_storage,
+        );
 
         let normals = if options.morph_normals {
             target_normals.resize(base.len(), Vec3::ZERO);
             mien_mesh::compute_vertex_normals(&target.positions, triangles, &mut target_normals)?;
             deltas.clear();
-            deltas.extend(target_normals.iter().zip(base_normals).map(|(&t, &b)| t - b));
-            Some(push_deltas(root, bin, &deltas, options.sparse_normal_epsilon.max(0.0), options.morph_storage))
+            deltas.extend(
+                target_normals
+                    .iter()
+                    .zip(base_normals)
+                    .map(|(&t, &b)| t - b),
+            );
+            Some(push_deltas(
+                root,
+                bin,
+                &deltas,
+                options.sparse_normal_epsilon.max(0.0),
+                options.morph_storage,
+            ))
         } else {
             None
         };
 
-        out.push(json::mesh::MorphTarget { positions: Some(positions), normals, tangents: None });
+        out.push(json::mesh::MorphTarget {
+            positions: Some(positions),
+            normals,
+            tangents: None,
+        });
     }
     Ok(out)
 }
 
 /// `{"targetNames": [...]}` for `mesh.extras`.
 pub(crate) fn target_names_extras(export: &GltfExport<'_>) -> Result<json::Extras, GltfError> {
-    let names: Vec<&str> = export.morph_targets.iter().map(|t| t.name.as_str()).collect();
+    let names: Vec<&str> = export
+        .morph_targets
+        .iter()
+        .map(|t| t.name.as_str())
+        .collect();
     let text = serde_json::to_string(&serde_json::json!({ "targetNames": names }))?;
     Ok(Some(serde_json::value::RawValue::from_string(text)?))
 }
@@ -111,9 +142,15 @@ fn push_deltas(
         }
     }
     let (indices_view, component) = if sparse_index_size(n) == 2 {
-        (bin.push_view(root, moved.iter().map(|&i| i as u16), None), ComponentType::U16)
+        (
+            bin.push_view(root, moved.iter().map(|&i| i as u16), None),
+            ComponentType::U16,
+        )
     } else {
-        (bin.push_view(root, moved.iter().copied(), None), ComponentType::U32)
+        (
+            bin.push_view(root, moved.iter().copied(), None),
+            ComponentType::U32,
+        )
     };
     let values_view = bin.push_view(root, values.iter().copied(), None);
     let mut accessor = buffer::accessor::<Vec3>(None, n, buffer::bounds(min, max));
@@ -126,7 +163,12 @@ fn push_deltas(
             extensions: None,
             extras: None,
         },
-        values: sparse::Values { buffer_view: values_view, byte_offset: USize64(0), extensions: None, extras: None },
+        values: sparse::Values {
+            buffer_view: values_view,
+            byte_offset: USize64(0),
+            extensions: None,
+            extras: None,
+        },
         extensions: None,
         extras: None,
     });

@@ -31,7 +31,11 @@ pub struct ObjOptions {
 
 impl Default for ObjOptions {
     fn default() -> Self {
-        ObjOptions { unit: LengthUnit::Millimetre, uvs: true, normals: true }
+        ObjOptions {
+            unit: LengthUnit::Millimetre,
+            uvs: true,
+            normals: true,
+        }
     }
 }
 
@@ -49,13 +53,23 @@ pub fn export_obj(mesh: &TriangleMesh, options: &ObjOptions) -> Result<Vec<u8>, 
         mesh.to_mut().recompute_normals()?;
     }
     let mut out = Vec::with_capacity(mesh.vertex_count() * 96 + mesh.triangle_count() * 40);
-    mien_mesh::write_obj(&mut out, &mesh, &ObjWriteOptions { units: options.unit })?;
+    mien_mesh::write_obj(
+        &mut out,
+        &mesh,
+        &ObjWriteOptions {
+            units: options.unit,
+        },
+    )?;
     Ok(out)
 }
 
 /// Writes [`export_obj`]'s text to `path` atomically (temporary file, then rename);
 /// on any error the file at `path` is left as it was.
-pub fn write_obj(path: impl AsRef<Path>, mesh: &TriangleMesh, options: &ObjOptions) -> Result<(), GltfError> {
+pub fn write_obj(
+    path: impl AsRef<Path>,
+    mesh: &TriangleMesh,
+    options: &ObjOptions,
+) -> Result<(), GltfError> {
     let text = export_obj(mesh, options)?;
     file::write_atomically(path.as_ref(), &text)
 }

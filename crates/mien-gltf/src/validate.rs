@@ -25,7 +25,11 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
             return Err(GltfError::EmptyTargetName { index: i });
         }
         if let Some(&first) = seen.get(target.name.as_str()) {
-            return Err(GltfError::DuplicateTargetName { name: target.name.clone(), first, second: i });
+            return Err(GltfError::DuplicateTargetName {
+                name: target.name.clone(),
+                first,
+                second: i,
+            });
         }
         seen.insert(&target.name, i);
         if target.positions.len() != n {
@@ -36,7 +40,10 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
             });
         }
         if let Some(index) = target.positions.iter().position(|p| !p.is_finite()) {
-            return Err(GltfError::NonFinite { what: format!("morph target \"{}\" position", target.name), index });
+            return Err(GltfError::NonFinite {
+                what: format!("morph target \"{}\" position", target.name),
+                index,
+            });
         }
     }
 
@@ -56,7 +63,10 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
     if let Some(map) = &export.normal_map {
         check_png(&map.png)?;
         if !map.scale.is_finite() {
-            return Err(GltfError::NonFinite { what: "normal map scale".into(), index: 0 });
+            return Err(GltfError::NonFinite {
+                what: "normal map scale".into(),
+                index: 0,
+            });
         }
         if mesh.uvs.is_none() {
             return Err(GltfError::NormalMapWithoutUvs);
@@ -64,7 +74,12 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
     }
 
     if let Some(anim) = &export.animation {
-        let fail = |reason: String| Err(GltfError::Animation { name: anim.name.clone(), reason });
+        let fail = |reason: String| {
+            Err(GltfError::Animation {
+                name: anim.name.clone(),
+                reason,
+            })
+        };
         let targets = export.morph_targets.len();
         if targets == 0 {
             return fail("the mesh has no morph targets to animate".into());
@@ -73,22 +88,36 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
             return fail("it has no keys".into());
         }
         if anim.times_s.len() != anim.weights.len() {
-            return fail(format!("{} key times but {} weight keys", anim.times_s.len(), anim.weights.len()));
+            return fail(format!(
+                "{} key times but {} weight keys",
+                anim.times_s.len(),
+                anim.weights.len()
+            ));
         }
         for (k, &t) in anim.times_s.iter().enumerate() {
             if !t.is_finite() {
-                return Err(GltfError::NonFinite { what: format!("animation \"{}\" key time", anim.name), index: k });
+                return Err(GltfError::NonFinite {
+                    what: format!("animation \"{}\" key time", anim.name),
+                    index: k,
+                });
             }
             if t < 0.0 {
                 return fail(format!("key {k} has a negative time {t} s"));
             }
             if k > 0 && t <= anim.times_s[k - 1] {
-                return fail(format!("key {k} at {t} s is not after key {} at {} s", k - 1, anim.times_s[k - 1]));
+                return fail(format!(
+                    "key {k} at {t} s is not after key {} at {} s",
+                    k - 1,
+                    anim.times_s[k - 1]
+                ));
             }
         }
         for (k, w) in anim.weights.iter().enumerate() {
             if w.len() != targets {
-                return fail(format!("key {k} has {} weights for {targets} morph targets", w.len()));
+                return fail(format!(
+                    "key {k} has {} weights for {targets} morph targets",
+                    w.len()
+                ));
             }
             if let Some(j) = w.iter().position(|x| !x.is_finite()) {
                 return Err(GltfError::NonFinite {
@@ -104,7 +133,10 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
 /// Mesh checks shared with the OBJ writer.
 pub(crate) fn validate_mesh(mesh: &mien_mesh::TriangleMesh) -> Result<(), GltfError> {
     if mesh.positions.is_empty() || mesh.triangles.is_empty() {
-        return Err(GltfError::EmptyMesh { vertices: mesh.positions.len(), triangles: mesh.triangles.len() });
+        return Err(GltfError::EmptyMesh {
+            vertices: mesh.positions.len(),
+            triangles: mesh.triangles.len(),
+        });
     }
     non_finite("position", &mesh.positions, Vec3::is_finite)?;
     if let Some(uvs) = &mesh.uvs {
@@ -133,7 +165,10 @@ pub(crate) fn validate_mesh(mesh: &mien_mesh::TriangleMesh) -> Result<(), GltfEr
 
 fn non_finite<T: Copy>(what: &str, values: &[T], finite: fn(T) -> bool) -> Result<(), GltfError> {
     match values.iter().position(|&v| !finite(v)) {
-        Some(index) => Err(GltfError::NonFinite { what: what.to_owned(), index }),
+        Some(index) => Err(GltfError::NonFinite {
+            what: what.to_owned(),
+            index,
+        }),
         None => Ok(()),
     }
 }
@@ -143,17 +178,26 @@ const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
 /// A PNG starts with its signature and an IHDR chunk with non-zero dimensions.
 fn check_png(bytes: &[u8]) -> Result<(), GltfError> {
     if bytes.len() < 8 + 8 + 13 {
-        return Err(GltfError::NormalMapNotPng { reason: "the data is too short" });
+        return Err(GltfError::NormalMapNotPng {
+            reason: "the data is too short",
+        });
     }
     if bytes[..8] != PNG_SIGNATURE {
-        return Err(GltfError::NormalMapNotPng { reason: "the PNG signature is missing" });
+        return Err(GltfError::NormalMapNotPng {
+            reason: "the PNG signature is missing",
+        });
     }
     if &bytes[12..16] != b"IHDR" {
-        return Err(GltfError::NormalMapNotPng { reason: "the IHDR header chunk is missing" });
+        return Err(GltfError::NormalMapNotPng {
+            reason: "the IHDR header chunk is missing",
+        });
     }
-    let dim = |at: usize| u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
+    let dim =
+        |at: usize| u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
     if dim(16) == 0 || dim(20) == 0 {
-        return Err(GltfError::NormalMapNotPng { reason: "the image has zero width or height" });
+        return Err(GltfError::NormalMapNotPng {
+            reason: "the image has zero width or height",
+        });
     }
     Ok(())
 }

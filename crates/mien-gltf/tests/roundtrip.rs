@@ -8,19 +8,32 @@ use glam::{Vec2, Vec3};
 use gltf::mesh::util::ReadIndices;
 use mien_gltf::{GltfExport, GltfOptions, MorphStorage, export_glb, write_glb};
 
-fn import(glb: &[u8]) -> (gltf::Document, Vec<gltf::buffer::Data>, Vec<gltf::image::Data>) {
+fn import(
+    glb: &[u8],
+) -> (
+    gltf::Document,
+    Vec<gltf::buffer::Data>,
+    Vec<gltf::image::Data>,
+) {
     gltf::import_slice(glb).expect("the gltf crate imports the export")
 }
 
 fn positions_mm(prim: &gltf::Primitive<'_>, buffers: &[gltf::buffer::Data]) -> Vec<Vec3> {
     let reader = prim.reader(|b| Some(&buffers[b.index()]));
-    reader.read_positions().expect("POSITION").map(|p| Vec3::from(p) * 1000.0).collect()
+    reader
+        .read_positions()
+        .expect("POSITION")
+        .map(|p| Vec3::from(p) * 1000.0)
+        .collect()
 }
 
 fn assert_close(a: &[Vec3], b: &[Vec3], tol: f32, what: &str) {
     assert_eq!(a.len(), b.len(), "{what}: lengths");
     for (i, (x, y)) in a.iter().zip(b).enumerate() {
-        assert!((*x - *y).abs().max_element() <= tol, "{what} {i}: {x} vs {y}");
+        assert!(
+            (*x - *y).abs().max_element() <= tol,
+            "{what} {i}: {x} vs {y}"
+        );
     }
 }
 
@@ -35,21 +48,41 @@ fn positions_come_back_in_metres_indices_and_flipped_uvs() {
     let prim = gmesh.primitives().next().unwrap();
     assert_eq!(prim.mode(), gltf::mesh::Mode::Triangles);
 
-    assert_close(&positions_mm(&prim, &buffers), &mesh.positions, 1e-4, "position");
+    assert_close(
+        &positions_mm(&prim, &buffers),
+        &mesh.positions,
+        1e-4,
+        "position",
+    );
 
     let reader = prim.reader(|b| Some(&buffers[b.index()]));
     let indices = reader.read_indices().expect("indices");
-    assert!(matches!(indices, ReadIndices::U16(_)), "a small mesh uses u16 indices");
+    assert!(
+        matches!(indices, ReadIndices::U16(_)),
+        "a small mesh uses u16 indices"
+    );
     let indices: Vec<u32> = indices.into_u32().collect();
     let expected: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
     assert_eq!(indices, expected);
 
-    let uvs: Vec<Vec2> = reader.read_tex_coords(0).expect("TEXCOORD_0").into_f32().map(Vec2::from).collect();
+    let uvs: Vec<Vec2> = reader
+        .read_tex_coords(0)
+        .expect("TEXCOORD_0")
+        .into_f32()
+        .map(Vec2::from)
+        .collect();
     for (got, want) in uvs.iter().zip(mesh.uvs.as_ref().unwrap()) {
-        assert!((got.x - want.x).abs() < 1e-6 && (got.y - (1.0 - want.y)).abs() < 1e-6, "{got} vs flipped {want}");
+        assert!(
+            (got.x - want.x).abs() < 1e-6 && (got.y - (1.0 - want.y)).abs() < 1e-6,
+            "{got} vs flipped {want}"
+        );
     }
 
-    let normals: Vec<Vec3> = reader.read_normals().expect("NORMAL").map(Vec3::from).collect();
+    let normals: Vec<Vec3> = reader
+        .read_normals()
+        .expect("NORMAL")
+        .map(Vec3::from)
+        .collect();
     assert_eq!(normals.len(), mesh.positions.len());
     assert!(normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-5));
     // The cap bulges towards +z: its centre normal points out of the face.
@@ -69,26 +102,43 @@ fn positions_come_back_in_metres_indices_and_flipped_uvs() {
         assert!((min[k].as_f64().unwrap() * 1000.0 - b.min[k] as f64).abs() < 1e-4);
         assert!((max[k].as_f64().unwrap() * 1000.0 - b.max[k] as f64).abs() < 1e-4);
     }
-    assert!(gmesh.weights().is_none() && gmesh.extras().is_none(), "no targets, no weights or names");
+    assert!(
+        gmesh.weights().is_none() && gmesh.extras().is_none(),
+        "no targets, no weights or names"
+    );
 }
 
 fn target_names(mesh: &gltf::Mesh<'_>) -> Vec<String> {
     let extras = mesh.extras().as_ref().expect("mesh.extras");
     let value: serde_json::Value = serde_json::from_str(extras.get()).unwrap();
-    value["targetNames"].as_array().expect("targetNames").iter().map(|v| v.as_str().unwrap().to_owned()).collect()
+    value["targetNames"]
+        .as_array()
+        .expect("targetNames")
+        .iter()
+        .map(|v| v.as_str().unwrap().to_owned())
+        .collect()
 }
 
 fn check_morphs(storage: MorphStorage) {
     let mesh = common::face(17);
     let mut export = GltfExport::new("face", &mesh);
     export.morph_targets = common::local_targets(&mesh, 5, 40.0);
-    export.morph_targets.extend(common::global_targets(&mesh, 1));
-    let options = GltfOptions { morph_storage: storage, ..Default::default() };
+    export
+        .morph_targets
+        .extend(common::global_targets(&mesh, 1));
+    let options = GltfOptions {
+        morph_storage: storage,
+        ..Default::default()
+    };
     let glb = export_glb(&export, &options).unwrap();
     let (doc, buffers, _) = import(&glb);
     let gmesh = doc.meshes().next().unwrap();
     let names = target_names(&gmesh);
-    let want: Vec<String> = export.morph_targets.iter().map(|t| t.name.clone()).collect();
+    let want: Vec<String> = export
+        .morph_targets
+        .iter()
+        .map(|t| t.name.clone())
+        .collect();
     assert_eq!(names, want);
     assert_eq!(gmesh.weights(), Some(&[0.0; 6][..]));
 
@@ -98,8 +148,17 @@ fn check_morphs(storage: MorphStorage) {
     let reader = prim.reader(|b| Some(&buffers[b.index()]));
     for ((pos, nrm, tan), target) in reader.read_morph_targets().zip(&export.morph_targets) {
         let deltas: Vec<Vec3> = pos.expect("POSITION deltas").map(Vec3::from).collect();
-        let morphed: Vec<Vec3> = base.iter().zip(&deltas).map(|(b, d)| *b + *d * 1000.0).collect();
-        assert_close(&morphed, &target.positions, 1e-4, &format!("target {}", target.name));
+        let morphed: Vec<Vec3> = base
+            .iter()
+            .zip(&deltas)
+            .map(|(b, d)| *b + *d * 1000.0)
+            .collect();
+        assert_close(
+            &morphed,
+            &target.positions,
+            1e-4,
+            &format!("target {}", target.name),
+        );
         assert_eq!(nrm.expect("NORMAL deltas").count(), mesh.positions.len());
         assert!(tan.is_none());
     }
@@ -111,11 +170,18 @@ fn check_morphs(storage: MorphStorage) {
                 MorphStorage::Sparse => assert!(sparse),
                 MorphStorage::Auto => {}
             }
-            assert!(acc.min().is_some() && acc.max().is_some(), "target {t}: delta min/max");
+            assert!(
+                acc.min().is_some() && acc.max().is_some(),
+                "target {t}: delta min/max"
+            );
         }
         if storage == MorphStorage::Auto {
             // Local bumps are sparse, the global target is dense.
-            assert_eq!(morph.positions().unwrap().sparse().is_some(), t < 5, "target {t}");
+            assert_eq!(
+                morph.positions().unwrap().sparse().is_some(),
+                t < 5,
+                "target {t}"
+            );
         }
     }
 }
@@ -139,7 +205,10 @@ fn morph_targets_auto() {
 fn unmoved_target_is_a_valid_one_entry_sparse_accessor() {
     let mesh = common::face(5);
     let mut export = GltfExport::new("face", &mesh);
-    export.morph_targets.push(mien_gltf::MorphTarget { name: "same".into(), positions: mesh.positions.clone() });
+    export.morph_targets.push(mien_gltf::MorphTarget {
+        name: "same".into(),
+        positions: mesh.positions.clone(),
+    });
     let glb = export_glb(&export, &GltfOptions::default()).unwrap();
     let (doc, buffers, _) = import(&glb);
     let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
@@ -182,16 +251,31 @@ fn material_normal_texture_and_animation() {
     let normal = mat.normal_texture().expect("normalTexture");
     assert_eq!(normal.tex_coord(), 0);
     let image = normal.texture().source();
-    assert!(matches!(image.source(), gltf::image::Source::View { mime_type: "image/png", .. }));
-    assert_eq!((images[image.index()].width, images[image.index()].height), (64, 64));
+    assert!(matches!(
+        image.source(),
+        gltf::image::Source::View {
+            mime_type: "image/png",
+            ..
+        }
+    ));
+    assert_eq!(
+        (images[image.index()].width, images[image.index()].height),
+        (64, 64)
+    );
     assert!(normal.texture().sampler().index().is_some());
 
     let anim = doc.animations().next().expect("animation");
     assert_eq!(anim.name(), Some("demo"));
     let channel = anim.channels().next().unwrap();
-    assert_eq!(channel.target().property(), gltf::animation::Property::MorphTargetWeights);
+    assert_eq!(
+        channel.target().property(),
+        gltf::animation::Property::MorphTargetWeights
+    );
     assert_eq!(channel.target().node().index(), 0);
-    assert_eq!(channel.sampler().interpolation(), gltf::animation::Interpolation::Linear);
+    assert_eq!(
+        channel.sampler().interpolation(),
+        gltf::animation::Interpolation::Linear
+    );
     let reader = channel.reader(|b| Some(&buffers[b.index()]));
     let times: Vec<f32> = reader.read_inputs().unwrap().collect();
     assert_eq!(times, vec![0.0, 0.5, 1.0]);
@@ -199,7 +283,15 @@ fn material_normal_texture_and_animation() {
         gltf::animation::util::ReadOutputs::MorphTargetWeights(w) => w.into_f32().collect(),
         _ => panic!("weights output expected"),
     };
-    let want: Vec<f32> = export.animation.as_ref().unwrap().weights.iter().flatten().copied().collect();
+    let want: Vec<f32> = export
+        .animation
+        .as_ref()
+        .unwrap()
+        .weights
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
     assert_eq!(weights, want);
 }
 
@@ -210,7 +302,8 @@ fn glb_layout_is_aligned_and_padded() {
     export.morph_targets = common::local_targets(&mesh, 3, 25.0);
     export.normal_map = Some(common::normal_map_png());
     let glb = export_glb(&export, &GltfOptions::default()).unwrap();
-    let u32_at = |at: usize| u32::from_le_bytes([glb[at], glb[at + 1], glb[at + 2], glb[at + 3]]) as usize;
+    let u32_at =
+        |at: usize| u32::from_le_bytes([glb[at], glb[at + 1], glb[at + 2], glb[at + 3]]) as usize;
     assert_eq!(&glb[..4], b"glTF");
     assert_eq!(u32_at(4), 2);
     assert_eq!(u32_at(8), glb.len());
@@ -220,7 +313,10 @@ fn glb_layout_is_aligned_and_padded() {
     let json = &glb[20..20 + json_len];
     let text = std::str::from_utf8(json).unwrap();
     assert!(text.trim_end().ends_with('}'));
-    assert!(json[text.trim_end().len()..].iter().all(|&b| b == b' '), "JSON padded with spaces");
+    assert!(
+        json[text.trim_end().len()..].iter().all(|&b| b == b' '),
+        "JSON padded with spaces"
+    );
     let bin_at = 20 + json_len;
     let bin_len = u32_at(bin_at);
     assert_eq!(&glb[bin_at + 4..bin_at + 8], b"BIN\0");
@@ -228,9 +324,16 @@ fn glb_layout_is_aligned_and_padded() {
     assert_eq!(bin_at + 8 + bin_len, glb.len());
 
     let root: serde_json::Value = serde_json::from_str(text).unwrap();
-    assert_eq!(root["buffers"][0]["byteLength"].as_u64().unwrap() as usize, bin_len);
+    assert_eq!(
+        root["buffers"][0]["byteLength"].as_u64().unwrap() as usize,
+        bin_len
+    );
     for view in root["bufferViews"].as_array().unwrap() {
-        assert_eq!(view["byteOffset"].as_u64().unwrap_or(0) % 4, 0, "view {view}");
+        assert_eq!(
+            view["byteOffset"].as_u64().unwrap_or(0) % 4,
+            0,
+            "view {view}"
+        );
         let end = view["byteOffset"].as_u64().unwrap_or(0) + view["byteLength"].as_u64().unwrap();
         assert!(end as usize <= bin_len);
     }
@@ -242,15 +345,35 @@ fn write_glb_writes_the_file_and_a_refused_export_leaves_it_alone() {
     let dir = common::scratch("write");
     let path = dir.join("face.glb");
     let mesh = common::face(5);
-    write_glb(&path, &GltfExport::new("face", &mesh), &GltfOptions::default()).unwrap();
+    write_glb(
+        &path,
+        &GltfExport::new("face", &mesh),
+        &GltfOptions::default(),
+    )
+    .unwrap();
     let first = std::fs::read(&path).unwrap();
     assert_eq!(&first[..4], b"glTF");
 
     let mut bad = mesh.clone();
     bad.positions[3].x = f32::NAN;
-    assert!(write_glb(&path, &GltfExport::new("face", &bad), &GltfOptions::default()).is_err());
-    assert_eq!(std::fs::read(&path).unwrap(), first, "the previous file is untouched");
-    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "no temporary file left");
+    assert!(
+        write_glb(
+            &path,
+            &GltfExport::new("face", &bad),
+            &GltfOptions::default()
+        )
+        .is_err()
+    );
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        first,
+        "the previous file is untouched"
+    );
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        1,
+        "no temporary file left"
+    );
 }
 
 #[test]
@@ -261,7 +384,10 @@ fn normal_mapped_mesh_without_tangents_gets_mikktspace_tangents() {
     let plain = export_glb(&export, &GltfOptions::default()).unwrap();
     let (doc, _, _) = import(&plain);
     let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
-    assert!(prim.get(&gltf::Semantic::Tangents).is_none(), "no normal map, no tangents");
+    assert!(
+        prim.get(&gltf::Semantic::Tangents).is_none(),
+        "no normal map, no tangents"
+    );
 
     export.normal_map = Some(common::normal_map_png());
     let glb = export_glb(&export, &GltfOptions::default()).unwrap();
@@ -279,7 +405,10 @@ fn normal_mapped_mesh_without_tangents_gets_mikktspace_tangents() {
         assert_eq!(t[3], 1.0);
     }
 
-    let off = GltfOptions { compute_tangents: false, ..Default::default() };
+    let off = GltfOptions {
+        compute_tangents: false,
+        ..Default::default()
+    };
     let (doc, _, _) = import(&export_glb(&export, &off).unwrap());
     let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
     assert!(prim.get(&gltf::Semantic::Tangents).is_none());

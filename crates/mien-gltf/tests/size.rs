@@ -13,11 +13,24 @@ fn local_blendshapes_are_stored_sparse_and_small() {
     let mut export = GltfExport::new("face", &mesh);
     export.morph_targets = common::local_targets(&mesh, 60, 30.0);
     let auto = export_glb(&export, &GltfOptions::default()).unwrap();
-    let dense =
-        export_glb(&export, &GltfOptions { morph_storage: MorphStorage::Dense, ..Default::default() }).unwrap();
-    eprintln!("9409 v, 60 local targets: auto {} bytes, dense {} bytes", auto.len(), dense.len());
+    let dense = export_glb(
+        &export,
+        &GltfOptions {
+            morph_storage: MorphStorage::Dense,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    eprintln!(
+        "9409 v, 60 local targets: auto {} bytes, dense {} bytes",
+        auto.len(),
+        dense.len()
+    );
     assert!(auto.len() < 3 * MIB, "auto {} bytes", auto.len());
-    assert!(auto.len() * 3 < dense.len(), "sparse storage pays off for local targets");
+    assert!(
+        auto.len() * 3 < dense.len(),
+        "sparse storage pays off for local targets"
+    );
     // Dense: 60 × 9409 × (12 + 12) bytes of deltas plus the base mesh.
     assert!(dense.len() < 15 * MIB, "dense {} bytes", dense.len());
 }

@@ -17,7 +17,10 @@ pub fn face(side: usize) -> TriangleMesh {
         for i in 0..side {
             let (u, v) = (i as f32 / (side - 1) as f32, j as f32 / (side - 1) as f32);
             let (x, y) = (u * 160.0 - 80.0, v * 220.0 - 110.0);
-            let z = 90.0 * (1.0 - (x / 100.0).powi(2) - (y / 140.0).powi(2)).max(0.0).sqrt();
+            let z = 90.0
+                * (1.0 - (x / 100.0).powi(2) - (y / 140.0).powi(2))
+                    .max(0.0)
+                    .sqrt();
             positions.push(Vec3::new(x, y, z));
             uvs.push(Vec2::new(u, v));
         }
@@ -31,7 +34,12 @@ pub fn face(side: usize) -> TriangleMesh {
             triangles.push([a, c, d]);
         }
     }
-    TriangleMesh { positions, triangles, uvs: Some(uvs), ..Default::default() }
+    TriangleMesh {
+        positions,
+        triangles,
+        uvs: Some(uvs),
+        ..Default::default()
+    }
 }
 
 /// `face` with tangents along +u (x), handedness +1, as MikkTSpace gives for this grid.
@@ -52,10 +60,17 @@ pub fn local_targets(mesh: &TriangleMesh, count: usize, radius_mm: f32) -> Vec<M
                 .iter()
                 .map(|&p| {
                     let d = (p - centre).length();
-                    if d < radius_mm { p + Vec3::new(0.3, 0.5, 3.0) * (1.0 - d / radius_mm) } else { p }
+                    if d < radius_mm {
+                        p + Vec3::new(0.3, 0.5, 3.0) * (1.0 - d / radius_mm)
+                    } else {
+                        p
+                    }
                 })
                 .collect();
-            MorphTarget { name: format!("shape_{k:02}"), positions }
+            MorphTarget {
+                name: format!("shape_{k:02}"),
+                positions,
+            }
         })
         .collect()
 }
@@ -65,8 +80,15 @@ pub fn global_targets(mesh: &TriangleMesh, count: usize) -> Vec<MorphTarget> {
     (0..count)
         .map(|k| {
             let s = 1.0 + 0.01 * (k as f32 + 1.0);
-            let positions = mesh.positions.iter().map(|&p| p * s + Vec3::splat(0.1)).collect();
-            MorphTarget { name: format!("global_{k:02}"), positions }
+            let positions = mesh
+                .positions
+                .iter()
+                .map(|&p| p * s + Vec3::splat(0.1))
+                .collect();
+            MorphTarget {
+                name: format!("global_{k:02}"),
+                positions,
+            }
         })
         .collect()
 }
@@ -81,20 +103,34 @@ pub fn normal_map_png() -> NormalMap {
         image::Rgb([enc(nx), enc(ny), enc(nz)])
     });
     let mut png = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("encode png");
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .expect("encode png");
     NormalMap::from_png(png)
 }
 
 /// Three keys ramping the targets in turn over one second.
 pub fn animation(targets: usize) -> WeightAnimation {
     let times_s = vec![0.0, 0.5, 1.0];
-    let weights = (0..3).map(|k| (0..targets).map(|t| if t % 3 == k { 1.0 } else { 0.0 }).collect()).collect();
-    WeightAnimation { name: "demo".into(), times_s, weights }
+    let weights = (0..3)
+        .map(|k| {
+            (0..targets)
+                .map(|t| if t % 3 == k { 1.0 } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    WeightAnimation {
+        name: "demo".into(),
+        times_s,
+        weights,
+    }
 }
 
 /// The repository root (two levels above this crate).
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").canonicalize().expect("repo root")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("repo root")
 }
 
 /// A fresh scratch folder under the target directory, unique per call (tests run in
@@ -102,7 +138,8 @@ pub fn repo_root() -> PathBuf {
 pub fn scratch(name: &str) -> PathBuf {
     static NEXT: AtomicUsize = AtomicUsize::new(0);
     let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("mien-gltf-{name}-{}-{n}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("mien-gltf-{name}-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
@@ -116,5 +153,7 @@ pub fn missing_tool(what: &str) -> bool {
         eprintln!("SKIPPED: {what} is not installed (MIEN_SKIP_EXTERNAL_TOOLS=1)");
         return true;
     }
-    panic!("{what} is not installed: run `scripts/setup.sh --dev` (or set MIEN_SKIP_EXTERNAL_TOOLS=1 to skip this test)");
+    panic!(
+        "{what} is not installed: run `scripts/setup.sh --dev` (or set MIEN_SKIP_EXTERNAL_TOOLS=1 to skip this test)"
+    );
 }
