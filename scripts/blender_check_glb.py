@@ -50,7 +50,14 @@ def main():
     with open(expected_path, encoding="utf-8") as f:
         expected = json.load(f)
 
-    import numpy
+    try:
+        import numpy
+    except ImportError:
+        print("blender_check_glb: Blender's Python has no numpy, which its glTF importer "
+              "needs: install it (Debian: apt-get install python3-numpy, which "
+              "scripts/setup.sh --dev does)")
+        print("RESULT: FAIL (numpy missing)")
+        return 1
     if "bool" not in vars(numpy):
         numpy.bool = bool  # Blender 3.4's glTF importer still uses it
     import bpy
