@@ -26,6 +26,9 @@ pub const MESH_EXTENSIONS: [&str; 4] = ["obj", "ply", "glb", "gltf"];
 /// How long `--screenshot` waits for the mesh to load and draw.
 pub const SCREENSHOT_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// Frames ignored by the frame-time display (pipeline creation, first uploads).
+const WARMUP_FRAMES: u64 = 3;
+
 /// Frames drawn with the final mesh before the screenshot is taken.
 const SCREENSHOT_SETTLE_FRAMES: u32 = 3;
 
@@ -102,8 +105,7 @@ fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
                 label: Some("mien device"),
                 required_limits: wgpu::Limits {
                     max_texture_dimension_2d: adapter_limits.max_texture_dimension_2d.min(8192),
-                    max_storage_buffer_binding_size: adapter_limits
-                        .max_storage_buffer_binding_size,
+                    max_storage_buffer_binding_size: adapter_limits.max_storage_buffer_binding_size,
                     max_buffer_size: adapter_limits.max_buffer_size,
                     ..wgpu::Limits::default()
                 }
@@ -170,6 +172,10 @@ pub struct MienApp {
     screenshot: Option<ScreenshotJob>,
     /// Last title sent to the window (sent again only when it changes).
     window_title: String,
+    /// Frames drawn so far.
+    frames: u64,
+    /// When the previous frame started (to spot stalls).
+    last_frame: Option<Instant>,
 }
 
 impl MienApp {
@@ -213,6 +219,8 @@ impl MienApp {
             dialog: None,
             dialog_unavailable: false,
             window_title: "mien".to_owned(),
+            frames: 0,
+            last_frame: None,
             screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
                 out,
                 started: Instant::now(),
@@ -500,21 +508,30 @@ impl MienApp {
             ui.menu_button("View", |ui| {
                 let has_viewport = self.viewport.is_some();
                 if ui
-                    .add_enabled(has_viewport, egui::Button::new("Frame all").shortcut_text("F"))
+                    .add_enabled(
+                        has_viewport,
+                        egui::Button::new("Frame all").shortcut_text("F"),
+                    )
                     .clicked()
                     && let Some(v) = &mut self.viewport
                 {
                     v.request_frame_all();
                 }
                 if ui
-                    .add_enabled(has_viewport, egui::Button::new("Front view").shortcut_text("1"))
+                    .add_enabled(
+                        has_viewport,
+                        egui::Button::new("Front view").shortcut_text("1"),
+                    )
                     .clicked()
                     && let Some(v) = &mut self.viewport
                 {
                     v.front_view();
                 }
                 if ui
-                    .add_enabled(has_viewport, egui::Button::new("Side view").shortcut_text("3"))
+                    .add_enabled(
+                        has_viewport,
+                        egui::Button::new("Side view").shortcut_text("3"),
+                    )
                     .clicked()
                     && let Some(v) = &mut self.viewport
                 {
@@ -559,8 +576,10 @@ impl MienApp {
         let dialog_open = self.dialog.is_some();
         ui.horizontal(|ui| {
             if ui
-                .add_enabled(!dialog_open, egui::Button::new("📂 Open…"))
-                .on_hover_text("Open an OBJ, PLY, GLB or glTF file (Ctrl+O); or drop one on the window")
+                .add_enabled(!dialog_open, egui::Button::new("Open…"))
+                .on_hover_text(
+                    "Open an OBJ, PLY, GLB or glTF file (Ctrl+O); or drop one on the window",
+                )
                 .clicked()
             {
                 self.open_dialog(Slot::Primary);
@@ -583,24 +602,33 @@ impl MienApp {
                     .color(Color32::from_rgb(230, 180, 90)),
             );
         }
-        ui.horizontal(|ui| {
-            let field = egui::TextEdit::singleline(&mut self.path_text)
-                .hint_text("/path/to/mesh.ply")
-                .desired_width(ui.available_width() - 52.0);
-            let response = ui.add(field);
-            if self.path_field_focus {
-                response.request_focus();
-                self.path_field_focus = false;
-            }
-            let enter = response.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
-            let clicked = ui
-                .add_enabled(!self.path_text.trim().is_empty(), egui::Button::new("Open"))
-                .clicked();
-            if (enter || clicked) && !self.path_text.trim().is_empty() {
-                let path = PathBuf::from(self.path_text.trim());
-                self.open_path(ctx, path, Slot::Primary);
-            }
-        });
+        // Button on the right, the field takes exactly the rest (a field sized from
+        // `available_width` before the button would grow the panel every frame).
+        let row = Vec2::new(ui.available_width(), ui.spacing().interact_size.y);
+        ui.allocate_ui_with_layout(
+            row,
+            egui::Layout::right_to_left(egui::Align::Center),
+            |ui| {
+                let can_open = !self.path_text.trim().is_empty();
+                let clicked = ui
+                    .add_enabled(can_open, egui::Button::new("Open"))
+                    .on_hover_text("Open the typed path")
+                    .clicked();
+                let field = egui::TextEdit::singleline(&mut self.path_text)
+                    .hint_text("/path/to/mesh.ply")
+                    .desired_width(ui.available_width());
+                let response = ui.add(field);
+                if self.path_field_focus {
+                    response.request_focus();
+                    self.path_field_focus = false;
+                }
+                let enter = response.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+                if (enter || clicked) && can_open {
+                    let path = PathBuf::from(self.path_text.trim());
+                    self.open_path(ctx, path, Slot::Primary);
+                }
+            },
+        );
 
         ui.add_space(6.0);
         egui::Grid::new("units_grid")
@@ -679,7 +707,7 @@ impl MienApp {
             self.command(ctx, Command::SetWireframe(wire));
         }
         let has_overlay = self.editor.document.overlay.is_some();
-        let mut overlay = self.editor.view.show_overlay;
+        let mut overlay = self.editor.view.show_overlay && has_overlay;
         if ui
             .add_enabled(has_overlay, egui::Checkbox::new(&mut overlay, "Overlay"))
             .on_hover_text("O — show the overlay mesh (File › Open overlay…)")
@@ -779,7 +807,7 @@ impl MienApp {
                     ui.horizontal(|ui| {
                         ui.spacing_mut().item_spacing.x = 4.0;
                         let Some(v) = &mut self.viewport else { return };
-                        if ui.button("⛶ Frame").on_hover_text("Frame all (F)").clicked() {
+                        if ui.button("Frame").on_hover_text("Frame all (F)").clicked() {
                             v.request_frame_all();
                         }
                         if ui.button("Front").on_hover_text("Front view (1)").clicked() {
@@ -800,7 +828,10 @@ impl MienApp {
                         let overlay = self.editor.view.show_overlay;
                         let has_overlay = self.editor.document.overlay.is_some();
                         if ui
-                            .add_enabled(has_overlay, egui::Button::selectable(overlay && has_overlay, "Overlay"))
+                            .add_enabled(
+                                has_overlay,
+                                egui::Button::selectable(overlay && has_overlay, "Overlay"),
+                            )
                             .on_hover_text("Toggle overlay (O)")
                             .on_disabled_hover_text("No overlay mesh loaded")
                             .clicked()
@@ -819,7 +850,7 @@ impl MienApp {
         let mut dismiss = Vec::new();
         egui::Area::new(egui::Id::unique("error_toasts"))
             .order(egui::Order::Foreground)
-            .fixed_pos(rect.right_top() + Vec2::new(-12.0, 12.0))
+            .fixed_pos(rect.right_top() + Vec2::new(-12.0, 56.0))
             .pivot(egui::Align2::RIGHT_TOP)
             .show(ctx, |ui| {
                 ui.set_max_width(460.0_f32.min(rect.width() - 24.0).max(200.0));
@@ -832,14 +863,14 @@ impl MienApp {
                         .show(ui, |ui| {
                             ui.horizontal(|ui| {
                                 ui.label(
-                                    RichText::new("⚠ Error")
+                                    RichText::new("Error")
                                         .strong()
                                         .color(Color32::from_rgb(255, 140, 130)),
                                 );
                                 ui.with_layout(
                                     egui::Layout::right_to_left(egui::Align::Center),
                                     |ui| {
-                                        if ui.small_button("✕").on_hover_text("Dismiss").clicked()
+                                        if ui.small_button("×").on_hover_text("Dismiss").clicked()
                                         {
                                             dismiss.push(report.id);
                                         }
@@ -925,7 +956,11 @@ impl MienApp {
     }
 }
 
-fn finish_screenshot(ctx: &egui::Context, job: &mut ScreenshotJob, result: anyhow::Result<PathBuf>) {
+fn finish_screenshot(
+    ctx: &egui::Context,
+    job: &mut ScreenshotJob,
+    result: anyhow::Result<PathBuf>,
+) {
     job.done = true;
     if let Err(e) = &result {
         eprintln!("mien: error: {e:#}");
@@ -959,7 +994,22 @@ pub fn save_color_image(image: &egui::ColorImage, path: &Path) -> anyhow::Result
 impl eframe::App for MienApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
-        if let Some(cpu) = frame.info().cpu_usage {
+        self.frames += 1;
+        let now = Instant::now();
+        if let Some(last) = self.last_frame.replace(now) {
+            let gap = now - last;
+            if gap > Duration::from_millis(250) && self.loader.is_busy() {
+                log::debug!(
+                    "{} ms between frames while loading (frame {})",
+                    gap.as_millis(),
+                    self.frames
+                );
+            }
+        }
+        // The first frames build pipelines and upload meshes: not representative.
+        if self.frames > WARMUP_FRAMES
+            && let Some(cpu) = frame.info().cpu_usage
+        {
             self.frame_timer.add_sample(cpu * 1000.0);
         }
         self.poll_loader(&ctx);
@@ -1004,7 +1054,7 @@ impl eframe::App for MienApp {
             });
 
         egui::Panel::left("side_panel")
-            .default_size(290.0)
+            .default_size(310.0)
             .min_size(220.0)
             .max_size(480.0)
             .frame(
@@ -1022,7 +1072,6 @@ impl eframe::App for MienApp {
         Color32::from_rgb(18, 19, 22).to_normalized_gamma_f32()
     }
 }
-
 
 /// A titled, collapsible side-panel section.
 fn section(ui: &mut egui::Ui, title: &str, add: impl FnOnce(&mut egui::Ui)) {
@@ -1042,9 +1091,11 @@ fn mesh_info(ui: &mut egui::Ui, entry: &MeshEntry, id: &str) {
         .spacing([12.0, 3.0])
         .striped(true)
         .show(ui, |ui| {
+            // Values truncate (full text on hover) so long ones never widen the panel.
             let row = |ui: &mut egui::Ui, k: &str, v: String| {
                 ui.label(RichText::new(k).weak());
-                ui.label(v);
+                ui.add(egui::Label::new(v.as_str()).truncate())
+                    .on_hover_text(v);
                 ui.end_row();
             };
             row(ui, "Name", entry.name.clone());
@@ -1052,10 +1103,7 @@ fn mesh_info(ui: &mut egui::Ui, entry: &MeshEntry, id: &str) {
                 Some(p) => p.display().to_string(),
                 None => "built-in".to_owned(),
             };
-            ui.label(RichText::new("Source").weak());
-            ui.add(egui::Label::new(source.clone()).truncate())
-                .on_hover_text(source);
-            ui.end_row();
+            row(ui, "Source", source);
             row(ui, "Vertices", format_count(entry.mesh.vertex_count()));
             row(ui, "Triangles", format_count(entry.mesh.triangle_count()));
             if let Some(b) = entry.bounds {
@@ -1090,7 +1138,7 @@ fn mesh_info(ui: &mut egui::Ui, entry: &MeshEntry, id: &str) {
         });
     for w in &entry.warnings {
         ui.label(
-            RichText::new(format!("⚠ {w}"))
+            RichText::new(format!("Warning: {w}"))
                 .small()
                 .color(Color32::from_rgb(230, 180, 90)),
         );
@@ -1109,8 +1157,15 @@ fn badge_frame() -> egui::Frame {
         .inner_margin(egui::Margin::symmetric(10, 6))
 }
 
-/// Dark theme with a blue accent.
+/// Dark theme with a blue accent; the monospace font (Hack) backs up the proportional
+/// one for symbols it lacks (arrows, box drawing, warning sign).
 fn apply_theme(ctx: &egui::Context) {
+    let mut fonts = egui::FontDefinitions::default();
+    if let Some(family) = fonts.families.get_mut(&egui::FontFamily::Proportional) {
+        let at = family.len().min(1);
+        family.insert(at, "Hack".to_owned());
+    }
+    ctx.set_fonts(fonts);
     ctx.set_theme(egui::Theme::Dark);
     ctx.style_mut_of(egui::Theme::Dark, |style| {
         let v = &mut style.visuals;

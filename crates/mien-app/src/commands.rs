@@ -17,7 +17,10 @@ use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
 pub enum Command {
     /// Read a mesh file into a slot (in the background; the replacement is recorded
     /// when it arrives).
-    OpenFile { path: PathBuf, slot: Slot },
+    OpenFile {
+        path: PathBuf,
+        slot: Slot,
+    },
     /// Change the length-unit interpretation; rescales the loaded meshes.
     SetUnits(UnitSetting),
     SetWireframe(bool),
@@ -114,9 +117,10 @@ pub struct Editor {
     next_error_id: u64,
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct PendingJob {
     slot: Slot,
+    kind: JobKind,
     /// Whether the replacement is a new history step (open file) or the consequence
     /// of a command already recorded (set units).
     record: bool,
@@ -204,13 +208,23 @@ impl Editor {
                 self.units = setting;
                 let mut effects = Vec::new();
                 for slot in [Slot::Primary, Slot::Overlay] {
-                    if let Some(entry) = self.document.get(slot).cloned() {
-                        // Builtin meshes are generated in millimetres; nothing to rescale.
-                        if entry.path().is_none() {
-                            continue;
+                    // A file still loading is read again with the new setting.
+                    let pending_open = self.pending.values().find_map(|job| match &job.kind {
+                        JobKind::OpenFile { path } if job.slot == slot => {
+                            Some((path.clone(), job.record))
                         }
-                        let request =
-                            self.new_request(slot, JobKind::Rescale { entry }, false);
+                        _ => None,
+                    });
+                    if let Some((path, record)) = pending_open {
+                        let request = self.new_request(slot, JobKind::OpenFile { path }, record);
+                        effects.push(Effect::StartLoad(request));
+                        continue;
+                    }
+                    // Built-in meshes are generated in millimetres; nothing to rescale.
+                    if let Some(entry) = self.document.get(slot).cloned()
+                        && entry.path().is_some()
+                    {
+                        let request = self.new_request(slot, JobKind::Rescale { entry }, false);
                         effects.push(Effect::StartLoad(request));
                     }
                 }
@@ -223,7 +237,9 @@ impl Editor {
                 self.view.wireframe = on;
                 (Vec::new(), Some(Command::SetWireframe(!on)))
             }
-            Command::ToggleWireframe => self.apply_inner(Command::SetWireframe(!self.view.wireframe)),
+            Command::ToggleWireframe => {
+                self.apply_inner(Command::SetWireframe(!self.view.wireframe))
+            }
             Command::SetShowOverlay(on) => {
                 if self.view.show_overlay == on {
                     return (Vec::new(), None);
@@ -257,7 +273,14 @@ impl Editor {
         let job_id = self.next_job_id;
         // The newest request for a slot wins; older ones are dropped when they arrive.
         self.pending.retain(|_, job| job.slot != slot);
-        self.pending.insert(job_id, PendingJob { slot, record });
+        self.pending.insert(
+            job_id,
+            PendingJob {
+                slot,
+                kind: kind.clone(),
+                record,
+            },
+        );
         LoadRequest {
             job_id,
             slot,

@@ -99,6 +99,8 @@ pub struct UnitInfo {
     pub detected: Option<Unit>,
     /// The format that declares the unit (glTF is metres by specification), if any.
     pub declared_by: Option<&'static str>,
+    /// Generated in memory in millimetres (no file, nothing to detect).
+    pub builtin: bool,
     /// The unit the file was interpreted in; positions were multiplied by its
     /// [`Unit::mm_per_unit`] to get millimetres.
     pub applied: Unit,
@@ -107,6 +109,9 @@ pub struct UnitInfo {
 impl UnitInfo {
     /// One-line human description, e.g. "detected: cm → converted to mm".
     pub fn describe(&self) -> String {
+        if self.builtin {
+            return "built-in, millimetres".to_owned();
+        }
         let found = match self.declared_by {
             Some(format) => format!("{format} declares"),
             None => "detected:".to_owned(),
@@ -231,6 +236,7 @@ impl MeshEntry {
                 setting,
                 detected: self.units.detected,
                 declared_by: self.units.declared_by,
+                builtin: self.units.builtin,
                 applied: to,
             },
             warnings: self.warnings.clone(),
@@ -281,6 +287,7 @@ pub fn default_face_entry() -> MeshEntry {
             setting: UnitSetting::Auto,
             detected: Some(Unit::Millimeters),
             declared_by: None,
+            builtin: true,
             applied: Unit::Millimeters,
         },
     )

@@ -71,6 +71,7 @@ pub fn load_file(path: &Path, units: UnitSetting) -> anyhow::Result<MeshEntry> {
         setting: units,
         detected: Some(auto_unit),
         declared_by: declared.then(|| loaded.format.name()),
+        builtin: false,
         applied,
     };
     if loaded.unit_source == UnitSource::Override && units == UnitSetting::Auto {

@@ -55,7 +55,7 @@ impl Default for FrameTimer {
     fn default() -> Self {
         Self {
             smoothed_ms: None,
-            alpha: 0.1,
+            alpha: 0.2,
         }
     }
 }
@@ -90,7 +90,7 @@ pub struct StatusInfo<'a> {
 pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
     let dim = ui.visuals().weak_text_color();
     let sep = |ui: &mut egui::Ui| {
-        ui.label(RichText::new("│").color(dim.gamma_multiply(0.6)));
+        ui.separator();
     };
     ui.horizontal_centered(|ui| {
         ui.spacing_mut().item_spacing.x = 8.0;
@@ -103,8 +103,14 @@ pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
             Some(entry) => {
                 ui.label(RichText::new(&entry.name).strong());
                 sep(ui);
-                ui.label(format!("{} vertices", format_count(entry.mesh.vertex_count())));
-                ui.label(format!("{} triangles", format_count(entry.mesh.triangle_count())));
+                ui.label(format!(
+                    "{} vertices",
+                    format_count(entry.mesh.vertex_count())
+                ));
+                ui.label(format!(
+                    "{} triangles",
+                    format_count(entry.mesh.triangle_count())
+                ));
                 sep(ui);
                 if let Some(b) = entry.bounds {
                     ui.label(format_size_mm(b.size()));
@@ -127,8 +133,13 @@ pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
                 .frame_ms
                 .map(|ms| format!("{ms:.1} ms"))
                 .unwrap_or_else(|| "– ms".to_owned());
-            ui.label(RichText::new(frame).monospace().color(Color32::from_gray(200)))
-                .on_hover_text("Frame time (CPU, smoothed)");
+            ui.label(
+                RichText::new(frame)
+                    .monospace()
+                    .color(Color32::from_gray(200)),
+            )
+            .on_hover_text("Frame time (CPU, smoothed)");
+            ui.label(RichText::new("frame").color(dim));
         });
     });
 }

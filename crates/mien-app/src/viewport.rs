@@ -95,6 +95,17 @@ pub struct Viewport {
     frame_all_pending: bool,
     /// (primary entry id, frames drawn with it), for `--screenshot`.
     drawn: (Option<u64>, u32),
+    /// What the target currently shows.
+    last_render: Option<RenderKey>,
+}
+
+/// Everything a rendered frame depends on; equal keys give equal pictures.
+#[derive(Debug, Clone, PartialEq)]
+struct RenderKey {
+    camera: OrbitCamera,
+    style: SceneStyle,
+    meshes: [Option<u64>; 2],
+    size: (u32, u32),
 }
 
 impl std::fmt::Debug for Viewport {
@@ -143,6 +154,7 @@ impl Viewport {
             uploaded: [None, None],
             frame_all_pending: true,
             drawn: (None, 0),
+            last_render: None,
         })
     }
 
@@ -208,11 +220,25 @@ impl Viewport {
                 background: [0.0, 0.0, 0.0, 0.0],
                 ..SceneStyle::default()
             };
-            if let Err(e) = self
-                .renderer
-                .try_render(&rs.device, &rs.queue, target, &self.camera, &style)
-            {
-                log::error!("viewport frame skipped: {e}");
+            // Redraw only when something visible changed: a heavy scan on a software
+            // rasterizer then costs nothing while the user works in the panels.
+            let key = RenderKey {
+                camera: self.camera,
+                style,
+                meshes: self.uploaded,
+                size: target.size(),
+            };
+            if self.last_render.as_ref() != Some(&key) {
+                match self.renderer.try_render(
+                    &rs.device,
+                    &rs.queue,
+                    target,
+                    &self.camera,
+                    &key.style,
+                ) {
+                    Ok(_) => self.last_render = Some(key),
+                    Err(e) => log::error!("viewport frame skipped: {e}"),
+                }
             }
         }
 
@@ -244,7 +270,11 @@ impl Viewport {
     }
 
     /// Uploads meshes whose document entry changed since the last frame.
-    fn sync_meshes(&mut self, rs: &egui_wgpu::RenderState, document: &Document) -> anyhow::Result<()> {
+    fn sync_meshes(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        document: &Document,
+    ) -> anyhow::Result<()> {
         let mut result = Ok(());
         for slot in [Slot::Primary, Slot::Overlay] {
             let entry = document.get(slot);

@@ -37,7 +37,12 @@ fn write_obj(path: &Path, scale: f32) {
     ];
     let mut s = String::new();
     for p in v {
-        s.push_str(&format!("v {} {} {}\n", p[0] * scale, p[1] * scale, p[2] * scale));
+        s.push_str(&format!(
+            "v {} {} {}\n",
+            p[0] * scale,
+            p[1] * scale,
+            p[2] * scale
+        ));
     }
     s.push_str("f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
     std::fs::write(path, s).expect("write obj");
@@ -144,7 +149,10 @@ fn open_file_loads_and_can_be_undone() {
     editor.undo();
     assert_eq!(editor.document.primary.as_ref().map(|e| e.id), default_id);
     editor.redo();
-    assert_eq!(editor.document.primary.as_ref().map(|e| e.id), Some(entry.id));
+    assert_eq!(
+        editor.document.primary.as_ref().map(|e| e.id),
+        Some(entry.id)
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -176,9 +184,18 @@ fn set_units_rescales_and_undo_restores() {
     assert_eq!(load_requests(&effects).len(), 1);
     run_effects(&mut editor, effects);
     assert!((width(&editor) - 20.0).abs() < 1e-4, "{}", width(&editor));
-    let units = editor.document.primary.as_ref().map(|e| e.units).expect("units");
+    let units = editor
+        .document
+        .primary
+        .as_ref()
+        .map(|e| e.units)
+        .expect("units");
     assert_eq!(units.applied, Unit::Millimeters);
-    assert!(units.describe().starts_with("override: mm"), "{}", units.describe());
+    assert!(
+        units.describe().starts_with("override: mm"),
+        "{}",
+        units.describe()
+    );
 
     // Metres → 20 m.
     let effects = editor.apply(Command::SetUnits(UnitSetting::Fixed(Unit::Meters)));
@@ -213,7 +230,11 @@ fn set_units_rescales_and_undo_restores() {
 fn garbage_file_reports_error_and_keeps_previous_mesh() {
     let dir = scratch_dir("garbage");
     let garbage = dir.join("scan.ply");
-    std::fs::write(&garbage, b"ply\nformat binary_little_endian 1.0\nelement vertex 99999999999\n\x00\x01garbage").expect("write");
+    std::fs::write(
+        &garbage,
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 99999999999\n\x00\x01garbage",
+    )
+    .expect("write");
     let not_a_mesh = dir.join("notes.obj");
     std::fs::write(&not_a_mesh, "this is not an obj file\nf 1 2 3\n").expect("write");
     let missing = dir.join("does-not-exist.glb");
@@ -244,7 +265,10 @@ fn garbage_file_reports_error_and_keeps_previous_mesh() {
             report.chain
         );
         let current = editor.document.primary.as_ref().expect("still a mesh");
-        assert!(Arc::ptr_eq(current, &previous), "previous mesh stays loaded");
+        assert!(
+            Arc::ptr_eq(current, &previous),
+            "previous mesh stays loaded"
+        );
         assert!(!editor.is_loading());
     }
     assert!(!editor.can_undo(), "failed opens are not history steps");
@@ -352,7 +376,10 @@ fn cli_all_flags() {
             height: 480
         })
     );
-    assert_eq!(run_options(&["--units", "m"]).units, UnitSetting::Fixed(Unit::Meters));
+    assert_eq!(
+        run_options(&["--units", "m"]).units,
+        UnitSetting::Fixed(Unit::Meters)
+    );
     assert_eq!(run_options(&["--units", "auto"]).units, UnitSetting::Auto);
     assert_eq!(
         run_options(&["--", "--weird-name.obj"]).path,
@@ -412,6 +439,34 @@ fn unit_setting_parse_and_labels() {
     for s in UnitSetting::ALL {
         assert_eq!(UnitSetting::parse(s.label()), Some(s));
     }
-    assert_eq!(UnitSetting::parse("Centimetres"), Some(UnitSetting::Fixed(Unit::Centimeters)));
+    assert_eq!(
+        UnitSetting::parse("Centimetres"),
+        Some(UnitSetting::Fixed(Unit::Centimeters))
+    );
     assert_eq!(UnitSetting::parse("ft"), None);
+}
+
+#[test]
+fn set_units_while_loading_reloads_with_new_units() {
+    let dir = scratch_dir("units-pending");
+    let path = dir.join("pending.obj");
+    write_obj(&path, 1.0);
+    let mut editor = Editor::new(Document::with_default_face(), UnitSetting::Auto);
+    let open = editor.apply(Command::OpenFile {
+        path: path.clone(),
+        slot: Slot::Primary,
+    });
+    // Change the unit before the load finishes: the file is requested again.
+    let again = editor.apply(Command::SetUnits(UnitSetting::Fixed(Unit::Millimeters)));
+    let requests = load_requests(&again);
+    assert_eq!(requests.len(), 1);
+    assert_eq!(requests[0].units, UnitSetting::Fixed(Unit::Millimeters));
+    run_effects(&mut editor, open); // stale: dropped
+    run_effects(&mut editor, again);
+    let entry = editor.document.primary.as_ref().expect("loaded");
+    assert_eq!(entry.path(), Some(path.as_path()));
+    assert_eq!(entry.units.applied, Unit::Millimeters);
+    // Opening the file is one history step, the unit change another.
+    assert!(editor.can_undo());
+    let _ = std::fs::remove_dir_all(dir);
 }
