@@ -323,6 +323,29 @@ def trained_summary(st: dict) -> dict:
     return out
 
 
+def observations(results: dict) -> list[str]:
+    """Plain comparisons of the measured numbers (no new measurement)."""
+    out = []
+    mae, hos, lin = results.get("MAE (ours)"), results.get("HOSVD"), results.get("Linear (additive)")
+    if not (mae and hos and lin):
+        return out
+    def cmp(key, unit, lower_better=True):
+        d = mae[key] - hos[key]
+        better = d < 0 if lower_better else d > 0
+        return f"{'better' if better else 'worse'} than HOSVD by {abs(d):.3f}{unit}"
+    out.append(f"- MAE vs its HOSVD initialisation: generalization {cmp('generalization_median_mm', ' mm')},"
+               f" specificity {cmp('specificity_mm', ' mm')}, expression transfer"
+               f" {cmp('expression_transfer_pct', ' points', lower_better=False)}.")
+    best = min(results, key=lambda k: results[k]["generalization_median_mm"])
+    out.append(f"- Best generalization: {best}. The corpus' expressions are ICT blendshapes (additive) made identity-"
+               "dependent by deformation transfer; at 65 + 20 dimensions an additive model fits that data better than"
+               " a 65 x 20 multilinear one, whose expression effect is scaled by the identity code.")
+    out.append("- The MAE was trained for only a few epochs on a shared CPU (see below): its decoder moved little from the HOSVD"
+               " initialisation, and the encoder alone is a coarse regressor (the thesis reports 3.17 mm encoder-only vs"
+               " 1.01 mm with iterative fitting on real scans).")
+    return out
+
+
 def write_report(path: Path, results: dict, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tc = meta["train_config"]
@@ -356,6 +379,10 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         f"{mae.get('generalization_mean_init_median_mm', float('nan')):.3f} mm; encoder only on clean heightmaps: "
         f"{mae.get('encoder_clean_median_mm', float('nan')):.2f} mm median / {mae.get('encoder_clean_mean_mm', float('nan')):.2f} mm mean.",
         "",
+        "## Reading the table",
+        "",
+        *observations(results),
+        "",
         "## Protocol and differences from the thesis (§3.4.3)",
         "",
         "- Data: a synthetic corpus built from the ICT Face Model (not BU-3DFE/Bosphorus scans); registrations are exact, so no border"
@@ -383,6 +410,14 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         f" {tr.get('finetune_steps', 0) * tc['batch_size'] / 7000:.1f} epochs of the 7000 training samples; thesis: 100 + 200 epochs"
         f" on a GPU); optimizer {tc['optimizer']} (lr {tc['lr_pretrain']} / {tc['lr_finetune']}, decoder x{tc['lr_decoder_scale']});"
         f" encoder width {tc['width']}, input average-pooled x{tc['input_pool']}.",
+        "- Optimizer: Adam (cosine schedule over a wall-clock budget per stage) instead of the thesis' AdaDelta; with a few"
+        " hundred steps we did not have the budget to compare the two. Stage 1 adds a standardised-code MSE"
+        f" (weight {tc['code_weight']}) towards the HOSVD codes of the labelled tensor samples to the generative loss.",
+        f"- Encoder inputs: a fixed pool of {tc['pool_copies']} heightmaps per training sample (clean + augmented with"
+        " `mien_training.augment` defaults), rendered once and cached, instead of per-epoch augmentation.",
+        "- Latent loss: eq. 3.7 over the whole training set through a bank of the latest code of every training sample"
+        " (gradient 4 (w_i - mean of its label group), eq. 3.9); identity labels and all expression labels of the corpus"
+        " (25 tensor expressions, ARKit units, visemes; mixtures unlabelled).",
     ]
     path.write_text("\n".join(lines) + "\n")
 

@@ -134,7 +134,9 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         f" L_L (eq. 3.7-3.10, identity and expression labels, memory bank of all training codes); {cfg['optimizer']}"
         f" lr {cfg['lr_finetune']} (decoder x{cfg['lr_decoder_scale']});",
         f"- encoder inputs: a fixed pool of {cfg['pool_copies']} heightmaps per training sample (1 clean, the rest"
-        " augmented: rotation +-10 deg about 3 axes, scale 0.95-1.05, depth noise, holes, neck/shoulder/hair clutter);",
+        " augmented by `mien_training.augment` defaults: rotation U(-10, 10) deg about one of yaw/pitch/roll, scale"
+        " U(0.95, 1.05), neck / shoulder / hair-like clutter geometry, Gaussian depth noise (0.3 mm), holes); heightmap"
+        f" window: centre {spec['center_mm']} mm, extent {spec['extent_mm']} mm, z {spec['z_far_mm']}..{spec['z_near_mm']} mm;",
         "- CPU only (2 cores shared with other jobs), bf16 autocast; a few epochs only (the thesis: 100 + 200 epochs on a GPU).",
         "",
         "## Measured metrics (training/reports/mae.md)",
@@ -159,7 +161,14 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         " training distribution; the encoder is a coarse initialiser (see the encoder-only error), use iterative fitting.",
         "- Identity space is bounded by the 100 ICT identity modes, expressions by the 53 ICT blendshapes;"
         " no eyes/teeth/mouth interior (face area only).",
-        "- Short CPU training (far fewer steps than the thesis), reduced encoder width and input resolution.",
+        "- Short CPU training (a few epochs instead of the thesis' 100 + 200), reduced encoder width and input resolution:"
+        " the encoder-only error is large and the decoder moved little from its HOSVD initialisation.",
+        "- On this synthetic corpus the additive linear model at the same dimensions generalizes and transfers expressions"
+        " better than any multilinear model (the ICT expressions are additive blendshapes; the identity dependence added"
+        " by deformation transfer is small); the MAE improves on HOSVD/HOOI, which is the comparison the thesis makes.",
+        "- ONNX encoder: BatchNorm is folded into the convolutions before the fp16 rounding, so it differs from the PyTorch"
+        " encoder by ~1e-3 in code units (0.02 mm decoded); the decoder graph, multilinear.bin and the reference fixture"
+        " agree to float32 rounding.",
         "- Presets are codes fitted on the generic ICT identity; on other identities they are transferred expressions.",
     ]
     return "\n".join(lines) + "\n"
