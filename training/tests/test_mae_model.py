@@ -186,3 +186,19 @@ def test_vectorised_rasteriser_matches_heightmap_spec_implementation():
              z_far_mm=spec.z_far_mm)
     b = hm.render_heightmap(v, tris, spec=spec)
     np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_train_interrupt_and_resume_on_small_corpus(tmp_path, ict_path):
+    """End-to-end: stage 1 + 2 on the tiny corpus, interrupted by a time limit and resumed."""
+    from mien_training.train_mae import TrainConfig, load_trained, train
+    cfg = TrainConfig(run_dir=tmp_path / "run", d_id=3, d_exp=6, rank=16, width=4, pool_copies=2, batch_size=4,
+                      pretrain_steps=6, finetune_steps=4, log_every=2, small=True, checkpoint_every_s=0.0)
+    train(cfg, max_seconds=0.0)                      # stops right after setup, checkpoint written
+    st = load_checkpoint(cfg.run_dir / "last.pt")
+    assert st["stage"] == "pretrain" and st["step"] == 0
+    train(cfg, resume=True)
+    st = load_checkpoint(cfg.run_dir / "last.pt")
+    assert st["stage"] == "done" and st["step"] == 4
+    assert [h["step"] for h in st["history"] if h.get("stage") == "pretrain"][-1] == 6
+    model, final = load_trained(cfg.run_dir)
+    assert final["heightmap"]["resolution"] == 128
