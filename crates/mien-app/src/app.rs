@@ -962,9 +962,6 @@ fn finish_screenshot(
     result: anyhow::Result<PathBuf>,
 ) {
     job.done = true;
-    if let Err(e) = &result {
-        eprintln!("mien: error: {e:#}");
-    }
     if let Ok(mut guard) = job.outcome.lock() {
         *guard = Some(result);
     }

@@ -1,5 +1,7 @@
 //! The real `mien` window under Xvfb: open a face-like OBJ, take a `--screenshot`, and
-//! check that the viewport shows a lit mesh on the background.
+//! check that the viewport shows a lit mesh on the background; a broken file makes the
+//! screenshot run fail with the loader's error; (ignored by default) a 2M-triangle scan
+//! loads and draws.
 //!
 //! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
 
@@ -113,44 +115,55 @@ fn color_distance(a: &image::Rgba<u8>, b: &image::Rgba<u8>) -> i32 {
         .sum()
 }
 
-#[test]
-fn window_draws_mesh_and_saves_screenshot() {
+/// The Xvfb binary, or `None` after printing a skip message (a failure instead when
+/// `MIEN_REQUIRE_XVFB=1`).
+fn xvfb_or_skip(test: &str) -> Option<PathBuf> {
     let require = std::env::var("MIEN_REQUIRE_XVFB").is_ok_and(|v| v == "1");
-    let Some(xvfb) = which("Xvfb") else {
+    let found = which("Xvfb");
+    if found.is_none() {
         assert!(
             !require,
             "MIEN_REQUIRE_XVFB=1 but Xvfb is not installed (scripts/setup.sh --dev installs it)"
         );
         eprintln!(
-            "SKIPPED window_draws_mesh_and_saves_screenshot: Xvfb not found \
+            "SKIPPED {test}: Xvfb not found \
              (install it with scripts/setup.sh --dev; set MIEN_REQUIRE_XVFB=1 to fail instead)"
         );
-        return;
-    };
+    }
+    found
+}
 
-    let dir = std::env::temp_dir().join(format!("mien-window-test-{}", std::process::id()));
+/// A scratch directory for one test.
+fn test_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mien-window-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let obj = dir.join("face.obj");
-    let png = dir.join("shot.png");
-    let _ = std::fs::remove_file(&png);
-    write_face_obj(&obj);
+    dir
+}
 
-    let server = start_xvfb(&xvfb);
+/// What a run of the binary produced.
+struct Run {
+    status: std::process::ExitStatus,
+    stdout: String,
+    stderr: String,
+}
 
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
-    cmd.arg(&obj)
+/// Runs `mien MESH --screenshot PNG --size WxH` on the given X display.
+fn run_mien(display: &str, mesh: &Path, png: &Path, timeout: Duration) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
+        .arg(mesh)
         .arg("--screenshot")
-        .arg(&png)
+        .arg(png)
         .arg("--size")
         .arg(format!("{WIDTH}x{HEIGHT}"))
-        .env("DISPLAY", &server.display)
+        .env("DISPLAY", display)
         .env_remove("WAYLAND_DISPLAY")
         .env("WINIT_X11_SCALE_FACTOR", "1")
         .env("WGPU_BACKEND", "vulkan")
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    let mut child = cmd.spawn().expect("start mien");
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start mien");
     // Drain the pipes on threads so a chatty child cannot block.
     let mut out = child.stdout.take().expect("stdout");
     let mut err = child.stderr.take().expect("stderr");
@@ -164,18 +177,36 @@ fn window_draws_mesh_and_saves_screenshot() {
         let _ = err.read_to_string(&mut s);
         s
     });
-    let status = wait_with_timeout(&mut child, Duration::from_secs(120));
+    let status = wait_with_timeout(&mut child, timeout);
     let stdout = out_thread.join().unwrap_or_default();
     let stderr = err_thread.join().unwrap_or_default();
     let status = status.unwrap_or_else(|| {
-        panic!("mien did not exit within 120 s\nstdout:\n{stdout}\nstderr:\n{stderr}")
+        panic!(
+            "mien did not exit within {} s\nstdout:\n{stdout}\nstderr:\n{stderr}",
+            timeout.as_secs()
+        )
     });
+    Run {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
+/// Runs the binary and checks the screenshot shows a lit mesh in the viewport.
+fn screenshot_shows_mesh(display: &str, mesh: &Path, png: &Path, timeout: Duration) {
+    let _ = std::fs::remove_file(png);
+    let Run {
+        status,
+        stdout,
+        stderr,
+    } = run_mien(display, mesh, png, timeout);
     assert!(
         status.success(),
         "mien --screenshot failed with {status}\nstdout:\n{stdout}\nstderr:\n{stderr}"
     );
 
-    let img = image::open(&png)
+    let img = image::open(png)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}\nstderr:\n{stderr}", png.display()))
         .to_rgba8();
     let (w, h) = img.dimensions();
@@ -249,7 +280,104 @@ fn window_draws_mesh_and_saves_screenshot() {
         "mesh should cover part of the viewport, covers {:.1} %",
         fraction * 100.0
     );
+}
 
-    let _ = std::fs::remove_dir_all(&dir);
+#[test]
+fn window_draws_mesh_and_saves_screenshot() {
+    let Some(xvfb) = xvfb_or_skip("window_draws_mesh_and_saves_screenshot") else {
+        return;
+    };
+    let dir = test_dir("face");
+    let obj = dir.join("face.obj");
+    write_face_obj(&obj);
+    let server = start_xvfb(&xvfb);
+    screenshot_shows_mesh(
+        &server.display,
+        &obj,
+        &dir.join("shot.png"),
+        Duration::from_secs(120),
+    );
     drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn screenshot_of_a_broken_file_fails_with_the_error() {
+    let Some(xvfb) = xvfb_or_skip("screenshot_of_a_broken_file_fails_with_the_error") else {
+        return;
+    };
+    let dir = test_dir("broken");
+    let ply = dir.join("scan.ply");
+    std::fs::write(
+        &ply,
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+         property float z\nelement face 1\nproperty list uchar int vertex_indices\n\
+         end_header\n0 0 0\n1 banana 0\n",
+    )
+    .expect("write PLY");
+    let png = dir.join("shot.png");
+    let server = start_xvfb(&xvfb);
+    let run = run_mien(&server.display, &ply, &png, Duration::from_secs(120));
+    drop(server);
+    assert!(
+        !run.status.success(),
+        "a broken file must fail the screenshot run"
+    );
+    assert!(
+        run.stderr
+            .contains("Could not open scan.ply: PLY parse error"),
+        "stderr names the file and the cause:\n{}",
+        run.stderr
+    );
+    assert!(!png.exists(), "no screenshot is written on failure");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A 2-million-triangle scan loads off the UI thread and draws (slow on a software
+/// rasterizer in debug builds, hence ignored by default: `cargo test -p mien-app --
+/// --ignored`).
+#[test]
+#[ignore = "large: writes a 38 MB PLY and renders 2M triangles"]
+fn large_scan_loads_and_draws() {
+    let Some(xvfb) = xvfb_or_skip("large_scan_loads_and_draws") else {
+        return;
+    };
+    let dir = test_dir("large");
+    let ply = dir.join("large.ply");
+    write_large_ply(&ply);
+    let server = start_xvfb(&xvfb);
+    screenshot_shows_mesh(
+        &server.display,
+        &ply,
+        &dir.join("shot.png"),
+        Duration::from_secs(300),
+    );
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `face_like(1000)`: 1,002,001 vertices and 2,000,000 triangles, binary PLY in mm.
+fn write_large_ply(path: &Path) {
+    let mesh = mien_mesh::procedural::face_like(1000);
+    assert_eq!(mesh.triangles.len(), 2_000_000);
+    let mut bytes = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\n\
+         property float y\nproperty float z\nelement face {}\n\
+         property list uchar uint vertex_indices\nend_header\n",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )
+    .into_bytes();
+    for p in &mesh.positions {
+        for c in [p.x, p.y, p.z] {
+            bytes.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for t in &mesh.triangles {
+        bytes.push(3);
+        for i in t {
+            bytes.extend_from_slice(&i.to_le_bytes());
+        }
+    }
+    std::fs::write(path, bytes).expect("write PLY");
 }
