@@ -103,8 +103,8 @@ fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
             let adapter_limits = adapter.limits();
             wgpu::DeviceDescriptor {
                 label: Some("mien device"),
+                // Texture sizes: the adapter's (big windows, big viewports).
                 required_limits: wgpu::Limits {
-                    max_texture_dimension_2d: adapter_limits.max_texture_dimension_2d.min(8192),
                     max_storage_buffer_binding_size: adapter_limits.max_storage_buffer_binding_size,
                     max_buffer_size: adapter_limits.max_buffer_size,
                     ..wgpu::Limits::default()
@@ -145,6 +145,14 @@ struct ScreenshotJob {
     image: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
     outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>>,
     done: bool,
+}
+
+/// Camera shortcuts shared by the menu, the side panel, the toolbar and the keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CameraAction {
+    FrameAll,
+    Front,
+    Side,
 }
 
 /// A file dialog running on its own thread.
@@ -267,6 +275,16 @@ impl MienApp {
         }
     }
 
+    /// Camera moves (not edits: they are not recorded for undo).
+    fn camera_action(&mut self, action: CameraAction) {
+        let Some(v) = &mut self.viewport else { return };
+        match action {
+            CameraAction::FrameAll => v.request_frame_all(),
+            CameraAction::Front => v.front_view(),
+            CameraAction::Side => v.side_view(),
+        }
+    }
+
     fn undo(&mut self, ctx: &egui::Context) {
         let effects = self.editor.undo();
         self.run_effects(ctx, effects);
@@ -363,25 +381,24 @@ impl MienApp {
         let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
         let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
         let redo_y = KeyboardShortcut::new(Modifiers::COMMAND, Key::Y);
-        let (do_open, do_redo, do_undo) = ctx.input_mut(|i| {
-            let o = i.consume_shortcut(&open);
-            let r = i.consume_shortcut(&redo) || i.consume_shortcut(&redo_y);
-            let u = i.consume_shortcut(&undo);
-            (o, r, u)
-        });
-        if do_open {
+        if ctx.input_mut(|i| i.consume_shortcut(&open)) {
             self.open_dialog(Slot::Primary);
         }
+        // The rest only when no text field has the keyboard (it has its own undo).
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        let (do_redo, do_undo) = ctx.input_mut(|i| {
+            let r = i.consume_shortcut(&redo) || i.consume_shortcut(&redo_y);
+            let u = i.consume_shortcut(&undo);
+            (r, u)
+        });
         if do_redo {
             self.redo(ctx);
         } else if do_undo {
             self.undo(ctx);
         }
 
-        // Single-key shortcuts only when no text field has the keyboard.
-        if ctx.egui_wants_keyboard_input() {
-            return;
-        }
         let (f, one, three, w, o) = ctx.input(|i| {
             let plain = i.modifiers.is_none();
             (
@@ -392,34 +409,34 @@ impl MienApp {
                 plain && i.key_pressed(Key::O),
             )
         });
-        if let Some(v) = &mut self.viewport {
-            if f {
-                v.request_frame_all();
-            }
-            if one {
-                v.front_view();
-            }
-            if three {
-                v.side_view();
-            }
+        if f {
+            self.camera_action(CameraAction::FrameAll);
+        }
+        if one {
+            self.camera_action(CameraAction::Front);
+        }
+        if three {
+            self.camera_action(CameraAction::Side);
         }
         if w {
             self.command(ctx, Command::ToggleWireframe);
         }
-        if o {
+        if o && self.editor.document.overlay.is_some() {
             self.command(ctx, Command::ToggleOverlay);
         }
     }
 
     fn poll_loader(&mut self, ctx: &egui::Context) {
         for outcome in self.loader.poll() {
-            let failed = outcome.result.as_ref().err().map(|e| format!("{e:#}"));
+            let errors_before = self.editor.errors.len();
             let effects = self.editor.finish_load(outcome);
             self.run_effects(ctx, effects);
-            if let (Some(message), Some(job)) = (failed, &mut self.screenshot)
+            // In screenshot mode a load the editor reports as failed fails the run.
+            if self.editor.errors.len() > errors_before
+                && let (Some(report), Some(job)) = (self.editor.errors.last(), &mut self.screenshot)
                 && !job.done
             {
-                finish_screenshot(ctx, job, Err(anyhow!(message)));
+                finish_screenshot(ctx, job, Err(anyhow!(report.message())));
             }
         }
         if self.loader.is_busy() {
@@ -513,9 +530,8 @@ impl MienApp {
                         egui::Button::new("Frame all").shortcut_text("F"),
                     )
                     .clicked()
-                    && let Some(v) = &mut self.viewport
                 {
-                    v.request_frame_all();
+                    self.camera_action(CameraAction::FrameAll);
                 }
                 if ui
                     .add_enabled(
@@ -523,9 +539,8 @@ impl MienApp {
                         egui::Button::new("Front view").shortcut_text("1"),
                     )
                     .clicked()
-                    && let Some(v) = &mut self.viewport
                 {
-                    v.front_view();
+                    self.camera_action(CameraAction::Front);
                 }
                 if ui
                     .add_enabled(
@@ -533,17 +548,23 @@ impl MienApp {
                         egui::Button::new("Side view").shortcut_text("3"),
                     )
                     .clicked()
-                    && let Some(v) = &mut self.viewport
                 {
-                    v.side_view();
+                    self.camera_action(CameraAction::Side);
                 }
                 ui.separator();
                 let mut wire = self.editor.view.wireframe;
                 if ui.checkbox(&mut wire, "Wireframe  (W)").changed() {
                     self.command(&ctx, Command::SetWireframe(wire));
                 }
-                let mut overlay = self.editor.view.show_overlay;
-                if ui.checkbox(&mut overlay, "Overlay  (O)").changed() {
+                let has_overlay = self.editor.document.overlay.is_some();
+                let mut overlay = self.editor.view.show_overlay && has_overlay;
+                if ui
+                    .add_enabled(
+                        has_overlay,
+                        egui::Checkbox::new(&mut overlay, "Overlay  (O)"),
+                    )
+                    .changed()
+                {
                     self.command(&ctx, Command::SetShowOverlay(overlay));
                 }
             });
@@ -677,25 +698,22 @@ impl MienApp {
                 .add_enabled(enabled, egui::Button::new("Frame all"))
                 .on_hover_text("F")
                 .clicked()
-                && let Some(v) = &mut self.viewport
             {
-                v.request_frame_all();
+                self.camera_action(CameraAction::FrameAll);
             }
             if ui
                 .add_enabled(enabled, egui::Button::new("Front"))
                 .on_hover_text("1")
                 .clicked()
-                && let Some(v) = &mut self.viewport
             {
-                v.front_view();
+                self.camera_action(CameraAction::Front);
             }
             if ui
                 .add_enabled(enabled, egui::Button::new("Side"))
                 .on_hover_text("3")
                 .clicked()
-                && let Some(v) = &mut self.viewport
             {
-                v.side_view();
+                self.camera_action(CameraAction::Side);
             }
         });
         let mut wire = self.editor.view.wireframe;
@@ -806,15 +824,14 @@ impl MienApp {
                 badge_frame().show(ui, |ui| {
                     ui.horizontal(|ui| {
                         ui.spacing_mut().item_spacing.x = 4.0;
-                        let Some(v) = &mut self.viewport else { return };
                         if ui.button("Frame").on_hover_text("Frame all (F)").clicked() {
-                            v.request_frame_all();
+                            self.camera_action(CameraAction::FrameAll);
                         }
                         if ui.button("Front").on_hover_text("Front view (1)").clicked() {
-                            v.front_view();
+                            self.camera_action(CameraAction::Front);
                         }
                         if ui.button("Side").on_hover_text("Side view (3)").clicked() {
-                            v.side_view();
+                            self.camera_action(CameraAction::Side);
                         }
                         ui.separator();
                         let wire = self.editor.view.wireframe;
