@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 680;
 /// Default side-panel width of the app, in points (the viewport starts right of it).
-const SIDE_PANEL: u32 = 290;
+const SIDE_PANEL: u32 = 310;
 
 /// Kills Xvfb when dropped, whatever happens in the test.
 struct Xvfb {
