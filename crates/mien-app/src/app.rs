@@ -15,8 +15,10 @@ use egui::{Color32, CornerRadius, Key, KeyboardShortcut, Modifiers, RichText, St
 
 use crate::cli::CliOptions;
 use crate::commands::{Command, Editor, Effect};
-use crate::document::{Document, MeshEntry, Slot, UnitSetting};
+use crate::document::{Document, MeshEntry, MeshSource, Slot, UnitSetting};
 use crate::loader::Loader;
+use crate::model::{ModelEvent, ModelOptions, ModelWorker};
+use crate::runtime::RuntimeInfo;
 use crate::status::{self, FrameTimer, StatusInfo, format_count, format_duration, format_size_mm};
 use crate::viewport::{Viewport, ViewportOptions};
 
@@ -36,6 +38,10 @@ const SCREENSHOT_SETTLE_FRAMES: u32 = 3;
 #[derive(Debug, Clone, Default)]
 pub struct AppOptions {
     pub cli: CliOptions,
+    /// What start-up found (ONNX Runtime); its errors are shown in the UI.
+    pub runtime: RuntimeInfo,
+    /// The learned model shown when no PATH is given.
+    pub model: ModelOptions,
 }
 
 /// Runs the window until it is closed. In screenshot mode returns an error when the
@@ -184,6 +190,40 @@ pub struct MienApp {
     frames: u64,
     /// When the previous frame started (to spot stalls).
     last_frame: Option<Instant>,
+    /// The thread that owns the model bundle and evaluates codes.
+    model_worker: Option<ModelWorker>,
+    model_options: ModelOptions,
+    /// The default model is still opening.
+    model_pending: bool,
+    /// Why the model could not be opened.
+    model_error: Option<String>,
+    /// Decoded positions and normals not yet on the GPU (generation, positions, normals).
+    model_positions: Option<(u64, Vec<glam::Vec3>, Vec<glam::Vec3>)>,
+    /// Newest generation shown.
+    model_shown: u64,
+    /// Model panel state.
+    model_ui: ModelUi,
+}
+
+/// State of the Model panel widgets (not part of the document).
+#[derive(Debug, Clone, PartialEq)]
+struct ModelUi {
+    /// Selected emotion preset name.
+    preset: Option<String>,
+    /// Preset intensity (0 = prior mean, 1 = the preset).
+    intensity: f32,
+    /// Seed of the next "Randomize".
+    seed: u64,
+}
+
+impl Default for ModelUi {
+    fn default() -> Self {
+        Self {
+            preset: None,
+            intensity: 1.0,
+            seed: 1,
+        }
+    }
 }
 
 impl MienApp {
@@ -229,6 +269,13 @@ impl MienApp {
             window_title: "mien".to_owned(),
             frames: 0,
             last_frame: None,
+            model_worker: None,
+            model_options: options.model.clone(),
+            model_pending: false,
+            model_error: None,
+            model_positions: None,
+            model_shown: 0,
+            model_ui: ModelUi::default(),
             screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
                 out,
                 started: Instant::now(),
@@ -238,6 +285,9 @@ impl MienApp {
                 done: false,
             }),
         };
+        for message in &options.runtime.errors {
+            app.editor.report_error(&anyhow!("{message}"));
+        }
         if let Some(path) = options.cli.path {
             app.path_text = path.display().to_string();
             app.command(
@@ -247,8 +297,118 @@ impl MienApp {
                     slot: Slot::Primary,
                 },
             );
+        } else {
+            app.open_default_model(&cc.egui_ctx);
         }
         Ok(app)
+    }
+
+    /// Starts the model worker on the default bundle; on failure the procedural face
+    /// stays and the error is shown.
+    fn open_default_model(&mut self, ctx: &egui::Context) {
+        let Some(dir) = crate::model::find_default_bundle() else {
+            let message = format!(
+                "The default model {} was not found next to the executable, above it, or \
+                 in the current directory; showing the procedural face",
+                crate::model::DEFAULT_BUNDLE
+            );
+            self.model_error = Some(message.clone());
+            self.editor.report_error(&anyhow!(message));
+            return;
+        };
+        let repaint_ctx = ctx.clone();
+        match ModelWorker::spawn(dir, self.model_options.clone(), move || {
+            repaint_ctx.request_repaint()
+        }) {
+            Ok(worker) => {
+                self.model_worker = Some(worker);
+                self.model_pending = true;
+            }
+            Err(e) => {
+                self.model_error = Some(format!("{e:#}"));
+                self.editor.report_error(&e);
+            }
+        }
+    }
+
+    /// Takes what the model worker sent since the last frame.
+    fn poll_model(&mut self, ctx: &egui::Context) {
+        let Some(worker) = &self.model_worker else {
+            return;
+        };
+        let latest = worker.latest_generation();
+        for event in worker.poll() {
+            match event {
+                ModelEvent::Opened { info, entry, codes } => {
+                    self.model_pending = false;
+                    let entry = Arc::new(entry);
+                    self.editor.set_model(info, codes, entry.id);
+                    // Replace the procedural face (not an undo step); a file the user
+                    // opened meanwhile stays.
+                    let replace = self
+                        .editor
+                        .document
+                        .primary
+                        .as_ref()
+                        .is_none_or(|e| matches!(e.source, MeshSource::Builtin(_)));
+                    if replace {
+                        self.editor.document.primary = Some(entry);
+                        self.run_effects(ctx, vec![Effect::MeshChanged(Slot::Primary)]);
+                    }
+                }
+                ModelEvent::OpenFailed(e) => {
+                    self.model_pending = false;
+                    log::error!("{e:#}");
+                    self.model_error = Some(format!("{e:#}"));
+                    self.editor.report_error(&e.context(
+                        "The default model could not be opened; showing the procedural face",
+                    ));
+                }
+                ModelEvent::Decoded {
+                    generation,
+                    positions,
+                    normals,
+                } => {
+                    if generation >= self.model_shown {
+                        self.model_shown = generation;
+                        self.model_positions = Some((generation, positions, normals));
+                    }
+                }
+                ModelEvent::DecodeFailed { generation, error } => {
+                    log::error!("model evaluation {generation} failed: {error:#}");
+                    if generation == latest {
+                        self.editor
+                            .report_error(&error.context("Could not evaluate the model"));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Puts decoded positions on the GPU (fast path) once the model entry is uploaded.
+    fn apply_model_positions(&mut self, ctx: &egui::Context, frame: &eframe::Frame) {
+        let (Some(viewport), Some(rs), Some(model)) = (
+            &mut self.viewport,
+            frame.wgpu_render_state(),
+            &self.editor.model,
+        ) else {
+            return;
+        };
+        let Some((_, positions, normals)) = &self.model_positions else {
+            return;
+        };
+        if !self.editor.primary_is_model() {
+            self.model_positions = None;
+            return;
+        }
+        match viewport.update_primary_positions(rs, model.entry_id, positions, normals) {
+            Ok(true) => self.model_positions = None,
+            Ok(false) => ctx.request_repaint(),
+            Err(e) => {
+                self.model_positions = None;
+                self.editor.report_error(&e);
+            }
+        }
     }
 
     /// Applies a command and runs its effects.
@@ -271,6 +431,16 @@ impl MienApp {
                         v.request_frame_all();
                     }
                 }
+                Effect::DecodeModel(codes) => match &mut self.model_worker {
+                    Some(worker) => {
+                        if let Err(e) = worker.request(codes) {
+                            self.editor.report_error(&e);
+                        }
+                    }
+                    None => self
+                        .editor
+                        .report_error(&anyhow!("the model is not running; the face was kept")),
+                },
             }
         }
     }
@@ -576,6 +746,7 @@ impl MienApp {
         egui::ScrollArea::vertical().show(ui, |ui| {
             ui.add_space(4.0);
             section(ui, "File", |ui| self.file_section(ui, &ctx));
+            section(ui, "Model", |ui| self.model_section(ui, &ctx));
             section(ui, "View", |ui| self.view_section(ui, &ctx));
             section(ui, "Mesh info", |ui| {
                 match self.editor.document.primary.clone() {
@@ -688,6 +859,193 @@ impl MienApp {
                 ui.add(egui::Spinner::new().size(14.0));
                 ui.label(label);
             });
+        }
+    }
+
+    fn model_section(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        let Some(model) = self.editor.model.clone() else {
+            if self.model_pending {
+                ui.horizontal(|ui| {
+                    ui.add(egui::Spinner::new().size(14.0));
+                    ui.label("Opening the default model…");
+                });
+            } else if let Some(e) = &self.model_error {
+                ui.label(
+                    RichText::new(format!("No model: {e}"))
+                        .small()
+                        .color(Color32::from_rgb(230, 150, 110)),
+                );
+            } else {
+                ui.weak("No model open (a mesh file was given).");
+            }
+            return;
+        };
+        let info = &model.info;
+        egui::Grid::new("model_info")
+            .num_columns(2)
+            .spacing([12.0, 3.0])
+            .show(ui, |ui| {
+                ui.label(RichText::new("Bundle").weak());
+                ui.add(egui::Label::new(info.name.as_str()).truncate())
+                    .on_hover_text(info.dir.display().to_string());
+                ui.end_row();
+                ui.label(RichText::new("Decoder").weak());
+                ui.label(info.backend.as_str());
+                ui.end_row();
+            });
+        if !self.editor.primary_is_model() {
+            ui.label(
+                RichText::new("The viewport shows another mesh; edits apply to the model.")
+                    .small()
+                    .weak(),
+            );
+        }
+
+        let mut commands: Vec<Command> = Vec::new();
+        let mut errors: Vec<anyhow::Error> = Vec::new();
+        let mut end_merge = false;
+        let codes = &model.codes;
+        let sigma = self.model_options.slider_sigma;
+        for (fi, factor) in info.space.factors().iter().enumerate() {
+            let name = factor.name.as_str();
+            egui::CollapsingHeader::new(format!("{name} ({})", factor.dim()))
+                .id_salt(("model_factor", fi))
+                .default_open(true)
+                .show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        if ui
+                            .button("Reset")
+                            .on_hover_text("Back to the prior mean")
+                            .clicked()
+                        {
+                            let mut c = codes.clone();
+                            match c.set_factor(name, &factor.mean) {
+                                Ok(()) => commands.push(Command::SetCodes {
+                                    codes: c,
+                                    label: format!("reset {name}"),
+                                    merge: None,
+                                }),
+                                Err(e) => errors.push(anyhow!(e)),
+                            }
+                        }
+                        if ui
+                            .button("Randomize")
+                            .on_hover_text("A sample of the prior (within 3 σ)")
+                            .clicked()
+                        {
+                            let mut c = codes.clone();
+                            let options = mien_model::RandomOptions {
+                                seed: self.model_ui.seed,
+                                ..Default::default()
+                            };
+                            self.model_ui.seed = self.model_ui.seed.wrapping_add(1);
+                            match c.randomize_factor(name, &options) {
+                                Ok(()) => commands.push(Command::SetCodes {
+                                    codes: c,
+                                    label: format!("randomize {name}"),
+                                    merge: None,
+                                }),
+                                Err(e) => errors.push(anyhow!(e)),
+                            }
+                        }
+                    });
+                    let values = &codes.values()[fi];
+                    let shown = factor.dim().min(self.model_options.slider_components);
+                    for k in 0..shown {
+                        let (m, s) = (factor.mean[k], factor.std[k]);
+                        let mut z = (values[k] - m) / s;
+                        let response = ui.add(
+                            egui::Slider::new(&mut z, -sigma..=sigma)
+                                .text(format!("{name} {k}"))
+                                .suffix(" σ")
+                                .fixed_decimals(2),
+                        );
+                        if response.changed() {
+                            let mut c = codes.clone();
+                            match c.set_component(name, k, m + z * s) {
+                                Ok(()) => commands.push(Command::SetCodes {
+                                    codes: c,
+                                    label: format!("{name} {k}"),
+                                    merge: Some(format!("{name}/{k}")),
+                                }),
+                                Err(e) => errors.push(anyhow!(e)),
+                            }
+                        }
+                        if response.drag_stopped() {
+                            end_merge = true;
+                        }
+                    }
+                    if factor.dim() > shown {
+                        ui.label(
+                            RichText::new(format!(
+                                "{} more components not shown",
+                                factor.dim() - shown
+                            ))
+                            .small()
+                            .weak(),
+                        );
+                    }
+                });
+        }
+
+        // Emotion presets.
+        let emotions: Vec<&mien_model::Preset> = info
+            .presets
+            .iter()
+            .filter(|p| p.group == "emotion")
+            .collect();
+        if !emotions.is_empty() {
+            ui.add_space(4.0);
+            ui.label(RichText::new("Emotion").strong());
+            let mut chosen = self.model_ui.preset.clone();
+            egui::ComboBox::from_id_salt("emotion_preset")
+                .selected_text(chosen.as_deref().unwrap_or("choose…"))
+                .width(140.0)
+                .show_ui(ui, |ui| {
+                    for p in &emotions {
+                        ui.selectable_value(&mut chosen, Some(p.name.clone()), p.name.as_str())
+                            .on_hover_text(p.description.as_str());
+                    }
+                });
+            let mut intensity = self.model_ui.intensity;
+            let response = ui.add(
+                egui::Slider::new(&mut intensity, 0.0..=1.5)
+                    .text("intensity")
+                    .fixed_decimals(2),
+            );
+            if response.drag_stopped() {
+                end_merge = true;
+            }
+            let preset_changed = chosen != self.model_ui.preset;
+            let intensity_changed = response.changed();
+            self.model_ui.preset = chosen;
+            self.model_ui.intensity = intensity;
+            if (preset_changed || intensity_changed)
+                && let Some(preset) = emotions
+                    .iter()
+                    .find(|p| Some(&p.name) == self.model_ui.preset.as_ref())
+            {
+                let mut c = codes.clone();
+                match c.apply_preset(preset, intensity) {
+                    Ok(()) => commands.push(Command::SetCodes {
+                        codes: c,
+                        label: format!("{} {:.0} %", preset.name, intensity * 100.0),
+                        merge: (!preset_changed).then(|| "preset intensity".to_owned()),
+                    }),
+                    Err(e) => errors.push(anyhow!(e)),
+                }
+            }
+        }
+
+        for e in errors {
+            self.editor
+                .report_error(&e.context("Invalid model code; the face was kept"));
+        }
+        for command in commands {
+            self.command(ctx, command);
+        }
+        if end_merge {
+            self.editor.end_merge();
         }
     }
 
@@ -954,6 +1312,7 @@ impl MienApp {
             return;
         }
         let ready = !self.editor.is_loading()
+            && !self.model_pending
             && self.editor.document.primary.as_ref().is_some_and(|entry| {
                 self.viewport
                     .as_ref()
@@ -1027,6 +1386,8 @@ impl eframe::App for MienApp {
             self.frame_timer.add_sample(cpu * 1000.0);
         }
         self.poll_loader(&ctx);
+        self.poll_model(&ctx);
+        self.apply_model_positions(&ctx, frame);
         self.poll_dialog(&ctx);
         self.handle_dropped_files(&ctx);
         self.handle_shortcuts(&ctx);

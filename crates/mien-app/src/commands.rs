@@ -10,7 +10,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use crate::document::{Document, MeshEntry, Slot, UnitSetting};
+use mien_model::Codes;
+
 use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
+use crate::model::ModelInfo;
 
 /// An edit or request.
 #[derive(Debug, Clone)]
@@ -32,6 +35,13 @@ pub enum Command {
         slot: Slot,
         entry: Option<Arc<MeshEntry>>,
     },
+    /// Set the latent codes of the open model. Successive commands with the same
+    /// `merge` key (one slider drag) form one undo step.
+    SetCodes {
+        codes: Codes,
+        label: String,
+        merge: Option<String>,
+    },
 }
 
 impl Command {
@@ -48,6 +58,7 @@ impl Command {
                 Some(e) => format!("load {} as {}", e.name, slot.label()),
                 None => format!("close {}", slot.label()),
             },
+            Command::SetCodes { label, .. } => label.clone(),
         }
     }
 }
@@ -82,6 +93,17 @@ pub enum Effect {
     StartLoad(LoadRequest),
     /// The mesh in this slot changed (new entry or emptied).
     MeshChanged(Slot),
+    /// The model codes changed: evaluate them in the background.
+    DecodeModel(Codes),
+}
+
+/// The open learned model and its current codes.
+#[derive(Debug, Clone)]
+pub struct ModelState {
+    pub info: Arc<ModelInfo>,
+    pub codes: Codes,
+    /// Id of the mesh entry that shows the model.
+    pub entry_id: u64,
 }
 
 /// An error to show to the user.
@@ -110,6 +132,10 @@ pub struct Editor {
     pub units: UnitSetting,
     /// Errors not yet dismissed, oldest first.
     pub errors: Vec<ErrorReport>,
+    /// The open model, if any.
+    pub model: Option<ModelState>,
+    /// Merge key of the last recorded step (see [`Command::SetCodes`]).
+    last_merge: Option<String>,
     undo: Vec<Command>,
     redo: Vec<Command>,
     pending: HashMap<u64, PendingJob>,
@@ -138,16 +164,48 @@ impl Editor {
     /// Applies a command as a new history step (clears the redo stack when it changes
     /// something).
     pub fn apply(&mut self, command: Command) -> Vec<Effect> {
+        let merge = match &command {
+            Command::SetCodes { merge, .. } => merge.clone(),
+            _ => None,
+        };
         let (effects, inverse) = self.apply_inner(command);
         if let Some(inverse) = inverse {
-            self.undo.push(inverse);
+            let merged = merge.is_some() && merge == self.last_merge && !self.undo.is_empty();
+            // A continued drag keeps the inverse recorded at its start.
+            if !merged {
+                self.undo.push(inverse);
+            }
             self.redo.clear();
+            self.last_merge = merge;
         }
         effects
     }
 
+    /// Ends the current merge (a slider drag finished): the next change is a new step.
+    pub fn end_merge(&mut self) {
+        self.last_merge = None;
+    }
+
+    /// Installs an opened model (not an undoable step) shown by `entry_id`.
+    pub fn set_model(&mut self, info: Arc<ModelInfo>, codes: Codes, entry_id: u64) {
+        self.model = Some(ModelState {
+            info,
+            codes,
+            entry_id,
+        });
+    }
+
+    /// Whether the primary slot shows the model.
+    pub fn primary_is_model(&self) -> bool {
+        match (&self.model, &self.document.primary) {
+            (Some(m), Some(e)) => m.entry_id == e.id,
+            _ => false,
+        }
+    }
+
     /// Undoes the last step; no-op when there is none.
     pub fn undo(&mut self) -> Vec<Effect> {
+        self.last_merge = None;
         let Some(command) = self.undo.pop() else {
             return Vec::new();
         };
@@ -160,6 +218,7 @@ impl Editor {
 
     /// Redoes the last undone step; no-op when there is none.
     pub fn redo(&mut self) -> Vec<Effect> {
+        self.last_merge = None;
         let Some(command) = self.redo.pop() else {
             return Vec::new();
         };
@@ -257,11 +316,53 @@ impl Editor {
                     self.units = e.units.setting;
                 }
                 let previous = std::mem::replace(self.document.slot_mut(slot), entry);
+                let mut effects = vec![Effect::MeshChanged(slot)];
+                // The model entry holds the mean face: show the current codes again.
+                if slot == Slot::Primary
+                    && self.primary_is_model()
+                    && let Some(m) = &self.model
+                {
+                    effects.push(Effect::DecodeModel(m.codes.clone()));
+                }
                 (
-                    vec![Effect::MeshChanged(slot)],
+                    effects,
                     Some(Command::ReplaceMesh {
                         slot,
                         entry: previous,
+                    }),
+                )
+            }
+            Command::SetCodes {
+                codes,
+                label,
+                merge,
+            } => {
+                let Some(model) = &mut self.model else {
+                    self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+                    return (Vec::new(), None);
+                };
+                if let Some(bad) = codes.values().iter().flatten().find(|v| !v.is_finite()) {
+                    let e = anyhow::anyhow!("invalid code value {bad}");
+                    self.report_error(&e.context(format!("Could not {label}")));
+                    return (Vec::new(), None);
+                }
+                if !Arc::ptr_eq(codes.space(), model.codes.space())
+                    && codes.space() != model.codes.space()
+                {
+                    let e = anyhow::anyhow!("the codes belong to another model");
+                    self.report_error(&e.context(format!("Could not {label}")));
+                    return (Vec::new(), None);
+                }
+                if codes == model.codes {
+                    return (Vec::new(), None);
+                }
+                let previous = std::mem::replace(&mut model.codes, codes.clone());
+                (
+                    vec![Effect::DecodeModel(codes)],
+                    Some(Command::SetCodes {
+                        codes: previous,
+                        label,
+                        merge,
                     }),
                 )
             }

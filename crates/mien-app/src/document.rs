@@ -164,6 +164,8 @@ pub enum MeshSource {
     Builtin(&'static str),
     /// Read from this file.
     File(PathBuf),
+    /// Decoded from the model bundle in this folder.
+    Model(PathBuf),
 }
 
 /// One loaded mesh with everything the UI shows about it. Immutable once built; edits
@@ -213,7 +215,7 @@ impl MeshEntry {
     pub fn path(&self) -> Option<&Path> {
         match &self.source {
             MeshSource::File(p) => Some(p),
-            MeshSource::Builtin(_) => None,
+            MeshSource::Builtin(_) | MeshSource::Model(_) => None,
         }
     }
 

@@ -8,7 +8,7 @@
 //!
 //! Modules: [`app`] (eframe application and `--screenshot` mode), [`viewport`] (3D
 //! widget), [`document`] (loaded meshes and their units), [`commands`] (the `Command`
-//! enum, undo/redo), [`loader`] (worker threads), [`mesh_io`] (bridge to `mien-mesh`),
+//! enum, undo/redo), [`loader`] (worker threads), [`mesh_io`] (bridge to `mien-mesh`), [`model`] (default bundle, model worker),
 //! [`status`] (status bar), [`cli`] (argument parsing), [`runtime`] (start-up hooks).
 
 pub mod app;
@@ -17,6 +17,7 @@ pub mod commands;
 pub mod document;
 pub mod loader;
 pub mod mesh_io;
+pub mod model;
 pub mod runtime;
 pub mod status;
 pub mod viewport;

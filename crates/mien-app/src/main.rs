@@ -31,7 +31,11 @@ fn main() -> ExitCode {
         log::warn!("{w}");
     }
 
-    match app::run(AppOptions { cli: options }) {
+    match app::run(AppOptions {
+        cli: options,
+        runtime: info,
+        model: Default::default(),
+    }) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("mien: error: {e:#}");

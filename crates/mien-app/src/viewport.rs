@@ -97,6 +97,7 @@ pub struct Viewport {
     drawn: (Option<u64>, u32),
     /// What the target currently shows.
     last_render: Option<RenderKey>,
+    positions_version: u64,
 }
 
 /// Everything a rendered frame depends on; equal keys give equal pictures.
@@ -106,6 +107,8 @@ struct RenderKey {
     style: SceneStyle,
     meshes: [Option<u64>; 2],
     size: (u32, u32),
+    /// Bumped by every in-place position update.
+    positions_version: u64,
 }
 
 impl std::fmt::Debug for Viewport {
@@ -155,6 +158,7 @@ impl Viewport {
             frame_all_pending: true,
             drawn: (None, 0),
             last_render: None,
+            positions_version: 0,
         })
     }
 
@@ -227,6 +231,7 @@ impl Viewport {
                 style,
                 meshes: self.uploaded,
                 size: target.size(),
+                positions_version: self.positions_version,
             };
             if self.last_render.as_ref() != Some(&key) {
                 match self.renderer.try_render(
@@ -267,6 +272,26 @@ impl Viewport {
         }
 
         upload.map(|()| interaction)
+    }
+
+    /// Fast path for model edits: rewrites the positions and normals of the primary mesh
+    /// in place, if it is the entry `entry_id` (otherwise nothing happens and `false` is
+    /// returned: the entry is not on the GPU yet or another mesh is shown).
+    pub fn update_primary_positions(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        entry_id: u64,
+        positions: &[glam::Vec3],
+        normals: &[glam::Vec3],
+    ) -> anyhow::Result<bool> {
+        if self.uploaded[0] != Some(entry_id) {
+            return Ok(false);
+        }
+        self.renderer
+            .update_positions(&rs.queue, MeshSlot::Primary, positions, normals)
+            .context("Could not update the model face on the GPU")?;
+        self.positions_version += 1;
+        Ok(true)
     }
 
     /// Uploads meshes whose document entry changed since the last frame.

@@ -1,0 +1,316 @@
+//! The learned face model: finding the default bundle, and the model worker thread that
+//! owns the [`Bundle`] and turns latent codes into vertex positions off the UI thread.
+//!
+//! The UI sends the latest codes with [`ModelWorker::request`]; the worker always
+//! evaluates only the newest request (older ones still queued are dropped), decodes into
+//! a buffer it reuses, recomputes normals and sends the positions back as a
+//! [`ModelEvent::Decoded`]. Positions are millimetres in template vertex order.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, TryRecvError, channel};
+use std::time::Duration;
+
+use anyhow::{Context as _, anyhow, bail};
+use glam::Vec3;
+use mien_model::{Bundle, BundleOptions, CodeSpace, Codes, Preset};
+
+use crate::document::{MeshEntry, MeshSource, Unit, UnitInfo, UnitSetting};
+
+/// Folder of the default bundle, relative to the repository root.
+pub const DEFAULT_BUNDLE: &str = "assets/models/ict-mae";
+
+/// Options of the model worker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelOptions {
+    /// Use ONNX Runtime for decoding (falls back to the native multilinear decoder when
+    /// ONNX Runtime cannot be loaded).
+    pub onnx_runtime: bool,
+    /// Components per factor shown as sliders.
+    pub slider_components: usize,
+    /// Slider range in prior standard deviations.
+    pub slider_sigma: f32,
+}
+
+impl Default for ModelOptions {
+    fn default() -> Self {
+        Self {
+            onnx_runtime: true,
+            slider_components: 10,
+            slider_sigma: 3.0,
+        }
+    }
+}
+
+/// Finds the default bundle: next to the executable, walking up from it, from
+/// `CARGO_MANIFEST_DIR` and from the current directory (the first folder holding
+/// `assets/models/ict-mae/manifest.json`).
+pub fn find_default_bundle() -> Option<PathBuf> {
+    let exe_dir = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf));
+    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .or_else(|| Some(PathBuf::from(env!("CARGO_MANIFEST_DIR"))));
+    let current_dir = std::env::current_dir().ok();
+    default_bundle_candidates(&[exe_dir, manifest_dir, current_dir])
+        .into_iter()
+        .find(|dir| dir.join("manifest.json").is_file())
+}
+
+/// Every folder [`find_default_bundle`] looks at, in order.
+pub fn default_bundle_candidates(roots: &[Option<PathBuf>]) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = Vec::new();
+    for root in roots.iter().flatten() {
+        for dir in root.ancestors() {
+            let candidate = dir.join(DEFAULT_BUNDLE);
+            if !out.contains(&candidate) {
+                out.push(candidate);
+            }
+        }
+    }
+    out
+}
+
+/// What the UI needs to know about an open model.
+#[derive(Debug, Clone)]
+pub struct ModelInfo {
+    /// Bundle name (manifest `name`, or the folder name).
+    pub name: String,
+    pub dir: PathBuf,
+    pub space: Arc<CodeSpace>,
+    pub presets: Vec<Preset>,
+    /// Which decoder evaluates the model ("ONNX Runtime" or "native multilinear").
+    pub backend: String,
+    pub vertex_count: usize,
+}
+
+/// A message from the worker.
+#[derive(Debug)]
+pub enum ModelEvent {
+    /// The bundle opened; `entry` is the template with the prior-mean face decoded.
+    Opened {
+        info: Arc<ModelInfo>,
+        entry: MeshEntry,
+        codes: Codes,
+    },
+    /// The bundle could not be opened (the worker has stopped).
+    OpenFailed(anyhow::Error),
+    /// Positions for request `generation`.
+    Decoded {
+        generation: u64,
+        positions: Vec<Vec3>,
+        normals: Vec<Vec3>,
+    },
+    /// Request `generation` could not be evaluated (the face stays as it was).
+    DecodeFailed {
+        generation: u64,
+        error: anyhow::Error,
+    },
+}
+
+struct DecodeRequest {
+    generation: u64,
+    codes: Codes,
+}
+
+/// Handle on the model worker thread; dropping it stops the thread.
+#[derive(Debug)]
+pub struct ModelWorker {
+    requests: Sender<DecodeRequest>,
+    events: Receiver<ModelEvent>,
+    next_generation: u64,
+}
+
+impl std::fmt::Debug for DecodeRequest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DecodeRequest")
+            .field("generation", &self.generation)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ModelWorker {
+    /// Starts a worker that opens the bundle in `dir`. `repaint` is called after each
+    /// event so the UI wakes up.
+    pub fn spawn(
+        dir: PathBuf,
+        options: ModelOptions,
+        repaint: impl Fn() + Send + 'static,
+    ) -> anyhow::Result<Self> {
+        let (req_tx, req_rx) = channel::<DecodeRequest>();
+        let (ev_tx, ev_rx) = channel::<ModelEvent>();
+        std::thread::Builder::new()
+            .name("mien-model".to_owned())
+            .spawn(move || worker_main(&dir, &options, &req_rx, &ev_tx, &repaint))
+            .context("could not start the model worker thread")?;
+        Ok(Self {
+            requests: req_tx,
+            events: ev_rx,
+            next_generation: 0,
+        })
+    }
+
+    /// Asks for `codes` to be evaluated; returns the request's generation.
+    pub fn request(&mut self, codes: Codes) -> anyhow::Result<u64> {
+        self.next_generation += 1;
+        let generation = self.next_generation;
+        self.requests
+            .send(DecodeRequest { generation, codes })
+            .map_err(|_| anyhow!("the model worker has stopped"))?;
+        Ok(generation)
+    }
+
+    /// The generation of the newest request.
+    pub fn latest_generation(&self) -> u64 {
+        self.next_generation
+    }
+
+    /// Events that arrived since the last call.
+    pub fn poll(&self) -> Vec<ModelEvent> {
+        self.events.try_iter().collect()
+    }
+
+    /// Waits up to `timeout` for the next event (tests, headless use).
+    pub fn wait(&self, timeout: Duration) -> anyhow::Result<ModelEvent> {
+        match self.events.recv_timeout(timeout) {
+            Ok(e) => Ok(e),
+            Err(RecvTimeoutError::Timeout) => bail!("no answer from the model worker"),
+            Err(RecvTimeoutError::Disconnected) => bail!("the model worker has stopped"),
+        }
+    }
+}
+
+fn worker_main(
+    dir: &Path,
+    options: &ModelOptions,
+    requests: &Receiver<DecodeRequest>,
+    events: &Sender<ModelEvent>,
+    repaint: &dyn Fn(),
+) {
+    let send = |e: ModelEvent| {
+        let ok = events.send(e).is_ok();
+        repaint();
+        ok
+    };
+    let opened = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| open(dir, options)))
+        .unwrap_or_else(|_| Err(anyhow!("internal error while opening the model")));
+    let (mut bundle, info, entry, codes, mut buffer) = match opened {
+        Ok(v) => v,
+        Err(e) => {
+            send(ModelEvent::OpenFailed(e));
+            return;
+        }
+    };
+    let triangles = entry.mesh.triangles.clone();
+    if !send(ModelEvent::Opened { info, entry, codes }) {
+        return;
+    }
+    while let Ok(mut request) = requests.recv() {
+        // Only the newest request matters.
+        loop {
+            match requests.try_recv() {
+                Ok(newer) => request = newer,
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => return,
+            }
+        }
+        let generation = request.generation;
+        let event = match decode(&mut bundle, &request.codes, &mut buffer, &triangles) {
+            Ok((positions, normals)) => ModelEvent::Decoded {
+                generation,
+                positions,
+                normals,
+            },
+            Err(error) => ModelEvent::DecodeFailed { generation, error },
+        };
+        if !send(event) {
+            return;
+        }
+    }
+}
+
+type Opened = (Bundle, Arc<ModelInfo>, MeshEntry, Codes, Vec<f32>);
+
+fn open(dir: &Path, options: &ModelOptions) -> anyhow::Result<Opened> {
+    let use_ort = options.onnx_runtime && mien_model::init_onnx_runtime().is_ok();
+    let bundle_options = BundleOptions {
+        onnx_runtime: use_ort,
+        load_encoder: false,
+        ..BundleOptions::default()
+    };
+    let mut bundle = Bundle::open_with(dir, &bundle_options)
+        .with_context(|| format!("Could not open the model bundle {}", dir.display()))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string());
+    let codes = bundle.mean_codes();
+    let mut buffer = vec![0.0_f32; 3 * bundle.vertex_count()];
+    let template = bundle.template().clone();
+    let (positions, normals) = decode(&mut bundle, &codes, &mut buffer, &template.triangles)
+        .context("Could not decode the prior-mean face")?;
+    let mut mesh = template;
+    mesh.positions = positions;
+    mesh.normals = Some(normals);
+    // Tangents (if any) were computed for the template; the renderer re-orthogonalises.
+    let info = Arc::new(ModelInfo {
+        name: name.clone(),
+        dir: dir.to_path_buf(),
+        space: Arc::clone(bundle.code_space()),
+        presets: bundle.presets().to_vec(),
+        backend: if use_ort {
+            "ONNX Runtime".to_owned()
+        } else {
+            "native multilinear".to_owned()
+        },
+        vertex_count: bundle.vertex_count(),
+    });
+    let entry = MeshEntry::new(
+        name,
+        MeshSource::Model(dir.to_path_buf()),
+        mesh,
+        UnitInfo {
+            setting: UnitSetting::Auto,
+            detected: Some(Unit::Millimeters),
+            declared_by: None,
+            builtin: true,
+            applied: Unit::Millimeters,
+        },
+    );
+    Ok((bundle, info, entry, codes, buffer))
+}
+
+/// Decodes `codes` into `buffer` and returns positions and recomputed normals.
+fn decode(
+    bundle: &mut Bundle,
+    codes: &Codes,
+    buffer: &mut [f32],
+    triangles: &[[u32; 3]],
+) -> anyhow::Result<(Vec<Vec3>, Vec<Vec3>)> {
+    if let Some((f, v)) = codes
+        .values()
+        .iter()
+        .enumerate()
+        .find_map(|(i, v)| v.iter().find(|x| !x.is_finite()).map(|x| (i, *x)))
+    {
+        bail!("code of factor {f} is not finite ({v})");
+    }
+    bundle
+        .decode_into(codes, buffer)
+        .context("the model could not evaluate these codes")?;
+    if let Some(k) = buffer.iter().position(|x| !x.is_finite()) {
+        bail!(
+            "the model produced a non-finite vertex coordinate (vertex {}); the face was kept",
+            k / 3
+        );
+    }
+    let positions: Vec<Vec3> = buffer
+        .chunks_exact(3)
+        .map(|c| Vec3::new(c[0], c[1], c[2]))
+        .collect();
+    let mut normals = vec![Vec3::ZERO; positions.len()];
+    mien_mesh::compute_vertex_normals(&positions, triangles, &mut normals)
+        .context("could not compute normals of the decoded face")?;
+    Ok((positions, normals))
+}
