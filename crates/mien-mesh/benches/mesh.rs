@@ -52,6 +52,26 @@ fn bvh_and_queries(c: &mut Criterion) {
             black_box(acc)
         })
     });
+    // Scan-like queries: 10 201 points within ±5 mm of the surface along its normals.
+    let near_mesh = face_like(100);
+    let near: Vec<Vec3> = near_mesh
+        .positions
+        .iter()
+        .zip(near_mesh.normals.as_ref().unwrap())
+        .map(|(&p, &n)| p + n * rng.random_range(-5.0..5.0))
+        .collect();
+    c.bench_function(
+        "closest_point_10k_near_surface_queries_50k_triangles",
+        |bench| {
+            bench.iter(|| {
+                let mut acc = 0.0f32;
+                for &q in &near {
+                    acc += bvh.closest_point(q).map_or(0.0, |h| h.distance_sq);
+                }
+                black_box(acc)
+            })
+        },
+    );
     c.bench_function("bvh_build_plus_10k_queries_50k_triangles", |bench| {
         bench.iter(|| {
             let bvh = Bvh::build(&mesh.positions, &mesh.triangles).unwrap();

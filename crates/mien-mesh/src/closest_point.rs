@@ -146,16 +146,18 @@ impl Bvh {
         if root.distance_sq(query) > best_d2 {
             return None;
         }
-        let mut stack = [0u32; TRAVERSAL_STACK_SIZE];
+        // Each entry: node index and its box distance, computed when it was pushed.
+        let mut stack = [(0u32, 0.0f32); TRAVERSAL_STACK_SIZE];
         let mut len = 1usize;
         while len > 0 {
             len -= 1;
-            let Some(node) = self.nodes.get(stack[len] as usize) else {
-                continue;
-            };
-            if node.distance_sq(query) > best_d2 {
+            let (index, box_d2) = stack[len];
+            if box_d2 > best_d2 {
                 continue;
             }
+            let Some(node) = self.nodes.get(index as usize) else {
+                continue;
+            };
             if node.is_leaf() {
                 let start = node.right_or_first as usize;
                 let end = start + node.count as usize;
@@ -180,7 +182,7 @@ impl Bvh {
                 }
                 continue;
             }
-            let left = stack[len] + 1;
+            let left = index + 1;
             let right = node.right_or_first;
             let dl = self
                 .nodes
@@ -190,20 +192,20 @@ impl Bvh {
                 .nodes
                 .get(right as usize)
                 .map_or(f32::INFINITY, |n| n.distance_sq(query));
-            let (near, d_near, far, d_far) = if dl <= dr {
-                (left, dl, right, dr)
+            let (near, far) = if dl <= dr {
+                ((left, dl), (right, dr))
             } else {
-                (right, dr, left, dl)
+                ((right, dr), (left, dl))
             };
             if len + 2 > TRAVERSAL_STACK_SIZE {
                 // Unreachable: the build bounds the depth below the stack size.
                 return self.closest_point_brute_force(query, max_distance);
             }
-            if d_far <= best_d2 {
+            if far.1 <= best_d2 {
                 stack[len] = far;
                 len += 1;
             }
-            if d_near <= best_d2 {
+            if near.1 <= best_d2 {
                 stack[len] = near;
                 len += 1;
             }
