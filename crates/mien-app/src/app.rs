@@ -951,9 +951,10 @@ impl MienApp {
                     });
                     let values = &codes.values()[fi];
                     let shown = factor.dim().min(self.model_options.slider_components);
-                    for k in 0..shown {
-                        let (m, s) = (factor.mean[k], factor.std[k]);
-                        let mut z = (values[k] - m) / s;
+                    let prior = factor.mean.iter().zip(&factor.std);
+                    for (k, (&value, (&m, &s))) in values.iter().zip(prior).take(shown).enumerate()
+                    {
+                        let mut z = (value - m) / s;
                         let response = ui.add(
                             egui::Slider::new(&mut z, -sigma..=sigma)
                                 .text(format!("{name} {k}"))
