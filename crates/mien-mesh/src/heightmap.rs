@@ -45,7 +45,13 @@ pub struct HeightmapSpec {
 impl Default for HeightmapSpec {
     /// The ICT multilinear autoencoder's window (docs/bundle-format.md example).
     fn default() -> Self {
-        HeightmapSpec { resolution: 128, center_mm: [0.0, 0.0], extent_mm: 220.0, z_near_mm: 130.0, z_far_mm: -20.0 }
+        HeightmapSpec {
+            resolution: 128,
+            center_mm: [0.0, 0.0],
+            extent_mm: 220.0,
+            z_near_mm: 130.0,
+            z_far_mm: -20.0,
+        }
     }
 }
 
@@ -69,7 +75,11 @@ impl HeightmapSpec {
             && self.extent_mm.is_finite()
             && self.z_near_mm.is_finite()
             && self.z_far_mm.is_finite();
-        if self.resolution == 0 || !finite || self.extent_mm <= 0.0 || self.z_near_mm == self.z_far_mm {
+        if self.resolution == 0
+            || !finite
+            || self.extent_mm <= 0.0
+            || self.z_near_mm == self.z_far_mm
+        {
             return Err(MeshError::Invalid(format!(
                 "invalid heightmap spec {self:?}: needs resolution > 0, finite values, extent_mm > 0, z_near_mm != z_far_mm"
             )));
@@ -89,10 +99,16 @@ pub fn render_heightmap(
     spec: &HeightmapSpec,
     out: &mut [f32],
 ) -> Result<(), MeshError> {
-    rasterize(positions.len(), |v| {
-        let q = positions[v];
-        [q.x as f64, q.y as f64, q.z as f64]
-    }, triangles, spec, out)
+    rasterize(
+        positions.len(),
+        |v| {
+            let q = positions[v];
+            [q.x as f64, q.y as f64, q.z as f64]
+        },
+        triangles,
+        spec,
+        out,
+    )
 }
 
 /// [`render_heightmap`] for float64 positions (mm), e.g. to reproduce the Python twin's
@@ -124,7 +140,11 @@ fn rasterize(
     }
     for (t, tri) in triangles.iter().enumerate() {
         if let Some(&v) = tri.iter().find(|&&v| v as usize >= n) {
-            return Err(MeshError::IndexOutOfRange { triangle: t, index: v as u64, vertex_count: n });
+            return Err(MeshError::IndexOutOfRange {
+                triangle: t,
+                index: v as u64,
+                vertex_count: n,
+            });
         }
     }
 
@@ -161,7 +181,12 @@ fn rasterize(
             let py = cy + (0.5 - (i as f64 + 0.5) / r) * e;
             let dy = py - y0;
             let row = &mut out[i * res..(i + 1) * res];
-            for (j, px) in row.iter_mut().enumerate().take(j_hi as usize + 1).skip(j_lo as usize) {
+            for (j, px) in row
+                .iter_mut()
+                .enumerate()
+                .take(j_hi as usize + 1)
+                .skip(j_lo as usize)
+            {
                 let dx = (cx + ((j as f64 + 0.5) / r - 0.5) * e) - x0;
                 let b1 = (dx * (y2 - y0) - (x2 - x0) * dy) / d;
                 let b2 = ((x1 - x0) * dy - dx * (y1 - y0)) / d;
@@ -177,7 +202,11 @@ fn rasterize(
         }
     }
     for px in out.iter_mut() {
-        *px = if *px == f32::NEG_INFINITY { 0.0 } else { (sign as f32 * *px).clamp(0.0, 1.0) };
+        *px = if *px == f32::NEG_INFINITY {
+            0.0
+        } else {
+            (sign as f32 * *px).clamp(0.0, 1.0)
+        };
     }
     Ok(())
 }
@@ -187,7 +216,13 @@ mod tests {
     use super::*;
 
     fn spec(res: usize) -> HeightmapSpec {
-        HeightmapSpec { resolution: res, center_mm: [0.0, 0.0], extent_mm: 100.0, z_near_mm: 100.0, z_far_mm: 0.0 }
+        HeightmapSpec {
+            resolution: res,
+            center_mm: [0.0, 0.0],
+            extent_mm: 100.0,
+            z_near_mm: 100.0,
+            z_far_mm: 0.0,
+        }
     }
 
     /// A square of side `half * 2` centred at the origin, as two triangles, with the given
@@ -272,7 +307,11 @@ mod tests {
         render_heightmap(&p, &flipped, &s, &mut b).unwrap();
         assert_eq!(a, b);
         // A triangle seen edge-on (zero projected area) covers nothing.
-        let edge_on = vec![Vec3::new(-60.0, 0.0, 0.0), Vec3::new(60.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 90.0)];
+        let edge_on = vec![
+            Vec3::new(-60.0, 0.0, 0.0),
+            Vec3::new(60.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 90.0),
+        ];
         render_heightmap(&edge_on, &[[0, 1, 2]], &s, &mut a).unwrap();
         assert!(a.iter().all(|&v| v == 0.0));
     }
@@ -280,7 +319,11 @@ mod tests {
     #[test]
     fn inverted_depth_range_and_errors() {
         // z_near < z_far is allowed: the largest z is still the one kept.
-        let s = HeightmapSpec { z_near_mm: 0.0, z_far_mm: 100.0, ..spec(4) };
+        let s = HeightmapSpec {
+            z_near_mm: 0.0,
+            z_far_mm: 100.0,
+            ..spec(4)
+        };
         let (mut p, mut t) = square(60.0, [30.0; 4]);
         let (p2, t2) = square(60.0, [70.0; 4]);
         p.extend(p2);
@@ -290,7 +333,10 @@ mod tests {
         assert!(out.iter().all(|&v| (v - 0.3).abs() < 1e-6));
         assert!(render_heightmap(&p, &t, &s, &mut [0.0; 3]).is_err());
         assert!(render_heightmap(&p, &[[0, 1, 99]], &s, &mut out).is_err());
-        let bad = HeightmapSpec { extent_mm: 0.0, ..s };
+        let bad = HeightmapSpec {
+            extent_mm: 0.0,
+            ..s
+        };
         assert!(render_heightmap(&p, &t, &bad, &mut out).is_err());
     }
 }

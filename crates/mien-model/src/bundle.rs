@@ -38,7 +38,12 @@ pub struct BundleOptions {
 
 impl Default for BundleOptions {
     fn default() -> Self {
-        BundleOptions { onnx_runtime: true, load_encoder: true, load_native: true, session: SessionOptions::default() }
+        BundleOptions {
+            onnx_runtime: true,
+            load_encoder: true,
+            load_native: true,
+            session: SessionOptions::default(),
+        }
     }
 }
 
@@ -68,19 +73,30 @@ impl Bundle {
             let needed_by = if dir.is_dir() {
                 "every model bundle".to_string()
             } else {
-                format!("every model bundle; the folder {} does not exist", dir.display())
+                format!(
+                    "every model bundle; the folder {} does not exist",
+                    dir.display()
+                )
             };
-            return Err(ModelError::MissingFile { path: manifest_path, needed_by });
+            return Err(ModelError::MissingFile {
+                path: manifest_path,
+                needed_by,
+            });
         }
-        let text = std::fs::read_to_string(&manifest_path)
-            .map_err(|source| ModelError::Io { path: manifest_path.clone(), source })?;
-        let manifest = Manifest::parse(&text)
-            .map_err(|e| ModelError::ManifestSyntax { path: manifest_path.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(&manifest_path).map_err(|source| ModelError::Io {
+            path: manifest_path.clone(),
+            source,
+        })?;
+        let manifest = Manifest::parse(&text).map_err(|e| ModelError::ManifestSyntax {
+            path: manifest_path.clone(),
+            message: e.to_string(),
+        })?;
         validate::manifest(&manifest, &manifest_path)?;
 
         let file = |field: &str, name: &str| -> Result<PathBuf, ModelError> {
             let rel = Path::new(name);
-            let inside = !name.is_empty() && rel.components().all(|c| matches!(c, Component::Normal(_)));
+            let inside =
+                !name.is_empty() && rel.components().all(|c| matches!(c, Component::Normal(_)));
             if !inside {
                 return Err(ModelError::invalid(
                     &manifest_path,
@@ -92,7 +108,10 @@ impl Bundle {
             if path.is_file() {
                 Ok(path)
             } else {
-                Err(ModelError::MissingFile { path, needed_by: format!("{field} in manifest.json") })
+                Err(ModelError::MissingFile {
+                    path,
+                    needed_by: format!("{field} in manifest.json"),
+                })
             }
         };
         let template_path = file("template.mesh", &manifest.template.mesh)?;
@@ -116,7 +135,12 @@ impl Bundle {
         };
 
         let (decoder, encoder) = if options.onnx_runtime {
-            let session = open_graph(&decoder_path, &manifest.graphs.decoder, "graphs.decoder", options)?;
+            let session = open_graph(
+                &decoder_path,
+                &manifest.graphs.decoder,
+                "graphs.decoder",
+                options,
+            )?;
             let decoder = Decoder::new(&decoder_path, session, &manifest)?;
             let encoder = match (&manifest.graphs.encoder, encoder_path, options.load_encoder) {
                 (Some(spec), Some(path), true) => {
@@ -130,7 +154,15 @@ impl Bundle {
             (None, None)
         };
 
-        Ok(Bundle { dir: dir.to_path_buf(), manifest, space, template, decoder, encoder, native })
+        Ok(Bundle {
+            dir: dir.to_path_buf(),
+            manifest,
+            space,
+            template,
+            decoder,
+            encoder,
+            native,
+        })
     }
 
     /// The folder the bundle was opened from.
@@ -160,11 +192,21 @@ impl Bundle {
     }
     /// The preset called `name`.
     pub fn preset(&self, name: &str) -> Result<&Preset, ModelError> {
-        self.manifest.presets.iter().find(|p| p.name == name).ok_or_else(|| ModelError::Unknown {
-            what: "preset",
-            name: name.to_string(),
-            known: self.manifest.presets.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(", "),
-        })
+        self.manifest
+            .presets
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| ModelError::Unknown {
+                what: "preset",
+                name: name.to_string(),
+                known: self
+                    .manifest
+                    .presets
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
     /// The encoder input definition, if the bundle has one.
     pub fn heightmap_spec(&self) -> Option<HeightmapSpec> {
@@ -209,15 +251,32 @@ impl Bundle {
     }
 
     /// Splits the bundle into its evaluators, to move them to a worker thread.
-    pub fn take_evaluators(&mut self) -> (Option<Decoder>, Option<Encoder>, Option<NativeMultilinear>) {
+    pub fn take_evaluators(
+        &mut self,
+    ) -> (Option<Decoder>, Option<Encoder>, Option<NativeMultilinear>) {
         (self.decoder.take(), self.encoder.take(), self.native.take())
     }
 }
 
 /// Opens one graph and checks its inputs and outputs against the manifest.
-fn open_graph(path: &Path, spec: &GraphSpec, field: &str, options: &BundleOptions) -> Result<ort::session::Session, ModelError> {
+fn open_graph(
+    path: &Path,
+    spec: &GraphSpec,
+    field: &str,
+    options: &BundleOptions,
+) -> Result<ort::session::Session, ModelError> {
     let session = open_session(path, &options.session)?;
-    validate::graph_outlets(session.inputs(), &spec.inputs, &format!("{field}.inputs"), path)?;
-    validate::graph_outlets(session.outputs(), &spec.outputs, &format!("{field}.outputs"), path)?;
+    validate::graph_outlets(
+        session.inputs(),
+        &spec.inputs,
+        &format!("{field}.inputs"),
+        path,
+    )?;
+    validate::graph_outlets(
+        session.outputs(),
+        &spec.outputs,
+        &format!("{field}.outputs"),
+        path,
+    )?;
     Ok(session)
 }

@@ -63,7 +63,11 @@ pub struct RandomOptions {
 
 impl Default for RandomOptions {
     fn default() -> Self {
-        RandomOptions { seed: 0, sigma_scale: 1.0, truncate_sigma: Some(3.0) }
+        RandomOptions {
+            seed: 0,
+            sigma_scale: 1.0,
+            truncate_sigma: Some(3.0),
+        }
     }
 }
 
@@ -71,20 +75,37 @@ impl CodeSpace {
     /// Checks that every factor has a name, `dim > 0`, finite means and `std > 0`.
     pub fn new(factors: Vec<FactorPrior>) -> Result<Arc<CodeSpace>, ModelError> {
         if factors.is_empty() {
-            return Err(ModelError::Unsupported("a code space needs at least one factor".into()));
+            return Err(ModelError::Unsupported(
+                "a code space needs at least one factor".into(),
+            ));
         }
         for (i, f) in factors.iter().enumerate() {
             if f.name.is_empty() || factors[..i].iter().any(|g| g.name == f.name) {
-                return Err(ModelError::Unsupported(format!("factor {i}: empty or duplicate name {:?}", f.name)));
+                return Err(ModelError::Unsupported(format!(
+                    "factor {i}: empty or duplicate name {:?}",
+                    f.name
+                )));
             }
             if f.mean.is_empty() || f.std.len() != f.mean.len() {
-                return Err(ModelError::Length { what: format!("prior std of factor {:?}", f.name), expected: f.mean.len(), got: f.std.len() });
+                return Err(ModelError::Length {
+                    what: format!("prior std of factor {:?}", f.name),
+                    expected: f.mean.len(),
+                    got: f.std.len(),
+                });
             }
             if let Some(k) = f.mean.iter().position(|v| !v.is_finite()) {
-                return Err(ModelError::NonFiniteCode { factor: format!("{} prior mean", f.name), index: k, value: f.mean[k] });
+                return Err(ModelError::NonFiniteCode {
+                    factor: format!("{} prior mean", f.name),
+                    index: k,
+                    value: f.mean[k],
+                });
             }
             if let Some(k) = f.std.iter().position(|&s| !(s.is_finite() && s > 0.0)) {
-                return Err(ModelError::NonFiniteCode { factor: format!("{} prior std (must be > 0)", f.name), index: k, value: f.std[k] });
+                return Err(ModelError::NonFiniteCode {
+                    factor: format!("{} prior std (must be > 0)", f.name),
+                    index: k,
+                    value: f.std[k],
+                });
             }
         }
         Ok(Arc::new(CodeSpace { factors }))
@@ -95,7 +116,11 @@ impl CodeSpace {
         CodeSpace::new(
             m.factors
                 .iter()
-                .map(|f| FactorPrior { name: f.name.clone(), mean: f.prior.mean.clone(), std: f.prior.std.clone() })
+                .map(|f| FactorPrior {
+                    name: f.name.clone(),
+                    mean: f.prior.mean.clone(),
+                    std: f.prior.std.clone(),
+                })
                 .collect(),
         )
     }
@@ -106,11 +131,19 @@ impl CodeSpace {
 
     /// Index of the factor called `name`.
     pub fn index_of(&self, name: &str) -> Result<usize, ModelError> {
-        self.factors.iter().position(|f| f.name == name).ok_or_else(|| ModelError::Unknown {
-            what: "factor",
-            name: name.to_string(),
-            known: self.factors.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
-        })
+        self.factors
+            .iter()
+            .position(|f| f.name == name)
+            .ok_or_else(|| ModelError::Unknown {
+                what: "factor",
+                name: name.to_string(),
+                known: self
+                    .factors
+                    .iter()
+                    .map(|f| f.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// Sum of the factor dims.
@@ -120,25 +153,42 @@ impl CodeSpace {
 
     /// The code at the prior mean (the "average face").
     pub fn prior_mean(self: &Arc<Self>) -> Codes {
-        Codes { space: Arc::clone(self), values: self.factors.iter().map(|f| f.mean.clone()).collect() }
+        Codes {
+            space: Arc::clone(self),
+            values: self.factors.iter().map(|f| f.mean.clone()).collect(),
+        }
     }
 
     /// Codes from values, one `Vec` per factor in order; checks lengths and finiteness.
     pub fn codes(self: &Arc<Self>, values: Vec<Vec<f32>>) -> Result<Codes, ModelError> {
         if values.len() != self.factors.len() {
-            return Err(ModelError::Length { what: "codes (number of factors)".into(), expected: self.factors.len(), got: values.len() });
+            return Err(ModelError::Length {
+                what: "codes (number of factors)".into(),
+                expected: self.factors.len(),
+                got: values.len(),
+            });
         }
         for (f, v) in self.factors.iter().zip(&values) {
             check_values(f, v)?;
         }
-        Ok(Codes { space: Arc::clone(self), values })
+        Ok(Codes {
+            space: Arc::clone(self),
+            values,
+        })
     }
 
     /// A sample from the prior, `mean + sigma_scale · std · z`, `z ~ N(0, 1)` (truncated).
     pub fn random(self: &Arc<Self>, options: &RandomOptions) -> Codes {
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-        let values = self.factors.iter().map(|f| sample(f, &mut rng, options)).collect();
-        Codes { space: Arc::clone(self), values }
+        let values = self
+            .factors
+            .iter()
+            .map(|f| sample(f, &mut rng, options))
+            .collect();
+        Codes {
+            space: Arc::clone(self),
+            values,
+        }
     }
 }
 
@@ -164,10 +214,18 @@ fn sample(f: &FactorPrior, rng: &mut ChaCha8Rng, options: &RandomOptions) -> Vec
 
 fn check_values(f: &FactorPrior, v: &[f32]) -> Result<(), ModelError> {
     if v.len() != f.dim() {
-        return Err(ModelError::Length { what: format!("code of factor {:?}", f.name), expected: f.dim(), got: v.len() });
+        return Err(ModelError::Length {
+            what: format!("code of factor {:?}", f.name),
+            expected: f.dim(),
+            got: v.len(),
+        });
     }
     if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-        return Err(ModelError::NonFiniteCode { factor: f.name.clone(), index: k, value: v[k] });
+        return Err(ModelError::NonFiniteCode {
+            factor: f.name.clone(),
+            index: k,
+            value: v[k],
+        });
     }
     Ok(())
 }
@@ -181,7 +239,8 @@ pub struct Codes {
 
 impl PartialEq for Codes {
     fn eq(&self, other: &Self) -> bool {
-        self.values == other.values && (Arc::ptr_eq(&self.space, &other.space) || self.space == other.space)
+        self.values == other.values
+            && (Arc::ptr_eq(&self.space, &other.space) || self.space == other.space)
     }
 }
 
@@ -209,14 +268,27 @@ impl Codes {
     }
 
     /// Sets component `index` of factor `name` (a slider).
-    pub fn set_component(&mut self, name: &str, index: usize, value: f32) -> Result<(), ModelError> {
+    pub fn set_component(
+        &mut self,
+        name: &str,
+        index: usize,
+        value: f32,
+    ) -> Result<(), ModelError> {
         let i = self.space.index_of(name)?;
         let dim = self.space.factors[i].dim();
         if index >= dim {
-            return Err(ModelError::Length { what: format!("component index of factor {name:?} (must be below)"), expected: dim, got: index });
+            return Err(ModelError::Length {
+                what: format!("component index of factor {name:?} (must be below)"),
+                expected: dim,
+                got: index,
+            });
         }
         if !value.is_finite() {
-            return Err(ModelError::NonFiniteCode { factor: name.to_string(), index, value });
+            return Err(ModelError::NonFiniteCode {
+                factor: name.to_string(),
+                index,
+                value,
+            });
         }
         self.values[i][index] = value;
         Ok(())
@@ -226,14 +298,20 @@ impl Codes {
         if Arc::ptr_eq(&self.space, &other.space) || *self.space == *other.space {
             Ok(())
         } else {
-            Err(ModelError::Unsupported("the two codes belong to different models (factor layouts differ)".into()))
+            Err(ModelError::Unsupported(
+                "the two codes belong to different models (factor layouts differ)".into(),
+            ))
         }
     }
 
     /// Applies `op` to factor `i`'s values and rolls back if a value became non-finite.
     fn update(&mut self, i: usize, op: impl Fn(usize, f32) -> f32) -> Result<(), ModelError> {
         let f = &self.space.factors[i];
-        let new: Vec<f32> = self.values[i].iter().enumerate().map(|(k, &v)| op(k, v)).collect();
+        let new: Vec<f32> = self.values[i]
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| op(k, v))
+            .collect();
         check_values(f, &new)?;
         self.values[i] = new;
         Ok(())
@@ -271,7 +349,12 @@ impl Codes {
     }
 
     /// Moves factor `name` to `self + t (target − self)`.
-    pub fn interpolate_factor(&mut self, name: &str, target: &Codes, t: f32) -> Result<(), ModelError> {
+    pub fn interpolate_factor(
+        &mut self,
+        name: &str,
+        target: &Codes,
+        t: f32,
+    ) -> Result<(), ModelError> {
         self.same_space(target)?;
         let i = self.space.index_of(name)?;
         let b = target.values[i].clone();
@@ -279,7 +362,11 @@ impl Codes {
     }
 
     /// Replaces factor `name` with a seeded sample of its prior.
-    pub fn randomize_factor(&mut self, name: &str, options: &RandomOptions) -> Result<(), ModelError> {
+    pub fn randomize_factor(
+        &mut self,
+        name: &str,
+        options: &RandomOptions,
+    ) -> Result<(), ModelError> {
         let i = self.space.index_of(name)?;
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
         self.values[i] = sample(&self.space.factors[i], &mut rng, options);
@@ -293,12 +380,22 @@ impl Codes {
         let space = Arc::clone(&self.space);
         let f = &space.factors[i];
         if preset.code.len() != f.dim() {
-            return Err(ModelError::Length { what: format!("preset {:?} code", preset.name), expected: f.dim(), got: preset.code.len() });
+            return Err(ModelError::Length {
+                what: format!("preset {:?} code", preset.name),
+                expected: f.dim(),
+                got: preset.code.len(),
+            });
         }
         if let Some(k) = preset.code.iter().position(|v| !v.is_finite()) {
-            return Err(ModelError::NonFiniteCode { factor: format!("preset {:?}", preset.name), index: k, value: preset.code[k] });
+            return Err(ModelError::NonFiniteCode {
+                factor: format!("preset {:?}", preset.name),
+                index: k,
+                value: preset.code[k],
+            });
         }
-        self.update(i, |k, _| f.mean[k] + intensity * (preset.code[k] - f.mean[k]))
+        self.update(i, |k, _| {
+            f.mean[k] + intensity * (preset.code[k] - f.mean[k])
+        })
     }
 
     /// Clamps every component to `mean ± k · std` (`k ≥ 0`).
@@ -317,7 +414,12 @@ impl Codes {
             .factors
             .iter()
             .zip(&self.values)
-            .flat_map(|(f, v)| v.iter().zip(&f.mean).zip(&f.std).map(|((x, m), s)| (x - m).abs() / s))
+            .flat_map(|(f, v)| {
+                v.iter()
+                    .zip(&f.mean)
+                    .zip(&f.std)
+                    .map(|((x, m), s)| (x - m).abs() / s)
+            })
             .fold(0.0, f32::max)
     }
 }

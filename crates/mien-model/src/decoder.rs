@@ -25,7 +25,11 @@ pub struct Decoder {
 
 impl Decoder {
     /// Wraps a session whose inputs/outputs were validated against `manifest`.
-    pub(crate) fn new(path: &Path, session: Session, manifest: &Manifest) -> Result<Self, ModelError> {
+    pub(crate) fn new(
+        path: &Path,
+        session: Session,
+        manifest: &Manifest,
+    ) -> Result<Self, ModelError> {
         let spec = &manifest.graphs.decoder;
         let graph = BoundGraph::new(path, session, &spec.inputs, &spec.outputs)?;
         Ok(Decoder {
@@ -53,17 +57,28 @@ impl Decoder {
     pub fn decode_into(&mut self, codes: &Codes, out: &mut [f32]) -> Result<(), ModelError> {
         let values = codes.values();
         let dims_ok = values.len() == self.factor_dims.len()
-            && values.iter().zip(&self.factor_dims).all(|(v, &d)| v.len() == d);
+            && values
+                .iter()
+                .zip(&self.factor_dims)
+                .all(|(v, &d)| v.len() == d);
         if !dims_ok {
             return Err(ModelError::Length {
-                what: format!("codes for {} (factor dims {:?})", self.graph.path().display(), self.factor_dims),
+                what: format!(
+                    "codes for {} (factor dims {:?})",
+                    self.graph.path().display(),
+                    self.factor_dims
+                ),
                 expected: self.factor_dims.iter().sum(),
                 got: values.iter().map(Vec::len).sum(),
             });
         }
         let expected = 3 * self.vertex_count;
         if out.len() != expected || self.graph.output_len(0) != expected {
-            return Err(ModelError::Length { what: "vertex buffer (3 · vertex_count)".into(), expected, got: out.len() });
+            return Err(ModelError::Length {
+                what: "vertex buffer (3 · vertex_count)".into(),
+                expected,
+                got: out.len(),
+            });
         }
         debug_assert!((0..values.len()).all(|i| self.graph.input_len(i) == values[i].len()));
         let mut inputs: [&[f32]; 8] = [&[]; 8];
@@ -79,7 +94,11 @@ impl Decoder {
     }
 
     /// Models with more than 8 factors: same as `decode_into`, with one small allocation.
-    fn decode_many_factors(&mut self, values: &[Vec<f32>], out: &mut [f32]) -> Result<(), ModelError> {
+    fn decode_many_factors(
+        &mut self,
+        values: &[Vec<f32>],
+        out: &mut [f32],
+    ) -> Result<(), ModelError> {
         let slices: Vec<&[f32]> = values.iter().map(Vec::as_slice).collect();
         self.graph.run(&slices, |_, data| out.copy_from_slice(data))
     }

@@ -19,25 +19,35 @@ use crate::manifest::Manifest;
 pub struct Encoder {
     graph: BoundGraph,
     resolution: usize,
-    /// For each graph output (manifest order), the factor index it fills.
-    output_factor: Vec<usize>,
+    /// For each graph output (manifest order): the factor it fills and a buffer for it.
+    outputs: Vec<(String, Vec<f32>)>,
 }
 
 impl Encoder {
     /// Wraps a session whose inputs/outputs were validated against `manifest`.
-    pub(crate) fn new(path: &Path, session: Session, manifest: &Manifest) -> Result<Self, ModelError> {
+    pub(crate) fn new(
+        path: &Path,
+        session: Session,
+        manifest: &Manifest,
+    ) -> Result<Self, ModelError> {
         let Some(spec) = &manifest.graphs.encoder else {
-            return Err(ModelError::Unsupported("the manifest declares no encoder".into()));
+            return Err(ModelError::Unsupported(
+                "the manifest declares no encoder".into(),
+            ));
         };
         let resolution = manifest.heightmap.map(|h| h.resolution).unwrap_or(0);
-        let output_factor = spec
+        let graph = BoundGraph::new(path, session, &spec.inputs, &spec.outputs)?;
+        let outputs = spec
             .outputs
             .iter()
-            .map(|t| manifest.factor(&t.name).map(|(i, _)| i))
-            .collect::<Option<Vec<_>>>()
-            .ok_or_else(|| ModelError::Unsupported("encoder output is not a factor".into()))?;
-        let graph = BoundGraph::new(path, session, &spec.inputs, &spec.outputs)?;
-        Ok(Encoder { graph, resolution, output_factor })
+            .enumerate()
+            .map(|(o, t)| (t.name.clone(), vec![0.0; graph.output_len(o)]))
+            .collect();
+        Ok(Encoder {
+            graph,
+            resolution,
+            outputs,
+        })
     }
 
     /// Heightmap side `R` (the input is `R × R`).
@@ -56,29 +66,45 @@ impl Encoder {
     pub fn encode_into(&mut self, heightmap: &[f32], codes: &mut Codes) -> Result<(), ModelError> {
         let expected = self.resolution * self.resolution;
         if heightmap.len() != expected || self.graph.input_len(0) != expected {
-            return Err(ModelError::Length { what: format!("heightmap ({0} × {0})", self.resolution), expected, got: heightmap.len() });
+            return Err(ModelError::Length {
+                what: format!("heightmap ({0} × {0})", self.resolution),
+                expected,
+                got: heightmap.len(),
+            });
         }
-        let mut values: Vec<Vec<f32>> = codes.values().to_vec();
-        for (o, &f) in self.output_factor.iter().enumerate() {
-            if values[f].len() != self.graph.output_len(o) {
+        for (name, buffer) in &self.outputs {
+            let got = codes.factor(name)?.len();
+            if got != buffer.len() {
                 return Err(ModelError::Length {
-                    what: format!("codes for {}", self.graph.path().display()),
-                    expected: self.graph.output_len(o),
-                    got: values[f].len(),
+                    what: format!("code {name:?} for {}", self.graph.path().display()),
+                    expected: buffer.len(),
+                    got,
                 });
             }
         }
-        let output_factor = &self.output_factor;
-        self.graph.run(&[heightmap], |o, data| values[output_factor[o]].copy_from_slice(data))?;
-        *codes = codes.space().codes(values).map_err(|e| ModelError::Inference {
-            path: self.graph.path().to_path_buf(),
-            message: format!("the encoder produced an invalid code: {e}"),
-        })?;
+        let outputs = &mut self.outputs;
+        self.graph
+            .run(&[heightmap], |o, data| outputs[o].1.copy_from_slice(data))?;
+        for (name, buffer) in &self.outputs {
+            if let Some(k) = buffer.iter().position(|v| !v.is_finite()) {
+                return Err(ModelError::Inference {
+                    path: self.graph.path().to_path_buf(),
+                    message: format!("the encoder produced {name}[{k}] = {}", buffer[k]),
+                });
+            }
+        }
+        for (name, buffer) in &self.outputs {
+            codes.set_factor(name, buffer)?;
+        }
         Ok(())
     }
 
     /// Encodes a heightmap into fresh codes of `space`.
-    pub fn encode(&mut self, heightmap: &[f32], space: &std::sync::Arc<CodeSpace>) -> Result<Codes, ModelError> {
+    pub fn encode(
+        &mut self,
+        heightmap: &[f32],
+        space: &std::sync::Arc<CodeSpace>,
+    ) -> Result<Codes, ModelError> {
         let mut codes = space.prior_mean();
         self.encode_into(heightmap, &mut codes)?;
         Ok(codes)

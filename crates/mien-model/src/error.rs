@@ -27,7 +27,11 @@ pub enum ModelError {
 
     /// A manifest field breaks a rule of docs/bundle-format.md.
     #[error("{}: {field}: {message}", path.display())]
-    Invalid { path: PathBuf, field: String, message: String },
+    Invalid {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
 
     /// ONNX Runtime refused to load a graph file.
     #[error("{}: not a valid ONNX model: {message}", path.display())]
@@ -35,7 +39,11 @@ pub enum ModelError {
 
     /// A graph's real inputs/outputs differ from what the manifest declares.
     #[error("{}: graph does not match {field} in manifest.json: {message}", path.display())]
-    GraphMismatch { path: PathBuf, field: String, message: String },
+    GraphMismatch {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
 
     /// The template mesh could not be parsed or does not match the manifest.
     #[error("{}: invalid template mesh: {message}", path.display())]
@@ -51,15 +59,27 @@ pub enum ModelError {
 
     /// A code value is NaN or infinite.
     #[error("code {factor}[{index}] is not a finite number ({value})")]
-    NonFiniteCode { factor: String, index: usize, value: f32 },
+    NonFiniteCode {
+        factor: String,
+        index: usize,
+        value: f32,
+    },
 
     /// A code or input has the wrong number of values.
     #[error("{what}: expected {expected} values, got {got}")]
-    Length { what: String, expected: usize, got: usize },
+    Length {
+        what: String,
+        expected: usize,
+        got: usize,
+    },
 
     /// A factor or preset name that the model does not have.
     #[error("unknown {what} {name:?}; the model has: {known}")]
-    Unknown { what: &'static str, name: String, known: String },
+    Unknown {
+        what: &'static str,
+        name: String,
+        known: String,
+    },
 
     /// The bundle has no graph or tensors for the requested operation.
     #[error("{0}")]
@@ -67,7 +87,15 @@ pub enum ModelError {
 }
 
 impl ModelError {
-    pub(crate) fn invalid(path: impl Into<PathBuf>, field: impl Into<String>, message: impl Into<String>) -> Self {
-        ModelError::Invalid { path: path.into(), field: field.into(), message: message.into() }
+    pub(crate) fn invalid(
+        path: impl Into<PathBuf>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        ModelError::Invalid {
+            path: path.into(),
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }

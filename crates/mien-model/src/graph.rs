@@ -35,21 +35,46 @@ impl std::fmt::Debug for BoundGraph {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("BoundGraph")
             .field("path", &self.path)
-            .field("inputs", &self.inputs.iter().map(|s| (&s.name, s.len)).collect::<Vec<_>>())
-            .field("outputs", &self.outputs.iter().map(|s| (&s.name, s.len)).collect::<Vec<_>>())
+            .field(
+                "inputs",
+                &self
+                    .inputs
+                    .iter()
+                    .map(|s| (&s.name, s.len))
+                    .collect::<Vec<_>>(),
+            )
+            .field(
+                "outputs",
+                &self
+                    .outputs
+                    .iter()
+                    .map(|s| (&s.name, s.len))
+                    .collect::<Vec<_>>(),
+            )
             .finish()
     }
 }
 
 fn batch1_shape(spec: &TensorSpec) -> Vec<i64> {
-    spec.shape.iter().map(|&d| if d < 0 { 1 } else { d }).collect()
+    spec.shape
+        .iter()
+        .map(|&d| if d < 0 { 1 } else { d })
+        .collect()
 }
 
 impl BoundGraph {
     /// Binds tensors for the declared `inputs` and `outputs` (already checked against the
     /// graph by `validate::graph_outlets`).
-    pub(crate) fn new(path: &Path, session: Session, inputs: &[TensorSpec], outputs: &[TensorSpec]) -> Result<Self, ModelError> {
-        let fail = |e: ort::Error| ModelError::Inference { path: path.to_path_buf(), message: format!("cannot bind tensors: {e}") };
+    pub(crate) fn new(
+        path: &Path,
+        session: Session,
+        inputs: &[TensorSpec],
+        outputs: &[TensorSpec],
+    ) -> Result<Self, ModelError> {
+        let fail = |e: ort::Error| ModelError::Inference {
+            path: path.to_path_buf(),
+            message: format!("cannot bind tensors: {e}"),
+        };
         let mut binding = session.create_binding().map_err(fail)?;
         let make = |spec: &TensorSpec| -> Result<Slot, ModelError> {
             let shape = batch1_shape(spec);
@@ -57,17 +82,31 @@ impl BoundGraph {
             let mut tensor = Tensor::<f32>::new(session.allocator(), shape).map_err(fail)?;
             let (_, data) = tensor.try_extract_tensor_mut::<f32>().map_err(fail)?;
             data.fill(0.0);
-            Ok(Slot { name: spec.name.clone(), len, tensor })
+            Ok(Slot {
+                name: spec.name.clone(),
+                len,
+                tensor,
+            })
         };
         let inputs: Vec<Slot> = inputs.iter().map(make).collect::<Result<_, _>>()?;
         let mut outputs: Vec<Slot> = outputs.iter().map(make).collect::<Result<_, _>>()?;
         for s in &inputs {
-            binding.bind_input(s.name.as_str(), &s.tensor).map_err(fail)?;
+            binding
+                .bind_input(s.name.as_str(), &s.tensor)
+                .map_err(fail)?;
         }
         for s in &mut outputs {
-            binding.bind_output(s.name.as_str(), &mut s.tensor).map_err(fail)?;
+            binding
+                .bind_output(s.name.as_str(), &mut s.tensor)
+                .map_err(fail)?;
         }
-        Ok(BoundGraph { path: path.to_path_buf(), session, binding, inputs, outputs })
+        Ok(BoundGraph {
+            path: path.to_path_buf(),
+            session,
+            binding,
+            inputs,
+            outputs,
+        })
     }
 
     pub(crate) fn path(&self) -> &Path {
@@ -90,9 +129,16 @@ impl BoundGraph {
 
     /// Copies `values[i]` into input `i` (lengths checked by the caller), runs the graph,
     /// then calls `read(i, data)` for every output `i`.
-    pub(crate) fn run(&mut self, values: &[&[f32]], mut read: impl FnMut(usize, &[f32])) -> Result<(), ModelError> {
+    pub(crate) fn run(
+        &mut self,
+        values: &[&[f32]],
+        mut read: impl FnMut(usize, &[f32]),
+    ) -> Result<(), ModelError> {
         let path = &self.path;
-        let fail = |e: ort::Error| ModelError::Inference { path: path.clone(), message: e.to_string() };
+        let fail = |e: ort::Error| ModelError::Inference {
+            path: path.clone(),
+            message: e.to_string(),
+        };
         for (slot, v) in self.inputs.iter_mut().zip(values) {
             let (_, data) = slot.tensor.try_extract_tensor_mut::<f32>().map_err(fail)?;
             data.copy_from_slice(v);

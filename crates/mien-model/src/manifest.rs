@@ -174,7 +174,10 @@ impl Manifest {
 
     /// The factor called `name`, with its index.
     pub fn factor(&self, name: &str) -> Option<(usize, &FactorSpec)> {
-        self.factors.iter().enumerate().find(|(_, f)| f.name == name)
+        self.factors
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.name == name)
     }
 }
 
@@ -240,7 +243,9 @@ fn lenient_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<f32>
                 "NaN" => Ok(f32::NAN),
                 "Infinity" => Ok(f32::INFINITY),
                 "-Infinity" => Ok(f32::NEG_INFINITY),
-                other => Err(serde::de::Error::custom(format!("expected a number, found the string {other:?}"))),
+                other => Err(serde::de::Error::custom(format!(
+                    "expected a number, found the string {other:?}"
+                ))),
             },
         })
         .collect()
@@ -266,7 +271,8 @@ mod tests {
             #[serde(deserialize_with = "lenient_floats")]
             v: Vec<f32>,
         }
-        let t: T = serde_json::from_str(&quote_non_finite(r#"{"v": [1, NaN, -Infinity, null]}"#)).unwrap();
+        let t: T =
+            serde_json::from_str(&quote_non_finite(r#"{"v": [1, NaN, -Infinity, null]}"#)).unwrap();
         assert_eq!(t.v[0], 1.0);
         assert!(t.v[1].is_nan());
         assert_eq!(t.v[2], f32::NEG_INFINITY);

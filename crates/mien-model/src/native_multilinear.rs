@@ -8,18 +8,17 @@
 //! - codes: `w_id` `[I]`, `w_exp` `[J]` (the two factors in manifest order);
 //! - output: `[3 n]` vertex positions, mm, template order.
 //!
-//! Evaluation is two steps: `t[k] = Σ_i w_id[i] Σ_j C[k, i, j] w_exp[j]` (r·I·J
-//! multiply-adds, a small scratch of r floats), then the matrix-vector product
-//! `x = mean + U t`, streaming U once row by row (3n·r multiply-adds: this is the cost,
-//! bounded by memory bandwidth). The product goes through faer, which picks the widest
-//! SIMD the CPU has at run time. No allocation after construction.
+//! Evaluation is two steps: `t[k] = Σ_j w_exp[j] Σ_i w_id[i] C[k, i, j]` (r·I·J
+//! multiply-adds as contiguous axpys over j, scratch of r + J floats), then the
+//! matrix-vector product `x = mean + U t`, streaming U once, four rows at a time (3n·r
+//! multiply-adds: this is the cost, bounded by memory bandwidth: U is 29 MB for the ICT
+//! model). The product uses AVX2 + FMA when the CPU has them (detected at run time) and a
+//! portable kernel otherwise. No allocation after construction.
 //!
 //! It is the reference that the ONNX decoder is checked against, and a fallback for
 //! bundles whose decoder is multilinear when ONNX Runtime is unavailable.
 
 use std::path::Path;
-
-use faer::{Accum, MatRef, Par};
 
 use crate::ModelError;
 use crate::codes::Codes;
@@ -34,37 +33,77 @@ pub struct NativeMultilinear {
     mean: Vec<f32>,
     basis: Vec<f32>,
     core: Vec<f32>,
+    /// `t`, `[rank]`.
     scratch: Vec<f32>,
+    /// `Σ_i w_id[i] C[k, i, :]`, `[J]`.
+    scratch_exp: Vec<f32>,
 }
 
 impl NativeMultilinear {
     /// Builds a decoder from tensors; checks shapes and finiteness.
     ///
     /// `mean` is `[3 n]`, `basis` `[3 n, rank]` row-major, `core` `[rank, dims[0], dims[1]]`.
-    pub fn new(mean: Vec<f32>, basis: Vec<f32>, core: Vec<f32>, rank: usize, dims: [usize; 2]) -> Result<Self, ModelError> {
+    pub fn new(
+        mean: Vec<f32>,
+        basis: Vec<f32>,
+        core: Vec<f32>,
+        rank: usize,
+        dims: [usize; 2],
+    ) -> Result<Self, ModelError> {
         let three_n = mean.len();
-        if three_n == 0 || three_n % 3 != 0 {
-            return Err(ModelError::Length { what: "native mean (3 · vertex_count)".into(), expected: three_n.div_ceil(3).max(1) * 3, got: three_n });
+        if three_n == 0 || !three_n.is_multiple_of(3) {
+            return Err(ModelError::Length {
+                what: "native mean (3 · vertex_count)".into(),
+                expected: three_n.div_ceil(3).max(1) * 3,
+                got: three_n,
+            });
         }
         if basis.len() != three_n * rank {
-            return Err(ModelError::Length { what: "native basis [3n, rank]".into(), expected: three_n * rank, got: basis.len() });
+            return Err(ModelError::Length {
+                what: "native basis [3n, rank]".into(),
+                expected: three_n * rank,
+                got: basis.len(),
+            });
         }
         let core_len = rank * dims[0] * dims[1];
         if core.len() != core_len || core_len == 0 {
-            return Err(ModelError::Length { what: "native core [rank, I, J]".into(), expected: core_len, got: core.len() });
+            return Err(ModelError::Length {
+                what: "native core [rank, I, J]".into(),
+                expected: core_len,
+                got: core.len(),
+            });
         }
         for (what, v) in [("mean", &mean), ("basis", &basis), ("core", &core)] {
             if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(ModelError::Unsupported(format!("native {what} value {k} is not finite ({})", v[k])));
+                return Err(ModelError::Unsupported(format!(
+                    "native {what} value {k} is not finite ({})",
+                    v[k]
+                )));
             }
         }
-        Ok(NativeMultilinear { vertex_count: three_n / 3, rank, dims, mean, basis, core, scratch: vec![0.0; rank] })
+        Ok(NativeMultilinear {
+            vertex_count: three_n / 3,
+            rank,
+            dims,
+            mean,
+            basis,
+            core,
+            scratch: vec![0.0; rank],
+            scratch_exp: vec![0.0; dims[1]],
+        })
     }
 
     /// Reads the tensors listed in `manifest.native` from `dir` (validated manifest).
-    pub(crate) fn load(dir: &Path, manifest: &Manifest, native: &NativeSpec) -> Result<Self, ModelError> {
+    pub(crate) fn load(
+        dir: &Path,
+        manifest: &Manifest,
+        native: &NativeSpec,
+    ) -> Result<Self, ModelError> {
         let path = dir.join(&native.file);
-        let bytes = std::fs::read(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+        let bytes = std::fs::read(&path).map_err(|source| ModelError::Io {
+            path: path.clone(),
+            source,
+        })?;
         let read = |name: &str, loc: &TensorLocation| -> Result<Vec<f32>, ModelError> {
             let count: u64 = loc.shape.iter().product();
             let end = count.checked_mul(4).and_then(|b| b.checked_add(loc.offset));
@@ -131,34 +170,184 @@ impl NativeMultilinear {
     }
 
     /// Decodes from raw code slices `w_id` `[I]` and `w_exp` `[J]` into `out` `[3 n]`.
-    pub fn decode_slices(&mut self, w_id: &[f32], w_exp: &[f32], out: &mut [f32]) -> Result<(), ModelError> {
+    pub fn decode_slices(
+        &mut self,
+        w_id: &[f32],
+        w_exp: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), ModelError> {
         let [di, dj] = self.dims;
         if w_id.len() != di || w_exp.len() != dj {
-            return Err(ModelError::Length { what: "native decoder codes".into(), expected: di + dj, got: w_id.len() + w_exp.len() });
+            return Err(ModelError::Length {
+                what: "native decoder codes".into(),
+                expected: di + dj,
+                got: w_id.len() + w_exp.len(),
+            });
         }
         if out.len() != 3 * self.vertex_count {
-            return Err(ModelError::Length { what: "vertex buffer (3 · vertex_count)".into(), expected: 3 * self.vertex_count, got: out.len() });
+            return Err(ModelError::Length {
+                what: "vertex buffer (3 · vertex_count)".into(),
+                expected: 3 * self.vertex_count,
+                got: out.len(),
+            });
         }
         // t = C ×2 w_id ×3 w_exp
+        let v = &mut self.scratch_exp;
         for (k, t) in self.scratch.iter_mut().enumerate() {
+            v.fill(0.0);
             let slab = &self.core[k * di * dj..(k + 1) * di * dj];
-            let mut acc = 0.0f32;
             for (row, &wi) in slab.chunks_exact(dj).zip(w_id) {
-                acc += wi * dot(row, w_exp);
+                for (acc, &c) in v.iter_mut().zip(row) {
+                    *acc += wi * c;
+                }
             }
-            *t = acc;
+            *t = dot(v, w_exp);
         }
         // x = mean + U t
         out.copy_from_slice(&self.mean);
-        let three_n = out.len();
-        let u = MatRef::from_row_major_slice(&self.basis, three_n, self.rank);
-        let t = MatRef::from_column_major_slice(&self.scratch, self.rank, 1);
-        let x = faer::MatMut::from_column_major_slice_mut(out, three_n, 1);
-        faer::linalg::matmul::matmul(x, Accum::Add, u, t, 1.0f32, Par::Seq);
+        matvec_add(&self.basis, self.rank, &self.scratch, out);
         Ok(())
+    }
+}
+
+/// `out[i] += Σ_k u[i · cols + k] · t[k]` for a row-major `u` of `out.len()` rows and
+/// `cols = t.len()` columns.
+fn matvec_add(u: &[f32], cols: usize, t: &[f32], out: &mut [f32]) {
+    debug_assert_eq!(u.len(), cols * out.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe { avx2::matvec_add(u, cols, t, out) };
+            return;
+        }
+    }
+    matvec_add_portable(u, cols, t, out);
+}
+
+/// Four rows at a time, eight partial sums per row (vectorizable without reassociation).
+fn matvec_add_portable(u: &[f32], cols: usize, t: &[f32], out: &mut [f32]) {
+    let mut rows = u.chunks_exact(cols).zip(out.iter_mut());
+    loop {
+        let block: [Option<(&[f32], &mut f32)>; 4] =
+            [rows.next(), rows.next(), rows.next(), rows.next()];
+        if block[0].is_none() {
+            break;
+        }
+        for (row, x) in block.into_iter().flatten() {
+            let mut acc = [0.0f32; 8];
+            let mut chunks = row.chunks_exact(8);
+            let mut tc = t.chunks_exact(8);
+            for (a, b) in (&mut chunks).zip(&mut tc) {
+                for l in 0..8 {
+                    acc[l] += a[l] * b[l];
+                }
+            }
+            let tail = dot(chunks.remainder(), tc.remainder());
+            *x += acc.iter().sum::<f32>() + tail;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// AVX2 + FMA kernel of [`super::matvec_add`]: four rows share each load of `t`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA; `u.len() == cols * out.len()`, `t.len() == cols`.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn matvec_add(u: &[f32], cols: usize, t: &[f32], out: &mut [f32]) {
+        let rows = out.len();
+        assert!(u.len() == rows * cols && t.len() == cols);
+        let lanes = cols / 8 * 8;
+        let tp = t.as_ptr();
+        let mut i = 0;
+        while i + 4 <= rows {
+            // SAFETY: rows i..i+4 lie inside u (asserted length), k + 8 <= lanes <= cols.
+            unsafe {
+                let r0 = u.as_ptr().add(i * cols);
+                let (r1, r2, r3) = (r0.add(cols), r0.add(2 * cols), r0.add(3 * cols));
+                let (mut a0, mut a1, mut a2, mut a3) = (
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                );
+                let mut k = 0;
+                while k < lanes {
+                    let tv = _mm256_loadu_ps(tp.add(k));
+                    a0 = _mm256_fmadd_ps(_mm256_loadu_ps(r0.add(k)), tv, a0);
+                    a1 = _mm256_fmadd_ps(_mm256_loadu_ps(r1.add(k)), tv, a1);
+                    a2 = _mm256_fmadd_ps(_mm256_loadu_ps(r2.add(k)), tv, a2);
+                    a3 = _mm256_fmadd_ps(_mm256_loadu_ps(r3.add(k)), tv, a3);
+                    k += 8;
+                }
+                let sums = [hsum(a0), hsum(a1), hsum(a2), hsum(a3)];
+                for (r, s) in sums.iter().enumerate() {
+                    let row = &u[(i + r) * cols..(i + r + 1) * cols];
+                    out[i + r] += s + super::dot(&row[lanes..], &t[lanes..]);
+                }
+            }
+            i += 4;
+        }
+        for r in i..rows {
+            let row = &u[r * cols..(r + 1) * cols];
+            out[r] += super::dot(row, t);
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    fn hsum(v: __m256) -> f32 {
+        let lo = _mm256_castps256_ps128(v);
+        let hi = _mm256_extractf128_ps::<1>(v);
+        let s = _mm_add_ps(lo, hi);
+        let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+        let s = _mm_add_ss(s, _mm_shuffle_ps::<0b01>(s, s));
+        _mm_cvtss_f32(s)
     }
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kernels_agree_with_a_plain_loop() {
+        for (rows, cols) in [(1, 1), (7, 3), (9, 16), (13, 37), (64, 256)] {
+            let u: Vec<f32> = (0..rows * cols)
+                .map(|k| ((k * 37 % 101) as f32 - 50.0) / 17.0)
+                .collect();
+            let t: Vec<f32> = (0..cols)
+                .map(|k| ((k * 11 % 13) as f32 - 6.0) / 5.0)
+                .collect();
+            let want: Vec<f64> = (0..rows)
+                .map(|i| {
+                    1.0 + (0..cols)
+                        .map(|k| u[i * cols + k] as f64 * t[k] as f64)
+                        .sum::<f64>()
+                })
+                .collect();
+            let mut a = vec![1.0f32; rows];
+            let mut b = vec![1.0f32; rows];
+            matvec_add(&u, cols, &t, &mut a);
+            matvec_add_portable(&u, cols, &t, &mut b);
+            for i in 0..rows {
+                assert!(
+                    (a[i] as f64 - want[i]).abs() < 1e-3,
+                    "{rows}x{cols} row {i}"
+                );
+                assert!(
+                    (b[i] as f64 - want[i]).abs() < 1e-3,
+                    "{rows}x{cols} row {i}"
+                );
+            }
+        }
+    }
 }

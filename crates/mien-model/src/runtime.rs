@@ -63,7 +63,10 @@ pub enum OptimizationLevel {
 
 impl Default for SessionOptions {
     fn default() -> Self {
-        SessionOptions { intra_threads: 1, optimization_level: OptimizationLevel::All }
+        SessionOptions {
+            intra_threads: 1,
+            optimization_level: OptimizationLevel::All,
+        }
     }
 }
 
@@ -82,7 +85,10 @@ pub fn init_onnx_runtime() -> Result<PathBuf, ModelError> {
 }
 
 fn runtime() -> Result<&'static Runtime, ModelError> {
-    RUNTIME.get_or_init(load).as_ref().map_err(|m| ModelError::Runtime(m.clone()))
+    RUNTIME
+        .get_or_init(load)
+        .as_ref()
+        .map_err(|m| ModelError::Runtime(m.clone()))
 }
 
 fn load() -> Result<Runtime, String> {
@@ -94,11 +100,16 @@ fn load() -> Result<Runtime, String> {
             library.display()
         )
     })?;
-    let environment = builder
-        .with_name("mien")
-        .build()
-        .map_err(|e| format!("cannot create the ONNX Runtime environment ({}): {e}", library.display()))?;
-    Ok(Runtime { library, environment })
+    let environment = builder.with_name("mien").build().map_err(|e| {
+        format!(
+            "cannot create the ONNX Runtime environment ({}): {e}",
+            library.display()
+        )
+    })?;
+    Ok(Runtime {
+        library,
+        environment,
+    })
 }
 
 fn find_library() -> Result<PathBuf, String> {
@@ -115,10 +126,16 @@ fn find_library() -> Result<PathBuf, String> {
             ))
         };
     }
-    let exe_dir = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf));
+    let exe_dir = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf));
     let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
     let current_dir = std::env::current_dir().ok();
-    let candidates = candidate_paths(exe_dir.as_deref(), manifest_dir.as_deref(), current_dir.as_deref());
+    let candidates = candidate_paths(
+        exe_dir.as_deref(),
+        manifest_dir.as_deref(),
+        current_dir.as_deref(),
+    );
     if let Some(found) = candidates.iter().find(|p| p.is_file()) {
         return Ok(found.clone());
     }
@@ -137,7 +154,11 @@ fn find_library() -> Result<PathBuf, String> {
 }
 
 /// Every place [`init_onnx_runtime`] looks, in order (without `ORT_DYLIB_PATH`).
-fn candidate_paths(exe_dir: Option<&Path>, manifest_dir: Option<&Path>, current_dir: Option<&Path>) -> Vec<PathBuf> {
+fn candidate_paths(
+    exe_dir: Option<&Path>,
+    manifest_dir: Option<&Path>,
+    current_dir: Option<&Path>,
+) -> Vec<PathBuf> {
     let mut out: Vec<PathBuf> = Vec::new();
     let mut push = |p: PathBuf| {
         if !out.contains(&p) {
@@ -148,10 +169,18 @@ fn candidate_paths(exe_dir: Option<&Path>, manifest_dir: Option<&Path>, current_
         push(dir.join(ONNX_RUNTIME_LIBRARY));
         push(dir.join("..").join("lib").join(ONNX_RUNTIME_LIBRARY));
     }
-    let roots: Vec<&Path> = [exe_dir, manifest_dir, current_dir].into_iter().flatten().collect();
+    let roots: Vec<&Path> = [exe_dir, manifest_dir, current_dir]
+        .into_iter()
+        .flatten()
+        .collect();
     for root in &roots {
         for dir in root.ancestors() {
-            push(dir.join("third_party").join("onnxruntime").join("lib").join(ONNX_RUNTIME_LIBRARY));
+            push(
+                dir.join("third_party")
+                    .join("onnxruntime")
+                    .join("lib")
+                    .join(ONNX_RUNTIME_LIBRARY),
+            );
         }
     }
     for root in &roots {
@@ -173,7 +202,13 @@ fn venv_library_paths(dir: &Path) -> Vec<PathBuf> {
     let mut found: Vec<PathBuf> = entries
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().starts_with("python3"))
-        .map(|e| e.path().join("site-packages").join("onnxruntime").join("capi").join(ONNX_RUNTIME_LIBRARY))
+        .map(|e| {
+            e.path()
+                .join("site-packages")
+                .join("onnxruntime")
+                .join("capi")
+                .join(ONNX_RUNTIME_LIBRARY)
+        })
         .collect();
     found.sort();
     found
@@ -200,10 +235,12 @@ pub(crate) fn open_session(path: &Path, options: &SessionOptions) -> Result<Sess
         .map_err(|e| setup(e.to_string()))?
         .with_intra_threads(options.intra_threads)
         .map_err(|e| setup(e.to_string()))?;
-    builder.commit_from_file(path).map_err(|e| ModelError::InvalidOnnx {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+    builder
+        .commit_from_file(path)
+        .map_err(|e| ModelError::InvalidOnnx {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
 }
 
 #[cfg(test)]
@@ -212,10 +249,21 @@ mod tests {
 
     #[test]
     fn candidates_walk_up_to_third_party() {
-        let c = candidate_paths(Some(Path::new("/r/target/debug/deps")), Some(Path::new("/r/crates/m")), None);
-        assert_eq!(c[0], Path::new("/r/target/debug/deps").join(ONNX_RUNTIME_LIBRARY));
-        assert!(c.contains(&PathBuf::from("/r/third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY)));
-        assert!(c.contains(&PathBuf::from("/r/crates/m/third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY)));
+        let c = candidate_paths(
+            Some(Path::new("/r/target/debug/deps")),
+            Some(Path::new("/r/crates/m")),
+            None,
+        );
+        assert_eq!(
+            c[0],
+            Path::new("/r/target/debug/deps").join(ONNX_RUNTIME_LIBRARY)
+        );
+        assert!(
+            c.contains(&PathBuf::from("/r/third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY))
+        );
+        assert!(c.contains(
+            &PathBuf::from("/r/crates/m/third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY)
+        ));
         let unique: std::collections::HashSet<_> = c.iter().collect();
         assert_eq!(unique.len(), c.len());
     }

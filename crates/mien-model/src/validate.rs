@@ -16,16 +16,28 @@ use crate::manifest::{GraphSpec, Manifest, TensorSpec};
 pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
     let bad = |field: &str, message: String| ModelError::invalid(path, field, message);
     if m.format != "mien-bundle" {
-        return Err(bad("format", format!("expected \"mien-bundle\", found {:?}", m.format)));
+        return Err(bad(
+            "format",
+            format!("expected \"mien-bundle\", found {:?}", m.format),
+        ));
     }
     if m.format_version != 1 {
         return Err(bad(
             "format_version",
-            format!("this build reads format version 1, the bundle is version {}", m.format_version),
+            format!(
+                "this build reads format version 1, the bundle is version {}",
+                m.format_version
+            ),
         ));
     }
     if m.units != "mm" {
-        return Err(bad("units", format!("expected \"mm\" (the only unit of format v1), found {:?}", m.units)));
+        return Err(bad(
+            "units",
+            format!(
+                "expected \"mm\" (the only unit of format v1), found {:?}",
+                m.units
+            ),
+        ));
     }
     if m.factors.is_empty() {
         return Err(bad("factors", "the model has no latent factor".into()));
@@ -36,22 +48,42 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
             return Err(bad(&format!("{field}.name"), "empty factor name".into()));
         }
         if m.factors[..i].iter().any(|g| g.name == f.name) {
-            return Err(bad(&format!("{field}.name"), format!("factor {:?} is declared twice", f.name)));
+            return Err(bad(
+                &format!("{field}.name"),
+                format!("factor {:?} is declared twice", f.name),
+            ));
         }
         if f.dim == 0 {
-            return Err(bad(&format!("{field}.dim"), format!("factor {:?} has dim 0; it must be > 0", f.name)));
+            return Err(bad(
+                &format!("{field}.dim"),
+                format!("factor {:?} has dim 0; it must be > 0", f.name),
+            ));
         }
         for (what, values) in [("mean", &f.prior.mean), ("std", &f.prior.std)] {
             let vfield = format!("{field}.prior.{what}");
             if values.len() != f.dim {
-                return Err(bad(&vfield, format!("has {} values, but factor {:?} has dim {}", values.len(), f.name, f.dim)));
+                return Err(bad(
+                    &vfield,
+                    format!(
+                        "has {} values, but factor {:?} has dim {}",
+                        values.len(),
+                        f.name,
+                        f.dim
+                    ),
+                ));
             }
             if let Some(k) = values.iter().position(|v| !v.is_finite()) {
-                return Err(bad(&format!("{vfield}[{k}]"), format!("is {}; priors must be finite numbers", values[k])));
+                return Err(bad(
+                    &format!("{vfield}[{k}]"),
+                    format!("is {}; priors must be finite numbers", values[k]),
+                ));
             }
         }
         if let Some(k) = f.prior.std.iter().position(|&s| s <= 0.0) {
-            return Err(bad(&format!("{field}.prior.std[{k}]"), format!("is {}; standard deviations must be > 0", f.prior.std[k])));
+            return Err(bad(
+                &format!("{field}.prior.std[{k}]"),
+                format!("is {}; standard deviations must be > 0", f.prior.std[k]),
+            ));
         }
     }
     for (i, p) in m.presets.iter().enumerate() {
@@ -59,17 +91,31 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
         let Some((_, f)) = m.factor(&p.factor) else {
             return Err(bad(
                 &format!("{field}.factor"),
-                format!("preset {:?} names unknown factor {:?}; the model has: {}", p.name, p.factor, factor_names(m)),
+                format!(
+                    "preset {:?} names unknown factor {:?}; the model has: {}",
+                    p.name,
+                    p.factor,
+                    factor_names(m)
+                ),
             ));
         };
         if p.code.len() != f.dim {
             return Err(bad(
                 &format!("{field}.code"),
-                format!("preset {:?} has {} values, but factor {:?} has dim {}", p.name, p.code.len(), f.name, f.dim),
+                format!(
+                    "preset {:?} has {} values, but factor {:?} has dim {}",
+                    p.name,
+                    p.code.len(),
+                    f.name,
+                    f.dim
+                ),
             ));
         }
         if let Some(k) = p.code.iter().position(|v| !v.is_finite()) {
-            return Err(bad(&format!("{field}.code[{k}]"), format!("is {}; preset codes must be finite", p.code[k])));
+            return Err(bad(
+                &format!("{field}.code[{k}]"),
+                format!("is {}; preset codes must be finite", p.code[k]),
+            ));
         }
     }
     decoder_declaration(m, path)?;
@@ -83,7 +129,10 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
     if let Some(k) = m.template.landmarks.iter().position(|&l| l >= n as u64) {
         return Err(bad(
             &format!("template.landmarks[{k}]"),
-            format!("vertex index {} is out of range (the template has {n} vertices)", m.template.landmarks[k]),
+            format!(
+                "vertex index {} is out of range (the template has {n} vertices)",
+                m.template.landmarks[k]
+            ),
         ));
     }
     if let Some(r) = &m.template.evaluation_region
@@ -103,13 +152,22 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
             && h.z_near_mm.is_finite()
             && h.z_far_mm.is_finite();
         if !finite {
-            return Err(bad("heightmap", "all parameters must be finite numbers".into()));
+            return Err(bad(
+                "heightmap",
+                "all parameters must be finite numbers".into(),
+            ));
         }
         if h.extent_mm <= 0.0 {
-            return Err(bad("heightmap.extent_mm", format!("is {}; must be > 0", h.extent_mm)));
+            return Err(bad(
+                "heightmap.extent_mm",
+                format!("is {}; must be > 0", h.extent_mm),
+            ));
         }
         if h.z_near_mm == h.z_far_mm {
-            return Err(bad("heightmap.z_near_mm", "must differ from z_far_mm".into()));
+            return Err(bad(
+                "heightmap.z_near_mm",
+                "must differ from z_far_mm".into(),
+            ));
         }
     }
     if let Some(native) = &m.native {
@@ -119,7 +177,11 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
 }
 
 fn factor_names(m: &Manifest) -> String {
-    m.factors.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", ")
+    m.factors
+        .iter()
+        .map(|f| f.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn decoder_declaration(m: &Manifest, path: &Path) -> Result<(), ModelError> {
@@ -128,7 +190,12 @@ fn decoder_declaration(m: &Manifest, path: &Path) -> Result<(), ModelError> {
         return Err(ModelError::invalid(
             path,
             "graphs.decoder.inputs",
-            format!("declares {} inputs, but the model has {} factors ({})", dec.inputs.len(), m.factors.len(), factor_names(m)),
+            format!(
+                "declares {} inputs, but the model has {} factors ({})",
+                dec.inputs.len(),
+                m.factors.len(),
+                factor_names(m)
+            ),
         ));
     }
     for (i, (t, f)) in dec.inputs.iter().zip(&m.factors).enumerate() {
@@ -137,7 +204,10 @@ fn decoder_declaration(m: &Manifest, path: &Path) -> Result<(), ModelError> {
             return Err(ModelError::invalid(
                 path,
                 format!("{field}.name"),
-                format!("is {:?}; decoder inputs must be the factors in order, expected {:?}", t.name, f.name),
+                format!(
+                    "is {:?}; decoder inputs must be the factors in order, expected {:?}",
+                    t.name, f.name
+                ),
             ));
         }
         tensor_declaration(t, &[-1, f.dim as i64], &field, path)?;
@@ -146,38 +216,66 @@ fn decoder_declaration(m: &Manifest, path: &Path) -> Result<(), ModelError> {
         return Err(ModelError::invalid(
             path,
             "graphs.decoder.outputs",
-            format!("declares {} outputs; the decoder has exactly one (vertices)", dec.outputs.len()),
+            format!(
+                "declares {} outputs; the decoder has exactly one (vertices)",
+                dec.outputs.len()
+            ),
         ));
     }
     let n = m.template.vertex_count as i64;
-    tensor_declaration(&dec.outputs[0], &[-1, n, 3], "graphs.decoder.outputs[0]", path)
+    tensor_declaration(
+        &dec.outputs[0],
+        &[-1, n, 3],
+        "graphs.decoder.outputs[0]",
+        path,
+    )
 }
 
 fn encoder_declaration(m: &Manifest, enc: &GraphSpec, path: &Path) -> Result<(), ModelError> {
     let Some(h) = &m.heightmap else {
-        return Err(ModelError::invalid(path, "heightmap", "is required when graphs.encoder is present".to_string()));
+        return Err(ModelError::invalid(
+            path,
+            "heightmap",
+            "is required when graphs.encoder is present".to_string(),
+        ));
     };
     if enc.inputs.len() != 1 {
         return Err(ModelError::invalid(
             path,
             "graphs.encoder.inputs",
-            format!("declares {} inputs; the encoder has exactly one (the heightmap)", enc.inputs.len()),
+            format!(
+                "declares {} inputs; the encoder has exactly one (the heightmap)",
+                enc.inputs.len()
+            ),
         ));
     }
     let r = h.resolution as i64;
-    tensor_declaration(&enc.inputs[0], &[-1, 1, r, r], "graphs.encoder.inputs[0]", path)?;
+    tensor_declaration(
+        &enc.inputs[0],
+        &[-1, 1, r, r],
+        "graphs.encoder.inputs[0]",
+        path,
+    )?;
     for (i, t) in enc.outputs.iter().enumerate() {
         let field = format!("graphs.encoder.outputs[{i}]");
         let Some((_, f)) = m.factor(&t.name) else {
             return Err(ModelError::invalid(
                 path,
                 format!("{field}.name"),
-                format!("encoder output {:?} is not a factor; the model has: {}", t.name, factor_names(m)),
+                format!(
+                    "encoder output {:?} is not a factor; the model has: {}",
+                    t.name,
+                    factor_names(m)
+                ),
             ));
         };
         tensor_declaration(t, &[-1, f.dim as i64], &field, path)?;
     }
-    if let Some(f) = m.factors.iter().find(|f| !enc.outputs.iter().any(|t| t.name == f.name)) {
+    if let Some(f) = m
+        .factors
+        .iter()
+        .find(|f| !enc.outputs.iter().any(|t| t.name == f.name))
+    {
         return Err(ModelError::invalid(
             path,
             "graphs.encoder.outputs",
@@ -187,9 +285,18 @@ fn encoder_declaration(m: &Manifest, enc: &GraphSpec, path: &Path) -> Result<(),
     Ok(())
 }
 
-fn tensor_declaration(t: &TensorSpec, expected: &[i64], field: &str, path: &Path) -> Result<(), ModelError> {
+fn tensor_declaration(
+    t: &TensorSpec,
+    expected: &[i64],
+    field: &str,
+    path: &Path,
+) -> Result<(), ModelError> {
     if t.dtype != "float32" {
-        return Err(ModelError::invalid(path, format!("{field}.dtype"), format!("is {:?}; expected \"float32\"", t.dtype)));
+        return Err(ModelError::invalid(
+            path,
+            format!("{field}.dtype"),
+            format!("is {:?}; expected \"float32\"", t.dtype),
+        ));
     }
     if t.shape != expected {
         return Err(ModelError::invalid(
@@ -201,7 +308,11 @@ fn tensor_declaration(t: &TensorSpec, expected: &[i64], field: &str, path: &Path
     Ok(())
 }
 
-fn native_declaration(m: &Manifest, native: &crate::manifest::NativeSpec, path: &Path) -> Result<(), ModelError> {
+fn native_declaration(
+    m: &Manifest,
+    native: &crate::manifest::NativeSpec,
+    path: &Path,
+) -> Result<(), ModelError> {
     if native.kind != "multilinear" {
         return Err(ModelError::invalid(
             path,
@@ -213,7 +324,10 @@ fn native_declaration(m: &Manifest, native: &crate::manifest::NativeSpec, path: 
         return Err(ModelError::invalid(
             path,
             "native",
-            format!("the multilinear decoder needs exactly 2 factors, the model has {}", m.factors.len()),
+            format!(
+                "the multilinear decoder needs exactly 2 factors, the model has {}",
+                m.factors.len()
+            ),
         ));
     }
     let t = &native.tensors;
@@ -222,14 +336,20 @@ fn native_declaration(m: &Manifest, native: &crate::manifest::NativeSpec, path: 
         return Err(ModelError::invalid(
             path,
             "native.tensors.mean.shape",
-            format!("is {:?}, expected [{three_n}] (3 · vertex_count)", t.mean.shape),
+            format!(
+                "is {:?}, expected [{three_n}] (3 · vertex_count)",
+                t.mean.shape
+            ),
         ));
     }
     if t.basis.shape.len() != 2 || t.basis.shape[0] != three_n || t.basis.shape[1] == 0 {
         return Err(ModelError::invalid(
             path,
             "native.tensors.basis.shape",
-            format!("is {:?}, expected [{three_n}, rank] with rank > 0", t.basis.shape),
+            format!(
+                "is {:?}, expected [{three_n}, rank] with rank > 0",
+                t.basis.shape
+            ),
         ));
     }
     let rank = t.basis.shape[1];
@@ -263,7 +383,13 @@ pub(crate) fn graph_outlets(
         field: field.to_string(),
         message,
     };
-    let names = |outlets: &[Outlet]| outlets.iter().map(|o| format!("{:?}", o.name())).collect::<Vec<_>>().join(", ");
+    let names = |outlets: &[Outlet]| {
+        outlets
+            .iter()
+            .map(|o| format!("{:?}", o.name()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     if actual.len() != declared.len() {
         return Err(mismatch(format!(
             "the graph has {} ({}), the manifest declares {}",
@@ -274,17 +400,31 @@ pub(crate) fn graph_outlets(
     }
     for d in declared {
         let Some(o) = actual.iter().find(|o| o.name() == d.name) else {
-            return Err(mismatch(format!("the graph has no {:?}; it has {}", d.name, names(actual))));
+            return Err(mismatch(format!(
+                "the graph has no {:?}; it has {}",
+                d.name,
+                names(actual)
+            )));
         };
         let ValueType::Tensor { ty, shape, .. } = o.dtype() else {
-            return Err(mismatch(format!("{:?} is not a tensor ({})", d.name, o.dtype())));
+            return Err(mismatch(format!(
+                "{:?} is not a tensor ({})",
+                d.name,
+                o.dtype()
+            )));
         };
         if *ty != TensorElementType::Float32 {
-            return Err(mismatch(format!("{:?} has element type {ty}, expected float32", d.name)));
+            return Err(mismatch(format!(
+                "{:?} has element type {ty}, expected float32",
+                d.name
+            )));
         }
         let dims: &[i64] = shape;
         let agree = dims.len() == d.shape.len()
-            && dims.iter().zip(&d.shape).all(|(&g, &m)| if g < 0 { true } else { g == m });
+            && dims
+                .iter()
+                .zip(&d.shape)
+                .all(|(&g, &m)| if g < 0 { true } else { g == m });
         if !agree {
             return Err(mismatch(format!(
                 "{:?} has shape {:?} in the graph (-1 = dynamic), the manifest declares {:?}",

@@ -6,8 +6,16 @@ use mien_model::{CodeSpace, Codes, FactorPrior, Preset, RandomOptions};
 
 fn space() -> Arc<CodeSpace> {
     CodeSpace::new(vec![
-        FactorPrior { name: "identity".into(), mean: vec![1.0, -2.0, 0.5], std: vec![0.5, 1.0, 2.0] },
-        FactorPrior { name: "expression".into(), mean: vec![0.0, 0.25], std: vec![1.0, 0.1] },
+        FactorPrior {
+            name: "identity".into(),
+            mean: vec![1.0, -2.0, 0.5],
+            std: vec![0.5, 1.0, 2.0],
+        },
+        FactorPrior {
+            name: "expression".into(),
+            mean: vec![0.0, 0.25],
+            std: vec![1.0, 0.1],
+        },
     ])
     .unwrap()
 }
@@ -26,12 +34,21 @@ fn interpolate_gives_the_ends_and_extrapolates() {
     let mid = Codes::interpolate(&a, &b, 0.5).unwrap();
     assert!((mid.factor("identity").unwrap()[0] - (-1.6)).abs() < 1e-6);
     let beyond = Codes::interpolate(&a, &b, 2.0).unwrap();
-    assert!((beyond.factor("expression").unwrap()[0] - (-1.1)).abs() < 1e-6, "2b − a");
+    assert!(
+        (beyond.factor("expression").unwrap()[0] - (-1.1)).abs() < 1e-6,
+        "2b − a"
+    );
     let mut c = a.clone();
     c.interpolate_factor("expression", &b, 1.0).unwrap();
-    assert_eq!(c.factor("expression").unwrap(), b.factor("expression").unwrap());
+    assert_eq!(
+        c.factor("expression").unwrap(),
+        b.factor("expression").unwrap()
+    );
     assert_eq!(c.factor("identity").unwrap(), a.factor("identity").unwrap());
-    assert!(Codes::interpolate(&a, &b, f32::MAX).is_err(), "overflow to infinity is refused");
+    assert!(
+        Codes::interpolate(&a, &b, f32::MAX).is_err(),
+        "overflow to infinity is refused"
+    );
 }
 
 #[test]
@@ -40,10 +57,16 @@ fn replace_takes_one_factor_only() {
     let mut a = codes(&s, [0.1, 0.2, 0.3], [1.7, -0.9]);
     let b = codes(&s, [-3.3, 7.1, 0.01], [0.3, 0.123]);
     a.replace_factor("expression", &b).unwrap();
-    assert_eq!(a.factor("expression").unwrap(), b.factor("expression").unwrap());
+    assert_eq!(
+        a.factor("expression").unwrap(),
+        b.factor("expression").unwrap()
+    );
     assert_eq!(a.factor("identity").unwrap(), &[0.1, 0.2, 0.3]);
     let e = a.replace_factor("pose", &b).unwrap_err();
-    assert_eq!(e.to_string(), "unknown factor \"pose\"; the model has: identity, expression");
+    assert_eq!(
+        e.to_string(),
+        "unknown factor \"pose\"; the model has: identity, expression"
+    );
 }
 
 #[test]
@@ -58,7 +81,10 @@ fn add_is_a_delta_from_the_prior_mean() {
     let e = a.factor("expression").unwrap();
     assert!((e[0] - (1.7 + 0.5 * 1.0)).abs() < 1e-6);
     assert!((e[1] - (-0.9 + 0.5 * 0.5)).abs() < 1e-6);
-    assert_eq!(a.factor("identity").unwrap(), base.factor("identity").unwrap());
+    assert_eq!(
+        a.factor("identity").unwrap(),
+        base.factor("identity").unwrap()
+    );
 }
 
 #[test]
@@ -75,22 +101,43 @@ fn presets_apply_with_intensity() {
     c.apply_preset(&preset, 1.0).unwrap();
     assert_eq!(c.factor("expression").unwrap(), &[2.0, 1.25]);
     c.apply_preset(&preset, 0.0).unwrap();
-    assert_eq!(c.factor("expression").unwrap(), &[0.0, 0.25], "intensity 0 = prior mean");
+    assert_eq!(
+        c.factor("expression").unwrap(),
+        &[0.0, 0.25],
+        "intensity 0 = prior mean"
+    );
     c.apply_preset(&preset, 0.5).unwrap();
     assert_eq!(c.factor("expression").unwrap(), &[1.0, 0.75]);
     assert_eq!(c.factor("identity").unwrap(), &[0.1, 0.2, 0.3]);
-    let bad = Preset { factor: "viseme".into(), ..preset.clone() };
-    assert!(c.apply_preset(&bad, 1.0).unwrap_err().to_string().contains("viseme"));
-    let nan = Preset { code: vec![f32::NAN, 0.0], ..preset };
+    let bad = Preset {
+        factor: "viseme".into(),
+        ..preset.clone()
+    };
+    assert!(
+        c.apply_preset(&bad, 1.0)
+            .unwrap_err()
+            .to_string()
+            .contains("viseme")
+    );
+    let nan = Preset {
+        code: vec![f32::NAN, 0.0],
+        ..preset
+    };
     assert!(c.apply_preset(&nan, 1.0).is_err());
 }
 
 #[test]
 fn random_is_seeded_and_follows_the_prior() {
     let s = space();
-    let opts = RandomOptions { seed: 42, ..Default::default() };
+    let opts = RandomOptions {
+        seed: 42,
+        ..Default::default()
+    };
     assert_eq!(s.random(&opts), s.random(&opts));
-    assert_ne!(s.random(&opts), s.random(&RandomOptions { seed: 43, ..opts }));
+    assert_ne!(
+        s.random(&opts),
+        s.random(&RandomOptions { seed: 43, ..opts })
+    );
     // Truncated at 3σ by default.
     for seed in 0..200 {
         assert!(s.random(&RandomOptions { seed, ..opts }).max_sigma() <= 3.0 + 1e-5);
@@ -100,20 +147,39 @@ fn random_is_seeded_and_follows_the_prior() {
     let mut sq = 0.0f64;
     let count = 4000;
     for seed in 0..count {
-        let c = s.random(&RandomOptions { seed, truncate_sigma: None, ..opts });
+        let c = s.random(&RandomOptions {
+            seed,
+            truncate_sigma: None,
+            ..opts
+        });
         let z = (c.factor("identity").unwrap()[2] - 0.5) / 2.0;
         sum += z as f64;
         sq += (z * z) as f64;
     }
     let mean = sum / count as f64;
     let var = sq / count as f64 - mean * mean;
-    assert!(mean.abs() < 0.08 && (var - 1.0).abs() < 0.1, "mean {mean} var {var}");
+    assert!(
+        mean.abs() < 0.08 && (var - 1.0).abs() < 0.1,
+        "mean {mean} var {var}"
+    );
     // sigma_scale 0 gives the mean; randomize_factor touches one factor.
-    assert_eq!(s.random(&RandomOptions { sigma_scale: 0.0, ..opts }), s.prior_mean());
+    assert_eq!(
+        s.random(&RandomOptions {
+            sigma_scale: 0.0,
+            ..opts
+        }),
+        s.prior_mean()
+    );
     let mut c = s.prior_mean();
     c.randomize_factor("expression", &opts).unwrap();
-    assert_eq!(c.factor("identity").unwrap(), s.prior_mean().factor("identity").unwrap());
-    assert_ne!(c.factor("expression").unwrap(), s.prior_mean().factor("expression").unwrap());
+    assert_eq!(
+        c.factor("identity").unwrap(),
+        s.prior_mean().factor("identity").unwrap()
+    );
+    assert_ne!(
+        c.factor("expression").unwrap(),
+        s.prior_mean().factor("expression").unwrap()
+    );
 }
 
 #[test]
@@ -131,9 +197,21 @@ fn clamp_to_k_sigma() {
 #[test]
 fn codes_from_different_models_do_not_mix() {
     let s = space();
-    let other = CodeSpace::new(vec![FactorPrior { name: "identity".into(), mean: vec![0.0; 3], std: vec![1.0; 3] }]).unwrap();
+    let other = CodeSpace::new(vec![FactorPrior {
+        name: "identity".into(),
+        mean: vec![0.0; 3],
+        std: vec![1.0; 3],
+    }])
+    .unwrap();
     let mut a = s.prior_mean();
     assert!(a.replace_factor("identity", &other.prior_mean()).is_err());
     assert!(Codes::interpolate(&a, &other.prior_mean(), 0.5).is_err());
-    assert!(CodeSpace::new(vec![FactorPrior { name: "x".into(), mean: vec![0.0], std: vec![0.0] }]).is_err());
+    assert!(
+        CodeSpace::new(vec![FactorPrior {
+            name: "x".into(),
+            mean: vec![0.0],
+            std: vec![0.0]
+        }])
+        .is_err()
+    );
 }

@@ -32,16 +32,32 @@ fn rust_and_python_give_the_same_vertices() {
     let n = b.vertex_count();
     assert_eq!(doc["vertex_count"].as_u64().unwrap() as usize, n);
     let tolerance = doc["tolerance_mm"].as_f64().unwrap_or(1e-3);
-    let indices: Vec<usize> = doc["vertex_indices"].as_array().unwrap().iter().map(|i| i.as_u64().unwrap() as usize).collect();
+    let indices: Vec<usize> = doc["vertex_indices"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i.as_u64().unwrap() as usize)
+        .collect();
     let space = b.code_space().clone();
     let mut ort_x = vec![0.0f32; 3 * n];
     let mut nat_x = vec![0.0f32; 3 * n];
     let (mut worst_ort, mut worst_native, mut worst_pair) = (0.0f64, 0.0f64, 0.0f32);
     for case in doc["cases"].as_array().unwrap() {
         let name = case["name"].as_str().unwrap_or("?");
-        let codes = space.codes(vec![common::floats(&case["identity"]), common::floats(&case["expression"])]).unwrap();
-        b.decoder_mut().unwrap().decode_into(&codes, &mut ort_x).unwrap();
-        b.native_mut().unwrap().decode_into(&codes, &mut nat_x).unwrap();
+        let codes = space
+            .codes(vec![
+                common::floats(&case["identity"]),
+                common::floats(&case["expression"]),
+            ])
+            .unwrap();
+        b.decoder_mut()
+            .unwrap()
+            .decode_into(&codes, &mut ort_x)
+            .unwrap();
+        b.native_mut()
+            .unwrap()
+            .decode_into(&codes, &mut nat_x)
+            .unwrap();
         worst_pair = worst_pair.max(common::max_abs_diff(&ort_x, &nat_x));
         let (mut e_ort, mut e_nat) = (0.0f64, 0.0f64);
         for (k, &v) in indices.iter().enumerate() {
@@ -54,20 +70,38 @@ fn rust_and_python_give_the_same_vertices() {
         }
         // Whole-mesh checksums (float64 sums of float32 values vs float64 reference).
         let sum: f64 = ort_x.iter().map(|&x| x as f64).sum();
-        let weighted: f64 = ort_x.iter().enumerate().map(|(k, &x)| x as f64 * (k + 1) as f64 / (3 * n) as f64).sum();
+        let weighted: f64 = ort_x
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| x as f64 * (k + 1) as f64 / (3 * n) as f64)
+            .sum();
         let d_sum = (sum - case["checksum_sum"].as_f64().unwrap()).abs();
         let d_w = (weighted - case["checksum_weighted"].as_f64().unwrap()).abs();
-        println!("{name}: ort {e_ort:.2e} mm, native {e_nat:.2e} mm at {} vertices; checksum sum Δ {d_sum:.2e}, weighted Δ {d_w:.2e}", indices.len());
+        println!(
+            "{name}: ort {e_ort:.2e} mm, native {e_nat:.2e} mm at {} vertices; checksum sum Δ {d_sum:.2e}, weighted Δ {d_w:.2e}",
+            indices.len()
+        );
         // A sum over 3n values: allow the per-value tolerance times sqrt(3n).
         let sum_tol = tolerance * (3.0 * n as f64).sqrt();
-        assert!(d_sum < sum_tol && d_w < sum_tol, "{name}: checksums differ ({d_sum}, {d_w})");
+        assert!(
+            d_sum < sum_tol && d_w < sum_tol,
+            "{name}: checksums differ ({d_sum}, {d_w})"
+        );
         worst_ort = worst_ort.max(e_ort);
         worst_native = worst_native.max(e_nat);
     }
-    println!("ict-mae: max |ort − python| {worst_ort:.3e} mm, |native − python| {worst_native:.3e} mm, |ort − native| {worst_pair:.3e} mm");
+    println!(
+        "ict-mae: max |ort − python| {worst_ort:.3e} mm, |native − python| {worst_native:.3e} mm, |ort − native| {worst_pair:.3e} mm"
+    );
     assert!(worst_ort < tolerance, "ort vs python {worst_ort} mm");
-    assert!(worst_native < tolerance, "native vs python {worst_native} mm");
-    assert!((worst_pair as f64) < tolerance, "ort vs native {worst_pair} mm");
+    assert!(
+        worst_native < tolerance,
+        "native vs python {worst_native} mm"
+    );
+    assert!(
+        (worst_pair as f64) < tolerance,
+        "ort vs native {worst_pair} mm"
+    );
 }
 
 #[test]
@@ -78,25 +112,40 @@ fn ict_mae_presets_and_encoder_run() {
     let spec = b.heightmap_spec().expect("ict-mae has a heightmap spec");
     let space = b.code_space().clone();
     let mut codes = b.mean_codes();
-    if let Some(p) = b.presets().iter().find(|p| p.factor == "expression").cloned() {
+    if let Some(p) = b
+        .presets()
+        .iter()
+        .find(|p| p.factor == "expression")
+        .cloned()
+    {
         codes.apply_preset(&p, 1.0).unwrap();
     }
     let mut x = vec![0.0f32; 3 * n];
     b.decode_into(&codes, &mut x).unwrap();
-    let positions: Vec<glam::Vec3> = x.chunks_exact(3).map(|p| glam::Vec3::new(p[0], p[1], p[2])).collect();
+    let positions: Vec<glam::Vec3> = x
+        .chunks_exact(3)
+        .map(|p| glam::Vec3::new(p[0], p[1], p[2]))
+        .collect();
     let mut hm = vec![0.0f32; spec.pixel_count()];
     render_heightmap(&positions, &b.template().triangles, &spec, &mut hm).unwrap();
     let covered = hm.iter().filter(|&&v| v > 0.0).count() as f64 / hm.len() as f64;
     let Some(encoder) = b.encoder_mut() else {
-        println!("ict-mae has no encoder; heightmap covered {:.1}%", 100.0 * covered);
+        println!(
+            "ict-mae has no encoder; heightmap covered {:.1}%",
+            100.0 * covered
+        );
         return;
     };
     let encoded = encoder.encode(&hm, &space).unwrap();
     let mut y = vec![0.0f32; 3 * n];
     b.decode_into(&encoded, &mut y).unwrap();
-    let err: Vec<f32> = x.chunks_exact(3).zip(y.chunks_exact(3)).map(|(a, b)| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    }).collect();
+    let err: Vec<f32> = x
+        .chunks_exact(3)
+        .zip(y.chunks_exact(3))
+        .map(|(a, b)| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
+        .collect();
     let mut sorted = err.clone();
     sorted.sort_by(f32::total_cmp);
     println!(
@@ -106,5 +155,8 @@ fn ict_mae_presets_and_encoder_run() {
         sorted[sorted.len() - 1]
     );
     assert!(covered > 0.1);
-    assert!(sorted[sorted.len() / 2] < 10.0, "the encoder should land near the face");
+    assert!(
+        sorted[sorted.len() / 2] < 10.0,
+        "the encoder should land near the face"
+    );
 }

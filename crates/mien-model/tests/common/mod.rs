@@ -17,21 +17,35 @@ pub fn repo_root() -> PathBuf {
 
 /// The committed tiny synthetic bundle.
 pub fn tiny_bundle() -> PathBuf {
-    crate_dir().join("tests").join("fixtures").join("tiny-bundle")
+    crate_dir()
+        .join("tests")
+        .join("fixtures")
+        .join("tiny-bundle")
 }
 
 /// numpy reference values for the tiny bundle.
 pub fn tiny_reference() -> serde_json::Value {
-    let path = crate_dir().join("tests").join("fixtures").join("tiny-reference.json");
+    let path = crate_dir()
+        .join("tests")
+        .join("fixtures")
+        .join("tiny-reference.json");
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 pub fn floats(v: &serde_json::Value) -> Vec<f32> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() as f32)
+        .collect()
 }
 
 pub fn floats64(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 /// A fresh copy of the tiny bundle in a temporary folder named after `name`.
@@ -49,7 +63,8 @@ pub fn copy_tiny_bundle(name: &str) -> PathBuf {
 /// Rewrites `dir/manifest.json` through `edit` (as a JSON value).
 pub fn edit_manifest(dir: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
     let path = dir.join("manifest.json");
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     edit(&mut v);
     std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
 }
@@ -65,5 +80,8 @@ pub fn patch_manifest_text(dir: &Path, from: &str, to: &str) {
 
 pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
