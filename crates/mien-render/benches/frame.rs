@@ -1,6 +1,7 @@
 //! Frame time of a ~10k-vertex face at 1280×800 with 4× MSAA on the headless adapter
 //! (lavapipe in CI): render + submit + wait (`device.poll(wait)`), the same with a
-//! slider update (`update_positions`) first, and the same with readback to an image.
+//! slider update (`update_positions`) first, the same with readback to an image, plus
+//! two reference points (no MSAA; an empty frame).
 //!
 //! Run: `cargo bench -p mien-render --bench frame -- --warm-up-time 1 --measurement-time 5`
 
@@ -104,6 +105,34 @@ fn frame(c: &mut Criterion) {
             std::hint::black_box(
                 read_target_to_image(&ctx.device, &ctx.queue, &target).expect("readback"),
             );
+        })
+    });
+    // Reference points: the same frame without MSAA, and an empty frame (clear +
+    // resolve only) to separate fixed per-frame cost from shading.
+    let options_1x = RendererOptions {
+        sample_count: 1,
+        ..RendererOptions::default()
+    };
+    let mut renderer_1x = Renderer::new(&ctx.device, &options_1x).expect("renderer 1x");
+    renderer_1x
+        .set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let target_1x = RenderTarget::new(&ctx.device, WIDTH, HEIGHT, &options_1x);
+    group.bench_function("render_submit_wait_msaa1", |b| {
+        b.iter(|| {
+            let s = renderer_1x
+                .try_render(&ctx.device, &ctx.queue, &target_1x, &camera, &style)
+                .expect("render");
+            wait(&ctx, s);
+        })
+    });
+    let mut empty = Renderer::new(&ctx.device, &options).expect("renderer");
+    group.bench_function("empty_frame_submit_wait", |b| {
+        b.iter(|| {
+            let s = empty
+                .try_render(&ctx.device, &ctx.queue, &target, &camera, &style)
+                .expect("render");
+            wait(&ctx, s);
         })
     });
     group.finish();

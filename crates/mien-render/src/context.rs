@@ -54,12 +54,8 @@ impl GpuContext {
                 })
                 .await
                 .map_err(|second| {
-                    let (first, second) = (first.to_string(), second.to_string());
-                    RenderError::NoAdapter(if first == second {
-                        first
-                    } else {
-                        format!("{first}; software fallback: {second}")
-                    })
+                    log::warn!("no GPU adapter: {first}; software fallback: {second}");
+                    RenderError::NoAdapter
                 })?,
         };
 

@@ -7,12 +7,12 @@
 /// Everything that can go wrong while setting up the GPU, uploading data or reading back.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    /// No GPU adapter (Vulkan, Metal, DX12) was found; on Linux CI install Mesa lavapipe
-    /// (`mesa-vulkan-drivers`).
+    /// No GPU adapter (Vulkan, Metal, DX12) was found, not even a software one; on Linux
+    /// install Mesa lavapipe (`mesa-vulkan-drivers`). wgpu's reasons are logged at `warn`.
     #[error(
-        "no GPU adapter found ({0}); on Linux install Mesa lavapipe (package mesa-vulkan-drivers) or set WGPU_BACKEND"
+        "no GPU adapter found (Vulkan, Metal or DX12); on Linux install Mesa lavapipe (package mesa-vulkan-drivers), or choose a backend with WGPU_BACKEND"
     )]
-    NoAdapter(String),
+    NoAdapter,
     /// The adapter refused to create a device.
     #[error("cannot create a GPU device: {0}")]
     RequestDevice(#[from] wgpu::RequestDeviceError),
