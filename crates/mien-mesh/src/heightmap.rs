@@ -43,14 +43,16 @@ pub struct HeightmapSpec {
 }
 
 impl Default for HeightmapSpec {
-    /// The ICT multilinear autoencoder's window (docs/bundle-format.md example).
+    /// The window of the shipped ICT bundle (`assets/models/ict-mae`, the training side's
+    /// `DEFAULT_HEIGHTMAP_SPEC`). A bundle's own spec is in its manifest and wins
+    /// (`mien_model::Bundle::heightmap_spec`).
     fn default() -> Self {
         HeightmapSpec {
             resolution: 128,
-            center_mm: [0.0, 0.0],
-            extent_mm: 220.0,
-            z_near_mm: 130.0,
-            z_far_mm: -20.0,
+            center_mm: [0.0, -21.0],
+            extent_mm: 315.0,
+            z_near_mm: 79.0,
+            z_far_mm: -117.0,
         }
     }
 }

@@ -171,6 +171,16 @@ fn native_only_mode_needs_no_onnx_runtime_sessions() {
 }
 
 #[test]
+fn bundle_and_evaluators_are_send() {
+    fn send<T: Send>() {}
+    send::<Bundle>();
+    send::<mien_model::Decoder>();
+    send::<mien_model::Encoder>();
+    send::<mien_model::NativeMultilinear>();
+    send::<mien_model::Codes>();
+}
+
+#[test]
 fn decoder_moves_to_a_worker_thread() {
     let mut b = Bundle::open(tiny_bundle()).unwrap();
     let codes = b.mean_codes();
