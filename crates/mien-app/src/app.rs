@@ -13,7 +13,7 @@ use anyhow::{Context as _, anyhow, bail};
 use eframe::wgpu;
 use egui::{Color32, CornerRadius, Key, KeyboardShortcut, Modifiers, RichText, Stroke, Vec2};
 
-use crate::cli::CliOptions;
+use crate::cli::{CliOptions, PresetArg};
 use crate::commands::{Command, Editor, Effect};
 use crate::document::{Document, MeshEntry, MeshSource, Slot, UnitSetting};
 use crate::loader::Loader;
@@ -203,6 +203,10 @@ pub struct MienApp {
     model_shown: u64,
     /// Model panel state.
     model_ui: ModelUi,
+    /// `--preset`, applied once the model opens.
+    start_preset: Option<PresetArg>,
+    /// Newest generation put on the GPU, and the frame it was put there.
+    model_applied: (u64, u64),
 }
 
 /// State of the Model panel widgets (not part of the document).
@@ -276,6 +280,8 @@ impl MienApp {
             model_positions: None,
             model_shown: 0,
             model_ui: ModelUi::default(),
+            start_preset: options.cli.preset.clone(),
+            model_applied: (0, 0),
             screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
                 out,
                 started: Instant::now(),
@@ -355,6 +361,9 @@ impl MienApp {
                         self.editor.document.primary = Some(entry);
                         self.run_effects(ctx, vec![Effect::MeshChanged(Slot::Primary)]);
                     }
+                    if let Some(arg) = self.start_preset.take() {
+                        self.apply_start_preset(ctx, &arg);
+                    }
                 }
                 ModelEvent::OpenFailed(e) => {
                     self.model_pending = false;
@@ -376,6 +385,8 @@ impl MienApp {
                 }
                 ModelEvent::DecodeFailed { generation, error } => {
                     log::error!("model evaluation {generation} failed: {error:#}");
+                    // The face stays; nothing more will come for this request.
+                    self.model_applied = (generation, self.frames);
                     if generation == latest {
                         self.editor
                             .report_error(&error.context("Could not evaluate the model"));
@@ -383,6 +394,76 @@ impl MienApp {
                 }
             }
         }
+    }
+
+    /// Applies `--preset` (an undoable step like the panel's presets).
+    fn apply_start_preset(&mut self, ctx: &egui::Context, arg: &PresetArg) {
+        let Some(model) = &self.editor.model else {
+            return;
+        };
+        let result = model
+            .info
+            .presets
+            .iter()
+            .find(|p| p.name == arg.name)
+            .ok_or_else(|| {
+                let known: Vec<&str> = model.info.presets.iter().map(|p| p.name.as_str()).collect();
+                anyhow!(
+                    "unknown preset {:?}; the model has: {}",
+                    arg.name,
+                    known.join(", ")
+                )
+            })
+            .and_then(|preset| {
+                let mut codes = model.codes.clone();
+                codes.apply_preset(preset, arg.intensity)?;
+                Ok(codes)
+            });
+        match result {
+            Ok(codes) => {
+                if model
+                    .info
+                    .presets
+                    .iter()
+                    .any(|p| p.name == arg.name && p.group == "emotion")
+                {
+                    self.model_ui.preset = Some(arg.name.clone());
+                    self.model_ui.intensity = arg.intensity;
+                }
+                self.command(
+                    ctx,
+                    Command::SetCodes {
+                        codes,
+                        label: format!("{} {:.0} %", arg.name, arg.intensity * 100.0),
+                        merge: None,
+                    },
+                );
+            }
+            Err(e) => {
+                let e = e.context("Could not apply --preset");
+                log::error!("{e:#}");
+                if let Some(job) = &mut self.screenshot
+                    && !job.done
+                {
+                    finish_screenshot(ctx, job, Err(anyhow!("{e:#}")));
+                }
+                self.editor.report_error(&e);
+            }
+        }
+    }
+
+    /// Whether every requested model evaluation is on screen (for `--screenshot`).
+    fn model_settled(&self) -> bool {
+        let Some(worker) = &self.model_worker else {
+            return true;
+        };
+        if self.model_pending {
+            return false;
+        }
+        let latest = worker.latest_generation();
+        latest == 0
+            || (self.model_applied.0 == latest
+                && self.frames >= self.model_applied.1 + u64::from(SCREENSHOT_SETTLE_FRAMES))
     }
 
     /// Puts decoded positions on the GPU (fast path) once the model entry is uploaded.
@@ -394,17 +475,24 @@ impl MienApp {
         ) else {
             return;
         };
-        let Some((_, positions, normals)) = &self.model_positions else {
+        let Some((generation, positions, normals)) = &self.model_positions else {
             return;
         };
         if !self.editor.primary_is_model() {
+            // Nothing to show them on (another mesh is in the viewport).
+            self.model_applied = (*generation, self.frames);
             self.model_positions = None;
             return;
         }
         match viewport.update_primary_positions(rs, model.entry_id, positions, normals) {
-            Ok(true) => self.model_positions = None,
+            Ok(true) => {
+                self.model_applied = (*generation, self.frames);
+                self.model_positions = None;
+            }
             Ok(false) => ctx.request_repaint(),
             Err(e) => {
+                log::error!("{e:#}");
+                self.model_applied = (*generation, self.frames);
                 self.model_positions = None;
                 self.editor.report_error(&e);
             }
@@ -954,14 +1042,18 @@ impl MienApp {
                     let prior = factor.mean.iter().zip(&factor.std);
                     for (k, (&value, (&m, &s))) in values.iter().zip(prior).take(shown).enumerate()
                     {
-                        let mut z = (value - m) / s;
+                        let z_before = (value - m) / s;
+                        let mut z = z_before;
+                        // Values outside the range (presets, random samples) stay as they
+                        // are until the user moves the slider.
                         let response = ui.add(
                             egui::Slider::new(&mut z, -sigma..=sigma)
+                                .clamping(egui::SliderClamping::Edits)
                                 .text(format!("{name} {k}"))
                                 .suffix(" σ")
                                 .fixed_decimals(2),
                         );
-                        if response.changed() {
+                        if response.changed() && z != z_before {
                             let mut c = codes.clone();
                             match c.set_component(name, k, m + z * s) {
                                 Ok(()) => commands.push(Command::SetCodes {
@@ -1011,6 +1103,7 @@ impl MienApp {
             let mut intensity = self.model_ui.intensity;
             let response = ui.add(
                 egui::Slider::new(&mut intensity, 0.0..=1.5)
+                    .clamping(egui::SliderClamping::Edits)
                     .text("intensity")
                     .fixed_decimals(2),
             );
@@ -1018,7 +1111,7 @@ impl MienApp {
                 end_merge = true;
             }
             let preset_changed = chosen != self.model_ui.preset;
-            let intensity_changed = response.changed();
+            let intensity_changed = response.changed() && intensity != self.model_ui.intensity;
             self.model_ui.preset = chosen;
             self.model_ui.intensity = intensity;
             if (preset_changed || intensity_changed)
@@ -1281,6 +1374,7 @@ impl MienApp {
     // Screenshot mode
 
     fn drive_screenshot(&mut self, ctx: &egui::Context) {
+        let model_settled = self.model_settled();
         let Some(job) = &mut self.screenshot else {
             return;
         };
@@ -1313,7 +1407,7 @@ impl MienApp {
             return;
         }
         let ready = !self.editor.is_loading()
-            && !self.model_pending
+            && model_settled
             && self.editor.document.primary.as_ref().is_some_and(|entry| {
                 self.viewport
                     .as_ref()

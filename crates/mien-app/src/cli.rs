@@ -1,6 +1,6 @@
 //! Command-line parsing for the `mien` binary.
 //!
-//! `mien [PATH] [--units auto|m|cm|mm] [--screenshot OUT.png] [--size WxH]`
+//! `mien [PATH] [--units auto|m|cm|mm] [--preset NAME[:INTENSITY]] [--screenshot OUT.png] [--size WxH]`
 //!
 //! Parsed by hand (no clap): the grammar is tiny and this keeps the binary lean.
 
@@ -19,10 +19,13 @@ USAGE:
     mien [PATH] [OPTIONS]
 
 ARGS:
-    PATH                  mesh to open (OBJ, PLY, GLB or GLTF); without it a default face is shown
+    PATH                  mesh to open (OBJ, PLY, GLB or GLTF); without it the default face model
+                          (assets/models/ict-mae) is shown
 
 OPTIONS:
     --units <UNIT>        length unit of the file: auto (default), m, cm or mm
+    --preset <NAME[:T]>   apply a preset of the default model at intensity T (default 1),
+                          e.g. happiness:0.8
     --screenshot <OUT>    open the window, wait for the mesh to draw, save the window as PNG and exit
     --size <WxH>          window size in logical pixels, e.g. 1280x800
     -h, --help            print this help
@@ -78,6 +81,43 @@ pub struct CliOptions {
     pub screenshot: Option<PathBuf>,
     /// Initial window size; `None` uses [`WindowSize::default`].
     pub size: Option<WindowSize>,
+    /// A model preset to apply once the default model is open.
+    pub preset: Option<PresetArg>,
+}
+
+/// `--preset NAME[:INTENSITY]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PresetArg {
+    pub name: String,
+    pub intensity: f32,
+}
+
+impl std::str::FromStr for PresetArg {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (name, intensity) = match s.split_once(':') {
+            Some((n, t)) => {
+                let t: f32 = t
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("invalid intensity {t:?} in --preset {s:?}"))?;
+                (n, t)
+            }
+            None => (s, 1.0),
+        };
+        let name = name.trim();
+        if name.is_empty() {
+            bail!("--preset needs a preset name, e.g. happiness or happiness:0.8");
+        }
+        if !intensity.is_finite() || intensity.abs() > 10.0 {
+            bail!("--preset {s}: the intensity must be a number between -10 and 10");
+        }
+        Ok(Self {
+            name: name.to_owned(),
+            intensity,
+        })
+    }
 }
 
 /// What the command line asks for.
@@ -129,6 +169,10 @@ where
                 })?;
             }
             "--screenshot" => options.screenshot = Some(PathBuf::from(value("--screenshot")?)),
+            "--preset" => {
+                let v = value("--preset")?;
+                options.preset = Some(v.to_string_lossy().parse()?);
+            }
             "--size" => {
                 let v = value("--size")?;
                 options.size = Some(v.to_string_lossy().parse()?);

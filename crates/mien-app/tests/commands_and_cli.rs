@@ -470,3 +470,31 @@ fn set_units_while_loading_reloads_with_new_units() {
     assert!(editor.can_undo());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn cli_preset() {
+    use mien_app::cli::PresetArg;
+    let o = run_options(&["--preset", "happiness"]);
+    assert_eq!(
+        o.preset,
+        Some(PresetArg {
+            name: "happiness".into(),
+            intensity: 1.0
+        })
+    );
+    let o = run_options(&["--preset=surprise:0.5"]);
+    assert_eq!(
+        o.preset,
+        Some(PresetArg {
+            name: "surprise".into(),
+            intensity: 0.5
+        })
+    );
+    for bad in [
+        &["--preset", "x:abc"][..],
+        &["--preset", ":1"],
+        &["--preset", "x:NaN"],
+    ] {
+        assert!(parse_args(bad.iter().copied()).is_err(), "{bad:?}");
+    }
+}

@@ -149,8 +149,13 @@ struct Run {
 
 /// Runs `mien MESH --screenshot PNG --size WxH` on the given X display.
 fn run_mien(display: &str, mesh: &Path, png: &Path, timeout: Duration) -> Run {
+    run_mien_args(display, &[mesh.as_os_str()], png, timeout)
+}
+
+/// Runs `mien ARGS… --screenshot PNG --size WxH` on the given X display.
+fn run_mien_args(display: &str, args: &[&std::ffi::OsStr], png: &Path, timeout: Duration) -> Run {
     let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
-        .arg(mesh)
+        .args(args)
         .arg("--screenshot")
         .arg(png)
         .arg("--size")
@@ -195,12 +200,22 @@ fn run_mien(display: &str, mesh: &Path, png: &Path, timeout: Duration) -> Run {
 
 /// Runs the binary and checks the screenshot shows a lit mesh in the viewport.
 fn screenshot_shows_mesh(display: &str, mesh: &Path, png: &Path, timeout: Duration) {
+    screenshot_shows_mesh_args(display, &[mesh.as_os_str()], png, timeout);
+}
+
+/// [`screenshot_shows_mesh`] with any arguments before `--screenshot`.
+fn screenshot_shows_mesh_args(
+    display: &str,
+    args: &[&std::ffi::OsStr],
+    png: &Path,
+    timeout: Duration,
+) {
     let _ = std::fs::remove_file(png);
     let Run {
         status,
         stdout,
         stderr,
-    } = run_mien(display, mesh, png, timeout);
+    } = run_mien_args(display, args, png, timeout);
     assert!(
         status.success(),
         "mien --screenshot failed with {status}\nstdout:\n{stdout}\nstderr:\n{stderr}"
@@ -298,6 +313,42 @@ fn window_draws_mesh_and_saves_screenshot() {
         Duration::from_secs(120),
     );
     drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without a PATH the default model (assets/models/ict-mae) opens; `--preset` goes
+/// through the model worker and the in-place position update before the screenshot.
+#[test]
+fn default_model_with_a_preset_draws() {
+    let Some(xvfb) = xvfb_or_skip("default_model_with_a_preset_draws") else {
+        return;
+    };
+    let dir = test_dir("model");
+    let server = start_xvfb(&xvfb);
+    let args = [
+        std::ffi::OsStr::new("--preset"),
+        std::ffi::OsStr::new("surprise"),
+    ];
+    screenshot_shows_mesh_args(
+        &server.display,
+        &args,
+        &dir.join("shot.png"),
+        Duration::from_secs(120),
+    );
+    // An unknown preset fails the run and names the preset.
+    let png = dir.join("bad.png");
+    let bad = [
+        std::ffi::OsStr::new("--preset"),
+        std::ffi::OsStr::new("no_such_preset"),
+    ];
+    let run = run_mien_args(&server.display, &bad, &png, Duration::from_secs(120));
+    drop(server);
+    assert!(!run.status.success(), "an unknown preset must fail the run");
+    assert!(
+        run.stderr.contains("unknown preset \"no_such_preset\""),
+        "stderr names the preset:\n{}",
+        run.stderr
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
