@@ -30,6 +30,10 @@ OPTIONS:
     --size <WxH>          window size in logical pixels, e.g. 1280x800
     -h, --help            print this help
     -V, --version         print the version
+
+ENVIRONMENT:
+    MIEN_DEFAULT_MODEL    model bundle folder to open instead of assets/models/ict-mae
+    ORT_DYLIB_PATH        ONNX Runtime library to load (default: third_party/onnxruntime/lib)
 ";
 
 /// A window size in logical pixels, as given by `--size WxH`.

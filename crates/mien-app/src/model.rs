@@ -42,10 +42,17 @@ impl Default for ModelOptions {
     }
 }
 
-/// Finds the default bundle: next to the executable, walking up from it, from
-/// `CARGO_MANIFEST_DIR` and from the current directory (the first folder holding
-/// `assets/models/ict-mae/manifest.json`).
+/// Environment variable naming another bundle folder to open instead of the default.
+pub const MODEL_DIR_VAR: &str = "MIEN_DEFAULT_MODEL";
+
+/// Finds the default bundle: `$MIEN_DEFAULT_MODEL` if set (returned as is, so a wrong
+/// folder gives a clear error when opened); else next to the executable, walking up
+/// from it, from `CARGO_MANIFEST_DIR` and from the current directory (the first folder
+/// holding `assets/models/ict-mae/manifest.json`).
 pub fn find_default_bundle() -> Option<PathBuf> {
+    if let Some(dir) = std::env::var_os(MODEL_DIR_VAR).filter(|d| !d.is_empty()) {
+        return Some(PathBuf::from(dir));
+    }
     let exe_dir = std::env::current_exe()
         .ok()
         .and_then(|e| e.parent().map(Path::to_path_buf));

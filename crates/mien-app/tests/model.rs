@@ -174,3 +174,23 @@ fn worker_decodes_the_mean_face_of_the_default_bundle() {
         .fold(0.0_f32, f32::max);
     assert!(max_diff < 1e-3, "mean face differs by {max_diff} mm");
 }
+
+#[test]
+fn worker_reports_a_broken_bundle() {
+    let dir = std::env::temp_dir().join(format!("mien-app-broken-bundle-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    std::fs::write(dir.join("manifest.json"), "{ not json").expect("write");
+    let options = ModelOptions {
+        onnx_runtime: false,
+        ..ModelOptions::default()
+    };
+    let worker = ModelWorker::spawn(dir.clone(), options, || {}).expect("spawn");
+    match worker.wait(Duration::from_secs(60)).expect("event") {
+        ModelEvent::OpenFailed(e) => {
+            let text = format!("{e:#}");
+            assert!(text.contains("manifest.json"), "names the file: {text}");
+        }
+        other => panic!("expected OpenFailed, got {other:?}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
