@@ -487,7 +487,11 @@ impl MienApp {
         match viewport.update_primary_positions(rs, model.entry_id, positions, normals) {
             Ok(true) => {
                 self.model_applied = (*generation, self.frames);
-                self.model_positions = None;
+                if let (Some((_, p, n)), Some(worker)) =
+                    (self.model_positions.take(), &self.model_worker)
+                {
+                    worker.recycle(p, n);
+                }
             }
             Ok(false) => ctx.request_repaint(),
             Err(e) => {

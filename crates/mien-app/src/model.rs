@@ -125,6 +125,8 @@ struct DecodeRequest {
 #[derive(Debug)]
 pub struct ModelWorker {
     requests: Sender<DecodeRequest>,
+    /// Position/normal vectors the UI is done with, reused for the next results.
+    recycle: Sender<(Vec<Vec3>, Vec<Vec3>)>,
     events: Receiver<ModelEvent>,
     next_generation: u64,
 }
@@ -147,12 +149,21 @@ impl ModelWorker {
     ) -> anyhow::Result<Self> {
         let (req_tx, req_rx) = channel::<DecodeRequest>();
         let (ev_tx, ev_rx) = channel::<ModelEvent>();
+        let (recycle_tx, recycle_rx) = channel();
         std::thread::Builder::new()
             .name("mien-model".to_owned())
-            .spawn(move || worker_main(&dir, &options, &req_rx, &ev_tx, &repaint))
+            .spawn(move || {
+                let channels = WorkerChannels {
+                    requests: req_rx,
+                    events: ev_tx,
+                    recycle: recycle_rx,
+                };
+                worker_main(&dir, &options, &channels, &repaint);
+            })
             .context("could not start the model worker thread")?;
         Ok(Self {
             requests: req_tx,
+            recycle: recycle_tx,
             events: ev_rx,
             next_generation: 0,
         })
@@ -166,6 +177,13 @@ impl ModelWorker {
             .send(DecodeRequest { generation, codes })
             .map_err(|_| anyhow!("the model worker has stopped"))?;
         Ok(generation)
+    }
+
+    /// Hands back the vectors of a [`ModelEvent::Decoded`] once they are on the GPU, so
+    /// the worker reuses them instead of allocating.
+    pub fn recycle(&self, positions: Vec<Vec3>, normals: Vec<Vec3>) {
+        // A stopped worker needs nothing back.
+        let _ = self.recycle.send((positions, normals));
     }
 
     /// The generation of the newest request.
@@ -188,13 +206,18 @@ impl ModelWorker {
     }
 }
 
-fn worker_main(
-    dir: &Path,
-    options: &ModelOptions,
-    requests: &Receiver<DecodeRequest>,
-    events: &Sender<ModelEvent>,
-    repaint: &dyn Fn(),
-) {
+struct WorkerChannels {
+    requests: Receiver<DecodeRequest>,
+    events: Sender<ModelEvent>,
+    recycle: Receiver<(Vec<Vec3>, Vec<Vec3>)>,
+}
+
+fn worker_main(dir: &Path, options: &ModelOptions, channels: &WorkerChannels, repaint: &dyn Fn()) {
+    let WorkerChannels {
+        requests,
+        events,
+        recycle,
+    } = channels;
     let send = |e: ModelEvent| {
         let ok = events.send(e).is_ok();
         repaint();
@@ -223,7 +246,8 @@ fn worker_main(
             }
         }
         let generation = request.generation;
-        let event = match decode(&mut bundle, &request.codes, &mut buffer, &triangles) {
+        let spare = recycle.try_iter().last().unwrap_or_default();
+        let event = match decode_with(&mut bundle, &request.codes, &mut buffer, &triangles, spare) {
             Ok((positions, normals)) => ModelEvent::Decoded {
                 generation,
                 positions,
@@ -295,6 +319,17 @@ fn decode(
     buffer: &mut [f32],
     triangles: &[[u32; 3]],
 ) -> anyhow::Result<(Vec<Vec3>, Vec<Vec3>)> {
+    decode_with(bundle, codes, buffer, triangles, (Vec::new(), Vec::new()))
+}
+
+/// [`decode`] into the given vectors (reused when they have the capacity).
+fn decode_with(
+    bundle: &mut Bundle,
+    codes: &Codes,
+    buffer: &mut [f32],
+    triangles: &[[u32; 3]],
+    (mut positions, mut normals): (Vec<Vec3>, Vec<Vec3>),
+) -> anyhow::Result<(Vec<Vec3>, Vec<Vec3>)> {
     if let Some((f, v)) = codes
         .values()
         .iter()
@@ -312,11 +347,10 @@ fn decode(
             k / 3
         );
     }
-    let positions: Vec<Vec3> = buffer
-        .chunks_exact(3)
-        .map(|c| Vec3::new(c[0], c[1], c[2]))
-        .collect();
-    let mut normals = vec![Vec3::ZERO; positions.len()];
+    positions.clear();
+    positions.extend(buffer.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
+    normals.clear();
+    normals.resize(positions.len(), Vec3::ZERO);
     mien_mesh::compute_vertex_normals(&positions, triangles, &mut normals)
         .context("could not compute normals of the decoded face")?;
     Ok((positions, normals))

@@ -173,6 +173,35 @@ fn worker_decodes_the_mean_face_of_the_default_bundle() {
         .map(|(a, b)| (*a - *b).length())
         .fold(0.0_f32, f32::max);
     assert!(max_diff < 1e-3, "mean face differs by {max_diff} mm");
+
+    // Handed-back vectors are reused for the next result.
+    let capacity_ptr = positions.as_ptr();
+    worker.recycle(positions, normals);
+    let mut smile = info.space.prior_mean();
+    let happy = info
+        .presets
+        .iter()
+        .find(|p| p.name == "happiness")
+        .expect("happiness preset");
+    smile.apply_preset(happy, 1.0).expect("preset");
+    let generation = worker.request(smile).expect("request");
+    match worker.wait(timeout).expect("decode event") {
+        ModelEvent::Decoded {
+            generation: g,
+            positions: p,
+            ..
+        } => {
+            assert_eq!(g, generation);
+            assert_eq!(p.as_ptr(), capacity_ptr, "recycled buffer reused");
+            let moved = p
+                .iter()
+                .zip(&entry.mesh.positions)
+                .map(|(a, b)| (*a - *b).length())
+                .fold(0.0_f32, f32::max);
+            assert!(moved > 1.0, "a smile moves vertices (max {moved} mm)");
+        }
+        other => panic!("unexpected event {other:?}"),
+    }
 }
 
 #[test]
