@@ -73,7 +73,17 @@ fn benches(c: &mut Criterion) {
     let dir = bundle_dir();
     let mut bundle = open(&dir, 1);
     let n = bundle.vertex_count();
-    let native = bundle.native().map(|m| (m.rank(), m.dims()));
+    let native = bundle.native().map(|m| {
+        (
+            m.rank(),
+            m.dims(),
+            if m.has_compact_basis() {
+                "f16 basis"
+            } else {
+                "f32 basis"
+            },
+        )
+    });
     eprintln!(
         "bundle {} ({}): {n} vertices, factors {:?}, native {:?}",
         bundle.manifest().id,
@@ -127,31 +137,6 @@ fn benches(c: &mut Criterion) {
                 black_box(&out);
             })
         });
-    }
-    for threads in [2usize, 0] {
-        let mut other = open(&dir, threads);
-        if let Some(decoder) = other.decoder_mut() {
-            let name = if threads == 0 {
-                "ort_intra_default".to_string()
-            } else {
-                format!("ort_intra{threads}")
-            };
-            per_call(&format!("codes_to_vertices/{name}"), calls, || {
-                k = (k + 1) % codes.len();
-                decoder
-                    .decode_into(&codes[k], &mut out)
-                    .unwrap_or_else(|e| panic!("{e}"));
-            });
-            group.bench_function(name, |b| {
-                b.iter(|| {
-                    k = (k + 1) % codes.len();
-                    decoder
-                        .decode_into(black_box(&codes[k]), &mut out)
-                        .unwrap_or_else(|e| panic!("{e}"));
-                    black_box(&out);
-                })
-            });
-        }
     }
     if let Some(native) = bundle.native_mut() {
         group.bench_function("native", |b| {
@@ -213,6 +198,35 @@ fn benches(c: &mut Criterion) {
         }
         group.finish();
     }
+    // Multi-threaded sessions last: their thread pools must not disturb the figures above.
+    let mut group = c.benchmark_group("codes_to_vertices");
+    let mut k = 0usize;
+    for threads in [2usize, 0] {
+        let mut other = open(&dir, threads);
+        if let Some(decoder) = other.decoder_mut() {
+            let name = if threads == 0 {
+                "ort_intra_default".to_string()
+            } else {
+                format!("ort_intra{threads}")
+            };
+            per_call(&format!("codes_to_vertices/{name}"), calls, || {
+                k = (k + 1) % codes.len();
+                decoder
+                    .decode_into(&codes[k], &mut out)
+                    .unwrap_or_else(|e| panic!("{e}"));
+            });
+            group.bench_function(name, |b| {
+                b.iter(|| {
+                    k = (k + 1) % codes.len();
+                    decoder
+                        .decode_into(black_box(&codes[k]), &mut out)
+                        .unwrap_or_else(|e| panic!("{e}"));
+                    black_box(&out);
+                })
+            });
+        }
+    }
+    group.finish();
 }
 
 fn config() -> Criterion {

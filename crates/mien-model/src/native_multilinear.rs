@@ -15,6 +15,12 @@
 //! model). The product uses AVX2 + FMA when the CPU has them (detected at run time) and a
 //! portable kernel otherwise. No allocation after construction.
 //!
+//! Compact basis ([`NativeOptions::compact_basis`], on by default): when every value of U
+//! is exactly a float16 (the exporter rounds the weights to fp16) and the CPU has F16C,
+//! U is kept as float16 bit patterns and widened in registers. The values, the order of
+//! operations and so the results are the same as with the float32 basis, bit for bit;
+//! memory and bytes read per decode are halved.
+//!
 //! It is the reference that the ONNX decoder is checked against, and a fallback for
 //! bundles whose decoder is multilinear when ONNX Runtime is unavailable.
 
@@ -22,7 +28,30 @@ use std::path::Path;
 
 use crate::ModelError;
 use crate::codes::Codes;
+use crate::half::{f16_to_f32, f32_to_f16_exact};
 use crate::manifest::{Manifest, NativeSpec, TensorLocation};
+
+/// Options of [`NativeMultilinear::new_with`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NativeOptions {
+    /// Store U as float16 when that is exact and the CPU can widen it (default true).
+    pub compact_basis: bool,
+}
+
+impl Default for NativeOptions {
+    fn default() -> Self {
+        NativeOptions {
+            compact_basis: true,
+        }
+    }
+}
+
+/// U, `[3 n, r]` row-major, as float32 or as exact float16 bit patterns.
+#[derive(Debug, Clone)]
+enum Basis {
+    F32(Vec<f32>),
+    F16(Vec<u16>),
+}
 
 /// The tensors of a multilinear decoder and a scratch vector.
 #[derive(Debug, Clone)]
@@ -31,7 +60,7 @@ pub struct NativeMultilinear {
     rank: usize,
     dims: [usize; 2],
     mean: Vec<f32>,
-    basis: Vec<f32>,
+    basis: Basis,
     core: Vec<f32>,
     /// `t`, `[rank]`.
     scratch: Vec<f32>,
@@ -49,6 +78,18 @@ impl NativeMultilinear {
         core: Vec<f32>,
         rank: usize,
         dims: [usize; 2],
+    ) -> Result<Self, ModelError> {
+        Self::new_with(mean, basis, core, rank, dims, &NativeOptions::default())
+    }
+
+    /// [`NativeMultilinear::new`] with options.
+    pub fn new_with(
+        mean: Vec<f32>,
+        basis: Vec<f32>,
+        core: Vec<f32>,
+        rank: usize,
+        dims: [usize; 2],
+        options: &NativeOptions,
     ) -> Result<Self, ModelError> {
         let three_n = mean.len();
         if three_n == 0 || !three_n.is_multiple_of(3) {
@@ -81,6 +122,18 @@ impl NativeMultilinear {
                 )));
             }
         }
+        let compact = if options.compact_basis && f16_kernel_available() {
+            basis
+                .iter()
+                .map(|&v| f32_to_f16_exact(v))
+                .collect::<Option<Vec<u16>>>()
+        } else {
+            None
+        };
+        let basis = match compact {
+            Some(h) => Basis::F16(h),
+            None => Basis::F32(basis),
+        };
         Ok(NativeMultilinear {
             vertex_count: three_n / 3,
             rank,
@@ -155,6 +208,10 @@ impl NativeMultilinear {
     pub fn dims(&self) -> [usize; 2] {
         self.dims
     }
+    /// Whether U is stored as exact float16 (see the module docs).
+    pub fn has_compact_basis(&self) -> bool {
+        matches!(self.basis, Basis::F16(_))
+    }
 
     /// Decodes `codes` into `out` (`[3 n]`, mm). Allocation-free.
     pub fn decode_into(&mut self, codes: &Codes, out: &mut [f32]) -> Result<(), ModelError> {
@@ -205,7 +262,10 @@ impl NativeMultilinear {
         }
         // x = mean + U t
         out.copy_from_slice(&self.mean);
-        matvec_add(&self.basis, self.rank, &self.scratch, out);
+        match &self.basis {
+            Basis::F32(u) => matvec_add(u, self.rank, &self.scratch, out),
+            Basis::F16(u) => matvec_add_f16(u, self.rank, &self.scratch, out),
+        }
         Ok(())
     }
 }
@@ -224,6 +284,41 @@ fn matvec_add(u: &[f32], cols: usize, t: &[f32], out: &mut [f32]) {
         }
     }
     matvec_add_portable(u, cols, t, out);
+}
+
+/// Whether this CPU runs the float16 kernel (x86-64 with AVX2, FMA and F16C).
+fn f16_kernel_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+            && std::arch::is_x86_feature_detected!("f16c")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`matvec_add`] for a float16 `u` (only built when [`f16_kernel_available`]).
+fn matvec_add_f16(u: &[u16], cols: usize, t: &[f32], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if f16_kernel_available() {
+            // SAFETY: the CPU supports AVX2, FMA and F16C, checked just above.
+            unsafe { avx2::matvec_add_f16(u, cols, t, out) };
+            return;
+        }
+    }
+    // Not reached in practice (a float16 basis is only built when the kernel exists);
+    // kept correct anyway.
+    for (row, x) in u.chunks_exact(cols).zip(out.iter_mut()) {
+        *x += row
+            .iter()
+            .zip(t)
+            .map(|(&h, &b)| f16_to_f32(h) * b)
+            .sum::<f32>();
+    }
 }
 
 /// Four rows at a time, eight partial sums per row (vectorizable without reassociation).
@@ -299,6 +394,75 @@ mod avx2 {
         }
     }
 
+    /// [`matvec_add`] with float16 rows widened by F16C; the same arithmetic in the same
+    /// order, so the same results as the float32 kernel on the widened values.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2, FMA and F16C; `u.len() == cols * out.len()`,
+    /// `t.len() == cols`.
+    #[target_feature(enable = "avx2,fma,f16c")]
+    pub(super) unsafe fn matvec_add_f16(u: &[u16], cols: usize, t: &[f32], out: &mut [f32]) {
+        let rows = out.len();
+        assert!(u.len() == rows * cols && t.len() == cols);
+        let lanes = cols / 8 * 8;
+        let tp = t.as_ptr();
+        let widen = |h: &[u16]| -> f32 {
+            h.iter()
+                .zip(&t[lanes..])
+                .map(|(&h, &b)| super::f16_to_f32(h) * b)
+                .sum::<f32>()
+        };
+        let mut i = 0;
+        while i + 4 <= rows {
+            // SAFETY: rows i..i+4 lie inside u (asserted length), k + 8 <= lanes <= cols;
+            // unaligned 128-bit loads of 8 u16.
+            unsafe {
+                let r0 = u.as_ptr().add(i * cols);
+                let (r1, r2, r3) = (r0.add(cols), r0.add(2 * cols), r0.add(3 * cols));
+                let (mut a0, mut a1, mut a2, mut a3) = (
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                    _mm256_setzero_ps(),
+                );
+                let mut k = 0;
+                while k < lanes {
+                    let tv = _mm256_loadu_ps(tp.add(k));
+                    a0 = _mm256_fmadd_ps(load8(r0.add(k)), tv, a0);
+                    a1 = _mm256_fmadd_ps(load8(r1.add(k)), tv, a1);
+                    a2 = _mm256_fmadd_ps(load8(r2.add(k)), tv, a2);
+                    a3 = _mm256_fmadd_ps(load8(r3.add(k)), tv, a3);
+                    k += 8;
+                }
+                let sums = [hsum(a0), hsum(a1), hsum(a2), hsum(a3)];
+                for (r, s) in sums.iter().enumerate() {
+                    let row = &u[(i + r) * cols..(i + r + 1) * cols];
+                    out[i + r] += s + widen(&row[lanes..]);
+                }
+            }
+            i += 4;
+        }
+        for r in i..rows {
+            let row = &u[r * cols..(r + 1) * cols];
+            out[r] += row
+                .iter()
+                .zip(t)
+                .map(|(&h, &b)| super::f16_to_f32(h) * b)
+                .sum::<f32>();
+        }
+    }
+
+    /// Eight float16 at `p` (unaligned) widened to float32.
+    ///
+    /// # Safety
+    /// `p .. p + 8` must be readable.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,f16c")]
+    unsafe fn load8(p: *const u16) -> __m256 {
+        // SAFETY: the caller guarantees 16 readable bytes at p; loadu has no alignment need.
+        unsafe { _mm256_cvtph_ps(_mm_loadu_si128(p.cast::<__m128i>())) }
+    }
+
     #[target_feature(enable = "avx2,fma")]
     fn hsum(v: __m256) -> f32 {
         let lo = _mm256_castps256_ps128(v);
@@ -317,6 +481,37 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn float16_basis_gives_identical_results() {
+        let (n3, rank, dims) = (3 * 37, 13, [3, 2]);
+        // Values exactly representable in float16.
+        let h = |k: usize| ((k * 7919 % 2001) as f32 - 1000.0) / 64.0;
+        let mean: Vec<f32> = (0..n3).map(|k| h(k) * 0.5).collect();
+        let basis: Vec<f32> = (0..n3 * rank).map(h).collect();
+        let core: Vec<f32> = (0..rank * 6).map(|k| h(k + 3) / 8.0).collect();
+        let mut a =
+            NativeMultilinear::new(mean.clone(), basis.clone(), core.clone(), rank, dims).unwrap();
+        let off = NativeOptions {
+            compact_basis: false,
+        };
+        let mut b =
+            NativeMultilinear::new_with(mean.clone(), basis, core.clone(), rank, dims, &off)
+                .unwrap();
+        assert!(!b.has_compact_basis());
+        assert_eq!(a.has_compact_basis(), f16_kernel_available());
+        let (mut xa, mut xb) = (vec![0.0; n3], vec![0.0; n3]);
+        a.decode_slices(&[0.3, -1.2, 2.0], &[0.7, 0.1], &mut xa)
+            .unwrap();
+        b.decode_slices(&[0.3, -1.2, 2.0], &[0.7, 0.1], &mut xb)
+            .unwrap();
+        assert_eq!(xa, xb);
+        // A value float16 cannot hold keeps the float32 basis.
+        let mut inexact: Vec<f32> = (0..n3 * rank).map(h).collect();
+        inexact[5] = 0.1;
+        let c = NativeMultilinear::new(mean, inexact, core, rank, dims).unwrap();
+        assert!(!c.has_compact_basis());
+    }
 
     #[test]
     fn kernels_agree_with_a_plain_loop() {

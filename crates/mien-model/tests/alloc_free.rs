@@ -78,11 +78,15 @@ fn native_decode_and_heightmap_do_not_allocate() {
 fn native_decode_at_ict_size_does_not_allocate() {
     // 9409 vertices, rank 256, 65 x 20: the product runs through faer's large-size path.
     let (three_n, rank, di, dj) = (3 * 9409, 256, 65, 20);
-    let det = |k: usize| ((k.wrapping_mul(2654435761) % 1000) as f32 / 1000.0) - 0.5;
+    let det = |k: usize| ((k.wrapping_mul(2654435761) % 1000) as f32 / 1024.0) - 0.5;
     let mean: Vec<f32> = (0..three_n).map(det).collect();
     let basis: Vec<f32> = (0..three_n * rank).map(|k| det(k + 7)).collect();
     let core: Vec<f32> = (0..rank * di * dj).map(|k| det(k + 13)).collect();
     let mut m = mien_model::NativeMultilinear::new(mean, basis, core, rank, [di, dj]).unwrap();
+    println!(
+        "ICT-size native decoder, float16 basis: {}",
+        m.has_compact_basis()
+    );
     let (w_id, w_exp) = (vec![0.1f32; di], vec![-0.2f32; dj]);
     let mut x = vec![0.0f32; three_n];
     m.decode_slices(&w_id, &w_exp, &mut x).unwrap();

@@ -39,6 +39,10 @@ fn rust_and_python_give_the_same_vertices() {
         .map(|i| i.as_u64().unwrap() as usize)
         .collect();
     let space = b.code_space().clone();
+    println!(
+        "ict-mae native basis stored as float16: {}",
+        b.native().unwrap().has_compact_basis()
+    );
     let mut ort_x = vec![0.0f32; 3 * n];
     let mut nat_x = vec![0.0f32; 3 * n];
     let (mut worst_ort, mut worst_native, mut worst_pair) = (0.0f64, 0.0f64, 0.0f32);
