@@ -5,45 +5,27 @@
 //! is then renamed over the destination. On any failure the temporary file is removed
 //! and the destination keeps its previous content (or stays absent).
 
-use std::fs;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use mien_mesh::io::{AtomicWriteError, write_atomically as write_file_atomically};
 
 use crate::GltfError;
 
-/// Writes `bytes` to `path` atomically (temporary file, fsync, rename).
+/// Writes `bytes` to `path` atomically (temporary file, fsync, rename), through the
+/// project's one atomic writer in `mien_mesh::io`.
 pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), GltfError> {
-    let io = |source| GltfError::Io {
+    write_file_atomically(path, |w| w.write_all(bytes)).map_err(|e| GltfError::Io {
         path: path.to_path_buf(),
-        source,
-    };
-    let tmp = temporary_path(path);
-    let result = (|| {
-        let mut file = fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        drop(file);
-        fs::rename(&tmp, path)
-    })();
-    if let Err(err) = result {
-        // Best effort: the temporary file may not exist (creation failed).
-        let _ = fs::remove_file(&tmp);
-        return Err(io(err));
-    }
-    Ok(())
-}
-
-fn temporary_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "export".to_owned());
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+        source: match e {
+            AtomicWriteError::Io(source) | AtomicWriteError::Content(source) => source,
+        },
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
 
     #[test]
     fn writes_and_replaces() {

@@ -28,10 +28,12 @@ use crate::units::{
 };
 use crate::{MeshError, TriangleMesh};
 
+pub mod atomic_write;
 pub mod glb;
 pub mod obj;
 pub mod ply;
 
+pub use atomic_write::{AtomicWriteError, write_atomically};
 pub use obj::{ObjWriteOptions, save_obj, write_obj};
 pub use ply::{PlyEncoding, PlyWriteOptions, save_ply, write_ply};
 

@@ -474,8 +474,9 @@ pub fn save_obj(
         path: path.display().to_string(),
         source,
     };
-    let file = std::fs::File::create(path).map_err(io)?;
-    let mut w = std::io::BufWriter::new(file);
-    write_obj(&mut w, mesh, options)?;
-    w.flush().map_err(io)
+    // Written to a temporary file and renamed: a failure never truncates the user's file.
+    super::write_atomically(path, |mut w| write_obj(&mut w, mesh, options)).map_err(|e| match e {
+        super::AtomicWriteError::Io(source) => io(source),
+        super::AtomicWriteError::Content(err) => err,
+    })
 }
