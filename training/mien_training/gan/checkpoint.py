@@ -1,0 +1,115 @@
+"""Checkpoints of a GAN run: save / resume the full training state, load the generator.
+
+A run directory holds ``checkpoint.pt`` (the latest state, replaced atomically: written to a
+temporary file, fsynced, then ``os.replace``d) and optionally ``checkpoint_step<k>.pt`` copies
+kept at given steps (e.g. the ablations' step count). The file is a ``torch.save`` dict of
+tensors / plain Python values only, so it loads with ``weights_only=True``:
+
+* ``format``: ``"mien-gan-v1"``
+* ``meta``: JSON-able dict -> :class:`GanMeta` (config, step, label names, ablation, corpus key)
+* ``fixed_codes``: {factor: (n_labels, d) float32 tensor}: T^id, T^exp, T^vis (thesis §5.3.3)
+* ``generator`` (incl. the reference mesh buffer), ``discriminator``: state dicts
+* ``state`` (only for resume): optimiser state dicts, RNG states, counters.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .config import GanConfig, gan_config_from_dict, gan_config_to_dict
+from .generator import Generator
+
+__all__ = ["GanMeta", "CHECKPOINT_NAME", "checkpoint_path", "save_checkpoint", "load_checkpoint", "load_generator"]
+
+CHECKPOINT_NAME = "checkpoint.pt"
+FORMAT = "mien-gan-v1"
+
+
+@dataclass(frozen=True, kw_only=True)
+class GanMeta:
+    """What a consumer of a trained generator needs besides its weights."""
+
+    config: GanConfig
+    step: int                                   # number of generator updates done
+    label_names: dict[str, tuple[str, ...]]     # "identity": corpus identity ids as str; "expression": 7; "viseme": 15
+    fixed_codes: dict[str, np.ndarray]          # T^id (n_id, 65), T^exp (7, 20), T^vis (15, 10), float32
+    ablation: str
+    corpus_cache_key: str                       # name of the corpus cache folder the run trained on
+
+
+def checkpoint_path(run_dir: Path | str) -> Path:
+    """``run_dir/checkpoint.pt``; a path to a ``.pt`` file is returned unchanged."""
+    p = Path(run_dir)
+    return p if p.suffix == ".pt" else p / CHECKPOINT_NAME
+
+
+def _meta_to_payload(meta: GanMeta) -> tuple[dict, dict]:
+    m = {
+        "config": gan_config_to_dict(meta.config),
+        "step": int(meta.step),
+        "label_names": {k: list(v) for k, v in meta.label_names.items()},
+        "ablation": meta.ablation,
+        "corpus_cache_key": meta.corpus_cache_key,
+    }
+    codes = {k: torch.as_tensor(np.asarray(v, np.float32)) for k, v in meta.fixed_codes.items()}
+    return m, codes
+
+
+def _meta_from_payload(payload: dict) -> GanMeta:
+    m = payload["meta"]
+    return GanMeta(
+        config=gan_config_from_dict(m["config"]),
+        step=int(m["step"]),
+        label_names={k: tuple(v) for k, v in m["label_names"].items()},
+        fixed_codes={k: v.numpy().astype(np.float32) for k, v in payload["fixed_codes"].items()},
+        ablation=m["ablation"],
+        corpus_cache_key=m["corpus_cache_key"],
+    )
+
+
+def save_checkpoint(path: Path | str, *, meta: GanMeta, generator: torch.nn.Module,
+                    discriminator: torch.nn.Module | None = None, state: dict | None = None) -> Path:
+    """Write a checkpoint atomically to ``path`` (a run dir or a ``.pt`` file)."""
+    path = checkpoint_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    m, codes = _meta_to_payload(meta)
+    payload = {"format": FORMAT, "meta": m, "fixed_codes": codes,
+               "generator": {k: v.detach().cpu() for k, v in generator.state_dict().items()}}
+    if discriminator is not None:
+        payload["discriminator"] = {k: v.detach().cpu() for k, v in discriminator.state_dict().items()}
+    if state is not None:
+        payload["state"] = state
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        torch.save(payload, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: Path | str, *, map_location="cpu") -> tuple[dict, GanMeta]:
+    """(raw payload, meta) of a checkpoint file or run directory."""
+    payload = torch.load(checkpoint_path(path), map_location=map_location, weights_only=True)
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} checkpoint (format={payload.get('format')!r})")
+    return payload, _meta_from_payload(payload)
+
+
+def load_generator(run_dir: Path | str, *, map_location="cpu") -> tuple[Generator, GanMeta]:
+    """The trained generator of a run (eval mode, float32) and its :class:`GanMeta`.
+
+    ``run_dir`` is a run directory (its latest ``checkpoint.pt``) or a ``.pt`` file.
+    """
+    payload, meta = load_checkpoint(run_dir, map_location=map_location)
+    sd = payload["generator"]
+    g = Generator(reference=sd["reference"].float().cpu().numpy(), config=meta.config.generator)
+    g.load_state_dict(sd)
+    g.to(map_location if not callable(map_location) else "cpu")
+    g.eval()
+    return g, meta

@@ -1,0 +1,175 @@
+"""Typed, frozen configuration of the chapter-5 GAN (thesis §5.3-§5.4.1, Appendix A.1).
+
+Every dataclass is frozen and keyword-only. Values that the thesis fixes are cited next to
+the field; values the thesis does not state (or that differ here because our corpus is
+different) are marked "ours".
+
+Units and conventions:
+
+* the generator produces vertex positions in **mm** in the corpus frame (+y up, +z out of the
+  face), template vertex order: ``vertices = reference + displacement``;
+* the discriminator sees the geometry image of the generated/real mesh **normalised**:
+  ``(I(vertices) - I(reference)) / DiscriminatorConfig.input_scale_mm`` (uncovered pixels 0),
+  so that the instance noise ``sigma = 0.1`` (thesis §5.4.1) and the WGAN-GP unit gradient norm
+  act on an O(1) signal (0.1 of the normalised scale = ``0.1 * input_scale_mm`` mm).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+
+__all__ = [
+    "FACTORS",
+    "ABLATIONS",
+    "GeneratorConfig",
+    "DiscriminatorConfig",
+    "LossConfig",
+    "LabelConfig",
+    "OptimConfig",
+    "GanConfig",
+    "gan_config_to_dict",
+    "gan_config_from_dict",
+]
+
+#: latent factors, in the order in which their codes are concatenated into ``z``
+FACTORS: tuple[str, ...] = ("identity", "expression", "viseme", "noise")
+#: labelled (classified) factors
+LABELLED_FACTORS: tuple[str, ...] = ("identity", "expression", "viseme")
+#: ablations of thesis Table 5.1 that this project trains
+ABLATIONS: tuple[str, ...] = ("none", "no_feature_loss", "no_laplacian", "no_expression_classifier")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GeneratorConfig:
+    """MLP generator (thesis Appendix A.1 (a)): z -> Linear -> LReLU(0.2) -> Linear -> 3 n_v.
+
+    ``factor_dims``: thesis §5.4.1 uses (z_id, z_exp, z_noise) = (65, 15, 5); we use
+    z_exp = 20 and add z_vis = 10 for the viseme factor of §5.4.6 (ours).
+    ``displacement_scale_mm``: the last linear layer outputs displacements in units of this
+    many mm (ours; keeps the network's output O(1), same scale as the discriminator input).
+    """
+
+    factor_dims: tuple[tuple[str, int], ...] = (("identity", 65), ("expression", 20), ("viseme", 10), ("noise", 5))
+    hidden: int = 512                 # thesis Appendix A.1
+    leaky_slope: float = 0.2          # thesis Appendix A.1 ("Leaky ReLU with a slope of 0.2")
+    displacement_scale_mm: float = 4.0  # ours
+
+    @property
+    def dims(self) -> dict[str, int]:
+        return dict(self.factor_dims)
+
+    @property
+    def latent_dim(self) -> int:
+        return sum(d for _, d in self.factor_dims)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DiscriminatorConfig:
+    """Geometry mapping + DC-GAN-like conv net (thesis Appendix A.1 (b)).
+
+    Shared blocks 16@32², 32@16²; each branch (real/fake, identity, expression, viseme)
+    64@8², 128@4², flatten 2048, linear. Conv 3x3, stride 2 (ours: the table gives the
+    kernel and the output sizes; stride 2 with padding 1 produces them), LReLU 0.2.
+    """
+
+    image_size: int = 64                          # thesis §5.4.1
+    shared_channels: tuple[int, ...] = (16, 32)   # thesis Appendix A.1
+    branch_channels: tuple[int, ...] = (64, 128)  # thesis Appendix A.1
+    leaky_slope: float = 0.2                      # thesis Appendix A.1
+    input_scale_mm: float = 4.0                   # ours, see the module docstring
+    instance_noise: float = 0.1                   # thesis §5.4.1 (sigma, on the normalised input)
+    channels_last: bool = False                   # measured, see reports/gan.md
+
+
+@dataclass(frozen=True, kw_only=True)
+class LossConfig:
+    """Loss weights (thesis eq. 5.6, 5.8, §5.4.1)."""
+
+    lambda_c: float = 0.1     # thesis §5.4.1, eq. 5.6 (D classification)
+    lambda_1: float = 1.0     # thesis §5.4.1, eq. 5.8 (G adversarial)
+    lambda_2: float = 1.0     # thesis §5.4.1, eq. 5.8 (G classification)
+    lambda_3: float = 0.5     # thesis §5.4.1, eq. 5.8 (G feature loss)
+    lambda_4: float = 100.0   # thesis §5.4.1, eq. 5.8 (Laplacian regulariser)
+    gp_weight: float = 10.0   # Gulrajani et al. 2017 default (the thesis uses WGAN-GP, weight not stated)
+    laplacian: str = "cotangent"   # thesis eq. 5.12: cotangent Laplace-Beltrami [Meyer et al. 2003]
+    # the Laplacian is applied to displacements in units of ``laplacian_unit_mm`` and averaged over
+    # vertices (ours: the thesis gives ||Lv||^2 without a normalisation; see losses/laplacian.py)
+    laplacian_unit_mm: float = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class LabelConfig:
+    """Which corpus samples carry which GAN label (see ``gan/labels.py``; ours)."""
+
+    expression_min_intensity: int = 3          # emotion samples of intensity >= 3 (of 1..4) + neutral
+    expression_label_fraction: float = 0.08    # fraction of train samples with an expression label (thesis: 7%)
+    viseme_label_fraction: float | None = None  # None: every viseme sample (+ sil on neutral) is labelled
+    seed: int = 5
+
+
+@dataclass(frozen=True, kw_only=True)
+class OptimConfig:
+    """Optimisation (thesis §5.4.1)."""
+
+    lr: float = 2e-4                      # thesis §5.4.1
+    betas: tuple[float, float] = (0.9, 0.999)  # thesis §5.4.1 (beta1 = 0.9, beta2 = 0.999)
+    batch_size: int = 64                  # thesis §5.4.1
+    d_steps_per_g_step: int = 3           # thesis §5.4.1
+    steps: int = 3000                     # G steps (ours: CPU budget; the thesis trains 200 epochs)
+    seed: int = 0
+    threads: int = 2
+    bf16_autocast: bool = False           # measured, see reports/gan.md
+    checkpoint_every_s: float = 180.0
+    log_every: int = 10
+    eval_every: int = 250
+    keep_steps: tuple[int, ...] = ()      # also keep checkpoint_step<k>.pt at these G steps
+
+
+@dataclass(frozen=True, kw_only=True)
+class GanConfig:
+    """Everything that defines one GAN run."""
+
+    generator: GeneratorConfig = field(default_factory=GeneratorConfig)
+    discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    labels: LabelConfig = field(default_factory=LabelConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    ablation: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.ablation not in ABLATIONS:
+            raise ValueError(f"ablation must be one of {ABLATIONS}, got {self.ablation!r}")
+
+
+def gan_config_to_dict(config: GanConfig) -> dict:
+    """JSON-able dict of a GanConfig (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def _tuplify(x):
+    if isinstance(x, list):
+        return tuple(_tuplify(v) for v in x)
+    return x
+
+
+def gan_config_from_dict(data: dict) -> GanConfig:
+    """Inverse of :func:`gan_config_to_dict` (unknown keys are rejected)."""
+    def build(cls, d):
+        kw = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in d:
+                continue
+            v = d[f.name]
+            kw[f.name] = _tuplify(v)
+        return cls(**kw)
+
+    return GanConfig(
+        generator=build(GeneratorConfig, data.get("generator", {})),
+        discriminator=build(DiscriminatorConfig, data.get("discriminator", {})),
+        loss=build(LossConfig, data.get("loss", {})),
+        labels=build(LabelConfig, data.get("labels", {})),
+        optim=build(OptimConfig, data.get("optim", {})),
+        ablation=data.get("ablation", "none"),
+    )
