@@ -6,7 +6,8 @@
 //! in mm, [`Decoder`]) and encoder (heightmap → codes, [`Encoder`]), the native multilinear
 //! decoder that evaluates without ONNX Runtime and cross-checks it
 //! ([`NativeMultilinear`]), and the operations the editor performs on latent codes
-//! ([`Codes`]: replace, add, interpolate, randomize, presets, clamp).
+//! ([`Codes`]: replace, add, interpolate, randomize, presets, clamp), and the code file
+//! that saves them (docs/code-file.md, [`CodeFile`]).
 //!
 //! Must not depend on egui, eframe, wgpu, the renderer or the app: it runs headless (tests,
 //! command-line tools, worker threads) and depends only on `mien-mesh` among mien crates.
@@ -15,6 +16,7 @@
 //! order; codes are dimensionless; heightmaps are row-major `R × R` floats in [0, 1].
 
 mod bundle;
+pub mod code_file;
 mod codes;
 mod decoder;
 mod encoder;
@@ -28,6 +30,7 @@ mod template;
 mod validate;
 
 pub use bundle::{Bundle, BundleOptions};
+pub use code_file::{CodeFile, CodeFileError, CodeFileErrorKind, load_codes, save_codes};
 pub use codes::{CodeSpace, Codes, FactorPrior, Preset, RandomOptions};
 pub use decoder::Decoder;
 pub use encoder::Encoder;
