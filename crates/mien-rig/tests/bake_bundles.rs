@@ -1,0 +1,324 @@
+//! Baking the shipped bundles (every folder under `assets/models/`, ONNX Runtime
+//! decoder): targets are the presets, base + target reproduces the model, the GLB is
+//! clean for the Khronos validator, reads back with the same deltas, and Blender sees the
+//! shape keys by name.
+
+mod common;
+
+use std::path::Path;
+
+use glam::Vec3;
+use mien_model::{Bundle, Codes, RandomOptions};
+use mien_rig::{
+    AnimationOptions, BakeOptions, BakedRig, RigError, RigGlbOptions, RigObjOptions, bake_rig,
+    write_rig_glb, write_rig_obj,
+};
+
+/// A random face (seed 11) of the bundle, with the baked rig of its default bake.
+fn bake(dir: &Path, options: &BakeOptions) -> (Bundle, Codes, BakedRig) {
+    let mut bundle = Bundle::open(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let codes = bundle.code_space().random(&RandomOptions {
+        seed: 11,
+        ..Default::default()
+    });
+    let rig = bake_rig(&mut bundle, &codes, options).unwrap();
+    (bundle, codes, rig)
+}
+
+fn decode(bundle: &mut Bundle, codes: &Codes) -> Vec<Vec3> {
+    let mut buf = vec![0.0; 3 * bundle.vertex_count()];
+    bundle.decode_into(codes, &mut buf).unwrap();
+    buf.chunks_exact(3)
+        .map(|c| Vec3::new(c[0], c[1], c[2]))
+        .collect()
+}
+
+fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x - *y).length())
+        .fold(0.0, f32::max)
+}
+
+/// The presets a default bake must produce, from the manifest alone.
+fn expected_names(bundle: &Bundle) -> Vec<String> {
+    let mut groups: Vec<&str> = Vec::new();
+    for p in bundle.presets() {
+        if p.group != "identity" && !groups.contains(&p.group.as_str()) {
+            groups.push(&p.group);
+        }
+    }
+    groups
+        .iter()
+        .flat_map(|g| bundle.presets().iter().filter(move |p| p.group == *g))
+        .filter(|p| !["neutral", "sil", "viseme_sil"].contains(&p.name.to_lowercase().as_str()))
+        .map(|p| p.name.clone())
+        .collect()
+}
+
+#[test]
+fn targets_are_the_presets_and_base_plus_target_is_the_model() {
+    for dir in common::bundles() {
+        let (mut bundle, codes, rig) = bake(&dir, &BakeOptions::default());
+        let id = bundle.manifest().id.clone();
+        let names: Vec<String> = rig.targets.iter().map(|t| t.name.clone()).collect();
+        assert_eq!(names, expected_names(&bundle), "{id}");
+        assert!(!names.is_empty(), "{id}: no targets");
+        println!(
+            "{id}: {} targets, max delta {:.2} mm, neutrals {:?}",
+            names.len(),
+            rig.max_delta_mm,
+            rig.neutrals
+        );
+        assert!(rig.warnings.is_empty(), "{id}: {:?}", rig.warnings);
+        assert!(rig.base.tangents.is_some(), "{id}: base has no tangents");
+
+        // Factors no preset sets keep the caller's codes (the current identity).
+        let set: Vec<&str> = rig.neutrals.iter().map(|n| n.factor.as_str()).collect();
+        for f in bundle.code_space().factors() {
+            if !set.contains(&f.name.as_str()) {
+                assert_eq!(
+                    rig.base_codes.factor(&f.name).unwrap(),
+                    codes.factor(&f.name).unwrap(),
+                    "{id}: factor {} changed in the base",
+                    f.name
+                );
+            }
+        }
+        // The base is the model at the neutral (independently rebuilt here).
+        let mut neutral = codes.clone();
+        for n in &rig.neutrals {
+            match &n.preset {
+                Some(p) => neutral
+                    .apply_preset(bundle.preset(p).unwrap(), 1.0)
+                    .unwrap(),
+                None => {
+                    let i = bundle.code_space().index_of(&n.factor).unwrap();
+                    let mean = bundle.code_space().factors()[i].mean.clone();
+                    neutral.set_factor(&n.factor, &mean).unwrap();
+                }
+            }
+        }
+        assert_eq!(neutral, rig.base_codes, "{id}");
+        let base = decode(&mut bundle, &neutral);
+        assert!(max_distance(&base, &rig.base.positions) <= 1e-4, "{id}");
+
+        // base + target == decode(preset) for the emotion "happiness" (or the first
+        // target when the bundle has no such preset), within 1e-4 mm.
+        let name = if rig.target("happiness").is_some() {
+            "happiness".to_owned()
+        } else {
+            names[0].clone()
+        };
+        let k = names.iter().position(|n| *n == name).unwrap();
+        let mut c = neutral.clone();
+        c.apply_preset(bundle.preset(&name).unwrap(), 1.0).unwrap();
+        let expected = decode(&mut bundle, &c);
+        let got = rig.target_positions(k).unwrap();
+        let err = max_distance(&expected, &got);
+        println!("{id}: base + {name} vs decode({name}): {err:.2e} mm");
+        assert!(err <= 1e-4, "{id}: {name}: {err} mm");
+        assert!(
+            rig.targets[k].max_delta_mm > 0.5,
+            "{id}: {name} barely moves the face ({} mm)",
+            rig.targets[k].max_delta_mm
+        );
+        for t in &rig.targets {
+            assert_eq!(t.position_deltas.len(), bundle.vertex_count());
+            assert_eq!(t.normal_deltas.len(), bundle.vertex_count());
+            assert!(t.max_delta_mm.is_finite());
+        }
+    }
+}
+
+#[test]
+fn intensity_scales_the_preset_code() {
+    for dir in common::bundles() {
+        let (mut bundle, _, rig) = bake(
+            &dir,
+            &BakeOptions {
+                intensity: 0.5,
+                ..Default::default()
+            },
+        );
+        let t = &rig.targets[0];
+        let mut c = rig.base_codes.clone();
+        c.apply_preset(bundle.preset(&t.name).unwrap(), 0.5)
+            .unwrap();
+        let expected = decode(&mut bundle, &c);
+        assert!(max_distance(&expected, &rig.target_positions(0).unwrap()) <= 1e-4);
+    }
+}
+
+#[test]
+fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
+    for dir in common::bundles() {
+        let options = BakeOptions {
+            animation: Some(AnimationOptions::default()),
+            ..Default::default()
+        };
+        let (bundle, _, rig) = bake(&dir, &options);
+        let id = bundle.manifest().id.clone();
+        let out = common::scratch("glb").join(format!("{id}.glb"));
+        write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
+
+        // Independent reader: names, counts and deltas (metres on disk).
+        let (doc, buffers, _) = gltf::import(&out).unwrap();
+        let mesh = doc.meshes().next().unwrap();
+        let extras: serde_json::Value =
+            serde_json::from_str(mesh.extras().as_ref().unwrap().get()).unwrap();
+        let names: Vec<&str> = extras["targetNames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        let want: Vec<&str> = rig.targets.iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(names, want, "{id}");
+        let prim = mesh.primitives().next().unwrap();
+        let reader = prim.reader(|b| Some(&buffers[b.index()]));
+        let base: Vec<Vec3> = reader
+            .read_positions()
+            .unwrap()
+            .map(|p| Vec3::from(p) * 1000.0)
+            .collect();
+        assert!(reader.read_tangents().is_some(), "{id}: no TANGENT");
+        assert!(reader.read_tex_coords(0).is_some(), "{id}: no TEXCOORD_0");
+        assert!(reader.read_normals().is_some(), "{id}: no NORMAL");
+        let morphs: Vec<_> = reader.read_morph_targets().collect();
+        assert_eq!(morphs.len(), rig.targets.len());
+        let k = rig.targets.len() / 2;
+        let (deltas, _, _) = &morphs[k];
+        let got: Vec<Vec3> = deltas
+            .clone()
+            .unwrap()
+            .zip(&base)
+            .map(|(d, b)| *b + Vec3::from(d) * 1000.0)
+            .collect();
+        let err = max_distance(&got, &rig.target_positions(k).unwrap());
+        assert!(err <= 1e-4, "{id}: target {k} read back off by {err} mm");
+
+        let Some(report) = common::khronos_report(&out) else {
+            return;
+        };
+        assert_eq!(report["issues"]["numErrors"], 0, "{id}: {report}");
+        let info = &report["info"];
+        assert_eq!(info["hasMorphTargets"], true, "{id}");
+        assert_eq!(info["animationCount"], 1, "{id}");
+        assert_eq!(info["totalVertexCount"], bundle.vertex_count(), "{id}");
+    }
+}
+
+#[test]
+fn blender_imports_the_shape_keys_by_name() {
+    for dir in common::bundles() {
+        let options = BakeOptions {
+            animation: Some(AnimationOptions::default()),
+            ..Default::default()
+        };
+        let (bundle, _, rig) = bake(&dir, &options);
+        let id = bundle.manifest().id.clone();
+        let out = common::scratch("blender").join(format!("{id}.glb"));
+        write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
+        let expected = serde_json::json!({
+            "vertex_count": bundle.vertex_count(),
+            "target_names": rig.targets.iter().map(|t| t.name.as_str()).collect::<Vec<_>>(),
+            "animated_targets": rig.targets.len(),
+        });
+        let Some(report) = common::blender_check(&out, &expected) else {
+            return;
+        };
+        assert!(
+            report.contains("RESULT: PASS"),
+            "{id}: Blender check failed:\n{report}"
+        );
+    }
+}
+
+#[test]
+fn obj_export_writes_the_base_and_one_file_per_target() {
+    let Some(dir) = common::bundles().into_iter().next() else {
+        return;
+    };
+    let (bundle, _, rig) = bake(
+        &dir,
+        &BakeOptions {
+            groups: vec!["emotion".into()],
+            ..Default::default()
+        },
+    );
+    let out = common::scratch("obj").join("face.obj");
+    let written = write_rig_obj(
+        &rig,
+        &out,
+        &RigObjOptions {
+            targets: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(written.len(), 1 + rig.targets.len());
+    assert_eq!(written[0], out);
+    for (path, k) in written.iter().skip(1).zip(0..) {
+        let loaded = mien_mesh::load_mesh(path, &Default::default()).unwrap();
+        assert_eq!(loaded.mesh.vertex_count(), bundle.vertex_count());
+        let err = max_distance(&loaded.mesh.positions, &rig.target_positions(k).unwrap());
+        assert!(err < 1e-3, "{}: {err} mm", path.display());
+    }
+}
+
+#[test]
+fn bad_requests_are_refused_with_a_clear_message() {
+    let Some(dir) = common::bundles().into_iter().next() else {
+        return;
+    };
+    let mut bundle = Bundle::open(&dir).unwrap();
+    let codes = bundle.mean_codes();
+    let e = bake_rig(
+        &mut bundle,
+        &codes,
+        &BakeOptions {
+            groups: vec!["emotions".into()],
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, RigError::UnknownGroup { .. }), "{e}");
+    assert!(e.to_string().contains("emotion"), "{e}");
+
+    let e = bake_rig(
+        &mut bundle,
+        &codes,
+        &BakeOptions {
+            intensity: f32::NAN,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(matches!(e, RigError::Options(_)), "{e}");
+
+    let other = mien_model::CodeSpace::new(vec![mien_model::FactorPrior {
+        name: "identity".into(),
+        mean: vec![0.0; 2],
+        std: vec![1.0; 2],
+    }])
+    .unwrap()
+    .prior_mean();
+    let e = bake_rig(&mut bundle, &other, &BakeOptions::default()).unwrap_err();
+    assert!(matches!(e, RigError::CodesMismatch(_)), "{e}");
+
+    // Export to a folder that does not exist: typed error naming the file.
+    let rig = bake_rig(
+        &mut bundle,
+        &codes,
+        &BakeOptions {
+            groups: vec!["emotion".into()],
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let bad = Path::new("/nonexistent-mien-dir/rig.glb");
+    let e = write_rig_glb(&rig, bad, &RigGlbOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("rig.glb"), "{e}");
+}
