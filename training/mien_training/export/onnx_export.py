@@ -84,10 +84,17 @@ def _to_fp16_initializers(model: onnx.ModelProto, *, min_elements: int = FP16_MI
     return model
 
 
-def _export(module: nn.Module, args: tuple, *, input_names, output_names, dynamic_axes) -> onnx.ModelProto:
+def _export(module: nn.Module, args: tuple, *, input_names, output_names, dynamic_axes,
+            constant_folding: bool = True) -> onnx.ModelProto:
+    """Trace ``module`` (legacy exporter, opset ``OPSET``) into an in-memory ONNX model.
+
+    ``constant_folding=False`` keeps every parameter/buffer as its own initializer (ONNX
+    Runtime folds the remaining constant subgraphs at session creation); the GAN export
+    uses it so that the fp16 initializers are exactly the module's fp16-rounded tensors."""
     buf = io.BytesIO()
     torch.onnx.export(module, args, buf, input_names=input_names, output_names=output_names,
-                      dynamic_axes=dynamic_axes, opset_version=OPSET, do_constant_folding=True, dynamo=False)
+                      dynamic_axes=dynamic_axes, opset_version=OPSET, do_constant_folding=constant_folding,
+                      dynamo=False)
     return onnx.load_from_string(buf.getvalue())
 
 

@@ -1,0 +1,221 @@
+"""The GAN bundle exporter (``mien_training.export.gan_bundle``) on a tiny untrained generator:
+ONNX I/O contract, fp16 weights + folded casts, ONNX Runtime == PyTorch, the manifest and the
+parity fixture. Fast (a few seconds), no corpus and no trained checkpoint needed."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+from torch import nn
+
+TRAINING = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(TRAINING))
+
+from mien_training.export.gan_bundle import (FACTORS, GanTemplate, compare_outputs, export_run,  # noqa: E402
+                                             factor_priors, label_presets, ort_cast_folding, ort_session,
+                                             parity_cases, round_generator_fp16, write_gan_bundle,
+                                             write_parity_fixture)
+from mien_training.gan.checkpoint import GanMeta, save_checkpoint  # noqa: E402
+from mien_training.gan.config import GanConfig, GeneratorConfig  # noqa: E402
+from mien_training.gan.generator import Generator  # noqa: E402
+
+torch.set_num_threads(1)
+DIMS = {"identity": 65, "expression": 20, "viseme": 10, "noise": 5}
+EMOTIONS = ["neutral", "anger", "disgust", "fear", "happiness", "sadness", "surprise"]
+VISEMES = ["sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "I", "O", "U"]
+SIDE = 20  # template: a SIDE x SIDE grid, 400 vertices (3 n >= 1024: the reference buffer is fp16-eligible)
+TINY = SIDE * SIDE
+
+
+def tiny_generator(*, seed: int = 0) -> Generator:
+    """The project's Generator on a 400-vertex grid, hidden 32, random (untrained) weights at a
+    trained-like scale (displacements of a few mm)."""
+    g = torch.Generator().manual_seed(seed)
+    ref = grid_template().positions + np.random.default_rng(seed).normal(0, 20.0, (TINY, 3))
+    gen = Generator(reference=ref, config=GeneratorConfig(hidden=32))
+    with torch.no_grad():
+        for p in gen.parameters():
+            p.copy_(torch.randn(p.shape, generator=g) * (0.3 if p.ndim > 1 else 0.1))
+    return gen.eval()
+
+
+def grid_template() -> GanTemplate:
+    ij = np.stack(np.meshgrid(np.arange(SIDE), np.arange(SIDE), indexing="ij"), -1).reshape(-1, 2)
+    pos = np.concatenate([ij * 5.0, np.zeros((len(ij), 1))], axis=1)
+    tris = []
+    for i in range(SIDE - 1):
+        for j in range(SIDE - 1):
+            a = i * SIDE + j
+            tris += [[a, a + SIDE, a + 1], [a + 1, a + SIDE, a + SIDE + 1]]
+    return GanTemplate(positions=pos, triangles=np.asarray(tris), uvs=ij / (SIDE - 1.0),
+                       landmarks=np.arange(0, 68 * 3, 3), eval_vertex_count=300)
+
+
+def stand_in_meta(seed: int = 1) -> tuple[dict, dict]:
+    rng = np.random.default_rng(seed)
+    names = {"identity": [f"train{k:03d}" for k in range(9)], "expression": EMOTIONS, "viseme": VISEMES}
+    codes = {"identity": rng.standard_normal((9, 65)), "expression": rng.standard_normal((7, 20)),
+             "viseme": rng.standard_normal((15, 10))}
+    return names, codes
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gan") / "tiny-gan"
+    gen32 = tiny_generator()
+    gen16, kept = round_generator_fp16(generator=gen32, n_vertices=TINY)
+    names, codes = stand_in_meta()
+    presets = label_presets(label_names=names, fixed_codes=codes, factor_dims=DIMS)
+    priors = factor_priors(factor_dims=DIMS)
+    manifest, conv = write_gan_bundle(out=out, generator=gen16, factor_dims=DIMS, template=grid_template(),
+                                      priors=priors, presets=presets, bundle_id="tiny-gan", model_card="# tiny\n")
+    return {"out": out, "gen32": gen32, "gen16": gen16, "kept": kept, "manifest": manifest, "conv": conv,
+            "presets": presets, "priors": priors}
+
+
+def test_graph_contract_and_fp16_storage(exported):
+    out, conv = exported["out"], exported["conv"]
+    m = onnx.load(str(out / "decoder.onnx"))
+    assert m.opset_import[0].version >= 17
+    ins = [(i.name, [d.dim_value or -1 for d in i.type.tensor_type.shape.dim]) for i in m.graph.input]
+    assert ins == [(f, [-1, DIMS[f]]) for f in FACTORS]
+    assert [(o.name, [d.dim_value or -1 for d in o.type.tensor_type.shape.dim]) for o in m.graph.output] == \
+        [("vertices", [-1, TINY, 3])]
+    inits = {i.name: i for i in m.graph.initializer}
+    assert sum(i.data_type == onnx.TensorProto.FLOAT16 for i in inits.values()) == conv["fp16_initializers"] >= 3
+    # the reference mesh stays float32 and exact
+    assert exported["kept"] == ["reference"] and len(conv["kept_fp32"]) == 1
+    ref = onnx.numpy_helper.to_array(inits[conv["kept_fp32"][0]])
+    assert ref.dtype == np.float32
+    np.testing.assert_array_equal(ref.reshape(-1, 3), exported["gen32"].reference.numpy())
+    assert exported["gen16"].reference.equal(exported["gen32"].reference)
+    assert not exported["gen16"].fc2.weight.equal(exported["gen32"].fc2.weight)
+    # rounded before export: the fp16 conversion changed nothing
+    assert conv["fp16_conversion_max_change"] == 0.0
+    fold = ort_cast_folding(out / "decoder.onnx")
+    assert fold["cast_nodes"] == conv["fp16_initializers"]
+    assert fold["cast_nodes_after_ort_folding"] == 0 and fold["fp16_initializers_after_ort_folding"] == 0
+
+
+def test_ort_matches_pytorch(exported):
+    out = exported["out"]
+    s = ort_session(out / "decoder.onnx")
+    rng = np.random.default_rng(3)
+    for b in (1, 7):
+        feeds = {f: rng.standard_normal((b, DIMS[f])).astype(np.float32) for f in FACTORS}
+        y = s.run(None, feeds)[0]
+        with torch.no_grad():
+            ref = exported["gen16"](*(torch.from_numpy(feeds[f]) for f in FACTORS)).numpy()
+        assert y.shape == (b, TINY, 3) and y.dtype == np.float32
+        np.testing.assert_allclose(y, ref, atol=1e-4, rtol=0)
+    codes = {f: rng.standard_normal((40, DIMS[f])).astype(np.float32) for f in FACTORS}
+    c = compare_outputs(path=out / "decoder.onnx", generator16=exported["gen16"], generator32=exported["gen32"],
+                        codes=codes, chunk=16)
+    assert c["codes"] == 40 and c["ort_finite"]
+    assert c["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4
+    # the weight rounding is visible (so a 1e-3 mm parity tolerance tells the two models apart)
+    assert c["torch_fp16_vs_fp32_max_vertex_mm"] > 10 * c["ort_vs_torch_fp16_weights_max_abs_mm"]
+
+
+def test_manifest(exported):
+    out = exported["out"]
+    m = json.loads((out / "manifest.json").read_text())
+    assert m == exported["manifest"]
+    assert (m["format"], m["format_version"], m["kind"], m["units"], m["id"]) == ("mien-bundle", 1, "gan", "mm",
+                                                                                  "tiny-gan")
+    assert [(f["name"], f["dim"]) for f in m["factors"]] == [(f, DIMS[f]) for f in FACTORS]
+    for f in m["factors"]:
+        assert f["prior"]["mean"] == [0.0] * f["dim"] and f["prior"]["std"] == [1.0] * f["dim"]
+    assert "encoder" not in m["graphs"] and "heightmap" not in m and "native" not in m
+    assert [i["name"] for i in m["graphs"]["decoder"]["inputs"]] == list(FACTORS)
+    assert m["graphs"]["decoder"]["outputs"][0]["shape"] == [-1, TINY, 3]
+    groups = {}
+    for p in m["presets"]:
+        groups.setdefault(p["group"], []).append(p)
+        assert len(p["code"]) == DIMS[p["factor"]]
+    assert [p["name"] for p in groups["emotion"]] == EMOTIONS
+    assert {p["factor"] for p in groups["emotion"]} == {"expression"}
+    assert [p["name"] for p in groups["viseme"]] == [f"viseme_{v}" for v in VISEMES]
+    assert {p["factor"] for p in groups["viseme"]} == {"viseme"}
+    assert len(groups["identity"]) == 6
+    _, codes = stand_in_meta()
+    np.testing.assert_allclose(groups["viseme"][10]["code"], codes["viseme"][10].astype(np.float32))
+    text = (out / "template.obj").read_text().splitlines()
+    assert sum(t.startswith("v ") for t in text) == TINY
+    assert sum(t.startswith("f ") for t in text) == m["template"]["triangle_count"]
+
+
+def test_parity_fixture_round_trip(exported, tmp_path):
+    out = exported["out"]
+    cases = parity_cases(priors=exported["priors"], presets=exported["presets"])
+    names = [c["name"] for c in cases]
+    assert names[0] == "prior_mean" and set(EMOTIONS) <= set(names) and "random_1" in names
+    fx = write_parity_fixture(path=tmp_path / "ref.json", bundle=out, generator16=exported["gen16"],
+                              generator32=exported["gen32"], cases=cases, step=7, bundle_label="tiny")
+    assert fx["bytes"] < 200 * 1024
+    doc = json.loads((tmp_path / "ref.json").read_text())
+    idx = doc["vertex_indices"]
+    s = ort_session(out / "decoder.onnx")
+    by_name = {p["name"]: p for p in exported["manifest"]["presets"]}
+    for c in doc["cases"]:
+        for factor, preset in c["presets"].items():   # the codes are the manifest's preset codes
+            assert c["codes"][factor] == by_name[preset]["code"]
+        y = s.run(None, {f: np.asarray(c["codes"][f], np.float32)[None] for f in FACTORS})[0][0]
+        np.testing.assert_allclose(y[idx], np.asarray(c["vertices"]), atol=doc["tolerance_mm"], rtol=0)
+        assert abs(float(y.astype(np.float64).sum()) - c["checksum_sum"]) < 1e-2
+    # the fp32 generator lies outside the tolerance: the fixture tells the two models apart
+    assert max(c["fp16_vs_fp32_weights_max_abs_mm"] for c in doc["cases"]) > doc["tolerance_mm"]
+
+
+def test_bad_inputs_are_refused(tmp_path):
+    names, codes = stand_in_meta()
+    bad = dict(codes, viseme=codes["viseme"][:, :9])
+    with pytest.raises(ValueError, match="viseme"):
+        label_presets(label_names=names, fixed_codes=bad, factor_dims=DIMS)
+    dup = dict(names, expression=["neutral"] * 7)
+    with pytest.raises(ValueError, match="duplicate"):
+        label_presets(label_names=dup, fixed_codes=codes, factor_dims=DIMS)
+    pri = factor_priors(factor_dims=DIMS, config={"prior_std": {"noise": 0.5}})
+    assert pri["noise"][1].tolist() == [0.5] * 5 and pri["identity"][1].tolist() == [1.0] * 65
+    gen16, _ = round_generator_fp16(generator=tiny_generator(), n_vertices=TINY)
+    tpl = grid_template()
+    broken = GanTemplate(positions=tpl.positions, triangles=tpl.triangles + 1, uvs=tpl.uvs, landmarks=tpl.landmarks,
+                         eval_vertex_count=300)
+    with pytest.raises(ValueError, match="triangle"):
+        write_gan_bundle(out=tmp_path / "b", generator=gen16, factor_dims=DIMS, template=broken,
+                         priors=factor_priors(factor_dims=DIMS), presets=[])
+
+
+def test_export_run_from_a_checkpoint(tmp_path):
+    """The CLI path: a checkpoint written by ``gan.checkpoint.save_checkpoint`` -> bundle, model
+    card ("not yet evaluated" without gan.json, the metrics once it exists), fixture, report."""
+    names, codes = stand_in_meta()
+    gen = tiny_generator(seed=3)
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32)), step=12,
+                   label_names={k: tuple(v) for k, v in names.items()},
+                   fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
+                   corpus_cache_key="corpus-test")
+    save_checkpoint(tmp_path / "run", meta=meta, generator=gen)
+    kw = dict(run=tmp_path / "run", out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
+              report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template())
+    r = export_run(metrics_path=tmp_path / "absent.json", **kw)
+    card = (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
+    assert "Not yet evaluated" in card and "ICT Face Model" in card and "MIT" in card and "12 generator steps" in card
+    c = r["checks"]
+    assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
+    assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0
+    assert r["presets"] == {"emotion": 7, "viseme": 15, "identity": 6}
+    assert 1e-4 <= r["parity_tolerance_mm"] <= 1e-3
+    assert json.loads((tmp_path / "gan_export.json").read_text())["step"] == 12
+    m = json.loads((tmp_path / "ict-gan" / "manifest.json").read_text())
+    assert m["id"] == "ict-gan" and m["kind"] == "gan"
+    (tmp_path / "gan.json").write_text(json.dumps({"summary": {"specificity_mm": 1.234, "fid": 5.5}}))
+    export_run(metrics_path=tmp_path / "gan.json", **kw)
+    card = (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
+    assert "Not yet evaluated" not in card and "| specificity_mm | 1.234 |" in card
