@@ -215,7 +215,21 @@ def test_export_run_from_a_checkpoint(tmp_path):
     assert json.loads((tmp_path / "gan_export.json").read_text())["step"] == 12
     m = json.loads((tmp_path / "ict-gan" / "manifest.json").read_text())
     assert m["id"] == "ict-gan" and m["kind"] == "gan"
-    (tmp_path / "gan.json").write_text(json.dumps({"summary": {"specificity_mm": 1.234, "fid": 5.5}}))
+    # an evaluation in the schema of mien_training.evaluate_gan, of this run at another step
+    row = {"decoupling": {"identity": {"percent_same": 97.25}, "expression": {"percent_same": 81.5},
+                          "expression_only": {"percent_same": 70.0}, "viseme_only": {"percent_same": 60.0}},
+           "ground_truth": {"expression_ratio": 0.42}, "diversity": {"global": 4.1, "identity": 2.0, "expression": 3.0},
+           "specificity": {"mean_mm": 1.234}, "landmarks": {k: {"rmse_mm": 2.5} for k in ("0", "0.01", "10")}}
+    ev = {"command": "python -m mien_training.evaluate_gan", "finished_utc": "now",
+          "data": {"diversity": {"global": 4.5, "identity": 2.2, "expression": 3.3},
+                   "ground_truth": {"expression_ratio": 0.1}},
+          "results": {"GAN (full)": row}, "gan_runs": {"GAN (full)": {"run": "training/runs/gan/run", "step": 10}},
+          "missing": [{"name": "GAN w/o feature loss", "why": "no checkpoint.pt"}]}
+    (tmp_path / "gan.json").write_text(json.dumps(ev))
     export_run(metrics_path=tmp_path / "gan.json", **kw)
     card = (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
-    assert "Not yet evaluated" not in card and "| specificity_mm | 1.234 |" in card
+    assert "Not yet evaluated" not in card and "| **GAN (full)** | 97.2 | 81.5 | 0.42 |" in card
+    assert "| 1.23 |" in card and "re-run the evaluation" in card and "GAN w/o feature loss (no checkpoint.pt)" in card
+    (tmp_path / "gan.json").write_text(json.dumps({"other": {"specificity_mm": 1.5}}))
+    export_run(metrics_path=tmp_path / "gan.json", **kw)
+    assert "| other.specificity_mm | 1.5 |" in (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()

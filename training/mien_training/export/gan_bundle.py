@@ -561,20 +561,73 @@ def _flatten(d: Any, prefix: str = "", depth: int = 0, limit: int = 4) -> list[t
     return [(prefix, d)]
 
 
-def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path) -> list[str]:
+def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, run_dir: Path | None = None,
+                     step: int | None = None) -> list[str]:
+    """The card's metrics: the evaluation table of ``training/reports/gan.json`` (schema of
+    ``mien_training.evaluate_gan``; any other JSON is listed key by key), with a warning when the
+    evaluated checkpoint is not the exported one."""
     rel = _rel(metrics_path)
     if not metrics:
         return [f"**Not yet evaluated**: `{rel}` did not exist when this bundle was exported; re-export after"
                 " the evaluation to fill this section.", ""]
-    lines = [f"From `{rel}`" + (f" ({metrics['generated']})" if "generated" in metrics else "") + ":", ""]
-    summary = metrics.get("summary") if isinstance(metrics.get("summary"), Mapping) else None
-    rows = _flatten(summary if summary is not None else metrics)
-    rows = [(k, v) for k, v in rows if isinstance(v, (int, float, str, bool)) or
+    try:
+        return _evaluation_table(metrics, rel=rel, run_dir=run_dir, step=step)
+    except (KeyError, TypeError, ValueError, AttributeError):
+        pass
+    lines = [f"From `{rel}`:", ""]
+    rows = [(k, v) for k, v in _flatten(metrics) if isinstance(v, (int, float, str, bool)) or
             (isinstance(v, list) and len(v) <= 8 and all(isinstance(x, (int, float, str)) for x in v))]
     lines += ["| metric | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in rows[:80]]
     if len(rows) > 80:
         lines.append(f"| ... | {len(rows) - 80} more in `{rel}` |")
     return lines + [""]
+
+
+def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, step: int | None) -> list[str]:
+    res, data = m["results"], m["data"]
+    this = None
+    for name, info in (m.get("gan_runs") or {}).items():
+        if run_dir is not None and Path(str(info["run"])).name == Path(run_dir).name:
+            this = (name, info)
+    lines = [f"From `{rel}` (`{str(m.get('command', 'python -m mien_training.evaluate_gan')).strip()}`, finished"
+             f" {m.get('finished_utc', '?')} UTC; the report with the protocol: `training/reports/gan.md`).", ""]
+    if this is None:
+        lines += ["**The evaluation does not list this run**: the numbers below describe other models.", ""]
+    else:
+        name, info = this
+        same = step is None or int(info["step"]) == int(step)
+        lines += [f"This bundle is the row **{name}** (`{info['run']}`, evaluated at step {info['step']}"
+                  + ("" if same else f"; **the exported checkpoint is at step {step}: re-run the evaluation**")
+                  + ").", ""]
+    lines += ["| model | Dec-Id % | Dec-Exp % | GT exp. spread ratio | Div / Div-Id / Div-Exp (mm) | Sp. (mm) |"
+              " landmark RMSE λ=0 / 0.01 / 10 (mm) |", "|---|---|---|---|---|---|---|"]
+    dv, gt = data["diversity"], data["ground_truth"]
+    lines.append(f"| training data (corpus) | – | – | {gt['expression_ratio']:.2f} | {dv['global']:.2f} /"
+                 f" {dv['identity']:.2f} / {dv['expression']:.2f} | – | – |")
+    for name, r in res.items():
+        g, v, lm = r["ground_truth"], r["diversity"], r["landmarks"]
+        bold = "**" if this is not None and name == this[0] else ""
+        lines.append(f"| {bold}{name}{bold} | {r['decoupling']['identity']['percent_same']:.1f} |"
+                     f" {r['decoupling']['expression']['percent_same']:.1f} | {g['expression_ratio']:.2f} |"
+                     f" {v['global']:.2f} / {v['identity']:.2f} / {v['expression']:.2f} |"
+                     f" {r['specificity']['mean_mm']:.2f} | {lm['0']['rmse_mm']:.2f} / {lm['0.01']['rmse_mm']:.2f} /"
+                     f" {lm['10']['rmse_mm']:.2f} |")
+    if this is not None and "viseme_only" in res[this[0]]["decoupling"]:
+        dd = res[this[0]]["decoupling"]
+        lines += ["", f"Expression decoupling with only the expression code fixed:"
+                      f" {dd['expression_only']['percent_same']:.1f}%, only the viseme code fixed:"
+                      f" {dd['viseme_only']['percent_same']:.1f}%."]
+    lines += ["", "Dec-Id / Dec-Exp: % of face pairs sharing the identity (expression) code judged the same by"
+              " embedding networks (thesis section 5.4.3); GT spread ratio: spread of the ground-truth ICT expression"
+              " weights read out of faces that share the expression code, relative to all faces (lower = better"
+              " decoupled); Div: mean vertex distance of random pairs / pairs sharing identity / sharing expression;"
+              " Sp.: specificity (distance of samples to the closest training face); landmark RMSE: sparse-landmark"
+              " fitting (eq. 5.13) at three regularisation weights. Thesis' own numbers and the protocol's differences:"
+              " `training/reports/gan.md`.", ""]
+    missing = m.get("missing") or []
+    if missing:
+        lines += ["Not evaluated: " + "; ".join(f"{x['name']} ({x['why']})" for x in missing) + ".", ""]
+    return lines
 
 
 def _rel(p: Path) -> str:
@@ -677,7 +730,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "",
         "## Measured metrics",
         "",
-        *_metrics_section(metrics, metrics_path),
+        *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step),
     ]
     if effects:
         emo_fx = [(k, v) for k, v in effects.items() if "vs" in v and v["vs"] == "neutral"]
