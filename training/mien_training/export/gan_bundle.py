@@ -181,6 +181,8 @@ def export_generator(*, generator: nn.Module, path: Path, factor_dims: Mapping[s
             if is_ref:
                 keep.append(init.name)
             n32, e32 = n32 + 1, e32 + int(arr.size)
+    if not np.isfinite(conv_err):
+        raise ValueError("a weight exceeds the float16 range (|w| > 65504): export with fp16=False")
     if fp16:
         model = _to_fp16_initializers(model, min_elements=min_elements, keep=tuple(keep))
     model.producer_name = "mien_training"
