@@ -1,0 +1,459 @@
+"""Evaluate the chapter-5 GAN, its ablations, the MAE and the additive linear model.
+
+    cd training && python -m mien_training.evaluate_gan
+
+One command, one table (``training/reports/gan.md``, all numbers in ``gan.json``), every
+row measured in this run (thesis §5.4.3-5.4.5, Tables 5.1 and 5.2; protocol differences in
+the report):
+
+* decoupling by embeddings (``evaluation.decoupling_embedding``): % of pairs sharing the
+  identity (resp. expression) code judged "same" by triplet-loss embedding nets
+  (``evaluation.embedding``, trained once on the corpus and cached);
+* decoupling by ground truth (``evaluation.decoupling_ground_truth``): spread of the ICT
+  weights read out of faces that share a code, next to the corpus' own spread;
+* diversity (``evaluation.diversity``), global / same identity / same expression, next to the
+  training data's;
+* specificity (``evaluation.specificity``);
+* sparse-landmark reconstruction RMSE for lambda in {0, 0.01, 10} (``evaluation.landmark_fit``).
+
+Models: the GAN runs ``training/runs/gan/{full,no_feature_loss,no_laplacian,
+no_expression_classifier}`` that exist (missing ones are listed as missing), the MAE bundle
+``assets/models/ict-mae`` and the additive linear model fitted on the corpus.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .evaluation.data import load_eval_corpus
+from .evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_decoupling
+from .evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_truth_decoupling, fit_readout,
+                                                 model_ground_truth_decoupling)
+from .evaluation.diversity import DiversityConfig, data_diversity, model_diversity
+from .evaluation.embedding import DEFAULT_CACHE, EmbeddingConfig, load_or_train_embeddings
+from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle, REPO_ROOT
+from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
+from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
+
+TRAINING_ROOT = Path(__file__).resolve().parents[1]
+REPORT = TRAINING_ROOT / "reports" / "gan.md"
+GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
+GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
+            ("no_laplacian", "GAN w/o mesh regularization"),
+            ("no_expression_classifier", "GAN w/o expr. classification"))
+REGS = (0.0, 0.01, 10.0)
+
+# Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:
+# real scans (BU-3DFE, Bosphorus, BP4D, BU-4DFE), 22129-vertex template, 224^2 ResNet-18.
+THESIS_TABLE_5_1 = {   # Dec-Id, Dec-Exp (%), Div, Div-Id, Div-Exp, Sp. (mm)
+    "Training data": (None, None, 4.89, 3.30, 5.04, None),
+    "w/o mesh regularization": (99.6, 99.1, 1.41, 0.65, 1.25, 3.61),
+    "w/o expr. classification": (100.0, 42.8, 4.81, 0.11, 4.87, 2.01),
+    "w/o id. classification": (7.8, 98.9, 5.28, 4.87, 2.05, 2.22),
+    "w/o feature loss": (96.0, 80.3, 4.47, 1.75, 4.01, 2.00),
+    "3DMM": (99.6, 65.6, 3.53, 1.95, 2.89, 2.30),
+    "MAE": (99.5, 53.3, 3.89, 0.92, 3.76, 2.00),
+    "CoMA": (97.5, 65.5, 3.38, 1.71, 2.90, 2.47),
+    "Ours": (98.6, 89.7, 4.74, 1.94, 4.22, 2.01),
+}
+THESIS_TABLE_5_2 = {"3DMM": (6.62, 4.64, 2.46), "MAE": (4.46, 4.06, 2.78), "CoMA": (3.05, 3.02, 2.83),
+                    "Ours": (2.62, 2.55, 2.42)}   # RMSE mm at lambda = 0, 0.01, 10
+THESIS_ROW_OF = {"GAN (full)": "Ours", "GAN w/o feature loss": "w/o feature loss",
+                 "GAN w/o mesh regularization": "w/o mesh regularization",
+                 "GAN w/o expr. classification": "w/o expr. classification", "MAE": "MAE",
+                 "Linear (additive)": "3DMM"}
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvalSizes:
+    decoupling_n: int = 100
+    decoupling_m: int = 20
+    diversity_pairs: int = 2000
+    specificity_n: int = 1000
+    gt_identities: int = 40
+    gt_expressions: int = 25
+    landmark_faces: int | None = None     # None: all apex-emotion + viseme samples of the test identities
+    landmark_steps: int = 300
+    seed: int = 0
+
+    @classmethod
+    def quick(cls) -> "EvalSizes":
+        return cls(decoupling_n=10, decoupling_m=4, diversity_pairs=200, specificity_n=50, gt_identities=8,
+                   gt_expressions=6, landmark_faces=12, landmark_steps=60)
+
+
+def _log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
+    models, missing, gan_info = [], [], {}
+    for sub, name in GAN_RUNS:
+        run = gan_root / sub
+        if not (run / "checkpoint.pt").is_file():
+            missing.append({"name": name, "run": str(run), "why": "no checkpoint.pt"})
+            continue
+        try:
+            m = GanFaceModel.from_run(run, name=name)
+        except Exception as e:  # noqa: BLE001 - a broken run is reported, not fatal
+            missing.append({"name": name, "run": str(run), "why": f"load failed: {type(e).__name__}: {e}"})
+            continue
+        meta = m.meta
+        gan_info[name] = {"run": str(run.relative_to(TRAINING_ROOT.parent) if run.is_relative_to(TRAINING_ROOT.parent) else run),
+                          "step": int(meta.step), "ablation": meta.ablation, "corpus_cache_key": meta.corpus_cache_key,
+                          "corpus_matches": meta.corpus_cache_key == corpus.key,
+                          "checkpoint_mtime_utc": time.strftime("%Y-%m-%d %H:%M:%S",
+                                                                time.gmtime((run / "checkpoint.pt").stat().st_mtime))}
+        log(f"loaded {name}: step {meta.step}, ablation {meta.ablation}, corpus {meta.corpus_cache_key}")
+        models.append(m)
+    models.append(load_mae_bundle(name="MAE"))
+    t0 = time.time()
+    models.append(fit_linear_from_corpus(corpus, name="Linear (additive)"))
+    log(f"linear model fitted in {time.time() - t0:.0f}s")
+    return models, missing, gan_info
+
+
+def landmark_targets(corpus, *, limit: int | None, seed: int) -> np.ndarray:
+    """Strong expressions of the held-out test identities: apex emotions (intensity 4) and visemes."""
+    te = corpus.split == "test"
+    apex = te & (corpus.emotion > 0) & (corpus.intensity == 4)
+    vis = te & (corpus.kind == "viseme")
+    idx = np.nonzero(apex | vis)[0]
+    if limit is not None and limit < len(idx):
+        idx = np.sort(np.random.default_rng(seed).choice(idx, size=limit, replace=False))
+    return idx
+
+
+def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_config: EmbeddingConfig, embedding_cache: Path,
+             log=_log) -> dict:
+    t_all = time.time()
+    timings: dict[str, float] = {}
+    corpus = load_eval_corpus()
+    region = corpus.region
+    tr = np.nonzero(corpus.split == "train")[0]
+    log(f"corpus {corpus.key}: {len(corpus.identity)} samples, train {len(tr)}, region {region}")
+
+    t0 = time.time()
+    emb = load_or_train_embeddings(corpus, config=embedding_config, cache=embedding_cache, log=log)
+    timings["embeddings_s"] = time.time() - t0
+    log(f"embeddings: {json.dumps(emb.thresholds)}")
+
+    models, missing, gan_info = load_models(gan_root=gan_root, corpus=corpus, log=log)
+
+    # ---- training data --------------------------------------------------------------
+    t0 = time.time()
+    div_cfg = DiversityConfig(pairs=sizes.diversity_pairs, seed=sizes.seed)
+    # training split only, as in the thesis ("the training set"), pairs chosen by the labels
+    data = {"diversity": data_diversity(_Subset(corpus.vertices, tr), identity=corpus.identity[tr],
+                                        label=corpus.label[tr], region=region, config=div_cfg)}
+    timings["data_diversity_s"] = time.time() - t0
+    t0 = time.time()
+    readout = fit_readout(corpus.vertices, tr, identity_weights=corpus.identity_weights[tr],
+                          expression_weights=corpus.expression_weights[tr], region=region)
+    te = np.nonzero(corpus.split == "test")[0]
+    wi, we = readout(np.asarray(corpus.vertices[te]))
+    data["readout_test_rmse"] = {
+        "identity_weights": float(np.sqrt(((wi - corpus.identity_weights[te]) ** 2).mean())),
+        "expression_weights": float(np.sqrt(((we - corpus.expression_weights[te]) ** 2).mean())),
+        "identity_weights_std": float(corpus.identity_weights[te].std()),
+        "expression_weights_std": float(corpus.expression_weights[te].std()), "samples": int(len(te))}
+    data["ground_truth"] = data_ground_truth_decoupling(corpus.vertices, tensor_shape=corpus.tensor_shape, readout=readout)
+    timings["readout_s"] = time.time() - t0
+    t0 = time.time()
+    index = TrainingIndex(corpus.vertices, tr, region=region, stride=SpecificityConfig().stride)
+    timings["training_index_s"] = time.time() - t0
+    lm_idx = landmark_targets(corpus, limit=sizes.landmark_faces, seed=sizes.seed)
+    lm_faces = np.asarray(corpus.vertices[lm_idx])
+    log(f"data: diversity {data['diversity']}, GT floor {data['ground_truth']}, readout {data['readout_test_rmse']}")
+
+    # ---- models -----------------------------------------------------------------------
+    dec_cfg = EmbeddingDecouplingConfig(n=sizes.decoupling_n, m=sizes.decoupling_m, seed=sizes.seed)
+    gt_cfg = GroundTruthConfig(n_identity=sizes.gt_identities, n_expression=sizes.gt_expressions, seed=sizes.seed)
+    sp_cfg = SpecificityConfig(n=sizes.specificity_n, seed=sizes.seed)
+    lm_cfg = LandmarkFitConfig(steps=sizes.landmark_steps, seed=sizes.seed)
+    results = {}
+    for m in models:
+        t_m = time.time()
+        r: dict = {"factor_dims": m.factor_dims, "identity_factors": list(m.identity_factors),
+                   "expression_factors": list(m.expression_factors)}
+        t0 = time.time()
+        r["decoupling"] = {
+            "identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=dec_cfg),
+            "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression", config=dec_cfg)}
+        if len(m.expression_factors) > 1:
+            for f in m.expression_factors:
+                r["decoupling"][f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=dec_cfg)
+        r["decoupling_s"] = time.time() - t0
+        t0 = time.time()
+        r["ground_truth"] = model_ground_truth_decoupling(m, readout, config=gt_cfg)
+        r["diversity"] = model_diversity(m, region=region, config=div_cfg)
+        r["diversity_s"] = time.time() - t0
+        t0 = time.time()
+        r["specificity"] = specificity(m, index, config=sp_cfg)
+        r["specificity_s"] = time.time() - t0
+        t0 = time.time()
+        r["landmarks"] = {f"{lam:g}": landmark_reconstruction(m, lm_faces, landmarks=corpus.landmarks, region=region,
+                                                              reg=lam, config=lm_cfg) for lam in REGS}
+        r["landmarks_s"] = time.time() - t0
+        r["seconds"] = time.time() - t_m
+        results[m.name] = r
+        log(f"{m.name}: dec-id {r['decoupling']['identity']['percent_same']:.1f} "
+            f"dec-exp {r['decoupling']['expression']['percent_same']:.1f} div {r['diversity']} "
+            f"sp {r['specificity']['mean_mm']:.3f} lm {[v['rmse_mm'] for v in r['landmarks'].values()]} "
+            f"({r['seconds']:.0f}s)")
+
+    timings["total_s"] = time.time() - t_all
+    return {
+        "command": "python -m mien_training.evaluate_gan " + " ".join(sys.argv[1:]),
+        "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+        "host": {"machine": platform.machine(), "python": platform.python_version(), "torch": torch.__version__,
+                 "threads": torch.get_num_threads()},
+        "corpus": {"key": corpus.key, "samples": int(len(corpus.identity)), "train": int(len(tr)),
+                   "region_vertices": region, "landmarks": int(len(corpus.landmarks)),
+                   "tensor_shape": list(corpus.tensor_shape)},
+        "sizes": asdict(sizes), "embedding": {"config": asdict(embedding_config), "cache": str(embedding_cache),
+                                              "thresholds": emb.thresholds, "info": emb.info},
+        "landmark_targets": {"count": int(len(lm_idx)), "labels": _count(corpus.label_names, corpus.label[lm_idx]),
+                             "identities": int(len(np.unique(corpus.identity[lm_idx])))},
+        "settings": {"landmark_fit": asdict(lm_cfg), "specificity": asdict(sp_cfg), "decoupling": asdict(dec_cfg),
+                     "ground_truth": asdict(gt_cfg), "diversity": asdict(div_cfg), "regs": list(REGS)},
+        "gan_runs": gan_info, "missing": missing, "data": data, "results": results, "timings": timings,
+    }
+
+
+class _Subset:
+    """Row subset of a (memmapped) array, indexable by integer arrays."""
+
+    def __init__(self, base: np.ndarray, rows: np.ndarray) -> None:
+        self.base, self.rows = base, np.asarray(rows)
+
+    def __getitem__(self, idx):
+        return self.base[self.rows[idx]]
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+def _count(names, labels) -> dict:
+    u, c = np.unique(labels, return_counts=True)
+    out: dict[str, int] = {}
+    for a, b in zip(u, c):
+        key = names[a].split("_")[0] if not names[a].startswith("viseme") else "viseme"
+        out[key] = out.get(key, 0) + int(b)
+    return out
+
+
+# ---------------------------------------------------------------------------- report
+def _f(x, fmt="{:.2f}") -> str:
+    return "–" if x is None else fmt.format(x)
+
+
+def write_report(path: Path, d: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.with_suffix(".json").write_text(json.dumps(d, indent=2, default=float))
+    path.write_text(render_report(d))
+
+
+def render_report(d: dict) -> str:
+    res, data = d["results"], d["data"]
+    thr = d["embedding"]["thresholds"]
+    s = d["sizes"]
+    L = []
+    L.append("# Chapter-5 GAN: evaluation against its ablations, the MAE and the additive linear model\n")
+    L.append(f"Generated by `{d['command'].strip()}` (run from `training/`) in one run of "
+             f"{d['timings']['total_s'] / 60:.1f} min on the CPU (finished {d['finished_utc']} UTC, "
+             f"{d['host']['threads']} torch thread(s)); every number in the table below was measured in that run. "
+             f"All numbers, settings, seeds and timings: `training/reports/gan.json`. Corpus `{d['corpus']['key']}` "
+             f"({d['corpus']['train']} training samples; evaluation region = vertices 0..{d['corpus']['region_vertices'] - 1}).\n")
+    if d["missing"]:
+        L.append("**Missing models** (not evaluated, not faked): " + "; ".join(
+            f"{m['name']} (`{m['run']}`: {m['why']})" for m in d["missing"]) + ".\n")
+    # main table
+    L.append("| model | Dec-Id % ↑ | Dec-Exp % ↑ | GT exp. spread ↓ (ratio) | GT id. spread ↓ (ratio) | Div mm ↑ | Div-Id mm ↑ "
+             "| Div-Exp mm ↑ | Sp. mm ↓ | RMSE λ=0 | RMSE λ=0.01 | RMSE λ=10 |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    dv, gt = data["diversity"], data["ground_truth"]
+    L.append(f"| Training data (corpus) | – | – | {gt['expression_spread']:.3f} ({gt['expression_ratio']:.2f}) | "
+             f"{gt['identity_spread']:.3f} ({gt['identity_ratio']:.2f}) | {dv['global']:.2f} | {dv['identity']:.2f} | "
+             f"{dv['expression']:.2f} | – | – | – | – |")
+    for name, r in res.items():
+        g, v, lm = r["ground_truth"], r["diversity"], r["landmarks"]
+        L.append(f"| {name} | {r['decoupling']['identity']['percent_same']:.1f} | "
+                 f"{r['decoupling']['expression']['percent_same']:.1f} | {g['expression_spread']:.3f} "
+                 f"({g['expression_ratio']:.2f}) | {g['identity_spread']:.3f} ({g['identity_ratio']:.2f}) | "
+                 f"{v['global']:.2f} | {v['identity']:.2f} | {v['expression']:.2f} | {r['specificity']['mean_mm']:.2f} | "
+                 f"{lm['0']['rmse_mm']:.2f} | {lm['0.01']['rmse_mm']:.2f} | {lm['10']['rmse_mm']:.2f} |")
+    for label, row in THESIS_TABLE_5_1.items():
+        t2 = THESIS_TABLE_5_2.get(label, (None, None, None))
+        L.append(f"| *thesis: {label}* | {_f(row[0], '{:.1f}')} | {_f(row[1], '{:.1f}')} | n/a | n/a | {_f(row[2])} | "
+                 f"{_f(row[3])} | {_f(row[4])} | {_f(row[5])} | {_f(t2[0])} | {_f(t2[1])} | {_f(t2[2])} |")
+    L.append("")
+    L.append("Rows in *italics* are the thesis' own numbers (Fernández Abrevaya 2020, Table 5.1 and Table 5.2; "
+             "\"Ours\" = the thesis' GAN, \"3DMM\" = its additive linear model), on real scans with its own embedding "
+             "nets and landmarks: they are for orientation, not directly comparable (see the protocol). "
+             "Dec-Id / Dec-Exp: % of pairs sharing the identity / expression code judged the same by the embedding "
+             "nets. GT spread: std of the ICT weights read out of faces sharing the expression (resp. identity) code, "
+             "across the other factor (expression: blend-weight units; identity: ICT prior-std units), and in brackets "
+             "the ratio to that read-out's std over all faces (1 = the code says nothing). Div: mean vertex distance of "
+             "random pairs, Div-Id: of pairs sharing the identity code, Div-Exp: of pairs sharing the expression code. "
+             "Sp.: specificity. RMSE: sparse-landmark reconstruction (eq. 5.13), mm.\n")
+    # extra rows
+    L.append("Embedding thresholds (validation pairs of the val + test identities, equal numbers of positives and "
+             "negatives, accuracy maximised with FAR < 10%; thesis: identity τ = 0.14 at 98.66% / FAR 1.21%, "
+             "expression τ = 0.226 at 84.2% / FAR 8.03%):\n")
+    for k, t in thr.items():
+        L.append(f"- {k}: τ = {t['tau']:.4f}, accuracy {100 * t['accuracy']:.2f}%, FAR {100 * t['far']:.2f}%, "
+                 f"FRR {100 * t['frr']:.2f}% ({t['pairs_positive']} positive + {t['pairs_negative']} negative pairs)")
+    L.append("")
+    gan_extra = [(n, r) for n, r in res.items() if "viseme_only" in r["decoupling"]]
+    if gan_extra:
+        L.append("GAN expression factors separately (expression net; the table's Dec-Exp fixes expression *and* "
+                 "viseme codes):\n")
+        for n, r in gan_extra:
+            L.append(f"- {n}: expression code only fixed {r['decoupling']['expression_only']['percent_same']:.1f}%, "
+                     f"viseme code only fixed {r['decoupling']['viseme_only']['percent_same']:.1f}%")
+        L.append("")
+    if d["gan_runs"]:
+        L.append("GAN runs evaluated: " + "; ".join(
+            f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
+            + ("" if g["corpus_matches"] else f", **trained on corpus {g['corpus_cache_key']}**") + ")"
+            for n, g in d["gan_runs"].items()) + ".\n")
+    L.append("## Against the goals\n")
+    L.extend(goal_lines(d))
+    L.append("")
+    L.append("## Protocol and differences from the thesis (§5.4.3-5.4.5, App. A.2)\n")
+    e = d["embedding"]
+    ec = e["config"]
+    L.append(f"- Embedding nets (decoupling judges): triplet loss (batch-hard, margin {ec['margin']}, "
+             f"{ec['labels_per_batch']} labels x {ec['samples_per_label']} renders per batch, {ec['steps']} Adam steps), "
+             f"128-d unit embeddings, Euclidean distance. **Deviation**: {ec['resolution']}² orthographic normal-direction "
+             f"renders of the narrow face (thesis 224²) and a ResNet-18 layout at 1/4 width (16-32-64-128 channels) "
+             f"instead of ResNet-18 — 2 shared CPU cores. Identity net: {e['info'].get('identity_train_samples')} renders of "
+             f"the {e['info'].get('identity_labels')} training identities. Expression net: the "
+             f"{e['info'].get('expression_train_samples')} labelled training renders with the corpus' "
+             f"{e['info'].get('expression_labels')} expression labels (25 tensor expressions = neutral + 6 emotions x 4 "
+             "intensities, 53 single ARKit units, 14 visemes) — the thesis had only the 7 basic emotions; every "
+             "model here spans units, visemes and mixtures, and a judge trained on 7 classes would call different "
+             "mouth shapes the same. Thresholds on val + test identities only (never trained on).")
+    L.append(f"- Decoupling by embeddings: n = {s['decoupling_n']} random faces x m = {s['decoupling_m']} partners "
+             f"(thesis n = m = 100); partners share the identity factor (resp. the expression factors: for the GAN "
+             "expression + viseme codes), every other factor, the GAN's noise included, is resampled from the prior.")
+    ro = data["readout_test_rmse"]
+    L.append(f"- Decoupling by ground truth (ours, not in the thesis): ICT weights (100 identity + 53 unit weights) "
+             f"read out of a face by least squares in the ICT linear model as it appears in the corpus frame "
+             f"(regression of the training faces on their ground-truth weights); on the test samples it recovers the "
+             f"identity weights to RMSE {ro['identity_weights']:.3f} (their std {ro['identity_weights_std']:.2f}) and the "
+             f"unit weights to {ro['expression_weights']:.3f} (std {ro['expression_weights_std']:.3f}). Grid of "
+             f"{s['gt_identities']} identity codes x {s['gt_expressions']} expression codes per model; the training-data "
+             f"row is the corpus' complete tensor ({d['corpus']['tensor_shape'][0]} identities x "
+             f"{d['corpus']['tensor_shape'][1]} expressions, true spread 0): the floor the read-out itself adds.")
+    L.append(f"- Diversity: {s['diversity_pairs']} pairs per set (thesis 10000); training data = training split, "
+             "pairs by labels (random; same identity; same expression label on different identities).")
+    L.append(f"- Specificity: n = {s['specificity_n']} prior samples (thesis 1000) against all "
+             f"{d['corpus']['train']} training faces; nearest face among the 16 nearest by L2 on every 4th region "
+             "vertex, then exact mean vertex distance over the whole region.")
+    lt = d["landmark_targets"]
+    L.append(f"- Sparse reconstruction: {lt['count']} held-out faces of {lt['identities']} test identities ({lt['labels']}; "
+             f"thesis: 144 CoMA faces with 12 extreme expressions), the {d['corpus']['landmarks']} template landmarks "
+             f"(thesis: 85 hand-placed), exact correspondences (same topology); Adam, lr "
+             f"{d['settings']['landmark_fit']['lr']}, {d['settings']['landmark_fit']['steps']} steps (cosine decay), one "
+             "random prior start per face; all factors fitted (the GAN's noise too); λ on normalized codes (prior-std "
+             "units) for every model, so λ is comparable across models (the thesis does not say how its codes were "
+             "scaled); RMSE over all region vertices vs. the ground-truth surface, mean over faces.")
+    L.append("- MAE: the shipped bundle `assets/models/ict-mae` (native tensors, torch; matches `decoder.onnx`, see "
+             "`tests/test_evaluation_face_models.py`), priors from its manifest. Linear: additive model of the corpus' "
+             "training samples (identity PCA of the 200 training neutrals, expression PCA of all training offsets from "
+             "the neutral, ranks 65 / 20), priors = training-score mean / std. GAN: priors N(0, I).")
+    L.append("- Data: the synthetic ICT corpus (identity-dependent expressions by deformation transfer), not the "
+             "thesis' scans; CoMA / DeepFLAME and the 'w/o id. classification' ablation were not trained here.")
+    L.append("")
+    L.append("## Timings\n")
+    L.append("| step | seconds |")
+    L.append("|---|---|")
+    for k, v in d["timings"].items():
+        L.append(f"| {k} | {v:.0f} |")
+    for n, r in res.items():
+        L.append(f"| {n} (decoupling {r['decoupling_s']:.0f}, GT + diversity {r['diversity_s']:.0f}, specificity "
+                 f"{r['specificity_s']:.0f}, landmarks {r['landmarks_s']:.0f}) | {r['seconds']:.0f} |")
+    return "\n".join(L) + "\n"
+
+
+def goal_lines(d: dict) -> list[str]:
+    res, data = d["results"], d["data"]
+    out = []
+    gan = res.get("GAN (full)")
+    mae = res.get("MAE")
+    if gan is None:
+        out.append("- The full GAN run is missing: no goal can be checked.")
+        return out
+    de, di = gan["decoupling"]["expression"]["percent_same"], gan["decoupling"]["identity"]["percent_same"]
+    if mae is not None:
+        me = mae["decoupling"]["expression"]["percent_same"]
+        out.append(f"- Expression decoupling well above the multilinear model (thesis 89.7% vs 53.3%): GAN {de:.1f}% vs "
+                   f"MAE {me:.1f}% — " + ("met" if de >= me + 10 else ("above, but not by 10 points" if de > me else
+                                                                        "**missed**")) + ".")
+        mg, gg = mae["ground_truth"]["expression_ratio"], gan["ground_truth"]["expression_ratio"]
+        out.append(f"- Ground-truth expression spread ratio (lower = better decoupled): GAN {gg:.2f} vs MAE {mg:.2f} "
+                   f"(corpus floor {data['ground_truth']['expression_ratio']:.2f}) — "
+                   + ("GAN better" if gg < mg else "**GAN not better**") + ".")
+    out.append(f"- Identity decoupling ≥ 98%: GAN {di:.1f}% — " + ("met" if di >= 98 else "**missed**") + ".")
+    dv = data["diversity"]
+    g = gan["diversity"]
+    out.append(f"- Diversity close to the training data's: GAN {g['global']:.2f} / {g['identity']:.2f} / "
+               f"{g['expression']:.2f} mm vs data {dv['global']:.2f} / {dv['identity']:.2f} / {dv['expression']:.2f} mm "
+               f"(global / same identity / same expression; ratios {g['global'] / dv['global']:.2f} / "
+               f"{g['identity'] / dv['identity']:.2f} / {g['expression'] / dv['expression']:.2f}) — "
+               + ("met (all within 20%)" if all(0.8 <= g[k] / dv[k] <= 1.2 for k in ("global", "identity", "expression"))
+                  else "**not within 20% everywhere**") + ".")
+    if mae is not None:
+        gs, ms = gan["specificity"]["mean_mm"], mae["specificity"]["mean_mm"]
+        out.append(f"- Specificity no worse than the multilinear model: GAN {gs:.2f} mm vs MAE {ms:.2f} mm — "
+                   + ("met" if gs <= ms * 1.02 else "**missed**") + ".")
+        gl, ml = gan["landmarks"]["0"]["rmse_mm"], mae["landmarks"]["0"]["rmse_mm"]
+        out.append(f"- Sparse reconstruction (thesis: GAN best at every λ): λ = 0 GAN {gl:.2f} vs MAE {ml:.2f} mm; "
+                   + ", ".join(f"λ = {k}: best {min(res, key=lambda n: res[n]['landmarks'][k]['rmse_mm'])}"
+                               for k in ("0", "0.01", "10")) + ".")
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--gan-root", type=Path, default=GAN_ROOT)
+    p.add_argument("--report", type=Path, default=REPORT)
+    p.add_argument("--embeddings", type=Path, default=DEFAULT_CACHE, help="embedding-net cache (trained if missing)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (1 while a GAN trains on the same cores)")
+    p.add_argument("--quick", action="store_true", help="tiny sizes: an end-to-end smoke run, not a result")
+    p.add_argument("--decoupling-n", type=int)
+    p.add_argument("--decoupling-m", type=int)
+    p.add_argument("--diversity-pairs", type=int)
+    p.add_argument("--specificity-n", type=int)
+    p.add_argument("--landmark-steps", type=int)
+    p.add_argument("--rewrite-only", action="store_true", help="re-render the .md from the .json (no measurement)")
+    a = p.parse_args(argv)
+    if a.rewrite_only:
+        a.report.write_text(render_report(json.loads(a.report.with_suffix(".json").read_text())))
+        return
+    torch.set_num_threads(a.threads)
+    sizes = EvalSizes.quick() if a.quick else EvalSizes()
+    over = {k: v for k, v in {"decoupling_n": a.decoupling_n, "decoupling_m": a.decoupling_m,
+                              "diversity_pairs": a.diversity_pairs, "specificity_n": a.specificity_n,
+                              "landmark_steps": a.landmark_steps}.items() if v is not None}
+    sizes = replace(sizes, **over)
+    emb_cfg = EmbeddingConfig(steps=20, val_pairs=300) if a.quick else EmbeddingConfig()
+    emb_cache = a.embeddings if not (a.quick and a.embeddings == DEFAULT_CACHE) else DEFAULT_CACHE.with_name("embeddings-quick.pt")
+    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_config=emb_cfg, embedding_cache=emb_cache)
+    write_report(a.report, d)
+    _log(f"wrote {a.report} and {a.report.with_suffix('.json')}")
+
+
+if __name__ == "__main__":
+    main()
