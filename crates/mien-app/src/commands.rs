@@ -10,10 +10,14 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use crate::document::{Document, MeshEntry, Slot, UnitSetting};
-use mien_model::Codes;
+use mien_model::{Codes, RandomOptions};
 
+pub use crate::faces::ModelState;
+use crate::faces::{FaceLayout, FacesState, face_label, randomize_unlocked};
+use crate::interpolation::{Endpoints, interpolate_unlocked};
 use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
 use crate::model::ModelInfo;
+use crate::transfer::{TransferOptions, transfer};
 
 /// An edit or request.
 #[derive(Debug, Clone)]
@@ -35,12 +39,63 @@ pub enum Command {
         slot: Slot,
         entry: Option<Arc<MeshEntry>>,
     },
-    /// Set the latent codes of the open model. Successive commands with the same
+    /// Set the latent codes of the active face slot. Successive commands with the same
     /// `merge` key (one slider drag) form one undo step.
     SetCodes {
         codes: Codes,
         label: String,
         merge: Option<String>,
+    },
+    /// Set the latent codes of face slot `face` (merging as [`Command::SetCodes`]).
+    SetFaceCodes {
+        face: usize,
+        codes: Codes,
+        label: String,
+        merge: Option<String>,
+    },
+    /// Lock or unlock a factor of a face: locked factors are untouched by randomize,
+    /// presets, transfer and interpolation.
+    SetLock {
+        face: usize,
+        factor: String,
+        locked: bool,
+    },
+    /// Choose the face slot the Model panel edits (saved in sessions, not an undo step).
+    SetActiveFace(usize),
+    /// How the face slots are shown.
+    SetLayout(FaceLayout),
+    /// Colour the faces by their per-vertex distance (mm).
+    SetShowDifference(bool),
+    /// Transfer factors (expression, viseme, …) from one face to another.
+    Transfer {
+        from: usize,
+        to: usize,
+        options: TransferOptions,
+    },
+    /// Sample the unlocked factors of a face (or only `factor`) from the prior.
+    Randomize {
+        face: usize,
+        factor: Option<String>,
+        seed: u64,
+    },
+    /// Apply a named preset of the model at an intensity (0 = prior mean, 1 = preset).
+    ApplyPreset {
+        face: usize,
+        preset: String,
+        intensity: f32,
+        merge: Option<String>,
+    },
+    /// `code = (1 − t) a + t b` into a face (unlocked factors only).
+    Interpolate {
+        face: usize,
+        endpoints: Box<Endpoints>,
+        t: f32,
+        merge: Option<String>,
+    },
+    /// Put back the codes, locks and active slot of every face (a session).
+    RestoreFaces {
+        state: Box<FacesState>,
+        label: String,
     },
 }
 
@@ -58,8 +113,58 @@ impl Command {
                 Some(e) => format!("load {} as {}", e.name, slot.label()),
                 None => format!("close {}", slot.label()),
             },
-            Command::SetCodes { label, .. } => label.clone(),
+            Command::SetCodes { label, .. }
+            | Command::SetFaceCodes { label, .. }
+            | Command::RestoreFaces { label, .. } => label.clone(),
+            Command::SetLock {
+                face,
+                factor,
+                locked,
+            } => format!(
+                "{} {factor} of face {}",
+                if *locked { "lock" } else { "unlock" },
+                face_label(*face)
+            ),
+            Command::SetActiveFace(face) => format!("edit face {}", face_label(*face)),
+            Command::SetLayout(layout) => format!("layout {}", layout.label()),
+            Command::SetShowDifference(on) => format!("difference heatmap {}", on_off(*on)),
+            Command::Transfer { from, to, options } => format!(
+                "{} {} {} → {}",
+                options.mode.label().to_lowercase(),
+                options.factors.join(" + "),
+                face_label(*from),
+                face_label(*to)
+            ),
+            Command::Randomize { face, factor, .. } => format!(
+                "randomize {} of face {}",
+                factor.as_deref().unwrap_or("unlocked factors"),
+                face_label(*face)
+            ),
+            Command::ApplyPreset {
+                preset, intensity, ..
+            } => format!("{preset} {:.0} %", intensity * 100.0),
+            Command::Interpolate { face, t, .. } => {
+                format!("interpolate face {} (t = {t:.2})", face_label(*face))
+            }
         }
+    }
+}
+
+impl Command {
+    /// Whether the command refers to the codes of the open model (such steps are dropped
+    /// from the history when another model is opened).
+    pub fn touches_model(&self) -> bool {
+        matches!(
+            self,
+            Command::SetCodes { .. }
+                | Command::SetFaceCodes { .. }
+                | Command::SetLock { .. }
+                | Command::Transfer { .. }
+                | Command::Randomize { .. }
+                | Command::ApplyPreset { .. }
+                | Command::Interpolate { .. }
+                | Command::RestoreFaces { .. }
+        )
     }
 }
 
@@ -73,6 +178,10 @@ pub struct ViewSettings {
     pub wireframe: bool,
     pub show_overlay: bool,
     pub overlay_opacity: f32,
+    /// How the model's face slots are shown.
+    pub layout: FaceLayout,
+    /// Colour the faces by their per-vertex distance.
+    pub show_difference: bool,
 }
 
 impl Default for ViewSettings {
@@ -81,6 +190,8 @@ impl Default for ViewSettings {
             wireframe: false,
             show_overlay: true,
             overlay_opacity: 0.5,
+            layout: FaceLayout::SideBySide,
+            show_difference: false,
         }
     }
 }
@@ -93,17 +204,8 @@ pub enum Effect {
     StartLoad(LoadRequest),
     /// The mesh in this slot changed (new entry or emptied).
     MeshChanged(Slot),
-    /// The model codes changed: evaluate them in the background.
-    DecodeModel(Codes),
-}
-
-/// The open learned model and its current codes.
-#[derive(Debug, Clone)]
-pub struct ModelState {
-    pub info: Arc<ModelInfo>,
-    pub codes: Codes,
-    /// Id of the mesh entry that shows the model.
-    pub entry_id: u64,
+    /// The codes of a face slot changed: evaluate them in the background.
+    DecodeFace { face: usize, codes: Codes },
 }
 
 /// An error to show to the user.
@@ -134,6 +236,11 @@ pub struct Editor {
     pub errors: Vec<ErrorReport>,
     /// The open model, if any.
     pub model: Option<ModelState>,
+    /// Bumped by every change of the editing state (history steps, undo/redo, active
+    /// slot, a new model): autosave writes when it moves.
+    pub revision: u64,
+    /// The latest informational message (shown in the status bar).
+    pub notice: Option<String>,
     /// Merge key of the last recorded step (see [`Command::SetCodes`]).
     last_merge: Option<String>,
     undo: Vec<Command>,
@@ -165,11 +272,19 @@ impl Editor {
     /// something).
     pub fn apply(&mut self, command: Command) -> Vec<Effect> {
         let merge = match &command {
-            Command::SetCodes { merge, .. } => merge.clone(),
+            Command::SetCodes { merge, .. }
+            | Command::SetFaceCodes { merge, .. }
+            | Command::ApplyPreset { merge, .. }
+            | Command::Interpolate { merge, .. } => merge.clone(),
             _ => None,
         };
+        if let Command::SetActiveFace(face) = command {
+            self.set_active_face(face);
+            return Vec::new();
+        }
         let (effects, inverse) = self.apply_inner(command);
         if let Some(inverse) = inverse {
+            self.revision += 1;
             let merged = merge.is_some() && merge == self.last_merge && !self.undo.is_empty();
             // A continued drag keeps the inverse recorded at its start.
             if !merged {
@@ -186,21 +301,64 @@ impl Editor {
         self.last_merge = None;
     }
 
-    /// Installs an opened model (not an undoable step) shown by `entry_id`.
+    /// Installs an opened model (not an undoable step): every face slot starts at
+    /// `codes`; slot 0 is shown by `entry` (slot 0's mesh id).
     pub fn set_model(&mut self, info: Arc<ModelInfo>, codes: Codes, entry_id: u64) {
-        self.model = Some(ModelState {
-            info,
-            codes,
-            entry_id,
-        });
+        let mut entry = crate::document::default_face_entry();
+        entry.id = entry_id;
+        self.install_model(ModelState::new(info, codes, Arc::new(entry)));
+    }
+
+    /// Installs a model with its face slots. When another model was open, the history is
+    /// cleared (its steps refer to the other model's codes).
+    pub fn install_model(&mut self, model: ModelState) {
+        let replaces_other = self
+            .model
+            .as_ref()
+            .is_some_and(|m| m.info.space != model.info.space || m.info.dir != model.info.dir);
+        if replaces_other {
+            self.undo.retain(|c| !c.touches_model());
+            self.redo.retain(|c| !c.touches_model());
+        }
+        self.last_merge = None;
+        self.model = Some(model);
+        self.revision += 1;
     }
 
     /// Whether the primary slot shows the model.
     pub fn primary_is_model(&self) -> bool {
         match (&self.model, &self.document.primary) {
-            (Some(m), Some(e)) => m.entry_id == e.id,
+            (Some(m), Some(e)) => m.entry_id() == e.id,
             _ => false,
         }
+    }
+
+    /// Makes `face` the slot the Model panel edits (not an undo step).
+    pub fn set_active_face(&mut self, face: usize) {
+        if let Some(m) = &mut self.model
+            && face < m.faces.len()
+            && m.active != face
+        {
+            m.active = face;
+            self.last_merge = None;
+            self.revision += 1;
+        }
+    }
+
+    /// Decode requests for every face slot (after the model entry was shown again).
+    pub fn decode_all_faces(&self) -> Vec<Effect> {
+        self.model
+            .iter()
+            .flat_map(|m| {
+                m.faces
+                    .iter()
+                    .enumerate()
+                    .map(|(face, f)| Effect::DecodeFace {
+                        face,
+                        codes: f.codes.clone(),
+                    })
+            })
+            .collect()
     }
 
     /// Undoes the last step; no-op when there is none.
@@ -211,6 +369,7 @@ impl Editor {
         };
         let (effects, inverse) = self.apply_inner(command);
         if let Some(inverse) = inverse {
+            self.revision += 1;
             self.redo.push(inverse);
         }
         effects
@@ -224,6 +383,7 @@ impl Editor {
         };
         let (effects, inverse) = self.apply_inner(command);
         if let Some(inverse) = inverse {
+            self.revision += 1;
             self.undo.push(inverse);
         }
         effects
@@ -318,11 +478,8 @@ impl Editor {
                 let previous = std::mem::replace(self.document.slot_mut(slot), entry);
                 let mut effects = vec![Effect::MeshChanged(slot)];
                 // The model entry holds the mean face: show the current codes again.
-                if slot == Slot::Primary
-                    && self.primary_is_model()
-                    && let Some(m) = &self.model
-                {
-                    effects.push(Effect::DecodeModel(m.codes.clone()));
+                if slot == Slot::Primary && self.primary_is_model() {
+                    effects.extend(self.decode_all_faces());
                 }
                 (
                     effects,
@@ -337,36 +494,304 @@ impl Editor {
                 label,
                 merge,
             } => {
+                let Some(face) = self.model.as_ref().map(|m| m.active) else {
+                    self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+                    return (Vec::new(), None);
+                };
+                self.set_face_codes(face, codes, label, merge)
+            }
+            Command::SetFaceCodes {
+                face,
+                codes,
+                label,
+                merge,
+            } => self.set_face_codes(face, codes, label, merge),
+            Command::SetLock {
+                face,
+                factor,
+                locked,
+            } => {
+                let result = self.face_mut(face).and_then(|f| {
+                    f.codes.space().index_of(&factor)?;
+                    let changed = if locked {
+                        f.locked.insert(factor.clone())
+                    } else {
+                        f.locked.remove(&factor)
+                    };
+                    Ok(changed)
+                });
+                match result {
+                    Ok(true) => (
+                        Vec::new(),
+                        Some(Command::SetLock {
+                            face,
+                            factor,
+                            locked: !locked,
+                        }),
+                    ),
+                    Ok(false) => (Vec::new(), None),
+                    Err(e) => {
+                        self.report_error(&e.context("Could not change the lock"));
+                        (Vec::new(), None)
+                    }
+                }
+            }
+            Command::SetActiveFace(face) => {
+                self.set_active_face(face);
+                (Vec::new(), None)
+            }
+            Command::SetLayout(layout) => {
+                if self.view.layout == layout {
+                    return (Vec::new(), None);
+                }
+                let previous = std::mem::replace(&mut self.view.layout, layout);
+                (Vec::new(), Some(Command::SetLayout(previous)))
+            }
+            Command::SetShowDifference(on) => {
+                if self.view.show_difference == on {
+                    return (Vec::new(), None);
+                }
+                self.view.show_difference = on;
+                (Vec::new(), Some(Command::SetShowDifference(!on)))
+            }
+            Command::Transfer { from, to, options } => {
+                let label = Command::Transfer {
+                    from,
+                    to,
+                    options: options.clone(),
+                }
+                .describe();
+                let result = self.model_ref().and_then(|m| {
+                    let (Some(source), Some(target)) = (m.face(from), m.face(to)) else {
+                        anyhow::bail!("there is no face slot {from} or {to}");
+                    };
+                    if from == to {
+                        anyhow::bail!("source and target are the same face");
+                    }
+                    transfer(
+                        &source.codes,
+                        &target.codes,
+                        &target.locked,
+                        &m.info.presets,
+                        &options,
+                    )
+                });
+                match result {
+                    Ok(r) => {
+                        self.notice = Some(if r.skipped_locked.is_empty() {
+                            format!("{label}: done")
+                        } else if r.applied.is_empty() {
+                            format!(
+                                "{label}: nothing transferred, {} locked in face {}",
+                                r.skipped_locked.join(", "),
+                                face_label(to)
+                            )
+                        } else {
+                            format!(
+                                "{label}: {} locked in face {}, left as it was",
+                                r.skipped_locked.join(", "),
+                                face_label(to)
+                            )
+                        });
+                        self.set_face_codes(to, r.codes, label, None)
+                    }
+                    Err(e) => {
+                        self.report_error(&e.context(format!("Could not {label}")));
+                        (Vec::new(), None)
+                    }
+                }
+            }
+            Command::Randomize { face, factor, seed } => {
+                let label = Command::Randomize {
+                    face,
+                    factor: factor.clone(),
+                    seed,
+                }
+                .describe();
+                let result = self.face_ref(face).and_then(|f| {
+                    let mut codes = f.codes.clone();
+                    let options = RandomOptions {
+                        seed,
+                        ..RandomOptions::default()
+                    };
+                    let changed =
+                        randomize_unlocked(&mut codes, &f.locked, factor.as_deref(), &options)?;
+                    Ok((codes, changed))
+                });
+                match result {
+                    Ok((_, changed)) if changed.is_empty() => {
+                        self.notice = Some(format!("{label}: the factor is locked"));
+                        (Vec::new(), None)
+                    }
+                    Ok((codes, _)) => self.set_face_codes(face, codes, label, None),
+                    Err(e) => {
+                        self.report_error(&e.context(format!("Could not {label}")));
+                        (Vec::new(), None)
+                    }
+                }
+            }
+            Command::ApplyPreset {
+                face,
+                preset,
+                intensity,
+                merge,
+            } => {
+                let label = format!("{preset} {:.0} %", intensity * 100.0);
+                let result = self.model_ref().and_then(|m| {
+                    let f = m
+                        .face(face)
+                        .ok_or_else(|| anyhow::anyhow!("there is no face slot {face}"))?;
+                    let p = m
+                        .info
+                        .presets
+                        .iter()
+                        .find(|p| p.name == preset)
+                        .ok_or_else(|| anyhow::anyhow!("the model has no preset {preset:?}"))?;
+                    if f.is_locked(&p.factor) {
+                        anyhow::bail!(
+                            "{} is locked in face {} (unlock it first)",
+                            p.factor,
+                            face_label(face)
+                        );
+                    }
+                    let mut codes = f.codes.clone();
+                    codes.apply_preset(p, intensity)?;
+                    Ok(codes)
+                });
+                match result {
+                    Ok(codes) => self.set_face_codes(face, codes, label, merge),
+                    Err(e) => {
+                        self.report_error(&e.context(format!("Could not apply {label}")));
+                        (Vec::new(), None)
+                    }
+                }
+            }
+            Command::Interpolate {
+                face,
+                endpoints,
+                t,
+                merge,
+            } => {
+                let label = format!("interpolate face {} (t = {t:.2})", face_label(face));
+                let result = self
+                    .face_ref(face)
+                    .and_then(|f| interpolate_unlocked(&endpoints, &f.codes, &f.locked, t));
+                match result {
+                    Ok(codes) => self.set_face_codes(face, codes, label, merge),
+                    Err(e) => {
+                        self.report_error(&e.context(format!("Could not {label}")));
+                        (Vec::new(), None)
+                    }
+                }
+            }
+            Command::RestoreFaces { state, label } => {
                 let Some(model) = &mut self.model else {
                     self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
                     return (Vec::new(), None);
                 };
-                if let Some(bad) = codes.values().iter().flatten().find(|v| !v.is_finite()) {
-                    let e = anyhow::anyhow!("invalid code value {bad}");
+                let fits = state.codes.len() == model.faces.len()
+                    && state.locked.len() == model.faces.len()
+                    && state.active < model.faces.len()
+                    && state.codes.iter().all(|c| c.space() == model.codes_space());
+                if !fits {
+                    let e = anyhow::anyhow!("the saved faces do not fit the open model");
                     self.report_error(&e.context(format!("Could not {label}")));
                     return (Vec::new(), None);
                 }
-                if !Arc::ptr_eq(codes.space(), model.codes.space())
-                    && codes.space() != model.codes.space()
+                let previous = model.state();
+                if previous == *state {
+                    return (Vec::new(), None);
+                }
+                let mut effects = Vec::new();
+                for (i, (face, (codes, locked))) in model
+                    .faces
+                    .iter_mut()
+                    .zip(state.codes.iter().zip(&state.locked))
+                    .enumerate()
                 {
-                    let e = anyhow::anyhow!("the codes belong to another model");
-                    self.report_error(&e.context(format!("Could not {label}")));
-                    return (Vec::new(), None);
+                    if face.codes != *codes {
+                        face.codes = codes.clone();
+                        effects.push(Effect::DecodeFace {
+                            face: i,
+                            codes: codes.clone(),
+                        });
+                    }
+                    face.locked.clone_from(locked);
                 }
-                if codes == model.codes {
-                    return (Vec::new(), None);
-                }
-                let previous = std::mem::replace(&mut model.codes, codes.clone());
+                model.active = state.active;
                 (
-                    vec![Effect::DecodeModel(codes)],
-                    Some(Command::SetCodes {
-                        codes: previous,
+                    effects,
+                    Some(Command::RestoreFaces {
+                        state: Box::new(previous),
                         label,
-                        merge,
                     }),
                 )
             }
         }
+    }
+
+    fn model_ref(&self) -> anyhow::Result<&ModelState> {
+        self.model
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("no model is open"))
+    }
+
+    fn face_ref(&self, face: usize) -> anyhow::Result<&crate::faces::Face> {
+        self.model_ref()?
+            .face(face)
+            .ok_or_else(|| anyhow::anyhow!("there is no face slot {face}"))
+    }
+
+    fn face_mut(&mut self, face: usize) -> anyhow::Result<&mut crate::faces::Face> {
+        self.model
+            .as_mut()
+            .ok_or_else(|| anyhow::anyhow!("no model is open"))?
+            .faces
+            .get_mut(face)
+            .ok_or_else(|| anyhow::anyhow!("there is no face slot {face}"))
+    }
+
+    /// Sets the codes of one face, checking that they fit the model.
+    fn set_face_codes(
+        &mut self,
+        face: usize,
+        codes: Codes,
+        label: String,
+        merge: Option<String>,
+    ) -> (Vec<Effect>, Option<Command>) {
+        let Some(model) = &mut self.model else {
+            self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+            return (Vec::new(), None);
+        };
+        if let Some(bad) = codes.values().iter().flatten().find(|v| !v.is_finite()) {
+            let e = anyhow::anyhow!("invalid code value {bad}");
+            self.report_error(&e.context(format!("Could not {label}")));
+            return (Vec::new(), None);
+        }
+        let Some(slot) = model.faces.get_mut(face) else {
+            let e = anyhow::anyhow!("there is no face slot {face}");
+            self.report_error(&e.context(format!("Could not {label}")));
+            return (Vec::new(), None);
+        };
+        if !Arc::ptr_eq(codes.space(), slot.codes.space()) && codes.space() != slot.codes.space()
+        {
+            let e = anyhow::anyhow!("the codes belong to another model");
+            self.report_error(&e.context(format!("Could not {label}")));
+            return (Vec::new(), None);
+        }
+        if codes == slot.codes {
+            return (Vec::new(), None);
+        }
+        let previous = std::mem::replace(&mut slot.codes, codes.clone());
+        (
+            vec![Effect::DecodeFace { face, codes }],
+            Some(Command::SetFaceCodes {
+                face,
+                codes: previous,
+                label,
+                merge,
+            }),
+        )
     }
 
     fn new_request(&mut self, slot: Slot, kind: JobKind, record: bool) -> LoadRequest {

@@ -12,12 +12,22 @@
 //! [`status`] (status bar), [`cli`] (argument parsing), [`runtime`] (start-up hooks).
 
 pub mod app;
+pub mod autosave;
+pub mod bundles;
 pub mod cli;
 pub mod commands;
+pub mod dialogs;
 pub mod document;
+pub mod export;
+pub mod faces;
+pub mod interpolation;
 pub mod loader;
 pub mod mesh_io;
 pub mod model;
+pub mod model_host;
+pub mod panels;
 pub mod runtime;
+pub mod session;
 pub mod status;
+pub mod transfer;
 pub mod viewport;

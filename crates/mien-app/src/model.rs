@@ -82,7 +82,13 @@ pub fn default_bundle_candidates(roots: &[Option<PathBuf>]) -> Vec<PathBuf> {
 /// What the UI needs to know about an open model.
 #[derive(Debug, Clone)]
 pub struct ModelInfo {
-    /// Bundle name (manifest `name`, or the folder name).
+    /// Model id (manifest `id`); sessions and code files name the model by it.
+    pub id: String,
+    /// Manifest `display_name` (or the id).
+    pub display_name: String,
+    /// Manifest `kind` ("multilinear_autoencoder", "gan", …).
+    pub kind: String,
+    /// Bundle folder name.
     pub name: String,
     pub dir: PathBuf,
     pub space: Arc<CodeSpace>,
@@ -103,20 +109,23 @@ pub enum ModelEvent {
     },
     /// The bundle could not be opened (the worker has stopped).
     OpenFailed(anyhow::Error),
-    /// Positions for request `generation`.
+    /// Positions of face slot `face` for request `generation`.
     Decoded {
+        face: usize,
         generation: u64,
         positions: Vec<Vec3>,
         normals: Vec<Vec3>,
     },
     /// Request `generation` could not be evaluated (the face stays as it was).
     DecodeFailed {
+        face: usize,
         generation: u64,
         error: anyhow::Error,
     },
 }
 
 struct DecodeRequest {
+    face: usize,
     generation: u64,
     codes: Codes,
 }
@@ -129,6 +138,8 @@ pub struct ModelWorker {
     recycle: Sender<(Vec<Vec3>, Vec<Vec3>)>,
     events: Receiver<ModelEvent>,
     next_generation: u64,
+    /// Newest generation requested per face slot.
+    latest_per_face: Vec<u64>,
 }
 
 impl std::fmt::Debug for DecodeRequest {
@@ -166,17 +177,37 @@ impl ModelWorker {
             recycle: recycle_tx,
             events: ev_rx,
             next_generation: 0,
+            latest_per_face: Vec::new(),
         })
     }
 
-    /// Asks for `codes` to be evaluated; returns the request's generation.
+    /// Asks for `codes` of face slot 0 to be evaluated; returns the request's generation.
     pub fn request(&mut self, codes: Codes) -> anyhow::Result<u64> {
+        self.request_face(0, codes)
+    }
+
+    /// Asks for `codes` of face slot `face` to be evaluated; the newest request of each
+    /// slot wins. Returns the request's generation (unique over all slots).
+    pub fn request_face(&mut self, face: usize, codes: Codes) -> anyhow::Result<u64> {
         self.next_generation += 1;
         let generation = self.next_generation;
         self.requests
-            .send(DecodeRequest { generation, codes })
+            .send(DecodeRequest {
+                face,
+                generation,
+                codes,
+            })
             .map_err(|_| anyhow!("the model worker has stopped"))?;
+        if self.latest_per_face.len() <= face {
+            self.latest_per_face.resize(face + 1, 0);
+        }
+        self.latest_per_face[face] = generation;
         Ok(generation)
+    }
+
+    /// The newest generation requested for face slot `face` (0 when none).
+    pub fn latest_generation_of(&self, face: usize) -> u64 {
+        self.latest_per_face.get(face).copied().unwrap_or(0)
     }
 
     /// Hands back the vectors of a [`ModelEvent::Decoded`] once they are on the GPU, so
@@ -236,27 +267,41 @@ fn worker_main(dir: &Path, options: &ModelOptions, channels: &WorkerChannels, re
     if !send(ModelEvent::Opened { info, entry, codes }) {
         return;
     }
-    while let Ok(mut request) = requests.recv() {
-        // Only the newest request matters.
+    while let Ok(first) = requests.recv() {
+        // Only the newest request of each face slot matters.
+        let mut newest: Vec<DecodeRequest> = vec![first];
         loop {
             match requests.try_recv() {
-                Ok(newer) => request = newer,
+                Ok(newer) => match newest.iter_mut().find(|r| r.face == newer.face) {
+                    Some(slot) => *slot = newer,
+                    None => newest.push(newer),
+                },
                 Err(TryRecvError::Empty) => break,
                 Err(TryRecvError::Disconnected) => return,
             }
         }
-        let generation = request.generation;
-        let spare = recycle.try_iter().last().unwrap_or_default();
-        let event = match decode_with(&mut bundle, &request.codes, &mut buffer, &triangles, spare) {
-            Ok((positions, normals)) => ModelEvent::Decoded {
-                generation,
-                positions,
-                normals,
-            },
-            Err(error) => ModelEvent::DecodeFailed { generation, error },
-        };
-        if !send(event) {
-            return;
+        newest.sort_by_key(|r| r.generation);
+        for request in newest {
+            let generation = request.generation;
+            let face = request.face;
+            let spare = recycle.try_iter().last().unwrap_or_default();
+            let event =
+                match decode_with(&mut bundle, &request.codes, &mut buffer, &triangles, spare) {
+                    Ok((positions, normals)) => ModelEvent::Decoded {
+                        face,
+                        generation,
+                        positions,
+                        normals,
+                    },
+                    Err(error) => ModelEvent::DecodeFailed {
+                        face,
+                        generation,
+                        error,
+                    },
+                };
+            if !send(event) {
+                return;
+            }
         }
     }
 }
@@ -285,7 +330,15 @@ fn open(dir: &Path, options: &ModelOptions) -> anyhow::Result<Opened> {
     mesh.positions = positions;
     mesh.normals = Some(normals);
     // Tangents (if any) were computed for the template; the renderer re-orthogonalises.
+    let manifest = bundle.manifest();
     let info = Arc::new(ModelInfo {
+        id: manifest.id.clone(),
+        display_name: if manifest.display_name.is_empty() {
+            manifest.id.clone()
+        } else {
+            manifest.display_name.clone()
+        },
+        kind: manifest.kind.clone(),
         name: name.clone(),
         dir: dir.to_path_buf(),
         space: Arc::clone(bundle.code_space()),

@@ -82,6 +82,8 @@ pub struct StatusInfo<'a> {
     pub mesh: Option<&'a MeshEntry>,
     /// Spinner text while a job runs.
     pub busy: Option<String>,
+    /// The latest informational message (a transfer, a save, an export).
+    pub notice: Option<&'a str>,
     pub frame_ms: Option<f32>,
     pub adapter: Option<&'a str>,
 }
@@ -97,6 +99,9 @@ pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
         if let Some(busy) = &info.busy {
             ui.add(egui::Spinner::new().size(12.0));
             ui.label(busy);
+            sep(ui);
+        } else if let Some(notice) = info.notice {
+            ui.label(RichText::new(notice).color(Color32::from_rgb(150, 200, 150)));
             sep(ui);
         }
         match info.mesh {

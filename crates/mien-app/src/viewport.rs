@@ -9,13 +9,83 @@
 //! Navigation: left drag orbits, right or middle drag (or shift + left drag) pans, the
 //! wheel or a pinch zooms, double-click frames the mesh.
 
+use std::sync::Arc;
+
 use anyhow::Context as _;
 use eframe::wgpu;
 use egui::{Color32, CursorIcon, PointerButton, Rect, Sense, Vec2};
-use mien_render::{MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, SceneStyle};
+use glam::Vec3;
+use mien_render::{
+    MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, ScalarRange, SceneStyle,
+};
 
 use crate::commands::ViewSettings;
-use crate::document::{Document, Slot};
+use crate::document::{Document, MeshEntry, Slot};
+
+/// Decoded positions (and normals) to show in a slot instead of the entry's own, with
+/// the model generation they came from (re-sent only when it changes).
+#[derive(Debug, Clone, Copy)]
+pub struct SlotPositions<'a> {
+    pub generation: u64,
+    pub positions: &'a [Vec3],
+    pub normals: &'a [Vec3],
+}
+
+/// Per-vertex scalars (heatmap) of a slot, re-sent only when `version` changes.
+#[derive(Debug, Clone, Copy)]
+pub struct SlotScalars<'a> {
+    pub version: u64,
+    pub values: &'a [f32],
+    pub range: &'a ScalarRange,
+}
+
+/// What one mesh slot of the viewport shows.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SlotScene<'a> {
+    pub entry: Option<&'a Arc<MeshEntry>>,
+    pub positions: Option<SlotPositions<'a>>,
+    pub scalars: Option<SlotScalars<'a>>,
+}
+
+/// What the viewport shows this frame.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Scene<'a> {
+    pub primary: SlotScene<'a>,
+    pub overlay: SlotScene<'a>,
+}
+
+impl<'a> Scene<'a> {
+    /// The document's meshes as they are (no decoded positions, no scalars).
+    pub fn of_document(document: &'a Document) -> Self {
+        Self {
+            primary: SlotScene {
+                entry: document.primary.as_ref(),
+                ..SlotScene::default()
+            },
+            overlay: SlotScene {
+                entry: document.overlay.as_ref(),
+                ..SlotScene::default()
+            },
+        }
+    }
+
+    fn slot(&self, slot: Slot) -> &SlotScene<'a> {
+        match slot {
+            Slot::Primary => &self.primary,
+            Slot::Overlay => &self.overlay,
+        }
+    }
+}
+
+/// What happened in the viewport this frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ViewportReport {
+    pub interaction: ViewportInteraction,
+    /// New positions or scalars went to the GPU this frame.
+    pub updated: bool,
+    /// The user clicked into the viewport (without dragging).
+    pub clicked: bool,
+}
 
 /// Options of the viewport.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,7 +167,12 @@ pub struct Viewport {
     drawn: (Option<u64>, u32),
     /// What the target currently shows.
     last_render: Option<RenderKey>,
-    positions_version: u64,
+    /// Bumped by every in-place position or scalar update.
+    content_version: u64,
+    /// Model generation of the positions on the GPU, per slot (0: the entry's own).
+    positions_generation: [u64; 2],
+    /// Version of the scalars on the GPU, per slot (`None`: no scalars).
+    scalars_version: [Option<u64>; 2],
 }
 
 /// Everything a rendered frame depends on; equal keys give equal pictures.
@@ -107,8 +182,8 @@ struct RenderKey {
     style: SceneStyle,
     meshes: [Option<u64>; 2],
     size: (u32, u32),
-    /// Bumped by every in-place position update.
-    positions_version: u64,
+    /// Bumped by every in-place position or scalar update.
+    content_version: u64,
 }
 
 impl std::fmt::Debug for Viewport {
@@ -158,7 +233,9 @@ impl Viewport {
             frame_all_pending: true,
             drawn: (None, 0),
             last_render: None,
-            positions_version: 0,
+            content_version: 0,
+            positions_generation: [0, 0],
+            scalars_version: [None, None],
         })
     }
 
@@ -179,6 +256,22 @@ impl Viewport {
         &self.camera
     }
 
+    /// Moves the camera (session restore, camera shared between side-by-side views).
+    pub fn set_camera(&mut self, camera: OrbitCamera) {
+        self.camera = camera;
+        self.frame_all_pending = false;
+    }
+
+    /// Whether the next draw frames the mesh.
+    pub fn frame_all_pending(&self) -> bool {
+        self.frame_all_pending
+    }
+
+    /// Model generation of the positions shown in `slot` (0: the entry's own).
+    pub fn positions_generation(&self, slot: Slot) -> u64 {
+        self.positions_generation[slot_index(slot)]
+    }
+
     /// How many frames have been drawn showing the primary entry `entry_id`.
     pub fn frames_drawn_with(&self, entry_id: u64) -> u32 {
         match self.drawn {
@@ -187,23 +280,30 @@ impl Viewport {
         }
     }
 
-    /// Lays out the viewport over all available space, handles navigation, renders and
-    /// paints. Errors (GPU upload failures) are returned for the app to report; the
-    /// viewport still paints what it has.
+    /// Lays out the viewport over all available space, handles navigation, uploads what
+    /// changed, renders and paints. Errors (GPU upload failures) are returned for the app
+    /// to report; the viewport still paints what it has.
     pub fn show(
         &mut self,
         ui: &mut egui::Ui,
         rs: &egui_wgpu::RenderState,
-        document: &Document,
+        scene: &Scene<'_>,
         view: &ViewSettings,
-    ) -> anyhow::Result<ViewportInteraction> {
+    ) -> anyhow::Result<ViewportReport> {
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
         let interaction = self.handle_input(ui, &response, rect);
+        let mut report = ViewportReport {
+            interaction,
+            updated: false,
+            clicked: response.clicked(),
+        };
 
-        let upload = self.sync_meshes(rs, document);
+        let upload = self.sync_meshes(rs, scene);
+        let content = self.sync_content(rs, scene);
+        report.updated = matches!(content, Ok(true));
 
         if self.frame_all_pending {
-            if let Some(bounds) = document.primary.as_ref().and_then(|e| e.bounds) {
+            if let Some(bounds) = scene.primary.entry.and_then(|e| e.bounds) {
                 self.camera.frame(&bounds);
             }
             self.frame_all_pending = false;
@@ -219,6 +319,7 @@ impl Viewport {
                 wireframe: view.wireframe,
                 show_overlay: view.show_overlay,
                 overlay_opacity: view.overlay_opacity,
+                show_scalars: self.scalars_version.iter().any(Option::is_some),
                 // Transparent: the widget paints its gradient underneath (the resolved
                 // texture is premultiplied, as egui expects).
                 background: [0.0, 0.0, 0.0, 0.0],
@@ -231,7 +332,7 @@ impl Viewport {
                 style,
                 meshes: self.uploaded,
                 size: target.size(),
-                positions_version: self.positions_version,
+                content_version: self.content_version,
             };
             if self.last_render.as_ref() != Some(&key) {
                 match self.renderer.try_render(
@@ -253,7 +354,7 @@ impl Viewport {
             let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
             painter.image(id, rect, uv, Color32::WHITE);
         }
-        if document.primary.is_none() {
+        if scene.primary.entry.is_none() {
             painter.text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,
@@ -264,45 +365,80 @@ impl Viewport {
         }
         self.paint_axis_gizmo(&painter, rect);
 
-        let primary_id = document.primary.as_ref().map(|e| e.id);
+        let primary_id = scene.primary.entry.map(|e| e.id);
         if self.drawn.0 == primary_id && self.uploaded[0] == primary_id {
             self.drawn.1 = self.drawn.1.saturating_add(1);
         } else {
             self.drawn = (primary_id, u32::from(self.uploaded[0] == primary_id));
         }
 
-        upload.map(|()| interaction)
+        upload.and(content).map(|_| report)
     }
 
-    /// Fast path for model edits: rewrites the positions and normals of the primary mesh
-    /// in place, if it is the entry `entry_id` (otherwise nothing happens and `false` is
-    /// returned: the entry is not on the GPU yet or another mesh is shown).
-    pub fn update_primary_positions(
+    /// Sends decoded positions and scalars whose generation/version changed. Returns
+    /// whether anything was sent.
+    fn sync_content(
         &mut self,
         rs: &egui_wgpu::RenderState,
-        entry_id: u64,
-        positions: &[glam::Vec3],
-        normals: &[glam::Vec3],
+        scene: &Scene<'_>,
     ) -> anyhow::Result<bool> {
-        if self.uploaded[0] != Some(entry_id) {
-            return Ok(false);
-        }
-        self.renderer
-            .update_positions(&rs.queue, MeshSlot::Primary, positions, normals)
-            .context("Could not update the model face on the GPU")?;
-        self.positions_version += 1;
-        Ok(true)
-    }
-
-    /// Uploads meshes whose document entry changed since the last frame.
-    fn sync_meshes(
-        &mut self,
-        rs: &egui_wgpu::RenderState,
-        document: &Document,
-    ) -> anyhow::Result<()> {
+        let mut updated = false;
         let mut result = Ok(());
         for slot in [Slot::Primary, Slot::Overlay] {
-            let entry = document.get(slot);
+            let i = slot_index(slot);
+            let content = scene.slot(slot);
+            if self.uploaded[i].is_none() || self.uploaded[i] != content.entry.map(|e| e.id) {
+                continue;
+            }
+            if let Some(p) = content.positions
+                && p.generation != self.positions_generation[i]
+            {
+                self.positions_generation[i] = p.generation;
+                match self.renderer.update_positions(
+                    &rs.queue,
+                    render_slot(slot),
+                    p.positions,
+                    p.normals,
+                ) {
+                    Ok(()) => updated = true,
+                    Err(e) => {
+                        if result.is_ok() {
+                            result = Err(anyhow::Error::new(e)
+                                .context("Could not update the model face on the GPU"));
+                        }
+                    }
+                }
+            }
+            let wanted = content.scalars.map(|s| s.version);
+            if wanted != self.scalars_version[i] {
+                self.scalars_version[i] = wanted;
+                let scalars = content.scalars.map(|s| (s.values, s.range.clone()));
+                match self
+                    .renderer
+                    .set_scalars(&rs.queue, render_slot(slot), scalars)
+                {
+                    Ok(()) => updated = true,
+                    Err(e) => {
+                        self.scalars_version[i] = None;
+                        if result.is_ok() {
+                            result = Err(anyhow::Error::new(e)
+                                .context("Could not show the difference heatmap"));
+                        }
+                    }
+                }
+            }
+        }
+        if updated {
+            self.content_version += 1;
+        }
+        result.map(|()| updated)
+    }
+
+    /// Uploads meshes whose entry changed since the last frame.
+    fn sync_meshes(&mut self, rs: &egui_wgpu::RenderState, scene: &Scene<'_>) -> anyhow::Result<()> {
+        let mut result = Ok(());
+        for slot in [Slot::Primary, Slot::Overlay] {
+            let entry = scene.slot(slot).entry;
             let id = entry.map(|e| e.id);
             let i = slot_index(slot);
             if self.uploaded[i] == id {
@@ -310,6 +446,8 @@ impl Viewport {
             }
             // Mark as handled even on failure, so a bad mesh is reported once.
             self.uploaded[i] = id;
+            self.positions_generation[i] = 0;
+            self.scalars_version[i] = None;
             if let Err(e) = self.renderer.set_mesh(
                 &rs.device,
                 &rs.queue,

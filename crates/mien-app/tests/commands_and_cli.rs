@@ -65,7 +65,7 @@ fn load_requests(effects: &[Effect]) -> Vec<&LoadRequest> {
         .iter()
         .filter_map(|e| match e {
             Effect::StartLoad(r) => Some(r),
-            Effect::MeshChanged(_) | Effect::DecodeModel(_) => None,
+            Effect::MeshChanged(_) | Effect::DecodeFace { .. } => None,
         })
         .collect()
 }

@@ -24,6 +24,9 @@ fn small_model() -> Arc<ModelInfo> {
     ])
     .expect("code space");
     Arc::new(ModelInfo {
+        id: "test".into(),
+        display_name: "test".into(),
+        kind: "test".into(),
         name: "test".into(),
         dir: PathBuf::from("/nowhere"),
         space,
@@ -42,7 +45,7 @@ fn editor_with_model() -> Editor {
 }
 
 fn codes_of(editor: &Editor) -> mien_model::Codes {
-    editor.model.as_ref().expect("model").codes.clone()
+    editor.model.as_ref().expect("model").active_codes().clone()
 }
 
 #[test]
@@ -57,12 +60,12 @@ fn set_codes_then_undo_restores_the_codes() {
         label: "expression 1".into(),
         merge: None,
     });
-    assert!(matches!(&effects[..], [Effect::DecodeModel(c)] if *c == changed));
+    assert!(matches!(&effects[..], [Effect::DecodeFace { codes: c, .. }] if *c == changed));
     assert_eq!(codes_of(&editor), changed);
     assert!(editor.can_undo());
 
     let effects = editor.undo();
-    assert!(matches!(&effects[..], [Effect::DecodeModel(c)] if *c == original));
+    assert!(matches!(&effects[..], [Effect::DecodeFace { codes: c, .. }] if *c == original));
     assert_eq!(codes_of(&editor), original);
 
     editor.redo();
@@ -148,6 +151,7 @@ fn worker_decodes_the_mean_face_of_the_default_bundle() {
                 generation,
                 positions,
                 normals,
+                ..
             } if generation == newest => break (positions, normals),
             ModelEvent::Decoded { .. } => continue,
             ModelEvent::DecodeFailed { error, .. } => panic!("decode failed: {error:#}"),

@@ -1,0 +1,397 @@
+//! Session files (`*.mien.json`): the model id, the codes and locks of every face slot,
+//! the active slot, the camera and the face layout, so that work can be saved and
+//! reopened (File › Save session, Ctrl+S; File › Open, Ctrl+O; `mien x.mien.json`), and
+//! the autosave format ([`crate::autosave`]).
+//!
+//! ```json
+//! { "format": "mien-session", "format_version": 1,
+//!   "model": "ict-mae", "bundle": "/path/to/assets/models/ict-mae",
+//!   "active_face": 0,
+//!   "faces": [ { "codes": { "format": "mien-codes", "format_version": 1, "model": "ict-mae",
+//!                           "codes": { "identity": [...], "expression": [...] } },
+//!                "locked": ["identity"] }, ... ],
+//!   "camera": { "target": [0, 0, 0], "distance": 600, "yaw": 0, "pitch": 0, "fov_y_deg": 30 },
+//!   "view": { "layout": "side_by_side", "show_difference": false, "wireframe": false } }
+//! ```
+//!
+//! The codes of each face are a code file (`mien_model::CodeFile`, docs/code-file.md) and
+//! are validated by it. Reading is strict and never touches the open document: a file
+//! that is not JSON, a session of another model, a code of the wrong length, a NaN
+//! (`null` / `"NaN"`) or a locked factor the model does not have give a
+//! [`SessionError`], and the caller keeps the current work.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use mien_model::{CodeFile, CodeFileError, CodeSpace};
+use mien_render::OrbitCamera;
+use serde::{Deserialize, Serialize};
+
+use crate::commands::{Command, Editor, Effect};
+use crate::faces::{FaceLayout, FacesState, face_label};
+use crate::model::ModelInfo;
+
+/// `format` of a session file.
+pub const SESSION_FORMAT: &str = "mien-session";
+/// `format_version` written (and the only one read).
+pub const SESSION_VERSION: u32 = 1;
+/// File-name suffix of sessions.
+pub const SESSION_SUFFIX: &str = ".mien.json";
+
+/// Whether `path` names a session file (`*.mien.json`).
+pub fn is_session_path(path: &Path) -> bool {
+    path.file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .is_some_and(|n| n.ends_with(SESSION_SUFFIX))
+}
+
+/// Why a session could not be read or does not fit the open model.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not JSON, truncated, or not the structure of a session.
+    #[error("not a valid session file: {0}")]
+    Syntax(String),
+    /// Another format or version.
+    #[error("{0}")]
+    Format(String),
+    /// The session was saved with another model.
+    #[error("the session is for model {session_model:?}, but the open model is {open_model:?}")]
+    OtherModel {
+        session_model: String,
+        open_model: String,
+    },
+    /// No model is open to apply the session to.
+    #[error("no model is open (the session is for model {0:?})")]
+    NoModel(String),
+    /// The codes of a face do not fit the model: wrong length, NaN, unknown or missing
+    /// factor (the code-file validator's error).
+    #[error("face {face}: {source}")]
+    Codes {
+        face: String,
+        #[source]
+        source: CodeFileError,
+    },
+    /// A locked factor the model does not have.
+    #[error("face {face}: {message}")]
+    Factors { face: String, message: String },
+    /// No faces, or an active slot that does not exist.
+    #[error("{0}")]
+    Faces(String),
+}
+
+/// The camera as stored in a session.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraFile {
+    pub target: [f32; 3],
+    pub distance: f32,
+    pub yaw: f32,
+    pub pitch: f32,
+    pub fov_y_deg: f32,
+}
+
+impl CameraFile {
+    pub fn from_camera(c: &OrbitCamera) -> Self {
+        Self {
+            target: c.target.to_array(),
+            distance: c.distance,
+            yaw: c.yaw,
+            pitch: c.pitch,
+            fov_y_deg: c.fov_y.to_degrees(),
+        }
+    }
+
+    /// The camera, or `None` when a value is not finite or out of range.
+    pub fn to_camera(&self) -> Option<OrbitCamera> {
+        let all = [
+            self.target[0],
+            self.target[1],
+            self.target[2],
+            self.distance,
+            self.yaw,
+            self.pitch,
+            self.fov_y_deg,
+        ];
+        if all.iter().any(|v| !v.is_finite())
+            || self.distance <= 0.0
+            || !(1.0..=170.0).contains(&self.fov_y_deg)
+        {
+            return None;
+        }
+        Some(OrbitCamera {
+            target: glam::Vec3::from_array(self.target),
+            distance: self.distance,
+            yaw: self.yaw,
+            pitch: self.pitch,
+            fov_y: self.fov_y_deg.to_radians(),
+        })
+    }
+}
+
+/// View settings stored in a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewFile {
+    #[serde(default)]
+    pub layout: String,
+    #[serde(default)]
+    pub show_difference: bool,
+    #[serde(default)]
+    pub wireframe: bool,
+}
+
+/// One face of a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceFile {
+    /// A code file (docs/code-file.md), validated by [`CodeFile::codes`].
+    pub codes: CodeFile,
+    #[serde(default)]
+    pub locked: Vec<String>,
+}
+
+/// A session file as read from disk (not yet checked against a model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionFile {
+    pub format: String,
+    pub format_version: u32,
+    /// Model id.
+    pub model: String,
+    /// Where the bundle was when the session was saved (a hint for reopening).
+    #[serde(default)]
+    pub bundle: Option<PathBuf>,
+    #[serde(default)]
+    pub active_face: usize,
+    pub faces: Vec<FaceFile>,
+    #[serde(default)]
+    pub camera: Option<CameraFile>,
+    #[serde(default)]
+    pub view: Option<ViewFile>,
+    /// When it was written (seconds since the Unix epoch), informational.
+    #[serde(default)]
+    pub saved_at: Option<u64>,
+}
+
+/// A session checked against the open model: ready to apply.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidSession {
+    pub faces: FacesState,
+    pub camera: Option<OrbitCamera>,
+    pub layout: Option<FaceLayout>,
+    pub show_difference: Option<bool>,
+    pub wireframe: Option<bool>,
+}
+
+impl SessionFile {
+    /// The session of the editor's current state (`None` without a model).
+    pub fn from_editor(editor: &Editor, camera: Option<&OrbitCamera>) -> Option<Self> {
+        let model = editor.model.as_ref()?;
+        let id = &model.info.id;
+        Some(Self {
+            format: SESSION_FORMAT.to_owned(),
+            format_version: SESSION_VERSION,
+            model: id.clone(),
+            bundle: Some(model.info.dir.clone()),
+            active_face: model.active,
+            faces: model
+                .faces
+                .iter()
+                .map(|f| FaceFile {
+                    codes: CodeFile::from_codes(id, &f.codes),
+                    locked: f.locked.iter().cloned().collect(),
+                })
+                .collect(),
+            camera: camera.map(CameraFile::from_camera),
+            view: Some(ViewFile {
+                layout: editor.view.layout.key().to_owned(),
+                show_difference: editor.view.show_difference,
+                wireframe: editor.view.wireframe,
+            }),
+            saved_at: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()
+                .map(|d| d.as_secs()),
+        })
+    }
+
+    /// Pretty JSON text.
+    pub fn to_json(&self) -> Result<String, SessionError> {
+        serde_json::to_string_pretty(self).map_err(|e| SessionError::Syntax(e.to_string()))
+    }
+
+    /// Parses session text and checks its format (not the model).
+    pub fn parse(text: &str) -> Result<Self, SessionError> {
+        let file: SessionFile = serde_json::from_str(text).map_err(|e| {
+            let hint = if e.is_eof() {
+                " (the file ends too early: truncated?)"
+            } else if text.contains("NaN") || text.contains("Infinity") {
+                " (NaN and Infinity are not JSON numbers)"
+            } else {
+                ""
+            };
+            SessionError::Syntax(format!("{e}{hint}"))
+        })?;
+        if file.format != SESSION_FORMAT {
+            return Err(SessionError::Format(format!(
+                "format is {:?}, expected {SESSION_FORMAT:?}",
+                file.format
+            )));
+        }
+        if file.format_version != SESSION_VERSION {
+            return Err(SessionError::Format(format!(
+                "session format version {} is not supported (this mien reads {SESSION_VERSION})",
+                file.format_version
+            )));
+        }
+        Ok(file)
+    }
+
+    /// Reads and parses a session file.
+    pub fn read(path: &Path) -> Result<Self, SessionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SessionError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text)
+    }
+
+    /// Checks the session against a model with `face_count` slots.
+    pub fn validate(&self, info: &ModelInfo, face_count: usize) -> Result<ValidSession, SessionError> {
+        if self.model != info.id {
+            return Err(SessionError::OtherModel {
+                session_model: self.model.clone(),
+                open_model: info.id.clone(),
+            });
+        }
+        self.validate_space(&info.space, face_count)
+    }
+
+    /// Checks the codes against a code space (the model id is not checked).
+    pub fn validate_space(
+        &self,
+        space: &std::sync::Arc<CodeSpace>,
+        face_count: usize,
+    ) -> Result<ValidSession, SessionError> {
+        if self.faces.is_empty() {
+            return Err(SessionError::Faces("the session has no faces".into()));
+        }
+        if self.faces.len() > face_count {
+            return Err(SessionError::Faces(format!(
+                "the session has {} faces, this editor has {face_count} slots",
+                self.faces.len()
+            )));
+        }
+        if self.active_face >= face_count {
+            return Err(SessionError::Faces(format!(
+                "active face {} does not exist ({face_count} slots)",
+                self.active_face
+            )));
+        }
+        let mut codes = Vec::with_capacity(face_count);
+        let mut locked = Vec::with_capacity(face_count);
+        for (i, face) in self.faces.iter().enumerate() {
+            let label = face_label(i);
+            if face.codes.model != self.model {
+                return Err(SessionError::Faces(format!(
+                    "face {label}: the codes are for model {:?}, the session for {:?}",
+                    face.codes.model, self.model
+                )));
+            }
+            let c = face
+                .codes
+                .codes(&self.model, space)
+                .map_err(|source| SessionError::Codes {
+                    face: label.clone(),
+                    source,
+                })?;
+            codes.push(c);
+            let mut set = BTreeSet::new();
+            for name in &face.locked {
+                if space.index_of(name).is_err() {
+                    return Err(SessionError::Factors {
+                        face: label.clone(),
+                        message: format!("locked factor {name:?} is not a factor of the model"),
+                    });
+                }
+                set.insert(name.clone());
+            }
+            locked.push(set);
+        }
+        // Slots the session does not mention start at the prior mean.
+        while codes.len() < face_count {
+            codes.push(space.prior_mean());
+            locked.push(BTreeSet::new());
+        }
+        let view = self.view.as_ref();
+        Ok(ValidSession {
+            faces: FacesState {
+                codes,
+                locked,
+                active: self.active_face,
+            },
+            camera: self.camera.as_ref().and_then(CameraFile::to_camera),
+            layout: view.and_then(|v| FaceLayout::from_key(&v.layout)),
+            show_difference: view.map(|v| v.show_difference),
+            wireframe: view.map(|v| v.wireframe),
+        })
+    }
+}
+
+/// Checks `file` against the editor's open model and, when it fits, applies its faces as
+/// one undoable step ([`Command::RestoreFaces`]) and its view settings. On error nothing
+/// changes. Returns the session (its camera is for the caller) and the effects to run.
+pub fn restore_into(
+    editor: &mut Editor,
+    file: &SessionFile,
+    label: &str,
+) -> Result<(ValidSession, Vec<Effect>), SessionError> {
+    let Some(model) = &editor.model else {
+        return Err(SessionError::NoModel(file.model.clone()));
+    };
+    let valid = file.validate(&model.info, model.faces.len())?;
+    apply_view(editor, &valid);
+    let effects = editor.apply(Command::RestoreFaces {
+        state: Box::new(valid.faces.clone()),
+        label: label.to_owned(),
+    });
+    Ok((valid, effects))
+}
+
+/// Puts the session's layout, heatmap and wireframe settings into the editor.
+pub fn apply_view(editor: &mut Editor, valid: &ValidSession) {
+    if let Some(layout) = valid.layout {
+        editor.view.layout = layout;
+    }
+    if let Some(on) = valid.show_difference {
+        editor.view.show_difference = on;
+    }
+    if let Some(on) = valid.wireframe {
+        editor.view.wireframe = on;
+    }
+}
+
+/// Writes the session atomically (temporary file + rename: a crash never leaves a
+/// half-written session).
+pub fn write_session(path: &Path, session: &SessionFile) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let text = session.to_json()?;
+    if let Some(parent) = path.parent()
+        && !parent.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("could not create {}", parent.display()))?;
+    }
+    write_text_atomically(path, &text).with_context(|| format!("could not write {}", path.display()))
+}
+
+/// Writes `text` to `path` through [`mien_mesh::io::write_atomically`].
+pub fn write_text_atomically(path: &Path, text: &str) -> std::io::Result<()> {
+    use mien_mesh::io::AtomicWriteError;
+    mien_mesh::io::write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes()))
+        .map_err(|e| match e {
+            AtomicWriteError::Io(e) | AtomicWriteError::Content(e) => e,
+        })
+}
