@@ -367,13 +367,7 @@ fn parse_tool(name: &str, args: Vec<String>) -> anyhow::Result<ToolCommand> {
         let allowed: &[&str] = match name {
             "list" => &[],
             "generate" => &["--codes", "--preset", "--out"],
-            "bake" => &[
-                "--codes",
-                "--groups",
-                "--intensity",
-                "--animation",
-                "--out",
-            ],
+            "bake" => &["--codes", "--groups", "--intensity", "--animation", "--out"],
             _ => &["--seed", "--sigma", "--out"],
         };
         if flag == "--" {
@@ -428,9 +422,10 @@ fn parse_tool(name: &str, args: Vec<String>) -> anyhow::Result<ToolCommand> {
                 }
             }
             "--seed" => {
-                seed = value.trim().parse().with_context(|| {
-                    format!("--seed: {value:?} is not a non-negative integer")
-                })?;
+                seed = value
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("--seed: {value:?} is not a non-negative integer"))?;
             }
             "--sigma" => {
                 sigma = value
@@ -445,11 +440,16 @@ fn parse_tool(name: &str, args: Vec<String>) -> anyhow::Result<ToolCommand> {
         }
     }
     let bundle = bundle.ok_or_else(|| {
-        anyhow!("missing the model bundle (a folder, or an id such as ict-mae); see `mien help {name}`")
+        anyhow!(
+            "missing the model bundle (a folder, or an id such as ict-mae); see `mien help {name}`"
+        )
     })?;
     let need_out = |out: Option<PathBuf>, formats: &[&str]| -> anyhow::Result<PathBuf> {
         let out = out.ok_or_else(|| {
-            anyhow!("missing --out FILE (.{}); see `mien help {name}`", formats.join(", ."))
+            anyhow!(
+                "missing --out FILE (.{}); see `mien help {name}`",
+                formats.join(", .")
+            )
         })?;
         let ext = extension(&out);
         if !formats.contains(&ext.as_str()) {
@@ -532,13 +532,13 @@ fn open_for_decoding(dir: &std::path::Path) -> anyhow::Result<mien_model::Bundle
     };
     let bundle = mien_model::Bundle::open_with(dir, &options)
         .with_context(|| format!("could not open the model bundle {}", dir.display()))?;
-    if let Err(e) = ort {
-        if bundle.native().is_none() {
-            bail!(
-                "model {} needs ONNX Runtime (it has no native decoder): {e}",
-                bundle.manifest().id
-            );
-        }
+    if let Err(e) = ort
+        && bundle.native().is_none()
+    {
+        bail!(
+            "model {} needs ONNX Runtime (it has no native decoder): {e}",
+            bundle.manifest().id
+        );
     }
     Ok(bundle)
 }
@@ -586,7 +586,13 @@ pub fn run_tool(command: &ToolCommand, out: &mut dyn std::io::Write) -> anyhow::
                 animation: animation.then(mien_rig::AnimationOptions::default),
                 ..Default::default()
             };
-            bake(&resolve_bundle(bundle), codes.as_deref(), &options, path, out)
+            bake(
+                &resolve_bundle(bundle),
+                codes.as_deref(),
+                &options,
+                path,
+                out,
+            )
         }
         ToolCommand::RandomCodes {
             bundle,
@@ -721,8 +727,12 @@ fn generate(
         "ply" => mien_mesh::save_ply(path, &mesh, &Default::default())?,
         "glb" => {
             use mien_rig::mien_gltf::{GltfExport, GltfOptions, write_glb};
-            write_glb(path, &GltfExport::new("mien_face", &mesh), &GltfOptions::default())
-                .with_context(|| format!("{}: export failed", path.display()))?;
+            write_glb(
+                path,
+                &GltfExport::new("mien_face", &mesh),
+                &GltfOptions::default(),
+            )
+            .with_context(|| format!("{}: export failed", path.display()))?;
         }
         other => bail!("unsupported output type {other:?}"),
     }
@@ -791,7 +801,12 @@ fn bake(
         .targets
         .iter()
         .max_by(|a, b| a.max_delta_mm.total_cmp(&b.max_delta_mm))
-        .map(|t| format!(", largest displacement {:.1} mm ({})", t.max_delta_mm, t.name))
+        .map(|t| {
+            format!(
+                ", largest displacement {:.1} mm ({})",
+                t.max_delta_mm, t.name
+            )
+        })
         .unwrap_or_default();
     let neutral = rig
         .neutrals

@@ -1,0 +1,478 @@
+//! The headless subcommands of the real `mien` binary: `list`, `generate`, `bake`,
+//! `random-codes`, and their refusals (wrong code length, NaN, a bundle missing a file,
+//! bad options): clear messages on stderr, a non-zero exit status, never a panic.
+//!
+//! The bake GLB is checked with the Khronos validator (`tools/gltf-validator`, installed
+//! by `scripts/setup.sh --dev`); a missing validator fails the test unless
+//! `MIEN_SKIP_EXTERNAL_TOOLS=1`, where that check is skipped.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Every bundle folder under `assets/models/`.
+fn bundles() -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(repo_root().join("assets/models"))
+        .map(|it| {
+            it.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.join("manifest.json").is_file())
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    out
+}
+
+fn ict_mae() -> Option<PathBuf> {
+    let dir = repo_root().join("assets/models/ict-mae");
+    if dir.join("manifest.json").is_file() {
+        Some(dir)
+    } else {
+        println!("SKIPPED: {} is absent", dir.display());
+        None
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("mien-cli-{name}-{}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+fn mien(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
+    for a in args {
+        cmd.arg(a);
+    }
+    let out = cmd.output().expect("run mien");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !stderr.contains("panicked"),
+        "mien panicked on {:?}:\n{stderr}",
+        args.iter().map(|a| a.as_ref()).collect::<Vec<_>>()
+    );
+    out
+}
+
+fn text(out: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn ok(out: &Output) -> String {
+    let (stdout, stderr) = text(out);
+    assert!(
+        out.status.success(),
+        "mien failed ({}):\n{stdout}\n{stderr}",
+        out.status
+    );
+    stdout
+}
+
+/// Fails with `code` and returns stderr.
+fn fails(out: &Output, code: i32) -> String {
+    let (stdout, stderr) = text(out);
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "stdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+    assert!(stderr.starts_with("mien: error: "), "{stderr}");
+    stderr
+}
+
+fn vertex_count(bundle: &Path) -> usize {
+    let text = std::fs::read_to_string(bundle.join("manifest.json")).unwrap();
+    let key = "\"vertex_count\":";
+    let at = text.find(key).expect("vertex_count in manifest") + key.len();
+    text[at..]
+        .trim_start()
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn list_shows_factors_and_presets_by_group() {
+    let Some(dir) = ict_mae() else { return };
+    let stdout = ok(&mien(&[&"list", &dir]));
+    println!("{stdout}");
+    assert!(stdout.contains("model ict-mae"), "{stdout}");
+    assert!(stdout.contains("identity     dim   65"), "{stdout}");
+    assert!(stdout.contains("expression   dim   20"), "{stdout}");
+    for group in ["emotion (7", "viseme (14", "arkit ("] {
+        assert!(stdout.contains(group), "{group}: {stdout}");
+    }
+    assert!(stdout.contains("happiness"), "{stdout}");
+    // A bundle id works as well as a folder (resolved under assets/models/).
+    let by_id = Command::new(env!("CARGO_BIN_EXE_mien"))
+        .args(["list", "ict-mae"])
+        .current_dir(repo_root())
+        .output()
+        .unwrap();
+    let by_id = ok(&by_id);
+    let body = |t: &str| {
+        t.lines()
+            .filter(|l| !l.starts_with("folder "))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(body(&by_id), body(&stdout));
+}
+
+#[test]
+fn every_bundle_lists() {
+    for dir in bundles() {
+        let stdout = ok(&mien(&[&"list", &dir]));
+        assert!(stdout.contains("factors ("), "{}: {stdout}", dir.display());
+    }
+}
+
+#[test]
+fn random_codes_then_generate_obj_ply_glb() {
+    for dir in bundles() {
+        let tmp = scratch("generate");
+        let codes = tmp.join("codes.json");
+        ok(&mien(&[
+            &"random-codes",
+            &dir,
+            &"--seed",
+            &"5",
+            &"--out",
+            &codes,
+        ]));
+        let text = std::fs::read_to_string(&codes).unwrap();
+        assert!(text.contains("\"format\": \"mien-codes\""), "{text}");
+
+        let n = vertex_count(&dir);
+        let obj = tmp.join("face.obj");
+        let stdout = ok(&mien(&[
+            &"generate",
+            &dir,
+            &"--codes",
+            &codes,
+            &"--preset",
+            &"happiness:0.8",
+            &"--out",
+            &obj,
+        ]));
+        assert!(stdout.contains("happiness:0.8"), "{stdout}");
+        let loaded = mien_mesh::load_mesh(&obj, &Default::default()).unwrap();
+        assert_eq!(loaded.mesh.vertex_count(), n, "{}", dir.display());
+        assert!(loaded.mesh.uvs.is_some());
+
+        // Different codes give a different face; the same seed gives the same one.
+        let obj_mean = tmp.join("mean.obj");
+        ok(&mien(&[&"generate", &dir, &"--out", &obj_mean]));
+        let mean = mien_mesh::load_mesh(&obj_mean, &Default::default()).unwrap();
+        let moved = mean
+            .mesh
+            .positions
+            .iter()
+            .zip(&loaded.mesh.positions)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0f32, f32::max);
+        assert!(
+            moved > 0.5,
+            "{}: codes changed the face by {moved} mm",
+            dir.display()
+        );
+
+        for ext in ["ply", "glb"] {
+            let out = tmp.join(format!("face.{ext}"));
+            ok(&mien(&[
+                &"generate",
+                &dir,
+                &"--codes",
+                &codes,
+                &"--out",
+                &out,
+            ]));
+            let loaded = mien_mesh::load_mesh(&out, &Default::default()).unwrap();
+            assert_eq!(loaded.mesh.vertex_count(), n, "{ext}");
+        }
+    }
+}
+
+fn validator_ok(glb: &Path) -> Option<String> {
+    let root = repo_root();
+    let installed = root.join("tools/gltf-validator/node_modules/gltf-validator/package.json");
+    let node = Command::new("node")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !node || !installed.exists() {
+        if std::env::var("MIEN_SKIP_EXTERNAL_TOOLS").as_deref() == Ok("1") {
+            println!("SKIPPED: the Khronos validator is not installed");
+            return None;
+        }
+        panic!("node or tools/gltf-validator is not installed: run scripts/setup.sh --dev");
+    }
+    let out = Command::new("node")
+        .arg(root.join("tools/gltf-validator/validate.mjs"))
+        .arg(glb)
+        .output()
+        .expect("run node");
+    let (stdout, stderr) = text(&out);
+    assert!(
+        out.status.success(),
+        "validator found errors:\n{stdout}\n{stderr}"
+    );
+    assert!(stdout.contains("\"numErrors\": 0"), "{stdout}");
+    Some(stdout)
+}
+
+/// The names in `mesh.extras.targetNames` of a GLB's JSON chunk.
+fn target_names(glb: &Path) -> Vec<String> {
+    let bytes = std::fs::read(glb).unwrap();
+    assert_eq!(&bytes[..4], b"glTF");
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let json = std::str::from_utf8(&bytes[20..20 + len]).unwrap();
+    let key = "\"targetNames\":[";
+    let at = json.find(key).expect("targetNames in the GLB") + key.len();
+    let end = at + json[at..].find(']').unwrap();
+    json[at..end]
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_owned())
+        .collect()
+}
+
+#[test]
+fn bake_writes_a_validator_clean_glb_and_an_obj_rig() {
+    for dir in bundles() {
+        let tmp = scratch("bake");
+        let glb = tmp.join("rig.glb");
+        let stdout = ok(&mien(&[&"bake", &dir, &"--animation", &"--out", &glb]));
+        println!("{stdout}");
+        assert!(stdout.contains("baked "), "{stdout}");
+        assert!(stdout.contains("with a weight animation"), "{stdout}");
+        if let Some(report) = validator_ok(&glb) {
+            assert!(report.contains("\"hasMorphTargets\": true"), "{report}");
+            assert!(report.contains("\"animationCount\": 1"), "{report}");
+        }
+        let targets = target_names(&glb).len();
+        assert!(targets > 0);
+        assert!(
+            stdout.contains(&format!("baked {targets} targets")),
+            "{stdout}"
+        );
+
+        let codes = tmp.join("codes.json");
+        ok(&mien(&[
+            &"random-codes",
+            &dir,
+            &"--seed",
+            &"3",
+            &"--out",
+            &codes,
+        ]));
+        let obj = tmp.join("rig.obj");
+        let stdout = ok(&mien(&[
+            &"bake",
+            &dir,
+            &"--codes",
+            &codes,
+            &"--groups",
+            &"emotion",
+            &"--out",
+            &obj,
+        ]));
+        assert!(stdout.contains("target OBJ files"), "{stdout}");
+        assert!(tmp.join("rig_happiness.obj").is_file(), "{stdout}");
+    }
+}
+
+fn code_file(dir: &Path, edit: impl FnOnce(&mut String)) -> PathBuf {
+    let tmp = scratch("codes");
+    let path = tmp.join("codes.json");
+    ok(&mien(&[&"random-codes", &dir, &"--out", &path]));
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    edit(&mut text);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn a_code_of_the_wrong_length_is_refused_clearly() {
+    let Some(dir) = ict_mae() else { return };
+    // Drop the first value of "expression".
+    let codes = code_file(&dir, |t| {
+        let at = t.find("\"expression\": [").unwrap() + "\"expression\": [".len();
+        let end = at + t[at..].find(',').unwrap() + 1;
+        t.replace_range(at..end, "");
+    });
+    for cmd in ["generate", "bake"] {
+        let out_file = codes.with_file_name(if cmd == "bake" { "r.glb" } else { "f.obj" });
+        let stderr = fails(
+            &mien(&[&cmd, &dir, &"--codes", &codes, &"--out", &out_file]),
+            1,
+        );
+        assert!(stderr.contains("codes.json"), "{stderr}");
+        assert!(
+            stderr.contains("factor \"expression\" has 19 values, expected 20"),
+            "{stderr}"
+        );
+        assert!(!out_file.exists(), "{cmd} wrote a file despite the error");
+    }
+}
+
+#[test]
+fn nan_in_a_code_file_is_refused_clearly() {
+    let Some(dir) = ict_mae() else { return };
+    for word in ["NaN", "null", "Infinity"] {
+        let codes = code_file(&dir, |t| {
+            let at = t.find("\"identity\": [").unwrap() + "\"identity\": [".len();
+            // Replace the 3rd value (index 2).
+            let mut i = at;
+            for _ in 0..2 {
+                i += t[i..].find(',').unwrap() + 1;
+            }
+            let end = i + t[i..].find(',').unwrap();
+            t.replace_range(i..end, &format!(" {word}"));
+        });
+        let out_file = codes.with_file_name("f.obj");
+        let stderr = fails(
+            &mien(&[&"generate", &dir, &"--codes", &codes, &"--out", &out_file]),
+            1,
+        );
+        assert!(
+            stderr.contains("identity[2] is not a finite number"),
+            "{word}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn codes_of_another_model_are_refused() {
+    let Some(dir) = ict_mae() else { return };
+    let codes = code_file(&dir, |t| {
+        *t = t.replace("\"model\": \"ict-mae\"", "\"model\": \"ict-gan\"")
+    });
+    let stderr = fails(
+        &mien(&[
+            &"generate",
+            &dir,
+            &"--codes",
+            &codes,
+            &"--out",
+            &codes.with_file_name("f.obj"),
+        ]),
+        1,
+    );
+    assert!(
+        stderr.contains("the codes are for model \"ict-gan\""),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_bundle_missing_a_file_is_named() {
+    let Some(dir) = ict_mae() else { return };
+    let tmp = scratch("broken").join("ict-mae");
+    std::fs::create_dir_all(&tmp).unwrap();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_name() == "decoder.onnx" {
+            continue;
+        }
+        let to = tmp.join(entry.file_name());
+        if std::fs::hard_link(entry.path(), &to).is_err() {
+            std::fs::copy(entry.path(), &to).unwrap();
+        }
+    }
+    for args in [
+        vec!["list"],
+        vec!["bake", "--out"],
+        vec!["generate", "--out"],
+    ] {
+        let out_file = tmp.with_file_name("x.glb");
+        let mut full: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![&args[0], &tmp];
+        if args.len() > 1 {
+            full.push(&args[1]);
+            full.push(&out_file);
+        }
+        let stderr = fails(&mien(&full), 1);
+        assert!(stderr.contains("decoder.onnx: file is missing"), "{stderr}");
+    }
+    let stderr = fails(&mien(&[&"list", &tmp.with_file_name("no-such-bundle")]), 1);
+    assert!(stderr.contains("does not exist"), "{stderr}");
+}
+
+#[test]
+fn usage_errors_exit_2_with_the_reason() {
+    let Some(dir) = ict_mae() else { return };
+    let cases: [(&[&str], &str); 6] = [
+        (&["bake"], "missing the model bundle"),
+        (&["bake", "X"], "missing --out"),
+        (
+            &["generate", "X", "--out", "face.stl"],
+            "unsupported file type",
+        ),
+        (
+            &["bake", "X", "--out", "r.glb", "--intensity", "lots"],
+            "--intensity",
+        ),
+        (
+            &["random-codes", "X", "--seed", "-1", "--out", "c.json"],
+            "--seed",
+        ),
+        (
+            &["list", "X", "--codes", "c.json"],
+            "unknown option \"--codes\"",
+        ),
+    ];
+    for (args, message) in cases {
+        let args: Vec<String> = args
+            .iter()
+            .map(|a| a.replace('X', &dir.display().to_string()))
+            .collect();
+        let refs: Vec<&dyn AsRef<std::ffi::OsStr>> = args.iter().map(|a| a as _).collect();
+        let stderr = fails(&mien(&refs), 2);
+        assert!(stderr.contains(message), "{args:?}: {stderr}");
+    }
+    // Errors found when running (not parsing) exit 1.
+    let tmp = scratch("usage");
+    let stderr = fails(
+        &mien(&[
+            &"bake",
+            &dir,
+            &"--groups",
+            &"emotions",
+            &"--out",
+            &tmp.join("r.glb"),
+        ]),
+        1,
+    );
+    assert!(stderr.contains("no preset group \"emotions\""), "{stderr}");
+    assert!(stderr.contains("emotion, viseme"), "{stderr}");
+    let stderr = fails(
+        &mien(&[
+            &"generate",
+            &dir,
+            &"--preset",
+            &"smile",
+            &"--out",
+            &tmp.join("f.obj"),
+        ]),
+        1,
+    );
+    assert!(stderr.contains("unknown preset \"smile\""), "{stderr}");
+    // Help of a subcommand.
+    let stdout = ok(&mien(&[&"help", &"bake"]));
+    assert!(stdout.contains("--groups"), "{stdout}");
+    let stdout = ok(&mien(&[&"generate", &"--help"]));
+    assert!(stdout.contains("--preset"), "{stdout}");
+}
