@@ -54,7 +54,7 @@ class GeneratorConfig:
     factor_dims: tuple[tuple[str, int], ...] = (("identity", 65), ("expression", 20), ("viseme", 10), ("noise", 5))
     hidden: int = 512                 # thesis Appendix A.1
     leaky_slope: float = 0.2          # thesis Appendix A.1 ("Leaky ReLU with a slope of 0.2")
-    displacement_scale_mm: float = 4.0  # ours
+    displacement_scale_mm: float = 8.0  # ours (train displacement std from the mean face: 6.7 mm)
 
     @property
     def dims(self) -> dict[str, int]:
@@ -78,7 +78,7 @@ class DiscriminatorConfig:
     shared_channels: tuple[int, ...] = (16, 32)   # thesis Appendix A.1
     branch_channels: tuple[int, ...] = (64, 128)  # thesis Appendix A.1
     leaky_slope: float = 0.2                      # thesis Appendix A.1
-    input_scale_mm: float = 4.0                   # ours, see the module docstring
+    input_scale_mm: float = 8.0                   # ours, see the module docstring (data std 6.7 mm)
     instance_noise: float = 0.1                   # thesis §5.4.1 (sigma, on the normalised input)
     channels_last: bool = False                   # measured, see reports/gan.md
 
@@ -93,10 +93,14 @@ class LossConfig:
     lambda_3: float = 0.5     # thesis §5.4.1, eq. 5.8 (G feature loss)
     lambda_4: float = 100.0   # thesis §5.4.1, eq. 5.8 (Laplacian regulariser)
     gp_weight: float = 10.0   # Gulrajani et al. 2017 default (the thesis uses WGAN-GP, weight not stated)
+    # the penalty is estimated on this many of the batch's interpolates (ours, CPU budget: the double
+    # backward through the convolutions is the most expensive part of a step; None = whole batch)
+    gp_samples: int | None = 16
     laplacian: str = "cotangent"   # thesis eq. 5.12: cotangent Laplace-Beltrami [Meyer et al. 2003]
     # the Laplacian is applied to displacements in units of ``laplacian_unit_mm`` and averaged over
-    # vertices (ours: the thesis gives ||Lv||^2 without a normalisation; see losses/laplacian.py)
-    laplacian_unit_mm: float = 1.0
+    # vertices (ours: the thesis gives ||Lv||^2 without a normalisation). With 20 mm the mean energy
+    # of the real train displacements (from the mean face) is 3.97 / 400 = 0.0099, i.e. lambda_4 * E = 1.
+    laplacian_unit_mm: float = 20.0
 
 
 @dataclass(frozen=True, kw_only=True)

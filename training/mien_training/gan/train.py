@@ -1,0 +1,410 @@
+"""Training of the chapter-5 GAN (thesis §5.3.3, §5.4.1) and its CLI.
+
+    python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
+        [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
+
+One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
+(thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
+thesis' alternation of §5.3.3 extended to three factors): the batch's f-codes are fixed label
+codes T^f[c] (c uniform over the classes), the other factors get prior codes N(0, I); samples come
+in pairs (2k, 2k+1) that share the prior code of one other labelled factor g (g alternating over
+pairs) and differ in everything else. The generator minimises (eq. 5.8)
+
+    lambda_1 (-E[D(G(z))]) + lambda_2 CE(C_f(G(z)), c) + lambda_3 sum_g L_FEAT^g + lambda_4 L_reg,
+
+the critic minimises (eq. 5.6, WGAN-GP)
+
+    E[D(fake)] - E[D(real)] + gp E[(|grad| - 1)^2] + lambda_C sum_f CE_w(C_f(real), label_f),
+
+with King & Zeng class weights, unlabelled real samples ignored, and the critic's fakes drawn by the
+same sampler. Real batches: uniform over the train split. Instance noise sigma on every
+critic input (real, fake, G step). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
+classification and no expression feature loss; z_exp stays an unlabelled input).
+
+Everything random comes from one ``torch.Generator`` stored in the checkpoint, so ``--resume``
+continues bit-exactly. Checkpoints: ``checkpoint.pt`` every ``checkpoint_every_s`` seconds and at
+the end (also on SIGTERM), plus ``checkpoint_step<k>.pt`` at ``keep_steps``. The step target can be
+changed while a run is going by writing an integer to ``run_dir/target_steps``. Metrics: ``metrics.jsonl`` (one JSON
+object per logged step; ``"kind": "train"`` or ``"eval"``), ``log.txt`` (stdout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .checkpoint import GanMeta, checkpoint_path, load_checkpoint, save_checkpoint
+from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict
+from .discriminator import Discriminator
+from .generator import Generator
+from .labels import GanLabels, king_zeng_weights, select_labels
+from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
+                     gradient_penalty, weighted_cross_entropy)
+
+__all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainData:
+    """What training needs; ``vertices`` may be a memmap (N, n_v, 3) float32 mm."""
+
+    vertices: np.ndarray
+    labels: GanLabels
+    reference: np.ndarray      # (n_v, 3) float32 mm: mean train face
+    triangles: np.ndarray      # (T, 3) int64
+    uv: np.ndarray             # (n_v, 2) float64, harmonic parameterisation
+    corpus_cache_key: str
+
+
+def mean_face(vertices: np.ndarray, index: np.ndarray, *, chunk: int = 500) -> np.ndarray:
+    acc = np.zeros(vertices.shape[1:], np.float64)
+    for s in range(0, len(index), chunk):
+        acc += np.asarray(vertices[np.sort(index[s:s + chunk])], np.float64).sum(0)
+    return (acc / max(len(index), 1)).astype(np.float32)
+
+
+def load_training_data(*, config: GanConfig) -> TrainData:
+    """The cached default corpus (``models.corpus_adapter._load_cached_corpus``), GAN labels,
+    mean train face and harmonic UVs of the template."""
+    from mien_training.config import CorpusConfig
+    from mien_training.corpus.build import build_corpus
+    from mien_training.models.corpus_adapter import _load_cached_corpus
+
+    from .uv_parameterization import harmonic_uv
+
+    cc = CorpusConfig()
+    corpus = _load_cached_corpus(cc) or build_corpus(config=cc)
+    labels = select_labels(corpus, config=config.labels)
+    tpl = corpus.template
+    tris = np.asarray(tpl.triangles, np.int64)
+    uv = harmonic_uv(np.asarray(tpl.positions, np.float64), tris).uv
+    ref = mean_face(corpus.vertices, labels.train_index)
+    key = Path(str(corpus.cache_path)).name if getattr(corpus, "cache_path", None) else "unknown"
+    return TrainData(vertices=corpus.vertices, labels=labels, reference=ref, triangles=tris, uv=uv,
+                     corpus_cache_key=key)
+
+
+def effective_loss(config: GanConfig) -> LossConfig:
+    """Loss weights after the ablation."""
+    lc = config.loss
+    if config.ablation == "no_feature_loss":
+        return dataclasses.replace(lc, lambda_3=0.0)
+    if config.ablation == "no_laplacian":
+        return dataclasses.replace(lc, lambda_4=0.0)
+    return lc
+
+
+def _heads(config: GanConfig) -> tuple[str, ...]:
+    if config.ablation == "no_expression_classifier":
+        return tuple(f for f in LABELLED_FACTORS if f != "expression")
+    return LABELLED_FACTORS
+
+
+class Trainer:
+    """Models, optimisers, fixed codes and the training step (see the module docstring)."""
+
+    def __init__(self, *, config: GanConfig, data: TrainData) -> None:
+        self.config = config
+        self.data = data
+        self.loss_cfg = effective_loss(config)
+        oc = config.optim
+        self.gen = torch.Generator().manual_seed(oc.seed)
+        torch.manual_seed(oc.seed)   # module initialisation
+        self.heads = _heads(config)
+        names = data.labels.names
+        self.n_classes = {f: len(names[f]) for f in self.heads}
+        self.G = Generator(reference=data.reference, config=config.generator)
+        self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
+                               n_classes=self.n_classes, config=config.discriminator)
+        if config.discriminator.channels_last:
+            self.D.critic.to(memory_format=torch.channels_last)
+        self.reg = LaplacianRegularizer(positions=data.reference, triangles=data.triangles,
+                                        unit_mm=config.loss.laplacian_unit_mm)
+        self.opt_g = torch.optim.Adam(self.G.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+        self.opt_d = torch.optim.Adam(self.D.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+        dims = self.G.factor_dims
+        # T^f: one code per label, sampled once and kept (thesis §5.3.3)
+        self.fixed_codes = {f: torch.randn(len(names[f]), dims[f], generator=self.gen) for f in LABELLED_FACTORS}
+        self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32)
+                              for f in self.heads}
+        self.train_index = np.asarray(data.labels.train_index)
+        self.step = 0
+        self.elapsed_s = 0.0
+
+    # ------------------------------------------------------------------ sampling
+    def sample_codes(self, *, phase: str, batch: int) -> tuple[dict[str, torch.Tensor], torch.Tensor, dict[str, torch.Tensor]]:
+        """Codes of one batch for labelled factor ``phase``: (codes, class labels, {g: pair mask})."""
+        dims = self.G.factor_dims
+        g = self.gen
+        cls = torch.randint(0, self.fixed_codes[phase].shape[0], (batch,), generator=g)
+        codes = {f: torch.randn(batch, d, generator=g) for f, d in dims.items()}
+        codes[phase] = self.fixed_codes[phase][cls]
+        others = [f for f in self.heads if f != phase]
+        pair_masks: dict[str, torch.Tensor] = {}
+        if others:
+            npairs = batch // 2
+            which = torch.arange(npairs) % len(others)
+            for k, f in enumerate(others):
+                m = which == k
+                shared = torch.randn(npairs, dims[f], generator=g)
+                pairs = codes[f][: 2 * npairs].reshape(npairs, 2, dims[f])
+                pairs[m] = shared[m][:, None, :].expand(-1, 2, -1)
+                codes[f][: 2 * npairs] = pairs.reshape(2 * npairs, dims[f])
+                pm = torch.zeros(batch, dtype=torch.bool)
+                pm[: 2 * npairs] = m.repeat_interleave(2)
+                pair_masks[f] = pm
+        return codes, cls, pair_masks
+
+    def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
+        idx = np.sort(self.train_index[pos])
+        x = torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
+        labels = {f: torch.from_numpy(self.data.labels.of(f)[idx]) for f in self.heads}
+        return x, labels
+
+    def _autocast(self):
+        if self.config.optim.bf16_autocast:
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    # ------------------------------------------------------------------ one step
+    def phase(self) -> str:
+        return self.heads[self.step % len(self.heads)]
+
+    def train_step(self) -> dict[str, float]:
+        cfg, lc = self.config, self.loss_cfg
+        b = cfg.optim.batch_size
+        sigma = cfg.discriminator.instance_noise
+        phase = self.phase()
+        log: dict[str, float] = {}
+        critic_real = lambda img: self.D.critic(img, heads=("real",))[0]["real"]  # noqa: E731
+        for _ in range(cfg.optim.d_steps_per_g_step):
+            x_real, labels = self.real_batch(b)
+            codes, _, _ = self.sample_codes(phase=phase, batch=b)
+            with torch.no_grad():
+                x_fake = self.G(**codes)
+            with self._autocast():
+                img_r = self.D.image(x_real, noise=sigma, generator=self.gen)
+                img_f = self.D.image(x_fake, noise=sigma, generator=self.gen)
+                # one trunk pass over real + fake; class heads on the real half only
+                h = self.D.critic.trunk(torch.cat([img_r, img_f]))
+                score = self.D.critic.head("real", h)
+                out_r = {f: self.D.critic.head(f, h[:b]) for f in self.heads}
+                w = critic_wasserstein(score[:b].float(), score[b:].float())
+                k = lc.gp_samples or b
+                gp = gradient_penalty(critic_real, img_r[:k], img_f[:k], generator=self.gen)
+                cls = {f: weighted_cross_entropy(out_r[f], labels[f], class_weights=self.class_weights[f])
+                       for f in self.heads}
+            loss_d = w + lc.gp_weight * gp + lc.lambda_c * sum(cls.values())
+            self.opt_d.zero_grad(set_to_none=True)
+            loss_d.backward()
+            self.opt_d.step()
+        log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
+        for f in self.heads:
+            log[f"cls_real_{f}"] = float(cls[f].detach())
+            m = labels[f] >= 0
+            if bool(m.any()):
+                log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
+        # generator
+        codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
+        for p in self.D.parameters():
+            p.requires_grad_(False)
+        d = self.G.displacements(**codes)
+        x = self.G.reference + d
+        with self._autocast():
+            img = self.D.image(x, noise=sigma, generator=self.gen)
+            out, feats = self.D.critic(img)
+            adv = generator_adversarial(out["real"].float())
+            cl = weighted_cross_entropy(out[phase], cls_lab)
+            feat = {f: feature_loss(feats[f][m]) for f, m in pair_masks.items() if bool(m.any())}
+        lap = self.reg(d) if lc.lambda_4 > 0 else self.reg(d.detach())
+        loss_g = lc.lambda_1 * adv + lc.lambda_2 * cl + lc.lambda_4 * lap
+        if lc.lambda_3 > 0 and feat:
+            loss_g = loss_g + lc.lambda_3 * sum(feat.values())
+        self.opt_g.zero_grad(set_to_none=True)
+        loss_g.backward()
+        self.opt_g.step()
+        for p in self.D.parameters():
+            p.requires_grad_(True)
+        log.update(phase=phase, loss_g=float(loss_g.detach()), adv=float(adv.detach()), cls_fake=float(cl.detach()),
+                   lap=float(lap.detach()),
+                   acc_fake=float((out[phase].argmax(1) == cls_lab).float().mean()),
+                   disp_rms_mm=float(d.detach().pow(2).sum(-1).mean().sqrt()))
+        for f, v in feat.items():
+            log[f"feat_{f}"] = float(v.detach())
+        self.step += 1
+        return log
+
+    # ------------------------------------------------------------------ evaluation
+    @torch.no_grad()
+    def evaluate(self, *, max_per_split: int = 600, fake_per_class: int = 8) -> dict[str, float]:
+        """Critic classification accuracy on real train / val+test samples and on G(T^f_c)."""
+        res: dict[str, float] = {}
+        lab = self.data.labels
+        rng = np.random.default_rng(1234)
+        for f in self.heads:
+            arr = lab.of(f)
+            for split_name, sel in (("train", lab.split == "train"), ("heldout", lab.split != "train")):
+                idx = np.nonzero(sel & (arr >= 0))[0]
+                if idx.size == 0:
+                    continue
+                if idx.size > max_per_split:
+                    idx = np.sort(rng.choice(idx, size=max_per_split, replace=False))
+                correct = 0
+                for s in range(0, idx.size, 256):
+                    ii = idx[s:s + 256]
+                    x = torch.from_numpy(np.ascontiguousarray(self.data.vertices[ii], dtype=np.float32))
+                    out, _ = self.D.critic(self.D.image(x), heads=(f,))
+                    correct += int((out[f].argmax(1).numpy() == arr[ii]).sum())
+                res[f"acc_real_{split_name}_{f}"] = correct / idx.size
+            k = self.fixed_codes[f].shape[0]
+            g = torch.Generator().manual_seed(99)
+            cls = torch.arange(k).repeat_interleave(fake_per_class)
+            correct = 0
+            for s in range(0, cls.numel(), 256):
+                c = cls[s:s + 256]
+                codes = {ff: torch.randn(c.numel(), dd, generator=g) for ff, dd in self.G.factor_dims.items()}
+                codes[f] = self.fixed_codes[f][c]
+                out, _ = self.D.critic(self.D.image(self.G(**codes)), heads=(f,))
+                correct += int((out[f].argmax(1) == c).sum())
+            res[f"acc_fake_{f}"] = correct / cls.numel()
+        return res
+
+    # ------------------------------------------------------------------ state
+    def meta(self) -> GanMeta:
+        return GanMeta(config=self.config, step=self.step, label_names=dict(self.data.labels.names),
+                       fixed_codes={f: v.numpy().copy() for f, v in self.fixed_codes.items()},
+                       ablation=self.config.ablation, corpus_cache_key=self.data.corpus_cache_key)
+
+    def save(self, path: Path | str) -> Path:
+        state = {"opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
+                 "rng": self.gen.get_state(), "step": self.step, "elapsed_s": self.elapsed_s}
+        return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
+
+    def load(self, path: Path | str) -> None:
+        payload, meta = load_checkpoint(path)
+        self.G.load_state_dict(payload["generator"])
+        self.D.load_state_dict(payload["discriminator"])
+        st = payload["state"]
+        self.opt_g.load_state_dict(st["opt_g"])
+        self.opt_d.load_state_dict(st["opt_d"])
+        self.gen.set_state(st["rng"])
+        self.step = int(st["step"])
+        self.elapsed_s = float(st["elapsed_s"])
+        self.fixed_codes = {f: torch.as_tensor(v) for f, v in meta.fixed_codes.items()}
+
+
+# ---------------------------------------------------------------------- CLI
+def _log_line(fh, obj: dict) -> None:
+    fh.write(json.dumps(obj) + "\n")
+    fh.flush()
+
+
+def _target_steps(run_dir: Path, default: int) -> int:
+    """The step target: ``run_dir/target_steps`` (one integer, may be edited while the run is going)
+    overrides ``default`` (``--steps``)."""
+    f = run_dir / "target_steps"
+    try:
+        return int(f.read_text().strip())
+    except (OSError, ValueError):
+        return default
+
+
+def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | None = None,
+        out=sys.stdout) -> Trainer:
+    """Train (or resume) a run until ``config.optim.steps`` steps are done."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ck = checkpoint_path(run_dir)
+    if ck.exists() and not resume:
+        raise SystemExit(f"{ck} exists: pass --resume to continue, or use another --run")
+    torch.set_num_threads(config.optim.threads)
+    t0 = time.time()
+    if data is None:
+        data = load_training_data(config=config)
+    tr = Trainer(config=config, data=data)
+    if resume and ck.exists():
+        tr.load(ck)
+        print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)
+    (run_dir / "config.json").write_text(json.dumps(gan_config_to_dict(config), indent=1))
+    print(f"[gan] setup {time.time() - t0:.1f} s; heads {tr.n_classes}; ablation {config.ablation}; "
+          f"loss {dataclasses.asdict(tr.loss_cfg)}", file=out, flush=True)
+    oc = config.optim
+    last_ck = time.time()
+    stop = {"flag": False}
+
+    def _term(signum, frame):  # noqa: ARG001
+        stop["flag"] = True
+
+    old = signal.signal(signal.SIGTERM, _term)
+    target = oc.steps
+    with open(run_dir / "metrics.jsonl", "a") as mf:
+        while tr.step < target and not stop["flag"]:
+            target = _target_steps(run_dir, oc.steps)
+            if tr.step >= target:
+                break
+            ts = time.time()
+            log = tr.train_step()
+            dt = time.time() - ts
+            tr.elapsed_s += dt
+            if tr.step % oc.log_every == 0 or tr.step == 1:
+                _log_line(mf, {"kind": "train", "step": tr.step, "step_s": round(dt, 4),
+                               "elapsed_s": round(tr.elapsed_s, 1), **log})
+                print(f"[gan] step {tr.step} {dt:.2f}s/step D {log['loss_d']:.3f} W {log['wasserstein']:.3f} "
+                      f"gp {log['gp']:.3f} G {log['loss_g']:.3f} adv {log['adv']:.3f} cls_fake({log['phase']}) "
+                      f"{log['cls_fake']:.3f} acc_fake {log['acc_fake']:.2f} lap {log['lap']:.4f} "
+                      f"disp {log['disp_rms_mm']:.2f}mm", file=out, flush=True)
+            if tr.step % oc.eval_every == 0 or tr.step == target:
+                ev = tr.evaluate()
+                _log_line(mf, {"kind": "eval", "step": tr.step, **ev})
+                print(f"[gan] eval step {tr.step}: " + " ".join(f"{k} {v:.3f}" for k, v in ev.items()),
+                      file=out, flush=True)
+            if tr.step in oc.keep_steps:
+                tr.save(run_dir / f"checkpoint_step{tr.step}.pt")
+            if time.time() - last_ck >= oc.checkpoint_every_s or tr.step == target:
+                tr.save(run_dir)
+                last_ck = time.time()
+    signal.signal(signal.SIGTERM, old)
+    if not ck.exists() or load_checkpoint(ck)[1].step != tr.step:
+        tr.save(run_dir)
+    print(f"[gan] done: {tr.step} steps, {tr.elapsed_s:.0f} s of steps", file=out, flush=True)
+    return tr
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run", required=True, type=Path, help="run directory (checkpoints, metrics)")
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--steps", type=int, default=None, help="total generator steps (default: config)")
+    ap.add_argument("--ablation", default="none",
+                    choices=["none", "no_feature_loss", "no_laplacian", "no_expression_classifier"])
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--keep-steps", default="", help="comma-separated steps at which to keep a checkpoint copy")
+    ap.add_argument("--bf16", action="store_true", help="bf16 autocast of the critic (CPU)")
+    a = ap.parse_args(argv)
+    cfg = GanConfig(ablation=a.ablation)
+    ck = checkpoint_path(a.run)
+    if a.resume and ck.exists():
+        cfg = dataclasses.replace(load_checkpoint(ck)[1].config, ablation=a.ablation)
+    o = cfg.optim
+    o = dataclasses.replace(o, steps=a.steps if a.steps is not None else o.steps,
+                            threads=a.threads if a.threads is not None else o.threads,
+                            keep_steps=tuple(int(s) for s in a.keep_steps.split(",") if s) or o.keep_steps,
+                            bf16_autocast=a.bf16 or o.bf16_autocast)
+    cfg = dataclasses.replace(cfg, optim=o)
+    run(run_dir=a.run, config=cfg, resume=a.resume)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

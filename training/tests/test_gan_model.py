@@ -1,0 +1,160 @@
+"""GAN: generator shapes, labels, losses, one training step, checkpoint resume (exact), load_generator."""
+
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from gan_synthetic import ring_mesh
+from mien_training.gan.checkpoint import load_generator
+from mien_training.gan.config import (DiscriminatorConfig, GanConfig, GeneratorConfig, OptimConfig,
+                                      gan_config_from_dict, gan_config_to_dict)
+from mien_training.gan.generator import Generator
+from mien_training.gan.labels import GanLabels, king_zeng_weights, select_labels
+from mien_training.gan.losses import feature_loss, weighted_cross_entropy
+from mien_training.gan.train import Trainer, TrainData, run
+from mien_training.gan.uv_parameterization import harmonic_uv
+
+
+def test_generator_shapes_and_reference():
+    ref = np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32)
+    g = Generator(reference=ref)
+    assert g.factor_dims == {"identity": 65, "expression": 20, "viseme": 10, "noise": 5}
+    assert list(g.factor_dims) == ["identity", "expression", "viseme", "noise"]
+    codes = g.sample_codes(batch=4, generator=torch.Generator().manual_seed(0))
+    v = g(**codes)
+    assert v.shape == (4, 50, 3) and v.dtype == torch.float32
+    assert torch.allclose(v, g.reference + g.displacements(**codes))
+    with torch.no_grad():
+        g.fc2.weight.zero_()
+    assert torch.allclose(g(**codes), torch.as_tensor(ref).expand(4, -1, -1))   # zero displacement = reference
+    with pytest.raises(ValueError):
+        g(codes["identity"][:, :10], codes["expression"], codes["viseme"], codes["noise"])
+
+
+def test_config_round_trip():
+    cfg = GanConfig(ablation="no_laplacian", optim=OptimConfig(keep_steps=(5, 10)))
+    assert gan_config_from_dict(gan_config_to_dict(cfg)) == cfg
+    with pytest.raises(ValueError):
+        GanConfig(ablation="nope")
+
+
+def test_king_zeng_weights_and_losses():
+    w = king_zeng_weights(np.array([10, 30, 0, 60]))
+    assert w[2] == 0
+    assert np.allclose(w[[0, 1, 3]] * np.array([10, 30, 60]), 100 / 3)   # each class gets the same total weight
+    logits = torch.tensor([[2.0, 0.0], [0.0, 2.0], [5.0, -5.0]])
+    lab = torch.tensor([0, 0, -1])
+    ce = weighted_cross_entropy(logits, lab)
+    assert ce.item() == pytest.approx(float(torch.nn.functional.cross_entropy(logits[:2], lab[:2])))
+    assert weighted_cross_entropy(logits, torch.full((3,), -1)).item() == 0.0
+    f = torch.randn(6, 8)
+    same = f.repeat_interleave(2, 0)
+    assert feature_loss(same).item() == pytest.approx(0.0, abs=1e-6)
+    assert feature_loss(torch.stack([f[0], -f[0]])).item() == pytest.approx(2.0)
+
+
+def test_select_labels_on_a_fake_corpus():
+    n = 400
+    rng = np.random.default_rng(0)
+    split = np.array(["train"] * 300 + ["val"] * 50 + ["test"] * 50)
+    emo = rng.integers(-1, 7, n)
+    inten = np.where(emo > 0, rng.integers(1, 5, n), 0)
+    kind = np.where(emo >= 0, "tensor", np.where(rng.random(n) < 0.5, "viseme", "mixture"))
+    names = ["neutral"] + [f"viseme:{v}" for v in ("PP", "FF", "aa")]
+    lab = np.where(kind == "viseme", rng.integers(1, 4, n), np.where(emo == 0, 0, -1))
+    corpus = SimpleNamespace(split=split, identity_id=rng.integers(0, 20, n), emotion=emo, intensity=inten,
+                             kind=kind, expression_label=lab, expression_names=names)
+    from mien_training.gan.config import LabelConfig
+    L = select_labels(corpus, config=LabelConfig(expression_label_fraction=0.05))
+    tr = split == "train"
+    assert (L.expression[tr] >= 0).sum() == 15
+    e = L.expression >= 0
+    assert np.all(L.expression[e] == emo[e])
+    assert np.all((emo[e] == 0) | (inten[e] >= 3))
+    assert np.all(L.expression[~tr] == np.where((emo[~tr] == 0) | ((emo[~tr] > 0) & (inten[~tr] >= 3)), emo[~tr], -1))
+    assert np.all(L.viseme[emo == 0] == 0)
+    vis = kind == "viseme"
+    assert np.all(L.names["viseme"][k] == names[j].split(":")[1] for k, j in zip(L.viseme[vis], lab[vis]))
+    assert np.all(L.identity[~tr] == -1) and np.all(L.identity[tr] >= 0)
+    assert len(L.names["expression"]) == 7 and len(L.names["viseme"]) == 15
+
+
+def _tiny_data(seed: int = 0) -> TrainData:
+    pos, tris = ring_mesh(hole=True)
+    rng = np.random.default_rng(seed)
+    n = 40
+    ident = np.repeat(np.arange(8), 5)
+    verts = (pos[None] + rng.normal(scale=0.5, size=(8, 1, 3))[ident]
+             + rng.normal(scale=0.2, size=(n, pos.shape[0], 3))).astype(np.float32)
+    expr = np.where(np.arange(n) % 5 == 0, np.arange(n) % 7, -1)
+    vis = np.where(np.arange(n) % 3 == 0, np.arange(n) % 15, -1)
+    split = np.array(["train"] * 30 + ["val"] * 10)
+    labels = GanLabels(train_index=np.arange(30), identity=np.where(split == "train", ident, -1),
+                       expression=expr, viseme=vis, split=split,
+                       names={"identity": tuple(str(i) for i in range(6)),
+                              "expression": tuple(f"e{i}" for i in range(7)),
+                              "viseme": tuple(f"v{i}" for i in range(15))})
+    return TrainData(vertices=verts, labels=labels, reference=verts[:30].mean(0), triangles=tris,
+                     uv=harmonic_uv(pos, tris).uv, corpus_cache_key="synthetic")
+
+
+def _tiny_config(ablation: str = "none", steps: int = 3) -> GanConfig:
+    return GanConfig(generator=GeneratorConfig(hidden=32), discriminator=DiscriminatorConfig(image_size=16),
+                     optim=OptimConfig(batch_size=8, steps=steps, threads=1, log_every=1, eval_every=2,
+                                       checkpoint_every_s=1e9), ablation=ablation)
+
+
+@pytest.mark.parametrize("ablation", ["none", "no_expression_classifier"])
+def test_one_training_step_updates_both_networks(ablation):
+    torch.set_num_threads(1)
+    tr = Trainer(config=_tiny_config(ablation), data=_tiny_data())
+    g0 = [p.detach().clone() for p in tr.G.parameters()]
+    d0 = [p.detach().clone() for p in tr.D.parameters()]
+    log = tr.train_step()
+    assert tr.step == 1
+    assert all(np.isfinite(v) for v in log.values() if isinstance(v, float))
+    assert any(not torch.equal(a, b) for a, b in zip(g0, tr.G.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(d0, tr.D.parameters()))
+    assert ("expression" in tr.D.critic.heads) == (ablation != "no_expression_classifier")
+    ev = tr.evaluate()
+    assert 0.0 <= ev["acc_fake_identity"] <= 1.0
+
+
+def test_pairs_share_exactly_one_factor_code():
+    tr = Trainer(config=_tiny_config(), data=_tiny_data())
+    codes, cls, masks = tr.sample_codes(phase="identity", batch=8)
+    assert torch.equal(codes["identity"], tr.fixed_codes["identity"][cls])
+    assert set(masks) == {"expression", "viseme"}
+    for f, m in masks.items():
+        c = codes[f][m]
+        assert torch.equal(c[0::2], c[1::2])                      # the pair shares factor f
+        other = "viseme" if f == "expression" else "expression"
+        assert not torch.equal(codes[other][m][0::2], codes[other][m][1::2])
+    assert (masks["expression"] | masks["viseme"]).all() and not (masks["expression"] & masks["viseme"]).any()
+
+
+def test_resume_restores_the_exact_state(tmp_path):
+    torch.set_num_threads(1)
+    data = _tiny_data()
+    a = run(run_dir=tmp_path / "a", config=_tiny_config(steps=4), resume=False, data=data)
+    run(run_dir=tmp_path / "b", config=_tiny_config(steps=2), resume=False, data=data)
+    b = run(run_dir=tmp_path / "b", config=_tiny_config(steps=4), resume=True, data=data)
+    assert a.step == b.step == 4
+    for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
+        assert torch.equal(x, y)
+    for x, y in zip(a.D.state_dict().values(), b.D.state_dict().values()):
+        assert torch.equal(x, y)
+    g, meta = load_generator(tmp_path / "b")
+    assert meta.step == 4 and meta.ablation == "none" and meta.corpus_cache_key == "synthetic"
+    assert meta.fixed_codes["identity"].shape == (6, 65) and meta.fixed_codes["viseme"].shape == (15, 10)
+    assert meta.label_names["expression"][0] == "e0"
+    codes = g.sample_codes(batch=2)
+    with torch.no_grad():
+        assert torch.equal(g(**codes), b.G(**codes))
+    with pytest.raises(SystemExit):
+        run(run_dir=tmp_path / "b", config=_tiny_config(steps=5), resume=False, data=data)
