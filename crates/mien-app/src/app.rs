@@ -383,7 +383,9 @@ impl MienApp {
                     if let Some(arg) = self.start_preset.take() {
                         self.apply_start_preset(ctx, &arg);
                     }
-                    if !restored && !self.editor.can_undo() {
+                    if restored {
+                        self.editor.notice = Some(format!("Session restored ({})", info.id));
+                    } else if !self.editor.can_undo() {
                         self.autosave.mark_saved(&self.editor);
                     }
                     self.refresh_bundles();

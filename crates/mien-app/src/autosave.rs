@@ -54,12 +54,8 @@ pub struct Recovered {
 pub fn take_recovered(autosave: &Path) -> anyhow::Result<Option<Recovered>> {
     let previous = previous_path(autosave);
     if autosave.is_file() {
-        std::fs::rename(autosave, &previous).with_context(|| {
-            format!(
-                "could not move the autosave {} aside",
-                autosave.display()
-            )
-        })?;
+        std::fs::rename(autosave, &previous)
+            .with_context(|| format!("could not move the autosave {} aside", autosave.display()))?;
     } else if !previous.is_file() {
         return Ok(None);
     }

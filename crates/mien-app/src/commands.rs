@@ -773,8 +773,7 @@ impl Editor {
             self.report_error(&e.context(format!("Could not {label}")));
             return (Vec::new(), None);
         };
-        if !Arc::ptr_eq(codes.space(), slot.codes.space()) && codes.space() != slot.codes.space()
-        {
+        if !Arc::ptr_eq(codes.space(), slot.codes.space()) && codes.space() != slot.codes.space() {
             let e = anyhow::anyhow!("the codes belong to another model");
             self.report_error(&e.context(format!("Could not {label}")));
             return (Vec::new(), None);

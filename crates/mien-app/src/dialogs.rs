@@ -76,9 +76,9 @@ impl PendingDialog {
                         .add_filter("mien sessions (.mien.json)", &["json"])
                         .add_filter("All files", &["*"])
                         .pick_file(),
-                    DialogPurpose::OpenBundle => dialog
-                        .set_title("Open a model bundle folder")
-                        .pick_folder(),
+                    DialogPurpose::OpenBundle => {
+                        dialog.set_title("Open a model bundle folder").pick_folder()
+                    }
                     DialogPurpose::SaveSession => dialog
                         .set_title("Save session")
                         .add_filter("mien sessions (.mien.json)", &["json"])

@@ -139,18 +139,14 @@ impl ExportJob {
         request: ExportRequest,
         repaint: impl Fn() + Send + 'static,
     ) -> anyhow::Result<Self> {
-        let label = format!(
-            "Exporting {}",
-            crate::loader::display_name(&request.path)
-        );
+        let label = format!("Exporting {}", crate::loader::display_name(&request.path));
         let (tx, rx) = channel();
         std::thread::Builder::new()
             .name("mien-export".to_owned())
             .spawn(move || {
-                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run_export(&request)
-                }))
-                .unwrap_or_else(|_| Err(anyhow::anyhow!("internal error while exporting")));
+                let result =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_export(&request)))
+                        .unwrap_or_else(|_| Err(anyhow::anyhow!("internal error while exporting")));
                 let _ = tx.send(result);
                 repaint();
             })

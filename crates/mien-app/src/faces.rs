@@ -38,7 +38,11 @@ pub enum FaceLayout {
 }
 
 impl FaceLayout {
-    pub const ALL: [FaceLayout; 3] = [FaceLayout::SideBySide, FaceLayout::Overlay, FaceLayout::Single];
+    pub const ALL: [FaceLayout; 3] = [
+        FaceLayout::SideBySide,
+        FaceLayout::Overlay,
+        FaceLayout::Single,
+    ];
 
     pub fn label(self) -> &'static str {
         match self {
@@ -185,7 +189,10 @@ pub fn randomize_unlocked(
             continue;
         }
         let per_factor = RandomOptions {
-            seed: options.seed.wrapping_mul(0x9E37_79B9).wrapping_add(k as u64),
+            seed: options
+                .seed
+                .wrapping_mul(0x9E37_79B9)
+                .wrapping_add(k as u64),
             ..*options
         };
         codes.randomize_factor(name, &per_factor)?;

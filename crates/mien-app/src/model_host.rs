@@ -134,9 +134,8 @@ impl ModelHost {
     /// Starts opening the bundle in `dir`; the current model stays until it is ready.
     pub fn open(&mut self, dir: &Path, after: AfterOpen) -> anyhow::Result<()> {
         let repaint = Arc::clone(&self.repaint);
-        let worker = ModelWorker::spawn(dir.to_path_buf(), self.options.clone(), move || {
-            repaint()
-        })?;
+        let worker =
+            ModelWorker::spawn(dir.to_path_buf(), self.options.clone(), move || repaint())?;
         self.pending = Some(Pending {
             dir: dir.to_path_buf(),
             worker,
@@ -158,7 +157,9 @@ impl ModelHost {
     pub fn request(&mut self, face: usize, codes: Codes) -> anyhow::Result<()> {
         match &mut self.worker {
             Some(w) => w.request_face(face, codes).map(|_| ()),
-            None => Err(anyhow::anyhow!("the model is not running; the face was kept")),
+            None => Err(anyhow::anyhow!(
+                "the model is not running; the face was kept"
+            )),
         }
     }
 
@@ -290,7 +291,11 @@ impl ModelHost {
     ) -> HostEvent {
         let entry = Arc::new(entry);
         let previous_entry = editor.model.as_ref().map(ModelState::entry_id);
-        editor.install_model(ModelState::new(Arc::clone(&info), codes, Arc::clone(&entry)));
+        editor.install_model(ModelState::new(
+            Arc::clone(&info),
+            codes,
+            Arc::clone(&entry),
+        ));
         self.worker = Some(pending.worker);
         self.frames = vec![None; FACE_COUNT];
         self.failed = vec![0; FACE_COUNT];

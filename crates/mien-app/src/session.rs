@@ -75,7 +75,7 @@ pub enum SessionError {
     Codes {
         face: String,
         #[source]
-        source: CodeFileError,
+        source: Box<CodeFileError>,
     },
     /// A locked factor the model does not have.
     #[error("face {face}: {message}")]
@@ -259,7 +259,11 @@ impl SessionFile {
     }
 
     /// Checks the session against a model with `face_count` slots.
-    pub fn validate(&self, info: &ModelInfo, face_count: usize) -> Result<ValidSession, SessionError> {
+    pub fn validate(
+        &self,
+        info: &ModelInfo,
+        face_count: usize,
+    ) -> Result<ValidSession, SessionError> {
         if self.model != info.id {
             return Err(SessionError::OtherModel {
                 session_model: self.model.clone(),
@@ -305,7 +309,7 @@ impl SessionFile {
                 .codes(&self.model, space)
                 .map_err(|source| SessionError::Codes {
                     face: label.clone(),
-                    source,
+                    source: Box::new(source),
                 })?;
             codes.push(c);
             let mut set = BTreeSet::new();
@@ -384,7 +388,8 @@ pub fn write_session(path: &Path, session: &SessionFile) -> anyhow::Result<()> {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("could not create {}", parent.display()))?;
     }
-    write_text_atomically(path, &text).with_context(|| format!("could not write {}", path.display()))
+    write_text_atomically(path, &text)
+        .with_context(|| format!("could not write {}", path.display()))
 }
 
 /// Writes `text` to `path` through [`mien_mesh::io::write_atomically`].

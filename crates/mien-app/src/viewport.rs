@@ -435,7 +435,11 @@ impl Viewport {
     }
 
     /// Uploads meshes whose entry changed since the last frame.
-    fn sync_meshes(&mut self, rs: &egui_wgpu::RenderState, scene: &Scene<'_>) -> anyhow::Result<()> {
+    fn sync_meshes(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        scene: &Scene<'_>,
+    ) -> anyhow::Result<()> {
         let mut result = Ok(());
         for slot in [Slot::Primary, Slot::Overlay] {
             let entry = scene.slot(slot).entry;

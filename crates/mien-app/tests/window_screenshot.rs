@@ -200,14 +200,17 @@ fn run_mien_args(display: &str, args: &[&std::ffi::OsStr], png: &Path, timeout: 
 
 /// Runs the binary and checks the screenshot shows a lit mesh in the viewport.
 fn screenshot_shows_mesh(display: &str, mesh: &Path, png: &Path, timeout: Duration) {
-    screenshot_shows_mesh_args(display, &[mesh.as_os_str()], png, timeout);
+    screenshot_shows_mesh_args(display, &[mesh.as_os_str()], png, 1, timeout);
 }
 
 /// [`screenshot_shows_mesh`] with any arguments before `--screenshot`.
+/// `panes` views side by side (2 for the model's face slots A and B) must each show
+/// the mesh at their centre.
 fn screenshot_shows_mesh_args(
     display: &str,
     args: &[&std::ffi::OsStr],
     png: &Path,
+    panes: u32,
     timeout: Duration,
 ) {
     let _ = std::fs::remove_file(png);
@@ -256,26 +259,35 @@ fn screenshot_shows_mesh_args(
         "background gradient runs light (top) to dark (bottom): {top:?} / {bottom:?}"
     );
 
-    // Centre: the lit mesh, clearly different from and brighter than the background.
-    let mut lit = 0;
-    let mut total = 0;
-    for y in (cy - 20)..=(cy + 20) {
-        let bg = bg_at(y);
-        for x in (cx - 20)..=(cx + 20) {
-            let p = img.get_pixel(x, y);
-            total += 1;
-            if color_distance(p, &bg) > 40 && luma(p) > luma(&bg) + 25.0 {
-                lit += 1;
+    // Centre of each pane: the lit mesh, clearly different from and brighter than the
+    // background.
+    let pane_width = (w - side) / panes;
+    for pane in 0..panes {
+        let cx = if panes == 1 {
+            cx
+        } else {
+            side + pane * pane_width + pane_width / 2
+        };
+        let mut lit = 0;
+        let mut total = 0;
+        for y in (cy - 20)..=(cy + 20) {
+            let bg = bg_at(y);
+            for x in (cx - 20)..=(cx + 20) {
+                let p = img.get_pixel(x, y);
+                total += 1;
+                if color_distance(p, &bg) > 40 && luma(p) > luma(&bg) + 25.0 {
+                    lit += 1;
+                }
             }
         }
+        assert!(
+            lit * 10 >= total * 9,
+            "centre of pane {pane} should show the lit mesh: {lit}/{total} lit pixels, \
+             centre pixel {:?}, background there {:?}",
+            img.get_pixel(cx, cy),
+            bg_at(cy)
+        );
     }
-    assert!(
-        lit * 10 >= total * 9,
-        "centre of the viewport should show the lit mesh: {lit}/{total} lit pixels, \
-         centre pixel {:?}, background there {:?}",
-        img.get_pixel(cx, cy),
-        bg_at(cy)
-    );
 
     // The mesh covers a good part of the viewport (it was framed), not all of it.
     let mut covered = 0u64;
@@ -329,10 +341,12 @@ fn default_model_with_a_preset_draws() {
         std::ffi::OsStr::new("--preset"),
         std::ffi::OsStr::new("surprise"),
     ];
+    // The model opens with its two face slots side by side.
     screenshot_shows_mesh_args(
         &server.display,
         &args,
         &dir.join("shot.png"),
+        2,
         Duration::from_secs(120),
     );
     // An unknown preset fails the run and names the preset.

@@ -15,7 +15,12 @@ use crate::viewport::{
 };
 
 /// Size of the legend's colour bar, in points.
-const LEGEND_SIZE: Vec2 = Vec2::new(200.0, 12.0);
+pub const LEGEND_SIZE: Vec2 = Vec2::new(200.0, 12.0);
+/// Size of the legend box (title, bar, range labels), in points.
+pub const LEGEND_BOX: Vec2 = Vec2::new(224.0, 62.0);
+/// Gap between the legend box and the right and bottom edges of the view, in points
+/// (it sits above the viewport toolbar).
+pub const LEGEND_OFFSET: Vec2 = Vec2::new(14.0, 64.0);
 
 /// What one pane shows.
 struct Pane<'a> {
@@ -151,8 +156,7 @@ impl MienApp {
                 if model_mode && layout == FaceLayout::Overlay {
                     view.show_overlay = true;
                 }
-                let mut reports: Vec<(Option<usize>, anyhow::Result<ViewportReport>)> =
-                    Vec::new();
+                let mut reports: Vec<(Option<usize>, anyhow::Result<ViewportReport>)> = Vec::new();
                 let mut shown = [None, None];
                 for (i, pane) in panes.iter().enumerate() {
                     let viewport = if i == 0 {
@@ -324,12 +328,7 @@ impl MienApp {
                 .load_texture("heatmap_legend", color, egui::TextureOptions::LINEAR)
         });
         let painter = ui.painter();
-        let margin = 14.0;
-        let box_size = Vec2::new(LEGEND_SIZE.x + 24.0, 62.0);
-        let bg = Rect::from_min_size(
-            rect.right_bottom() - box_size - Vec2::splat(margin),
-            box_size,
-        );
+        let bg = Rect::from_min_size(rect.right_bottom() - LEGEND_BOX - LEGEND_OFFSET, LEGEND_BOX);
         painter.rect_filled(bg, CornerRadius::same(6), Color32::from_black_alpha(190));
         let title = format!("A ↔ B difference (mm), mean {mean_mm:.2}");
         painter.text(

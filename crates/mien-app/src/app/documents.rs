@@ -74,9 +74,10 @@ impl MienApp {
                 ok
             }
             Err(e) => {
-                self.editor.report_error(&anyhow::Error::new(e).context(format!(
-                    "Could not open the session {name}; the current work is kept"
-                )));
+                self.editor
+                    .report_error(&anyhow::Error::new(e).context(format!(
+                        "Could not open the session {name}; the current work is kept"
+                    )));
                 false
             }
         }
@@ -94,8 +95,9 @@ impl MienApp {
         match result {
             Ok(()) => true,
             Err(e) => {
-                self.editor
-                    .report_error(&e.context(format!("Could not {label}; the current work is kept")));
+                self.editor.report_error(
+                    &e.context(format!("Could not {label}; the current work is kept")),
+                );
                 false
             }
         }
@@ -134,8 +136,10 @@ impl MienApp {
             let where_ = models_dir
                 .map(|d| d.display().to_string())
                 .unwrap_or_else(|| "assets/models".to_owned());
-            return Err(anyhow::Error::new(e)
-                .context(format!("no bundle with id {:?} was found in {where_}", file.model)));
+            return Err(anyhow::Error::new(e).context(format!(
+                "no bundle with id {:?} was found in {where_}",
+                file.model
+            )));
         };
         let manifest = crate::bundles::read_manifest(&dir)?;
         let space = mien_model::CodeSpace::from_manifest(&manifest)
@@ -185,7 +189,9 @@ impl MienApp {
                 self.editor.notice = Some(format!("Saved session {}", path.display()));
                 self.session_path = Some(path);
             }
-            Err(e) => self.editor.report_error(&e.context("Could not save the session")),
+            Err(e) => self
+                .editor
+                .report_error(&e.context("Could not save the session")),
         }
     }
 
@@ -231,7 +237,9 @@ impl MienApp {
                     DialogPurpose::Open(slot) => self.open_path(ctx, path, slot),
                     DialogPurpose::OpenBundle => self.open_bundle(&path),
                     DialogPurpose::SaveSession => self.save_session_to(&path),
-                    DialogPurpose::Export(kind) => self.start_export(ctx, with_extension(&path, kind), kind),
+                    DialogPurpose::Export(kind) => {
+                        self.start_export(ctx, with_extension(&path, kind), kind)
+                    }
                 }
             }
             DialogResult::Cancelled => {}
@@ -282,7 +290,8 @@ impl MienApp {
             }
             Err(e) => {
                 self.editor.notice = None;
-                self.editor.report_error(&e.context("Export failed (nothing was written)"));
+                self.editor
+                    .report_error(&e.context("Export failed (nothing was written)"));
             }
         }
     }

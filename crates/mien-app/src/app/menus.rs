@@ -71,7 +71,10 @@ impl MienApp {
                 ui.separator();
                 let can_export = has_model && self.export.is_none();
                 if ui
-                    .add_enabled(can_export, egui::Button::new("Export GLB (blendshape rig)…"))
+                    .add_enabled(
+                        can_export,
+                        egui::Button::new("Export GLB (blendshape rig)…"),
+                    )
                     .on_hover_text(
                         "The active face with one morph target per preset (emotions, visemes, \
                          ARKit units)",
@@ -169,7 +172,6 @@ impl MienApp {
         });
     }
 
-
     pub(super) fn side_panel(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         egui::ScrollArea::vertical().show(ui, |ui| {
@@ -184,7 +186,12 @@ impl MienApp {
                     error: self.model_error.as_deref(),
                     sigma: self.host.options().slider_sigma,
                 };
-                crate::panels::model_panel::model_panel(ui, &input, &mut self.model_panel, &mut out);
+                crate::panels::model_panel::model_panel(
+                    ui,
+                    &input,
+                    &mut self.model_panel,
+                    &mut out,
+                );
                 self.panel_output(&ctx, out);
             });
             if self.editor.model.is_some() {
@@ -326,7 +333,6 @@ impl MienApp {
         }
     }
 
-
     fn view_section(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
         ui.horizontal(|ui| {
             let enabled = self.viewport.is_some();
@@ -377,7 +383,6 @@ impl MienApp {
                 .weak(),
         );
     }
-
 
     pub(super) fn viewport_toolbar(&mut self, ctx: &egui::Context, rect: egui::Rect) {
         egui::Area::new(egui::Id::unique("viewport_toolbar"))
@@ -485,7 +490,6 @@ impl MienApp {
     // ---------------------------------------------------------------------------------
     // Screenshot mode
 
-
     /// Offers the autosave of a run that did not exit cleanly.
     pub(super) fn restore_bar(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
@@ -537,8 +541,10 @@ impl MienApp {
             && let Err(e) = std::fs::remove_file(&r.path)
             && e.kind() != std::io::ErrorKind::NotFound
         {
-            self.editor
-                .report_error(&anyhow::anyhow!("could not delete {}: {e}", r.path.display()));
+            self.editor.report_error(&anyhow::anyhow!(
+                "could not delete {}: {e}",
+                r.path.display()
+            ));
         }
     }
 }
@@ -602,7 +608,6 @@ fn mesh_info(ui: &mut egui::Ui, entry: &MeshEntry, id: &str) {
         );
     }
 }
-
 
 /// Opens what the user typed in the path field.
 pub(super) fn typed_path(text: &str) -> PathBuf {

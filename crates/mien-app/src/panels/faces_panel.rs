@@ -105,7 +105,9 @@ pub fn faces_panel(
         state.transfer.factors = default_transfer_factors(model.active_codes());
         state.transfer_model = Some(model.info.id.clone());
         state.captured = None;
-        state.stored.retain(|s| s.codes.space() == model.codes_space());
+        state
+            .stored
+            .retain(|s| s.codes.space() == model.codes_space());
     }
 
     // Layout and heatmap.
@@ -160,7 +162,12 @@ fn face_combo(ui: &mut egui::Ui, id: &str, value: &mut usize, count: usize) {
         });
 }
 
-fn transfer_ui(ui: &mut egui::Ui, model: &ModelState, state: &mut FacesPanelState, out: &mut PanelOutput) {
+fn transfer_ui(
+    ui: &mut egui::Ui,
+    model: &ModelState,
+    state: &mut FacesPanelState,
+    out: &mut PanelOutput,
+) {
     ui.label(RichText::new("Transfer").strong());
     let count = model.faces.len();
     ui.horizontal(|ui| {
@@ -168,7 +175,11 @@ fn transfer_ui(ui: &mut egui::Ui, model: &ModelState, state: &mut FacesPanelStat
         face_combo(ui, "transfer_from", &mut state.from, count);
         ui.label("to");
         face_combo(ui, "transfer_to", &mut state.to, count);
-        if ui.small_button("⇄").on_hover_text("Swap source and target").clicked() {
+        if ui
+            .small_button("⇄")
+            .on_hover_text("Swap source and target")
+            .clicked()
+        {
             std::mem::swap(&mut state.from, &mut state.to);
         }
     });
@@ -287,7 +298,11 @@ fn interpolation_ui(
     ui.horizontal(|ui| {
         for (id, which) in [("interp_a", 0), ("interp_b", 1)] {
             ui.label(if which == 0 { "a" } else { "b" });
-            let current = if which == 0 { state.a.clone() } else { state.b.clone() };
+            let current = if which == 0 {
+                state.a.clone()
+            } else {
+                state.b.clone()
+            };
             let mut chosen = current.clone();
             egui::ComboBox::from_id_salt(id)
                 .selected_text(state.endpoint_label(&current))

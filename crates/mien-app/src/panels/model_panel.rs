@@ -122,11 +122,8 @@ fn bundle_picker(ui: &mut egui::Ui, input: &ModelPanelInput<'_>, out: &mut Panel
                         b.problem.is_none(),
                         egui::Button::selectable(is_current, b.label()),
                     );
-                    let factors: Vec<String> = b
-                        .factors
-                        .iter()
-                        .map(|(n, d)| format!("{n} {d}"))
-                        .collect();
+                    let factors: Vec<String> =
+                        b.factors.iter().map(|(n, d)| format!("{n} {d}")).collect();
                     let response = response
                         .on_hover_text(format!(
                             "{}\nkind: {}\nfactors: {}",
@@ -181,10 +178,7 @@ fn face_selector(ui: &mut egui::Ui, model: &ModelState, out: &mut PanelOutput) {
         for i in 0..model.faces.len() {
             if ui
                 .selectable_label(model.active == i, RichText::new(face_label(i)).strong())
-                .on_hover_text(format!(
-                    "Edit face {} (or click its view)",
-                    face_label(i)
-                ))
+                .on_hover_text(format!("Edit face {} (or click its view)", face_label(i)))
                 .clicked()
             {
                 out.commands.push(Command::SetActiveFace(i));
@@ -351,7 +345,12 @@ fn slider_row(
     });
 }
 
-fn presets(ui: &mut egui::Ui, model: &ModelState, state: &mut ModelPanelState, out: &mut PanelOutput) {
+fn presets(
+    ui: &mut egui::Ui,
+    model: &ModelState,
+    state: &mut ModelPanelState,
+    out: &mut PanelOutput,
+) {
     let presets = &model.info.presets;
     if presets.is_empty() {
         return;
@@ -407,7 +406,10 @@ fn presets(ui: &mut egui::Ui, model: &ModelState, state: &mut ModelPanelState, o
                         let locked = face.is_locked(&p.factor);
                         let selected = state.last_preset.as_deref() == Some(p.name.as_str());
                         let response = ui
-                            .add_enabled(!locked, egui::Button::selectable(selected, p.name.as_str()))
+                            .add_enabled(
+                                !locked,
+                                egui::Button::selectable(selected, p.name.as_str()),
+                            )
                             .on_hover_text(if p.description.is_empty() {
                                 format!("factor {}", p.factor)
                             } else {
@@ -431,7 +433,11 @@ fn presets(ui: &mut egui::Ui, model: &ModelState, state: &mut ModelPanelState, o
                 });
             });
     }
-    if face.locked.iter().any(|f| presets.iter().any(|p| &p.factor == f)) {
+    if face
+        .locked
+        .iter()
+        .any(|f| presets.iter().any(|p| &p.factor == f))
+    {
         ui.label(
             RichText::new("Presets of locked factors are disabled.")
                 .small()

@@ -1,0 +1,355 @@
+//! The real `mien` window under Xvfb with two face slots: a session file
+//! (`mien faces.mien.json --screenshot …`) opens the default model with face A at the
+//! prior mean and face B smiling, side by side with the difference heatmap; the
+//! screenshot must show both faces, viridis colours on them and the legend. A session of
+//! a model that does not exist keeps the default face and the run still succeeds.
+//!
+//! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
+//! Screenshots are kept in `target/tmp/app_window_*/`.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Window size passed with `--size` (logical pixels; the test forces scale factor 1).
+const WIDTH: u32 = 1000;
+const HEIGHT: u32 = 680;
+/// Default side-panel width of the app, in points (the viewport starts right of it).
+const SIDE_PANEL: u32 = mien_app::app::SIDE_PANEL_WIDTH as u32;
+
+/// Kills Xvfb when dropped, whatever happens in the test.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn which(program: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|dir| dir.join(program))
+        .find(|p| p.is_file())
+}
+
+/// Starts Xvfb on a free display (it picks one itself with `-displayfd`).
+fn start_xvfb(xvfb: &Path) -> Xvfb {
+    let mut child = Command::new(xvfb)
+        .args([
+            "-displayfd",
+            "1",
+            "-screen",
+            "0",
+            "1280x800x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start Xvfb");
+    let stdout = child.stdout.take().expect("Xvfb stdout");
+    // Read the display number on a thread so a silent Xvfb cannot hang the test.
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let mut guard = Xvfb {
+        child,
+        display: String::new(),
+    };
+    let line = rx
+        .recv_timeout(Duration::from_secs(20))
+        .expect("Xvfb did not report a display number within 20 s");
+    let number = line.trim();
+    assert!(
+        !number.is_empty() && number.chars().all(|c| c.is_ascii_digit()),
+        "Xvfb reported {line:?}"
+    );
+    guard.display = format!(":{number}");
+    guard
+}
+
+fn wait_with_timeout(child: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
+    let start = Instant::now();
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn color_distance(a: &image::Rgba<u8>, b: &image::Rgba<u8>) -> i32 {
+    (0..3)
+        .map(|i| (i32::from(a[i]) - i32::from(b[i])).abs())
+        .sum()
+}
+
+/// The Xvfb binary, or `None` after printing a skip message (a failure instead when
+/// `MIEN_REQUIRE_XVFB=1`).
+fn xvfb_or_skip(test: &str) -> Option<PathBuf> {
+    let require = std::env::var("MIEN_REQUIRE_XVFB").is_ok_and(|v| v == "1");
+    let found = which("Xvfb");
+    if found.is_none() {
+        assert!(
+            !require,
+            "MIEN_REQUIRE_XVFB=1 but Xvfb is not installed (scripts/setup.sh --dev installs it)"
+        );
+        eprintln!(
+            "SKIPPED {test}: Xvfb not found \
+             (install it with scripts/setup.sh --dev; set MIEN_REQUIRE_XVFB=1 to fail instead)"
+        );
+    }
+    found
+}
+
+/// A scratch directory for one test (kept under target/tmp so the screenshots can be
+/// looked at).
+fn test_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("app_window_{name}"));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+/// What a run of the binary produced.
+struct Run {
+    status: std::process::ExitStatus,
+    stdout: String,
+    stderr: String,
+}
+
+/// Runs `mien ARGS… --screenshot PNG --size WxH` on the given X display.
+fn run_mien_args(
+    display: &str,
+    args: &[&std::ffi::OsStr],
+    png: &Path,
+    state_dir: &Path,
+    timeout: Duration,
+) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
+        .env("XDG_STATE_HOME", state_dir)
+        .env_remove("MIEN_AUTOSAVE")
+        .args(args)
+        .arg("--screenshot")
+        .arg(png)
+        .arg("--size")
+        .arg(format!("{WIDTH}x{HEIGHT}"))
+        .env("DISPLAY", display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("WINIT_X11_SCALE_FACTOR", "1")
+        .env("WGPU_BACKEND", "vulkan")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start mien");
+    // Drain the pipes on threads so a chatty child cannot block.
+    let mut out = child.stdout.take().expect("stdout");
+    let mut err = child.stderr.take().expect("stderr");
+    let out_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let err_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let status = wait_with_timeout(&mut child, timeout);
+    let stdout = out_thread.join().unwrap_or_default();
+    let stderr = err_thread.join().unwrap_or_default();
+    let status = status.unwrap_or_else(|| {
+        panic!(
+            "mien did not exit within {} s\nstdout:\n{stdout}\nstderr:\n{stderr}",
+            timeout.as_secs()
+        )
+    });
+    Run {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
+/// Writes a session: face A at the prior mean, face B with `preset`, heatmap on.
+fn write_session(path: &Path, preset: &str, model_id: Option<&str>) {
+    let dir = mien_app::model::find_default_bundle().expect("assets/models/ict-mae");
+    let text = std::fs::read_to_string(dir.join("manifest.json")).expect("manifest");
+    let m = mien_model::Manifest::parse(&text).expect("manifest parses");
+    let info = std::sync::Arc::new(mien_app::model::ModelInfo {
+        id: model_id.unwrap_or(&m.id).to_owned(),
+        display_name: m.display_name.clone(),
+        kind: m.kind.clone(),
+        name: m.id.clone(),
+        dir: dir.clone(),
+        space: mien_model::CodeSpace::from_manifest(&m).expect("space"),
+        presets: m.presets.clone(),
+        backend: "none".into(),
+        vertex_count: m.template.vertex_count,
+    });
+    let mut editor = mien_app::commands::Editor::default();
+    editor.set_model(std::sync::Arc::clone(&info), info.space.prior_mean(), 1);
+    editor.apply(mien_app::commands::Command::ApplyPreset {
+        face: 1,
+        preset: preset.into(),
+        intensity: 1.0,
+        merge: None,
+    });
+    editor.apply(mien_app::commands::Command::SetShowDifference(true));
+    assert!(editor.errors.is_empty(), "{:?}", editor.errors);
+    let session = mien_app::session::SessionFile::from_editor(&editor, None).expect("session");
+    mien_app::session::write_session(path, &session).expect("write session");
+}
+
+/// Fraction of pixels in the square of half-size `r` around `(cx, cy)` that are coloured
+/// (viridis), not grey.
+fn coloured_fraction(img: &image::RgbaImage, cx: u32, cy: u32, r: u32) -> f32 {
+    let mut coloured = 0;
+    let mut total = 0;
+    for y in cy - r..=cy + r {
+        for x in cx - r..=cx + r {
+            let p = img.get_pixel(x, y);
+            let max = p[0].max(p[1]).max(p[2]);
+            let min = p[0].min(p[1]).min(p[2]);
+            total += 1;
+            if i32::from(max) - i32::from(min) > 35 {
+                coloured += 1;
+            }
+        }
+    }
+    coloured as f32 / total as f32
+}
+
+/// Fraction of lit (mesh) pixels around `(cx, cy)`: brighter than the background.
+fn lit_fraction(img: &image::RgbaImage, cx: u32, cy: u32, r: u32, bg: &image::Rgba<u8>) -> f32 {
+    let mut lit = 0;
+    let mut total = 0;
+    for y in cy - r..=cy + r {
+        for x in cx - r..=cx + r {
+            total += 1;
+            if color_distance(img.get_pixel(x, y), bg) > 30 {
+                lit += 1;
+            }
+        }
+    }
+    lit as f32 / total as f32
+}
+
+#[test]
+fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
+    let Some(xvfb) = xvfb_or_skip("session_with_two_faces_and_the_heatmap_draws_both_faces") else {
+        return;
+    };
+    let dir = test_dir("faces");
+    let session = dir.join("faces.mien.json");
+    write_session(&session, "surprise", None);
+    let png = dir.join("two_faces_heatmap.png");
+    let _ = std::fs::remove_file(&png);
+    let server = start_xvfb(&xvfb);
+    let run = run_mien_args(
+        &server.display,
+        &[session.as_os_str()],
+        &png,
+        &dir.join("state"),
+        Duration::from_secs(180),
+    );
+    drop(server);
+    assert!(
+        run.status.success(),
+        "mien --screenshot failed with {}\nstdout:\n{}\nstderr:\n{}",
+        run.status,
+        run.stdout,
+        run.stderr
+    );
+    let img = image::open(&png)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", png.display()))
+        .to_rgba8();
+    let (w, h) = img.dimensions();
+    let scale = w as f32 / WIDTH as f32;
+    let side = (SIDE_PANEL as f32 * scale) as u32;
+    let top = (40.0 * scale) as u32;
+    let bottom = h - (40.0 * scale) as u32;
+    let half = (w - side) / 2;
+    let cy = (top + bottom) / 2;
+    let centres = [side + half / 2, side + half + half / 2];
+    let bg = *img.get_pixel(
+        side + half - (4.0 * scale) as u32,
+        top + (60.0 * scale) as u32,
+    );
+    for (i, cx) in centres.into_iter().enumerate() {
+        let lit = lit_fraction(&img, cx, cy, 20, &bg);
+        assert!(
+            lit > 0.9,
+            "pane {i} should show a face at its centre ({lit:.2} lit, pixel {:?}, bg {bg:?}); {}",
+            img.get_pixel(cx, cy),
+            png.display()
+        );
+        let coloured = coloured_fraction(&img, cx, cy, 30);
+        assert!(
+            coloured > 0.6,
+            "pane {i} should be coloured by the heatmap ({coloured:.2} coloured, pixel {:?}); {}",
+            img.get_pixel(cx, cy),
+            png.display()
+        );
+    }
+    // The legend's colour bar (bottom right, above the toolbar): dark purple on the left,
+    // yellow on the right. The view ends above the 26-point status bar.
+    let view_bottom = h as f32 - 26.0 * scale;
+    let bar_top = view_bottom - (64.0 + 62.0 - 26.0) * scale;
+    let bar_y = (bar_top + 6.0 * scale) as u32;
+    let bar_x0 = w - ((14.0 + 224.0 - 12.0 - 3.0) * scale) as u32;
+    let bar_x1 = w - ((14.0 + 12.0 + 3.0) * scale) as u32;
+    let left = img.get_pixel(bar_x0, bar_y);
+    let right = img.get_pixel(bar_x1, bar_y);
+    assert!(
+        left[2] > left[1] && right[0] > right[2] + 80 && right[1] > right[2] + 80,
+        "legend bar runs purple → yellow: {left:?} … {right:?}; {}",
+        png.display()
+    );
+}
+
+/// A session for a model that is not installed: the error is shown in the window, the
+/// default model stays, and the screenshot run still succeeds.
+#[test]
+fn a_session_of_a_missing_model_keeps_the_default_face() {
+    let Some(xvfb) = xvfb_or_skip("a_session_of_a_missing_model_keeps_the_default_face") else {
+        return;
+    };
+    let dir = test_dir("missing_model");
+    let session = dir.join("other.mien.json");
+    write_session(&session, "happiness", Some("no-such-model"));
+    let png = dir.join("missing_model.png");
+    let _ = std::fs::remove_file(&png);
+    let server = start_xvfb(&xvfb);
+    let run = run_mien_args(
+        &server.display,
+        &[session.as_os_str()],
+        &png,
+        &dir.join("state"),
+        Duration::from_secs(180),
+    );
+    drop(server);
+    assert!(
+        run.status.success(),
+        "mien --screenshot failed with {}\nstderr:\n{}",
+        run.status,
+        run.stderr
+    );
+    assert!(png.is_file());
+}
