@@ -2,13 +2,12 @@
 //! under `assets/models/`, on the headless wgpu adapter (lavapipe on the dev VM).
 //!
 //! (a) **Latency**: one slider move (one component of the `expression` factor, else the
-//! first factor, moves by up to 2σ) → the model worker's path — `Bundle::decode_into`
-//! (ONNX Runtime when it loads, else the native decoder, exactly as
-//! `mien_app::model::ModelWorker` opens it), finiteness check, positions into a reused
-//! `Vec<Vec3>`, area-weighted normals (`mien_mesh::compute_vertex_normals`) — then the UI
+//! first factor, moves by up to 2σ) goes through the editor's own model worker
+//! ([`mien_app::model::ModelWorker`]: `request` → on its thread `Bundle::decode_into`
+//! with ONNX Runtime (native decoder if ORT cannot load), finiteness check, positions
+//! and area-weighted normals into recycled vectors → `Decoded` event back), then the UI
 //! side: `Renderer::update_positions` and one frame (`try_render`, MSAA as configured)
-//! with `device.poll(Wait)` until the GPU is done. The thread hand-off between worker and
-//! UI (two channel sends, a few µs) is not included.
+//! with `device.poll(Wait)` until the GPU is done, then `recycle` as the app does.
 //!
 //! (b) **Frame time**: the same frame of the face alone (render + submit + wait), which
 //! is what each display refresh costs while nothing changes.
@@ -29,7 +28,8 @@ use std::time::{Duration, Instant};
 
 use egui_wgpu::wgpu;
 use glam::Vec3;
-use mien_model::{Bundle, BundleOptions, Codes};
+use mien_app::model::{ModelEvent, ModelOptions, ModelWorker};
+use mien_model::Codes;
 use mien_render::{
     GpuContext, MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, SceneStyle,
 };
@@ -63,6 +63,7 @@ fn ms(d: Duration) -> f64 {
 
 fn bundles() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models");
+    let dir = dir.canonicalize().unwrap_or(dir);
     let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map(|it| {
             it.filter_map(Result::ok)
@@ -120,8 +121,7 @@ fn run() -> Result<(), String> {
         "adapter: {} ({:?}, {:?}, driver {} {})",
         info.name, info.backend, info.device_type, info.driver, info.driver_info
     );
-    let ort = mien_model::init_onnx_runtime();
-    match &ort {
+    match &mien_model::init_onnx_runtime() {
         Ok(p) => println!("ONNX Runtime: {}", p.display()),
         Err(e) => println!("ONNX Runtime not available ({e}); native decoder where possible"),
     }
@@ -131,57 +131,61 @@ fn run() -> Result<(), String> {
     }
     println!("viewport {width}x{height}, {iters} iterations after 5 warm-up ones");
     for dir in bundles {
-        let options = BundleOptions {
-            onnx_runtime: ort.is_ok(),
-            load_encoder: false,
-            ..Default::default()
-        };
-        let mut bundle =
-            Bundle::open_with(&dir, &options).map_err(|e| format!("{}: {e}", dir.display()))?;
-        let id = bundle.manifest().id.clone();
-        let backend = if bundle.decoder_mut().is_some() {
-            "ONNX Runtime"
-        } else {
-            "native"
-        };
-        let mesh = bundle.template().clone();
-        println!(
-            "\n{id}: {} vertices, {} triangles, decoder {backend}",
-            mesh.vertex_count(),
-            mesh.triangle_count()
-        );
+        println!("\n{}:", dir.display());
         for sample_count in [4, 1] {
-            measure(&ctx, &mut bundle, iters, (width, height), sample_count)?;
+            measure(&ctx, &dir, iters, (width, height), sample_count)?;
         }
     }
     Ok(())
 }
 
+/// Sends `codes` to the worker and waits for its positions and normals.
+fn decode_on_worker(
+    worker: &mut ModelWorker,
+    codes: Codes,
+) -> Result<(Vec<Vec3>, Vec<Vec3>), String> {
+    let generation = worker.request(codes).map_err(|e| e.to_string())?;
+    loop {
+        match worker
+            .wait(Duration::from_secs(30))
+            .map_err(|e| e.to_string())?
+        {
+            ModelEvent::Decoded {
+                generation: g,
+                positions,
+                normals,
+                ..
+            } if g == generation => return Ok((positions, normals)),
+            ModelEvent::DecodeFailed { error, .. } => return Err(format!("{error:#}")),
+            ModelEvent::OpenFailed(e) => return Err(format!("{e:#}")),
+            _ => {}
+        }
+    }
+}
+
 fn measure(
     ctx: &GpuContext,
-    bundle: &mut Bundle,
+    dir: &Path,
     iters: usize,
     (width, height): (u32, u32),
     sample_count: u32,
 ) -> Result<(), String> {
-    let space = bundle.code_space().clone();
-    let factor = space
-        .index_of("expression")
-        .unwrap_or(0)
-        .min(space.factors().len() - 1);
+    let mut worker = ModelWorker::spawn(dir.to_path_buf(), ModelOptions::default(), || {})
+        .map_err(|e| format!("{e:#}"))?;
+    let (info, entry, mut codes) = loop {
+        match worker
+            .wait(Duration::from_secs(120))
+            .map_err(|e| format!("{e:#}"))?
+        {
+            ModelEvent::Opened { info, entry, codes } => break (info, entry, codes),
+            ModelEvent::OpenFailed(e) => return Err(format!("{}: {e:#}", dir.display())),
+            _ => {}
+        }
+    };
+    let space = info.space.clone();
+    let factor = space.index_of("expression").unwrap_or(0);
     let prior = space.factors()[factor].clone();
-    let mut codes: Codes = bundle.mean_codes();
-    let n = bundle.vertex_count();
-    let mut buffer = vec![0.0_f32; 3 * n];
-    let mut mesh = bundle.template().clone();
-    bundle
-        .decode_into(&codes, &mut buffer)
-        .map_err(|e| e.to_string())?;
-    mesh.positions = buffer
-        .chunks_exact(3)
-        .map(|c| Vec3::new(c[0], c[1], c[2]))
-        .collect();
-    mesh.recompute_normals().map_err(|e| e.to_string())?;
+    let mesh = entry.mesh;
 
     let options = RendererOptions {
         sample_count,
@@ -199,10 +203,8 @@ fn measure(
     camera.front_view();
     let style = SceneStyle::default();
 
-    let mut positions: Vec<Vec3> = Vec::with_capacity(n);
-    let mut normals: Vec<Vec3> = vec![Vec3::ZERO; n];
-    let (mut total, mut decode, mut normal_t, mut upload, mut frame) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut total, mut evaluate, mut upload, mut frame) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for i in 0..iters + 5 {
         // A slider move: component i mod dim, somewhere within ±2σ.
         let k = i % prior.dim();
@@ -211,33 +213,23 @@ fn measure(
         codes
             .set_component(&prior.name, k, value)
             .map_err(|e| e.to_string())?;
-        bundle
-            .decode_into(&codes, &mut buffer)
-            .map_err(|e| e.to_string())?;
-        if buffer.iter().any(|v| !v.is_finite()) {
-            return Err("the model produced a non-finite vertex".into());
-        }
+        let (positions, normals) = decode_on_worker(&mut worker, codes.clone())?;
         let t1 = Instant::now();
-        positions.clear();
-        positions.extend(buffer.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])));
-        mien_mesh::compute_vertex_normals(&positions, &mesh.triangles, &mut normals)
-            .map_err(|e| e.to_string())?;
-        let t2 = Instant::now();
         renderer
             .update_positions(&ctx.queue, MeshSlot::Primary, &positions, &normals)
             .map_err(|e| e.to_string())?;
-        let t3 = Instant::now();
+        let t2 = Instant::now();
         let s = renderer
             .try_render(&ctx.device, &ctx.queue, &target, &camera, &style)
             .map_err(|e| e.to_string())?;
         wait(ctx, s)?;
-        let t4 = Instant::now();
+        let t3 = Instant::now();
+        worker.recycle(positions, normals);
         if i >= 5 {
-            total.push(ms(t4 - t0));
-            decode.push(ms(t1 - t0));
-            normal_t.push(ms(t2 - t1));
-            upload.push(ms(t3 - t2));
-            frame.push(ms(t4 - t3));
+            total.push(ms(t3 - t0));
+            evaluate.push(ms(t1 - t0));
+            upload.push(ms(t2 - t1));
+            frame.push(ms(t3 - t2));
         }
     }
     let mut face_frame = Vec::new();
@@ -251,12 +243,14 @@ fn measure(
             face_frame.push(ms(t0.elapsed()));
         }
     }
-    println!("  MSAA {sample_count}x:");
-    println!("    slider -> frame (total)       {}", Stats(total).line());
-    println!("      decode                      {}", Stats(decode).line());
     println!(
-        "      normals                     {}",
-        Stats(normal_t).line()
+        "  MSAA {sample_count}x ({}, decoder {}):",
+        info.name, info.backend
+    );
+    println!("    slider -> frame (total)       {}", Stats(total).line());
+    println!(
+        "      worker: decode + normals    {}",
+        Stats(evaluate).line()
     );
     println!("      update_positions            {}", Stats(upload).line());
     println!("      render + GPU wait           {}", Stats(frame).line());
