@@ -40,11 +40,4 @@ pub enum RigError {
         #[source]
         source: mien_gltf::GltfError,
     },
-
-    /// The output file's extension is neither `.glb` nor `.obj`.
-    #[error("{}: unsupported file type (expected {expected})", path.display())]
-    FileType {
-        path: PathBuf,
-        expected: &'static str,
-    },
 }
