@@ -2,7 +2,8 @@
 //! (`mien faces.mien.json --screenshot …`) opens the default model with face A at the
 //! prior mean and face B smiling, side by side with the difference heatmap; the
 //! screenshot must show both faces, viridis colours on them and the legend. A session of
-//! a model that does not exist keeps the default face and the run still succeeds.
+//! a model that does not exist keeps the default face and the run still succeeds. An
+//! autosave left by a crash is moved aside and offered in a bar under the menu.
 //!
 //! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
 //! Screenshots are kept in `target/tmp/app_window_*/`.
@@ -352,4 +353,54 @@ fn a_session_of_a_missing_model_keeps_the_default_face() {
         run.stderr
     );
     assert!(png.is_file());
+}
+
+/// An autosave left by a run that did not exit cleanly is offered at the next start.
+#[test]
+fn an_autosave_left_by_a_crash_is_offered_for_restore() {
+    let Some(xvfb) = xvfb_or_skip("an_autosave_left_by_a_crash_is_offered_for_restore") else {
+        return;
+    };
+    let dir = test_dir("restore");
+    let state = dir.join("state");
+    let _ = std::fs::remove_dir_all(&state);
+    std::fs::create_dir_all(&state).expect("state dir");
+    let autosave = state.join("autosave.mien.json");
+    write_session(&autosave, "happiness", None);
+    let png = dir.join("restore_offer.png");
+    let _ = std::fs::remove_file(&png);
+    let server = start_xvfb(&xvfb);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
+        .arg("--screenshot")
+        .arg(&png)
+        .arg("--size")
+        .arg(format!("{WIDTH}x{HEIGHT}"))
+        .env("MIEN_AUTOSAVE", &autosave)
+        .env("DISPLAY", &server.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("WINIT_X11_SCALE_FACTOR", "1")
+        .env("WGPU_BACKEND", "vulkan")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start mien");
+    let status = wait_with_timeout(&mut child, Duration::from_secs(180)).expect("mien exits");
+    drop(server);
+    assert!(status.success(), "mien --screenshot failed with {status}");
+    let previous = state.join("autosave.previous.mien.json");
+    assert!(
+        previous.is_file(),
+        "the autosave was moved aside to be offered"
+    );
+    assert!(!autosave.exists(), "a clean exit leaves no autosave");
+    // The restore bar under the menu bar (olive background).
+    let img = image::open(&png).expect("screenshot").to_rgba8();
+    let scale = img.width() as f32 / WIDTH as f32;
+    let p = *img.get_pixel(img.width() - (20.0 * scale) as u32, (44.0 * scale) as u32);
+    assert!(
+        color_distance(&p, &image::Rgba([40, 44, 30, 255])) < 12,
+        "restore bar under the menu: {p:?}; {}",
+        png.display()
+    );
 }
