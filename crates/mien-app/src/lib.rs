@@ -6,10 +6,18 @@
 //! Geometry lives in `mien-mesh`, GPU drawing in `mien-render`; this crate only wires
 //! them to the UI.
 //!
-//! Modules: [`app`] (eframe application and `--screenshot` mode), [`viewport`] (3D
-//! widget), [`document`] (loaded meshes and their units), [`commands`] (the `Command`
-//! enum, undo/redo), [`loader`] (worker threads), [`mesh_io`] (bridge to `mien-mesh`), [`model`] (default bundle, model worker),
-//! [`status`] (status bar), [`cli`] (argument parsing), [`runtime`] (start-up hooks).
+//! Modules: [`app`] (eframe application, frame loop, `--screenshot` mode; menus, the
+//! central views and file handling in its sub-modules), [`panels`] (the Model and Faces
+//! side-panel sections), [`viewport`] (3D widget), [`document`] (loaded meshes and their
+//! units), [`commands`] (the `Command` enum, undo/redo), [`faces`] (face slots, locks,
+//! layouts), [`transfer`] (expression transfer, replace/add), [`interpolation`]
+//! (`(1 − t) a + t b`), [`model`] (default bundle, model worker), [`model_host`] (app
+//! side of the worker: bundle switching, decoded faces, difference heatmap),
+//! [`bundles`] (bundles of `assets/models/`), [`session`] (`*.mien.json` session files),
+//! [`autosave`] (autosave and restore), [`export`] (GLB rig / OBJ export via
+//! `mien-rig`), [`dialogs`] (file dialogs), [`loader`] (mesh worker threads),
+//! [`mesh_io`] (bridge to `mien-mesh`), [`status`] (status bar), [`cli`] (argument
+//! parsing), [`runtime`] (start-up hooks).
 
 pub mod app;
 pub mod autosave;

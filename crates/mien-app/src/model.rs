@@ -26,8 +26,6 @@ pub struct ModelOptions {
     /// Use ONNX Runtime for decoding (falls back to the native multilinear decoder when
     /// ONNX Runtime cannot be loaded).
     pub onnx_runtime: bool,
-    /// Components per factor shown as sliders.
-    pub slider_components: usize,
     /// Slider range in prior standard deviations.
     pub slider_sigma: f32,
 }
@@ -36,7 +34,6 @@ impl Default for ModelOptions {
     fn default() -> Self {
         Self {
             onnx_runtime: true,
-            slider_components: 10,
             slider_sigma: 3.0,
         }
     }
