@@ -103,7 +103,13 @@ pub struct ModelHost {
     /// Generation of the newest failed request per face.
     failed: Vec<u64>,
     difference: Option<Difference>,
+    /// Face B nudged along its normals for the overlay layout.
+    overlay: Option<FaceFrame>,
 }
+
+/// How far the overlaid face is pushed along its normals (mm), so that where the two
+/// faces coincide it is drawn over the other one instead of flickering through it.
+pub const OVERLAY_OFFSET_MM: f32 = 0.3;
 
 impl std::fmt::Debug for ModelHost {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -124,6 +130,7 @@ impl ModelHost {
             frames: vec![None; FACE_COUNT],
             failed: vec![0; FACE_COUNT],
             difference: None,
+            overlay: None,
         }
     }
 
@@ -195,6 +202,34 @@ impl ModelHost {
         if self.difference.as_ref().map(|d| d.version) != Some(version) {
             self.difference = difference(&a.positions, &b.positions, version);
         }
+    }
+
+    /// Recomputes the overlay copy of `face` ([`OVERLAY_OFFSET_MM`] along its normals) if
+    /// its positions changed.
+    pub fn update_overlay(&mut self, face: usize) {
+        let Some(f) = self.frame(face) else {
+            self.overlay = None;
+            return;
+        };
+        if self.overlay.as_ref().map(|o| o.generation) == Some(f.generation) {
+            return;
+        }
+        let positions = f
+            .positions
+            .iter()
+            .zip(&f.normals)
+            .map(|(p, n)| *p + OVERLAY_OFFSET_MM * *n)
+            .collect();
+        self.overlay = Some(FaceFrame {
+            generation: f.generation,
+            positions,
+            normals: f.normals.clone(),
+        });
+    }
+
+    /// The overlay copy as of the last [`Self::update_overlay`].
+    pub fn current_overlay(&self) -> Option<&FaceFrame> {
+        self.overlay.as_ref()
     }
 
     /// The difference between faces 0 and 1 as of the last [`Self::update_difference`].
@@ -300,6 +335,7 @@ impl ModelHost {
         self.frames = vec![None; FACE_COUNT];
         self.failed = vec![0; FACE_COUNT];
         self.difference = None;
+        self.overlay = None;
         // The model replaces the procedural face or the previous model; a file the user
         // opened meanwhile stays.
         let replace = editor.document.primary.as_ref().is_none_or(|e| {

@@ -94,57 +94,77 @@ pub fn status_bar(ui: &mut egui::Ui, info: &StatusInfo<'_>) {
     let sep = |ui: &mut egui::Ui| {
         ui.separator();
     };
-    ui.horizontal_centered(|ui| {
+    // The figures on the right first; the rest fills what is left from the left and is
+    // clipped there, so a narrow window never draws one text over another.
+    ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
         ui.spacing_mut().item_spacing.x = 8.0;
-        if let Some(busy) = &info.busy {
-            ui.add(egui::Spinner::new().size(12.0));
-            ui.label(busy);
-            sep(ui);
-        } else if let Some(notice) = info.notice {
-            ui.label(RichText::new(notice).color(Color32::from_rgb(150, 200, 150)));
+        if let Some(adapter) = info.adapter {
+            ui.add(egui::Label::new(RichText::new(adapter).color(dim)).truncate());
             sep(ui);
         }
-        match info.mesh {
-            Some(entry) => {
-                ui.label(RichText::new(&entry.name).strong());
-                sep(ui);
-                ui.label(format!(
-                    "{} vertices",
-                    format_count(entry.mesh.vertex_count())
-                ));
-                ui.label(format!(
-                    "{} triangles",
-                    format_count(entry.mesh.triangle_count())
-                ));
-                sep(ui);
-                if let Some(b) = entry.bounds {
-                    ui.label(format_size_mm(b.size()));
-                    sep(ui);
-                }
-                ui.label(entry.units.describe())
-                    .on_hover_text("Length unit of the file; change it in the side panel");
-            }
-            None => {
-                ui.label(RichText::new("no mesh").color(dim));
-            }
-        }
-        ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+        let frame = info
+            .frame_ms
+            .map(|ms| format!("{ms:.1} ms"))
+            .unwrap_or_else(|| "– ms".to_owned());
+        ui.label(
+            RichText::new(frame)
+                .monospace()
+                .color(Color32::from_gray(200)),
+        )
+        .on_hover_text("Frame time (CPU, smoothed)");
+        ui.label(RichText::new("frame").color(dim));
+        sep(ui);
+        ui.with_layout(egui::Layout::left_to_right(egui::Align::Center), |ui| {
+            ui.set_clip_rect(ui.clip_rect().intersect(ui.max_rect()));
             ui.spacing_mut().item_spacing.x = 8.0;
-            if let Some(adapter) = info.adapter {
-                ui.label(RichText::new(adapter).color(dim));
-                sep(ui);
-            }
-            let frame = info
-                .frame_ms
-                .map(|ms| format!("{ms:.1} ms"))
-                .unwrap_or_else(|| "– ms".to_owned());
-            ui.label(
-                RichText::new(frame)
-                    .monospace()
-                    .color(Color32::from_gray(200)),
-            )
-            .on_hover_text("Frame time (CPU, smoothed)");
-            ui.label(RichText::new("frame").color(dim));
+            left_part(ui, info, dim);
         });
     });
+}
+
+/// The job, notice and mesh figures of the status bar.
+fn left_part(ui: &mut egui::Ui, info: &StatusInfo<'_>, dim: Color32) {
+    let sep = |ui: &mut egui::Ui| {
+        ui.separator();
+    };
+    if let Some(busy) = &info.busy {
+        ui.add(egui::Spinner::new().size(12.0));
+        ui.label(busy);
+        sep(ui);
+    } else if let Some(notice) = info.notice {
+        // At most a third of the space, so the mesh figures stay visible.
+        let width = (ui.available_width() / 3.0).max(80.0);
+        ui.allocate_ui(egui::vec2(width, ui.available_height()), |ui| {
+            ui.add(
+                egui::Label::new(RichText::new(notice).color(Color32::from_rgb(150, 200, 150)))
+                    .truncate(),
+            )
+            .on_hover_text(notice);
+        });
+        sep(ui);
+    }
+    match info.mesh {
+        Some(entry) => {
+            ui.label(RichText::new(&entry.name).strong());
+            sep(ui);
+            ui.label(format!(
+                "{} vertices",
+                format_count(entry.mesh.vertex_count())
+            ));
+            ui.label(format!(
+                "{} triangles",
+                format_count(entry.mesh.triangle_count())
+            ));
+            sep(ui);
+            if let Some(b) = entry.bounds {
+                ui.label(format_size_mm(b.size()));
+                sep(ui);
+            }
+            ui.label(entry.units.describe())
+                .on_hover_text("Length unit of the file; change it in the side panel");
+        }
+        None => {
+            ui.label(RichText::new("no mesh").color(dim));
+        }
+    }
 }

@@ -69,6 +69,9 @@ impl MienApp {
             self.host.update_difference();
         }
         let layout = self.editor.view.layout;
+        if model_mode && layout == FaceLayout::Overlay {
+            self.host.update_overlay(1);
+        }
         if let Some(camera) = self.pending_camera.take() {
             for v in [&mut self.viewport, &mut self.viewport_b]
                 .into_iter()
@@ -120,14 +123,22 @@ impl MienApp {
                                 });
                             }
                         }
-                        FaceLayout::Overlay => panes.push(Pane {
-                            rect,
-                            scene: Scene {
-                                primary: face_scene(editor, host, 0, heat),
-                                overlay: face_scene(editor, host, 1, false),
-                            },
-                            face: None,
-                        }),
+                        FaceLayout::Overlay => {
+                            let mut overlay = face_scene(editor, host, 1, false);
+                            overlay.positions = host.current_overlay().map(|fr| SlotPositions {
+                                generation: fr.generation,
+                                positions: &fr.positions,
+                                normals: &fr.normals,
+                            });
+                            panes.push(Pane {
+                                rect,
+                                scene: Scene {
+                                    primary: face_scene(editor, host, 0, heat),
+                                    overlay,
+                                },
+                                face: None,
+                            });
+                        }
                         FaceLayout::Single => panes.push(Pane {
                             rect,
                             scene: Scene {
