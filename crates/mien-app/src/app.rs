@@ -192,6 +192,8 @@ pub struct MienApp {
     dialog: Option<PendingDialog>,
     /// Set when a dialog returned at once without a file: no dialog is available.
     dialog_unavailable: bool,
+    /// What the path field does (the purpose of the dialog that was not available).
+    path_purpose: crate::dialogs::DialogPurpose,
     screenshot: Option<ScreenshotJob>,
     /// Last title sent to the window (sent again only when it changes).
     window_title: String,
@@ -281,6 +283,7 @@ impl MienApp {
             path_field_focus: false,
             dialog: None,
             dialog_unavailable: false,
+            path_purpose: crate::dialogs::DialogPurpose::Open(Slot::Primary),
             window_title: "mien".to_owned(),
             frames: 0,
             last_frame: None,

@@ -217,6 +217,7 @@ impl MienApp {
             Err(e) => {
                 log::warn!("{e:#}");
                 self.dialog_unavailable = true;
+                self.path_purpose = purpose;
                 self.path_field_focus = true;
             }
         }
@@ -233,19 +234,26 @@ impl MienApp {
         match result {
             DialogResult::Picked(path) => {
                 self.dialog_unavailable = false;
-                match purpose {
-                    DialogPurpose::Open(slot) => self.open_path(ctx, path, slot),
-                    DialogPurpose::OpenBundle => self.open_bundle(&path),
-                    DialogPurpose::SaveSession => self.save_session_to(&path),
-                    DialogPurpose::Export(kind) => {
-                        self.start_export(ctx, with_extension(&path, kind), kind)
-                    }
-                }
+                self.use_path(ctx, purpose, path);
             }
             DialogResult::Cancelled => {}
+
             DialogResult::Unavailable => {
                 self.dialog_unavailable = true;
+                self.path_purpose = purpose;
                 self.path_field_focus = true;
+            }
+        }
+    }
+
+    /// Does what a dialog (or the path field standing in for it) was for.
+    pub(super) fn use_path(&mut self, ctx: &egui::Context, purpose: DialogPurpose, path: PathBuf) {
+        match purpose {
+            DialogPurpose::Open(slot) => self.open_path(ctx, path, slot),
+            DialogPurpose::OpenBundle => self.open_bundle(&path),
+            DialogPurpose::SaveSession => self.save_session_to(&path),
+            DialogPurpose::Export(kind) => {
+                self.start_export(ctx, with_extension(&path, kind), kind)
             }
         }
     }

@@ -259,11 +259,29 @@ impl MienApp {
             }
         });
         if self.dialog_unavailable {
-            ui.label(
-                RichText::new("No file dialog is available here — type a path:")
+            let what = match self.path_purpose {
+                DialogPurpose::Open(_) => "to open",
+                DialogPurpose::OpenBundle => "of a bundle folder",
+                DialogPurpose::SaveSession => "to save the session to",
+                DialogPurpose::Export(_) => "to export to",
+            };
+            ui.horizontal(|ui| {
+                ui.label(
+                    RichText::new(format!(
+                        "No file dialog is available here — type a path {what}:"
+                    ))
                     .small()
                     .color(Color32::from_rgb(230, 180, 90)),
-            );
+                );
+                if !matches!(self.path_purpose, DialogPurpose::Open(Slot::Primary))
+                    && ui
+                        .small_button("×")
+                        .on_hover_text("Back to opening files")
+                        .clicked()
+                {
+                    self.path_purpose = DialogPurpose::Open(Slot::Primary);
+                }
+            });
         }
         // Button on the right, the field takes exactly the rest (a field sized from
         // `available_width` before the button would grow the panel every frame).
@@ -273,12 +291,24 @@ impl MienApp {
             egui::Layout::right_to_left(egui::Align::Center),
             |ui| {
                 let can_open = !self.path_text.trim().is_empty();
+                let purpose = if self.dialog_unavailable {
+                    self.path_purpose
+                } else {
+                    DialogPurpose::Open(Slot::Primary)
+                };
+                let (button, hint) = match purpose {
+                    DialogPurpose::Open(_) => ("Open", "/path/to/mesh.ply or .mien.json"),
+                    DialogPurpose::OpenBundle => ("Open", "/path/to/assets/models/<id>"),
+                    DialogPurpose::SaveSession => ("Save", "/path/to/face.mien.json"),
+                    DialogPurpose::Export(ExportKind::Glb) => ("Export", "/path/to/face.glb"),
+                    DialogPurpose::Export(ExportKind::Obj) => ("Export", "/path/to/face.obj"),
+                };
                 let clicked = ui
-                    .add_enabled(can_open, egui::Button::new("Open"))
-                    .on_hover_text("Open the typed path")
+                    .add_enabled(can_open, egui::Button::new(button))
+                    .on_hover_text(format!("{button} the typed path"))
                     .clicked();
                 let field = egui::TextEdit::singleline(&mut self.path_text)
-                    .hint_text("/path/to/mesh.ply or .mien.json")
+                    .hint_text(hint)
                     .desired_width(ui.available_width());
                 let response = ui.add(field);
                 if self.path_field_focus {
@@ -288,7 +318,12 @@ impl MienApp {
                 let enter = response.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
                 if (enter || clicked) && can_open {
                     let path = typed_path(&self.path_text);
-                    self.open_path(ctx, path, Slot::Primary);
+                    if !matches!(purpose, DialogPurpose::Open(_)) {
+                        // Done with the stand-in for the missing dialog.
+                        self.dialog_unavailable = false;
+                        self.path_purpose = DialogPurpose::Open(Slot::Primary);
+                    }
+                    self.use_path(ctx, purpose, path);
                 }
             },
         );
