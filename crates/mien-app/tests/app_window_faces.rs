@@ -352,7 +352,28 @@ fn a_session_of_a_missing_model_keeps_the_default_face() {
         run.status,
         run.stderr
     );
-    assert!(png.is_file());
+    // The default model's two faces are shown (the session was refused).
+    let img = image::open(&png).expect("screenshot").to_rgba8();
+    let (w, h) = img.dimensions();
+    let scale = w as f32 / WIDTH as f32;
+    let side = (SIDE_PANEL as f32 * scale) as u32;
+    let top = (40.0 * scale) as u32;
+    let half = (w - side) / 2;
+    let cy = (top + h - (40.0 * scale) as u32) / 2;
+    let bg = *img.get_pixel(
+        side + half - (4.0 * scale) as u32,
+        top + (60.0 * scale) as u32,
+    );
+    for cx in [side + half / 2, side + half + half / 2] {
+        let lit = lit_fraction(&img, cx, cy, 20, &bg);
+        assert!(lit > 0.9, "a face at {cx}: {lit:.2} lit; {}", png.display());
+        let coloured = coloured_fraction(&img, cx, cy, 30);
+        assert!(
+            coloured < 0.2,
+            "no heatmap: {coloured:.2}; {}",
+            png.display()
+        );
+    }
 }
 
 /// An autosave left by a run that did not exit cleanly is offered at the next start.
