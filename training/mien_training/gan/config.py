@@ -80,7 +80,9 @@ class DiscriminatorConfig:
     leaky_slope: float = 0.2                      # thesis Appendix A.1
     input_scale_mm: float = 8.0                   # ours, see the module docstring (data std 6.7 mm)
     instance_noise: float = 0.1                   # thesis §5.4.1 (sigma, on the normalised input)
-    channels_last: bool = False                   # measured, see reports/gan.md
+    # measured on the 2-core CPU (critic trunk + 1 branch, batch 64, fwd+bwd): 77 ms NCHW fp32, 91 ms
+    # channels_last, 86 ms bf16 autocast (no bf16 matrix units): both off
+    channels_last: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -124,7 +126,7 @@ class OptimConfig:
     steps: int = 3000                     # G steps (ours: CPU budget; the thesis trains 200 epochs)
     seed: int = 0
     threads: int = 2
-    bf16_autocast: bool = False           # measured, see reports/gan.md
+    bf16_autocast: bool = False           # off: slower on this CPU (see DiscriminatorConfig.channels_last)
     checkpoint_every_s: float = 180.0
     log_every: int = 10
     eval_every: int = 250

@@ -49,7 +49,8 @@ class Generator(nn.Module):
     def latent(self, identity: Tensor, expression: Tensor, viseme: Tensor, noise: Tensor) -> Tensor:
         """Concatenate the factor codes into z (B, latent_dim), checking their widths."""
         parts = (identity, expression, viseme, noise)
-        for name, p in zip(FACTORS, parts):
+        tracing = torch.jit.is_tracing() or torch.compiler.is_compiling()
+        for name, p in zip(FACTORS, parts if not tracing else ()):
             if p.ndim != 2 or p.shape[1] != self.factor_dims[name]:
                 raise ValueError(f"{name} code must be (B, {self.factor_dims[name]}), got {tuple(p.shape)}")
         return torch.cat(parts, dim=1)
