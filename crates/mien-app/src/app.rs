@@ -216,6 +216,8 @@ pub struct MienApp {
     autosave: Autosave,
     /// An autosave of a run that did not exit cleanly, offered for restore.
     recovered: Option<Recovered>,
+    /// A session of another model, waiting for the user to agree to switch.
+    switch_offer: Option<documents::SwitchOffer>,
     /// Camera to apply once the viewport exists / the pending model opened.
     pending_camera: Option<mien_render::OrbitCamera>,
     /// Camera of a session whose model is still opening.
@@ -296,6 +298,7 @@ impl MienApp {
             session_path: None,
             autosave: Autosave::disabled(),
             recovered: None,
+            switch_offer: None,
             pending_camera: None,
             camera_after_open: None,
             last_content_update: 0,
@@ -397,7 +400,17 @@ impl MienApp {
                     log::error!("{error:#}");
                     self.camera_after_open = None;
                     let name = crate::loader::display_name(&dir);
-                    if self.editor.model.is_none() {
+                    let default = crate::model::find_default_bundle();
+                    if self.editor.model.is_none()
+                        && default.as_ref().is_some_and(|d| *d != dir)
+                        && self.host.opening().is_none()
+                    {
+                        // A session's model failed at start: show the default model.
+                        self.editor.report_error(&error.context(format!(
+                            "The model {name} could not be opened; opening the default model"
+                        )));
+                        self.open_default_model();
+                    } else if self.editor.model.is_none() {
                         self.model_error = Some(format!("{error:#}"));
                         self.editor.report_error(&error.context(format!(
                             "The model {name} could not be opened; showing the procedural face"
@@ -793,6 +806,16 @@ impl eframe::App for MienApp {
                         .inner_margin(egui::Margin::symmetric(10, 6)),
                 )
                 .show(ui, |ui| self.restore_bar(ui));
+        }
+
+        if self.switch_offer.is_some() {
+            egui::Panel::top("switch_bar")
+                .frame(
+                    egui::Frame::side_top_panel(&ctx.global_style())
+                        .fill(Color32::from_rgb(44, 38, 28))
+                        .inner_margin(egui::Margin::symmetric(10, 6)),
+                )
+                .show(ui, |ui| self.switch_bar(ui));
         }
 
         egui::Panel::bottom("status_bar")

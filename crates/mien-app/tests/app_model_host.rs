@@ -167,6 +167,67 @@ fn a_bundle_missing_a_file_keeps_the_current_model_and_faces() {
 }
 
 #[test]
+fn switching_bundles_installs_the_new_model_and_restores_a_session() {
+    let (mut host, mut editor, dir) = open_ict_mae();
+    let effects = editor.apply(Command::ApplyPreset {
+        face: 0,
+        preset: "anger".into(),
+        intensity: 1.0,
+        merge: None,
+    });
+    run(&mut host, effects);
+    editor.apply(Command::ToggleWireframe);
+    // A second bundle: the same files under another id.
+    let tmp = scratch("switch");
+    let other = broken_copy(&dir, "manifest.json", &tmp);
+    let text = std::fs::read_to_string(dir.join("manifest.json")).expect("manifest");
+    std::fs::write(
+        other.join("manifest.json"),
+        text.replacen("\"id\": \"ict-mae\"", "\"id\": \"ict-mae-copy\"", 1),
+    )
+    .expect("write manifest");
+    // Faces of the session to restore once it has opened.
+    let mut state = editor.model.as_ref().expect("m").state();
+    state.active = 1;
+    host.open(
+        &other,
+        AfterOpen::Restore {
+            faces: Box::new(state.clone()),
+            label: "open session".into(),
+        },
+    )
+    .expect("spawn");
+    assert_eq!(host.opening(), Some(other.as_path()));
+    let events = poll_until(&mut host, &mut editor, |h, e, _| {
+        e.model
+            .as_ref()
+            .is_some_and(|m| m.info.id == "ict-mae-copy")
+            && h.settled()
+    });
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, HostEvent::Opened { restored: true, .. }))
+    );
+    let model = editor.model.as_ref().expect("m");
+    assert_eq!(model.info.dir, other);
+    assert_eq!(model.active, 1);
+    assert_eq!(model.faces[0].codes.values(), state.codes[0].values());
+    // The primary mesh shows the new model.
+    assert!(editor.primary_is_model());
+    // Undo: the session step, then the wireframe step; the old model's steps are gone.
+    editor.undo();
+    assert_eq!(
+        editor.model.as_ref().expect("m").faces[0].codes,
+        editor.model.as_ref().expect("m").info.space.prior_mean()
+    );
+    editor.undo();
+    assert!(!editor.view.wireframe);
+    assert!(!editor.can_undo());
+    let _ = std::fs::remove_dir_all(tmp);
+}
+
+#[test]
 fn export_writes_a_glb_rig_and_an_obj_or_a_clear_error() {
     let dir = find_default_bundle().expect("bundle");
     let text = std::fs::read_to_string(dir.join("manifest.json")).expect("manifest");

@@ -145,17 +145,84 @@ impl MienApp {
         let space = mien_model::CodeSpace::from_manifest(&manifest)
             .with_context(|| format!("{}: invalid factors", dir.display()))?;
         let valid = file.validate_space(&space, FACE_COUNT)?;
-        apply_view(&mut self.editor, &valid);
-        self.camera_after_open = valid.camera;
+        let offer = SwitchOffer {
+            dir,
+            model: file.model.clone(),
+            valid,
+            label: label.to_owned(),
+        };
+        match &self.editor.model {
+            // Another model is open: its faces would be replaced, so ask first.
+            Some(m) => {
+                self.editor.notice = Some(format!(
+                    "The session is for model {}, the open model is {}",
+                    file.model, m.info.id
+                ));
+                self.switch_offer = Some(offer);
+                Ok(())
+            }
+            None => self.open_model_for_session(offer),
+        }
+    }
+
+    /// Opens the session's model; its faces go in once it has opened.
+    pub(super) fn open_model_for_session(&mut self, offer: SwitchOffer) -> anyhow::Result<()> {
+        apply_view(&mut self.editor, &offer.valid);
+        self.camera_after_open = offer.valid.camera;
         self.host.open(
-            &dir,
+            &offer.dir,
             AfterOpen::Restore {
-                faces: Box::new(valid.faces),
-                label: label.to_owned(),
+                faces: Box::new(offer.valid.faces),
+                label: offer.label,
             },
         )?;
-        self.editor.notice = Some(format!("Opening model {} for the session…", file.model));
+        self.editor.notice = Some(format!("Opening model {} for the session…", offer.model));
         Ok(())
+    }
+
+    /// Asks whether to switch to the model of a session (the current faces would go).
+    pub(super) fn switch_bar(&mut self, ui: &mut egui::Ui) {
+        let Some(offer) = &self.switch_offer else {
+            return;
+        };
+        let open_model = self
+            .editor
+            .model
+            .as_ref()
+            .map(|m| m.info.id.clone())
+            .unwrap_or_default();
+        let text = format!(
+            "The session is for model {} (the open model is {open_model}). Open {} and load \
+             the session? The current faces are replaced (undo does not bring them back; save \
+             them first with Ctrl+S).",
+            offer.model, offer.model
+        );
+        let mut choice = None;
+        ui.horizontal_wrapped(|ui| {
+            ui.label(egui::RichText::new(text).color(egui::Color32::from_rgb(230, 220, 170)));
+            if ui.button(format!("Open {}", offer.model)).clicked() {
+                choice = Some(true);
+            }
+            if ui.button("Keep the current model").clicked() {
+                choice = Some(false);
+            }
+        });
+        match choice {
+            Some(true) => {
+                if let Some(offer) = self.switch_offer.take()
+                    && let Err(e) = self.open_model_for_session(offer)
+                {
+                    self.editor.report_error(
+                        &e.context("Could not open the session's model; the current work is kept"),
+                    );
+                }
+            }
+            Some(false) => {
+                self.switch_offer = None;
+                self.editor.notice = Some("Session not opened; the current work is kept".into());
+            }
+            None => {}
+        }
     }
 
     /// Ctrl+S: saves to the session file last used, or asks for one.
@@ -317,6 +384,15 @@ impl MienApp {
             self.window_title = title;
         }
     }
+}
+
+/// A session of another model, waiting for the user to agree to switch models.
+#[derive(Debug, Clone)]
+pub(super) struct SwitchOffer {
+    pub dir: PathBuf,
+    pub model: String,
+    pub valid: crate::session::ValidSession,
+    pub label: String,
 }
 
 /// `face` → `face.mien.json`; `x.json` → `x.mien.json`; `x.mien.json` stays.
