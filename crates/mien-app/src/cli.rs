@@ -263,7 +263,8 @@ mien generate <BUNDLE> [--codes FILE.json] [--preset NAME[:T]]... --out FACE.obj
 
 Decodes one face and writes it (mm for OBJ/PLY, metres for GLB as glTF requires).
     --codes FILE      code file (docs/code-file.md); default: the prior mean
-    --preset NAME[:T] apply a preset at intensity T (default 1) after the codes; repeatable
+    --preset NAME[:T] then set the preset's factor to mean + T (preset - mean), T default 1;
+                      repeatable (e.g. an emotion and a viseme of a model with both factors)
     --out FILE        output mesh; the extension chooses the format
 ";
 
