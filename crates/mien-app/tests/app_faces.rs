@@ -468,3 +468,47 @@ fn switching_to_another_model_drops_its_code_steps_from_the_history() {
     assert!(!editor.view.wireframe);
     assert!(!editor.can_undo());
 }
+
+#[test]
+fn interpolation_end_points_are_taken_again_when_a_face_was_edited_meanwhile() {
+    use mien_app::panels::faces_panel::FacesPanelState;
+    let mut editor = editor_with(ict_mae());
+    make_distinct(&mut editor, 0, 1, "happiness", 1.0);
+    make_distinct(&mut editor, 1, 2, "sadness", 1.0);
+    let mut panel = FacesPanelState::default();
+    let model = |e: &Editor| e.model.clone().expect("model");
+    assert!(panel.stale(&model(&editor)), "nothing captured yet");
+    assert!(panel.capture(&model(&editor)));
+    assert!(!panel.stale(&model(&editor)));
+
+    // Writing into face A (end point a) by interpolating keeps the end points.
+    let endpoints = panel.captured.clone().expect("captured");
+    editor.apply(Command::Interpolate {
+        face: 0,
+        endpoints: Box::new(endpoints.clone()),
+        t: 0.5,
+        merge: Some("i".into()),
+    });
+    panel.last_written = Some((0, codes(&editor, 0)));
+    assert!(
+        !panel.stale(&model(&editor)),
+        "continuing the same interpolation"
+    );
+
+    // Editing face B meanwhile makes them stale; so does editing A by other means.
+    editor.apply(Command::Randomize {
+        face: 1,
+        factor: Some("expression".into()),
+        seed: 77,
+    });
+    assert!(panel.stale(&model(&editor)));
+    panel.capture(&model(&editor));
+    assert!(!panel.stale(&model(&editor)));
+    editor.apply(Command::ApplyPreset {
+        face: 0,
+        preset: "fear".into(),
+        intensity: 1.0,
+        merge: None,
+    });
+    assert!(panel.stale(&model(&editor)));
+}

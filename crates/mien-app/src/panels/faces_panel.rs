@@ -35,6 +35,9 @@ pub struct FacesPanelState {
     pub t: f32,
     /// End points captured from `a` and `b`.
     pub captured: Option<Endpoints>,
+    /// The face and code the last interpolation step wrote (while the face still has
+    /// it, moving `t` again continues from the same end points).
+    pub last_written: Option<(usize, Codes)>,
 }
 
 impl Default for FacesPanelState {
@@ -49,6 +52,7 @@ impl Default for FacesPanelState {
             b: Endpoint::Face(1),
             t: 0.5,
             captured: None,
+            last_written: None,
         }
     }
 }
@@ -78,8 +82,31 @@ impl FacesPanelState {
         }
     }
 
+    /// Whether the captured end points no longer stand for what `a` and `b` name: a
+    /// face was edited since (other than by the interpolation itself).
+    pub fn stale(&self, model: &ModelState) -> bool {
+        let Some(captured) = &self.captured else {
+            return true;
+        };
+        let continuing = self
+            .last_written
+            .as_ref()
+            .is_some_and(|(face, codes)| *face == model.active && codes == model.active_codes());
+        [(&self.a, &captured.a), (&self.b, &captured.b)]
+            .into_iter()
+            .any(|(endpoint, codes)| match endpoint {
+                // The face being written: its captured value is the start of the drag, so
+                // it may differ while it still holds what the interpolation wrote.
+                Endpoint::Face(i) if *i == model.active => {
+                    !continuing && model.active_codes() != codes
+                }
+                other => self.resolve(other, model).as_ref() != Some(codes),
+            })
+    }
+
     /// Captures the end points from the current codes.
     pub fn capture(&mut self, model: &ModelState) -> bool {
+        self.last_written = None;
         self.captured = match (self.resolve(&self.a, model), self.resolve(&self.b, model)) {
             (Some(a), Some(b)) => Some(Endpoints { a, b }),
             _ => None,
@@ -345,7 +372,7 @@ fn interpolation_ui(
             });
         }
     });
-    if changed || state.captured.is_none() {
+    if changed {
         state.capture(model);
     }
     let mut t = state.t;
@@ -360,7 +387,20 @@ fn interpolation_ui(
     }
     let moved = response.changed() && t != state.t;
     state.t = t;
+    if moved && state.stale(model) {
+        // The faces changed since the end points were taken: take them again.
+        state.capture(model);
+    }
     if moved && let Some(endpoints) = &state.captured {
+        match crate::interpolation::interpolate_unlocked(
+            endpoints,
+            model.active_codes(),
+            &model.active_face().locked,
+            t,
+        ) {
+            Ok(result) => state.last_written = Some((model.active, result)),
+            Err(e) => out.errors.push(e),
+        }
         out.commands.push(Command::Interpolate {
             face: model.active,
             endpoints: Box::new(endpoints.clone()),
