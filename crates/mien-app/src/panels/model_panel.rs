@@ -95,6 +95,7 @@ pub fn model_panel(
         );
     }
     face_selector(ui, model, out);
+    whole_face_buttons(ui, model, state, out);
     ui.add_space(4.0);
     factor_groups(ui, model, input.sigma, state, out);
     ui.add_space(4.0);
@@ -187,6 +188,54 @@ fn face_selector(ui: &mut egui::Ui, model: &ModelState, out: &mut PanelOutput) {
     });
 }
 
+/// Reset / randomize every unlocked factor of the active face.
+fn whole_face_buttons(
+    ui: &mut egui::Ui,
+    model: &ModelState,
+    state: &mut ModelPanelState,
+    out: &mut PanelOutput,
+) {
+    let face_index = model.active;
+    let face = model.active_face();
+    ui.horizontal(|ui| {
+        if ui
+            .button("Reset face")
+            .on_hover_text("Every unlocked factor back to the prior mean")
+            .clicked()
+        {
+            let mut c = face.codes.clone();
+            let mean = model.codes_space().prior_mean();
+            let result = model
+                .codes_space()
+                .factors()
+                .iter()
+                .filter(|f| !face.is_locked(&f.name))
+                .try_for_each(|f| c.replace_factor(&f.name, &mean));
+            match result {
+                Ok(()) => out.commands.push(Command::SetFaceCodes {
+                    face: face_index,
+                    codes: c,
+                    label: format!("reset face {}", face_label(face_index)),
+                    merge: None,
+                }),
+                Err(e) => out.errors.push(e.into()),
+            }
+        }
+        if ui
+            .button("Randomize face")
+            .on_hover_text("Sample every unlocked factor from the prior (within 3 σ)")
+            .clicked()
+        {
+            out.commands.push(Command::Randomize {
+                face: face_index,
+                factor: None,
+                seed: state.seed,
+            });
+            state.seed = state.seed.wrapping_add(1);
+        }
+    });
+}
+
 fn factor_groups(
     ui: &mut egui::Ui,
     model: &ModelState,
@@ -270,7 +319,11 @@ fn factor_groups(
                     egui::ScrollArea::vertical()
                         .id_salt(("factor_sliders", &model.info.id, fi))
                         .max_height(260.0)
+                        .scroll_bar_visibility(
+                            egui::scroll_area::ScrollBarVisibility::AlwaysVisible,
+                        )
                         .show(ui, rows);
+                    hint(ui, format!("{} sliders: scroll the list", factor.dim()));
                 } else {
                     rows(ui);
                 }
