@@ -39,7 +39,7 @@ from .evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embeddin
 from .evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_truth_decoupling, fit_readout,
                                                  model_ground_truth_decoupling)
 from .evaluation.diversity import DiversityConfig, data_diversity, model_diversity
-from .evaluation.embedding import DEFAULT_CACHE, EmbeddingConfig, load_or_train_embeddings
+from .evaluation.embedding import DEFAULT_CACHE, EmbeddingSetup, load_or_train_embeddings
 from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle, REPO_ROOT
 from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
 from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
@@ -133,7 +133,7 @@ def landmark_targets(corpus, *, limit: int | None, seed: int) -> np.ndarray:
     return idx
 
 
-def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_config: EmbeddingConfig, embedding_cache: Path,
+def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetup, embedding_cache: Path,
              log=_log) -> dict:
     t_all = time.time()
     timings: dict[str, float] = {}
@@ -143,7 +143,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_config: EmbeddingCon
     log(f"corpus {corpus.key}: {len(corpus.identity)} samples, train {len(tr)}, region {region}")
 
     t0 = time.time()
-    emb = load_or_train_embeddings(corpus, config=embedding_config, cache=embedding_cache, log=log)
+    emb = load_or_train_embeddings(corpus, setup=embedding_setup, cache=embedding_cache, log=log)
     timings["embeddings_s"] = time.time() - t0
     log(f"embeddings: {json.dumps(emb.thresholds)}")
 
@@ -189,7 +189,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_config: EmbeddingCon
         r["decoupling"] = {
             "identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=dec_cfg),
             "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression", config=dec_cfg)}
-        if len(m.expression_factors) > 1:
+        if len(m.expression_factors) > 1 and m.name == "GAN (full)":      # partial variants: full model only (time)
             for f in m.expression_factors:
                 r["decoupling"][f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=dec_cfg)
         r["decoupling_s"] = time.time() - t0
@@ -220,7 +220,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_config: EmbeddingCon
         "corpus": {"key": corpus.key, "samples": int(len(corpus.identity)), "train": int(len(tr)),
                    "region_vertices": region, "landmarks": int(len(corpus.landmarks)),
                    "tensor_shape": list(corpus.tensor_shape)},
-        "sizes": asdict(sizes), "embedding": {"config": asdict(embedding_config), "cache": str(embedding_cache),
+        "sizes": asdict(sizes), "embedding": {"config": asdict(embedding_setup), "cache": str(embedding_cache),
                                               "thresholds": emb.thresholds, "info": emb.info},
         "landmark_targets": {"count": int(len(lm_idx)), "labels": _count(corpus.label_names, corpus.label[lm_idx]),
                              "identities": int(len(np.unique(corpus.identity[lm_idx])))},
@@ -332,18 +332,21 @@ def render_report(d: dict) -> str:
     L.append("")
     L.append("## Protocol and differences from the thesis (§5.4.3-5.4.5, App. A.2)\n")
     e = d["embedding"]
-    ec = e["config"]
-    L.append(f"- Embedding nets (decoupling judges): triplet loss (batch-hard, margin {ec['margin']}, "
-             f"{ec['labels_per_batch']} labels x {ec['samples_per_label']} renders per batch, {ec['steps']} Adam steps), "
-             f"128-d unit embeddings, Euclidean distance. **Deviation**: {ec['resolution']}² orthographic normal-direction "
-             f"renders of the narrow face (thesis 224²) and a ResNet-18 layout at 1/4 width (16-32-64-128 channels) "
-             f"instead of ResNet-18 — 2 shared CPU cores. Identity net: {e['info'].get('identity_train_samples')} renders of "
-             f"the {e['info'].get('identity_labels')} training identities. Expression net: the "
-             f"{e['info'].get('expression_train_samples')} labelled training renders with the corpus' "
-             f"{e['info'].get('expression_labels')} expression labels (25 tensor expressions = neutral + 6 emotions x 4 "
-             "intensities, 53 single ARKit units, 14 visemes) — the thesis had only the 7 basic emotions; every "
-             "model here spans units, visemes and mixtures, and a judge trained on 7 classes would call different "
-             "mouth shapes the same. Thresholds on val + test identities only (never trained on).")
+    ic, xc = e["config"]["identity"], e["config"]["expression"]
+    L.append(f"- Embedding nets (decoupling judges): 128-d unit embeddings, Euclidean distance, triplet loss "
+             f"(margin {ic['margin']}, {ic['labels_per_batch']} labels x {ic['samples_per_label']} renders per batch, "
+             f"Adam, cosine schedule). Identity net: batch-hard mining, {ic['steps']} steps, "
+             f"{e['info'].get('identity_train_samples')} renders of the {e['info'].get('identity_labels')} training "
+             f"identities. Expression net: {xc['steps']} steps on the {e['info'].get('expression_train_samples')} "
+             f"labelled training renders with the corpus' {e['info'].get('expression_labels')} expression labels "
+             "(25 tensor expressions = neutral + 6 emotions x 4 intensities, 53 single ARKit units, 14 visemes) — the "
+             "thesis had only the 7 basic emotions; every model here spans units, visemes and mixtures, and a judge "
+             "trained on 7 classes would call different mouth shapes the same. **Deviations**: "
+             f"{ic['resolution']}² orthographic normal-direction renders of the narrow face (thesis 224²) and a "
+             "ResNet-18 layout at 1/4 width (16-32-64-128 channels) instead of ResNet-18, for 2 shared CPU cores; for "
+             "the expression net batch-all mining plus an auxiliary softmax head on the embedding (weight "
+             f"{xc['softmax_weight']}), because batch-hard mining collapsed (loss stuck at the margin) on this much "
+             "harder task. Thresholds on val + test identities only (never trained on).")
     L.append(f"- Decoupling by embeddings: n = {s['decoupling_n']} random faces x m = {s['decoupling_m']} partners "
              f"(thesis n = m = 100); partners share the identity factor (resp. the expression factors: for the GAN "
              "expression + viseme codes), every other factor, the GAN's noise included, is resampled from the prior.")
@@ -448,9 +451,9 @@ def main(argv: list[str] | None = None) -> None:
                               "diversity_pairs": a.diversity_pairs, "specificity_n": a.specificity_n,
                               "landmark_steps": a.landmark_steps}.items() if v is not None}
     sizes = replace(sizes, **over)
-    emb_cfg = EmbeddingConfig(steps=20, val_pairs=300) if a.quick else EmbeddingConfig()
+    emb_cfg = EmbeddingSetup.quick() if a.quick else EmbeddingSetup()
     emb_cache = a.embeddings if not (a.quick and a.embeddings == DEFAULT_CACHE) else DEFAULT_CACHE.with_name("embeddings-quick.pt")
-    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_config=emb_cfg, embedding_cache=emb_cache)
+    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_setup=emb_cfg, embedding_cache=emb_cache)
     write_report(a.report, d)
     _log(f"wrote {a.report} and {a.report.with_suffix('.json')}")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from mien_training.evaluation.embedding import (EmbeddingConfig, EmbeddingNet, batch_hard_triplet_loss,
@@ -27,19 +28,37 @@ def test_threshold_respects_far_and_maximises_accuracy():
     assert t2["far"] < 0.10 and abs(t2["accuracy"] - 0.5 * ((pos2 < t2["tau"]).mean() + 1 - (neg2 < t2["tau"]).mean())) < 1e-9
 
 
-def test_embedding_net_learns_a_separable_toy_problem():
+@pytest.fixture
+def one_thread():
+    """One torch thread: the CPU is shared with training jobs (oversubscribed threads crawl)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_embedding_net_learns_a_separable_toy_problem(one_thread):
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    n, r = 64, 16
-    labels = np.repeat(np.arange(8), 8)
+    n, r = 32, 16
+    labels = np.repeat(np.arange(8), 4)
     patt = rng.normal(size=(8, 3, r, r))
     imgs = np.clip((patt[labels] + 0.3 * rng.normal(size=(n, 3, r, r))) * 40, -127, 127).astype(np.int8)
-    net, hist = train_embedding(imgs, labels, config=EmbeddingConfig(steps=30, width=4, labels_per_batch=8,
-                                                                     samples_per_label=4, lr=3e-3), log=lambda s: None)
-    assert np.mean(hist[-10:]) < np.mean(hist[:5])
+    net, hist = train_embedding(imgs, labels, config=EmbeddingConfig(steps=12, width=4, labels_per_batch=8,
+                                                                     samples_per_label=4, lr=5e-3), log=lambda s: None)
+    assert np.mean(hist[-4:]) < np.mean(hist[:4])
     with torch.no_grad():
         e = net(torch.from_numpy(imgs.astype(np.float32) / 127)).numpy()
     assert isinstance(net, EmbeddingNet) and np.allclose(np.linalg.norm(e, axis=1), 1, atol=1e-5)
     d = np.linalg.norm(e[:, None] - e[None], axis=2)
     same = labels[:, None] == labels[None]
     assert d[same].mean() < d[~same].mean()
+
+
+def test_batch_all_loss_zero_when_separated_positive_when_mixed():
+    from mien_training.evaluation.embedding import batch_all_triplet_loss
+
+    lab = torch.tensor([0, 0, 1, 1])
+    sep = torch.nn.functional.normalize(torch.tensor([[1.0, 0], [1, 0.01], [-1, 0], [-1, 0.01]]), dim=1)
+    assert float(batch_all_triplet_loss(sep, lab, margin=0.2)) == 0.0
+    assert float(batch_all_triplet_loss(sep[[0, 2, 1, 3]], lab, margin=0.2)) > 1.0

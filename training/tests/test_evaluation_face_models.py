@@ -102,3 +102,36 @@ def test_linear_decode_is_additive():
     xi = m.decode({"identity": c["identity"], "expression": z["expression"]})
     xe = m.decode({"identity": z["identity"], "expression": c["expression"]})
     assert torch.allclose(x - x0, (xi - x0) + (xe - x0), atol=1e-5)
+
+
+def test_gan_adapter_slice_and_decode_numpy_region():
+    from mien_training.gan.config import GeneratorConfig
+    from mien_training.gan.generator import Generator
+
+    torch.manual_seed(1)
+    m = GanFaceModel(name="g", generator=Generator(reference=np.random.default_rng(1).normal(size=(40, 3)),
+                                                   config=GeneratorConfig()))
+    c = m.sample_codes(3, generator=torch.Generator().manual_seed(0))
+    full = m.decode(c)
+    assert torch.allclose(m.decode(c, vertices=slice(5, 25)), full[:, 5:25], atol=1e-5)
+    assert np.allclose(decode_numpy(m, c, vertex_count=30, batch=2), full[:, :30].numpy(), atol=1e-5)
+    mm = _tiny_multilinear()
+    cm = mm.sample_codes(3, generator=torch.Generator().manual_seed(0))
+    assert np.allclose(decode_numpy(mm, cm, vertex_count=7), mm.decode(cm)[:, :7].numpy(), atol=1e-5)
+
+
+def test_fast_normal_map_matches_the_classifier_renderer():
+    from mien_training.classifier.expression_classifier import NormalMapRenderer
+    from mien_training.evaluation.render import fast_normal_map
+
+    # a bumpy height field grid, triangulated
+    k = 20
+    yy, xx = np.mgrid[0:k, 0:k].astype(np.float64)
+    v = np.stack([xx * 5, yy * 5, 3 * np.sin(xx / 3) * np.cos(yy / 4)], -1).reshape(-1, 3)
+    q = (np.arange(k - 1)[:, None] * k + np.arange(k - 1)[None]).reshape(-1)
+    tris = np.concatenate([np.stack([q, q + 1, q + k], 1), np.stack([q + 1, q + k + 1, q + k], 1)])
+    r = NormalMapRenderer(tris, len(v), v, resolution=24)
+    ref = r(v + 0.3)
+    ours = fast_normal_map(r, v + 0.3)
+    assert ref.shape == ours.shape == (3, 24, 24) and np.abs(ref).sum() > 10
+    assert np.allclose(ours, ref, atol=1e-5)

@@ -48,7 +48,7 @@ from torch import nn
 from .render import RenderConfig, make_renderer, render_batch
 
 __all__ = ["EmbeddingConfig", "EmbeddingNet", "Embedder", "batch_hard_triplet_loss", "choose_threshold",
-           "train_embedding", "load_or_train_embeddings", "DEFAULT_CACHE"]
+           "train_embedding", "load_or_train_embeddings", "DEFAULT_CACHE", "EmbeddingSetup", "batch_all_triplet_loss", "corpus_renders"]
 
 TRAINING_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = TRAINING_ROOT / "runs" / "eval" / "embeddings.pt"
@@ -69,6 +69,8 @@ class EmbeddingConfig:
     seed: int = 0
     val_pairs: int = 3000            # per class (positive / negative)
     max_far: float = 0.10
+    mining: str = "hard"             # "hard": batch-hard; "all": mean over the active triplets of the batch
+    softmax_weight: float = 0.0      # > 0: auxiliary cross-entropy of a linear head on the embedding (ours)
 
 
 class _Block(nn.Module):
@@ -106,6 +108,19 @@ class EmbeddingNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h = self.body(self.stem(x)).mean(dim=(2, 3))
         return nn.functional.normalize(self.fc(h), dim=1)
+
+
+def batch_all_triplet_loss(emb: torch.Tensor, labels: torch.Tensor, *, margin: float) -> torch.Tensor:
+    """Batch-all triplet loss: mean of relu(d(a, p) - d(a, n) + margin) over the triplets of the
+    batch with a positive loss (Hermans et al. 2017, "BA+"); does not collapse like batch-hard
+    can when the classes are hard to separate."""
+    d = torch.cdist(emb, emb)
+    same = labels[:, None] == labels[None, :]
+    eye = torch.eye(len(labels), dtype=torch.bool, device=emb.device)
+    valid = (same & ~eye)[:, :, None] & (~same)[:, None, :]
+    t = torch.relu(d[:, :, None] - d[:, None, :] + margin) * valid
+    active = (t > 1e-12).sum()
+    return t.sum() / active.clamp(min=1)
 
 
 def batch_hard_triplet_loss(emb: torch.Tensor, labels: torch.Tensor, *, margin: float) -> torch.Tensor:
@@ -153,10 +168,13 @@ def train_embedding(images: np.ndarray, labels: np.ndarray, *, config: Embedding
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     net = EmbeddingNet(width=config.width, embed_dim=config.embed_dim)
-    opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    uniq = np.unique(labels)
-    by_label = [np.nonzero(labels == u)[0] for u in uniq]
+    uniq, lab_idx = np.unique(labels, return_inverse=True)
+    head = nn.Linear(config.embed_dim, len(uniq)) if config.softmax_weight > 0 else None
+    params = list(net.parameters()) + (list(head.parameters()) if head is not None else [])
+    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    by_label = [np.nonzero(lab_idx == u)[0] for u in range(len(uniq))]
     by_label = [b for b in by_label if len(b) >= 2]
+    triplet = batch_all_triplet_loss if config.mining == "all" else batch_hard_triplet_loss
     hist = []
     net.train()
     t0 = time.time()
@@ -165,7 +183,11 @@ def train_embedding(images: np.ndarray, labels: np.ndarray, *, config: Embedding
             g["lr"] = config.lr * 0.5 * (1 + np.cos(np.pi * step / config.steps))
         idx = _pk_batch(rng, by_label, p=config.labels_per_batch, k=config.samples_per_label)
         xb = _augment(torch.from_numpy(images[idx].astype(np.float32) / 127.0), rng)
-        loss = batch_hard_triplet_loss(net(xb), torch.as_tensor(labels[idx]), margin=config.margin)
+        yb = torch.as_tensor(lab_idx[idx])
+        e = net(xb)
+        loss = triplet(e, yb, margin=config.margin)
+        if head is not None:
+            loss = loss + config.softmax_weight * nn.functional.cross_entropy(head(e) * 16.0, yb)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -245,47 +267,83 @@ def _render_corpus(corpus, idx: np.ndarray, renderer, *, log) -> np.ndarray:
     return out
 
 
+def corpus_renders(corpus, renderer, *, cache: Path, log=print) -> tuple[np.ndarray, np.ndarray]:
+    """int8 renders (value = normal * 127) of the train and the val + test samples (in index
+    order), cached next to ``cache`` as renders-<corpus>-<R>.npy."""
+    tr = np.nonzero(corpus.split == "train")[0]
+    va = np.nonzero(corpus.split != "train")[0]
+    path = cache.with_name(f"renders-{corpus.key}-{renderer.resolution}.npy")
+    if path.is_file():
+        allr = np.load(path, mmap_mode="r")
+    else:
+        log(f"rendering {len(tr)} train + {len(va)} val/test samples at {renderer.resolution}^2")
+        allr = _render_corpus(corpus, np.arange(len(corpus.split)), renderer, log=log)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(path.with_suffix(".tmp.npy"), allr)
+        os.replace(path.with_suffix(".tmp.npy"), path)
+    return np.asarray(allr[tr]), np.asarray(allr[va])
+
+
+@dataclass(frozen=True, kw_only=True)
+class EmbeddingSetup:
+    """The configs of the two nets (shared renderer resolution)."""
+
+    identity: EmbeddingConfig = EmbeddingConfig()
+    # expression: batch-hard collapsed (loss stuck at the margin, all embeddings equal) on the
+    # much harder expression task; batch-all + an auxiliary softmax head trains (ours)
+    expression: EmbeddingConfig = EmbeddingConfig(steps=2500, mining="all", softmax_weight=1.0)
+
+    def __post_init__(self) -> None:
+        if self.identity.resolution != self.expression.resolution:
+            raise ValueError("both nets must use the same render resolution")
+
+    @classmethod
+    def quick(cls) -> "EmbeddingSetup":
+        return cls(identity=EmbeddingConfig(steps=20, val_pairs=300),
+                   expression=EmbeddingConfig(steps=20, val_pairs=300, mining="all", softmax_weight=1.0))
+
+
 def _cache_key(corpus_key: str, config: EmbeddingConfig) -> str:
     return json.dumps({"corpus": corpus_key, "config": asdict(config), "format": FORMAT}, sort_keys=True)
 
 
-def load_or_train_embeddings(corpus, *, config: EmbeddingConfig = EmbeddingConfig(), cache: Path = DEFAULT_CACHE,
+def load_or_train_embeddings(corpus, *, setup: EmbeddingSetup = EmbeddingSetup(), cache: Path = DEFAULT_CACHE,
                              retrain: bool = False, log=print) -> Embedder:
-    """The cached nets for this corpus + config, or train them (both; the identity net is
-    checkpointed before the expression net is trained) and cache them."""
+    """The cached nets for this corpus + configs, or train the missing / outdated ones (each
+    is checkpointed into ``cache`` as soon as it is trained)."""
+    res = setup.identity.resolution
     renderer = make_renderer(triangles=corpus.triangles, template=corpus.template,
-                             config=RenderConfig(resolution=config.resolution, region=corpus.region))
-    key = _cache_key(corpus.key, config)
-    state = None
+                             config=RenderConfig(resolution=res, region=corpus.region))
+    configs = {"identity": setup.identity, "expression": setup.expression}
+    keys = {k: _cache_key(corpus.key, c) for k, c in configs.items()}
+    state = {"keys": {}, "nets": {}, "thresholds": {}, "info": {}}
     if cache.is_file() and not retrain:
         state = torch.load(cache, map_location="cpu", weights_only=False)
-        if state.get("key") != key:
-            log(f"embedding cache {cache} is for another corpus/config: retraining")
-            state = None
-    if state is None or not all(k in state["nets"] for k in ("identity", "expression")):
-        state = _train_all(corpus, renderer, config=config, key=key, cache=cache, partial=state, log=log)
+        for k in list(state["nets"]):
+            if state.get("keys", {}).get(k) != keys.get(k):
+                log(f"embedding cache {cache}: {k} net is for another corpus/config: retraining it")
+                del state["nets"][k]
+    missing = [k for k in configs if k not in state["nets"]]
+    if missing:
+        state = _train(corpus, renderer, configs={k: configs[k] for k in missing}, keys=keys, cache=cache,
+                       state=state, log=log)
     nets = {}
     for k, sd in state["nets"].items():
-        net = EmbeddingNet(width=config.width, embed_dim=config.embed_dim)
+        net = EmbeddingNet(width=configs[k].width, embed_dim=configs[k].embed_dim)
         net.load_state_dict(sd)
         net.eval()
         nets[k] = net
     return Embedder(renderer=renderer, nets=nets, thresholds=state["thresholds"], info=state["info"])
 
 
-def _train_all(corpus, renderer, *, config: EmbeddingConfig, key: str, cache: Path, partial, log) -> dict:
-    state = partial if partial is not None else {"key": key, "nets": {}, "thresholds": {}, "info": {"config": asdict(config)}}
+def _train(corpus, renderer, *, configs: dict, keys: dict, cache: Path, state: dict, log) -> dict:
     tr = np.nonzero(corpus.split == "train")[0]
     va = np.nonzero(corpus.split != "train")[0]
     t0 = time.time()
-    log(f"rendering {len(tr)} train + {len(va)} val/test samples at {config.resolution}^2")
-    img_tr = _render_corpus(corpus, tr, renderer, log=log)
-    img_va = _render_corpus(corpus, va, renderer, log=log)
+    img_tr, img_va = corpus_renders(corpus, renderer, cache=cache, log=log)
     state["info"]["render_s"] = time.time() - t0
-    rng = np.random.default_rng(config.seed + 1)
-    for which in ("identity", "expression"):
-        if which in state["nets"]:
-            continue
+    for which, config in configs.items():
+        rng = np.random.default_rng(config.seed + 1)
         if which == "identity":
             sel_tr = np.arange(len(tr))
             lab = corpus.identity[tr]
@@ -304,8 +362,10 @@ def _train_all(corpus, renderer, *, config: EmbeddingConfig, key: str, cache: Pa
             thr = validation_threshold(emb[m], lv[m], rng=rng, n_pairs=config.val_pairs, max_far=config.max_far,
                                        other=corpus.identity[va][m])
         log(f"{which}: tau {thr['tau']:.4f} val accuracy {thr['accuracy']:.4f} FAR {thr['far']:.4f}")
+        state.setdefault("keys", {})[which] = keys[which]
         state["nets"][which] = net.state_dict()
         state["thresholds"][which] = thr
+        state["info"][f"{which}_config"] = asdict(config)
         state["info"][f"{which}_train_s"] = time.time() - t1
         state["info"][f"{which}_train_samples"] = int(len(sel_tr))
         state["info"][f"{which}_labels"] = int(len(np.unique(lab)))
@@ -320,16 +380,13 @@ def _train_all(corpus, renderer, *, config: EmbeddingConfig, key: str, cache: Pa
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description="train and cache the decoupling embedding networks")
-    p.add_argument("--steps", type=int, default=EmbeddingConfig.steps)
-    p.add_argument("--resolution", type=int, default=EmbeddingConfig.resolution)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--retrain", action="store_true")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     from .data import load_eval_corpus
     corpus = load_eval_corpus()
-    cfg = EmbeddingConfig(steps=a.steps, resolution=a.resolution)
-    e = load_or_train_embeddings(corpus, config=cfg, retrain=a.retrain, log=lambda s: print(s, flush=True))
+    e = load_or_train_embeddings(corpus, setup=EmbeddingSetup(), retrain=a.retrain, log=lambda s: print(s, flush=True))
     print(json.dumps(e.thresholds, indent=2))
 
 

@@ -49,7 +49,9 @@ class FaceModel(Protocol):
 
     def sample_codes(self, n: int, *, generator: torch.Generator) -> dict[str, torch.Tensor]: ...
 
-    def decode(self, codes: dict[str, torch.Tensor], *, vertices: torch.Tensor | None = None) -> torch.Tensor: ...
+    def decode(self, codes: dict[str, torch.Tensor], *, vertices: torch.Tensor | slice | None = None) -> torch.Tensor:
+        """(B, n, 3) mm, or only the rows ``vertices`` (index tensor or slice)."""
+        ...
 
     def to_raw(self, normalized: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]: ...
 
@@ -211,9 +213,14 @@ class GanFaceModel(PriorFaceModel):
         if vertices is not None and all(hasattr(g, a) for a in ("latent", "fc1", "fc2", "act", "reference", "scale")):
             # only the requested rows of the last layer (the landmark fit decodes 68 of 9409 vertices)
             h = g.act(g.fc1(g.latent(**args)))
-            rows = (3 * vertices[:, None] + torch.arange(3)[None]).reshape(-1)
-            d = torch.nn.functional.linear(h, g.fc2.weight[rows], g.fc2.bias[rows]) * g.scale
-            return g.reference[vertices][None] + d.reshape(len(h), len(vertices), 3)
+            if isinstance(vertices, slice):
+                a, b, _ = vertices.indices(g.reference.shape[0])
+                w, bias, ref = g.fc2.weight[3 * a:3 * b], g.fc2.bias[3 * a:3 * b], g.reference[a:b]
+            else:
+                rows = (3 * vertices[:, None] + torch.arange(3)[None]).reshape(-1)
+                w, bias, ref = g.fc2.weight[rows], g.fc2.bias[rows], g.reference[vertices]
+            d = torch.nn.functional.linear(h, w, bias) * g.scale
+            return ref[None] + d.reshape(len(h), ref.shape[0], 3)
         out = g(**args)
         return out if vertices is None else out[:, vertices]
 
@@ -221,12 +228,14 @@ class GanFaceModel(PriorFaceModel):
 @torch.no_grad()
 def decode_numpy(model: FaceModel, codes: dict[str, torch.Tensor], *, vertex_count: int | None = None,
                  batch: int = 256) -> np.ndarray:
-    """Decode raw codes in batches without gradients: (B, vertex_count or n, 3) float32 mm."""
+    """Decode raw codes in batches without gradients: (B, vertex_count or n, 3) float32 mm
+    (only the first ``vertex_count`` vertices are computed)."""
     b = len(next(iter(codes.values())))
     out = []
     for s in range(0, b, batch):
-        x = model.decode({k: v[s:s + batch] for k, v in codes.items()})
-        out.append((x if vertex_count is None else x[:, :vertex_count]).numpy().astype(np.float32))
+        x = model.decode({k: v[s:s + batch] for k, v in codes.items()},
+                         vertices=None if vertex_count is None else slice(0, vertex_count))
+        out.append(x.numpy().astype(np.float32))
     return np.concatenate(out) if out else np.zeros((0, vertex_count or 0, 3), np.float32)
 
 
