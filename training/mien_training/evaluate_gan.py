@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from .evaluation.data import load_eval_corpus
-from .evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_decoupling
+from .evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_chance, embedding_decoupling
 from .evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_truth_decoupling, fit_readout,
                                                  model_ground_truth_decoupling)
 from .evaluation.diversity import DiversityConfig, data_diversity, model_diversity
@@ -76,7 +76,7 @@ THESIS_ROW_OF = {"GAN (full)": "Ours", "GAN w/o feature loss": "w/o feature loss
 @dataclass(frozen=True, kw_only=True)
 class EvalSizes:
     decoupling_n: int = 100
-    decoupling_m: int = 20
+    decoupling_m: int = 10
     diversity_pairs: int = 2000
     specificity_n: int = 1000
     gt_identities: int = 40
@@ -192,6 +192,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
         if len(m.expression_factors) > 1 and m.name == "GAN (full)":      # partial variants: full model only (time)
             for f in m.expression_factors:
                 r["decoupling"][f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=dec_cfg)
+        r["decoupling"]["chance"] = embedding_chance(m, emb, config=dec_cfg)
         r["decoupling_s"] = time.time() - t0
         t0 = time.time()
         r["ground_truth"] = model_ground_truth_decoupling(m, readout, config=gt_cfg)
@@ -278,30 +279,33 @@ def render_report(d: dict) -> str:
         L.append("**Missing models** (not evaluated, not faked): " + "; ".join(
             f"{m['name']} (`{m['run']}`: {m['why']})" for m in d["missing"]) + ".\n")
     # main table
-    L.append("| model | Dec-Id % ↑ | Dec-Exp % ↑ | GT exp. spread ↓ (ratio) | GT id. spread ↓ (ratio) | Div mm ↑ | Div-Id mm ↑ "
+    L.append("| model | Dec-Id % ↑ | Dec-Exp % ↑ | chance Id / Exp % | GT exp. spread ↓ (ratio) | GT id. spread ↓ (ratio) | Div mm ↑ | Div-Id mm ↑ "
              "| Div-Exp mm ↑ | Sp. mm ↓ | RMSE λ=0 | RMSE λ=0.01 | RMSE λ=10 |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     dv, gt = data["diversity"], data["ground_truth"]
-    L.append(f"| Training data (corpus) | – | – | {gt['expression_spread']:.3f} ({gt['expression_ratio']:.2f}) | "
+    L.append(f"| Training data (corpus) | – | – | – | {gt['expression_spread']:.3f} ({gt['expression_ratio']:.2f}) | "
              f"{gt['identity_spread']:.3f} ({gt['identity_ratio']:.2f}) | {dv['global']:.2f} | {dv['identity']:.2f} | "
              f"{dv['expression']:.2f} | – | – | – | – |")
     for name, r in res.items():
         g, v, lm = r["ground_truth"], r["diversity"], r["landmarks"]
         L.append(f"| {name} | {r['decoupling']['identity']['percent_same']:.1f} | "
-                 f"{r['decoupling']['expression']['percent_same']:.1f} | {g['expression_spread']:.3f} "
+                 f"{r['decoupling']['expression']['percent_same']:.1f} | "
+                 f"{r['decoupling']['chance']['identity']['percent_same']:.1f} / "
+                 f"{r['decoupling']['chance']['expression']['percent_same']:.1f} | {g['expression_spread']:.3f} "
                  f"({g['expression_ratio']:.2f}) | {g['identity_spread']:.3f} ({g['identity_ratio']:.2f}) | "
                  f"{v['global']:.2f} | {v['identity']:.2f} | {v['expression']:.2f} | {r['specificity']['mean_mm']:.2f} | "
                  f"{lm['0']['rmse_mm']:.2f} | {lm['0.01']['rmse_mm']:.2f} | {lm['10']['rmse_mm']:.2f} |")
     for label, row in THESIS_TABLE_5_1.items():
         t2 = THESIS_TABLE_5_2.get(label, (None, None, None))
-        L.append(f"| *thesis: {label}* | {_f(row[0], '{:.1f}')} | {_f(row[1], '{:.1f}')} | n/a | n/a | {_f(row[2])} | "
+        L.append(f"| *thesis: {label}* | {_f(row[0], '{:.1f}')} | {_f(row[1], '{:.1f}')} | n/a | n/a | n/a | {_f(row[2])} | "
                  f"{_f(row[3])} | {_f(row[4])} | {_f(row[5])} | {_f(t2[0])} | {_f(t2[1])} | {_f(t2[2])} |")
     L.append("")
     L.append("Rows in *italics* are the thesis' own numbers (Fernández Abrevaya 2020, Table 5.1 and Table 5.2; "
              "\"Ours\" = the thesis' GAN, \"3DMM\" = its additive linear model), on real scans with its own embedding "
              "nets and landmarks: they are for orientation, not directly comparable (see the protocol). "
              "Dec-Id / Dec-Exp: % of pairs sharing the identity / expression code judged the same by the embedding "
-             "nets. GT spread: std of the ICT weights read out of faces sharing the expression (resp. identity) code, "
+             "nets; chance: the same rate for unrelated pairs of the model's faces (nothing shared) — decoupling is only "
+             "informative above it (ours, not in the thesis). GT spread: std of the ICT weights read out of faces sharing the expression (resp. identity) code, "
              "across the other factor (expression: blend-weight units; identity: ICT prior-std units), and in brackets "
              "the ratio to that read-out's std over all faces (1 = the code says nothing). Div: mean vertex distance of "
              "random pairs, Div-Id: of pairs sharing the identity code, Div-Exp: of pairs sharing the expression code. "
@@ -409,6 +413,13 @@ def goal_lines(d: dict) -> list[str]:
                    f"(corpus floor {data['ground_truth']['expression_ratio']:.2f}) — "
                    + ("GAN better" if gg < mg else "**GAN not better**") + ".")
     out.append(f"- Identity decoupling ≥ 98%: GAN {di:.1f}% — " + ("met" if di >= 98 else "**missed**") + ".")
+    ch = gan["decoupling"]["chance"]
+    out.append(f"- Chance levels of the GAN's own faces (unrelated pairs judged same): identity "
+               f"{ch['identity']['percent_same']:.1f}%, expression {ch['expression']['percent_same']:.1f}%"
+               + (f"; the MAE's: {mae['decoupling']['chance']['identity']['percent_same']:.1f}% / "
+                  f"{mae['decoupling']['chance']['expression']['percent_same']:.1f}%" if mae is not None else "")
+               + ". Where a chance level is close to the decoupling score, the score says more about low diversity "
+                 "than about decoupling.")
     dv = data["diversity"]
     g = gan["diversity"]
     out.append(f"- Diversity close to the training data's: GAN {g['global']:.2f} / {g['identity']:.2f} / "

@@ -126,3 +126,21 @@ def test_landmark_fit_recovers_a_known_code_without_regularisation_and_shrinks_w
     assert float(strong["identity"].norm()) < 0.5 * float(truth["identity"].norm())
     r10 = landmark_reconstruction(lin, faces.numpy(), landmarks=lm.numpy(), region=N, reg=100.0, config=cfg)
     assert r10["rmse_mm"] > r0["rmse_mm"]
+
+
+def test_chance_level_high_for_a_model_without_diversity_low_for_a_diverse_one(monkeypatch):
+    import mien_training.evaluation.embedding as emb_mod
+    import mien_training.evaluation.render as render_mod
+    from mien_training.evaluation.decoupling_embedding import embedding_chance
+
+    # "render" = the vertices themselves, "net" = the projection judge
+    monkeypatch.setattr(render_mod, "render_batch", lambda renderer, v: np.asarray(v, np.float64))
+    monkeypatch.setattr(emb_mod, "_embed_images", lambda net, imgs: net(imgs))
+    emb = ProjectionEmbedder()
+    emb.renderer = None
+    emb.nets = {w: (lambda v, w=w: emb.embed(v, which=w)) for w in ("identity", "expression")}
+    cfg = EmbeddingDecouplingConfig(n=10, m=5)
+    flat = embedding_chance(_linear(scale=0.0), emb, config=cfg)
+    lively = embedding_chance(_linear(), emb, config=cfg)
+    assert flat["identity"]["percent_same"] == 100.0 and flat["expression"]["percent_same"] == 100.0
+    assert lively["identity"]["percent_same"] < 5.0 and lively["expression"]["percent_same"] < 5.0

@@ -26,7 +26,7 @@ import torch
 
 from .face_models import FaceModel, decode_numpy, sample_with_shared
 
-__all__ = ["EmbeddingDecouplingConfig", "embedding_decoupling"]
+__all__ = ["EmbeddingDecouplingConfig", "embedding_decoupling", "embedding_chance"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,3 +52,28 @@ def embedding_decoupling(model: FaceModel, embedder, *, shared: tuple[str, ...],
             "mean_distance": float(d.mean()), "tau": float(embedder.thresholds[judge]["tau"]), "n": config.n,
             "m": config.m, "pairs": int(len(d)), "shared": list(shared), "judge": judge, "seed": config.seed,
             "seconds": time.time() - t0}
+
+
+def embedding_chance(model: FaceModel, embedder, *, config: EmbeddingDecouplingConfig, judges=("identity", "expression")) -> dict:
+    """The same statistic for *unrelated* pairs (no factor shared, both faces drawn from the
+    prior): the rate at which each judge calls two random faces of this model "same". A
+    decoupling score is only informative above this chance level (a model with little
+    diversity scores high on both; thesis §5.4.3: "a good decoupling value can be obtained
+    when the diversity is poor")."""
+    t0 = time.time()
+    g = torch.Generator().manual_seed(config.seed + 7)
+    anchors = model.sample_codes(config.n, generator=g)
+    partners = sample_with_shared(model, anchors, repeats=config.m, shared=(), generator=g)
+    va, vp = decode_numpy(model, anchors), decode_numpy(model, partners)
+    from .render import render_batch
+    ia = np.concatenate([render_batch(embedder.renderer, va[s:s + 128]) for s in range(0, len(va), 128)])
+    out = {"n": config.n, "m": config.m, "pairs": config.n * config.m}
+    ip = [render_batch(embedder.renderer, vp[s:s + 128]) for s in range(0, len(vp), 128)]
+    ip = np.concatenate(ip)
+    from .embedding import _embed_images
+    for j in judges:
+        ea, ep = _embed_images(embedder.nets[j], ia), _embed_images(embedder.nets[j], ip)
+        d = np.linalg.norm(np.repeat(ea, config.m, axis=0) - ep, axis=1)
+        out[j] = {"percent_same": float(100.0 * (d < embedder.thresholds[j]["tau"]).mean()), "mean_distance": float(d.mean())}
+    out["seconds"] = time.time() - t0
+    return out
