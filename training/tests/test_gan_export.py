@@ -202,11 +202,18 @@ def test_export_run_from_a_checkpoint(tmp_path):
                    fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
                    corpus_cache_key="corpus-test")
     save_checkpoint(tmp_path / "run", meta=meta, generator=gen)
+    ev = {"kind": "eval", "step": 12, "acc_real_train_identity": 0.9, "acc_fake_identity": 0.02,
+          "acc_real_train_expression": 1.0, "acc_fake_expression": 0.95}
+    (tmp_path / "run" / "metrics.jsonl").write_text(json.dumps({"kind": "train", "step": 12}) + "\n" + json.dumps(ev))
+    (tmp_path / "run" / "sanity.json").write_text(json.dumps({"step": 11, "expression_argmax_matches": 0}))
     kw = dict(run=tmp_path / "run", out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
               report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template())
     r = export_run(metrics_path=tmp_path / "absent.json", **kw)
     card = (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
     assert "Not yet evaluated" in card and "ICT Face Model" in card and "MIT" in card and "12 generator steps" in card
+    # the run's own eval record of this step is used (and its weak identity accuracy named), the stale sanity not
+    assert "| G(fixed label code) | 2.0% | 95.0% |" in card and "identity label in only 2%" in card
+    assert "Emotion fields" not in card
     c = r["checks"]
     assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
     assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0

@@ -57,7 +57,7 @@ from .onnx_export import FP16_MIN_ELEMENTS, OPSET, _export, _name_outputs, _to_f
 __all__ = [
     "FACTORS", "GanTemplate", "corpus_template", "round_generator_fp16", "export_generator",
     "label_presets", "factor_priors", "write_gan_bundle", "ort_cast_folding", "ort_latency",
-    "compare_outputs", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
+    "compare_outputs", "run_checks", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
     "main",
 ]
 
@@ -639,11 +639,91 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
+def run_checks(run_dir: Path, *, step: int | None) -> dict:
+    """The training run's own checks of the exported step: the last ``"eval"`` record of
+    ``metrics.jsonl`` (critic classifier accuracies on real and generated faces) and
+    ``sanity.json`` (``python -m mien_training.gan.sanity``), each only if it is of ``step``."""
+    out: dict[str, Any] = {}
+    mj = Path(run_dir) / "metrics.jsonl"
+    if mj.is_file():
+        evals = []
+        for line in mj.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if r.get("kind") == "eval":
+                evals.append(r)
+        if evals and (step is None or int(evals[-1].get("step", -1)) == int(step)):
+            out["eval"] = evals[-1]
+    sj = Path(run_dir) / "sanity.json"
+    if sj.is_file():
+        try:
+            sd = json.loads(sj.read_text())
+        except json.JSONDecodeError:
+            sd = {}
+        if sd and (step is None or int(sd.get("step", -1)) == int(step)):
+            out["sanity"] = sd
+    return out
+
+
+def _run_checks_lines(rc: Mapping[str, Any], run_rel: str) -> tuple[list[str], list[str]]:
+    """(card section, weakness bullets) from ``run_checks``."""
+    lines, weak = [], []
+    ev, sa = rc.get("eval"), rc.get("sanity")
+    if not ev and not sa:
+        return lines, weak
+    lines += [f"Quick checks of the training run at the exported step (`{run_rel}/metrics.jsonl`, `sanity.json`;"
+              " not the evaluation protocol):", ""]
+    if ev:
+        facs = [f for f in ("identity", "expression", "viseme") if f"acc_fake_{f}" in ev]
+        lines += ["| critic classifier accuracy | " + " | ".join(facs) + " |", "|---" * (len(facs) + 1) + "|"]
+        for key, label in (("acc_real_train_{}", "real train faces"), ("acc_real_heldout_{}", "real held-out faces"),
+                           ("acc_fake_{}", "G(fixed label code)")):
+            vals = [ev.get(key.format(f)) for f in facs]
+            lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{100 * v:.1f}%" for v in vals) + " |")
+        lines.append("")
+        for f in facs:
+            a = ev.get(f"acc_fake_{f}")
+            if a is not None and a < 0.5:
+                weak.append(f"The critic recognises the {f} label in only {100 * a:.0f}% of generated faces"
+                            f" (fixed {f} codes): the `{'emotion' if f == 'expression' else f}` presets do not"
+                            " reliably reproduce their training label.")
+    if sa:
+        diag = sa.get("expression_diag_cosine") or {}
+        if diag:
+            lines.append("Emotion fields (mean G(T^id, T^exp_e) - G(T^id, T^exp_neutral) over training identities) vs the"
+                         " corpus' apex-minus-neutral fields: cosine " + ", ".join(f"{k} {v:.2f}" for k, v in diag.items())
+                         + f"; {sa.get('expression_argmax_matches', '?')} of {len(diag)} emotions point most towards"
+                         " their own real field.")
+            m = sa.get("expression_argmax_matches")
+            if isinstance(m, int) and m < len(diag):
+                weak.append(f"Emotion presets do not look like their emotion yet: only {m} of {len(diag)} generated"
+                            " emotion fields are closest (cosine) to the real field of the same emotion"
+                            + (f"; happiness moves the mouth corners {sa['happiness_mouth_corners_fake']['dy_mm']:+.1f}"
+                               f" mm vertically (real smile {sa['happiness_mouth_corners_real']['dy_mm']:+.1f} mm)"
+                               if "happiness_mouth_corners_fake" in sa and "happiness_mouth_corners_real" in sa else "")
+                            + ". The presets are the model's label codes, not the corpus recipes.")
+        if "specificity_mm_samples" in sa:
+            lines.append(f"Specificity (mean distance of prior samples to the nearest training face):"
+                         f" {sa['specificity_mm_samples']:.2f} mm, real held-out faces"
+                         f" {sa.get('specificity_mm_heldout_real', float('nan')):.2f} mm, the mean face alone"
+                         f" {sa.get('specificity_mm_reference_face', float('nan')):.2f} mm. Diversity of samples"
+                         f" {sa.get('diversity_mm_samples', float('nan')):.2f} mm vs real train pairs"
+                         f" {sa.get('diversity_mm_real_train', float('nan')):.2f} mm.")
+            if sa["specificity_mm_samples"] > sa.get("specificity_mm_heldout_real", float("inf")):
+                weak.append(f"Samples lie farther from the training faces ({sa['specificity_mm_samples']:.1f} mm) than"
+                            f" real unseen faces do ({sa['specificity_mm_heldout_real']:.1f} mm): not every prior"
+                            " sample is a plausible face.")
+        lines.append("")
+    return lines, weak
+
+
 def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: Mapping[str, Sequence[str]],
                    factor_dims: Mapping[str, int], ablation: Any, corpus_key: str, metrics: Mapping[str, Any] | None,
                    metrics_path: Path, checks: Mapping[str, Any], sizes: Mapping[str, int], template: GanTemplate,
                    presets: Sequence[dict], effects: Mapping[str, dict] | None = None,
-                   run_dir: Path | None = None) -> str:
+                   run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None) -> str:
     """MODEL_CARD.md of the GAN bundle: every number comes from the checkpoint, the
     evaluation report or the export checks passed in."""
     emo = list(label_names.get("expression", []))
@@ -734,6 +814,8 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "",
         *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step),
     ]
+    rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(run_dir) if run_dir else "run")
+    lines += rc_lines
     if effects:
         emo_fx = [(k, v) for k, v in effects.items() if "vs" in v and v["vs"] == "neutral"]
         vis_fx = [(k, v) for k, v in effects.items() if "vs" in v and v["vs"] == "viseme_sil"]
@@ -780,6 +862,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "- Decoupling is learned through the critic's classifiers, not enforced: moving one factor can still change"
         " the others slightly; the noise factor can carry identity or expression detail.",
         "- Identity presets are training identities (seen by the model); their codes are not ICT identity weights.",
+        *[f"- {w}" for w in rc_weak],
         "- fp16 weights: the shipped graph differs from the trained fp32 generator by the error above.",
     ]
     return "\n".join(lines) + "\n"
@@ -868,10 +951,12 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
+    rc = run_checks(run, step=_meta_get(meta, "step"))
+    checks["training_run"] = rc
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
                      metrics_path=metrics_path, checks=checks, template=template, presets=presets, effects=effects,
-                     run_dir=run)
+                     run_dir=run, run_check=rc)
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
     # the card's own size is part of the listing: write it once more with the final sizes
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
