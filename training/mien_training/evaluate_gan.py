@@ -49,7 +49,8 @@ REPORT = TRAINING_ROOT / "reports" / "gan.md"
 GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
 GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
             ("no_laplacian", "GAN w/o mesh regularization"),
-            ("no_expression_classifier", "GAN w/o expr. classification"))
+            ("no_expression_classifier", "GAN w/o expr. classification"),
+            ("full_long", "GAN (full, longer training)"))   # optional: a longer run of the full model, if present
 REGS = (0.0, 0.01, 10.0)
 
 # Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:
@@ -100,7 +101,8 @@ def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
     for sub, name in GAN_RUNS:
         run = gan_root / sub
         if not (run / "checkpoint.pt").is_file():
-            missing.append({"name": name, "run": str(run), "why": "no checkpoint.pt"})
+            if sub != "full_long":
+                missing.append({"name": name, "run": str(run), "why": "no checkpoint.pt"})
             continue
         try:
             m = GanFaceModel.from_run(run, name=name)
