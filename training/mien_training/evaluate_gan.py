@@ -430,6 +430,15 @@ def goal_lines(d: dict) -> list[str]:
                f"{g['identity'] / dv['identity']:.2f} / {g['expression'] / dv['expression']:.2f}) — "
                + ("met (all within 20%)" if all(0.8 <= g[k] / dv[k] <= 1.2 for k in ("global", "identity", "expression"))
                   else "**not within 20% everywhere**") + ".")
+    longer = res.get("GAN (full, longer training)")
+    if longer is not None:
+        st = d["gan_runs"].get("GAN (full, longer training)", {}).get("step")
+        lv, sv = longer["diversity"], longer["specificity"]["mean_mm"]
+        out.append(f"- The same full model trained longer (`runs/gan/full_long`, step {st} when this run loaded it, "
+                   f"vs {d['gan_runs']['GAN (full)']['step']}): Dec-Id {longer['decoupling']['identity']['percent_same']:.1f}%, "
+                   f"Dec-Exp {longer['decoupling']['expression']['percent_same']:.1f}%, diversity {lv['global']:.2f} / "
+                   f"{lv['identity']:.2f} / {lv['expression']:.2f} mm, specificity {sv:.2f} mm, RMSE λ = 0 "
+                   f"{longer['landmarks']['0']['rmse_mm']:.2f} mm.")
     if mae is not None:
         gs, ms = gan["specificity"]["mean_mm"], mae["specificity"]["mean_mm"]
         out.append(f"- Specificity no worse than the multilinear model: GAN {gs:.2f} mm vs MAE {ms:.2f} mm — "
