@@ -74,10 +74,9 @@ BUNDLE_FILES = ("manifest.json", "MODEL_CARD.md", "template.obj", "decoder.onnx"
 
 FACTOR_DESCRIPTIONS = {
     "identity": "identity latent of the generator (who the face is); prior N(0, I)",
-    "expression": "emotion label code (7 fixed codes, one per emotion, see the 'emotion' presets); "
-                  "prior N(0, I), codes between the fixed ones blend expressions",
-    "viseme": "viseme label code (15 fixed codes: silence + 14 visemes, see the 'viseme' presets); prior N(0, I)",
-    "noise": "residual variation not explained by the labels (N(0, I) noise input of the generator)",
+    "expression": "emotion code: 7 fixed label codes, one per emotion (the 'emotion' presets); prior N(0, I)",
+    "viseme": "viseme code: 15 fixed label codes, silence + 14 visemes (the 'viseme' presets); prior N(0, I)",
+    "noise": "unlabelled noise input of the generator (variation the labels do not explain); prior N(0, I)",
 }
 IO_MEANINGS = {
     "identity": "identity code", "expression": "expression (emotion) code", "viseme": "viseme code",
@@ -629,7 +628,52 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
     missing = m.get("missing") or []
     if missing:
         lines += ["Not evaluated: " + "; ".join(f"{x['name']} ({x['why']})" for x in missing) + ".", ""]
+    goals = _report_section(REPO_ROOT / Path(rel).with_suffix(".md"), "## Against the goals")
+    if goals:
+        lines += [f"Against the evaluation's goals (from `{Path(rel).with_suffix('.md')}`):", "", *goals, ""]
     return lines
+
+
+def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | None, step: int | None) -> list[str]:
+    """Weakness bullets comparing this run's evaluation row with the MAE row of ``gan.json``."""
+    try:
+        res = metrics["results"]  # type: ignore[index]
+        name = next(n for n, i in metrics["gan_runs"].items()  # type: ignore[index]
+                    if run_dir is not None and Path(str(i["run"])).name == Path(run_dir).name)
+        g, m = res[name], res["MAE"]
+        worse = []
+        for label, a, b, higher in (
+                ("identity decoupling", g["decoupling"]["identity"]["percent_same"],
+                 m["decoupling"]["identity"]["percent_same"], True),
+                ("expression decoupling", g["decoupling"]["expression"]["percent_same"],
+                 m["decoupling"]["expression"]["percent_same"], True),
+                ("specificity", g["specificity"]["mean_mm"], m["specificity"]["mean_mm"], False),
+                ("landmark fitting (λ=0)", g["landmarks"]["0"]["rmse_mm"], m["landmarks"]["0"]["rmse_mm"], False)):
+            if (a < b) if higher else (a > b):
+                worse.append(f"{label} {a:.1f}% vs {b:.1f}%" if higher else f"{label} {a:.2f} mm vs {b:.2f} mm")
+    except (KeyError, TypeError, StopIteration, AttributeError):
+        return []
+    if not worse:
+        return []
+    return [f"At {step} steps this GAN is behind ict-mae on " + "; ".join(worse) + " (training/reports/gan.json):"
+            " prefer ict-mae for fitting and identity work; this bundle is for exploring the label-conditioned"
+            " factors and presets."]
+
+
+def _report_section(path: Path, heading: str) -> list[str]:
+    """The non-empty lines under ``heading`` of a markdown report, up to the next ``## ``."""
+    if not path.is_file():
+        return []
+    out, inside = [], False
+    for line in path.read_text().splitlines():
+        if line.strip() == heading:
+            inside = True
+            continue
+        if inside and line.startswith("## "):
+            break
+        if inside and line.strip():
+            out.append(line)
+    return out
 
 
 def _rel(p: Path) -> str:
@@ -859,9 +903,11 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "- A GAN has no encoder: this bundle cannot turn a heightmap or scan into codes (fit by optimisation).",
         "- Labels are classes without intensity: one code per emotion / viseme; intensity comes from the preset"
         " slider t (a scaled code is not a trained point, large t extrapolates) and the prior codes.",
-        "- Decoupling is learned through the critic's classifiers, not enforced: moving one factor can still change"
-        " the others slightly; the noise factor can carry identity or expression detail.",
+        "- Decoupling is learned through the critic's classifiers, not enforced (see the decoupling scores above):"
+        " moving one factor can change what the others show; the noise factor can carry identity or expression"
+        " detail.",
         "- Identity presets are training identities (seen by the model); their codes are not ICT identity weights.",
+        *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step)],
         *[f"- {w}" for w in rc_weak],
         "- fp16 weights: the shipped graph differs from the trained fp32 generator by the error above.",
     ]
