@@ -822,8 +822,8 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         f" first {n_id_presets} are shipped as `identity` presets); new identities come from the N(0, I) prior;",
         "- training (thesis section 5.3.3, extended to three factors): per generator step one labelled factor f"
         " (cycling identity -> expression -> viseme) takes fixed codes T^f[c], the others prior codes N(0, I); the"
-        " critic's classifier heads C_f must recognise c in G's output (classification + feature losses), which ties"
-        " each factor to its labels and decouples it from the others. Codes between the fixed ones are the prior's"
+        " critic's classifier heads C_f must recognise c in G's output (classification + feature losses), meant to tie"
+        " each factor to its labels and decouple it from the others (how far it does: the metrics below). Codes between the fixed ones are the prior's"
         " territory; the editor applies a preset with intensity t as `prior_mean + t (preset - prior_mean)` ="
         " `t * preset`.",
         "",
