@@ -30,8 +30,8 @@ USAGE:
     mien [PATH] [OPTIONS]
 
 ARGS:
-    PATH                  mesh to open (OBJ, PLY, GLB or GLTF); without it the default face model
-                          (assets/models/ict-mae) is shown
+    PATH                  mesh to open (OBJ, PLY, GLB or GLTF) or a session (*.mien.json);
+                          without it the default face model (assets/models/ict-mae) is shown
 
 OPTIONS:
     --units <UNIT>        length unit of the file: auto (default), m, cm or mm
