@@ -353,9 +353,13 @@ def render_report(d: dict) -> str:
              "the expression net batch-all mining plus an auxiliary softmax head on the embedding (weight "
              f"{xc['softmax_weight']}), because batch-hard mining collapsed (loss stuck at the margin) on this much "
              "harder task. Thresholds on val + test identities only (never trained on).")
+    pairs = s['decoupling_n'] * s['decoupling_m']
     L.append(f"- Decoupling by embeddings: n = {s['decoupling_n']} random faces x m = {s['decoupling_m']} partners "
              f"(thesis n = m = 100); partners share the identity factor (resp. the expression factors: for the GAN "
-             "expression + viseme codes), every other factor, the GAN's noise included, is resampled from the prior.")
+             "expression + viseme codes), every other factor, the GAN's noise included, is resampled from the prior. "
+             f"With {pairs} pairs a percentage has a binomial standard error of up to "
+             f"{100 * 0.5 / pairs ** 0.5:.1f} points (more, as the m partners of an anchor are correlated); the "
+             "chance column uses the same sizes.")
     ro = data["readout_test_rmse"]
     L.append(f"- Decoupling by ground truth (ours, not in the thesis): ICT weights (100 identity + 53 unit weights) "
              f"read out of a face by least squares in the ICT linear model as it appears in the corpus frame "
