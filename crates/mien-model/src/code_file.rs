@@ -31,6 +31,7 @@ use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::codes::{CodeSpace, Codes};
+use crate::lenient_json::{lenient_floats, quote_non_finite};
 use crate::manifest::Manifest;
 
 /// Value of the `format` field.
@@ -369,65 +370,8 @@ struct LenientFloats(Vec<f32>);
 
 impl<'de> Deserialize<'de> for LenientFloats {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Num {
-            Number(f64),
-            Word(String),
-            Null(()),
-        }
-        let raw: Vec<Num> = Vec::deserialize(deserializer)?;
-        raw.into_iter()
-            .map(|n| match n {
-                Num::Number(v) => Ok(v as f32),
-                Num::Null(()) => Ok(f32::NAN),
-                Num::Word(w) => match w.as_str() {
-                    "NaN" => Ok(f32::NAN),
-                    "Infinity" => Ok(f32::INFINITY),
-                    "-Infinity" => Ok(f32::NEG_INFINITY),
-                    other => Err(serde::de::Error::custom(format!(
-                        "expected a number, found the string {other:?}"
-                    ))),
-                },
-            })
-            .collect::<Result<Vec<f32>, D::Error>>()
-            .map(LenientFloats)
+        lenient_floats(deserializer).map(LenientFloats)
     }
-}
-
-/// Rewrites the bare words `NaN`, `Infinity`, `-Infinity` outside strings as strings
-/// (the same rule as `manifest.json` parsing, see `manifest.rs`).
-fn quote_non_finite(text: &str) -> String {
-    const WORDS: [&str; 3] = ["-Infinity", "Infinity", "NaN"];
-    let bytes = text.as_bytes();
-    let mut out = String::with_capacity(text.len() + 8);
-    let (mut in_string, mut escaped) = (false, false);
-    let (mut i, mut copied_to) = (0, 0);
-    while i < bytes.len() {
-        let b = bytes[i];
-        if in_string {
-            if escaped {
-                escaped = false;
-            } else if b == b'\\' {
-                escaped = true;
-            } else if b == b'"' {
-                in_string = false;
-            }
-        } else if b == b'"' {
-            in_string = true;
-        } else if let Some(word) = WORDS.iter().find(|w| bytes[i..].starts_with(w.as_bytes())) {
-            out.push_str(&text[copied_to..i]);
-            out.push('"');
-            out.push_str(word);
-            out.push('"');
-            i += word.len();
-            copied_to = i;
-            continue;
-        }
-        i += 1;
-    }
-    out.push_str(&text[copied_to..]);
-    out
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@ mod encoder;
 mod error;
 mod graph;
 mod half;
+mod lenient_json;
 pub mod manifest;
 mod native_multilinear;
 pub mod runtime;
