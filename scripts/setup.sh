@@ -31,7 +31,7 @@ ORT_LIB="third_party/onnxruntime/lib/libonnxruntime.so.${ORT_VERSION}"
 # --- system packages (Debian/Ubuntu) ------------------------------------------------
 need_pkgs=(mesa-vulkan-drivers libvulkan1 libxkbcommon-x11-0 libx11-xcb1 libxcursor1 libxrandr2 libxi6 unzip)
 if [ "$dev" = 1 ]; then
-  need_pkgs+=(xvfb xauth blender python3-numpy)   # window tests; Blender imports exported GLBs headless
+  need_pkgs+=(xvfb xauth xdotool blender python3-numpy)   # window tests and the window benchmark; Blender imports exported GLBs headless
   command -v npm >/dev/null 2>&1 || need_pkgs+=(nodejs npm)   # the glTF validator
 fi
 missing=()

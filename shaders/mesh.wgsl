@@ -6,10 +6,15 @@
 // -z), where the light directions are given. All colours are linear until the final
 // optional sRGB encode (for non-sRGB targets).
 //
-// Vertices are pulled from storage buffers: the draw is non-indexed with 3 vertices per
-// triangle, vertex_index / 3 is the triangle and vertex_index % 3 its corner. This gives
-// every corner a one-hot barycentric coordinate for the anti-aliased wireframe while the
-// per-vertex data stays shared (update_positions rewrites n vertices, not 3m corners).
+// Vertices are pulled from storage buffers. Two vertex entry points:
+// - vs_main, for the wireframe: the draw is non-indexed with 3 vertices per triangle,
+//   vertex_index / 3 is the triangle and vertex_index % 3 its corner. This gives every
+//   corner a one-hot barycentric coordinate for the anti-aliased wireframe while the
+//   per-vertex data stays shared (update_positions rewrites n vertices, not 3m corners).
+// - vs_indexed, for everything else: an indexed draw over the same index buffer, so
+//   vertex_index is the mesh vertex itself and the rasterizer can reuse shaded vertices
+//   shared by neighbouring triangles (about 6 triangles per vertex on a face mesh); the
+//   barycentric output is constant and unused.
 //
 // Keep Frame / Slot in sync with crates/mien-render/src/uniforms.rs and viridis() with
 // crates/mien-render/src/colormap.rs.
@@ -25,6 +30,8 @@ struct Frame {
     lights: array<Light, 3>,       // key, fill, rim
     wire: vec4<f32>,               // rgb: wire colour, a: width in pixels
     params: vec4<f32>,             // x: ambient, y: encode sRGB (0/1), z: back-face brightness
+    bg_top: vec4<f32>,             // background gradient, linear RGBA, top of the target
+    bg_bottom: vec4<f32>,          // ... and bottom
 }
 
 struct Slot {
@@ -72,10 +79,7 @@ fn load_vec3(data_is_normals: bool, v: u32) -> vec3<f32> {
     return vec3<f32>(positions[i], positions[i + 1u], positions[i + 2u]);
 }
 
-@vertex
-fn vs_main(@builtin(vertex_index) vertex_index: u32) -> VsOut {
-    let v = indices[vertex_index];
-    let corner = vertex_index % 3u;
+fn shade_vertex(v: u32, bary: vec3<f32>) -> VsOut {
     let world_pos = load_vec3(false, v);
     let world_normal = load_vec3(true, v);
     let bits = slot.flags.x;
@@ -97,8 +101,74 @@ fn vs_main(@builtin(vertex_index) vertex_index: u32) -> VsOut {
     if (bits & FLAG_SCALARS) != 0u {
         out.scalar = scalars[v];
     }
-    out.bary = vec3<f32>(f32(corner == 0u), f32(corner == 1u), f32(corner == 2u));
+    out.bary = bary;
     return out;
+}
+
+@vertex
+fn vs_main(@builtin(vertex_index) vertex_index: u32) -> VsOut {
+    let corner = vertex_index % 3u;
+    let bary = vec3<f32>(f32(corner == 0u), f32(corner == 1u), f32(corner == 2u));
+    return shade_vertex(indices[vertex_index], bary);
+}
+
+@vertex
+fn vs_indexed(@builtin(vertex_index) vertex_index: u32) -> VsOut {
+    return shade_vertex(vertex_index, vec3<f32>(1.0));
+}
+
+// Lean stage for the common case, no normal map and no wireframe: only the varyings the
+// lighting and the heatmap need, which on a software rasterizer cuts the per-triangle
+// setup (every varying is interpolated per triangle) and the per-fragment work.
+struct LeanOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) view_pos: vec3<f32>,
+    @location(1) view_normal: vec3<f32>,
+    @location(2) scalar: f32,
+}
+
+// Indexed draw: vertex_index is the mesh vertex.
+@vertex
+fn vs_lean(@builtin(vertex_index) v: u32) -> LeanOut {
+    let world_pos = load_vec3(false, v);
+    var out: LeanOut;
+    out.clip = frame.clip_from_world * vec4<f32>(world_pos, 1.0);
+    out.view_pos = (frame.view_from_world * vec4<f32>(world_pos, 1.0)).xyz;
+    out.view_normal = (frame.view_from_world * vec4<f32>(load_vec3(true, v), 0.0)).xyz;
+    out.scalar = 0.0;
+    if (slot.flags.x & FLAG_SCALARS) != 0u {
+        out.scalar = scalars[v];
+    }
+    return out;
+}
+
+@fragment
+fn fs_lean(in: LeanOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    let rgb = shade_surface(normalize(in.view_normal), in.view_pos, in.scalar, front);
+    return finish(rgb, slot.color.a);
+}
+
+// Background gradient: one triangle covering the whole target, drawn first (no depth
+// test or write), interpolating bg_bottom (NDC y = -1) to bg_top (NDC y = +1).
+struct BackgroundOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) color: vec4<f32>,
+}
+
+@vertex
+fn vs_background(@builtin(vertex_index) i: u32) -> BackgroundOut {
+    // (-1, -1), (3, -1), (-1, 3): covers the NDC square.
+    let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
+    let y = f32(i & 2u) * 2.0 - 1.0;
+    var out: BackgroundOut;
+    out.clip = vec4<f32>(x, y, 1.0, 1.0);
+    out.color = mix(frame.bg_bottom, frame.bg_top, (y + 1.0) * 0.5);
+    return out;
+}
+
+@fragment
+fn fs_background(in: BackgroundOut) -> @location(0) vec4<f32> {
+    return finish(in.color.rgb, in.color.a);
 }
 
 // Degree-6 polynomial fit of viridis (Matt Zucker, CC0); returns sRGB-encoded colour.
@@ -149,6 +219,35 @@ fn finish(rgb: vec3<f32>, alpha: f32) -> vec4<f32> {
     return vec4<f32>(out, alpha);
 }
 
+// The lit colour (linear) of a surface point: view-space normal n (unit, facing the
+// front side), view-space position, per-vertex scalar (heatmap when FLAG_SCALARS).
+fn shade_surface(n_front: vec3<f32>, view_pos: vec3<f32>, scalar: f32, front: bool) -> vec3<f32> {
+    // Two-sided: shade back faces (open scans seen from behind) with the flipped normal,
+    // darker but never black.
+    var n = n_front;
+    var side = 1.0;
+    if !front {
+        n = -n;
+        side = frame.params.z;
+    }
+    let v = normalize(-view_pos);
+
+    var rgb: vec3<f32>;
+    if (slot.flags.x & FLAG_SCALARS) != 0u {
+        // Heatmap: keep the colour map readable, only mild shading from the key light.
+        var albedo = vec3<f32>(0.25);
+        if scalar == scalar {  // NaN scalars stay grey
+            albedo = srgb_to_linear(viridis((scalar - slot.scalar_range.x) * slot.scalar_range.y + slot.scalar_range.z));
+        }
+        let key = max(dot(n, frame.lights[0].dir_intensity.xyz), 0.0);
+        rgb = albedo * (0.6 + 0.4 * key);
+    } else {
+        rgb = studio_light(n, v, slot.color.rgb);
+    }
+    return rgb * side;
+}
+
+// Full-featured fragment stage: normal map and wireframe (with vs_main or vs_indexed).
 @fragment
 fn fs_main(in: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
     // Derivatives and implicit-LOD sampling must stay in uniform control flow.
@@ -167,29 +266,7 @@ fn fs_main(in: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f
             n = normalize(t * m.x + b * m.y + n * max(m.z, 0.0));
         }
     }
-    // Two-sided: shade back faces (open scans seen from behind) with the flipped normal,
-    // darker but never black.
-    var side = 1.0;
-    if !front {
-        n = -n;
-        side = frame.params.z;
-    }
-    let v = normalize(-in.view_pos);
-
-    var rgb: vec3<f32>;
-    if (bits & FLAG_SCALARS) != 0u {
-        // Heatmap: keep the colour map readable, only mild shading from the key light.
-        let s = in.scalar;
-        var albedo = vec3<f32>(0.25);
-        if s == s {  // NaN scalars stay grey
-            albedo = srgb_to_linear(viridis((s - slot.scalar_range.x) * slot.scalar_range.y + slot.scalar_range.z));
-        }
-        let key = max(dot(n, frame.lights[0].dir_intensity.xyz), 0.0);
-        rgb = albedo * (0.6 + 0.4 * key);
-    } else {
-        rgb = studio_light(n, v, slot.color.rgb);
-    }
-    rgb = rgb * side;
+    var rgb = shade_surface(n, in.view_pos, in.scalar, front);
 
     if (bits & FLAG_WIREFRAME) != 0u {
         // Distance to the nearest edge in pixels; coverage of a line of width w.

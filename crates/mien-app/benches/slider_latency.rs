@@ -21,7 +21,12 @@
 //!
 //! Prints one line per measurement: min / median / p90 / mean in ms over
 //! `MIEN_BENCH_ITERS` (default 30) iterations after 5 warm-up ones, at
-//! `MIEN_BENCH_SIZE` (default 1280x800), with MSAA 4× (the editor's setting) and 1×.
+//! `MIEN_BENCH_SIZE` (default 1280x800), for three frames:
+//! - **full**: MSAA 4× at the full size (what the editor shows when nothing moves);
+//! - **preview**: what the editor draws while a slider is dragged — the same 4× renderer
+//!   drawing into a single-sample target at `PreviewOptions::default().resolution_scale`
+//!   of the size per axis (override with `MIEN_BENCH_PREVIEW_SCALE`);
+//! - **1× full size**: single-sample at the full size, for comparison.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -29,6 +34,7 @@ use std::time::{Duration, Instant};
 use egui_wgpu::wgpu;
 use glam::Vec3;
 use mien_app::model::{ModelEvent, ModelOptions, ModelWorker};
+use mien_app::preview::PreviewOptions;
 use mien_model::Codes;
 use mien_render::{
     GpuContext, MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, SceneStyle,
@@ -129,11 +135,42 @@ fn run() -> Result<(), String> {
     if bundles.is_empty() {
         println!("SKIPPED: no bundle under assets/models/");
     }
+    let mut preview = PreviewOptions::default();
+    if let Some(s) = std::env::var("MIEN_BENCH_PREVIEW_SCALE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        preview.resolution_scale = s;
+    }
+    let preview_size = preview.preview_size((width, height));
     println!("viewport {width}x{height}, {iters} iterations after 5 warm-up ones");
+    let frames = [
+        FrameSetup {
+            label: format!("full: MSAA 4x, {width}x{height}"),
+            renderer_samples: 4,
+            target_samples: 4,
+            size: (width, height),
+        },
+        FrameSetup {
+            label: format!(
+                "preview: 1x, {}x{} (scale {})",
+                preview_size.0, preview_size.1, preview.resolution_scale
+            ),
+            renderer_samples: 4,
+            target_samples: 1,
+            size: preview_size,
+        },
+        FrameSetup {
+            label: format!("1x, {width}x{height}"),
+            renderer_samples: 4,
+            target_samples: 1,
+            size: (width, height),
+        },
+    ];
     for dir in bundles {
         println!("\n{}:", dir.display());
-        for sample_count in [4, 1] {
-            measure(&ctx, &dir, iters, (width, height), sample_count)?;
+        for setup in &frames {
+            measure(&ctx, &dir, iters, setup)?;
         }
     }
     Ok(())
@@ -163,13 +200,16 @@ fn decode_on_worker(
     }
 }
 
-fn measure(
-    ctx: &GpuContext,
-    dir: &Path,
-    iters: usize,
-    (width, height): (u32, u32),
-    sample_count: u32,
-) -> Result<(), String> {
+/// One kind of frame: the renderer's MSAA, the target's, and the target size.
+struct FrameSetup {
+    label: String,
+    renderer_samples: u32,
+    target_samples: u32,
+    size: (u32, u32),
+}
+
+fn measure(ctx: &GpuContext, dir: &Path, iters: usize, setup: &FrameSetup) -> Result<(), String> {
+    let (width, height) = setup.size;
     let mut worker = ModelWorker::spawn(dir.to_path_buf(), ModelOptions::default(), || {})
         .map_err(|e| format!("{e:#}"))?;
     let (info, entry, mut codes) = loop {
@@ -188,14 +228,18 @@ fn measure(
     let mesh = entry.mesh;
 
     let options = RendererOptions {
-        sample_count,
+        sample_count: setup.renderer_samples,
         ..Default::default()
     };
     let mut renderer = Renderer::new(&ctx.device, &options).map_err(|e| e.to_string())?;
     renderer
         .set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
         .map_err(|e| e.to_string())?;
-    let target = RenderTarget::new(&ctx.device, width, height, &options);
+    let target_options = RendererOptions {
+        sample_count: setup.target_samples,
+        ..options
+    };
+    let target = RenderTarget::new(&ctx.device, width, height, &target_options);
     let mut camera = OrbitCamera::default();
     if let Some(b) = mesh.bounds() {
         camera.frame(&b);
@@ -244,8 +288,8 @@ fn measure(
         }
     }
     println!(
-        "  MSAA {sample_count}x ({}, decoder {}):",
-        info.name, info.backend
+        "  {} ({}, decoder {}):",
+        setup.label, info.name, info.backend
     );
     println!("    slider -> frame (total)       {}", Stats(total).line());
     println!(

@@ -115,6 +115,7 @@ pub fn run(options: AppOptions) -> anyhow::Result<()> {
 /// `WGPU_BACKEND` still overrides) and the adapter's buffer-size limits so large scans fit.
 fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
     let mut config = egui_wgpu::WgpuConfiguration::default();
+
     if let egui_wgpu::WgpuSetup::CreateNew(create) = &mut config.wgpu_setup {
         create.instance_descriptor.backends =
             wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
@@ -201,6 +202,10 @@ pub struct MienApp {
     frames: u64,
     /// When the previous frame started (to spot stalls).
     last_frame: Option<Instant>,
+    /// `MIEN_FRAME_LOG`: per-frame timings for the window benchmark.
+    frame_log: Option<crate::frame_log::FrameLog>,
+    /// Where the Model panel put the first slider of each factor (for the frame log).
+    first_sliders: Vec<crate::panels::SliderPlace>,
     /// The model worker(s) and decoded faces.
     host: ModelHost,
     /// Why the model could not be opened.
@@ -289,6 +294,8 @@ impl MienApp {
             window_title: "mien".to_owned(),
             frames: 0,
             last_frame: None,
+            frame_log: crate::frame_log::FrameLog::from_env(),
+            first_sliders: Vec::new(),
             host: ModelHost::new(options.model.clone(), move || repaint_ctx.request_repaint()),
             model_error: None,
             start_preset: options.cli.preset.clone(),
@@ -493,6 +500,9 @@ impl MienApp {
         }
         if out.end_merge {
             self.editor.end_merge();
+        }
+        if !out.first_sliders.is_empty() {
+            self.first_sliders = out.first_sliders;
         }
     }
 
@@ -762,6 +772,36 @@ pub fn save_color_image(image: &egui::ColorImage, path: &Path) -> anyhow::Result
         .with_context(|| format!("could not write the screenshot {}", path.display()))
 }
 
+impl MienApp {
+    /// Appends this frame (started at `started`) to the `MIEN_FRAME_LOG` log, if any.
+    fn log_frame(&mut self, ctx: &egui::Context, started: Instant, cpu_s: Option<f32>) {
+        let Some(log) = &mut self.frame_log else {
+            return;
+        };
+        let (shown, quality) = match &self.viewport {
+            Some(v) => (
+                v.positions_generation(Slot::Primary),
+                match v.shown_quality() {
+                    crate::preview::FrameQuality::Full => "full",
+                    crate::preview::FrameQuality::Preview => "preview",
+                },
+            ),
+            None => (0, "full"),
+        };
+        let record = crate::frame_log::FrameRecord {
+            frame: self.frames,
+            t_ms: log.ms_since_open(started),
+            requested: self.host.latest_request(0),
+            shown,
+            quality,
+            pointer_down: ctx.input(|i| i.pointer.any_down()),
+            cpu_ms: cpu_s.map(|s| s * 1e3),
+            sliders: &self.first_sliders,
+        };
+        log.record(&record);
+    }
+}
+
 impl eframe::App for MienApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
@@ -853,6 +893,7 @@ impl eframe::App for MienApp {
 
         self.autosave();
         self.drive_screenshot(&ctx);
+        self.log_frame(&ctx, now, frame.info().cpu_usage);
     }
 
     fn on_exit(&mut self) {

@@ -170,6 +170,13 @@ impl ModelHost {
         }
     }
 
+    /// The newest generation requested for `face` (0: none, or no model).
+    pub fn latest_request(&self, face: usize) -> u64 {
+        self.worker
+            .as_ref()
+            .map_or(0, |w| w.latest_generation_of(face))
+    }
+
     /// The newest decoded positions of `face`.
     pub fn frame(&self, face: usize) -> Option<&FaceFrame> {
         self.frames.get(face).and_then(Option::as_ref)

@@ -6,10 +6,15 @@
 //! target is recreated (and the texture re-registered under the same id) whenever the
 //! widget's pixel size changes.
 //!
+//! While the user drags (a slider, the camera) the viewport draws into a second,
+//! single-sample target at a fraction of the resolution and shows that one; once the
+//! interaction has settled it draws the full-quality frame ([`crate::preview`]).
+//!
 //! Navigation: left drag orbits, right or middle drag (or shift + left drag) pans, the
 //! wheel or a pinch zooms, double-click frames the mesh.
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use anyhow::Context as _;
 use eframe::wgpu;
@@ -21,6 +26,7 @@ use mien_render::{
 
 use crate::commands::ViewSettings;
 use crate::document::{Document, MeshEntry, Slot};
+use crate::preview::{FrameQuality, PreviewOptions, PreviewScheduler};
 
 /// Decoded positions (and normals) to show in a slot instead of the entry's own, with
 /// the model generation they came from (re-sent only when it changes).
@@ -100,6 +106,8 @@ pub struct ViewportOptions {
     pub fov_y_deg: f32,
     /// Background gradient behind the meshes.
     pub background: BackgroundGradient,
+    /// The cheap frame drawn while a slider or the camera is dragged.
+    pub preview: PreviewOptions,
 }
 
 /// A vertical background gradient (sRGB colours).
@@ -137,6 +145,7 @@ impl Default for ViewportOptions {
             wheel_zoom_speed: 0.0025,
             fov_y_deg: 30.0,
             background: BackgroundGradient::default(),
+            preview: PreviewOptions::default(),
         }
     }
 }
@@ -152,20 +161,71 @@ pub struct ViewportInteraction {
     pub panning: bool,
 }
 
-/// The 3D viewport: renderer, render target, camera.
+/// A render target and the egui texture id it is registered under.
+#[derive(Default)]
+struct ShownTarget {
+    target: Option<RenderTarget>,
+    texture_id: Option<egui::TextureId>,
+}
+
+impl ShownTarget {
+    /// Makes sure the target has `width × height` pixels and `options`, and is
+    /// registered with egui (re-registered under the same id when recreated).
+    fn ensure(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        (width, height): (u32, u32),
+        options: &RendererOptions,
+    ) -> Option<egui::TextureId> {
+        let up_to_date = self
+            .target
+            .as_ref()
+            .is_some_and(|t| t.size() == (width, height) && t.options() == options);
+        if !up_to_date {
+            let target = RenderTarget::new(&rs.device, width, height, options);
+            let mut egui_renderer = rs.renderer.write();
+            match self.texture_id {
+                Some(id) => egui_renderer.update_egui_texture_from_wgpu_texture(
+                    &rs.device,
+                    target.color_view(),
+                    wgpu::FilterMode::Linear,
+                    id,
+                ),
+                None => {
+                    self.texture_id = Some(egui_renderer.register_native_texture(
+                        &rs.device,
+                        target.color_view(),
+                        wgpu::FilterMode::Linear,
+                    ));
+                }
+            }
+            self.target = Some(target);
+        }
+        self.texture_id
+    }
+}
+
+/// The 3D viewport: renderer, render targets (full quality and preview), camera.
 pub struct Viewport {
     options: ViewportOptions,
     renderer: Renderer,
     renderer_options: RendererOptions,
-    target: Option<RenderTarget>,
-    texture_id: Option<egui::TextureId>,
+    full: ShownTarget,
+    preview: ShownTarget,
+    scheduler: PreviewScheduler,
+    /// The key of the previous frame, whatever its quality (change detection).
+    previous_key: Option<RenderKey>,
+    /// What the preview target currently shows (its `size` is the full frame's).
+    last_preview: Option<RenderKey>,
+    /// Which target the last frame showed.
+    shown: FrameQuality,
     camera: OrbitCamera,
     /// Ids of the document entries uploaded to the GPU, per slot.
     uploaded: [Option<u64>; 2],
     frame_all_pending: bool,
     /// (primary entry id, frames drawn with it), for `--screenshot`.
     drawn: (Option<u64>, u32),
-    /// What the target currently shows.
+    /// What the full-quality target currently shows.
     last_render: Option<RenderKey>,
     /// Bumped by every in-place position or scalar update.
     content_version: u64,
@@ -190,7 +250,8 @@ impl std::fmt::Debug for Viewport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Viewport")
             .field("camera", &self.camera)
-            .field("target", &self.target.as_ref().map(RenderTarget::size))
+            .field("target", &self.full.target.as_ref().map(RenderTarget::size))
+            .field("shown", &self.shown)
             .finish_non_exhaustive()
     }
 }
@@ -226,8 +287,12 @@ impl Viewport {
             options: options.clone(),
             renderer,
             renderer_options,
-            target: None,
-            texture_id: None,
+            full: ShownTarget::default(),
+            preview: ShownTarget::default(),
+            scheduler: PreviewScheduler::default(),
+            previous_key: None,
+            last_preview: None,
+            shown: FrameQuality::Full,
             camera,
             uploaded: [None, None],
             frame_all_pending: true,
@@ -260,6 +325,11 @@ impl Viewport {
     pub fn set_camera(&mut self, camera: OrbitCamera) {
         self.camera = camera;
         self.frame_all_pending = false;
+    }
+
+    /// Which target the last frame showed (the preview while something is dragged).
+    pub fn shown_quality(&self) -> FrameQuality {
+        self.shown
     }
 
     /// Whether the next draw frames the mesh.
@@ -312,44 +382,92 @@ impl Viewport {
         let ppp = ui.ctx().pixels_per_point();
         let width = (rect.width() * ppp).round().max(1.0) as u32;
         let height = (rect.height() * ppp).round().max(1.0) as u32;
-        let texture_id = self.ensure_target(rs, width, height);
+        let full_size = (width, height);
+        let full_texture = self.full.ensure(rs, full_size, &self.renderer_options);
 
-        if let Some(target) = &self.target {
-            let style = SceneStyle {
-                wireframe: view.wireframe,
-                show_overlay: view.show_overlay,
-                overlay_opacity: view.overlay_opacity,
-                show_scalars: self.scalars_version.iter().any(Option::is_some),
-                // Transparent: the widget paints its gradient underneath (the resolved
-                // texture is premultiplied, as egui expects).
-                background: [0.0, 0.0, 0.0, 0.0],
-                ..SceneStyle::default()
+        let style = SceneStyle {
+            wireframe: view.wireframe,
+            show_overlay: view.show_overlay,
+            overlay_opacity: view.overlay_opacity,
+            show_scalars: self.scalars_version.iter().any(Option::is_some),
+            // The renderer draws the gradient in its own pass, so egui paints one opaque
+            // image over the widget instead of a gradient plus a blended image (on a
+            // software rasterizer every full-widget layer egui paints costs a frame's
+            // worth of fill).
+            background: egui::Rgba::from(self.options.background.top).to_array(),
+            background_bottom: Some(egui::Rgba::from(self.options.background.bottom).to_array()),
+            ..SceneStyle::default()
+        };
+        // Redraw only when something visible changed: a heavy scan on a software
+        // rasterizer then costs nothing while the user works in the panels.
+        let key = RenderKey {
+            camera: self.camera,
+            style,
+            meshes: self.uploaded,
+            size: full_size,
+            content_version: self.content_version,
+        };
+        let changed = self.previous_key.as_ref() != Some(&key);
+        self.previous_key = Some(key.clone());
+        let interacting = ui.input(|i| {
+            i.pointer.any_down() || i.smooth_scroll_delta != Vec2::ZERO || i.zoom_delta() != 1.0
+        });
+        let decision =
+            self.scheduler
+                .decide(&self.options.preview, Instant::now(), changed, interacting);
+        if let Some(after) = decision.repaint_after {
+            ui.ctx().request_repaint_after(after);
+        }
+
+        let mut texture_id = full_texture;
+        let mut quality = FrameQuality::Full;
+        if decision.quality == FrameQuality::Preview {
+            let preview_options = RendererOptions {
+                sample_count: 1,
+                ..self.renderer_options
             };
-            // Redraw only when something visible changed: a heavy scan on a software
-            // rasterizer then costs nothing while the user works in the panels.
-            let key = RenderKey {
-                camera: self.camera,
-                style,
-                meshes: self.uploaded,
-                size: target.size(),
-                content_version: self.content_version,
-            };
-            if self.last_render.as_ref() != Some(&key) {
-                match self.renderer.try_render(
-                    &rs.device,
-                    &rs.queue,
-                    target,
-                    &self.camera,
-                    &key.style,
-                ) {
-                    Ok(_) => self.last_render = Some(key),
-                    Err(e) => log::error!("viewport frame skipped: {e}"),
+            let size = self.options.preview.preview_size(full_size);
+            if let (Some(id), Some(target)) = (
+                self.preview.ensure(rs, size, &preview_options),
+                self.preview.target.as_ref(),
+            ) {
+                if self.last_preview.as_ref() != Some(&key) {
+                    match self.renderer.try_render(
+                        &rs.device,
+                        &rs.queue,
+                        target,
+                        &self.camera,
+                        &key.style,
+                    ) {
+                        Ok(_) => self.last_preview = Some(key.clone()),
+                        Err(e) => log::error!("viewport preview skipped: {e}"),
+                    }
+                }
+                if self.last_preview.as_ref() == Some(&key) {
+                    texture_id = Some(id);
+                    quality = FrameQuality::Preview;
                 }
             }
         }
+        if quality == FrameQuality::Full
+            && let Some(target) = self.full.target.as_ref()
+            && self.last_render.as_ref() != Some(&key)
+        {
+            match self
+                .renderer
+                .try_render(&rs.device, &rs.queue, target, &self.camera, &key.style)
+            {
+                Ok(_) => self.last_render = Some(key),
+                Err(e) => log::error!("viewport frame skipped: {e}"),
+            }
+        }
+        self.shown = quality;
 
         let painter = ui.painter_at(rect);
-        paint_gradient(&painter, rect, &self.options.background);
+        if texture_id.is_none() {
+            // No GPU frame to show: paint the gradient with egui.
+            paint_gradient(&painter, rect, &self.options.background);
+        }
         if let Some(id) = texture_id {
             let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
             painter.image(id, rect, uv, Color32::WHITE);
@@ -466,40 +584,6 @@ impl Viewport {
             }
         }
         result
-    }
-
-    /// Makes sure the target has `width × height` pixels and is registered with egui.
-    fn ensure_target(
-        &mut self,
-        rs: &egui_wgpu::RenderState,
-        width: u32,
-        height: u32,
-    ) -> Option<egui::TextureId> {
-        let up_to_date = self
-            .target
-            .as_ref()
-            .is_some_and(|t| t.size() == (width, height));
-        if !up_to_date {
-            let target = RenderTarget::new(&rs.device, width, height, &self.renderer_options);
-            let mut egui_renderer = rs.renderer.write();
-            match self.texture_id {
-                Some(id) => egui_renderer.update_egui_texture_from_wgpu_texture(
-                    &rs.device,
-                    target.color_view(),
-                    wgpu::FilterMode::Linear,
-                    id,
-                ),
-                None => {
-                    self.texture_id = Some(egui_renderer.register_native_texture(
-                        &rs.device,
-                        target.color_view(),
-                        wgpu::FilterMode::Linear,
-                    ));
-                }
-            }
-            self.target = Some(target);
-        }
-        self.texture_id
     }
 
     fn handle_input(

@@ -53,7 +53,9 @@ pub(crate) fn quote_non_finite(text: &str) -> String {
 
 /// A list of numbers where `"NaN"`, `"Infinity"`, `"-Infinity"` and `null` are accepted
 /// as non-finite values (rejected later by validation, with the field named).
-pub(crate) fn lenient_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<f32>, D::Error> {
+pub(crate) fn lenient_floats<'de, D: Deserializer<'de>>(
+    deserializer: D,
+) -> Result<Vec<f32>, D::Error> {
     #[derive(Deserialize)]
     #[serde(untagged)]
     enum Num {

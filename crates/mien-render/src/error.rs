@@ -42,15 +42,17 @@ pub enum RenderError {
     /// A normal-map image is unusable (zero size or larger than the texture limit).
     #[error("invalid normal map: {0}")]
     InvalidNormalMap(String),
-    /// The target was created with options that do not match the renderer's pipelines.
+    /// The target was created with options that do not match the renderer's pipelines
+    /// (another colour format, or a sample count the renderer has no pipelines for).
     #[error(
-        "render target has format {target_format:?} ×{target_samples}, but the renderer was built for {renderer_format:?} ×{renderer_samples}"
+        "render target has format {target_format:?} ×{target_samples}, but the renderer was built for {renderer_format:?} with sample counts {renderer_samples:?}"
     )]
     TargetMismatch {
         target_format: wgpu::TextureFormat,
         target_samples: u32,
         renderer_format: wgpu::TextureFormat,
-        renderer_samples: u32,
+        /// Sample counts with pipelines: the renderer's own, then 1.
+        renderer_samples: Vec<u32>,
     },
     /// Reading the target back to the CPU failed.
     #[error("readback failed: {0}")]

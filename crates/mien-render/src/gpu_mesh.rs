@@ -1,8 +1,9 @@
 //! GPU copy of one mesh slot: storage buffers for vertex pulling plus the slot uniform.
 //!
 //! Buffers (all `STORAGE | COPY_DST`, tightly packed little-endian):
-//! indices `u32 × 3m`, positions `f32 × 3n` (mm), normals `f32 × 3n` (unit), uvs
-//! `f32 × 2n`, tangents `f32 × 4n` (xyz + sign w), scalars `f32 × n`.
+//! indices `u32 × 3m` (also `INDEX`, for the indexed draw), positions `f32 × 3n` (mm),
+//! normals `f32 × 3n` (unit), uvs `f32 × 2n`, tangents `f32 × 4n` (xyz + sign w),
+//! scalars `f32 × n`.
 //! They are grow-only: a new mesh that fits reuses them, and the bind group is rebuilt
 //! only when one was reallocated. Slider updates (`write_positions`, `write_scalars`) go
 //! through `queue.write_buffer` into the existing buffers and never allocate, except the
@@ -24,23 +25,35 @@ const MIN_BUFFER_BYTES: u64 = 16;
 /// A storage buffer that only ever grows.
 struct GrowBuffer {
     label: &'static str,
+    /// Usages besides `STORAGE | COPY_DST`.
+    extra_usage: wgpu::BufferUsages,
     buffer: wgpu::Buffer,
     capacity: u64,
 }
 
 impl GrowBuffer {
     fn new(device: &wgpu::Device, label: &'static str, bytes: u64) -> Self {
+        Self::with_usage(device, label, bytes, wgpu::BufferUsages::empty())
+    }
+
+    fn with_usage(
+        device: &wgpu::Device,
+        label: &'static str,
+        bytes: u64,
+        extra_usage: wgpu::BufferUsages,
+    ) -> Self {
         let capacity = bytes
             .max(MIN_BUFFER_BYTES)
             .next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
             size: capacity,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | extra_usage,
             mapped_at_creation: false,
         });
         Self {
             label,
+            extra_usage,
             buffer,
             capacity,
         }
@@ -66,7 +79,7 @@ impl GrowBuffer {
         // Grow by at least 50 % so a sequence of slightly larger meshes does not
         // reallocate every time.
         let grown = (self.capacity + self.capacity / 2).max(bytes).min(limit);
-        *self = Self::new(device, self.label, grown);
+        *self = Self::with_usage(device, self.label, grown, self.extra_usage);
         Ok(true)
     }
 }
@@ -167,7 +180,12 @@ impl GpuMesh {
                     usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 });
-                let indices = GrowBuffer::new(device, "indices", index_bytes);
+                let indices = GrowBuffer::with_usage(
+                    device,
+                    "indices",
+                    index_bytes,
+                    wgpu::BufferUsages::INDEX,
+                );
                 let positions = GrowBuffer::new(device, "positions", vec3_bytes);
                 let normals_buf = GrowBuffer::new(device, "normals", vec3_bytes);
                 let uvs = GrowBuffer::new(device, "uvs", uv_bytes);
@@ -250,7 +268,13 @@ impl GpuMesh {
         self.vertex_count
     }
 
-    /// Number of vertices the non-indexed, vertex-pulling draw must emit.
+    /// The `u32` index buffer (`3m` valid entries) for the indexed draw.
+    pub(crate) fn index_buffer(&self) -> &wgpu::Buffer {
+        &self.indices.buffer
+    }
+
+    /// Number of vertices the non-indexed, vertex-pulling draw must emit, and of indices
+    /// of the indexed draw.
     pub(crate) fn draw_vertex_count(&self) -> u32 {
         (self.triangles.len() * 3) as u32
     }

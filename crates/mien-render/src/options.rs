@@ -1,7 +1,10 @@
 //! Renderer construction options shared by [`crate::Renderer`] and [`crate::RenderTarget`].
 //!
-//! A renderer's pipelines are built for one colour format and one sample count; every
-//! target it draws into must be created with the same options.
+//! A renderer's pipelines are built for one colour format and its sample count, plus
+//! single-sample pipelines when that count is not 1: a renderer draws into targets of its
+//! own options and into 1× targets of the same format (the app's interactive preview, a
+//! cheap frame while something is being dragged). Any other target is a
+//! [`crate::RenderError::TargetMismatch`].
 
 /// Colour format and MSAA sample count of the pipelines and targets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -10,7 +13,7 @@ pub struct RendererOptions {
     /// shader (the hardware encodes), the `Unorm` formats get sRGB-encoded values, so the
     /// stored bytes look the same either way.
     pub color_format: wgpu::TextureFormat,
-    /// MSAA samples: 1 (no MSAA) or 4.
+    /// MSAA samples: 1 (no MSAA) or 4. A 4× renderer also draws into 1× targets.
     pub sample_count: u32,
 }
 

@@ -1,10 +1,13 @@
-//! Bind-group layouts and the two render pipelines of `shaders/mesh.wgsl`.
+//! Bind-group layouts and the render pipelines of `shaders/mesh.wgsl`: an opaque and an
+//! overlay pipeline for the renderer's MSAA sample count and, when that is not 1, a
+//! second pair for single-sample targets (the app's interactive preview renders into
+//! those while a slider is dragged; see `RendererOptions`).
 //!
 //! Group 0: frame uniform (camera, lights, wire style). Group 1: one mesh slot (slot
 //! uniform + six read-only storage buffers, pulled in the vertex stage). Group 2: the
 //! normal map and its sampler.
 //!
-//! Both pipelines draw triangle lists, counter-clockwise front faces, no culling (open
+//! All pipelines draw triangle lists, counter-clockwise front faces, no culling (open
 //! scans are two-sided), into `Depth32Float` with depth cleared to 1 and `Less` tests
 //! (wgpu depth range 0..1, near = 0). The opaque pipeline writes depth; the overlay
 //! pipeline alpha-blends with depth test on and depth write off, and is drawn after the
@@ -19,12 +22,42 @@ pub(crate) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth3
 /// scalars).
 const VERTEX_STORAGE_BUFFERS: u32 = 6;
 
+/// The pipelines of one MSAA sample count:
+/// - `opaque` and `overlay`: indexed draws of the lean stages (`vs_lean`/`fs_lean`: only
+///   position, normal and heatmap scalar are interpolated), each shared vertex shaded once
+///   where the rasterizer caches them;
+/// - `opaque_mapped`: the indexed full-featured stages (`vs_indexed`/`fs_main`), for a
+///   primary mesh with a normal map;
+/// - `opaque_wireframe`: the non-indexed vertex-pulling draw (`vs_main`/`fs_main`), for
+///   the wireframe's per-corner barycentrics.
+pub(crate) struct PipelinePair {
+    pub sample_count: u32,
+    /// The background gradient (`vs_background`/`fs_background`, no depth test).
+    pub background: wgpu::RenderPipeline,
+    pub opaque: wgpu::RenderPipeline,
+    pub opaque_mapped: wgpu::RenderPipeline,
+    pub opaque_wireframe: wgpu::RenderPipeline,
+    pub overlay: wgpu::RenderPipeline,
+}
+
 pub(crate) struct MeshPipelines {
     pub frame_layout: wgpu::BindGroupLayout,
     pub slot_layout: wgpu::BindGroupLayout,
     pub texture_layout: wgpu::BindGroupLayout,
-    pub opaque: wgpu::RenderPipeline,
-    pub overlay: wgpu::RenderPipeline,
+    /// `options.sample_count` first, then 1× when that differs.
+    pub pairs: Vec<PipelinePair>,
+}
+
+impl MeshPipelines {
+    /// The pipelines for targets with `sample_count` samples, if built.
+    pub(crate) fn for_samples(&self, sample_count: u32) -> Option<&PipelinePair> {
+        self.pairs.iter().find(|p| p.sample_count == sample_count)
+    }
+
+    /// The sample counts that have pipelines.
+    pub(crate) fn sample_counts(&self) -> Vec<u32> {
+        self.pairs.iter().map(|p| p.sample_count).collect()
+    }
 }
 
 fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
@@ -123,13 +156,17 @@ impl MeshPipelines {
             source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/mesh.wgsl").into()),
         });
 
-        let make = |label: &str, blend: Option<wgpu::BlendState>, depth_write: bool| {
+        let make = |label: &str,
+                    blend: Option<wgpu::BlendState>,
+                    depth_write: bool,
+                    sample_count: u32,
+                    (vertex_entry, fragment_entry): (&str, &str)| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
                     module: &shader,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(vertex_entry),
                     compilation_options: wgpu::PipelineCompilationOptions::default(),
                     buffers: &[],
                 },
@@ -150,13 +187,13 @@ impl MeshPipelines {
                     bias: wgpu::DepthBiasState::default(),
                 }),
                 multisample: wgpu::MultisampleState {
-                    count: options.sample_count,
+                    count: sample_count,
                     mask: !0,
                     alpha_to_coverage_enabled: false,
                 },
                 fragment: Some(wgpu::FragmentState {
                     module: &shader,
-                    entry_point: Some("fs_main"),
+                    entry_point: Some(fragment_entry),
                     compilation_options: wgpu::PipelineCompilationOptions::default(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: options.color_format,
@@ -168,19 +205,86 @@ impl MeshPipelines {
                 cache: None,
             })
         };
-        let opaque = make("mien mesh opaque", None, true);
-        let overlay = make(
-            "mien mesh overlay",
-            Some(wgpu::BlendState::ALPHA_BLENDING),
-            false,
-        );
+        // The background only reads the frame uniform.
+        let background_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("mien background"),
+            bind_group_layouts: &[Some(&frame_layout)],
+            immediate_size: 0,
+        });
+        let make_background = |sample_count: u32| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("mien background"),
+                layout: Some(&background_layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_background"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(false),
+                    depth_compare: Some(wgpu::CompareFunction::Always),
+                    stencil: wgpu::StencilState::default(),
+                    bias: wgpu::DepthBiasState::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: sample_count,
+                    mask: !0,
+                    alpha_to_coverage_enabled: false,
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_background"),
+                    compilation_options: wgpu::PipelineCompilationOptions::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: options.color_format,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let mut counts = vec![options.sample_count];
+        if options.sample_count != 1 {
+            counts.push(1);
+        }
+        let pairs = counts
+            .into_iter()
+            .map(|sample_count| {
+                let blend = Some(wgpu::BlendState::ALPHA_BLENDING);
+                let lean = ("vs_lean", "fs_lean");
+                PipelinePair {
+                    sample_count,
+                    background: make_background(sample_count),
+                    opaque: make("mien mesh opaque", None, true, sample_count, lean),
+                    opaque_mapped: make(
+                        "mien mesh opaque normal-mapped",
+                        None,
+                        true,
+                        sample_count,
+                        ("vs_indexed", "fs_main"),
+                    ),
+                    opaque_wireframe: make(
+                        "mien mesh opaque wireframe",
+                        None,
+                        true,
+                        sample_count,
+                        ("vs_main", "fs_main"),
+                    ),
+                    overlay: make("mien mesh overlay", blend, false, sample_count, lean),
+                }
+            })
+            .collect();
 
         Ok(Self {
             frame_layout,
             slot_layout,
             texture_layout,
-            opaque,
-            overlay,
+            pairs,
         })
     }
 }

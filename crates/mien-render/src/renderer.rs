@@ -1,7 +1,8 @@
 //! The mesh renderer: two mesh slots, a normal map, and one render pass per frame.
 //!
 //! Frame path (`render`): three `queue.write_buffer` calls (frame uniform, two slot
-//! uniforms), one command encoder, one render pass, one submit. Buffers, bind groups and
+//! uniforms), one command encoder, one render pass (an indexed draw per mesh; the
+//! wireframe primary is drawn non-indexed for its barycentrics), one submit. Buffers, bind groups and
 //! pipelines are created only in `new`, `set_mesh` and `set_normal_map`, so the frame
 //! path allocates no GPU resources. Colours in [`SceneStyle`] are linear; they are
 //! encoded for the target format (hardware sRGB or shader encode). Conventions of the
@@ -48,6 +49,25 @@ pub enum NormalMapStatus {
     Active { computed_tangents: bool },
 }
 
+/// A linear RGBA colour clamped to `0..=1`, non-finite channels 0 (alpha 1).
+fn sanitize_color(c: [f32; 4]) -> [f32; 4] {
+    let ch = |v: f32, fallback: f32| {
+        if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            fallback
+        }
+    };
+    [ch(c[0], 0.0), ch(c[1], 0.0), ch(c[2], 0.0), ch(c[3], 1.0)]
+}
+
+/// Whether a draw goes through the index buffer or pulls 3 vertices per triangle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Indexed {
+    Yes,
+    No,
+}
+
 /// Draws up to two meshes into a [`RenderTarget`].
 pub struct Renderer {
     options: RendererOptions,
@@ -79,7 +99,8 @@ impl std::fmt::Debug for Renderer {
 }
 
 impl Renderer {
-    /// Builds the pipelines for `options` (colour format, MSAA sample count).
+    /// Builds the pipelines for `options` (colour format, MSAA sample count), and the
+    /// single-sample pipelines of the same format when `options.sample_count` is not 1.
     pub fn new(device: &wgpu::Device, options: &RendererOptions) -> Result<Self, RenderError> {
         // Capture validation errors of pipeline creation (e.g. an unsupported format)
         // instead of letting them reach the uncaptured-error handler.
@@ -282,16 +303,16 @@ impl Renderer {
         style: &SceneStyle,
     ) -> Result<wgpu::SubmissionIndex, RenderError> {
         let to = target.options();
-        if to.color_format != self.options.color_format
-            || to.sample_count != self.options.sample_count
-        {
-            return Err(RenderError::TargetMismatch {
+        let pair = self
+            .pipelines
+            .for_samples(to.sample_count)
+            .filter(|_| to.color_format == self.options.color_format)
+            .ok_or_else(|| RenderError::TargetMismatch {
                 target_format: to.color_format,
                 target_samples: to.sample_count,
                 renderer_format: self.options.color_format,
-                renderer_samples: self.options.sample_count,
-            });
-        }
+                renderer_samples: self.pipelines.sample_counts(),
+            })?;
 
         queue.write_buffer(
             &self.frame_uniform,
@@ -300,9 +321,17 @@ impl Renderer {
         );
         let draw_primary = self.primary.is_some();
         let draw_overlay = style.show_overlay && self.overlay.is_some();
+        // The wireframe needs per-corner barycentrics (non-indexed vertex pulling), the
+        // normal map the full-featured stages; everything else takes the lean indexed draw.
+        let mut primary_draw = (&pair.opaque, Indexed::Yes);
         if let Some(m) = &self.primary {
             let u = self.slot_uniforms(m, MeshSlot::Primary, style);
             queue.write_buffer(m.uniform(), 0, bytemuck::bytes_of(&u));
+            if u.flags[0] & flags::WIREFRAME != 0 {
+                primary_draw = (&pair.opaque_wireframe, Indexed::No);
+            } else if u.flags[0] & flags::NORMAL_MAP != 0 {
+                primary_draw = (&pair.opaque_mapped, Indexed::Yes);
+            }
         }
         if let (true, Some(m)) = (draw_overlay, &self.overlay) {
             let u = self.slot_uniforms(m, MeshSlot::Overlay, style);
@@ -343,16 +372,31 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &self.frame_bind_group, &[]);
+            if style.background_bottom.is_some() {
+                pass.set_pipeline(&pair.background);
+                pass.draw(0..3, 0..1);
+            }
             pass.set_bind_group(2, &self.normal_map.bind_group, &[]);
             if let (true, Some(m)) = (draw_primary, &self.primary) {
-                pass.set_pipeline(&self.pipelines.opaque);
+                let (pipeline, indexed) = primary_draw;
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(1, m.bind_group(), &[]);
-                pass.draw(0..m.draw_vertex_count(), 0..1);
+                match indexed {
+                    Indexed::No => pass.draw(0..m.draw_vertex_count(), 0..1),
+                    Indexed::Yes => {
+                        pass.set_index_buffer(
+                            m.index_buffer().slice(..),
+                            wgpu::IndexFormat::Uint32,
+                        );
+                        pass.draw_indexed(0..m.draw_vertex_count(), 0, 0..1);
+                    }
+                }
             }
             if let (true, Some(m)) = (draw_overlay, &self.overlay) {
-                pass.set_pipeline(&self.pipelines.overlay);
+                pass.set_pipeline(&pair.overlay);
                 pass.set_bind_group(1, m.bind_group(), &[]);
-                pass.draw(0..m.draw_vertex_count(), 0..1);
+                pass.set_index_buffer(m.index_buffer().slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.draw_vertex_count(), 0, 0..1);
             }
         }
         Ok(queue.submit(Some(encoder.finish())))
@@ -414,6 +458,8 @@ impl Renderer {
                 BACK_FACE_BRIGHTNESS,
                 0.0,
             ],
+            bg_top: sanitize_color(style.background),
+            bg_bottom: sanitize_color(style.background_bottom.unwrap_or(style.background)),
         }
     }
 

@@ -19,8 +19,12 @@ pub struct SceneStyle {
     pub use_normal_map: bool,
     /// Colour meshes by their per-vertex scalars (if set) instead of the base colour.
     pub show_scalars: bool,
-    /// Clear colour, linear RGBA (alpha is stored as is).
+    /// Clear colour, linear RGBA (alpha is stored as is); the top colour of the gradient
+    /// when [`Self::background_bottom`] is set.
     pub background: [f32; 4],
+    /// Bottom colour of a vertical background gradient (linear RGBA), drawn by the
+    /// renderer as a full-target triangle before the meshes; `None`: a flat clear.
+    pub background_bottom: Option<[f32; 4]>,
     /// Albedo of the primary mesh, linear RGB.
     pub base_color: [f32; 3],
 }
@@ -35,6 +39,7 @@ impl Default for SceneStyle {
             use_normal_map: true,
             show_scalars: true,
             background: [0.018, 0.02, 0.024, 1.0],
+            background_bottom: None,
             // Skin-neutral, slightly warm light grey.
             base_color: [0.58, 0.55, 0.52],
         }

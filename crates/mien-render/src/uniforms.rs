@@ -34,6 +34,9 @@ pub(crate) struct FrameUniforms {
     pub wire: [f32; 4],
     /// x: ambient, y: 1 if the shader must encode sRGB, z: back-face brightness, w: 0.
     pub params: [f32; 4],
+    /// Background gradient, linear RGBA: top and bottom of the target.
+    pub bg_top: [f32; 4],
+    pub bg_bottom: [f32; 4],
 }
 
 #[repr(C)]

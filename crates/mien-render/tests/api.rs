@@ -146,23 +146,82 @@ fn invalid_mesh_is_rejected() {
 fn mismatched_target_is_an_error() {
     let Some(ctx) = gpu() else { return };
     let mesh = uv_sphere(60.0, 16, 8);
+    let cam = camera_for(&mesh, 0.0);
+    // Another colour format.
     let mut r = setup(ctx, &mesh);
-    let other = RendererOptions {
-        sample_count: 1,
+    let other_format = RendererOptions {
+        color_format: wgpu::TextureFormat::Bgra8Unorm,
         ..RendererOptions::default()
     };
-    let target = RenderTarget::new(&ctx.device, 32, 32, &other);
+    let target = RenderTarget::new(&ctx.device, 32, 32, &other_format);
     let err = r.try_render(
         &ctx.device,
         &ctx.queue,
         &target,
-        &camera_for(&mesh, 0.0),
+        &cam,
         &SceneStyle::default(),
     );
     assert!(
         matches!(err, Err(RenderError::TargetMismatch { .. })),
         "{err:?}"
     );
+    // A 1× renderer has no 4× pipelines.
+    let single = RendererOptions {
+        sample_count: 1,
+        ..RendererOptions::default()
+    };
+    let mut r1 = Renderer::new(&ctx.device, &single).expect("renderer");
+    r1.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let msaa_target = RenderTarget::new(&ctx.device, 32, 32, &RendererOptions::default());
+    let err = r1.try_render(
+        &ctx.device,
+        &ctx.queue,
+        &msaa_target,
+        &cam,
+        &SceneStyle::default(),
+    );
+    match err {
+        Err(RenderError::TargetMismatch {
+            target_samples: 4,
+            renderer_samples,
+            ..
+        }) => assert_eq!(renderer_samples, vec![1]),
+        other => panic!("expected a sample-count mismatch, got {other:?}"),
+    }
+}
+
+#[test]
+fn msaa_renderer_draws_single_sample_previews() {
+    // The app's interactive preview: a 4× renderer drawing into a 1× target gives the
+    // same picture as a 1× renderer (same shader, same rasterisation), byte for byte.
+    let Some(ctx) = gpu() else { return };
+    let mesh = face_cap(64);
+    let cam = camera_for(&mesh, 25.0);
+    let style = SceneStyle::default();
+    let single = RendererOptions {
+        sample_count: 1,
+        ..RendererOptions::default()
+    };
+    let mut r4 = Renderer::new(&ctx.device, &RendererOptions::default()).expect("renderer");
+    r4.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let mut r1 = Renderer::new(&ctx.device, &single).expect("renderer");
+    r1.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let preview = render_image(ctx, &mut r4, &single, &cam, &style);
+    let reference = render_image(ctx, &mut r1, &single, &cam, &style);
+    assert_eq!(preview.dimensions(), reference.dimensions());
+    let (mean, frac) = diff_stats(&reference, &preview);
+    assert!(
+        mean == 0.0 && frac == 0.0,
+        "preview differs from a 1× renderer: mean {} /255, {} % off",
+        mean * 255.0,
+        frac * 100.0
+    );
+    // And the 4× target of the same renderer still works after the 1× frame.
+    let full = render_image(ctx, &mut r4, &RendererOptions::default(), &cam, &style);
+    assert_eq!(full.dimensions(), reference.dimensions());
 }
 
 #[test]
@@ -266,4 +325,48 @@ fn mesh_without_uvs_skips_the_normal_map() {
     r.set_normal_map(&ctx.device, &ctx.queue, None)
         .expect("clear");
     assert_eq!(r.normal_map_status(), mien_render::NormalMapStatus::NoMap);
+}
+
+#[test]
+fn background_gradient_runs_from_top_to_bottom_colour() {
+    // No mesh: the frame is the gradient alone, for 4× and 1× targets.
+    let Some(ctx) = gpu() else { return };
+    let top = [0.6, 0.1, 0.05, 1.0];
+    let bottom = [0.02, 0.05, 0.4, 1.0];
+    let style = SceneStyle {
+        background: top,
+        background_bottom: Some(bottom),
+        ..SceneStyle::default()
+    };
+    let mut r = Renderer::new(&ctx.device, &RendererOptions::default()).expect("renderer");
+    let cam = camera_for(&uv_sphere(60.0, 8, 4), 0.0);
+    for samples in [4, 1] {
+        let opts = RendererOptions {
+            sample_count: samples,
+            ..RendererOptions::default()
+        };
+        let img = render_image(ctx, &mut r, &opts, &cam, &style);
+        let enc = |c: f32| (mien_render::linear_to_srgb(c) * 255.0).round() as i32;
+        let row = |y: u32| img.get_pixel(SIZE / 2, y).0;
+        let (first, last) = (row(0), row(SIZE - 1));
+        for c in 0..3 {
+            assert!(
+                (first[c] as i32 - enc(top[c])).abs() <= 3,
+                "{samples}×: top {first:?}"
+            );
+            assert!(
+                (last[c] as i32 - enc(bottom[c])).abs() <= 3,
+                "{samples}×: bottom {last:?}"
+            );
+        }
+        // Monotone in between (red falls, blue rises), constant along a row.
+        let reds: Vec<u8> = (0..SIZE).step_by(16).map(|y| row(y)[0]).collect();
+        assert!(
+            reds.windows(2).all(|w| w[0] >= w[1]),
+            "{samples}×: red not falling {reds:?}"
+        );
+        let mid = SIZE / 2;
+        assert_eq!(img.get_pixel(0, mid).0, img.get_pixel(SIZE - 1, mid).0);
+        assert_eq!(first[3], 255, "opaque");
+    }
 }

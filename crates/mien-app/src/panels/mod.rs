@@ -29,6 +29,18 @@ pub struct PanelOutput {
     /// A slider drag ended: the next change is a new undo step.
     pub end_merge: bool,
     pub errors: Vec<anyhow::Error>,
+    /// Where the first slider (component 0) of each shown factor was laid out, for the
+    /// window benchmark's frame log ([`crate::frame_log`]).
+    pub first_sliders: Vec<SliderPlace>,
+}
+
+/// The screen rectangle (points) of a factor's component-0 slider.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SliderPlace {
+    pub face: usize,
+    pub factor: String,
+    /// `[left, top, right, bottom]` in points.
+    pub rect: [f32; 4],
 }
 
 /// A titled, collapsible side-panel section.

@@ -362,6 +362,14 @@ fn slider_row(
                 .suffix(" σ")
                 .fixed_decimals(2),
         );
+        if k == 0 {
+            let r = response.rect;
+            out.first_sliders.push(crate::panels::SliderPlace {
+                face,
+                factor: name.to_owned(),
+                rect: [r.left(), r.top(), r.right(), r.bottom()],
+            });
+        }
         let response = response.on_hover_text(format!("{name} {k}: {value:.4}"));
         if response.changed() && z != z_before {
             let mut c = codes.clone();
