@@ -578,6 +578,11 @@ impl MienApp {
         let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
         let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
         let redo_y = KeyboardShortcut::new(Modifiers::COMMAND, Key::Y);
+        let quit = KeyboardShortcut::new(Modifiers::COMMAND, Key::Q);
+        if ctx.input_mut(|i| i.consume_shortcut(&quit)) {
+            // The same clean exit as File › Quit and the window's close button.
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
         if ctx.input_mut(|i| i.consume_shortcut(&open)) {
             self.open_dialog(crate::dialogs::DialogPurpose::Open(Slot::Primary));
         }

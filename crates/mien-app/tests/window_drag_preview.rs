@@ -3,6 +3,8 @@
 //! the interactive preview while the pointer is held, and once the drag has settled it
 //! shows the last face at full quality. Read from the app's `MIEN_FRAME_LOG` frame log
 //! (`src/frame_log.rs`); nothing here is timed, only the sequence of frames is checked.
+//! Then Ctrl+Q quits: the process exits with status 0 and removes its autosave (a clean
+//! exit leaves nothing to restore).
 //!
 //! Skips with a message when `Xvfb` or `xdotool` is not installed, unless
 //! `MIEN_REQUIRE_XVFB=1` (`scripts/setup.sh --dev` installs both).
@@ -163,7 +165,32 @@ fn dragging_a_slider_previews_then_settles_to_full_quality() {
             dir.display()
         );
     };
-    drop(app);
+    // The drag was autosaved; Ctrl+Q is a clean exit that removes the autosave.
+    let autosave = dir.join("autosave.mien.json");
+    assert!(autosave.is_file(), "the edits were not autosaved");
+    // No window manager under Xvfb: give the window the keyboard focus directly, then
+    // type through XTEST like a real keyboard.
+    xdotool(&display, &["windowfocus", "--sync", window]);
+    xdotool(&display, &["key", "ctrl+q"]);
+    let mut app = app;
+    let quit = Instant::now();
+    let status = loop {
+        if let Ok(Some(status)) = app.0.try_wait() {
+            break status;
+        }
+        assert!(
+            quit.elapsed() < Duration::from_secs(30),
+            "mien did not exit within 30 s of Ctrl+Q; see {}",
+            dir.display()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(status.success(), "mien exited with {status} after Ctrl+Q");
+    assert!(
+        !autosave.exists(),
+        "a clean exit must remove the autosave {}",
+        autosave.display()
+    );
 
     let dragging: Vec<&serde_json::Value> = rows
         .iter()

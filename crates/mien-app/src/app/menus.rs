@@ -91,7 +91,10 @@ impl MienApp {
                     self.open_dialog(DialogPurpose::Export(ExportKind::Obj));
                 }
                 ui.separator();
-                if ui.button("Quit").clicked() {
+                if ui
+                    .add(egui::Button::new("Quit").shortcut_text("Ctrl+Q"))
+                    .clicked()
+                {
                     ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                 }
             });
