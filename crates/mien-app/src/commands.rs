@@ -92,7 +92,13 @@ pub enum Command {
         t: f32,
         merge: Option<String>,
     },
-    /// Put back the codes, locks and active slot of every face (a session).
+    /// Keep `codes` as a stored interpolation end point named `name`.
+    StoreCode {
+        name: String,
+        codes: Codes,
+    },
+    /// Put back the codes, locks and active slot of every face and the stored codes (a
+    /// session).
     RestoreFaces {
         state: Box<FacesState>,
         label: String,
@@ -116,6 +122,7 @@ impl Command {
             Command::SetCodes { label, .. }
             | Command::SetFaceCodes { label, .. }
             | Command::RestoreFaces { label, .. } => label.clone(),
+            Command::StoreCode { name, .. } => format!("store code {name:?}"),
             Command::SetLock {
                 face,
                 factor,
@@ -163,6 +170,7 @@ impl Command {
                 | Command::Randomize { .. }
                 | Command::ApplyPreset { .. }
                 | Command::Interpolate { .. }
+                | Command::StoreCode { .. }
                 | Command::RestoreFaces { .. }
         )
     }
@@ -684,6 +692,27 @@ impl Editor {
                     }
                 }
             }
+            Command::StoreCode { name, codes } => {
+                let label = format!("store code {name:?}");
+                let Some(model) = &mut self.model else {
+                    self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+                    return (Vec::new(), None);
+                };
+                if codes.space() != model.codes_space() {
+                    let e = anyhow::anyhow!("the code is not of the open model");
+                    self.report_error(&e.context(format!("Could not {label}")));
+                    return (Vec::new(), None);
+                }
+                let previous = model.state();
+                model.stored.push(crate::faces::StoredCode { name, codes });
+                (
+                    Vec::new(),
+                    Some(Command::RestoreFaces {
+                        state: Box::new(previous),
+                        label,
+                    }),
+                )
+            }
             Command::RestoreFaces { state, label } => {
                 let Some(model) = &mut self.model else {
                     self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
@@ -692,7 +721,11 @@ impl Editor {
                 let fits = state.codes.len() == model.faces.len()
                     && state.locked.len() == model.faces.len()
                     && state.active < model.faces.len()
-                    && state.codes.iter().all(|c| c.space() == model.codes_space());
+                    && state.codes.iter().all(|c| c.space() == model.codes_space())
+                    && state
+                        .stored
+                        .iter()
+                        .all(|s| s.codes.space() == model.codes_space());
                 if !fits {
                     let e = anyhow::anyhow!("the saved faces do not fit the open model");
                     self.report_error(&e.context(format!("Could not {label}")));
@@ -719,6 +752,7 @@ impl Editor {
                     face.locked.clone_from(locked);
                 }
                 model.active = state.active;
+                model.stored.clone_from(&state.stored);
                 (
                     effects,
                     Some(Command::RestoreFaces {

@@ -82,13 +82,21 @@ impl Face {
     }
 }
 
-/// The codes, locks and layout of all slots: what a session file stores and what
-/// [`crate::commands::Command::RestoreFaces`] puts back.
+/// A code kept with "Store code" as an interpolation end point (saved in sessions).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredCode {
+    pub name: String,
+    pub codes: Codes,
+}
+
+/// The codes, locks and layout of all slots and the stored codes: what a session file
+/// stores and what [`crate::commands::Command::RestoreFaces`] puts back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FacesState {
     pub codes: Vec<Codes>,
     pub locked: Vec<BTreeSet<String>>,
     pub active: usize,
+    pub stored: Vec<StoredCode>,
 }
 
 /// The open learned model and its face slots.
@@ -98,6 +106,8 @@ pub struct ModelState {
     pub faces: Vec<Face>,
     /// The slot the Model panel edits.
     pub active: usize,
+    /// Codes kept as interpolation end points, oldest first.
+    pub stored: Vec<StoredCode>,
 }
 
 impl ModelState {
@@ -123,6 +133,7 @@ impl ModelState {
             info,
             faces,
             active: 0,
+            stored: Vec::new(),
         }
     }
 
@@ -159,6 +170,7 @@ impl ModelState {
             codes: self.faces.iter().map(|f| f.codes.clone()).collect(),
             locked: self.faces.iter().map(|f| f.locked.clone()).collect(),
             active: self.active,
+            stored: self.stored.clone(),
         }
     }
 }

@@ -28,7 +28,7 @@ use mien_render::OrbitCamera;
 use serde::{Deserialize, Serialize};
 
 use crate::commands::{Command, Editor, Effect};
-use crate::faces::{FaceLayout, FacesState, face_label};
+use crate::faces::{FaceLayout, FacesState, StoredCode, face_label};
 use crate::model::ModelInfo;
 
 /// `format` of a session file.
@@ -74,6 +74,13 @@ pub enum SessionError {
     #[error("face {face}: {source}")]
     Codes {
         face: String,
+        #[source]
+        source: Box<CodeFileError>,
+    },
+    /// A stored code that does not fit the model.
+    #[error("stored code {name:?}: {source}")]
+    StoredCode {
+        name: String,
         #[source]
         source: Box<CodeFileError>,
     },
@@ -153,6 +160,14 @@ pub struct FaceFile {
     pub locked: Vec<String>,
 }
 
+/// A stored interpolation end point of a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StoredFile {
+    pub name: String,
+    /// A code file (docs/code-file.md), validated like the faces' codes.
+    pub codes: CodeFile,
+}
+
 /// A session file as read from disk (not yet checked against a model).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionFile {
@@ -166,6 +181,9 @@ pub struct SessionFile {
     #[serde(default)]
     pub active_face: usize,
     pub faces: Vec<FaceFile>,
+    /// Codes kept with "Store code" (interpolation end points); absent in older files.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stored: Vec<StoredFile>,
     #[serde(default)]
     pub camera: Option<CameraFile>,
     #[serde(default)]
@@ -202,6 +220,14 @@ impl SessionFile {
                 .map(|f| FaceFile {
                     codes: CodeFile::from_codes(id, &f.codes),
                     locked: f.locked.iter().cloned().collect(),
+                })
+                .collect(),
+            stored: model
+                .stored
+                .iter()
+                .map(|s| StoredFile {
+                    name: s.name.clone(),
+                    codes: CodeFile::from_codes(id, &s.codes),
                 })
                 .collect(),
             camera: camera.map(CameraFile::from_camera),
@@ -324,6 +350,25 @@ impl SessionFile {
             }
             locked.push(set);
         }
+        let mut stored = Vec::with_capacity(self.stored.len());
+        for entry in &self.stored {
+            if entry.codes.model != self.model {
+                return Err(SessionError::Faces(format!(
+                    "stored code {:?}: the codes are for model {:?}, the session for {:?}",
+                    entry.name, entry.codes.model, self.model
+                )));
+            }
+            let codes = entry.codes.codes(&self.model, space).map_err(|source| {
+                SessionError::StoredCode {
+                    name: entry.name.clone(),
+                    source: Box::new(source),
+                }
+            })?;
+            stored.push(StoredCode {
+                name: entry.name.clone(),
+                codes,
+            });
+        }
         // Slots the session does not mention start at the prior mean.
         while codes.len() < face_count {
             codes.push(space.prior_mean());
@@ -335,6 +380,7 @@ impl SessionFile {
                 codes,
                 locked,
                 active: self.active_face,
+                stored,
             },
             camera: self.camera.as_ref().and_then(CameraFile::to_camera),
             layout: view.and_then(|v| FaceLayout::from_key(&v.layout)),

@@ -1,5 +1,5 @@
 //! Session files and autosave, without a window: save → load round trip (codes, locks,
-//! active slot, camera, layout), bad input (another model, a wrong length, NaN, a
+//! active slot, stored codes, camera, layout), bad input (another model, a wrong length, NaN, a
 //! truncated file, another format) gives a typed error and leaves the editor as it was,
 //! and the autosave is written after an edit and offered again at the next start.
 
@@ -80,6 +80,11 @@ fn edited_editor() -> Editor {
         factor: "identity".into(),
         locked: true,
     });
+    let stored = editor.model.as_ref().expect("model").faces[0].codes.clone();
+    editor.apply(Command::StoreCode {
+        name: "stored 1 (A)".into(),
+        codes: stored,
+    });
     editor.apply(Command::SetLayout(FaceLayout::Overlay));
     editor.apply(Command::SetShowDifference(true));
     editor.apply(Command::SetActiveFace(1));
@@ -117,8 +122,10 @@ fn save_then_load_gives_the_same_faces_camera_and_view() {
     assert_eq!(
         valid.faces,
         state(&editor),
-        "codes (bit-exact), locks, active slot"
+        "codes (bit-exact), locks, active slot, stored codes"
     );
+    assert_eq!(valid.faces.stored.len(), 1);
+    assert_eq!(valid.faces.stored[0].name, "stored 1 (A)");
     let cam = valid.camera.expect("camera");
     assert_eq!(cam.target, camera().target);
     assert_eq!(cam.distance, camera().distance);
@@ -204,6 +211,54 @@ fn a_code_of_the_wrong_length_is_refused() {
         }
         other => panic!("expected a length error, got {other:?}"),
     }
+}
+
+#[test]
+fn storing_a_code_is_undoable_and_a_bad_stored_code_is_refused() {
+    let mut editor = edited_editor();
+    let n = state(&editor).stored.len();
+    let codes = state(&editor).codes[1].clone();
+    editor.apply(Command::StoreCode {
+        name: "extra".into(),
+        codes,
+    });
+    assert_eq!(state(&editor).stored.len(), n + 1);
+    editor.undo();
+    assert_eq!(
+        state(&editor).stored.len(),
+        n,
+        "undo removes the stored code"
+    );
+
+    // A stored code of the wrong length in an otherwise good session.
+    let mut json: serde_json::Value = serde_json::from_str(&good_text()).expect("json");
+    json["stored"][0]["codes"]["codes"]["expression"] = serde_json::json!([0.0, 0.0]);
+    let err = refused(&json.to_string());
+    match &err {
+        SessionError::StoredCode { name, source } => {
+            assert_eq!(name, "stored 1 (A)");
+            assert!(
+                matches!(&source.kind, CodeFileErrorKind::Length { factor, expected: 3, got: 2 }
+                    if factor == "expression"),
+                "{source:?}"
+            );
+        }
+        other => panic!("expected a stored-code error, got {other:?}"),
+    }
+    assert!(err.to_string().contains("stored code"), "{err}");
+
+    // Sessions written before stored codes existed still open.
+    let mut old: serde_json::Value = serde_json::from_str(&good_text()).expect("json");
+    old.as_object_mut().expect("object").remove("stored");
+    let file = SessionFile::parse(&old.to_string()).expect("old session parses");
+    let info = editor.model.as_ref().expect("m").info.clone();
+    assert!(
+        file.validate(&info, 2)
+            .expect("valid")
+            .faces
+            .stored
+            .is_empty()
+    );
 }
 
 #[test]

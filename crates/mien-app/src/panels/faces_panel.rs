@@ -13,13 +13,6 @@ use crate::interpolation::{Endpoint, Endpoints, T_RANGE};
 use crate::model_host::Difference;
 use crate::transfer::{AddReference, TransferMode, TransferOptions, default_transfer_factors};
 
-/// A code stored for interpolation.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StoredCode {
-    pub name: String,
-    pub codes: Codes,
-}
-
 /// Widget state of the Faces panel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FacesPanelState {
@@ -29,7 +22,6 @@ pub struct FacesPanelState {
     pub transfer: TransferOptions,
     /// Id of the model the factor choice was made for.
     pub transfer_model: Option<String>,
-    pub stored: Vec<StoredCode>,
     pub a: Endpoint,
     pub b: Endpoint,
     pub t: f32,
@@ -47,7 +39,6 @@ impl Default for FacesPanelState {
             to: 1,
             transfer: TransferOptions::default(),
             transfer_model: None,
-            stored: Vec::new(),
             a: Endpoint::Face(0),
             b: Endpoint::Face(1),
             t: 0.5,
@@ -62,7 +53,7 @@ impl FacesPanelState {
     pub fn resolve(&self, endpoint: &Endpoint, model: &ModelState) -> Option<Codes> {
         match endpoint {
             Endpoint::Face(i) => model.face(*i).map(|f| f.codes.clone()),
-            Endpoint::Stored(i) => self
+            Endpoint::Stored(i) => model
                 .stored
                 .get(*i)
                 .map(|s| s.codes.clone())
@@ -71,10 +62,10 @@ impl FacesPanelState {
         }
     }
 
-    fn endpoint_label(&self, endpoint: &Endpoint) -> String {
+    fn endpoint_label(endpoint: &Endpoint, model: &ModelState) -> String {
         match endpoint {
             Endpoint::Face(i) => format!("face {}", face_label(*i)),
-            Endpoint::Stored(i) => self
+            Endpoint::Stored(i) => model
                 .stored
                 .get(*i)
                 .map_or_else(|| "stored code".to_owned(), |s| s.name.clone()),
@@ -132,9 +123,6 @@ pub fn faces_panel(
         state.transfer.factors = default_transfer_factors(model.active_codes());
         state.transfer_model = Some(model.info.id.clone());
         state.captured = None;
-        state
-            .stored
-            .retain(|s| s.codes.space() == model.codes_space());
     }
 
     // Layout and heatmap.
@@ -319,7 +307,7 @@ fn interpolation_ui(
     ui.label(RichText::new("Interpolate").strong())
         .on_hover_text("code(t) = (1 − t)·a + t·b; t outside [0, 1] extrapolates");
     let mut choices: Vec<Endpoint> = (0..model.faces.len()).map(Endpoint::Face).collect();
-    choices.extend((0..state.stored.len()).map(Endpoint::Stored));
+    choices.extend((0..model.stored.len()).map(Endpoint::Stored));
     choices.push(Endpoint::PriorMean);
     let mut changed = false;
     ui.horizontal(|ui| {
@@ -332,11 +320,15 @@ fn interpolation_ui(
             };
             let mut chosen = current.clone();
             egui::ComboBox::from_id_salt(id)
-                .selected_text(state.endpoint_label(&current))
+                .selected_text(FacesPanelState::endpoint_label(&current, model))
                 .width(80.0)
                 .show_ui(ui, |ui| {
                     for c in &choices {
-                        ui.selectable_value(&mut chosen, c.clone(), state.endpoint_label(c));
+                        ui.selectable_value(
+                            &mut chosen,
+                            c.clone(),
+                            FacesPanelState::endpoint_label(c, model),
+                        );
                     }
                 });
             if chosen != current {
@@ -365,8 +357,8 @@ fn interpolation_ui(
             ))
             .clicked()
         {
-            let n = state.stored.len() + 1;
-            state.stored.push(StoredCode {
+            let n = model.stored.len() + 1;
+            out.commands.push(Command::StoreCode {
                 name: format!("stored {n} ({})", face_label(model.active)),
                 codes: model.active_codes().clone(),
             });
