@@ -16,6 +16,10 @@ Reported (ms; min / median / p90 / mean):
 - **frame time**: intervals between frame starts while the pointer is held;
 - the share of drag frames drawn as preview, and the face updates per second.
 
+With ``--hover`` the pointer only moves over the viewport (no button held): egui repaints
+every frame but nothing 3D changes, so the frame time is the window's floor (egui's paint
+and the present alone).
+
 Usage (after ``cargo build --release -p mien-app``; needs Xvfb and xdotool, which
 ``scripts/setup.sh --dev`` installs):
 
@@ -101,7 +105,8 @@ def start_xvfb(*, size: tuple[int, int], work: Path) -> tuple[subprocess.Popen, 
     fail("Xvfb did not start")
 
 
-def run_one(*, bundle: str, size: tuple[int, int], moves: int, rate: float, binary: Path, work: Path) -> DragResult:
+def run_one(*, bundle: str, size: tuple[int, int], moves: int, rate: float, binary: Path, work: Path,
+            hover: bool = False) -> DragResult:
     bundle_dir = (ROOT / "assets" / "models" / bundle) if not Path(bundle).is_dir() else Path(bundle)
     if not (bundle_dir / "manifest.json").is_file():
         fail(f"no bundle at {bundle_dir}")
@@ -148,16 +153,24 @@ def run_one(*, bundle: str, size: tuple[int, int], moves: int, rate: float, bina
         # egui points = pixels under Xvfb (pixels_per_point 1). Drag over the middle 60 %.
         cy = wy + (top + bottom) / 2
         x0, x1 = wx + left + 0.2 * (right - left), wx + left + 0.8 * (right - left)
+        if hover:
+            # Over the middle of the viewport (right of the side panel), no button held.
+            vx0, vx1 = wx + right + 0.25 * (size[0] - right), wx + right + 0.75 * (size[0] - right)
+            x0, x1, cy = vx0, vx1, wy + size[1] / 2
+        rows_before = len(read_log(log_path))
         t_start = time.monotonic()
         xdotool("mousemove", str(round(x0)), str(round(cy)), env=env)
         time.sleep(0.1)
-        xdotool("mousedown", "1", env=env)
+        if not hover:
+            xdotool("mousedown", "1", env=env)
         for i in range(moves):
             phase = 0.5 - 0.5 * math.cos(2 * math.pi * i / max(moves / 2, 1))
             xdotool("mousemove", str(round(x0 + phase * (x1 - x0))), str(round(cy)), env=env)
             target = t_start + 0.1 + (i + 1) / rate
             time.sleep(max(0.0, target - time.monotonic()))
-        xdotool("mouseup", "1", env=env)
+        rows_after = len(read_log(log_path))
+        if not hover:
+            xdotool("mouseup", "1", env=env)
         time.sleep(1.5)
     finally:
         app.terminate()
@@ -169,6 +182,13 @@ def run_one(*, bundle: str, size: tuple[int, int], moves: int, rate: float, bina
         xvfb.wait(timeout=10)
 
     rows = read_log(log_path)
+    if hover:
+        idx = list(range(rows_before, min(rows_after, len(rows))))
+        if len(idx) < 10:
+            fail(f"only {len(idx)} frames during the hover; see {work}")
+        frame_ms = [rows[i + 1]["t_ms"] - rows[i]["t_ms"] for i in idx[:-1]]
+        return DragResult(bundle=bundle_dir.name, latency_ms=[], frame_ms=frame_ms, preview_share=0.0,
+                          updates_per_s=0.0, drag_s=(rows[idx[-1]]["t_ms"] - rows[idx[0]]["t_ms"]) / 1e3)
     drag = [i for i, r in enumerate(rows) if r["pointer_down"]]
     if len(drag) < 10:
         fail(f"only {len(drag)} frames saw the pointer held; the drag did not reach the window ({work})")
@@ -201,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate", type=float, default=60.0, help="pointer moves per second")
     ap.add_argument("--binary", type=Path, default=ROOT / "target/release/mien")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument("--hover", action="store_true",
+                    help="only move the pointer over the viewport: the window's frame floor")
     a = ap.parse_args(argv)
     for tool in ("Xvfb", "xdotool"):
         if shutil.which(tool) is None:
@@ -215,9 +237,14 @@ def main(argv: list[str] | None = None) -> int:
         for b in bundles:
             work = Path(tmp) / Path(b).name
             work.mkdir()
-            r = run_one(bundle=b, size=(w, h), moves=a.moves, rate=a.rate, binary=a.binary, work=work)
+            r = run_one(bundle=b, size=(w, h), moves=a.moves, rate=a.rate, binary=a.binary, work=work,
+                        hover=a.hover)
             results.append(r)
-            print(f"{r.bundle} ({w}x{h} window, {a.moves} pointer moves at {a.rate:g} Hz, drag {r.drag_s:.1f} s):")
+            what = "hover" if a.hover else "drag"
+            print(f"{r.bundle} ({w}x{h} window, {a.moves} pointer moves at {a.rate:g} Hz, {what} {r.drag_s:.1f} s):")
+            if a.hover:
+                print(f"  frame time        {stats_line(r.frame_ms)}")
+                continue
             print(f"  slider -> frame   {stats_line(r.latency_ms)}")
             print(f"  frame time        {stats_line(r.frame_ms)}")
             print(f"  preview frames    {100 * r.preview_share:.0f} %   face updates {r.updates_per_s:.1f} /s")

@@ -52,6 +52,7 @@ GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
             ("no_expression_classifier", "GAN w/o expr. classification"),
             ("full_long", "GAN (full, longer training)"))   # optional: a longer run of the full model, if present
 REGS = (0.0, 0.01, 10.0)
+LONGER = "GAN (full, longer training)"
 
 # Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:
 # real scans (BU-3DFE, Bosphorus, BP4D, BU-4DFE), 22129-vertex template, 224^2 ResNet-18.
@@ -403,11 +404,16 @@ def render_report(d: dict) -> str:
 def goal_lines(d: dict) -> list[str]:
     res, data = d["results"], d["data"]
     out = []
-    gan = res.get("GAN (full)")
+    # The goals are checked on the longest-trained full model (the one a bundle would ship);
+    # the other full-model row is summarised below it.
+    primary = LONGER if LONGER in res else "GAN (full)"
+    other = "GAN (full)" if primary == LONGER else LONGER
+    gan = res.get(primary)
     mae = res.get("MAE")
     if gan is None:
         out.append("- The full GAN run is missing: no goal can be checked.")
         return out
+    out.append(f"- Checked on **{primary}** (`{d['gan_runs'][primary]['run']}`, step {d['gan_runs'][primary]['step']}).")
     de, di = gan["decoupling"]["expression"]["percent_same"], gan["decoupling"]["identity"]["percent_same"]
     if mae is not None:
         me = mae["decoupling"]["expression"]["percent_same"]
@@ -434,15 +440,15 @@ def goal_lines(d: dict) -> list[str]:
                f"{g['identity'] / dv['identity']:.2f} / {g['expression'] / dv['expression']:.2f}) — "
                + ("met (all within 20%)" if all(0.8 <= g[k] / dv[k] <= 1.2 for k in ("global", "identity", "expression"))
                   else "**not within 20% everywhere**") + ".")
-    longer = res.get("GAN (full, longer training)")
-    if longer is not None:
-        st = d["gan_runs"].get("GAN (full, longer training)", {}).get("step")
-        lv, sv = longer["diversity"], longer["specificity"]["mean_mm"]
-        out.append(f"- The same full model trained longer (`runs/gan/full_long`, step {st} when this run loaded it, "
-                   f"vs {d['gan_runs']['GAN (full)']['step']}): Dec-Id {longer['decoupling']['identity']['percent_same']:.1f}%, "
-                   f"Dec-Exp {longer['decoupling']['expression']['percent_same']:.1f}%, diversity {lv['global']:.2f} / "
+    second = res.get(other)
+    if second is not None:
+        st = d["gan_runs"][other]["step"]
+        lv, sv = second["diversity"], second["specificity"]["mean_mm"]
+        out.append(f"- {other} (`{d['gan_runs'][other]['run']}`, step {st}): "
+                   f"Dec-Id {second['decoupling']['identity']['percent_same']:.1f}%, "
+                   f"Dec-Exp {second['decoupling']['expression']['percent_same']:.1f}%, diversity {lv['global']:.2f} / "
                    f"{lv['identity']:.2f} / {lv['expression']:.2f} mm, specificity {sv:.2f} mm, RMSE λ = 0 "
-                   f"{longer['landmarks']['0']['rmse_mm']:.2f} mm.")
+                   f"{second['landmarks']['0']['rmse_mm']:.2f} mm.")
     if mae is not None:
         gs, ms = gan["specificity"]["mean_mm"], mae["specificity"]["mean_mm"]
         out.append(f"- Specificity no worse than the multilinear model: GAN {gs:.2f} mm vs MAE {ms:.2f} mm — "
