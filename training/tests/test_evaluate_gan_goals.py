@@ -1,0 +1,37 @@
+"""The goals section of ``evaluate_gan``: checked on the longest-trained full model when there is one."""
+
+from mien_training.evaluate_gan import LONGER, goal_lines
+
+
+def _row(*, dec_id: float, dec_exp: float, spec: float) -> dict:
+    return {"decoupling": {"identity": {"percent_same": dec_id}, "expression": {"percent_same": dec_exp},
+                           "chance": {"identity": {"percent_same": 1.0}, "expression": {"percent_same": 10.0}}},
+            "ground_truth": {"expression_ratio": 0.5}, "diversity": {"global": 4.0, "identity": 2.0, "expression": 3.0},
+            "specificity": {"mean_mm": spec}, "landmarks": {k: {"rmse_mm": 2.5} for k in ("0", "0.01", "10")}}
+
+
+def _report(results: dict, runs: dict) -> dict:
+    return {"results": results, "gan_runs": runs,
+            "data": {"diversity": {"global": 4.2, "identity": 2.1, "expression": 3.1},
+                     "ground_truth": {"expression_ratio": 0.2}}}
+
+
+def test_goals_use_the_longer_run_and_summarise_the_other():
+    res = {"GAN (full)": _row(dec_id=20.0, dec_exp=30.0, spec=6.0),
+           LONGER: _row(dec_id=99.0, dec_exp=80.0, spec=2.0),
+           "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
+    runs = {"GAN (full)": {"run": "training/runs/gan/full", "step": 900},
+            LONGER: {"run": "training/runs/gan/full_long", "step": 9000}}
+    text = "\n".join(goal_lines(_report(res, runs)))
+    assert f"Checked on **{LONGER}** (`training/runs/gan/full_long`, step 9000)" in text
+    assert "GAN 80.0% vs MAE 40.0% — met" in text
+    assert "Identity decoupling ≥ 98%: GAN 99.0% — met" in text
+    assert "GAN 2.00 mm vs MAE 4.00 mm — met" in text
+    assert "GAN (full) (`training/runs/gan/full`, step 900): Dec-Id 20.0%, Dec-Exp 30.0%" in text
+
+
+def test_goals_fall_back_to_the_full_run():
+    res = {"GAN (full)": _row(dec_id=20.0, dec_exp=30.0, spec=6.0), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
+    text = "\n".join(goal_lines(_report(res, {"GAN (full)": {"run": "training/runs/gan/full", "step": 900}})))
+    assert "Checked on **GAN (full)**" in text and "**missed**" in text
+    assert LONGER not in text
