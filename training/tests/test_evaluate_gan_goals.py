@@ -35,3 +35,11 @@ def test_goals_fall_back_to_the_full_run():
     text = "\n".join(goal_lines(_report(res, {"GAN (full)": {"run": "training/runs/gan/full", "step": 900}})))
     assert "Checked on **GAN (full)**" in text and "**missed**" in text
     assert LONGER not in text
+
+
+def test_report_names_its_own_json(tmp_path):
+    from mien_training.evaluate_gan import REPORT, _shown_path
+    assert _shown_path(REPORT.with_suffix(".json")) == "training/reports/gan.json"
+    assert _shown_path(REPORT.with_name("gan_long.json")) == "training/reports/gan_long.json"
+    outside = tmp_path / "x.json"
+    assert _shown_path(outside) == str(outside)

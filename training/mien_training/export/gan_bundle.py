@@ -591,7 +591,7 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
         if run_dir is not None and Path(str(info["run"])).name == Path(run_dir).name:
             this = (name, info)
     lines = [f"From `{rel}` (`{str(m.get('command', 'python -m mien_training.evaluate_gan')).strip()}`, finished"
-             f" {m.get('finished_utc', '?')} UTC; the report with the protocol: `training/reports/gan.md`).", ""]
+             f" {m.get('finished_utc', '?')} UTC; the report with the protocol: `{Path(rel).with_suffix('.md')}`).", ""]
     if this is None:
         lines += ["**The evaluation does not list this run**: the numbers below describe other models.", ""]
     else:
@@ -624,7 +624,7 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
               " decoupled); Div: mean vertex distance of random pairs / pairs sharing identity / sharing expression;"
               " Sp.: specificity (distance of samples to the closest training face); landmark RMSE: sparse-landmark"
               " fitting (eq. 5.13) at three regularisation weights. Thesis' own numbers and the protocol's differences:"
-              " `training/reports/gan.md`.", ""]
+              f" `{Path(rel).with_suffix('.md')}`.", ""]
     missing = m.get("missing") or []
     if missing:
         lines += ["Not evaluated: " + "; ".join(f"{x['name']} ({x['why']})" for x in missing) + ".", ""]
@@ -634,8 +634,9 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
     return lines
 
 
-def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | None, step: int | None) -> list[str]:
-    """Weakness bullets comparing this run's evaluation row with the MAE row of ``gan.json``."""
+def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | None, step: int | None,
+                       rel: str = "training/reports/gan.json") -> list[str]:
+    """Weakness bullets comparing this run's evaluation row with the MAE row of the evaluation ``rel``."""
     try:
         res = metrics["results"]  # type: ignore[index]
         name = next(n for n, i in metrics["gan_runs"].items()  # type: ignore[index]
@@ -655,7 +656,7 @@ def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | Non
         return []
     if not worse:
         return []
-    return [f"At {step} steps this GAN is behind ict-mae on " + "; ".join(worse) + " (training/reports/gan.json):"
+    return [f"At {step} steps this GAN is behind ict-mae on " + "; ".join(worse) + f" ({rel}):"
             " prefer ict-mae for fitting and identity work; this bundle is for exploring the label-conditioned"
             " factors and presets."]
 
@@ -907,7 +908,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         " moving one factor can change what the others show; the noise factor can carry identity or expression"
         " detail.",
         "- Identity presets are training identities (seen by the model); their codes are not ICT identity weights.",
-        *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step)],
+        *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step, rel=_rel(metrics_path))],
         *[f"- {w}" for w in rc_weak],
         "- fp16 weights: the shipped graph differs from the trained fp32 generator by the error above.",
     ]
