@@ -47,12 +47,12 @@ from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificit
 TRAINING_ROOT = Path(__file__).resolve().parents[1]
 REPORT = TRAINING_ROOT / "reports" / "gan.md"
 GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
+LONGER = "GAN (full, longer training)"
 GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
             ("no_laplacian", "GAN w/o mesh regularization"),
             ("no_expression_classifier", "GAN w/o expr. classification"),
-            ("full_long", "GAN (full, longer training)"))   # optional: a longer run of the full model, if present
+            ("full_long", LONGER))   # optional: a longer run of the full model, if present
 REGS = (0.0, 0.01, 10.0)
-LONGER = "GAN (full, longer training)"
 
 # Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:
 # real scans (BU-3DFE, Bosphorus, BP4D, BU-4DFE), 22129-vertex template, 224^2 ResNet-18.
@@ -103,15 +103,15 @@ def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
         run = gan_root / sub
         if not (run / "checkpoint.pt").is_file():
             if sub != "full_long":
-                missing.append({"name": name, "run": str(run), "why": "no checkpoint.pt"})
+                missing.append({"name": name, "run": _shown_path(run), "why": "no checkpoint.pt"})
             continue
         try:
             m = GanFaceModel.from_run(run, name=name)
         except Exception as e:  # noqa: BLE001 - a broken run is reported, not fatal
-            missing.append({"name": name, "run": str(run), "why": f"load failed: {type(e).__name__}: {e}"})
+            missing.append({"name": name, "run": _shown_path(run), "why": f"load failed: {type(e).__name__}: {e}"})
             continue
         meta = m.meta
-        gan_info[name] = {"run": str(run.relative_to(TRAINING_ROOT.parent) if run.is_relative_to(TRAINING_ROOT.parent) else run),
+        gan_info[name] = {"run": _shown_path(run),
                           "step": int(meta.step), "ablation": meta.ablation, "corpus_cache_key": meta.corpus_cache_key,
                           "corpus_matches": meta.corpus_cache_key == corpus.key,
                           "checkpoint_mtime_utc": time.strftime("%Y-%m-%d %H:%M:%S",

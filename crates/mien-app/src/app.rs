@@ -115,7 +115,6 @@ pub fn run(options: AppOptions) -> anyhow::Result<()> {
 /// `WGPU_BACKEND` still overrides) and the adapter's buffer-size limits so large scans fit.
 fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
     let mut config = egui_wgpu::WgpuConfiguration::default();
-
     if let egui_wgpu::WgpuSetup::CreateNew(create) = &mut config.wgpu_setup {
         create.instance_descriptor.backends =
             wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);

@@ -28,9 +28,9 @@ pub struct PreviewOptions {
 
 impl Default for PreviewOptions {
     fn default() -> Self {
-        // 0.4 per axis = 16 % of the pixels: on lavapipe (2 cores) the 1280×800 preview
-        // frame then costs ~7-8 ms and a slider move ~12 ms to the new frame, median
-        // (`benches/slider_latency.rs`, crates/mien-app/BENCHMARKS.md).
+        // 0.4 per axis = 16 % of the pixels: on lavapipe (2 cores) that brings a slider
+        // move to the new 1280×800-viewport frame to about 15 ms in median; 0.5 costs a
+        // few ms more (`benches/slider_latency.rs`, figures in crates/mien-app/BENCHMARKS.md).
         Self {
             enabled: true,
             resolution_scale: 0.4,
