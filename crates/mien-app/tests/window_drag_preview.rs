@@ -14,7 +14,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{start_xvfb, which, xvfb_or_skip};
+use common::{start_xvfb, wait_with_timeout, which, xvfb_or_skip};
 
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 680;
@@ -173,18 +173,12 @@ fn dragging_a_slider_previews_then_settles_to_full_quality() {
     xdotool(&display, &["windowfocus", "--sync", window]);
     xdotool(&display, &["key", "ctrl+q"]);
     let mut app = app;
-    let quit = Instant::now();
-    let status = loop {
-        if let Ok(Some(status)) = app.0.try_wait() {
-            break status;
-        }
-        assert!(
-            quit.elapsed() < Duration::from_secs(30),
+    let status = wait_with_timeout(&mut app.0, Duration::from_secs(30)).unwrap_or_else(|| {
+        panic!(
             "mien did not exit within 30 s of Ctrl+Q; see {}",
             dir.display()
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
+        )
+    });
     assert!(status.success(), "mien exited with {status} after Ctrl+Q");
     assert!(
         !autosave.exists(),
