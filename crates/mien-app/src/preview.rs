@@ -28,9 +28,9 @@ pub struct PreviewOptions {
 
 impl Default for PreviewOptions {
     fn default() -> Self {
-        // 0.4 per axis = 16 % of the pixels: on lavapipe (2 cores) that brings a slider
-        // move to the new 1280×800-viewport frame to about 15 ms in median; 0.5 costs a
-        // few ms more (`benches/slider_latency.rs`, figures in crates/mien-app/BENCHMARKS.md).
+        // 0.4 per axis = 16 % of the pixels: on lavapipe (2 cores) a slider move then
+        // reaches the new frame of a 1280×800 viewport in 13–19 ms median, against
+        // 50–60 ms at full quality (`benches/slider_latency.rs`, crates/mien-app/BENCHMARKS.md).
         Self {
             enabled: true,
             resolution_scale: 0.4,
