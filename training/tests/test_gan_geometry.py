@@ -123,3 +123,33 @@ def test_cotangent_laplacian_is_exact_for_linear_fields_on_a_plane():
     ob = pos[boundary_loops(tris)[0], :2]
     poly = 0.5 * abs(np.sum(ob[:, 0] * np.roll(ob[:, 1], -1) - np.roll(ob[:, 0], -1) * ob[:, 1]))
     assert mass.sum() == pytest.approx(poly)   # lumped areas add up to the mesh area (mm^2)
+
+
+def test_area_weighted_laplacian_weighs_vertices_by_their_area():
+    pos, tris = ring_mesh(hole=True)
+    _, _, _, mass = cotangent_laplacian(pos, tris)
+    area = LaplacianRegularizer(positions=pos, triangles=tris, unit_mm=1.0, weighting="area")
+    vertex = LaplacianRegularizer(positions=pos, triangles=tris, unit_mm=1.0, weighting="vertex")
+    d = torch.randn(3, len(pos), 3, generator=torch.Generator().manual_seed(0))
+    per = area.per_vertex(d).numpy()
+    assert area(d).item() == pytest.approx(float((per * mass / mass.sum()).sum()), rel=1e-5)
+    assert vertex(d).item() == pytest.approx(float(per.mean()), rel=1e-5)
+    const = torch.tensor([[1.5, -2.0, 0.25]]).expand(2, len(pos), 3).contiguous()
+    assert area(const).item() < 1e-10
+    # noise on the innermost ring (the smallest vertex areas): the vertex average counts it far
+    # more than the area weighting, which counts each vertex by the surface it stands for
+    inner = torch.zeros(1, len(pos), 3)
+    inner[0, :16] = torch.randn(16, 3, generator=torch.Generator().manual_seed(1))
+    assert vertex(inner).item() > 2.0 * area(inner).item()
+    with pytest.raises(ValueError, match="weighting"):
+        LaplacianRegularizer(positions=pos, triangles=tris, weighting="uniform")
+
+
+def test_configs_saved_before_the_area_weighting_read_as_the_vertex_average():
+    from mien_training.gan.config import GanConfig, gan_config_from_dict, gan_config_to_dict
+    new = gan_config_to_dict(GanConfig())
+    assert gan_config_from_dict(new).loss.laplacian_weighting == "area"
+    old = {**new, "loss": {k: v for k, v in new["loss"].items() if k != "laplacian_weighting"}}
+    old["loss"]["laplacian_unit_mm"] = 20.0
+    lc = gan_config_from_dict(old).loss
+    assert (lc.laplacian_weighting, lc.laplacian_unit_mm) == ("vertex", 20.0)

@@ -103,16 +103,17 @@ def _tiny_data(seed: int = 0) -> TrainData:
                      uv=harmonic_uv(pos, tris).uv, corpus_cache_key="synthetic")
 
 
-def _tiny_config(ablation: str = "none", steps: int = 3) -> GanConfig:
-    return GanConfig(generator=GeneratorConfig(hidden=32), discriminator=DiscriminatorConfig(image_size=16),
+def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0) -> GanConfig:
+    return GanConfig(generator=GeneratorConfig(hidden=32),
+                     discriminator=DiscriminatorConfig(image_size=16, class_cutout_px=cutout),
                      optim=OptimConfig(batch_size=8, steps=steps, threads=1, log_every=1, eval_every=2,
                                        checkpoint_every_s=1e9), ablation=ablation)
 
 
-@pytest.mark.parametrize("ablation", ["none", "no_expression_classifier"])
-def test_one_training_step_updates_both_networks(ablation):
+@pytest.mark.parametrize("ablation,cutout", [("none", 0), ("no_expression_classifier", 0), ("none", 6)])
+def test_one_training_step_updates_both_networks(ablation, cutout):
     torch.set_num_threads(1)
-    tr = Trainer(config=_tiny_config(ablation), data=_tiny_data())
+    tr = Trainer(config=_tiny_config(ablation, cutout=cutout), data=_tiny_data())
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     d0 = [p.detach().clone() for p in tr.D.parameters()]
     log = tr.train_step()
@@ -158,3 +159,16 @@ def test_resume_restores_the_exact_state(tmp_path):
         assert torch.equal(g(**codes), b.G(**codes))
     with pytest.raises(SystemExit):
         run(run_dir=tmp_path / "b", config=_tiny_config(steps=5), resume=False, data=data)
+
+
+def test_square_cutout_zeroes_one_square_per_image_inside_the_image():
+    from mien_training.gan.discriminator import square_cutout
+    img = torch.ones(5, 3, 16, 16)
+    out = square_cutout(img, side=6, generator=torch.Generator().manual_seed(0))
+    zero = (out == 0).all(1)                                    # (B, n, n): all channels cut together
+    assert (zero.sum((1, 2)) == 36).all()                       # exactly one 6x6 square per image
+    for z in zero:
+        r, c = torch.nonzero(z, as_tuple=True)
+        assert int(r.max() - r.min()) == 5 and int(c.max() - c.min()) == 5
+    assert torch.equal(out[~zero[:, None].expand_as(out)], img[~zero[:, None].expand_as(img)])
+    assert torch.equal(square_cutout(img, side=0), img) and img.min() == 1.0   # off / input untouched

@@ -846,7 +846,9 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         f" {dcfg.get('instance_noise', '?')}; WGAN-GP (gradient penalty {loss.get('gp_weight', '?')});",
         f"- generator loss (eq. 5.8): lambda_1 {loss.get('lambda_1', '?')} adversarial + lambda_2"
         f" {loss.get('lambda_2', '?')} classification + lambda_3 {loss.get('lambda_3', '?')} feature loss + lambda_4"
-        f" {loss.get('lambda_4', '?')} {loss.get('laplacian', '')} Laplacian regulariser; critic classification"
+        f" {loss.get('lambda_4', '?')} {loss.get('laplacian', '')} Laplacian regulariser"
+        f" ({loss.get('laplacian_weighting', 'vertex')}-weighted over the vertices, displacements in units of"
+        f" {loss.get('laplacian_unit_mm', '?')} mm); critic classification"
         f" lambda_C {loss.get('lambda_c', '?')} (King & Zeng class weights).",
         "",
         "All settings:",

@@ -83,6 +83,11 @@ class DiscriminatorConfig:
     # measured on the 2-core CPU (critic trunk + 1 branch, batch 64, fwd+bwd): 77 ms NCHW fp32, 91 ms
     # channels_last, 86 ms bf16 autocast (no bf16 matrix units): both off
     channels_last: bool = False
+    # ours (not in the thesis): side in pixels of one random square of each *real* image that is set to
+    # 0 (= the reference face) before the class heads see it in the critic's classification loss, so
+    # that the identity / expression branches cannot rest on a few local cues the generator can
+    # satisfy while changing the rest (reports/gan_critic.md); 0 = off, as in the thesis
+    class_cutout_px: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,10 +104,18 @@ class LossConfig:
     # backward through the convolutions is the most expensive part of a step; None = whole batch)
     gp_samples: int | None = 16
     laplacian: str = "cotangent"   # thesis eq. 5.12: cotangent Laplace-Beltrami [Meyer et al. 2003]
-    # the Laplacian is applied to displacements in units of ``laplacian_unit_mm`` and averaged over
-    # vertices (ours: the thesis gives ||Lv||^2 without a normalisation). With 20 mm the mean energy
-    # of the real train displacements (from the mean face) is 3.97 / 400 = 0.0099, i.e. lambda_4 * E = 1.
-    laplacian_unit_mm: float = 20.0
+    # how the per-vertex terms ||(L d)_i||^2 are averaged (ours: the thesis gives ||Lv||^2 without a
+    # normalisation): "area" weights vertex i by its lumped area M_i / sum M (the L2 norm over the
+    # surface); "vertex" (runs before 2026-12-13) averages uniformly, which on this template is 97%
+    # determined by the 1% smallest-area vertices and left 1.8 mm rms vertex-level noise in the
+    # generated faces unpunished (reports/gan_laplacian.md). Configs saved without this key are
+    # read as "vertex" (``gan_config_from_dict``).
+    laplacian_weighting: str = "area"
+    # the Laplacian is applied to displacements in units of ``laplacian_unit_mm`` (ours). With the
+    # area weighting and 2.1 mm the energy of the real train displacements (from the mean face) is
+    # 1.00e-2 (256 faces), i.e. lambda_4 * E = 1 on real data; with the "vertex" weighting the runs
+    # before 2026-12-13 used 20 mm for the same lambda_4 * E = 1 (3.97 / 400 = 0.0099).
+    laplacian_unit_mm: float = 2.1
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -160,8 +173,17 @@ def _tuplify(x):
     return x
 
 
+def _legacy_loss(loss: dict) -> dict:
+    """A saved loss section without ``laplacian_weighting`` comes from a run that averaged the
+    Laplacian over vertices (with its own ``laplacian_unit_mm``, 20 mm by then)."""
+    if loss and "laplacian_weighting" not in loss:
+        return {"laplacian_unit_mm": 20.0, **loss, "laplacian_weighting": "vertex"}
+    return loss
+
+
 def gan_config_from_dict(data: dict) -> GanConfig:
-    """Inverse of :func:`gan_config_to_dict` (unknown keys are rejected)."""
+    """Inverse of :func:`gan_config_to_dict` (unknown keys are rejected). A loss section saved
+    before the area-weighted Laplacian existed reads as what those runs used ("vertex", 20 mm)."""
     def build(cls, d):
         kw = {}
         for f in dataclasses.fields(cls):
@@ -174,7 +196,7 @@ def gan_config_from_dict(data: dict) -> GanConfig:
     return GanConfig(
         generator=build(GeneratorConfig, data.get("generator", {})),
         discriminator=build(DiscriminatorConfig, data.get("discriminator", {})),
-        loss=build(LossConfig, data.get("loss", {})),
+        loss=build(LossConfig, _legacy_loss(data.get("loss", {}))),
         labels=build(LabelConfig, data.get("labels", {})),
         optim=build(OptimConfig, data.get("optim", {})),
         ablation=data.get("ablation", "none"),

@@ -11,8 +11,10 @@
 * Laplacian regulariser (eq. 5.12): ||L d||^2 with L the cotangent Laplace-Beltrami operator of
   the reference mesh (Meyer et al. 2003: L = M^-1 (D - W), W_ij = (cot a + cot b)/2, M = lumped
   barycentric vertex areas in mm^2) applied to the displacements d expressed in units of
-  ``unit_mm`` (config ``laplacian_unit_mm``, 20 mm); the mean over vertices and batch of the squared
-  norm of the (x, y, z) Laplacian vector, see :class:`LaplacianRegularizer`.
+  ``unit_mm`` (config ``laplacian_unit_mm``); the mean over the batch of the squared norm of the
+  (x, y, z) Laplacian vector, averaged over the vertices either weighted by their areas M_i / sum M
+  (``weighting="area"``: the discrete L2 norm of the Laplacian over the surface, the default) or
+  uniformly (``weighting="vertex"``: the runs before 2026-12-13), see :class:`LaplacianRegularizer`.
 """
 
 from __future__ import annotations
@@ -91,21 +93,33 @@ def cotangent_laplacian(positions: np.ndarray, triangles: np.ndarray) -> tuple[n
 
 
 class LaplacianRegularizer(nn.Module):
-    """L_reg = mean over batch and vertices of ||(L d)_i||^2 (eq. 5.12), d (B, n_v, 3) in mm.
+    """L_reg = mean over the batch of sum_i a_i ||(L d)_i||^2 (eq. 5.12), d (B, n_v, 3) in mm.
 
     ``unit_mm``: d is expressed in this unit before applying L (config ``laplacian_unit_mm``).
-    The thesis writes ||L v||^2 without a normalisation; we average over vertices (not sum), so
-    that lambda_4 = 100 does not scale with the vertex count.
+    The thesis writes ||L v||^2 without saying how the vertices are summed. ``weighting``:
+
+    * ``"area"``: a_i = M_i / sum M, the discrete version of the integral of |Delta d|^2 over the
+      surface divided by its area, independent of how finely each region is meshed;
+    * ``"vertex"``: a_i = 1 / n_v. On the ICT template this is dominated by the smallest-area
+      vertices (L = M^-1 (D - W) grows like 1 / M_i): the 1% of vertices with the largest term
+      carry 97% of the real training faces' energy, and a generator can add vertex-level noise
+      everywhere else at almost no cost (measured in ``reports/gan_laplacian.md``).
     """
 
-    def __init__(self, *, positions: np.ndarray, triangles: np.ndarray, unit_mm: float = 1.0) -> None:
+    def __init__(self, *, positions: np.ndarray, triangles: np.ndarray, unit_mm: float = 1.0,
+                 weighting: str = "area") -> None:
         super().__init__()
-        r, c, v, _ = cotangent_laplacian(positions, triangles)
+        if weighting not in ("area", "vertex"):
+            raise ValueError(f"weighting must be 'area' or 'vertex', got {weighting!r}")
+        r, c, v, mass = cotangent_laplacian(positions, triangles)
         n = np.asarray(positions).shape[0]
         self.n = n
         self.unit = float(unit_mm)
+        self.weighting = weighting
+        a = mass / mass.sum() if weighting == "area" else np.full(n, 1.0 / n)
         self.register_buffer("lap", torch.sparse_coo_tensor(np.stack([r, c]), v.astype(np.float32), (n, n),
                                                           check_invariants=True).coalesce())
+        self.register_buffer("vertex_weight", torch.as_tensor(a, dtype=torch.float32))
 
     def apply(self, d: Tensor) -> Tensor:
         """(B, n, 3) -> (B, n, 3) Laplacian of each coordinate."""
@@ -114,5 +128,9 @@ class LaplacianRegularizer(nn.Module):
         y = torch.sparse.mm(self.lap, x)
         return y.reshape(self.n, b, 3).permute(1, 0, 2)
 
+    def per_vertex(self, d: Tensor) -> Tensor:
+        """(B, n, 3) -> (n,) batch mean of ||(L d)_i||^2 (unweighted)."""
+        return (self.apply(d) ** 2).sum(-1).mean(0)
+
     def forward(self, d: Tensor) -> Tensor:
-        return (self.apply(d) ** 2).sum(-1).mean()
+        return ((self.apply(d) ** 2).sum(-1) * self.vertex_weight).sum(-1).mean()

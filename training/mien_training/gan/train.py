@@ -2,6 +2,7 @@
 
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
+        [--bf16] [--class-cutout PX] [--lambda-3 W]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -15,6 +16,9 @@ pairs) and differ in everything else. The generator minimises (eq. 5.8)
 the critic minimises (eq. 5.6, WGAN-GP)
 
     E[D(fake)] - E[D(real)] + gp E[(|grad| - 1)^2] + lambda_C sum_f CE_w(C_f(real), label_f),
+
+(with ``DiscriminatorConfig.class_cutout_px`` > 0 the class terms see the real images with one random
+square cut out, ours),
 
 with King & Zeng class weights, unlabelled real samples ignored, and the critic's fakes drawn by the
 same sampler. Real batches: uniform over the train split. Instance noise sigma on every
@@ -46,7 +50,7 @@ import torch
 
 from .checkpoint import GanMeta, checkpoint_path, load_checkpoint, save_checkpoint
 from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict
-from .discriminator import Discriminator
+from .discriminator import Discriminator, square_cutout
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
@@ -130,7 +134,8 @@ class Trainer:
         if config.discriminator.channels_last:
             self.D.critic.to(memory_format=torch.channels_last)
         self.reg = LaplacianRegularizer(positions=data.reference, triangles=data.triangles,
-                                        unit_mm=config.loss.laplacian_unit_mm)
+                                        unit_mm=config.loss.laplacian_unit_mm,
+                                        weighting=config.loss.laplacian_weighting)
         self.opt_g = torch.optim.Adam(self.G.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         self.opt_d = torch.optim.Adam(self.D.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         dims = self.G.factor_dims
@@ -200,7 +205,12 @@ class Trainer:
                 # one trunk pass over real + fake; class heads on the real half only
                 h = self.D.critic.trunk(torch.cat([img_r, img_f]))
                 score = self.D.critic.head("real", h)
-                out_r = {f: self.D.critic.head(f, h[:b]) for f in self.heads}
+                if cfg.discriminator.class_cutout_px > 0:   # class heads on cut-out real images (see config)
+                    hc = self.D.critic.trunk(square_cutout(img_r, side=cfg.discriminator.class_cutout_px,
+                                                           generator=self.gen))
+                    out_r = {f: self.D.critic.head(f, hc) for f in self.heads}
+                else:
+                    out_r = {f: self.D.critic.head(f, h[:b]) for f in self.heads}
                 w = critic_wasserstein(score[:b].float(), score[b:].float())
                 k = lc.gp_samples or b
                 gp = gradient_penalty(critic_real, img_r[:k], img_f[:k], generator=self.gen)
@@ -391,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--keep-steps", default="", help="comma-separated steps at which to keep a checkpoint copy")
     ap.add_argument("--bf16", action="store_true", help="bf16 autocast of the critic (CPU)")
+    ap.add_argument("--lambda-3", type=float, default=None, help="feature-loss weight (default: config, thesis 0.5)")
+    ap.add_argument("--class-cutout", type=int, default=None,
+                    help="side (px) of the square cut out of real images for the critic's class heads (0 = off)")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -402,6 +415,10 @@ def main(argv: list[str] | None = None) -> int:
                             keep_steps=tuple(int(s) for s in a.keep_steps.split(",") if s) or o.keep_steps,
                             bf16_autocast=a.bf16 or o.bf16_autocast)
     cfg = dataclasses.replace(cfg, optim=o)
+    if a.lambda_3 is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_3=a.lambda_3))
+    if a.class_cutout is not None:
+        cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
     return 0
 
