@@ -14,11 +14,14 @@ the report):
 * diversity (``evaluation.diversity``), global / same identity / same expression, next to the
   training data's;
 * specificity (``evaluation.specificity``);
-* sparse-landmark reconstruction RMSE for lambda in {0, 0.01, 10} (``evaluation.landmark_fit``).
+* sparse-landmark reconstruction RMSE for lambda in {0, 0.01, 10} (``evaluation.landmark_fit``);
+* off-manifold content and vertex noise of the prior samples (``evaluation.off_manifold``, ours).
 
 Models: the GAN runs ``training/runs/gan/{full,no_feature_loss,no_laplacian,
-no_expression_classifier}`` that exist (missing ones are listed as missing), the MAE bundle
-``assets/models/ict-mae`` and the additive linear model fitted on the corpus.
+no_expression_classifier}`` that exist (missing ones are listed as missing), the optional runs
+``full_long`` (the full model trained longer) and ``area_lap`` (the full model with the
+area-weighted Laplacian) when present, the MAE bundle ``assets/models/ict-mae`` and the additive
+linear model fitted on the corpus.
 """
 
 from __future__ import annotations
@@ -42,16 +45,22 @@ from .evaluation.diversity import DiversityConfig, data_diversity, model_diversi
 from .evaluation.embedding import DEFAULT_CACHE, EmbeddingSetup, load_or_train_embeddings
 from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle, REPO_ROOT
 from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
+from .evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
 from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
 
 TRAINING_ROOT = Path(__file__).resolve().parents[1]
 REPORT = TRAINING_ROOT / "reports" / "gan.md"
 GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
 LONGER = "GAN (full, longer training)"
+AREA = "GAN (full, area-weighted Laplacian)"
 GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
             ("no_laplacian", "GAN w/o mesh regularization"),
             ("no_expression_classifier", "GAN w/o expr. classification"),
-            ("full_long", LONGER))   # optional: a longer run of the full model, if present
+            ("full_long", LONGER), ("area_lap", AREA))
+OPTIONAL_RUNS = ("full_long", "area_lap")   # evaluated when present, not listed as missing otherwise
+# the goals are checked on the first of these rows that was evaluated (the model a bundle ships);
+# the other full-model rows are summarised next to it
+GOAL_ORDER = (AREA, LONGER, "GAN (full)")
 REGS = (0.0, 0.01, 10.0)
 
 # Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:
@@ -102,7 +111,7 @@ def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
     for sub, name in GAN_RUNS:
         run = gan_root / sub
         if not (run / "checkpoint.pt").is_file():
-            if sub != "full_long":
+            if sub not in OPTIONAL_RUNS:
                 missing.append({"name": name, "run": _shown_path(run), "why": "no checkpoint.pt"})
             continue
         try:
@@ -174,6 +183,10 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
     t0 = time.time()
     index = TrainingIndex(corpus.vertices, tr, region=region, stride=SpecificityConfig().stride)
     timings["training_index_s"] = time.time() - t0
+    om_cfg = OffManifoldConfig(seed=sizes.seed)
+    ring = ring_mean_operator(corpus.triangles, region)
+    te_pick = np.sort(np.random.default_rng(sizes.seed).choice(te, size=min(om_cfg.n, len(te)), replace=False))
+    data["off_manifold"] = off_manifold_stats(np.asarray(corpus.vertices[te_pick]), readout=readout, ring_mean=ring)
     lm_idx = landmark_targets(corpus, limit=sizes.landmark_faces, seed=sizes.seed)
     lm_faces = np.asarray(corpus.vertices[lm_idx])
     log(f"data: diversity {data['diversity']}, GT floor {data['ground_truth']}, readout {data['readout_test_rmse']}")
@@ -192,9 +205,13 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
         r["decoupling"] = {
             "identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=dec_cfg),
             "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression", config=dec_cfg)}
-        if len(m.expression_factors) > 1 and m.name == "GAN (full)":      # partial variants: full model only (time)
+        if len(m.expression_factors) > 1:      # the GAN: which factor breaks the decoupling
             for f in m.expression_factors:
                 r["decoupling"][f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=dec_cfg)
+            for f in (*m.expression_factors, *m.nuisance_factors):   # identity judge, only factor f resampled
+                keep = tuple(k for k in m.factor_dims if k != f)
+                r["decoupling"][f"identity_resample_{f}"] = embedding_decoupling(m, emb, shared=keep, judge="identity",
+                                                                                config=dec_cfg)
         r["decoupling"]["chance"] = embedding_chance(m, emb, config=dec_cfg)
         r["decoupling_s"] = time.time() - t0
         t0 = time.time()
@@ -204,6 +221,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
         t0 = time.time()
         r["specificity"] = specificity(m, index, config=sp_cfg)
         r["specificity_s"] = time.time() - t0
+        r["off_manifold"] = model_off_manifold(m, readout=readout, ring_mean=ring, config=om_cfg)
         t0 = time.time()
         r["landmarks"] = {f"{lam:g}": landmark_reconstruction(m, lm_faces, landmarks=corpus.landmarks, region=region,
                                                               reg=lam, config=lm_cfg) for lam in REGS}
@@ -229,6 +247,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
         "landmark_targets": {"count": int(len(lm_idx)), "labels": _count(corpus.label_names, corpus.label[lm_idx]),
                              "identities": int(len(np.unique(corpus.identity[lm_idx])))},
         "settings": {"landmark_fit": asdict(lm_cfg), "specificity": asdict(sp_cfg), "decoupling": asdict(dec_cfg),
+                     "off_manifold": asdict(om_cfg),
                      "ground_truth": asdict(gt_cfg), "diversity": asdict(div_cfg), "regs": list(REGS)},
         "gan_runs": gan_info, "missing": missing, "data": data, "results": results, "timings": timings,
     }
@@ -338,6 +357,28 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
             L.append(f"- {n}: expression code only fixed {r['decoupling']['expression_only']['percent_same']:.1f}%, "
                      f"viseme code only fixed {r['decoupling']['viseme_only']['percent_same']:.1f}%")
         L.append("")
+        variants = [(n, r) for n, r in gan_extra if "identity_resample_noise" in r["decoupling"]]
+        if variants:
+            L.append("GAN identity decoupling with one factor resampled at a time (identity net; the table's Dec-Id "
+                     "resamples expression, viseme and noise together):\n")
+            for n, r in variants:
+                dd = r["decoupling"]
+                L.append(f"- {n}: only expression resampled {dd['identity_resample_expression']['percent_same']:.1f}%, "
+                         f"only viseme {dd['identity_resample_viseme']['percent_same']:.1f}%, "
+                         f"only noise {dd['identity_resample_noise']['percent_same']:.1f}%")
+            L.append("")
+    om_rows = [(n, r["off_manifold"]) for n, r in res.items() if "off_manifold" in r]
+    if om_rows and "off_manifold" in data:
+        L.append("Off-manifold content of the prior samples (`evaluation.off_manifold`; lower is better): the part of "
+                 "each face outside the affine span of the ICT linear read-out, as rms over region vertices, as a "
+                 "fraction of the face's energy around the read-out mean, and its vertex-level part (the residual "
+                 "minus its 1-ring mean). The corpus row is its test faces: the floor.\n")
+        L.append("| model | off-span rms mm ↓ | off-span energy ↓ | vertex noise rms mm ↓ |")
+        L.append("|---|---|---|---|")
+        for n, o in [("Corpus test faces", data["off_manifold"]), *om_rows]:
+            L.append(f"| {n} | {o['off_span_rms_mm']:.2f} | {o['off_span_energy_fraction']:.3f} | "
+                     f"{o['vertex_noise_rms_mm']:.2f} |")
+        L.append("")
     if d["gan_runs"]:
         L.append("GAN runs evaluated: " + "; ".join(
             f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
@@ -413,15 +454,15 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
 def goal_lines(d: dict) -> list[str]:
     res, data = d["results"], d["data"]
     out = []
-    # The goals are checked on the longest-trained full model (the one a bundle would ship);
-    # the other full-model row is summarised below it.
-    primary = LONGER if LONGER in res else "GAN (full)"
-    other = "GAN (full)" if primary == LONGER else LONGER
-    gan = res.get(primary)
+    # The goals are checked on the first evaluated row of GOAL_ORDER (the one a bundle would ship);
+    # the other full-model rows are summarised below it.
+    present = [n for n in GOAL_ORDER if n in res]
     mae = res.get("MAE")
-    if gan is None:
+    if not present:
         out.append("- The full GAN run is missing: no goal can be checked.")
         return out
+    primary, others = present[0], present[1:]
+    gan = res[primary]
     out.append(f"- Checked on **{primary}** (`{d['gan_runs'][primary]['run']}`, step {d['gan_runs'][primary]['step']}).")
     de, di = gan["decoupling"]["expression"]["percent_same"], gan["decoupling"]["identity"]["percent_same"]
     if mae is not None:
@@ -449,8 +490,8 @@ def goal_lines(d: dict) -> list[str]:
                f"{g['identity'] / dv['identity']:.2f} / {g['expression'] / dv['expression']:.2f}) — "
                + ("met (all within 20%)" if all(0.8 <= g[k] / dv[k] <= 1.2 for k in ("global", "identity", "expression"))
                   else "**not within 20% everywhere**") + ".")
-    second = res.get(other)
-    if second is not None:
+    for other in others:
+        second = res[other]
         st = d["gan_runs"][other]["step"]
         lv, sv = second["diversity"], second["specificity"]["mean_mm"]
         out.append(f"- {other} (`{d['gan_runs'][other]['run']}`, step {st}): "

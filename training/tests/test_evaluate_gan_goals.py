@@ -1,6 +1,6 @@
 """The goals section of ``evaluate_gan``: checked on the longest-trained full model when there is one."""
 
-from mien_training.evaluate_gan import LONGER, goal_lines
+from mien_training.evaluate_gan import AREA, LONGER, goal_lines
 
 
 def _row(*, dec_id: float, dec_exp: float, spec: float) -> dict:
@@ -43,3 +43,16 @@ def test_report_names_its_own_json(tmp_path):
     assert _shown_path(REPORT.with_name("gan_long.json")) == "training/reports/gan_long.json"
     outside = tmp_path / "x.json"
     assert _shown_path(outside) == str(outside)
+
+
+def test_goals_prefer_the_area_weighted_run_and_summarise_both_others():
+    res = {"GAN (full)": _row(dec_id=20.0, dec_exp=30.0, spec=6.0), LONGER: _row(dec_id=22.0, dec_exp=45.0, spec=5.7),
+           AREA: _row(dec_id=70.0, dec_exp=60.0, spec=4.1), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
+    runs = {"GAN (full)": {"run": "training/runs/gan/full", "step": 900},
+            LONGER: {"run": "training/runs/gan/full_long", "step": 7500},
+            AREA: {"run": "training/runs/gan/area_lap", "step": 7500}}
+    text = "\n".join(goal_lines(_report(res, runs)))
+    assert f"Checked on **{AREA}** (`training/runs/gan/area_lap`, step 7500)" in text
+    assert "GAN 60.0% vs MAE 40.0% — met" in text and "Identity decoupling ≥ 98%: GAN 70.0% — **missed**" in text
+    assert f"- {LONGER} (`training/runs/gan/full_long`, step 7500): Dec-Id 22.0%" in text
+    assert "- GAN (full) (`training/runs/gan/full`, step 900): Dec-Id 20.0%" in text

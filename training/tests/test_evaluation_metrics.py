@@ -144,3 +144,21 @@ def test_chance_level_high_for_a_model_without_diversity_low_for_a_diverse_one(m
     lively = embedding_chance(_linear(), emb, config=cfg)
     assert flat["identity"]["percent_same"] == 100.0 and flat["expression"]["percent_same"] == 100.0
     assert lively["identity"]["percent_same"] < 5.0 and lively["expression"]["percent_same"] < 5.0
+
+
+def test_off_manifold_zero_in_the_span_and_sees_vertex_noise():
+    from mien_training.evaluation.off_manifold import off_manifold_stats, ring_mean_operator
+    lin = _linear()
+    w = lin.sample_codes(200, generator=torch.Generator().manual_seed(0))
+    faces = lin.decode(w).numpy()
+    ro = fit_readout(faces, np.arange(200), identity_weights=w["identity"].double().numpy(),
+                     expression_weights=w["expression"].double().numpy(), region=N)
+    tris = np.array([[i, i + 1, i + 2] for i in range(N - 2)])
+    ring = ring_mean_operator(tris, N)
+    clean = off_manifold_stats(faces[:20], readout=ro, ring_mean=ring)
+    assert clean["off_span_rms_mm"] < 1e-6 and clean["vertex_noise_rms_mm"] < 1e-6
+    noisy = faces[:20].copy()
+    noisy[:, 7, 2] += 2.0                                   # a 2 mm spike at one vertex
+    o = off_manifold_stats(noisy, readout=ro, ring_mean=ring)
+    assert 0.1 < o["off_span_rms_mm"] < 2.0 / np.sqrt(N) + 1e-6
+    assert o["vertex_noise_rms_mm"] > 0.1 and 0.0 < o["off_span_energy_fraction"] < 1.0

@@ -52,6 +52,7 @@ class GroundTruthConfig:
 class IctReadout:
     mu: np.ndarray        # (3V,)
     solve: np.ndarray     # (3V, d_id + d_exp): x - mu -> weights (pseudo-inverse, transposed)
+    modes: np.ndarray     # (d_id + d_exp, 3V): weights -> x - mu ([A B] transposed)
     d_id: int
     region: int
 
@@ -73,7 +74,7 @@ def fit_readout(vertices: np.ndarray, indices: np.ndarray, *, identity_weights: 
     coef = np.linalg.solve(d.T @ d, dtx)        # (1 + 153, 3V)
     mu, m = coef[0], coef[1:]
     solve = np.linalg.pinv(m)                   # (3V, 153): least squares in the model's span
-    return IctReadout(mu=mu, solve=solve, d_id=identity_weights.shape[1], region=region)
+    return IctReadout(mu=mu, solve=solve, modes=m, d_id=identity_weights.shape[1], region=region)
 
 
 def grid_spread(w_id: np.ndarray, w_exp: np.ndarray) -> dict:
