@@ -47,6 +47,7 @@ from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_m
 from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
 from .evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
 from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
+from .report_files import shown_path
 
 TRAINING_ROOT = Path(__file__).resolve().parents[1]
 REPORT = TRAINING_ROOT / "reports" / "gan.md"
@@ -286,12 +287,7 @@ def write_report(path: Path, d: dict) -> None:
     path.write_text(render_report(d, json_name=_shown_path(path.with_suffix(".json"))))
 
 
-def _shown_path(path: Path) -> str:
-    """``path`` as the report names it: relative to the repository when inside it."""
-    try:
-        return str(path.resolve().relative_to(TRAINING_ROOT.parent))
-    except ValueError:
-        return str(path)
+_shown_path = shown_path   # the name the report code and its tests use
 
 
 def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> str:

@@ -1,0 +1,35 @@
+"""Where reports are written and how they name files: shared by the report-writing commands.
+
+Owns only path naming and writing a report's markdown with its JSON next to it; knows nothing
+of what a report measures.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["TRAINING_ROOT", "shown_path", "cli_command", "write_markdown_and_json"]
+
+TRAINING_ROOT = Path(__file__).resolve().parents[1]
+
+
+def shown_path(path: Path | str) -> str:
+    """``path`` as a report names it: relative to the repository root when inside it."""
+    try:
+        return str(Path(path).resolve().relative_to(TRAINING_ROOT.parent))
+    except ValueError:
+        return str(path)
+
+
+def cli_command(module: str, *, runs: list[Path], out: Path, default_out: Path) -> str:
+    """The command line that reproduces a report over ``runs`` (``--out`` only when not the default)."""
+    return f"python -m {module} " + " ".join(f"--run {r}" for r in runs) + (
+        f" --out {out}" if Path(out) != Path(default_out) else "")
+
+
+def write_markdown_and_json(out: Path, *, markdown: str, data: dict) -> None:
+    """``out`` (markdown) and ``out`` with suffix .json (``data``), creating the folder."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(data, indent=1, default=float))
+    out.write_text(markdown)
