@@ -107,13 +107,13 @@ class LossConfig:
     # how the per-vertex terms ||(L d)_i||^2 are averaged (ours: the thesis gives ||Lv||^2 without a
     # normalisation): "area" weights vertex i by its lumped area M_i / sum M (the L2 norm over the
     # surface); "vertex" (runs before 2026-12-13) averages uniformly, which on this template is 97%
-    # determined by the 1% smallest-area vertices and left 1.8 mm rms vertex-level noise in the
-    # generated faces unpunished (reports/gan_laplacian.md). Configs saved without this key are
+    # determined by the 1% smallest-area vertices and left 1.44 mm rms vertex-level noise in the
+    # generated faces unpunished (reports/gan_laplacian.md, evaluation region). Configs saved without this key are
     # read as "vertex" (``gan_config_from_dict``).
     laplacian_weighting: str = "area"
     # the Laplacian is applied to displacements in units of ``laplacian_unit_mm`` (ours). With the
     # area weighting and 2.1 mm the energy of the real train displacements (from the mean face) is
-    # 1.00e-2 (256 faces), i.e. lambda_4 * E = 1 on real data; with the "vertex" weighting the runs
+    # 4.44e-2 / 2.1^2 = 1.01e-2 (256 faces, reports/gan_laplacian.md), i.e. lambda_4 * E = 1 on real data; with the "vertex" weighting the runs
     # before 2026-12-13 used 20 mm for the same lambda_4 * E = 1 (3.97 / 400 = 0.0099).
     laplacian_unit_mm: float = 2.1
 

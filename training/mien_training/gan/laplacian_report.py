@@ -31,16 +31,17 @@ from ..evaluation.decoupling_ground_truth import fit_readout
 from ..evaluation.face_models import GanFaceModel, decode_numpy
 from ..evaluation.off_manifold import off_manifold_stats, ring_mean_operator
 from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
-from .losses import LaplacianRegularizer, cotangent_laplacian
+from .losses import LaplacianRegularizer
 
 __all__ = ["energy_profile", "measure", "render", "main"]
 
 
 
-def energy_profile(d: torch.Tensor, *, reg: LaplacianRegularizer, mass: np.ndarray) -> tuple[dict, np.ndarray]:
-    """Statistics of the per-vertex Laplacian terms of displacements ``d`` (B, n_v, 3) mm."""
+def energy_profile(d: torch.Tensor, *, reg: LaplacianRegularizer) -> tuple[dict, np.ndarray]:
+    """Statistics of the per-vertex Laplacian terms of displacements ``d`` (B, n_v, 3) mm under
+    both weightings (``reg`` must be area-weighted: its ``vertex_weight`` are the area shares)."""
     e = reg.per_vertex(d).double().numpy()
-    a = mass / mass.sum()
+    a = reg.vertex_weight.double().numpy()
     top = max(1, len(e) // 100)
 
     def share(c: np.ndarray) -> float:
@@ -67,11 +68,10 @@ def measure(*, runs: list[Path], faces: int = 256, seed: int = 0) -> dict:
         lc = m.meta.config.loss
         ref = m.generator.reference.numpy()
         tris = np.asarray(corpus.triangles, np.int64)
-        reg = LaplacianRegularizer(positions=ref, triangles=tris, unit_mm=1.0, weighting="vertex")
-        mass = cotangent_laplacian(ref, tris)[3]
-        prof_r, e_r = energy_profile(torch.from_numpy(real - ref), reg=reg, mass=mass)
+        reg = LaplacianRegularizer(positions=ref, triangles=tris, unit_mm=1.0, weighting="area")
+        prof_r, e_r = energy_profile(torch.from_numpy(real - ref), reg=reg)
         fake = decode_numpy(m, m.sample_codes(faces, generator=torch.Generator().manual_seed(seed)))
-        prof_f, e_f = energy_profile(torch.from_numpy(fake - ref), reg=reg, mass=mass)
+        prof_f, e_f = energy_profile(torch.from_numpy(fake - ref), reg=reg)
         ratio = e_f / np.maximum(e_r, 1e-30)
         out["runs"][str(run)] = {
             "step": int(m.meta.step), "laplacian_weighting": lc.laplacian_weighting,

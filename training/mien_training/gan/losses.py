@@ -133,4 +133,4 @@ class LaplacianRegularizer(nn.Module):
         return (self.apply(d) ** 2).sum(-1).mean(0)
 
     def forward(self, d: Tensor) -> Tensor:
-        return ((self.apply(d) ** 2).sum(-1) * self.vertex_weight).sum(-1).mean()
+        return (self.per_vertex(d) * self.vertex_weight).sum()
