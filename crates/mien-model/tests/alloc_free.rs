@@ -1,30 +1,45 @@
 //! The hot paths allocate nothing (native decoder, heightmap) or almost nothing (ONNX
 //! Runtime decoder: ort's per-run bookkeeping), counted with a global allocator.
+//!
+//! Only the measuring thread's allocations count: the test harness runs the other tests
+//! of this binary on other threads at the same time, and their set-up (opening a bundle,
+//! cloning a template) allocates. A process-wide flag let those in, and the count was
+//! wrong whenever a set-up overlapped a measurement (CI stop 9: "native decode allocated
+//! 6 times"). The native kernels and ort's Rust-side bookkeeping both run on the calling
+//! thread, so a thread-local flag sees everything the measured code allocates.
 
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
 static COUNT: AtomicUsize = AtomicUsize::new(0);
-static ON: AtomicBool = AtomicBool::new(false);
+
+thread_local! {
+    // Const-initialised and without a destructor: reading it never allocates, so the
+    // allocator may consult it.
+    static ON: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count_if_measuring() {
+    if ON.try_with(Cell::get).unwrap_or(false) {
+        COUNT.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
+        count_if_measuring();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
+        count_if_measuring();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -32,15 +47,16 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Rust-heap allocations made by `f` (this test binary runs one test at a time through a
-/// lock, so other tests do not interfere). ONNX Runtime's own C++ allocations are not seen.
+/// Rust-heap allocations made by `f` on this thread. Measurements take a lock so that
+/// two of them never share `COUNT`; other tests' work on other threads is not counted.
+/// ONNX Runtime's own C++ allocations are not seen.
 fn allocations(f: impl FnOnce()) -> usize {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
     COUNT.store(0, Ordering::SeqCst);
-    ON.store(true, Ordering::SeqCst);
+    ON.with(|on| on.set(true));
     f();
-    ON.store(false, Ordering::SeqCst);
+    ON.with(|on| on.set(false));
     COUNT.load(Ordering::SeqCst)
 }
 
@@ -125,4 +141,34 @@ fn ort_decode_and_encode_allocate_only_ort_bookkeeping() {
     let per_run = n as f64 / runs as f64;
     println!("ort encode_into: {per_run} Rust allocations per run");
     assert!(per_run <= 4.0, "{per_run} allocations per run");
+}
+
+#[test]
+fn the_counter_sees_this_threads_allocations_and_not_other_threads() {
+    let n = allocations(|| {
+        std::hint::black_box(Box::new([0u8; 64]));
+    });
+    assert_eq!(n, 1, "one Box is one allocation");
+    // A second thread allocates all through the measurement: the measured closure waits
+    // until it has seen that thread make 100 more allocations.
+    let rounds = std::sync::Arc::new(AtomicUsize::new(0));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let busy = {
+        let (rounds, stop) = (rounds.clone(), stop.clone());
+        std::thread::spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                std::hint::black_box(vec![0u8; 128]);
+                rounds.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+    };
+    let n = allocations(|| {
+        let start = rounds.load(Ordering::Relaxed);
+        while rounds.load(Ordering::Relaxed) < start + 100 {
+            std::hint::spin_loop();
+        }
+    });
+    stop.store(true, Ordering::Relaxed);
+    busy.join().unwrap();
+    assert_eq!(n, 0, "another thread's allocations were counted");
 }
