@@ -56,3 +56,14 @@ def test_goals_prefer_the_area_weighted_run_and_summarise_both_others():
     assert "GAN 60.0% vs MAE 40.0% — met" in text and "Identity decoupling ≥ 98%: GAN 70.0% — **missed**" in text
     assert f"- {LONGER} (`training/runs/gan/full_long`, step 7500): Dec-Id 22.0%" in text
     assert "- GAN (full) (`training/runs/gan/full`, step 900): Dec-Id 20.0%" in text
+
+
+def test_goals_prefer_the_pair_critic_run_when_present():
+    from mien_training.evaluate_gan import PAIR
+    res = {AREA: _row(dec_id=45.0, dec_exp=31.0, spec=5.2), PAIR: _row(dec_id=80.0, dec_exp=50.0, spec=5.0),
+           "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
+    runs = {AREA: {"run": "training/runs/gan/area_lap", "step": 7500},
+            PAIR: {"run": "training/runs/gan/pair_id", "step": 7500}}
+    text = "\n".join(goal_lines(_report(res, runs)))
+    assert f"Checked on **{PAIR}** (`training/runs/gan/pair_id`, step 7500)" in text
+    assert f"- {AREA} (`training/runs/gan/area_lap`, step 7500): Dec-Id 45.0%" in text

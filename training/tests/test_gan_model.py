@@ -11,7 +11,7 @@ import torch
 
 from gan_synthetic import ring_mesh
 from mien_training.gan.checkpoint import load_generator
-from mien_training.gan.config import (DiscriminatorConfig, GanConfig, GeneratorConfig, OptimConfig,
+from mien_training.gan.config import (DiscriminatorConfig, GanConfig, GeneratorConfig, LossConfig, OptimConfig,
                                       gan_config_from_dict, gan_config_to_dict)
 from mien_training.gan.generator import Generator
 from mien_training.gan.labels import GanLabels, king_zeng_weights, select_labels
@@ -103,20 +103,29 @@ def _tiny_data(seed: int = 0) -> TrainData:
                      uv=harmonic_uv(pos, tris).uv, corpus_cache_key="synthetic")
 
 
-def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0) -> GanConfig:
+def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0, pair: float = 0.0) -> GanConfig:
     return GanConfig(generator=GeneratorConfig(hidden=32),
                      discriminator=DiscriminatorConfig(image_size=16, class_cutout_px=cutout),
+                     loss=LossConfig(lambda_pair=pair, pair_count=3),
                      optim=OptimConfig(batch_size=8, steps=steps, threads=1, log_every=1, eval_every=2,
                                        checkpoint_every_s=1e9), ablation=ablation)
 
 
-@pytest.mark.parametrize("ablation,cutout", [("none", 0), ("no_expression_classifier", 0), ("none", 6)])
-def test_one_training_step_updates_both_networks(ablation, cutout):
+@pytest.mark.parametrize("ablation,cutout,pair", [("none", 0, 0.0), ("no_expression_classifier", 0, 0.0),
+                                                  ("none", 6, 0.0), ("none", 0, 1.0)])
+def test_one_training_step_updates_both_networks(ablation, cutout, pair):
     torch.set_num_threads(1)
-    tr = Trainer(config=_tiny_config(ablation, cutout=cutout), data=_tiny_data())
+    tr = Trainer(config=_tiny_config(ablation, cutout=cutout, pair=pair), data=_tiny_data())
+    assert (tr.P is not None) == (pair > 0)
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     d0 = [p.detach().clone() for p in tr.D.parameters()]
+    p0 = [p.detach().clone() for p in tr.P.parameters()] if tr.P is not None else []
     log = tr.train_step()
+    if tr.P is not None:
+        # every weight moves (the last bias cannot: E[P(fake)] - E[P(real)] does not depend on it)
+        assert all(not torch.equal(a, b) for a, b in zip(p0[:-1], list(tr.P.parameters())[:-1]))
+        assert {"pair_wasserstein", "pair_gp", "adv_pair"} <= set(log)
+        assert all(p.requires_grad for p in tr.P.parameters())   # unfrozen after the G step
     assert tr.step == 1
     assert all(np.isfinite(v) for v in log.values() if isinstance(v, float))
     assert any(not torch.equal(a, b) for a, b in zip(g0, tr.G.parameters()))
@@ -139,13 +148,17 @@ def test_pairs_share_exactly_one_factor_code():
     assert (masks["expression"] | masks["viseme"]).all() and not (masks["expression"] & masks["viseme"]).any()
 
 
-def test_resume_restores_the_exact_state(tmp_path):
+@pytest.mark.parametrize("pair", [0.0, 1.0])
+def test_resume_restores_the_exact_state(tmp_path, pair):
     torch.set_num_threads(1)
     data = _tiny_data()
-    a = run(run_dir=tmp_path / "a", config=_tiny_config(steps=4), resume=False, data=data)
-    run(run_dir=tmp_path / "b", config=_tiny_config(steps=2), resume=False, data=data)
-    b = run(run_dir=tmp_path / "b", config=_tiny_config(steps=4), resume=True, data=data)
+    a = run(run_dir=tmp_path / "a", config=_tiny_config(steps=4, pair=pair), resume=False, data=data)
+    run(run_dir=tmp_path / "b", config=_tiny_config(steps=2, pair=pair), resume=False, data=data)
+    b = run(run_dir=tmp_path / "b", config=_tiny_config(steps=4, pair=pair), resume=True, data=data)
     assert a.step == b.step == 4
+    if pair > 0:
+        for x, y in zip(a.P.state_dict().values(), b.P.state_dict().values()):
+            assert torch.equal(x, y)
     for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
         assert torch.equal(x, y)
     for x, y in zip(a.D.state_dict().values(), b.D.state_dict().values()):
@@ -172,3 +185,30 @@ def test_square_cutout_zeroes_one_square_per_image_inside_the_image():
         assert int(r.max() - r.min()) == 5 and int(c.max() - c.min()) == 5
     assert torch.equal(out[~zero[:, None].expand_as(out)], img[~zero[:, None].expand_as(img)])
     assert torch.equal(square_cutout(img, side=0), img) and img.min() == 1.0   # off / input untouched
+
+
+def test_same_identity_pairs_are_two_different_samples_of_one_identity():
+    from mien_training.gan.pair_critic import pair_input, same_identity_pairs
+    ident = np.array([0, 0, 0, 1, 2, 2, 3, -1, 3, 2])
+    train = np.array([0, 1, 2, 3, 4, 5, 6, 8, 9])         # identity 1 has one sample: never drawn
+    idx = same_identity_pairs(identity=ident, train_index=train, pairs=400, generator=torch.Generator().manual_seed(0))
+    a, b = idx[0::2], idx[1::2]
+    assert np.isin(idx, train).all() and (a != b).all() and (ident[a] == ident[b]).all()
+    assert 3 not in idx
+    seen = {(int(x), int(y)) for x, y in zip(a, b)}
+    # every ordered pair of distinct same-identity samples is drawn (0-1-2, 4-5-9, 6-8): 6 + 6 + 2
+    assert len(seen) == 14
+    with pytest.raises(ValueError):
+        same_identity_pairs(identity=np.arange(4), train_index=np.arange(4), pairs=1, generator=torch.Generator())
+    img = torch.arange(4 * 3 * 2 * 2, dtype=torch.float32).reshape(4, 3, 2, 2)
+    p = pair_input(img)
+    assert p.shape == (2, 6, 2, 2) and torch.equal(p[1, :3], img[2]) and torch.equal(p[1, 3:], img[3])
+
+
+def test_generated_pairs_share_the_identity_code_only():
+    tr = Trainer(config=_tiny_config(pair=1.0), data=_tiny_data())
+    c = tr.pair_codes(5)
+    assert torch.equal(c["identity"][0::2], c["identity"][1::2])
+    assert not torch.equal(c["identity"][0], c["identity"][2])
+    for f in ("expression", "viseme", "noise"):
+        assert (c[f][0::2] != c[f][1::2]).any(1).all()

@@ -850,6 +850,11 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         f" ({loss.get('laplacian_weighting', 'vertex')}-weighted over the vertices, displacements in units of"
         f" {loss.get('laplacian_unit_mm', '?')} mm); critic classification"
         f" lambda_C {loss.get('lambda_c', '?')} (King & Zeng class weights).",
+        *([f"- same-identity pair critic (ours, not in the thesis; `training/mien_training/gan/pair_critic.py`):"
+           f" a WGAN-GP critic on the concatenated geometry images of two faces sharing an identity (real: two"
+           f" samples of one training identity; generated: a shared prior identity code, every other code"
+           f" independent), {loss.get('pair_count', '?')} pairs per step, weight lambda_pair"
+           f" {loss.get('lambda_pair')} in the generator loss."] if float(loss.get("lambda_pair", 0) or 0) > 0 else []),
         "",
         "All settings:",
         "",

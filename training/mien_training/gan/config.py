@@ -88,6 +88,10 @@ class DiscriminatorConfig:
     # that the identity / expression branches cannot rest on a few local cues the generator can
     # satisfy while changing the rest (reports/gan_critic.md); 0 = off, as in the thesis
     class_cutout_px: int = 0
+    # ours: conv blocks of the same-identity pair critic (``gan/pair_critic.py``), used when
+    # ``LossConfig.lambda_pair`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
+    # the branch size of Appendix A.1)
+    pair_channels: tuple[int, ...] = (32, 64, 128, 128)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,6 +120,10 @@ class LossConfig:
     # 4.44e-2 / 2.1^2 = 1.01e-2 (256 faces, reports/gan_laplacian.md), i.e. lambda_4 * E = 1 on real data; with the "vertex" weighting the runs
     # before 2026-12-13 used 20 mm for the same lambda_4 * E = 1 (3.97 / 400 = 0.0099).
     laplacian_unit_mm: float = 2.1
+    # ours (not in the thesis; 0 = off, as the thesis): weight of the same-identity pair critic's
+    # adversarial term in the generator loss (``gan/pair_critic.py``), and pairs per batch
+    lambda_pair: float = 0.0
+    pair_count: int = 16
 
 
 @dataclass(frozen=True, kw_only=True)

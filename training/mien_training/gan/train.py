@@ -2,7 +2,7 @@
 
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
-        [--bf16] [--class-cutout PX] [--lambda-3 W]
+        [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -18,7 +18,10 @@ the critic minimises (eq. 5.6, WGAN-GP)
     E[D(fake)] - E[D(real)] + gp E[(|grad| - 1)^2] + lambda_C sum_f CE_w(C_f(real), label_f),
 
 (with ``DiscriminatorConfig.class_cutout_px`` > 0 the class terms see the real images with one random
-square cut out, ours),
+square cut out, ours). With ``LossConfig.lambda_pair`` > 0 (ours) a same-identity pair critic P
+(``gan/pair_critic.py``) takes one WGAN-GP step after each critic step, on ``pair_count`` real pairs
+(two samples of one identity) and as many generated pairs (shared prior z_id, everything else
+independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``
 
 with King & Zeng class weights, unlabelled real samples ignored, and the critic's fakes drawn by the
 same sampler. Real batches: uniform over the train split. Instance noise sigma on every
@@ -53,6 +56,7 @@ from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config
 from .discriminator import Discriminator, square_cutout
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
+from .pair_critic import PairCritic, pair_input, same_identity_pairs
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
 
@@ -144,6 +148,12 @@ class Trainer:
         self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32)
                               for f in self.heads}
         self.train_index = np.asarray(data.labels.train_index)
+        self.P: PairCritic | None = None
+        self.opt_p: torch.optim.Optimizer | None = None
+        if self.loss_cfg.lambda_pair > 0:
+            dc = config.discriminator
+            self.P = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope)
+            self.opt_p = torch.optim.Adam(self.P.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         self.step = 0
         self.elapsed_s = 0.0
 
@@ -170,6 +180,36 @@ class Trainer:
                 pm[: 2 * npairs] = m.repeat_interleave(2)
                 pair_masks[f] = pm
         return codes, cls, pair_masks
+
+    def pair_codes(self, pairs: int) -> dict[str, torch.Tensor]:
+        """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing z_id, all else independent."""
+        codes = {f: torch.randn(2 * pairs, d, generator=self.gen) for f, d in self.G.factor_dims.items()}
+        codes["identity"] = codes["identity"][0::2].repeat_interleave(2, dim=0)
+        return codes
+
+    def real_pairs(self, pairs: int) -> torch.Tensor:
+        """(2 pairs, n_v, 3) real train samples in same-identity pairs (rows 2k, 2k+1)."""
+        idx = same_identity_pairs(identity=self.data.labels.identity, train_index=self.train_index,
+                                  pairs=pairs, generator=self.gen)
+        return torch.from_numpy(np.stack([np.asarray(self.data.vertices[i], np.float32) for i in idx]))
+
+    def pair_critic_step(self, *, sigma: float) -> dict[str, float]:
+        """One WGAN-GP update of the pair critic (see ``gan/pair_critic.py``)."""
+        lc = self.loss_cfg
+        k = lc.pair_count
+        with torch.no_grad():
+            x_fake = self.G(**self.pair_codes(k))
+        with self._autocast():
+            real = pair_input(self.D.image(self.real_pairs(k), noise=sigma, generator=self.gen))
+            fake = pair_input(self.D.image(x_fake, noise=sigma, generator=self.gen))
+            s = self.P(torch.cat([real, fake])).float()
+            w = critic_wasserstein(s[:k], s[k:])
+            gp = gradient_penalty(self.P, real, fake, generator=self.gen)
+        loss = w + lc.gp_weight * gp
+        self.opt_p.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt_p.step()
+        return {"pair_wasserstein": float(-w.detach()), "pair_gp": float(gp.detach())}
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
@@ -220,6 +260,8 @@ class Trainer:
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
             self.opt_d.step()
+            if self.P is not None:
+                log.update(self.pair_critic_step(sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
@@ -228,7 +270,8 @@ class Trainer:
                 log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
         # generator
         codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
-        for p in self.D.parameters():
+        frozen = list(self.D.parameters()) + (list(self.P.parameters()) if self.P is not None else [])
+        for p in frozen:
             p.requires_grad_(False)
         d = self.G.displacements(**codes)
         x = self.G.reference + d
@@ -242,10 +285,16 @@ class Trainer:
         loss_g = lc.lambda_1 * adv + lc.lambda_2 * cl + lc.lambda_4 * lap
         if lc.lambda_3 > 0 and feat:
             loss_g = loss_g + lc.lambda_3 * sum(feat.values())
+        if self.P is not None:
+            with self._autocast():
+                pimg = self.D.image(self.G(**self.pair_codes(lc.pair_count)), noise=sigma, generator=self.gen)
+                adv_pair = generator_adversarial(self.P(pair_input(pimg)).float())
+            loss_g = loss_g + lc.lambda_pair * adv_pair
+            log["adv_pair"] = float(adv_pair.detach())
         self.opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         self.opt_g.step()
-        for p in self.D.parameters():
+        for p in frozen:
             p.requires_grad_(True)
         log.update(phase=phase, loss_g=float(loss_g.detach()), adv=float(adv.detach()), cls_fake=float(cl.detach()),
                    lap=float(lap.detach()),
@@ -300,6 +349,8 @@ class Trainer:
     def save(self, path: Path | str) -> Path:
         state = {"opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
                  "rng": self.gen.get_state(), "step": self.step, "elapsed_s": self.elapsed_s}
+        if self.P is not None:
+            state.update(pair_critic=self.P.state_dict(), opt_p=self.opt_p.state_dict())
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
     def load(self, path: Path | str) -> None:
@@ -309,6 +360,11 @@ class Trainer:
         st = payload["state"]
         self.opt_g.load_state_dict(st["opt_g"])
         self.opt_d.load_state_dict(st["opt_d"])
+        if self.P is not None:
+            if "pair_critic" not in st:
+                raise ValueError(f"{path} has no pair critic state but the config asks for one (lambda_pair > 0)")
+            self.P.load_state_dict(st["pair_critic"])
+            self.opt_p.load_state_dict(st["opt_p"])
         self.gen.set_state(st["rng"])
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
@@ -404,6 +460,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lambda-3", type=float, default=None, help="feature-loss weight (default: config, thesis 0.5)")
     ap.add_argument("--class-cutout", type=int, default=None,
                     help="side (px) of the square cut out of real images for the critic's class heads (0 = off)")
+    ap.add_argument("--lambda-pair", type=float, default=None,
+                    help="weight of the same-identity pair critic (gan/pair_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -417,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     cfg = dataclasses.replace(cfg, optim=o)
     if a.lambda_3 is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_3=a.lambda_3))
+    if a.lambda_pair is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=a.lambda_pair))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
