@@ -137,6 +137,22 @@ def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
     return models, missing, gan_info
 
 
+def model_decoupling(m, emb, *, config: EmbeddingDecouplingConfig) -> dict:
+    """Decoupling of model ``m`` by the embedding judges ``emb``: identity / expression, and for a
+    model with several expression factors (the GAN) each expression factor alone and the identity
+    judge with one factor resampled at a time; the judges' chance level on unrelated pairs."""
+    d = {"identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=config),
+         "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression", config=config)}
+    if len(m.expression_factors) > 1:      # the GAN: which factor breaks the decoupling
+        for f in m.expression_factors:
+            d[f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=config)
+        for f in (*m.expression_factors, *m.nuisance_factors):   # identity judge, only factor f resampled
+            keep = tuple(k for k in m.factor_dims if k != f)
+            d[f"identity_resample_{f}"] = embedding_decoupling(m, emb, shared=keep, judge="identity", config=config)
+    d["chance"] = embedding_chance(m, emb, config=config)
+    return d
+
+
 def landmark_targets(corpus, *, limit: int | None, seed: int) -> np.ndarray:
     """Strong expressions of the held-out test identities: apex emotions (intensity 4) and visemes."""
     te = corpus.split == "test"
@@ -205,17 +221,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
         r: dict = {"factor_dims": m.factor_dims, "identity_factors": list(m.identity_factors),
                    "expression_factors": list(m.expression_factors)}
         t0 = time.time()
-        r["decoupling"] = {
-            "identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=dec_cfg),
-            "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression", config=dec_cfg)}
-        if len(m.expression_factors) > 1:      # the GAN: which factor breaks the decoupling
-            for f in m.expression_factors:
-                r["decoupling"][f"{f}_only"] = embedding_decoupling(m, emb, shared=(f,), judge="expression", config=dec_cfg)
-            for f in (*m.expression_factors, *m.nuisance_factors):   # identity judge, only factor f resampled
-                keep = tuple(k for k in m.factor_dims if k != f)
-                r["decoupling"][f"identity_resample_{f}"] = embedding_decoupling(m, emb, shared=keep, judge="identity",
-                                                                                config=dec_cfg)
-        r["decoupling"]["chance"] = embedding_chance(m, emb, config=dec_cfg)
+        r["decoupling"] = model_decoupling(m, emb, config=dec_cfg)
         r["decoupling_s"] = time.time() - t0
         t0 = time.time()
         r["ground_truth"] = model_ground_truth_decoupling(m, readout, config=gt_cfg)

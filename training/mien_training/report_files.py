@@ -22,9 +22,10 @@ def shown_path(path: Path | str) -> str:
         return str(path)
 
 
-def cli_command(module: str, *, runs: list[Path], out: Path, default_out: Path) -> str:
-    """The command line that reproduces a report over ``runs`` (``--out`` only when not the default)."""
-    return f"python -m {module} " + " ".join(f"--run {r}" for r in runs) + (
+def cli_command(module: str, *, runs: list[Path], out: Path, default_out: Path, flag: str = "--run") -> str:
+    """The command line that reproduces a report over ``runs``, each given as ``flag`` (``--out``
+    only when not the default)."""
+    return f"python -m {module} " + " ".join(f"{flag} {r}" for r in runs) + (
         f" --out {out}" if Path(out) != Path(default_out) else "")
 
 

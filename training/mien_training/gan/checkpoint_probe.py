@@ -5,12 +5,13 @@
 
 The decoupling part of ``evaluate_gan`` (same functions, sizes and seeds, so a checkpoint's figures
 equal its row there up to torch's thread count), without the MAE / linear rows, the specificity and
-the landmark fits: about a minute per checkpoint instead of the whole evaluation. Per checkpoint:
+the landmark fits: one to two minutes per checkpoint on a quiet 2-core machine instead of the
+whole evaluation. Per checkpoint:
 
 * Dec-Id / Dec-Exp: % of pairs sharing the identity (resp. expression + viseme) codes that the
   triplet-loss judges call "same" (``evaluation.decoupling_embedding``, n = 100 anchors x m = 10);
 * the judges' chance level on unrelated pairs (a score counts only above it);
-* identity decoupling with only the expression (resp. only the viseme) code resampled;
+* identity decoupling with only the expression (resp. viseme, noise) code resampled;
 * the ground-truth spread ratios (``evaluation.decoupling_ground_truth``; 1 = the code says nothing);
 * diversity (global / same identity / same expression, mm, ``evaluation.diversity``).
 """
@@ -24,15 +25,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..report_files import TRAINING_ROOT, shown_path, write_markdown_and_json
+from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
 
 __all__ = ["probe", "render", "main"]
 
 
 def probe(checkpoints: list[Path], *, log=print) -> dict:
-    from ..evaluate_gan import EvalSizes
+    from ..evaluate_gan import EvalSizes, model_decoupling
     from ..evaluation.data import load_eval_corpus
-    from ..evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_chance, embedding_decoupling
+    from ..evaluation.decoupling_embedding import EmbeddingDecouplingConfig
     from ..evaluation.decoupling_ground_truth import GroundTruthConfig, fit_readout, model_ground_truth_decoupling
     from ..evaluation.diversity import DiversityConfig, model_diversity
     from ..evaluation.embedding import DEFAULT_CACHE, load_or_train_embeddings
@@ -51,17 +52,11 @@ def probe(checkpoints: list[Path], *, log=print) -> dict:
     for ck in checkpoints:
         t0 = time.time()
         m = GanFaceModel.from_run(ck, name=shown_path(ck))
+        dd = model_decoupling(m, emb, config=dec)
         r = {"checkpoint": shown_path(ck), "step": int(m.meta.step),
-             "identity": embedding_decoupling(m, emb, shared=m.identity_factors, judge="identity", config=dec)["percent_same"],
-             "expression": embedding_decoupling(m, emb, shared=m.expression_factors, judge="expression",
-                                                config=dec)["percent_same"]}
-        for f in m.expression_factors:
-            keep = tuple(k for k in m.factor_dims if k != f)
-            r[f"identity_resample_{f}"] = embedding_decoupling(m, emb, shared=keep, judge="identity",
-                                                               config=dec)["percent_same"]
-        ch = embedding_chance(m, emb, config=dec)
-        r["chance"] = {k: v["percent_same"] if isinstance(v, dict) else v for k, v in ch.items()
-                       if k in ("identity", "expression")}
+             "identity": dd["identity"]["percent_same"], "expression": dd["expression"]["percent_same"],
+             **{k: v["percent_same"] for k, v in dd.items() if k.startswith("identity_resample_")},
+             "chance": {j: dd["chance"][j]["percent_same"] for j in ("identity", "expression")}}
         r["ground_truth"] = model_ground_truth_decoupling(m, readout, config=gt)
         r["diversity"] = model_diversity(m, region=corpus.region, config=div)
         r["seconds"] = time.time() - t0
@@ -105,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     d = probe(a.checkpoint)
-    cmd = "python -m mien_training.gan.checkpoint_probe " + " ".join(f"--checkpoint {c}" for c in a.checkpoint) + (
-        f" --out {a.out}" if a.out != ap.get_default("out") else "")
+    cmd = cli_command("mien_training.gan.checkpoint_probe", runs=a.checkpoint, out=a.out,
+                      default_out=ap.get_default("out"), flag="--checkpoint")
     write_markdown_and_json(a.out, markdown=render(d, command=cmd), data={"command": cmd, **d})
     print(f"wrote {a.out}")
     return 0

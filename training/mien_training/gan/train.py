@@ -18,14 +18,14 @@ the critic minimises (eq. 5.6, WGAN-GP)
     E[D(fake)] - E[D(real)] + gp E[(|grad| - 1)^2] + lambda_C sum_f CE_w(C_f(real), label_f),
 
 (with ``DiscriminatorConfig.class_cutout_px`` > 0 the class terms see the real images with one random
-square cut out, ours). With ``LossConfig.lambda_pair`` > 0 (ours) a same-identity pair critic P
-(``gan/pair_critic.py``) takes one WGAN-GP step after each critic step, on ``pair_count`` real pairs
-(two samples of one identity) and as many generated pairs (shared prior z_id, everything else
-independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``
+square cut out, ours),
 
 with King & Zeng class weights, unlabelled real samples ignored, and the critic's fakes drawn by the
 same sampler. Real batches: uniform over the train split. Instance noise sigma on every
-critic input (real, fake, G step). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+critic input (real, fake, G step). With ``LossConfig.lambda_pair`` > 0 (ours) a same-identity pair
+critic P (``gan/pair_critic.py``) takes one WGAN-GP step after each critic step, on ``pair_count``
+real pairs (two samples of one identity) and as many generated pairs (shared prior z_id, everything
+else independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -56,9 +56,9 @@ from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config
 from .discriminator import Discriminator, square_cutout
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
-from .pair_critic import PairCritic, pair_input, same_identity_pairs
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
+from .pair_critic import PairCritic, pair_input, same_identity_pairs
 
 __all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main"]
 
@@ -191,7 +191,7 @@ class Trainer:
         """(2 pairs, n_v, 3) real train samples in same-identity pairs (rows 2k, 2k+1)."""
         idx = same_identity_pairs(identity=self.data.labels.identity, train_index=self.train_index,
                                   pairs=pairs, generator=self.gen)
-        return torch.from_numpy(np.stack([np.asarray(self.data.vertices[i], np.float32) for i in idx]))
+        return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
 
     def pair_critic_step(self, *, sigma: float) -> dict[str, float]:
         """One WGAN-GP update of the pair critic (see ``gan/pair_critic.py``)."""
