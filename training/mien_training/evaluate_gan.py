@@ -20,8 +20,9 @@ the report):
 Models: the GAN runs ``training/runs/gan/{full,no_feature_loss,no_laplacian,
 no_expression_classifier}`` that exist (missing ones are listed as missing), the optional runs
 ``full_long`` (the full model trained longer), ``area_lap`` (the full model with the
-area-weighted Laplacian) and ``pair_id`` (``area_lap`` plus the same-identity pair critic of
-``gan/pair_critic.py``, ours) when present, the MAE bundle ``assets/models/ict-mae`` and the additive
+area-weighted Laplacian), ``pair_id`` (``area_lap`` plus the same-identity pair critic of
+``gan/pair_critic.py``, ours) and ``pair_id_exp`` (``pair_id`` plus the same-expression pair critic,
+ours) when present, the MAE bundle ``assets/models/ict-mae`` and the additive
 linear model fitted on the corpus.
 """
 
@@ -56,14 +57,17 @@ GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
 LONGER = "GAN (full, longer training)"
 AREA = "GAN (full, area-weighted Laplacian)"
 PAIR = "GAN (area Laplacian + identity pair critic)"
+PAIR_EXP = "GAN (area Laplacian + identity and expression pair critics)"
 GAN_RUNS = (("full", "GAN (full)"), ("no_feature_loss", "GAN w/o feature loss"),
             ("no_laplacian", "GAN w/o mesh regularization"),
             ("no_expression_classifier", "GAN w/o expr. classification"),
-            ("full_long", LONGER), ("area_lap", AREA), ("pair_id", PAIR))
-OPTIONAL_RUNS = ("full_long", "area_lap", "pair_id")   # evaluated when present, not listed as missing otherwise
+            ("full_long", LONGER), ("area_lap", AREA), ("pair_id", PAIR),
+            ("pair_id_exp", PAIR_EXP))
+OPTIONAL_RUNS = ("full_long", "area_lap", "pair_id", "pair_id_exp")   # evaluated when present, not listed as missing otherwise
 # the goals are checked on the first of these rows that was evaluated (the model a bundle ships);
-# the other full-model rows are summarised next to it
-GOAL_ORDER = (PAIR, AREA, LONGER, "GAN (full)")
+# the other full-model rows are summarised next to it. PAIR_EXP comes after PAIR: the two-critic run
+# is an experiment that has not been shown to do better (README), the shipped ict-gan is pair_id.
+GOAL_ORDER = (PAIR, PAIR_EXP, AREA, LONGER, "GAN (full)")
 REGS = (0.0, 0.01, 10.0)
 
 # Thesis Tables 5.1 and 5.2 (Fernandez Abrevaya 2020, §5.4.4-5.4.5), for comparison only:

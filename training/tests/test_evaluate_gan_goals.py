@@ -1,5 +1,7 @@
 """The goals section of ``evaluate_gan``: checked on the longest-trained full model when there is one."""
 
+import pytest
+
 from mien_training.evaluate_gan import AREA, LONGER, goal_lines
 
 
@@ -58,12 +60,16 @@ def test_goals_prefer_the_area_weighted_run_and_summarise_both_others():
     assert "- GAN (full) (`training/runs/gan/full`, step 900): Dec-Id 20.0%" in text
 
 
-def test_goals_prefer_the_pair_critic_run_when_present():
-    from mien_training.evaluate_gan import PAIR
-    res = {AREA: _row(dec_id=45.0, dec_exp=31.0, spec=5.2), PAIR: _row(dec_id=80.0, dec_exp=50.0, spec=5.0),
+@pytest.mark.parametrize("preferred,other", [("pair_id", "area_lap"), ("pair_id", "pair_id_exp"),
+                                             ("pair_id_exp", "area_lap")])
+def test_goals_prefer_the_shipped_pair_critic_run_when_present(preferred, other):
+    """GOAL_ORDER: the shipped identity pair critic run first, then the two-critic experiment, then area_lap."""
+    from mien_training.evaluate_gan import GAN_RUNS
+    name = dict(GAN_RUNS)
+    res = {name[other]: _row(dec_id=45.0, dec_exp=31.0, spec=5.2), name[preferred]: _row(dec_id=80.0, dec_exp=50.0, spec=5.0),
            "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
-    runs = {AREA: {"run": "training/runs/gan/area_lap", "step": 7500},
-            PAIR: {"run": "training/runs/gan/pair_id", "step": 7500}}
+    runs = {name[other]: {"run": f"training/runs/gan/{other}", "step": 7500},
+            name[preferred]: {"run": f"training/runs/gan/{preferred}", "step": 3722}}
     text = "\n".join(goal_lines(_report(res, runs)))
-    assert f"Checked on **{PAIR}** (`training/runs/gan/pair_id`, step 7500)" in text
-    assert f"- {AREA} (`training/runs/gan/area_lap`, step 7500): Dec-Id 45.0%" in text
+    assert f"Checked on **{name[preferred]}** (`training/runs/gan/{preferred}`, step 3722)" in text
+    assert f"- {name[other]} (`training/runs/gan/{other}`, step 7500): Dec-Id 45.0%" in text

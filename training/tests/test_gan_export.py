@@ -22,7 +22,7 @@ from mien_training.export.gan_bundle import (FACTORS, GanTemplate, compare_outpu
                                              parity_cases, round_generator_fp16, write_gan_bundle,
                                              write_parity_fixture)
 from mien_training.gan.checkpoint import GanMeta, save_checkpoint  # noqa: E402
-from mien_training.gan.config import GanConfig, GeneratorConfig  # noqa: E402
+from mien_training.gan.config import GanConfig, GeneratorConfig, LossConfig  # noqa: E402
 from mien_training.gan.generator import Generator  # noqa: E402
 
 torch.set_num_threads(1)
@@ -197,7 +197,9 @@ def test_export_run_from_a_checkpoint(tmp_path):
     card ("not yet evaluated" without gan.json, the metrics once it exists), fixture, report."""
     names, codes = stand_in_meta()
     gen = tiny_generator(seed=3)
-    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32)), step=12,
+    # a run that used both pair critics (gan/pair_critic.py): the card must say so
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32),
+                                    loss=LossConfig(lambda_pair=1.0, lambda_pair_expression=0.5)), step=12,
                    label_names={k: tuple(v) for k, v in names.items()},
                    fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
                    corpus_cache_key="corpus-test")
@@ -214,6 +216,8 @@ def test_export_run_from_a_checkpoint(tmp_path):
     # the run's own eval record of this step is used (and its weak identity accuracy named), the stale sanity not
     assert "| G(fixed label code) | 2.0% | 95.0% |" in card and "identity label in only 2%" in card
     assert "Emotion fields" not in card
+    assert "same-identity pair critic" in card and "weight lambda_pair 1.0 in the generator loss" in card
+    assert "same-expression pair critic" in card and "weight 0.5 in the generator loss" in card
     c = r["checks"]
     assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
     assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0

@@ -99,33 +99,40 @@ def _tiny_data(seed: int = 0) -> TrainData:
                        names={"identity": tuple(str(i) for i in range(6)),
                               "expression": tuple(f"e{i}" for i in range(7)),
                               "viseme": tuple(f"v{i}" for i in range(15))})
+    # corpus expression labels: 4 per identity, each identity at most once per label, one unlabelled
+    pair_label = np.where(np.arange(n) % 5 == 4, -1, np.arange(n) % 5)
     return TrainData(vertices=verts, labels=labels, reference=verts[:30].mean(0), triangles=tris,
-                     uv=harmonic_uv(pos, tris).uv, corpus_cache_key="synthetic")
+                     uv=harmonic_uv(pos, tris).uv, corpus_cache_key="synthetic", pair_expression_label=pair_label)
 
 
-def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0, pair: float = 0.0) -> GanConfig:
+def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0, pair: float = 0.0,
+                 pair_exp: float = 0.0) -> GanConfig:
     return GanConfig(generator=GeneratorConfig(hidden=32),
                      discriminator=DiscriminatorConfig(image_size=16, class_cutout_px=cutout),
-                     loss=LossConfig(lambda_pair=pair, pair_count=3),
+                     loss=LossConfig(lambda_pair=pair, pair_count=3, lambda_pair_expression=pair_exp),
                      optim=OptimConfig(batch_size=8, steps=steps, threads=1, log_every=1, eval_every=2,
                                        checkpoint_every_s=1e9), ablation=ablation)
 
 
-@pytest.mark.parametrize("ablation,cutout,pair", [("none", 0, 0.0), ("no_expression_classifier", 0, 0.0),
-                                                  ("none", 6, 0.0), ("none", 0, 1.0)])
-def test_one_training_step_updates_both_networks(ablation, cutout, pair):
+@pytest.mark.parametrize("ablation,cutout,pair,pair_exp", [
+    ("none", 0, 0.0, 0.0), ("no_expression_classifier", 0, 0.0, 0.0), ("none", 6, 0.0, 0.0),
+    ("none", 0, 1.0, 0.0), ("none", 0, 0.0, 1.0), ("none", 0, 1.0, 1.0)])
+def test_one_training_step_updates_both_networks(ablation, cutout, pair, pair_exp):
     torch.set_num_threads(1)
-    tr = Trainer(config=_tiny_config(ablation, cutout=cutout, pair=pair), data=_tiny_data())
+    tr = Trainer(config=_tiny_config(ablation, cutout=cutout, pair=pair, pair_exp=pair_exp), data=_tiny_data())
     assert (tr.P is not None) == (pair > 0)
+    assert set(tr.pair_critics) == {k for k, w in (("identity", pair), ("expression", pair_exp)) if w > 0}
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     d0 = [p.detach().clone() for p in tr.D.parameters()]
-    p0 = [p.detach().clone() for p in tr.P.parameters()] if tr.P is not None else []
+    p0 = {k: [p.detach().clone() for p in net.parameters()] for k, net in tr.pair_critics.items()}
     log = tr.train_step()
-    if tr.P is not None:
+    tags = {"identity": "pair", "expression": "pair_exp"}
+    for kind, net in tr.pair_critics.items():
         # every weight moves (the last bias cannot: E[P(fake)] - E[P(real)] does not depend on it)
-        assert all(not torch.equal(a, b) for a, b in zip(p0[:-1], list(tr.P.parameters())[:-1]))
-        assert {"pair_wasserstein", "pair_gp", "adv_pair"} <= set(log)
-        assert all(p.requires_grad for p in tr.P.parameters())   # unfrozen after the G step
+        assert all(not torch.equal(a, b) for a, b in zip(p0[kind][:-1], list(net.parameters())[:-1]))
+        t = tags[kind]
+        assert {f"{t}_wasserstein", f"{t}_gp", f"adv_{t}"} <= set(log)
+        assert all(p.requires_grad for p in net.parameters())   # unfrozen after the G step
     assert tr.step == 1
     assert all(np.isfinite(v) for v in log.values() if isinstance(v, float))
     assert any(not torch.equal(a, b) for a, b in zip(g0, tr.G.parameters()))
@@ -148,16 +155,18 @@ def test_pairs_share_exactly_one_factor_code():
     assert (masks["expression"] | masks["viseme"]).all() and not (masks["expression"] & masks["viseme"]).any()
 
 
-@pytest.mark.parametrize("pair", [0.0, 1.0])
-def test_resume_restores_the_exact_state(tmp_path, pair):
+@pytest.mark.parametrize("pair,pair_exp", [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)])
+def test_resume_restores_the_exact_state(tmp_path, pair, pair_exp):
     torch.set_num_threads(1)
     data = _tiny_data()
-    a = run(run_dir=tmp_path / "a", config=_tiny_config(steps=4, pair=pair), resume=False, data=data)
-    run(run_dir=tmp_path / "b", config=_tiny_config(steps=2, pair=pair), resume=False, data=data)
-    b = run(run_dir=tmp_path / "b", config=_tiny_config(steps=4, pair=pair), resume=True, data=data)
+    cfg = lambda steps: _tiny_config(steps=steps, pair=pair, pair_exp=pair_exp)  # noqa: E731
+    a = run(run_dir=tmp_path / "a", config=cfg(4), resume=False, data=data)
+    run(run_dir=tmp_path / "b", config=cfg(2), resume=False, data=data)
+    b = run(run_dir=tmp_path / "b", config=cfg(4), resume=True, data=data)
     assert a.step == b.step == 4
-    if pair > 0:
-        for x, y in zip(a.P.state_dict().values(), b.P.state_dict().values()):
+    assert set(a.pair_critics) == set(b.pair_critics)
+    for kind in a.pair_critics:
+        for x, y in zip(a.pair_critics[kind].state_dict().values(), b.pair_critics[kind].state_dict().values()):
             assert torch.equal(x, y)
     for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
         assert torch.equal(x, y)
@@ -203,6 +212,47 @@ def test_same_identity_pairs_are_two_different_samples_of_one_identity():
     img = torch.arange(4 * 3 * 2 * 2, dtype=torch.float32).reshape(4, 3, 2, 2)
     p = pair_input(img)
     assert p.shape == (2, 6, 2, 2) and torch.equal(p[1, :3], img[2]) and torch.equal(p[1, 3:], img[3])
+
+
+def test_same_label_pairs_skip_unlabelled_samples_and_single_labels():
+    from mien_training.gan.pair_critic import same_label_pairs
+    lab = np.array([-1, -1, 5, 5, 7, 2, 2, 2])           # -1 twice: unlabelled, never a pair; 7 alone
+    idx = same_label_pairs(label=lab, train_index=np.arange(8), pairs=300, generator=torch.Generator().manual_seed(1))
+    a, b = idx[0::2], idx[1::2]
+    assert (a != b).all() and (lab[a] == lab[b]).all() and (lab[idx] >= 0).all() and 4 not in idx
+    assert len({(int(x), int(y)) for x, y in zip(a, b)}) == 2 + 6
+    with pytest.raises(ValueError):
+        same_label_pairs(label=np.array([-1, -1, 3]), train_index=np.arange(3), pairs=1, generator=torch.Generator())
+
+
+def test_real_expression_pairs_are_two_identities_with_one_label():
+    tr = Trainer(config=_tiny_config(pair_exp=1.0), data=_tiny_data())
+    d = tr.data
+    x = tr.real_pairs(50, kind="expression")
+    # recover the drawn samples from their vertices (every tiny sample is distinct)
+    flat = d.vertices.reshape(len(d.vertices), -1)
+    idx = np.array([int(np.nonzero((flat == v.numpy().reshape(-1)).all(1))[0][0]) for v in x])
+    a, b = idx[0::2], idx[1::2]
+    assert np.isin(idx, tr.train_index).all()
+    assert (d.pair_expression_label[a] == d.pair_expression_label[b]).all() and (d.pair_expression_label[idx] >= 0).all()
+    ident = d.labels.identity
+    assert (ident[a] != ident[b]).all()
+
+
+def test_generated_expression_pairs_share_the_expression_and_viseme_codes_only():
+    tr = Trainer(config=_tiny_config(pair_exp=1.0), data=_tiny_data())
+    c = tr.pair_codes(5, kind="expression")
+    for f in ("expression", "viseme"):
+        assert torch.equal(c[f][0::2], c[f][1::2]) and not torch.equal(c[f][0], c[f][2])
+    for f in ("identity", "noise"):
+        assert (c[f][0::2] != c[f][1::2]).any(1).all()
+
+
+def test_expression_pair_critic_needs_the_corpus_expression_labels():
+    import dataclasses
+    data = dataclasses.replace(_tiny_data(), pair_expression_label=None)
+    with pytest.raises(ValueError, match="pair_expression_label"):
+        Trainer(config=_tiny_config(pair_exp=1.0), data=data)
 
 
 def test_generated_pairs_share_the_identity_code_only():

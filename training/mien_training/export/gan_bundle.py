@@ -855,6 +855,12 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            f" samples of one training identity; generated: a shared prior identity code, every other code"
            f" independent), {loss.get('pair_count', '?')} pairs per step, weight lambda_pair"
            f" {loss.get('lambda_pair')} in the generator loss."] if float(loss.get("lambda_pair", 0) or 0) > 0 else []),
+        *([f"- same-expression pair critic (ours, not in the thesis; same file): the same kind of critic on two"
+           f" faces sharing an expression (real: two training identities with one corpus expression label, i.e."
+           f" 25 tensor expressions, 53 single ARKit units and 14 visemes on the 80% non-mixture training samples;"
+           f" generated: shared prior expression and viseme codes, identity and noise independent),"
+           f" {loss.get('pair_count', '?')} pairs per step, weight {loss.get('lambda_pair_expression')} in the"
+           f" generator loss."] if float(loss.get("lambda_pair_expression", 0) or 0) > 0 else []),
         "",
         "All settings:",
         "",

@@ -88,8 +88,8 @@ class DiscriminatorConfig:
     # that the identity / expression branches cannot rest on a few local cues the generator can
     # satisfy while changing the rest (reports/gan_critic.md); 0 = off, as in the thesis
     class_cutout_px: int = 0
-    # ours: conv blocks of the same-identity pair critic (``gan/pair_critic.py``), used when
-    # ``LossConfig.lambda_pair`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
+    # ours: conv blocks of each pair critic (``gan/pair_critic.py``), used when
+    # ``LossConfig.lambda_pair`` / ``lambda_pair_expression`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
     # the branch size of Appendix A.1)
     pair_channels: tuple[int, ...] = (32, 64, 128, 128)
 
@@ -124,6 +124,9 @@ class LossConfig:
     # adversarial term in the generator loss (``gan/pair_critic.py``), and pairs per batch
     lambda_pair: float = 0.0
     pair_count: int = 16
+    # ours (0 = off): weight of the same-expression pair critic (real: two identities with one corpus
+    # expression label; generated: shared expression + viseme codes), ``pair_count`` pairs per batch
+    lambda_pair_expression: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,5 +1,6 @@
-"""Same-identity pair critic (ours, not in the thesis): an adversary on *pairs* of faces that share
-an identity, so that the non-identity codes cannot move identity.
+"""Pair critics (ours, not in the thesis): adversaries on *pairs* of faces that share an identity
+(so that the non-identity codes cannot move identity) or an expression (so that the identity code
+cannot move the expression).
 
 Why: the thesis' critic judges one face at a time. Its identity head (200-class cross entropy)
 and the feature loss (eqs. 5.10-5.11) left the expression / viseme codes free to shift the ICT
@@ -22,7 +23,24 @@ data, so it also keeps the generated pairs from collapsing to one expression.
   minimises E[P(fake)] - E[P(real)] + gp E[(|grad| - 1)^2]; the generator adds
   ``lambda_pair * (-E[P(fake)])`` to eq. 5.8.
 
-Off by default (``LossConfig.lambda_pair = 0``): the runs that reproduce the thesis do not use it.
+The same-expression pair critic is its mirror image, for the expression side of the decoupling:
+the identity pair critic left Dec-Exp at 46.6 % (chance 31.9 %) and the ground-truth expression
+spread ratio at 0.88 (``reports/gan_long.md``): the identity / noise codes still move the
+expression, and the one-face expression head (7 emotions on 8 % of the samples) was fooled
+(acc_fake 1.0) without pinning it.
+
+* Real pairs: two train samples of *different* identities with the same corpus expression label
+  (``corpus.expression_label``: 25 tensor expressions, 53 single ARKit units, 14 visemes; in the
+  corpus every identity carries a label at most once, so two samples of one label are two
+  identities). These labels cover the 5600 non-mixture train samples (80 %): more expression
+  supervision than the thesis' 7 % emotion frames and than the GAN's own classifier labels; the
+  multilinear model is trained on the same tensor structure.
+* Generated pairs: G(z_id1, z_exp, z_vis, z_n1), G(z_id2, z_exp, z_vis, z_n2), expression and
+  viseme codes shared (the evaluation's "expression factors"), identity and noise independent.
+* The same critic architecture and loss, its own weights (``lambda_pair_expression``).
+
+Both are off by default (``LossConfig.lambda_pair = lambda_pair_expression = 0``): the runs that
+reproduce the thesis do not use them.
 """
 
 from __future__ import annotations
@@ -31,7 +49,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["PairCritic", "pair_input", "same_identity_pairs"]
+__all__ = ["PairCritic", "pair_input", "same_identity_pairs", "same_label_pairs"]
 
 
 class PairCritic(nn.Module):
@@ -62,21 +80,30 @@ def pair_input(images: Tensor) -> Tensor:
 def same_identity_pairs(*, identity: np.ndarray, train_index: np.ndarray, pairs: int,
                         generator: torch.Generator) -> np.ndarray:
     """(2 ``pairs``,) corpus indices ordered in pairs (2k, 2k+1) of two different train samples with
-    the same ``identity`` label (identities with a single train sample are never drawn).
+    the same ``identity`` label (identities with a single train sample are never drawn)."""
+    return same_label_pairs(label=identity, train_index=train_index, pairs=pairs, generator=generator)
 
-    ``identity``: (N,) int labels over the corpus; ``train_index``: (M,) the samples to draw from.
+
+def same_label_pairs(*, label: np.ndarray, train_index: np.ndarray, pairs: int,
+                     generator: torch.Generator) -> np.ndarray:
+    """(2 ``pairs``,) corpus indices ordered in pairs (2k, 2k+1) of two different train samples with
+    the same ``label`` (labels < 0 = unlabelled and labels with a single train sample are never drawn).
+
+    ``label``: (N,) int labels over the corpus; ``train_index``: (M,) the samples to draw from. The
+    first sample is uniform over the eligible train samples, its partner uniform over the other
+    samples of its label.
     """
     train_index = np.asarray(train_index)
-    lab = np.asarray(identity)[train_index]
+    lab = np.asarray(label)[train_index]
     order = np.argsort(lab, kind="stable")
     sorted_lab = lab[order]
     starts = np.searchsorted(sorted_lab, sorted_lab, side="left")
     counts = np.searchsorted(sorted_lab, sorted_lab, side="right") - starts
-    eligible = np.nonzero(counts >= 2)[0]                  # positions in the sorted order
+    eligible = np.nonzero((counts >= 2) & (sorted_lab >= 0))[0]    # positions in the sorted order
     if eligible.size == 0:
-        raise ValueError("no identity has two train samples")
+        raise ValueError("no label has two train samples")
     first = eligible[torch.randint(0, eligible.size, (pairs,), generator=generator).numpy()]
-    # partner: uniform over the other (count - 1) samples of the same identity
+    # partner: uniform over the other (count - 1) samples of the same label
     offset = (torch.rand(pairs, generator=generator, dtype=torch.float64).numpy() * (counts[first] - 1)).astype(np.int64)
     offset = np.minimum(offset, counts[first] - 2)
     rank = first - starts[first]

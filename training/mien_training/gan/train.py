@@ -2,7 +2,7 @@
 
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
-        [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W]
+        [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -25,7 +25,10 @@ same sampler. Real batches: uniform over the train split. Instance noise sigma o
 critic input (real, fake, G step). With ``LossConfig.lambda_pair`` > 0 (ours) a same-identity pair
 critic P (``gan/pair_critic.py``) takes one WGAN-GP step after each critic step, on ``pair_count``
 real pairs (two samples of one identity) and as many generated pairs (shared prior z_id, everything
-else independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+else independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``. With
+``LossConfig.lambda_pair_expression`` > 0 (ours) a same-expression pair critic does the same on pairs of
+two identities with one corpus expression label (real) and pairs sharing the expression and viseme
+codes (generated). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -58,9 +61,15 @@ from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
-from .pair_critic import PairCritic, pair_input, same_identity_pairs
+from .pair_critic import PairCritic, pair_input, same_label_pairs
 
-__all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main"]
+__all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main", "PAIR_SHARED"]
+
+# pair critics (``gan/pair_critic.py``): the codes a generated pair shares, its log tag and its
+# checkpoint keys (the identity critic's keys predate the expression critic)
+PAIR_SHARED: dict[str, tuple[str, ...]] = {"identity": ("identity",), "expression": ("expression", "viseme")}
+PAIR_LOG_TAG = {"identity": "pair", "expression": "pair_exp"}
+PAIR_STATE_KEYS = {"identity": ("pair_critic", "opt_p"), "expression": ("pair_critic_expression", "opt_p_expression")}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,6 +82,9 @@ class TrainData:
     triangles: np.ndarray      # (T, 3) int64
     uv: np.ndarray             # (n_v, 2) float64, harmonic parameterisation
     corpus_cache_key: str
+    # (N,) int64 corpus expression labels (-1 = unlabelled mixture): the same-expression pair
+    # critic's real pairs (``gan/pair_critic.py``); None where the data has none
+    pair_expression_label: np.ndarray | None = None
 
 
 def mean_face(vertices: np.ndarray, index: np.ndarray, *, chunk: int = 500) -> np.ndarray:
@@ -100,7 +112,7 @@ def load_training_data(*, config: GanConfig) -> TrainData:
     ref = mean_face(corpus.vertices, labels.train_index)
     key = Path(str(corpus.cache_path)).name if getattr(corpus, "cache_path", None) else "unknown"
     return TrainData(vertices=corpus.vertices, labels=labels, reference=ref, triangles=tris, uv=uv,
-                     corpus_cache_key=key)
+                     corpus_cache_key=key, pair_expression_label=np.asarray(corpus.expression_label, np.int64))
 
 
 def effective_loss(config: GanConfig) -> LossConfig:
@@ -148,12 +160,22 @@ class Trainer:
         self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32)
                               for f in self.heads}
         self.train_index = np.asarray(data.labels.train_index)
-        self.P: PairCritic | None = None
-        self.opt_p: torch.optim.Optimizer | None = None
-        if self.loss_cfg.lambda_pair > 0:
-            dc = config.discriminator
-            self.P = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope)
-            self.opt_p = torch.optim.Adam(self.P.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+        # pair critics by kind, in a fixed order ("identity" first: an identity-only run draws its
+        # random numbers exactly as before the expression critic existed)
+        self.pair_critics: dict[str, PairCritic] = {}
+        self.pair_optims: dict[str, torch.optim.Optimizer] = {}
+        self.pair_weights: dict[str, float] = {}
+        dc = config.discriminator
+        for kind, weight in (("identity", self.loss_cfg.lambda_pair),
+                             ("expression", self.loss_cfg.lambda_pair_expression)):
+            if weight <= 0:
+                continue
+            if kind == "expression" and data.pair_expression_label is None:
+                raise ValueError("lambda_pair_expression > 0 needs TrainData.pair_expression_label")
+            net = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope)
+            self.pair_critics[kind] = net
+            self.pair_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+            self.pair_weights[kind] = float(weight)
         self.step = 0
         self.elapsed_s = 0.0
 
@@ -181,35 +203,45 @@ class Trainer:
                 pair_masks[f] = pm
         return codes, cls, pair_masks
 
-    def pair_codes(self, pairs: int) -> dict[str, torch.Tensor]:
-        """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing z_id, all else independent."""
+    @property
+    def P(self) -> PairCritic | None:
+        """The same-identity pair critic (None when ``lambda_pair`` is 0)."""
+        return self.pair_critics.get("identity")
+
+    def pair_codes(self, pairs: int, *, kind: str = "identity") -> dict[str, torch.Tensor]:
+        """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing the codes of ``kind``
+        (PAIR_SHARED: z_id, or z_exp and z_vis), all else independent."""
         codes = {f: torch.randn(2 * pairs, d, generator=self.gen) for f, d in self.G.factor_dims.items()}
-        codes["identity"] = codes["identity"][0::2].repeat_interleave(2, dim=0)
+        for f in PAIR_SHARED[kind]:
+            codes[f] = codes[f][0::2].repeat_interleave(2, dim=0)
         return codes
 
-    def real_pairs(self, pairs: int) -> torch.Tensor:
-        """(2 pairs, n_v, 3) real train samples in same-identity pairs (rows 2k, 2k+1)."""
-        idx = same_identity_pairs(identity=self.data.labels.identity, train_index=self.train_index,
-                                  pairs=pairs, generator=self.gen)
+    def real_pairs(self, pairs: int, *, kind: str = "identity") -> torch.Tensor:
+        """(2 pairs, n_v, 3) real train samples in pairs (rows 2k, 2k+1) of one identity, or of one
+        corpus expression label (and so two identities)."""
+        label = self.data.labels.identity if kind == "identity" else self.data.pair_expression_label
+        idx = same_label_pairs(label=label, train_index=self.train_index, pairs=pairs, generator=self.gen)
         return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
 
-    def pair_critic_step(self, *, sigma: float) -> dict[str, float]:
-        """One WGAN-GP update of the pair critic (see ``gan/pair_critic.py``)."""
+    def pair_critic_step(self, *, kind: str, sigma: float) -> dict[str, float]:
+        """One WGAN-GP update of the pair critic of ``kind`` (see ``gan/pair_critic.py``)."""
         lc = self.loss_cfg
         k = lc.pair_count
+        net, opt = self.pair_critics[kind], self.pair_optims[kind]
         with torch.no_grad():
-            x_fake = self.G(**self.pair_codes(k))
+            x_fake = self.G(**self.pair_codes(k, kind=kind))
         with self._autocast():
-            real = pair_input(self.D.image(self.real_pairs(k), noise=sigma, generator=self.gen))
+            real = pair_input(self.D.image(self.real_pairs(k, kind=kind), noise=sigma, generator=self.gen))
             fake = pair_input(self.D.image(x_fake, noise=sigma, generator=self.gen))
-            s = self.P(torch.cat([real, fake])).float()
+            s = net(torch.cat([real, fake])).float()
             w = critic_wasserstein(s[:k], s[k:])
-            gp = gradient_penalty(self.P, real, fake, generator=self.gen)
+            gp = gradient_penalty(net, real, fake, generator=self.gen)
         loss = w + lc.gp_weight * gp
-        self.opt_p.zero_grad(set_to_none=True)
+        opt.zero_grad(set_to_none=True)
         loss.backward()
-        self.opt_p.step()
-        return {"pair_wasserstein": float(-w.detach()), "pair_gp": float(gp.detach())}
+        opt.step()
+        tag = PAIR_LOG_TAG[kind]
+        return {f"{tag}_wasserstein": float(-w.detach()), f"{tag}_gp": float(gp.detach())}
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
@@ -260,8 +292,8 @@ class Trainer:
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
             self.opt_d.step()
-            if self.P is not None:
-                log.update(self.pair_critic_step(sigma=sigma))
+            for kind in self.pair_critics:
+                log.update(self.pair_critic_step(kind=kind, sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
@@ -270,7 +302,7 @@ class Trainer:
                 log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
         # generator
         codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
-        frozen = list(self.D.parameters()) + (list(self.P.parameters()) if self.P is not None else [])
+        frozen = list(self.D.parameters()) + [p for net in self.pair_critics.values() for p in net.parameters()]
         for p in frozen:
             p.requires_grad_(False)
         d = self.G.displacements(**codes)
@@ -285,12 +317,12 @@ class Trainer:
         loss_g = lc.lambda_1 * adv + lc.lambda_2 * cl + lc.lambda_4 * lap
         if lc.lambda_3 > 0 and feat:
             loss_g = loss_g + lc.lambda_3 * sum(feat.values())
-        if self.P is not None:
+        for kind, net in self.pair_critics.items():
             with self._autocast():
-                pimg = self.D.image(self.G(**self.pair_codes(lc.pair_count)), noise=sigma, generator=self.gen)
-                adv_pair = generator_adversarial(self.P(pair_input(pimg)).float())
-            loss_g = loss_g + lc.lambda_pair * adv_pair
-            log["adv_pair"] = float(adv_pair.detach())
+                pimg = self.D.image(self.G(**self.pair_codes(lc.pair_count, kind=kind)), noise=sigma, generator=self.gen)
+                adv_pair = generator_adversarial(net(pair_input(pimg)).float())
+            loss_g = loss_g + self.pair_weights[kind] * adv_pair
+            log[f"adv_{PAIR_LOG_TAG[kind]}"] = float(adv_pair.detach())
         self.opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         self.opt_g.step()
@@ -349,8 +381,9 @@ class Trainer:
     def save(self, path: Path | str) -> Path:
         state = {"opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
                  "rng": self.gen.get_state(), "step": self.step, "elapsed_s": self.elapsed_s}
-        if self.P is not None:
-            state.update(pair_critic=self.P.state_dict(), opt_p=self.opt_p.state_dict())
+        for kind, net in self.pair_critics.items():
+            key, okey = PAIR_STATE_KEYS[kind]
+            state.update({key: net.state_dict(), okey: self.pair_optims[kind].state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
     def load(self, path: Path | str) -> None:
@@ -360,11 +393,12 @@ class Trainer:
         st = payload["state"]
         self.opt_g.load_state_dict(st["opt_g"])
         self.opt_d.load_state_dict(st["opt_d"])
-        if self.P is not None:
-            if "pair_critic" not in st:
-                raise ValueError(f"{path} has no pair critic state but the config asks for one (lambda_pair > 0)")
-            self.P.load_state_dict(st["pair_critic"])
-            self.opt_p.load_state_dict(st["opt_p"])
+        for kind, net in self.pair_critics.items():
+            key, okey = PAIR_STATE_KEYS[kind]
+            if key not in st:
+                raise ValueError(f"{path} has no {kind} pair critic state but the config asks for one")
+            net.load_state_dict(st[key])
+            self.pair_optims[kind].load_state_dict(st[okey])
         self.gen.set_state(st["rng"])
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
@@ -462,6 +496,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="side (px) of the square cut out of real images for the critic's class heads (0 = off)")
     ap.add_argument("--lambda-pair", type=float, default=None,
                     help="weight of the same-identity pair critic (gan/pair_critic.py; default: config, 0 = off)")
+    ap.add_argument("--lambda-pair-expression", type=float, default=None,
+                    help="weight of the same-expression pair critic (gan/pair_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -477,6 +513,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_3=a.lambda_3))
     if a.lambda_pair is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=a.lambda_pair))
+    if a.lambda_pair_expression is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair_expression=a.lambda_pair_expression))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
