@@ -225,6 +225,42 @@ class GanFaceModel(PriorFaceModel):
         return out if vertices is None else out[:, vertices]
 
 
+
+class OnnxGanFaceModel(PriorFaceModel):
+    """A GAN as shipped: the bundle's ``decoder.onnx`` run by ONNX Runtime (CPU), priors from its
+    manifest. For a shipped model whose training run is not at hand (what the app evaluates)."""
+
+    expression_factors = ("expression", "viseme")
+
+    def __init__(self, *, name: str, session, factors: list[dict], presets: list[dict] | None = None) -> None:
+        super().__init__(name=name, prior_mean={f["name"]: np.asarray(f["prior"]["mean"], np.float64) for f in factors},
+                         prior_std={f["name"]: np.asarray(f["prior"]["std"], np.float64) for f in factors})
+        self.session = session
+        self.presets = list(presets or [])      # the manifest's named codes ({"name", "factor", "code", ...})
+        self.inputs = [i.name for i in session.get_inputs()]
+        missing = set(self.inputs) - set(self.factor_dims)
+        if missing:
+            raise ValueError(f"decoder inputs {sorted(missing)} are not factors of the manifest")
+        if "viseme" not in self.factor_dims:
+            self.expression_factors = ("expression",)
+
+    def decode(self, codes, *, vertices=None):
+        out = self.session.run(None, {k: codes[k].detach().float().numpy() for k in self.inputs})[0]
+        x = torch.from_numpy(np.asarray(out, np.float32))
+        return x if vertices is None else x[:, vertices]
+
+
+def load_gan_bundle(bundle: Path = REPO_ROOT / "assets" / "models" / "ict-gan", *, name: str = "GAN (bundle)",
+                    threads: int = 1) -> OnnxGanFaceModel:
+    """The GAN of a mien bundle (``kind: gan``): its decoder graph through ONNX Runtime."""
+    from ..export.gan_bundle import ort_session
+
+    man = json.loads((bundle / "manifest.json").read_text())
+    if man.get("kind") != "gan":
+        raise ValueError(f"{bundle}: kind {man.get('kind')!r} is not gan")
+    session = ort_session(bundle / man["graphs"]["decoder"]["file"], threads=threads)
+    return OnnxGanFaceModel(name=name, session=session, factors=man["factors"], presets=man.get("presets", []))
+
 @torch.no_grad()
 def decode_numpy(model: FaceModel, codes: dict[str, torch.Tensor], *, vertex_count: int | None = None,
                  batch: int = 256) -> np.ndarray:
