@@ -45,9 +45,8 @@ import torch
 from .decoupling_ground_truth import IctReadout
 from .face_models import FaceModel, decode_numpy, sample_with_shared
 
-__all__ = ["CodeLeakageConfig", "QUANTITIES", "readout_parts", "model_code_leakage", "data_code_leakage",
-           "variance_share",
-           "ShareEstimate", "part_rms"]
+__all__ = ["CodeLeakageConfig", "ShareEstimate", "QUANTITIES", "variance_share", "readout_parts",
+           "model_code_leakage", "data_code_leakage", "part_rms"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,14 +90,15 @@ def readout_parts(readout: IctReadout, faces: np.ndarray) -> dict[str, np.ndarra
             "residual_mm": x - pid - pexp}
 
 
-def _as_dict(est: dict[str, ShareEstimate]) -> dict[str, tuple[float, float]]:
-    return {q: (e.share, e.standard_error) for q, e in est.items()}
-
-
-def _split(shares: dict[str, dict[str, tuple[float, float]]]) -> dict:
+def _split(est: dict[str, dict[str, ShareEstimate]]) -> dict:
     """{"shares": {f: {q: share}}, "standard_errors": {f: {q: se}}} (JSON-friendly)."""
-    return {"shares": {f: {q: v[0] for q, v in d.items()} for f, d in shares.items()},
-            "standard_errors": {f: {q: v[1] for q, v in d.items()} for f, d in shares.items()}}
+    return {"shares": {f: {q: e.share for q, e in d.items()} for f, d in est.items()},
+            "standard_errors": {f: {q: e.standard_error for q, e in d.items()} for f, d in est.items()}}
+
+
+def _rms(a: np.ndarray, *, region: int) -> float:
+    """Rms per vertex (mm) of (B, 3 region) coordinates."""
+    return float(np.sqrt((a ** 2).sum(axis=1).mean() / region))
 
 
 def _rms_mm(parts: dict[str, np.ndarray], *, region: int) -> dict[str, float]:
@@ -112,13 +112,13 @@ def model_code_leakage(model: FaceModel, readout: IctReadout, *, config: CodeLea
     n, m = config.anchors, config.partners
     ref = readout_parts(readout, decode_numpy(model, model.sample_codes(n * m, generator=g),
                                               vertex_count=readout.region))
-    shares: dict[str, dict[str, float]] = {}
+    shares: dict[str, dict[str, ShareEstimate]] = {}
     for f in model.factor_dims:
         anchors = model.sample_codes(n, generator=g)
         keep = tuple(k for k in model.factor_dims if k != f)
         codes = sample_with_shared(model, anchors, repeats=m, shared=keep, generator=g)
         w = readout_parts(readout, decode_numpy(model, codes, vertex_count=readout.region))
-        shares[f] = _as_dict({q: variance_share(w[q].reshape(n, m, -1), ref[q]) for q in QUANTITIES})
+        shares[f] = {q: variance_share(w[q].reshape(n, m, -1), ref[q]) for q in QUANTITIES}
     return {**_split(shares), "rms_mm": _rms_mm(ref, region=readout.region), "anchors": n, "partners": m}
 
 
@@ -127,10 +127,10 @@ def part_rms(readout: IctReadout, faces: np.ndarray) -> dict[str, float]:
     (``expression_mm``, how far from the ICT neutral) and about their mean (``expression_mm_spread``),
     and of the off-span residual (``residual_mm``). For faces that should be neutral (a "neutral"
     preset on many identities, the corpus' neutral faces)."""
-    p = readout_parts(readout, faces)
-    rms = lambda a: float(np.sqrt((a ** 2).sum(axis=1).mean() / readout.region))  # noqa: E731
-    return {"expression_mm": rms(p["expression_mm"]), "expression_mm_spread": rms(p["expression_mm"] - p["expression_mm"].mean(0)),
-            "residual_mm": rms(p["residual_mm"]), "faces": int(len(faces))}
+    p, r = readout_parts(readout, faces), readout.region
+    return {"expression_mm": _rms(p["expression_mm"], region=r),
+            "expression_mm_spread": _rms(p["expression_mm"] - p["expression_mm"].mean(0), region=r),
+            "residual_mm": _rms(p["residual_mm"], region=r), "faces": int(len(faces))}
 
 
 def data_code_leakage(vertices: np.ndarray, *, tensor_shape: tuple[int, int], readout: IctReadout) -> dict:
@@ -140,6 +140,6 @@ def data_code_leakage(vertices: np.ndarray, *, tensor_shape: tuple[int, int], re
     flat = {q: np.concatenate([c[q] for c in chunks]) for q in QUANTITIES}
     grid = {q: flat[q].reshape(ni, ne, -1) for q in QUANTITIES}
     # identity row: across identities at a fixed expression (groups = expressions)
-    shares = {"identity": _as_dict({q: variance_share(np.swapaxes(grid[q], 0, 1), flat[q]) for q in QUANTITIES}),
-              "expression": _as_dict({q: variance_share(grid[q], flat[q]) for q in QUANTITIES})}
+    shares = {"identity": {q: variance_share(np.swapaxes(grid[q], 0, 1), flat[q]) for q in QUANTITIES},
+              "expression": {q: variance_share(grid[q], flat[q]) for q in QUANTITIES}}
     return {**_split(shares), "rms_mm": _rms_mm(flat, region=readout.region), "tensor_shape": [int(ni), int(ne)]}
