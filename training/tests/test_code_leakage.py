@@ -105,7 +105,7 @@ GAN_BUNDLE = REPO_ROOT / "assets" / "models" / "ict-gan"
 
 
 @pytest.mark.skipif(not (GAN_BUNDLE / "decoder.onnx").is_file(), reason="ict-gan bundle not present")
-def test_shipped_gan_bundle_decodes_through_onnx_runtime():
+def test_shipped_gan_bundle_decodes_through_onnx_runtime(tmp_path):
     pytest.importorskip("onnxruntime")
     m = load_gan_bundle(GAN_BUNDLE)
     assert set(m.factor_dims) == {"identity", "expression", "viseme", "noise"}
@@ -118,3 +118,6 @@ def test_shipped_gan_bundle_decodes_through_onnx_runtime():
     assert {"neutral", "viseme_sil"} <= {p["name"] for p in m.presets}
     with pytest.raises(ValueError, match="not gan"):
         load_gan_bundle(REPO_ROOT / "assets" / "models" / "ict-mae")
+    (tmp_path / "manifest.json").write_text('{"kind": "gan", "graphs": {}}')
+    with pytest.raises(ValueError, match="no decoder graph"):
+        load_gan_bundle(tmp_path)

@@ -120,7 +120,6 @@ def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0, pair: 
 def test_one_training_step_updates_both_networks(ablation, cutout, pair, pair_exp):
     torch.set_num_threads(1)
     tr = Trainer(config=_tiny_config(ablation, cutout=cutout, pair=pair, pair_exp=pair_exp), data=_tiny_data())
-    assert (tr.P is not None) == (pair > 0)
     assert set(tr.pair_critics) == {k for k, w in (("identity", pair), ("expression", pair_exp)) if w > 0}
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     d0 = [p.detach().clone() for p in tr.D.parameters()]

@@ -225,7 +225,6 @@ class GanFaceModel(PriorFaceModel):
         return out if vertices is None else out[:, vertices]
 
 
-
 class OnnxGanFaceModel(PriorFaceModel):
     """A GAN as shipped: the bundle's ``decoder.onnx`` run by ONNX Runtime (CPU), priors from its
     manifest. For a shipped model whose training run is not at hand (what the app evaluates)."""
@@ -258,8 +257,13 @@ def load_gan_bundle(bundle: Path = REPO_ROOT / "assets" / "models" / "ict-gan", 
     man = json.loads((bundle / "manifest.json").read_text())
     if man.get("kind") != "gan":
         raise ValueError(f"{bundle}: kind {man.get('kind')!r} is not gan")
-    session = ort_session(bundle / man["graphs"]["decoder"]["file"], threads=threads)
-    return OnnxGanFaceModel(name=name, session=session, factors=man["factors"], presets=man.get("presets", []))
+    try:
+        decoder, factors = bundle / man["graphs"]["decoder"]["file"], man["factors"]
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{bundle}/manifest.json: no decoder graph or factors ({e!r})") from e
+    session = ort_session(decoder, threads=threads)
+    return OnnxGanFaceModel(name=name, session=session, factors=factors, presets=man.get("presets", []))
+
 
 @torch.no_grad()
 def decode_numpy(model: FaceModel, codes: dict[str, torch.Tensor], *, vertex_count: int | None = None,

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..report_files import TRAINING_ROOT, shown_path, write_markdown_and_json
+from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
 
 __all__ = ["leakage", "render", "main"]
 
@@ -137,11 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     d = leakage(gan_bundle=a.gan_bundle, checkpoints=a.checkpoint)
-    cmd = "python -m mien_training.gan.code_leakage_report" + "".join(f" --checkpoint {c}" for c in a.checkpoint)
+    cmd = cli_command("mien_training.gan.code_leakage_report", runs=a.checkpoint, out=a.out,
+                      default_out=ap.get_default("out"), flag="--checkpoint").rstrip()
     if a.gan_bundle != ap.get_default("gan_bundle"):
         cmd += f" --gan-bundle {a.gan_bundle}"
-    if a.out != ap.get_default("out"):
-        cmd += f" --out {a.out}"
     write_markdown_and_json(a.out, markdown=render(d, command=cmd), data={"command": cmd, **d})
     print(f"wrote {a.out}")
     return 0

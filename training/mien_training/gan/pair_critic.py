@@ -25,9 +25,9 @@ data, so it also keeps the generated pairs from collapsing to one expression.
 
 The same-expression pair critic is its mirror image, for the expression side of the decoupling:
 the identity pair critic left Dec-Exp at 46.6 % (chance 31.9 %) and the ground-truth expression
-spread ratio at 0.88 (``reports/gan_long.md``): the identity / noise codes still move the
-expression, and the one-face expression head (7 emotions on 8 % of the samples) was fooled
-(acc_fake 1.0) without pinning it.
+spread ratio at 0.88 (``reports/gan_long.md``): the identity code still moves the expression
+(67.9 % of the expression part's variance, the noise code 0.6 %; ``reports/gan_leakage.md``), and the
+one-face expression head (7 emotions on 8 % of the samples) does not pin it.
 
 * Real pairs: two train samples of *different* identities with the same corpus expression label
   (``corpus.expression_label``: 25 tensor expressions, 53 single ARKit units, 14 visemes; in the

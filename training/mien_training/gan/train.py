@@ -203,11 +203,6 @@ class Trainer:
                 pair_masks[f] = pm
         return codes, cls, pair_masks
 
-    @property
-    def P(self) -> PairCritic | None:
-        """The same-identity pair critic (None when ``lambda_pair`` is 0)."""
-        return self.pair_critics.get("identity")
-
     def pair_codes(self, pairs: int, *, kind: str = "identity") -> dict[str, torch.Tensor]:
         """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing the codes of ``kind``
         (PAIR_SHARED: z_id, or z_exp and z_vis), all else independent."""
