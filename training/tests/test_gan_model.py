@@ -106,12 +106,21 @@ def _tiny_data(seed: int = 0) -> TrainData:
 
 
 def _tiny_config(ablation: str = "none", steps: int = 3, cutout: int = 0, pair: float = 0.0,
-                 pair_exp: float = 0.0) -> GanConfig:
+                 pair_exp: float = 0.0, neutral: float = 0.0) -> GanConfig:
     return GanConfig(generator=GeneratorConfig(hidden=32),
                      discriminator=DiscriminatorConfig(image_size=16, class_cutout_px=cutout),
-                     loss=LossConfig(lambda_pair=pair, pair_count=3, lambda_pair_expression=pair_exp),
+                     loss=LossConfig(lambda_pair=pair, pair_count=3, lambda_pair_expression=pair_exp,
+                                     lambda_neutral=neutral, neutral_count=4),
                      optim=OptimConfig(batch_size=8, steps=steps, threads=1, log_every=1, eval_every=2,
                                        checkpoint_every_s=1e9), ablation=ablation)
+
+
+def _neutral_data() -> TrainData:
+    """``_tiny_data`` with class 0 named as the corpus names it: expression ``neutral``, viseme ``sil``."""
+    d = _tiny_data()
+    names = dict(d.labels.names, expression=("neutral",) + d.labels.names["expression"][1:],
+                 viseme=("sil",) + d.labels.names["viseme"][1:])
+    return dataclasses.replace(d, labels=dataclasses.replace(d.labels, names=names))
 
 
 @pytest.mark.parametrize("ablation,cutout,pair,pair_exp", [
@@ -261,3 +270,59 @@ def test_generated_pairs_share_the_identity_code_only():
     assert not torch.equal(c["identity"][0], c["identity"][2])
     for f in ("expression", "viseme", "noise"):
         assert (c[f][0::2] != c[f][1::2]).any(1).all()
+
+
+# ---------------------------------------------------------------- neutral anchor critic
+def test_neutral_train_index_is_the_train_samples_labelled_neutral_or_sil():
+    from mien_training.gan.neutral_critic import neutral_train_index
+    d = _neutral_data()
+    # expression 0 on samples 0 and 35 (35 is val), viseme 0 on 0, 15 and 30 (30 is val)
+    assert neutral_train_index(d.labels).tolist() == [0, 15]
+    with pytest.raises(ValueError, match="labelled neutral"):
+        neutral_train_index(_tiny_data().labels)         # no class is called neutral / sil
+
+
+def test_generated_neutral_faces_carry_the_neutral_and_sil_label_codes_only():
+    tr = Trainer(config=_tiny_config(neutral=1.0), data=_neutral_data())
+    c = tr.neutral_face_codes(5)
+    assert torch.equal(c["expression"], tr.fixed_codes["expression"][0].expand(5, -1))
+    assert torch.equal(c["viseme"], tr.fixed_codes["viseme"][0].expand(5, -1))
+    for f in ("identity", "noise"):                      # from the prior, one per face
+        assert not torch.equal(c[f][0], c[f][1])
+    real = tr.real_neutral_faces(20)
+    d = tr.data
+    # every real face is one of the two labelled neutral train faces
+    dist = torch.cdist(real.reshape(20, -1), torch.from_numpy(d.vertices[[0, 15]]).reshape(2, -1))
+    assert torch.all(dist.min(1).values == 0)
+
+
+def test_a_training_step_moves_the_neutral_critic():
+    torch.set_num_threads(1)
+    tr = Trainer(config=_tiny_config(neutral=1.0), data=_neutral_data())
+    assert tr.neutral_critic is not None and not tr.pair_critics
+    p0 = [p.detach().clone() for p in tr.neutral_critic.parameters()]
+    g0 = [p.detach().clone() for p in tr.G.parameters()]
+    log = tr.train_step()
+    # every weight moves but the last bias (E[N(fake)] - E[N(real)] does not depend on it)
+    assert all(not torch.equal(a, b) for a, b in zip(p0[:-1], list(tr.neutral_critic.parameters())[:-1]))
+    assert {"neutral_wasserstein", "neutral_gp", "adv_neutral"} <= set(log)
+    assert all(np.isfinite(log[k]) for k in ("neutral_wasserstein", "neutral_gp", "adv_neutral"))
+    assert all(p.requires_grad for p in tr.neutral_critic.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(g0, tr.G.parameters()))
+
+
+def test_resume_restores_the_neutral_critic(tmp_path):
+    torch.set_num_threads(1)
+    data = _neutral_data()
+    cfg = lambda steps, neutral=1.0: _tiny_config(steps=steps, pair=1.0, neutral=neutral)  # noqa: E731
+    a = run(run_dir=tmp_path / "a", config=cfg(4), resume=False, data=data)
+    run(run_dir=tmp_path / "b", config=cfg(2), resume=False, data=data)
+    b = run(run_dir=tmp_path / "b", config=cfg(4), resume=True, data=data)
+    for x, y in zip(a.neutral_critic.state_dict().values(), b.neutral_critic.state_dict().values()):
+        assert torch.equal(x, y)
+    for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
+        assert torch.equal(x, y)
+    # a checkpoint without the critic cannot resume a run that asks for it
+    run(run_dir=tmp_path / "c", config=cfg(1, neutral=0.0), resume=False, data=data)
+    with pytest.raises(ValueError, match="no neutral critic state"):
+        Trainer(config=cfg(2), data=data).load(tmp_path / "c")

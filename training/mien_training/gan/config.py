@@ -127,6 +127,11 @@ class LossConfig:
     # ours (0 = off): weight of the same-expression pair critic (real: two identities with one corpus
     # expression label; generated: shared expression + viseme codes), ``pair_count`` pairs per batch
     lambda_pair_expression: float = 0.0
+    # ours (0 = off): weight of the neutral anchor critic (``gan/neutral_critic.py``; real: the labelled
+    # neutral train faces, generated: the neutral + silence label codes on prior identity / noise codes),
+    # ``neutral_count`` faces of each per critic step
+    lambda_neutral: float = 0.0
+    neutral_count: int = 16
 
 
 @dataclass(frozen=True, kw_only=True)

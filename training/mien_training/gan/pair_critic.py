@@ -53,15 +53,16 @@ __all__ = ["PairCritic", "pair_input", "same_identity_pairs", "same_label_pairs"
 
 
 class PairCritic(nn.Module):
-    """(P, 2 c, n, n) pair image -> (P, 1) score; see the module docstring."""
+    """(P, ``images`` c, n, n) stacked images -> (P, 1) score; see the module docstring (``images`` = 2:
+    a pair; 1: the single-face neutral anchor critic of ``gan/neutral_critic.py``)."""
 
     def __init__(self, *, image_size: int, channels: tuple[int, ...], image_channels: int = 3,
-                 leaky_slope: float = 0.2) -> None:
+                 leaky_slope: float = 0.2, images: int = 2) -> None:
         super().__init__()
         side = image_size // 2 ** len(channels)
         if side < 1:
             raise ValueError(f"{len(channels)} stride-2 blocks do not fit a {image_size}-px image")
-        ch = (2 * image_channels,) + tuple(channels)
+        ch = (images * image_channels,) + tuple(channels)
         blocks = [nn.Sequential(nn.Conv2d(a, b, kernel_size=3, stride=2, padding=1), nn.LeakyReLU(leaky_slope))
                   for a, b in zip(ch[:-1], ch[1:])]
         self.net = nn.Sequential(*blocks, nn.Flatten(), nn.Linear(ch[-1] * side * side, 1))

@@ -3,6 +3,7 @@
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
+        [--lambda-neutral W]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -28,7 +29,10 @@ real pairs (two samples of one identity) and as many generated pairs (shared pri
 else independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``. With
 ``LossConfig.lambda_pair_expression`` > 0 (ours) a same-expression pair critic does the same on pairs of
 two identities with one corpus expression label (real) and pairs sharing the expression and viseme
-codes (generated). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+codes (generated). With ``LossConfig.lambda_neutral`` > 0 (ours) a neutral anchor critic
+(``gan/neutral_critic.py``) takes one WGAN-GP step after each critic step on ``neutral_count`` labelled
+neutral train faces and as many G(z_id, T^exp[neutral], T^vis[sil], z_noise), and the generator adds
+``lambda_neutral * (-E[N(fake)])``. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -61,6 +65,7 @@ from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
+from .neutral_critic import neutral_codes, neutral_train_index
 from .pair_critic import PairCritic, pair_input, same_label_pairs
 
 __all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main", "PAIR_SHARED"]
@@ -70,6 +75,7 @@ __all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main
 PAIR_SHARED: dict[str, tuple[str, ...]] = {"identity": ("identity",), "expression": ("expression", "viseme")}
 PAIR_LOG_TAG = {"identity": "pair", "expression": "pair_exp"}
 PAIR_STATE_KEYS = {"identity": ("pair_critic", "opt_p"), "expression": ("pair_critic_expression", "opt_p_expression")}
+NEUTRAL_STATE_KEYS = ("neutral_critic", "opt_neutral")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -176,6 +182,14 @@ class Trainer:
             self.pair_critics[kind] = net
             self.pair_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
             self.pair_weights[kind] = float(weight)
+        # neutral anchor critic (``gan/neutral_critic.py``)
+        self.neutral_critic: PairCritic | None = None
+        self.opt_neutral: torch.optim.Optimizer | None = None
+        if self.loss_cfg.lambda_neutral > 0:
+            self.neutral_index = neutral_train_index(data.labels)
+            self.neutral_critic = PairCritic(image_size=dc.image_size, channels=dc.pair_channels,
+                                             leaky_slope=dc.leaky_slope, images=1)
+            self.opt_neutral = torch.optim.Adam(self.neutral_critic.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         self.step = 0
         self.elapsed_s = 0.0
 
@@ -220,22 +234,48 @@ class Trainer:
 
     def pair_critic_step(self, *, kind: str, sigma: float) -> dict[str, float]:
         """One WGAN-GP update of the pair critic of ``kind`` (see ``gan/pair_critic.py``)."""
-        lc = self.loss_cfg
-        k = lc.pair_count
-        net, opt = self.pair_critics[kind], self.pair_optims[kind]
+        k = self.loss_cfg.pair_count
         with torch.no_grad():
             x_fake = self.G(**self.pair_codes(k, kind=kind))
         with self._autocast():
             real = pair_input(self.D.image(self.real_pairs(k, kind=kind), noise=sigma, generator=self.gen))
             fake = pair_input(self.D.image(x_fake, noise=sigma, generator=self.gen))
+        return self._side_critic_update(self.pair_critics[kind], self.pair_optims[kind], real=real, fake=fake,
+                                        tag=PAIR_LOG_TAG[kind])
+
+    def neutral_face_codes(self, count: int) -> dict[str, torch.Tensor]:
+        """Codes of ``count`` generated neutral faces (``gan/neutral_critic.neutral_codes``)."""
+        return neutral_codes(fixed_codes=self.fixed_codes, factor_dims=self.G.factor_dims,
+                             label_names=self.data.labels.names, count=count, generator=self.gen)
+
+    def real_neutral_faces(self, count: int) -> torch.Tensor:
+        """(count, n_v, 3) labelled neutral train faces, uniform with replacement."""
+        pos = torch.randint(0, self.neutral_index.size, (count,), generator=self.gen).numpy()
+        idx = np.sort(self.neutral_index[pos])
+        return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
+
+    def neutral_critic_step(self, *, sigma: float) -> dict[str, float]:
+        """One WGAN-GP update of the neutral anchor critic (see ``gan/neutral_critic.py``)."""
+        k = self.loss_cfg.neutral_count
+        with torch.no_grad():
+            x_fake = self.G(**self.neutral_face_codes(k))
+        with self._autocast():
+            real = self.D.image(self.real_neutral_faces(k), noise=sigma, generator=self.gen)
+            fake = self.D.image(x_fake, noise=sigma, generator=self.gen)
+        return self._side_critic_update(self.neutral_critic, self.opt_neutral, real=real, fake=fake, tag="neutral")
+
+    def _side_critic_update(self, net: torch.nn.Module, opt: torch.optim.Optimizer, *, real: torch.Tensor,
+                            fake: torch.Tensor, tag: str) -> dict[str, float]:
+        """WGAN-GP step of a pair or neutral critic on equally many real and fake inputs."""
+        k = real.shape[0]
+        with self._autocast():
             s = net(torch.cat([real, fake])).float()
             w = critic_wasserstein(s[:k], s[k:])
             gp = gradient_penalty(net, real, fake, generator=self.gen)
-        loss = w + lc.gp_weight * gp
+        loss = w + self.loss_cfg.gp_weight * gp
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        tag = PAIR_LOG_TAG[kind]
         return {f"{tag}_wasserstein": float(-w.detach()), f"{tag}_gp": float(gp.detach())}
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -289,6 +329,8 @@ class Trainer:
             self.opt_d.step()
             for kind in self.pair_critics:
                 log.update(self.pair_critic_step(kind=kind, sigma=sigma))
+            if self.neutral_critic is not None:
+                log.update(self.neutral_critic_step(sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
@@ -297,7 +339,8 @@ class Trainer:
                 log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
         # generator
         codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
-        frozen = list(self.D.parameters()) + [p for net in self.pair_critics.values() for p in net.parameters()]
+        side = list(self.pair_critics.values()) + ([self.neutral_critic] if self.neutral_critic is not None else [])
+        frozen = list(self.D.parameters()) + [p for net in side for p in net.parameters()]
         for p in frozen:
             p.requires_grad_(False)
         d = self.G.displacements(**codes)
@@ -318,6 +361,12 @@ class Trainer:
                 adv_pair = generator_adversarial(net(pair_input(pimg)).float())
             loss_g = loss_g + self.pair_weights[kind] * adv_pair
             log[f"adv_{PAIR_LOG_TAG[kind]}"] = float(adv_pair.detach())
+        if self.neutral_critic is not None:
+            with self._autocast():
+                nimg = self.D.image(self.G(**self.neutral_face_codes(lc.neutral_count)), noise=sigma, generator=self.gen)
+                adv_neutral = generator_adversarial(self.neutral_critic(nimg).float())
+            loss_g = loss_g + lc.lambda_neutral * adv_neutral
+            log["adv_neutral"] = float(adv_neutral.detach())
         self.opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         self.opt_g.step()
@@ -379,6 +428,9 @@ class Trainer:
         for kind, net in self.pair_critics.items():
             key, okey = PAIR_STATE_KEYS[kind]
             state.update({key: net.state_dict(), okey: self.pair_optims[kind].state_dict()})
+        if self.neutral_critic is not None:
+            key, okey = NEUTRAL_STATE_KEYS
+            state.update({key: self.neutral_critic.state_dict(), okey: self.opt_neutral.state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
     def load(self, path: Path | str) -> None:
@@ -394,6 +446,12 @@ class Trainer:
                 raise ValueError(f"{path} has no {kind} pair critic state but the config asks for one")
             net.load_state_dict(st[key])
             self.pair_optims[kind].load_state_dict(st[okey])
+        if self.neutral_critic is not None:
+            key, okey = NEUTRAL_STATE_KEYS
+            if key not in st:
+                raise ValueError(f"{path} has no neutral critic state but the config asks for one")
+            self.neutral_critic.load_state_dict(st[key])
+            self.opt_neutral.load_state_dict(st[okey])
         self.gen.set_state(st["rng"])
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
@@ -493,6 +551,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="weight of the same-identity pair critic (gan/pair_critic.py; default: config, 0 = off)")
     ap.add_argument("--lambda-pair-expression", type=float, default=None,
                     help="weight of the same-expression pair critic (gan/pair_critic.py; default: config, 0 = off)")
+    ap.add_argument("--lambda-neutral", type=float, default=None,
+                    help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -510,6 +570,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=a.lambda_pair))
     if a.lambda_pair_expression is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair_expression=a.lambda_pair_expression))
+    if a.lambda_neutral is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_neutral=a.lambda_neutral))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
