@@ -121,3 +121,51 @@ def test_shipped_gan_bundle_decodes_through_onnx_runtime(tmp_path):
     (tmp_path / "manifest.json").write_text('{"kind": "gan", "graphs": {}}')
     with pytest.raises(ValueError, match="no decoder graph"):
         load_gan_bundle(tmp_path)
+
+
+def test_neutral_label_codes_come_from_presets_or_the_fixed_label_codes():
+    from types import SimpleNamespace
+
+    from mien_training.gan.code_leakage_report import neutral_label_codes
+    e, v = np.arange(4, dtype=np.float32), np.arange(3, dtype=np.float32)
+    bundle = SimpleNamespace(presets=[{"name": "neutral", "code": e.tolist()}, {"name": "viseme_sil", "code": v.tolist()}])
+    got = neutral_label_codes(bundle)
+    assert np.array_equal(got[0], e) and np.array_equal(got[1], v) and "presets" in got[2]
+    fixed = {"expression": np.stack([e + 1, e + 2]), "viseme": np.stack([v + 5, v + 6, v + 7])}
+    names = {"expression": ("anger", "neutral"), "viseme": ("PP", "FF", "sil")}
+    run = SimpleNamespace(presets=[], meta=SimpleNamespace(label_names=names, fixed_codes=fixed))
+    got = neutral_label_codes(run)
+    assert np.array_equal(got[0], e + 2) and np.array_equal(got[1], v + 7) and "label codes" in got[2]
+    # no neutral class, no meta: nothing to measure
+    no_neutral = SimpleNamespace(meta=SimpleNamespace(label_names={**names, "expression": ("anger", "joy")}, fixed_codes=fixed))
+    assert neutral_label_codes(no_neutral) is None and neutral_label_codes(SimpleNamespace()) is None
+
+
+def test_card_section_goes_before_the_limitations_and_is_replaced_in_place(tmp_path):
+    import copy
+
+    from mien_training.gan.code_leakage_report import CARD_BEGIN, card_section, update_card
+    shares = {f: {q: v for q in ("identity_mm", "expression_mm")} for f, v in
+              (("identity", 0.5), ("expression", 0.25), ("viseme", 0.125), ("noise", 0.0))}
+    d = {"finished_utc": "now", "rows": [{"model": "Training data (corpus tensor)", "shares": shares},
+                                         {"model": "GAN bundle `x`", "shares": copy.deepcopy(shares)}],
+         "neutral": [{"model": "Training data (corpus neutral faces)", "faces": 7, "expression_mm": 0.1,
+                      "expression_mm_spread": 0.1},
+                     {"model": "GAN bundle `x`, presets neutral + viseme_sil, random identities", "faces": 9,
+                      "expression_mm": 3.5, "expression_mm_spread": 1.0}]}
+    sec = card_section(d, command="cmd")
+    assert "identity code 50.0%, expression code 25.0%, viseme code 12.5%, noise code 0.0%" in sec
+    assert "carry an ICT expression part of 3.50 mm" in sec and "7 neutral faces carry 0.10 mm" in sec
+    card = tmp_path / "MODEL_CARD.md"
+    card.write_text("# card\n\n## Metrics\n\nm\n\n## Limitations\n\n- l\n")
+    update_card(card, sec)
+    text = card.read_text()
+    assert text.index(CARD_BEGIN) < text.index("## Limitations") and text.endswith("- l\n")
+    d["rows"][1]["shares"]["identity"]["expression_mm"] = 0.75
+    update_card(card, card_section(d, command="cmd"))     # a rerun replaces the section, no second copy
+    again = card.read_text()
+    assert again.count(CARD_BEGIN) == 1 and "expression part: identity code 75.0%" in again
+    assert "expression part: identity code 50.0%" not in again
+    assert again.replace("75.0", "50.0", 1) == text
+    with pytest.raises(ValueError, match="no GAN bundle row"):
+        card_section({**d, "rows": d["rows"][:1]}, command="cmd")

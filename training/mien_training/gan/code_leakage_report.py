@@ -2,12 +2,15 @@
 
     python -m mien_training.gan.code_leakage_report [--gan-bundle ../assets/models/ict-gan]
         [--checkpoint runs/gan/<run>[/checkpoint_step<k>.pt] ...] [--out reports/gan_leakage.md] [--threads 1]
+        [--card ../assets/models/ict-gan/MODEL_CARD.md]
 
 For every model and every latent code, the share of the ICT identity / expression weight variance
 that resampling that code alone produces (``evaluation.code_leakage``), with the corpus tensor's
 floor. The GAN is read from its bundle (``decoder.onnx`` through ONNX Runtime, what the app runs),
 so the report needs no training run; ``--checkpoint`` adds GAN runs or checkpoints. About a minute
-on one core.
+on one core. ``--card`` writes the bundle's figures into that model card as its "Measured code
+leakage" section (replaced in place on a rerun; the export writes the card without it, so run this
+after every export).
 """
 
 from __future__ import annotations
@@ -21,7 +24,10 @@ import torch
 
 from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
 
-__all__ = ["leakage", "render", "main"]
+__all__ = ["leakage", "neutral_label_codes", "render", "card_section", "update_card", "main"]
+
+CARD_BEGIN = "<!-- code_leakage_report: begin -->"
+CARD_END = "<!-- code_leakage_report: end -->"
 
 DEFAULT_BUNDLE = TRAINING_ROOT.parent / "assets" / "models" / "ict-gan"
 
@@ -46,7 +52,8 @@ def leakage(*, gan_bundle: Path | None, checkpoints: list[Path], log=print) -> d
     models.append((load_mae_bundle(name="MAE bundle `assets/models/ict-mae`"), None))
     models.append((fit_linear_from_corpus(corpus, name="Linear (additive, fitted on the corpus)"), None))
     cfg = CodeLeakageConfig()
-    neutral = _neutral_faces(corpus=corpus, readout=readout, gan_models=[m for m, _ in models if isinstance(m, OnnxGanFaceModel)],
+    neutral = _neutral_faces(corpus=corpus, readout=readout,
+                             gan_models=[m for m, _ in models if isinstance(m, (OnnxGanFaceModel, GanFaceModel))],
                              seed=cfg.seed)
     rows = [{"model": "Training data (corpus tensor)", "step": None,
              **data_code_leakage(corpus.vertices, tensor_shape=corpus.tensor_shape, readout=readout)}]
@@ -64,26 +71,43 @@ COLUMNS = (("identity_mm", "identity part"), ("expression_mm", "expression part"
            ("identity_weights", "identity weights"), ("expression_weights", "expression weights"))
 
 
+def neutral_label_codes(model) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """(expression code, viseme code, where from) of a GAN's neutral face: the bundle's ``neutral`` and
+    ``viseme_sil`` presets, or a checkpoint's fixed label codes T^exp[neutral], T^vis[sil]; None where it
+    has neither."""
+    presets = {p["name"]: np.asarray(p["code"], np.float32) for p in getattr(model, "presets", [])}
+    if "neutral" in presets and "viseme_sil" in presets:
+        return presets["neutral"], presets["viseme_sil"], "presets neutral + viseme_sil"
+    meta = getattr(model, "meta", None)
+    try:
+        names, fixed = meta.label_names, meta.fixed_codes
+        return (np.asarray(fixed["expression"][list(names["expression"]).index("neutral")], np.float32),
+                np.asarray(fixed["viseme"][list(names["viseme"]).index("sil")], np.float32),
+                "label codes T^exp[neutral] + T^vis[sil]")
+    except (AttributeError, KeyError, ValueError, IndexError):
+        return None
+
+
 def _neutral_faces(*, corpus, readout, gan_models: list, seed: int, identities: int = 300) -> list[dict]:
     """How neutral "neutral" is: the read-out's expression part of the corpus' neutral faces (all 53
-    expression weights 0) and of each bundled GAN's neutral emotion preset + silence viseme preset on
-    random identity codes (noise code 0)."""
+    expression weights 0) and of each GAN's neutral emotion + silence viseme label codes (bundle presets
+    or a checkpoint's fixed codes) on random identity codes (noise code 0)."""
     from ..evaluation.code_leakage import part_rms
     from ..evaluation.face_models import decode_numpy
 
     idx = np.nonzero(np.abs(corpus.expression_weights).sum(axis=1) == 0)[0]
     out = [{"model": "Training data (corpus neutral faces)", **part_rms(readout, np.asarray(corpus.vertices[idx]))}]
     for m in gan_models:
-        presets = {p["name"]: np.asarray(p["code"], np.float32) for p in m.presets}
-        if "neutral" not in presets or "viseme_sil" not in presets:
+        nc = neutral_label_codes(m)
+        if nc is None:
             continue
         codes = m.sample_codes(identities, generator=torch.Generator().manual_seed(seed))
-        codes["expression"] = torch.from_numpy(np.tile(presets["neutral"], (identities, 1)))
-        codes["viseme"] = torch.from_numpy(np.tile(presets["viseme_sil"], (identities, 1)))
+        codes["expression"] = torch.from_numpy(np.tile(nc[0], (identities, 1)))
+        codes["viseme"] = torch.from_numpy(np.tile(nc[1], (identities, 1)))
         for k in m.nuisance_factors:
             codes[k] = torch.zeros_like(codes[k])
         faces = decode_numpy(m, codes, vertex_count=readout.region)
-        out.append({"model": f"{m.name}, presets neutral + viseme_sil, random identities", **part_rms(readout, faces)})
+        out.append({"model": f"{m.name}, {nc[2]}, random identities", **part_rms(readout, faces)})
     return out
 
 
@@ -127,6 +151,54 @@ def render(d: dict, *, command: str) -> str:
     return "\n".join(L) + "\n"
 
 
+def card_section(d: dict, *, command: str) -> str:
+    """The model card's "Measured code leakage" section: the bundle's row of ``d`` (``leakage``)."""
+    rows = [r for r in d["rows"] if r["model"].startswith("GAN bundle")]
+    if not rows:
+        raise ValueError("the report has no GAN bundle row (run without --gan-bundle?)")
+    r = rows[0]
+    floor = next(x for x in d["rows"] if x["model"].startswith("Training data"))
+    sh = r["shares"]
+
+    def share(part: str) -> str:
+        return ", ".join(f"{f} code {100 * sh[f][part]:.1f}%" for f in sh)
+
+    L = [CARD_BEGIN, "## Measured code leakage", "",
+         f"Measured on this bundle (decoder.onnx through ONNX Runtime) by `{command}` (run from `training/`; "
+         f"`training/reports/gan_leakage.md`), finished {d['finished_utc']} UTC. Each face is read out with the "
+         "least-squares ICT model; the figures are the share of the variance of one part of the face (mm) that "
+         "resampling one code alone moves. A decoupled model's identity code moves ~100% of the identity part and "
+         "~0% of the expression part, its expression and viseme codes the reverse.", "",
+         f"- expression part: {share('expression_mm')} (the corpus tensor's identity → expression share: "
+         f"{100 * floor['shares']['identity']['expression_mm']:.1f}%);",
+         f"- identity part: {share('identity_mm')};"]
+    neutral = [n for n in d.get("neutral", []) if n["model"].startswith(r["model"])]
+    data_neutral = next((n for n in d.get("neutral", []) if n["model"].startswith("Training data")), None)
+    if neutral and data_neutral:
+        n = neutral[0]
+        L.append(f"- the `neutral` + `viseme_sil` presets on {n['faces']} random identity codes (noise 0) carry an ICT "
+                 f"expression part of {n['expression_mm']:.2f} mm rms per vertex (spread {n['expression_mm_spread']:.2f} "
+                 f"mm); the corpus' {data_neutral['faces']} neutral faces carry {data_neutral['expression_mm']:.2f} mm. "
+                 "On most identities the neutral preset is not neutral: the identity code brings an expression of its own.")
+    L.append(CARD_END)
+    return "\n".join(L) + "\n"
+
+
+def update_card(card: Path, section: str) -> None:
+    """Put ``section`` into the model card: in place of an earlier one, else before "## Limitations" (else at
+    the end)."""
+    text = card.read_text()
+    if CARD_BEGIN in text and CARD_END in text:
+        a, b = text.index(CARD_BEGIN), text.index(CARD_END) + len(CARD_END)
+        text = text[:a] + section.rstrip("\n") + text[b:]
+    elif "\n## Limitations" in text:
+        a = text.index("\n## Limitations") + 1
+        text = text[:a] + section + "\n" + text[a:]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    card.write_text(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--gan-bundle", type=Path, default=DEFAULT_BUNDLE)
@@ -134,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="a GAN run directory or a checkpoint .pt file (repeatable)")
     ap.add_argument("--out", type=Path, default=TRAINING_ROOT / "reports" / "gan_leakage.md")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--card", type=Path, default=None,
+                    help="model card (MODEL_CARD.md) of --gan-bundle to write the measured section into")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     d = leakage(gan_bundle=a.gan_bundle, checkpoints=a.checkpoint)
@@ -143,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
         cmd += f" --gan-bundle {a.gan_bundle}"
     write_markdown_and_json(a.out, markdown=render(d, command=cmd), data={"command": cmd, **d})
     print(f"wrote {a.out}")
+    if a.card is not None:
+        update_card(a.card, card_section(d, command=cmd))
+        print(f"wrote the measured section of {a.card}")
     return 0
 
 
