@@ -26,6 +26,13 @@ so the neutral faces may vary only as the data's neutral faces vary, i.e. by ide
 
 Off by default (``LossConfig.lambda_neutral = 0``); a run without it draws exactly the random numbers
 it drew before this critic existed.
+
+Measured (``reports/gan_neutral_critic.md``, ``reports/gan_neutral_probe.md``; pair_id's settings in
+fp32 with and without ``lambda_neutral`` 1, 900 steps): it does not do what it is for. From step 450 on
+the identity code moves *more* of the expression part (step 900: 95.8 % vs 89.3 %), the faces at the
+neutral label codes carry a larger expression part (4.07 vs 3.62 mm rms; corpus neutral faces
+0.15 mm), and Dec-Exp above chance falls (-0.7 vs 3.4 points); only the identity side gains (GT
+identity ratio 0.19 vs 0.27).
 """
 
 from __future__ import annotations
