@@ -326,3 +326,14 @@ def test_resume_restores_the_neutral_critic(tmp_path):
     run(run_dir=tmp_path / "c", config=cfg(1, neutral=0.0), resume=False, data=data)
     with pytest.raises(ValueError, match="no neutral critic state"):
         Trainer(config=cfg(2), data=data).load(tmp_path / "c")
+
+
+def test_lambda_2_identity_weights_only_the_identity_phase_classification():
+    torch.set_num_threads(1)
+    base = _tiny_config()
+    off = dataclasses.replace(base, loss=dataclasses.replace(base.loss, lambda_2_identity=0.0))
+    a, b = Trainer(config=base, data=_tiny_data()), Trainer(config=off, data=_tiny_data())
+    la, lb = a.train_step(), b.train_step()              # step 0 is an identity phase
+    assert la["phase"] == lb["phase"] == "identity" and la["loss_d"] == lb["loss_d"]
+    assert la["cls_fake"] == lb["cls_fake"] > 0
+    assert la["loss_g"] - lb["loss_g"] == pytest.approx(la["cls_fake"], rel=1e-5)

@@ -861,6 +861,9 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            f" generated: shared prior expression and viseme codes, identity and noise independent),"
            f" {loss.get('pair_count', '?')} pairs per step, weight {loss.get('lambda_pair_expression')} in the"
            f" generator loss."] if float(loss.get("lambda_pair_expression", 0) or 0) > 0 else []),
+        *([f"- identity-phase classification weight (ours, not in the thesis): {loss.get('lambda_2_identity')}"
+           f" instead of lambda_2 in the generator steps whose labelled factor is the identity."]
+          if loss.get("lambda_2_identity") is not None else []),
         *([f"- neutral anchor critic (ours, not in the thesis; `training/mien_training/gan/neutral_critic.py`):"
            f" a WGAN-GP critic on single geometry images (real: the labelled neutral training faces; generated:"
            f" the neutral expression and silence viseme label codes on prior identity and noise codes),"

@@ -101,6 +101,11 @@ class LossConfig:
     lambda_c: float = 0.1     # thesis §5.4.1, eq. 5.6 (D classification)
     lambda_1: float = 1.0     # thesis §5.4.1, eq. 5.8 (G adversarial)
     lambda_2: float = 1.0     # thesis §5.4.1, eq. 5.8 (G classification)
+    # ours (None = lambda_2, as the thesis): the G classification weight in the identity phases only. The
+    # generator's 200-class identity cross entropy stays near 30 (acc 0.01-0.02) over steps 600-900 while
+    # the expression one is 0.6-0.8 (runs pair_id_fp32 / pair_id_neutral), so it is the largest term of
+    # the identity phases' G loss
+    lambda_2_identity: float | None = None
     lambda_3: float = 0.5     # thesis §5.4.1, eq. 5.8 (G feature loss)
     lambda_4: float = 100.0   # thesis §5.4.1, eq. 5.8 (Laplacian regulariser)
     gp_weight: float = 10.0   # Gulrajani et al. 2017 default (the thesis uses WGAN-GP, weight not stated)

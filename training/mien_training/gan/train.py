@@ -3,7 +3,7 @@
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
-        [--lambda-neutral W]
+        [--lambda-neutral W] [--lambda-2-identity W]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -352,7 +352,8 @@ class Trainer:
             cl = weighted_cross_entropy(out[phase], cls_lab)
             feat = {f: feature_loss(feats[f][m]) for f, m in pair_masks.items() if bool(m.any())}
         lap = self.reg(d) if lc.lambda_4 > 0 else self.reg(d.detach())
-        loss_g = lc.lambda_1 * adv + lc.lambda_2 * cl + lc.lambda_4 * lap
+        w_cls = lc.lambda_2_identity if phase == "identity" and lc.lambda_2_identity is not None else lc.lambda_2
+        loss_g = lc.lambda_1 * adv + w_cls * cl + lc.lambda_4 * lap
         if lc.lambda_3 > 0 and feat:
             loss_g = loss_g + lc.lambda_3 * sum(feat.values())
         for kind, net in self.pair_critics.items():
@@ -551,6 +552,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="weight of the same-identity pair critic (gan/pair_critic.py; default: config, 0 = off)")
     ap.add_argument("--lambda-pair-expression", type=float, default=None,
                     help="weight of the same-expression pair critic (gan/pair_critic.py; default: config, 0 = off)")
+    ap.add_argument("--lambda-2-identity", type=float, default=None,
+                    help="G classification weight in the identity phases (default: config, None = lambda_2)")
     ap.add_argument("--lambda-neutral", type=float, default=None,
                     help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
@@ -570,6 +573,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=a.lambda_pair))
     if a.lambda_pair_expression is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair_expression=a.lambda_pair_expression))
+    if a.lambda_2_identity is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_2_identity=a.lambda_2_identity))
     if a.lambda_neutral is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_neutral=a.lambda_neutral))
     if a.class_cutout is not None:
