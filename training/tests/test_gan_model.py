@@ -129,13 +129,13 @@ def _neutral_data() -> TrainData:
 def test_one_training_step_updates_both_networks(ablation, cutout, pair, pair_exp):
     torch.set_num_threads(1)
     tr = Trainer(config=_tiny_config(ablation, cutout=cutout, pair=pair, pair_exp=pair_exp), data=_tiny_data())
-    assert set(tr.pair_critics) == {k for k, w in (("identity", pair), ("expression", pair_exp)) if w > 0}
+    assert set(tr.side_critics) == {k for k, w in (("identity", pair), ("expression", pair_exp)) if w > 0}
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     d0 = [p.detach().clone() for p in tr.D.parameters()]
-    p0 = {k: [p.detach().clone() for p in net.parameters()] for k, net in tr.pair_critics.items()}
+    p0 = {k: [p.detach().clone() for p in net.parameters()] for k, net in tr.side_critics.items()}
     log = tr.train_step()
     tags = {"identity": "pair", "expression": "pair_exp"}
-    for kind, net in tr.pair_critics.items():
+    for kind, net in tr.side_critics.items():
         # every weight moves (the last bias cannot: E[P(fake)] - E[P(real)] does not depend on it)
         assert all(not torch.equal(a, b) for a, b in zip(p0[kind][:-1], list(net.parameters())[:-1]))
         t = tags[kind]
@@ -172,9 +172,9 @@ def test_resume_restores_the_exact_state(tmp_path, pair, pair_exp):
     run(run_dir=tmp_path / "b", config=cfg(2), resume=False, data=data)
     b = run(run_dir=tmp_path / "b", config=cfg(4), resume=True, data=data)
     assert a.step == b.step == 4
-    assert set(a.pair_critics) == set(b.pair_critics)
-    for kind in a.pair_critics:
-        for x, y in zip(a.pair_critics[kind].state_dict().values(), b.pair_critics[kind].state_dict().values()):
+    assert set(a.side_critics) == set(b.side_critics)
+    for kind in a.side_critics:
+        for x, y in zip(a.side_critics[kind].state_dict().values(), b.side_critics[kind].state_dict().values()):
             assert torch.equal(x, y)
     for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
         assert torch.equal(x, y)
@@ -299,15 +299,16 @@ def test_generated_neutral_faces_carry_the_neutral_and_sil_label_codes_only():
 def test_a_training_step_moves_the_neutral_critic():
     torch.set_num_threads(1)
     tr = Trainer(config=_tiny_config(neutral=1.0), data=_neutral_data())
-    assert tr.neutral_critic is not None and not tr.pair_critics
-    p0 = [p.detach().clone() for p in tr.neutral_critic.parameters()]
+    assert set(tr.side_critics) == {"neutral"}
+    net = tr.side_critics["neutral"]
+    p0 = [p.detach().clone() for p in net.parameters()]
     g0 = [p.detach().clone() for p in tr.G.parameters()]
     log = tr.train_step()
     # every weight moves but the last bias (E[N(fake)] - E[N(real)] does not depend on it)
-    assert all(not torch.equal(a, b) for a, b in zip(p0[:-1], list(tr.neutral_critic.parameters())[:-1]))
+    assert all(not torch.equal(a, b) for a, b in zip(p0[:-1], list(net.parameters())[:-1]))
     assert {"neutral_wasserstein", "neutral_gp", "adv_neutral"} <= set(log)
     assert all(np.isfinite(log[k]) for k in ("neutral_wasserstein", "neutral_gp", "adv_neutral"))
-    assert all(p.requires_grad for p in tr.neutral_critic.parameters())
+    assert all(p.requires_grad for p in net.parameters())
     assert any(not torch.equal(a, b) for a, b in zip(g0, tr.G.parameters()))
 
 
@@ -318,7 +319,7 @@ def test_resume_restores_the_neutral_critic(tmp_path):
     a = run(run_dir=tmp_path / "a", config=cfg(4), resume=False, data=data)
     run(run_dir=tmp_path / "b", config=cfg(2), resume=False, data=data)
     b = run(run_dir=tmp_path / "b", config=cfg(4), resume=True, data=data)
-    for x, y in zip(a.neutral_critic.state_dict().values(), b.neutral_critic.state_dict().values()):
+    for x, y in zip(a.side_critics["neutral"].state_dict().values(), b.side_critics["neutral"].state_dict().values()):
         assert torch.equal(x, y)
     for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
         assert torch.equal(x, y)

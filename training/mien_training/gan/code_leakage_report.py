@@ -78,12 +78,14 @@ def neutral_label_codes(model) -> tuple[np.ndarray, np.ndarray, str] | None:
     presets = {p["name"]: np.asarray(p["code"], np.float32) for p in getattr(model, "presets", [])}
     if "neutral" in presets and "viseme_sil" in presets:
         return presets["neutral"], presets["viseme_sil"], "presets neutral + viseme_sil"
+    from .neutral_critic import NEUTRAL_CODES
+
     meta = getattr(model, "meta", None)
     try:
         names, fixed = meta.label_names, meta.fixed_codes
-        return (np.asarray(fixed["expression"][list(names["expression"]).index("neutral")], np.float32),
-                np.asarray(fixed["viseme"][list(names["viseme"]).index("sil")], np.float32),
-                "label codes T^exp[neutral] + T^vis[sil]")
+        exp, vis = (np.asarray(fixed[f][list(names[f]).index(NEUTRAL_CODES[f])], np.float32)
+                    for f in ("expression", "viseme"))
+        return exp, vis, "label codes T^exp[neutral] + T^vis[sil]"
     except (AttributeError, KeyError, ValueError, IndexError):
         return None
 
@@ -178,8 +180,9 @@ def card_section(d: dict, *, command: str) -> str:
         n = neutral[0]
         L.append(f"- the `neutral` + `viseme_sil` presets on {n['faces']} random identity codes (noise 0) carry an ICT "
                  f"expression part of {n['expression_mm']:.2f} mm rms per vertex (spread {n['expression_mm_spread']:.2f} "
-                 f"mm); the corpus' {data_neutral['faces']} neutral faces carry {data_neutral['expression_mm']:.2f} mm. "
-                 "On most identities the neutral preset is not neutral: the identity code brings an expression of its own.")
+                 f"mm); the corpus' {data_neutral['faces']} neutral faces carry {data_neutral['expression_mm']:.2f} mm "
+                 "(a neutral preset that is neutral on every identity comes close to that figure; the difference is "
+                 "the expression the identity code brings of its own).")
     L.append(CARD_END)
     return "\n".join(L) + "\n"
 

@@ -70,12 +70,14 @@ from .pair_critic import PairCritic, pair_input, same_label_pairs
 
 __all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main", "PAIR_SHARED"]
 
-# pair critics (``gan/pair_critic.py``): the codes a generated pair shares, its log tag and its
-# checkpoint keys (the identity critic's keys predate the expression critic)
+# side critics, in their fixed order (each draws its random numbers after the ones before it): the
+# pair critics (``gan/pair_critic.py``) by the codes a generated pair shares, and the neutral anchor
+# critic (``gan/neutral_critic.py``); their log tags and checkpoint keys (the identity critic's keys
+# predate the others)
 PAIR_SHARED: dict[str, tuple[str, ...]] = {"identity": ("identity",), "expression": ("expression", "viseme")}
-PAIR_LOG_TAG = {"identity": "pair", "expression": "pair_exp"}
-PAIR_STATE_KEYS = {"identity": ("pair_critic", "opt_p"), "expression": ("pair_critic_expression", "opt_p_expression")}
-NEUTRAL_STATE_KEYS = ("neutral_critic", "opt_neutral")
+SIDE_LOG_TAG = {"identity": "pair", "expression": "pair_exp", "neutral": "neutral"}
+SIDE_STATE_KEYS = {"identity": ("pair_critic", "opt_p"), "expression": ("pair_critic_expression", "opt_p_expression"),
+                   "neutral": ("neutral_critic", "opt_neutral")}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -166,30 +168,26 @@ class Trainer:
         self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32)
                               for f in self.heads}
         self.train_index = np.asarray(data.labels.train_index)
-        # pair critics by kind, in a fixed order ("identity" first: an identity-only run draws its
-        # random numbers exactly as before the expression critic existed)
-        self.pair_critics: dict[str, PairCritic] = {}
-        self.pair_optims: dict[str, torch.optim.Optimizer] = {}
-        self.pair_weights: dict[str, float] = {}
+        # side critics by kind, in SIDE_STATE_KEYS' order (an identity-only run draws its random numbers
+        # exactly as before the other critics existed)
+        self.side_critics: dict[str, PairCritic] = {}
+        self.side_optims: dict[str, torch.optim.Optimizer] = {}
+        self.side_weights: dict[str, float] = {}
         dc = config.discriminator
-        for kind, weight in (("identity", self.loss_cfg.lambda_pair),
-                             ("expression", self.loss_cfg.lambda_pair_expression)):
+        lc = self.loss_cfg
+        for kind, weight in (("identity", lc.lambda_pair), ("expression", lc.lambda_pair_expression),
+                             ("neutral", lc.lambda_neutral)):
             if weight <= 0:
                 continue
             if kind == "expression" and data.pair_expression_label is None:
                 raise ValueError("lambda_pair_expression > 0 needs TrainData.pair_expression_label")
-            net = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope)
-            self.pair_critics[kind] = net
-            self.pair_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
-            self.pair_weights[kind] = float(weight)
-        # neutral anchor critic (``gan/neutral_critic.py``)
-        self.neutral_critic: PairCritic | None = None
-        self.opt_neutral: torch.optim.Optimizer | None = None
-        if self.loss_cfg.lambda_neutral > 0:
-            self.neutral_index = neutral_train_index(data.labels)
-            self.neutral_critic = PairCritic(image_size=dc.image_size, channels=dc.pair_channels,
-                                             leaky_slope=dc.leaky_slope, images=1)
-            self.opt_neutral = torch.optim.Adam(self.neutral_critic.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+            if kind == "neutral":
+                self.neutral_index = neutral_train_index(data.labels)
+            net = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope,
+                             images=2 if kind in PAIR_SHARED else 1)
+            self.side_critics[kind] = net
+            self.side_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
+            self.side_weights[kind] = float(weight)
         self.step = 0
         self.elapsed_s = 0.0
 
@@ -232,16 +230,42 @@ class Trainer:
         idx = same_label_pairs(label=label, train_index=self.train_index, pairs=pairs, generator=self.gen)
         return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
 
-    def pair_critic_step(self, *, kind: str, sigma: float) -> dict[str, float]:
-        """One WGAN-GP update of the pair critic of ``kind`` (see ``gan/pair_critic.py``)."""
-        k = self.loss_cfg.pair_count
+    def side_fake_codes(self, kind: str) -> dict[str, torch.Tensor]:
+        """Codes of one batch of generated inputs of the side critic ``kind``: ``pair_count`` pairs, or
+        ``neutral_count`` neutral faces."""
+        if kind in PAIR_SHARED:
+            return self.pair_codes(self.loss_cfg.pair_count, kind=kind)
+        return self.neutral_face_codes(self.loss_cfg.neutral_count)
+
+    def side_real_faces(self, kind: str) -> torch.Tensor:
+        if kind in PAIR_SHARED:
+            return self.real_pairs(self.loss_cfg.pair_count, kind=kind)
+        return self.real_neutral_faces(self.loss_cfg.neutral_count)
+
+    def side_input(self, kind: str, faces: torch.Tensor, *, sigma: float) -> torch.Tensor:
+        """Faces -> the side critic's input: geometry images (with instance noise), stacked in pairs for a
+        pair critic."""
+        img = self.D.image(faces, noise=sigma, generator=self.gen)
+        return pair_input(img) if kind in PAIR_SHARED else img
+
+    def side_critic_step(self, *, kind: str, sigma: float) -> dict[str, float]:
+        """One WGAN-GP update of the side critic ``kind`` on equally many real and generated inputs."""
+        net, opt = self.side_critics[kind], self.side_optims[kind]
         with torch.no_grad():
-            x_fake = self.G(**self.pair_codes(k, kind=kind))
+            x_fake = self.G(**self.side_fake_codes(kind))
         with self._autocast():
-            real = pair_input(self.D.image(self.real_pairs(k, kind=kind), noise=sigma, generator=self.gen))
-            fake = pair_input(self.D.image(x_fake, noise=sigma, generator=self.gen))
-        return self._side_critic_update(self.pair_critics[kind], self.pair_optims[kind], real=real, fake=fake,
-                                        tag=PAIR_LOG_TAG[kind])
+            real = self.side_input(kind, self.side_real_faces(kind), sigma=sigma)
+            fake = self.side_input(kind, x_fake, sigma=sigma)
+            k = real.shape[0]
+            s = net(torch.cat([real, fake])).float()
+            w = critic_wasserstein(s[:k], s[k:])
+            gp = gradient_penalty(net, real, fake, generator=self.gen)
+        loss = w + self.loss_cfg.gp_weight * gp
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        tag = SIDE_LOG_TAG[kind]
+        return {f"{tag}_wasserstein": float(-w.detach()), f"{tag}_gp": float(gp.detach())}
 
     def neutral_face_codes(self, count: int) -> dict[str, torch.Tensor]:
         """Codes of ``count`` generated neutral faces (``gan/neutral_critic.neutral_codes``)."""
@@ -254,29 +278,6 @@ class Trainer:
         idx = np.sort(self.neutral_index[pos])
         return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
 
-    def neutral_critic_step(self, *, sigma: float) -> dict[str, float]:
-        """One WGAN-GP update of the neutral anchor critic (see ``gan/neutral_critic.py``)."""
-        k = self.loss_cfg.neutral_count
-        with torch.no_grad():
-            x_fake = self.G(**self.neutral_face_codes(k))
-        with self._autocast():
-            real = self.D.image(self.real_neutral_faces(k), noise=sigma, generator=self.gen)
-            fake = self.D.image(x_fake, noise=sigma, generator=self.gen)
-        return self._side_critic_update(self.neutral_critic, self.opt_neutral, real=real, fake=fake, tag="neutral")
-
-    def _side_critic_update(self, net: torch.nn.Module, opt: torch.optim.Optimizer, *, real: torch.Tensor,
-                            fake: torch.Tensor, tag: str) -> dict[str, float]:
-        """WGAN-GP step of a pair or neutral critic on equally many real and fake inputs."""
-        k = real.shape[0]
-        with self._autocast():
-            s = net(torch.cat([real, fake])).float()
-            w = critic_wasserstein(s[:k], s[k:])
-            gp = gradient_penalty(net, real, fake, generator=self.gen)
-        loss = w + self.loss_cfg.gp_weight * gp
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        return {f"{tag}_wasserstein": float(-w.detach()), f"{tag}_gp": float(gp.detach())}
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
@@ -327,10 +328,8 @@ class Trainer:
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
             self.opt_d.step()
-            for kind in self.pair_critics:
-                log.update(self.pair_critic_step(kind=kind, sigma=sigma))
-            if self.neutral_critic is not None:
-                log.update(self.neutral_critic_step(sigma=sigma))
+            for kind in self.side_critics:
+                log.update(self.side_critic_step(kind=kind, sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
@@ -339,8 +338,7 @@ class Trainer:
                 log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
         # generator
         codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
-        side = list(self.pair_critics.values()) + ([self.neutral_critic] if self.neutral_critic is not None else [])
-        frozen = list(self.D.parameters()) + [p for net in side for p in net.parameters()]
+        frozen = list(self.D.parameters()) + [p for net in self.side_critics.values() for p in net.parameters()]
         for p in frozen:
             p.requires_grad_(False)
         d = self.G.displacements(**codes)
@@ -356,18 +354,12 @@ class Trainer:
         loss_g = lc.lambda_1 * adv + w_cls * cl + lc.lambda_4 * lap
         if lc.lambda_3 > 0 and feat:
             loss_g = loss_g + lc.lambda_3 * sum(feat.values())
-        for kind, net in self.pair_critics.items():
+        for kind, net in self.side_critics.items():
             with self._autocast():
-                pimg = self.D.image(self.G(**self.pair_codes(lc.pair_count, kind=kind)), noise=sigma, generator=self.gen)
-                adv_pair = generator_adversarial(net(pair_input(pimg)).float())
-            loss_g = loss_g + self.pair_weights[kind] * adv_pair
-            log[f"adv_{PAIR_LOG_TAG[kind]}"] = float(adv_pair.detach())
-        if self.neutral_critic is not None:
-            with self._autocast():
-                nimg = self.D.image(self.G(**self.neutral_face_codes(lc.neutral_count)), noise=sigma, generator=self.gen)
-                adv_neutral = generator_adversarial(self.neutral_critic(nimg).float())
-            loss_g = loss_g + lc.lambda_neutral * adv_neutral
-            log["adv_neutral"] = float(adv_neutral.detach())
+                adv_side = generator_adversarial(net(self.side_input(kind, self.G(**self.side_fake_codes(kind)),
+                                                                     sigma=sigma)).float())
+            loss_g = loss_g + self.side_weights[kind] * adv_side
+            log[f"adv_{SIDE_LOG_TAG[kind]}"] = float(adv_side.detach())
         self.opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         self.opt_g.step()
@@ -426,12 +418,9 @@ class Trainer:
     def save(self, path: Path | str) -> Path:
         state = {"opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
                  "rng": self.gen.get_state(), "step": self.step, "elapsed_s": self.elapsed_s}
-        for kind, net in self.pair_critics.items():
-            key, okey = PAIR_STATE_KEYS[kind]
-            state.update({key: net.state_dict(), okey: self.pair_optims[kind].state_dict()})
-        if self.neutral_critic is not None:
-            key, okey = NEUTRAL_STATE_KEYS
-            state.update({key: self.neutral_critic.state_dict(), okey: self.opt_neutral.state_dict()})
+        for kind, net in self.side_critics.items():
+            key, okey = SIDE_STATE_KEYS[kind]
+            state.update({key: net.state_dict(), okey: self.side_optims[kind].state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
     def load(self, path: Path | str) -> None:
@@ -441,18 +430,12 @@ class Trainer:
         st = payload["state"]
         self.opt_g.load_state_dict(st["opt_g"])
         self.opt_d.load_state_dict(st["opt_d"])
-        for kind, net in self.pair_critics.items():
-            key, okey = PAIR_STATE_KEYS[kind]
+        for kind, net in self.side_critics.items():
+            key, okey = SIDE_STATE_KEYS[kind]
             if key not in st:
-                raise ValueError(f"{path} has no {kind} pair critic state but the config asks for one")
+                raise ValueError(f"{path} has no {kind} critic state ({key}) but the config asks for one")
             net.load_state_dict(st[key])
-            self.pair_optims[kind].load_state_dict(st[okey])
-        if self.neutral_critic is not None:
-            key, okey = NEUTRAL_STATE_KEYS
-            if key not in st:
-                raise ValueError(f"{path} has no neutral critic state but the config asks for one")
-            self.neutral_critic.load_state_dict(st[key])
-            self.opt_neutral.load_state_dict(st[okey])
+            self.side_optims[kind].load_state_dict(st[okey])
         self.gen.set_state(st["rng"])
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
