@@ -104,7 +104,9 @@ class LossConfig:
     # ours (None = lambda_2, as the thesis): the G classification weight in the identity phases only. The
     # generator's 200-class identity cross entropy stays near 30 (acc 0.01-0.02) over steps 600-900 while
     # the expression one is 0.6-0.8 (runs pair_id_fp32 / pair_id_neutral), so it is the largest term of
-    # the identity phases' G loss
+    # the identity phases' G loss. Measured at 0.1 (reports/gan_identity_cls_weight.md): it delays the
+    # identity code's take-over of the expression part (step 450: 67.9% vs 76.8%) but does not prevent it
+    # (step 900: 90.9% vs 89.3%; expression code 11.8% vs 9.6%)
     lambda_2_identity: float | None = None
     lambda_3: float = 0.5     # thesis §5.4.1, eq. 5.8 (G feature loss)
     lambda_4: float = 100.0   # thesis §5.4.1, eq. 5.8 (Laplacian regulariser)
