@@ -341,6 +341,31 @@ class Trainer:
         frozen = list(self.D.parameters()) + [p for net in self.side_critics.values() for p in net.parameters()]
         for p in frozen:
             p.requires_grad_(False)
+        terms, g_log = self.generator_terms(phase=phase, codes=codes, cls_lab=cls_lab, pair_masks=pair_masks,
+                                            sigma=sigma)
+        loss_g = sum(terms.values())
+        self.opt_g.zero_grad(set_to_none=True)
+        loss_g.backward()
+        self.opt_g.step()
+        for p in frozen:
+            p.requires_grad_(True)
+        log.update(phase=phase, loss_g=float(loss_g.detach()), **g_log)
+        self.step += 1
+        return log
+
+    def generator_terms(self, *, phase: str, codes: dict[str, torch.Tensor], cls_lab: torch.Tensor,
+                        pair_masks: dict[str, torch.Tensor], sigma: float
+                        ) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
+        """The generator loss of one batch (eq. 5.8 plus the side critics) as its weighted terms, whose
+        sum is the loss the step minimises, and the raw values for the log.
+
+        Terms (each already multiplied by its weight): ``adversarial`` (lambda_1), ``classification``
+        (lambda_2, or lambda_2_identity in the identity phases), ``laplacian`` (lambda_4), one
+        ``feature_<g>`` per factor g with pairs in the batch (lambda_3; absent when lambda_3 = 0) and
+        one ``side_<tag>`` per side critic. Random draws (instance noise, the side critics' codes)
+        come from ``self.gen`` in a fixed order, so a step is reproducible.
+        """
+        lc = self.loss_cfg
         d = self.G.displacements(**codes)
         x = self.G.reference + d
         with self._autocast():
@@ -351,28 +376,22 @@ class Trainer:
             feat = {f: feature_loss(feats[f][m]) for f, m in pair_masks.items() if bool(m.any())}
         lap = self.reg(d) if lc.lambda_4 > 0 else self.reg(d.detach())
         w_cls = lc.lambda_2_identity if phase == "identity" and lc.lambda_2_identity is not None else lc.lambda_2
-        loss_g = lc.lambda_1 * adv + w_cls * cl + lc.lambda_4 * lap
-        if lc.lambda_3 > 0 and feat:
-            loss_g = loss_g + lc.lambda_3 * sum(feat.values())
+        terms: dict[str, torch.Tensor] = {"adversarial": lc.lambda_1 * adv, "classification": w_cls * cl,
+                                          "laplacian": lc.lambda_4 * lap}
+        if lc.lambda_3 > 0:
+            terms.update({f"feature_{f}": lc.lambda_3 * v for f, v in feat.items()})
+        log: dict[str, float] = {}
         for kind, net in self.side_critics.items():
             with self._autocast():
                 adv_side = generator_adversarial(net(self.side_input(kind, self.G(**self.side_fake_codes(kind)),
                                                                      sigma=sigma)).float())
-            loss_g = loss_g + self.side_weights[kind] * adv_side
+            terms[f"side_{SIDE_LOG_TAG[kind]}"] = self.side_weights[kind] * adv_side
             log[f"adv_{SIDE_LOG_TAG[kind]}"] = float(adv_side.detach())
-        self.opt_g.zero_grad(set_to_none=True)
-        loss_g.backward()
-        self.opt_g.step()
-        for p in frozen:
-            p.requires_grad_(True)
-        log.update(phase=phase, loss_g=float(loss_g.detach()), adv=float(adv.detach()), cls_fake=float(cl.detach()),
-                   lap=float(lap.detach()),
+        log.update(adv=float(adv.detach()), cls_fake=float(cl.detach()), lap=float(lap.detach()),
                    acc_fake=float((out[phase].argmax(1) == cls_lab).float().mean()),
                    disp_rms_mm=float(d.detach().pow(2).sum(-1).mean().sqrt()))
-        for f, v in feat.items():
-            log[f"feat_{f}"] = float(v.detach())
-        self.step += 1
-        return log
+        log.update({f"feat_{f}": float(v.detach()) for f, v in feat.items()})
+        return terms, log
 
     # ------------------------------------------------------------------ evaluation
     @torch.no_grad()
