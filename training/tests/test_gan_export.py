@@ -22,7 +22,7 @@ from mien_training.export.gan_bundle import (FACTORS, GanTemplate, compare_outpu
                                              parity_cases, round_generator_fp16, write_gan_bundle,
                                              write_parity_fixture)
 from mien_training.gan.checkpoint import GanMeta, save_checkpoint  # noqa: E402
-from mien_training.gan.config import GanConfig, GeneratorConfig, LossConfig  # noqa: E402
+from mien_training.gan.config import GanConfig, GeneratorConfig, LabelConfig, LossConfig  # noqa: E402
 from mien_training.gan.generator import Generator  # noqa: E402
 
 torch.set_num_threads(1)
@@ -200,7 +200,8 @@ def test_export_run_from_a_checkpoint(tmp_path):
     # a run that used both pair critics (gan/pair_critic.py) and the neutral critic: the card must say so
     meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32),
                                     loss=LossConfig(lambda_pair=1.0, lambda_pair_expression=0.5, lambda_neutral=2.0,
-                                                    neutral_count=8, lambda_2_identity=0.25)), step=12,
+                                                    neutral_count=8, lambda_2_identity=0.25),
+                                    labels=LabelConfig(expression_other_kinds=("arkit", "mixture"))), step=12,
                    label_names={k: tuple(v) for k, v in names.items()},
                    fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
                    corpus_cache_key="corpus-test")
@@ -221,6 +222,7 @@ def test_export_run_from_a_checkpoint(tmp_path):
     assert "same-expression pair critic" in card and "weight 0.5 in the generator loss" in card
     assert "neutral anchor critic" in card and "8 faces per step, weight lambda_neutral 2.0" in card
     assert "identity-phase classification weight (ours, not in the thesis): 0.25" in card
+    assert "critic-only expression class `other`" in card and "corpus kinds arkit, mixture (0.04 of" in card
     c = r["checks"]
     assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
     assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0

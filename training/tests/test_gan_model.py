@@ -84,6 +84,57 @@ def test_select_labels_on_a_fake_corpus():
     assert len(L.names["expression"]) == 7 and len(L.names["viseme"]) == 15
 
 
+def test_critic_only_other_class_labels_the_given_kinds_and_leaves_the_rest():
+    n = 400
+    rng = np.random.default_rng(0)
+    split = np.array(["train"] * 300 + ["val"] * 50 + ["test"] * 50)
+    emo = np.where(rng.random(n) < 0.5, rng.integers(0, 7, n), -1)
+    inten = np.where(emo > 0, rng.integers(1, 5, n), 0)
+    kind = np.where(emo >= 0, "tensor", rng.choice(["viseme", "mixture", "arkit"], n))
+    corpus = SimpleNamespace(split=split, identity_id=rng.integers(0, 20, n), emotion=emo, intensity=inten,
+                             kind=kind, expression_label=np.where(emo == 0, 0, -1), expression_names=["neutral"])
+    from mien_training.gan.config import LabelConfig
+    from mien_training.gan.labels import OTHER_EXPRESSION
+    base = select_labels(corpus, config=LabelConfig(expression_label_fraction=0.05))
+    L = select_labels(corpus, config=LabelConfig(expression_label_fraction=0.05,
+                                                 expression_other_kinds=("arkit", "mixture"),
+                                                 expression_other_fraction=0.1))
+    other = len(L.names["expression"])
+    assert L.names == base.names and L.critic_only == {"expression": (OTHER_EXPRESSION,)} and base.critic_only == {}
+    assert L.class_count("expression") == 8 and base.class_count("expression") == 7
+    assert L.head_names("expression")[-1] == OTHER_EXPRESSION
+    # the seven classes are labelled exactly as without the option; 'other' only on the given kinds
+    keep = L.expression != other
+    assert np.array_equal(L.expression[keep], base.expression[keep]) and np.all(base.expression[~keep] == -1)
+    assert set(kind[~keep]) == {"arkit", "mixture"}
+    tr = split == "train"
+    assert (L.expression[tr] == other).sum() == 30                 # 0.1 of the 300 train samples
+    held = ~tr & np.isin(kind, ["arkit", "mixture"])
+    assert np.all(L.expression[held] == other)                      # every held-out one
+    assert L.counts("expression").shape == (8,) and L.counts("expression")[-1] == 30
+    assert np.all(king_zeng_weights(L.counts("expression")) > 0)
+    with pytest.raises(ValueError, match="not corpus kinds"):
+        select_labels(corpus, config=LabelConfig(expression_other_kinds=("blendshape",)))
+
+
+def test_critic_only_class_widens_the_head_but_not_the_label_codes():
+    torch.set_num_threads(1)
+    d = _tiny_data()
+    lab = d.labels
+    expr = lab.expression.copy()
+    expr[(expr < 0) & (np.arange(expr.size) % 2 == 1)] = len(lab.names["expression"])   # some 'other' faces
+    d = dataclasses.replace(d, labels=dataclasses.replace(lab, expression=expr, critic_only={"expression": ("other",)}))
+    tr = Trainer(config=_tiny_config(), data=d)
+    assert tr.n_classes["expression"] == 8 and tr.fixed_codes["expression"].shape[0] == 7
+    assert tr.class_weights["expression"].shape == (8,) and float(tr.class_weights["expression"][-1]) > 0
+    out, _ = tr.D.critic(tr.D.image(torch.from_numpy(d.vertices[:2])), heads=("expression",))
+    assert out["expression"].shape == (2, 8)
+    codes, cls, _ = tr.sample_codes(phase="expression", batch=64)
+    assert int(cls.max()) < 7                                       # never a generator target
+    tr.train_step(); tr.train_step()                                 # identity, expression phases
+    assert tr.step == 2
+
+
 def _tiny_data(seed: int = 0) -> TrainData:
     pos, tris = ring_mesh(hole=True)
     rng = np.random.default_rng(seed)

@@ -864,6 +864,10 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         *([f"- identity-phase classification weight (ours, not in the thesis): {loss.get('lambda_2_identity')}"
            f" instead of lambda_2 in the generator steps whose labelled factor is the identity."]
           if loss.get("lambda_2_identity") is not None else []),
+        *([f"- critic-only expression class `other` (ours, not in the thesis; `training/mien_training/gan/labels.py`):"
+           f" the critic's expression head also learns the corpus kinds {', '.join(lab.get('expression_other_kinds'))}"
+           f" ({lab.get('expression_other_fraction', '?')} of the training samples labelled), which have no label"
+           f" code and are never a generator target."] if lab.get("expression_other_kinds") else []),
         *([f"- neutral anchor critic (ours, not in the thesis; `training/mien_training/gan/neutral_critic.py`):"
            f" a WGAN-GP critic on single geometry images (real: the labelled neutral training faces; generated:"
            f" the neutral expression and silence viseme label codes on prior identity and noise codes),"

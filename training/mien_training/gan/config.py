@@ -149,6 +149,15 @@ class LabelConfig:
     expression_label_fraction: float = 0.08    # fraction of train samples with an expression label (thesis: 7%)
     viseme_label_fraction: float | None = None  # None: every viseme sample (+ sil on neutral) is labelled
     seed: int = 5
+    # ours (() = off, as the thesis): corpus kinds (of 'arkit', 'mixture', ...) whose faces form one more
+    # expression class, ``other``, that only the critic's expression head learns (no label code T^exp,
+    # never a generator target). The thesis' head sees the seven emotions only; on our corpus it called
+    # 92% of held-out single ARKit units and 71% of mixtures neutral (run pair_id_fp32 step 900,
+    # reports/gan_expression_head.md), so the generator was not held to a neutral face at T^exp[neutral].
+    expression_other_kinds: tuple[str, ...] = ()
+    # fraction of all train samples labelled ``other`` (drawn at random from those kinds; every
+    # held-out sample of those kinds is labelled)
+    expression_other_fraction: float = 0.04
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -3,7 +3,7 @@
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
-        [--lambda-neutral W] [--lambda-2-identity W]
+        [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -32,7 +32,9 @@ two identities with one corpus expression label (real) and pairs sharing the exp
 codes (generated). With ``LossConfig.lambda_neutral`` > 0 (ours) a neutral anchor critic
 (``gan/neutral_critic.py``) takes one WGAN-GP step after each critic step on ``neutral_count`` labelled
 neutral train faces and as many G(z_id, T^exp[neutral], T^vis[sil], z_noise), and the generator adds
-``lambda_neutral * (-E[N(fake)])``. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+``lambda_neutral * (-E[N(fake)])``. With ``LabelConfig.expression_other_kinds`` (ours) the critic's
+expression head has one more, critic-only class ``other`` (``gan/labels.py``): the critic learns it on
+real faces, the generator's targets stay the seven label-code classes. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -151,7 +153,8 @@ class Trainer:
         torch.manual_seed(oc.seed)   # module initialisation
         self.heads = _heads(config)
         names = data.labels.names
-        self.n_classes = {f: len(names[f]) for f in self.heads}
+        # critic heads: the label-code classes plus any critic-only ones (``GanLabels.critic_only``)
+        self.n_classes = {f: data.labels.class_count(f) for f in self.heads}
         self.G = Generator(reference=data.reference, config=config.generator)
         self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
                                n_classes=self.n_classes, config=config.discriminator)
@@ -556,6 +559,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="weight of the same-expression pair critic (gan/pair_critic.py; default: config, 0 = off)")
     ap.add_argument("--lambda-2-identity", type=float, default=None,
                     help="G classification weight in the identity phases (default: config, None = lambda_2)")
+    ap.add_argument("--expression-other", default=None,
+                    help="comma-separated corpus kinds (arkit,mixture) labelled as the critic-only expression "
+                         "class 'other' (gan/labels.py; default: config, none)")
     ap.add_argument("--lambda-neutral", type=float, default=None,
                     help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
@@ -579,6 +585,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_2_identity=a.lambda_2_identity))
     if a.lambda_neutral is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_neutral=a.lambda_neutral))
+    if a.expression_other is not None:
+        kinds = tuple(k for k in a.expression_other.split(",") if k)
+        cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
