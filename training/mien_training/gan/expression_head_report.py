@@ -28,17 +28,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
+from ..report_files import TRAINING_ROOT
 from .labels import OTHER_EXPRESSION
 from .neutral_critic import NEUTRAL_CODES
 from .train import Trainer
+from .trainer_reports import checkpoint_arguments, measure_checkpoints, write_checkpoint_report
 
 __all__ = ["HeadRow", "corpus_groups", "head_on_corpus", "head_at_label_codes", "render", "main"]
 
@@ -172,39 +171,29 @@ def render(result: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     from ..evaluation.data import load_eval_corpus
     from ..evaluation.decoupling_ground_truth import fit_readout
-    from .loss_balance_report import load_trainer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--checkpoint", type=Path, action="append", required=True,
-                    help="a GAN run directory or checkpoint .pt file (repeatable)")
+    checkpoint_arguments(ap, default_out=DEFAULT_OUT)
     ap.add_argument("--per-group", type=int, default=300, help="corpus faces per group (at most)")
     ap.add_argument("--per-class", type=int, default=200, help="generated faces per expression class")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     corpus = load_eval_corpus()
     tr_idx = np.nonzero(corpus.split == "train")[0]
     readout = fit_readout(corpus.vertices, tr_idx, identity_weights=corpus.identity_weights[tr_idx],
                           expression_weights=corpus.expression_weights[tr_idx], region=corpus.region)
-    rows = []
-    for ck in a.checkpoint:
-        t0 = time.time()
-        tr = load_trainer(ck)
+
+    def measure(tr) -> dict:
         if tr.data.corpus_cache_key != corpus.key:
-            raise SystemExit(f"{ck} was trained on corpus {tr.data.corpus_cache_key}, the read-out is of {corpus.key}")
+            raise SystemExit(f"a checkpoint was trained on corpus {tr.data.corpus_cache_key}, the read-out is of {corpus.key}")
         res = head_on_corpus(tr, corpus, readout, per_group=a.per_group) + head_at_label_codes(
             tr, readout, per_class=a.per_class)
-        rows.append({"checkpoint": shown_path(ck), "step": int(tr.step), "rows": [dataclasses.asdict(r) for r in res]})
-        print(f"{shown_path(ck)} (step {tr.step}): {len(res)} rows ({time.time() - t0:.0f}s)", flush=True)
-    cmd = cli_command("mien_training.gan.expression_head_report", runs=a.checkpoint, out=a.out,
-                      default_out=DEFAULT_OUT, flag="--checkpoint")
-    cmd += "".join(f" --{k} {v}" for k, v, d in (("per-group", a.per_group, 300), ("per-class", a.per_class, 200))
-                   if v != d)
-    result = {"command": cmd, "finished": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-              "threads": a.threads, "corpus": corpus.key, "checkpoints": rows}
-    write_markdown_and_json(a.out, markdown=render(result), data=result)
-    print(f"wrote {a.out}")
+        return {"rows": [dataclasses.asdict(r) for r in res]}
+
+    rows = measure_checkpoints(a.checkpoint, threads=a.threads, measure=measure)
+    write_checkpoint_report(module="mien_training.gan.expression_head_report", args=a, default_out=DEFAULT_OUT,
+                            options=(("per-group", a.per_group, 300), ("per-class", a.per_class, 200)),
+                            fields={"corpus": corpus.key, "checkpoints": rows}, render=render)
     return 0
 
 
