@@ -154,6 +154,10 @@ class LabelConfig:
     # never a generator target). The thesis' head sees the seven emotions only; on our corpus it called
     # 92% of held-out single ARKit units and 71% of mixtures neutral (run pair_id_fp32 step 900,
     # reports/gan_expression_head.md), so the generator was not held to a neutral face at T^exp[neutral].
+    # Measured worse (reports/gan_expression_other.md, _mix.md; 900 steps against pair_id_fp32): the head
+    # then calls most true neutral faces `other` (73% at step 900 with arkit + mixture) and the identity
+    # code's share of the expression part grows (94.1% arkit + mixture, 94.9% with lambda_3 100, 96.3%
+    # mixture only, vs 89.4%); off by default
     expression_other_kinds: tuple[str, ...] = ()
     # fraction of all train samples labelled ``other`` (drawn at random from those kinds; every
     # held-out sample of those kinds is labelled)
