@@ -185,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def measure(tr) -> dict:
         if tr.data.corpus_cache_key != corpus.key:
-            raise SystemExit(f"a checkpoint was trained on corpus {tr.data.corpus_cache_key}, the read-out is of {corpus.key}")
+            raise SystemExit(f"the checkpoint at step {tr.step} was trained on corpus {tr.data.corpus_cache_key}, "
+                             f"the read-out is of {corpus.key}")
         res = head_on_corpus(tr, corpus, readout, per_group=a.per_group) + head_at_label_codes(
             tr, readout, per_class=a.per_class)
         return {"rows": [dataclasses.asdict(r) for r in res]}

@@ -58,7 +58,7 @@ class GanLabels:
 
     def class_count(self, factor: str) -> int:
         """Outputs of the critic's head of ``factor``: the label-code classes plus the critic-only ones."""
-        return len(self.names[factor]) + len(self.critic_only.get(factor, ()))
+        return len(self.head_names(factor))
 
     def head_names(self, factor: str) -> tuple[str, ...]:
         """Names of the critic head's outputs, in order."""
