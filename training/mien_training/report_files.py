@@ -25,8 +25,10 @@ def shown_path(path: Path | str) -> str:
 def cli_command(module: str, *, runs: list[Path], out: Path, default_out: Path, flag: str = "--run") -> str:
     """The command line that reproduces a report over ``runs``, each given as ``flag`` (``--out``
     only when not the default)."""
-    return f"python -m {module} " + " ".join(f"{flag} {r}" for r in runs) + (
-        f" --out {out}" if Path(out) != Path(default_out) else "")
+    parts = [f"python -m {module}", *(f"{flag} {r}" for r in runs)]
+    if Path(out) != Path(default_out):
+        parts.append(f"--out {out}")
+    return " ".join(parts)
 
 
 def write_markdown_and_json(out: Path, *, markdown: str, data: dict) -> None:

@@ -389,3 +389,40 @@ def test_lambda_2_identity_weights_only_the_identity_phase_classification():
     assert la["phase"] == lb["phase"] == "identity" and la["loss_d"] == lb["loss_d"]
     assert la["cls_fake"] == lb["cls_fake"] > 0
     assert la["loss_g"] - lb["loss_g"] == pytest.approx(la["cls_fake"], rel=1e-5)
+
+
+def test_factor_dims_option_parses_the_thesis_widths_and_rejects_the_rest():
+    from mien_training.gan.config import parse_factor_dims
+
+    dims = parse_factor_dims("identity=50, expression=50,viseme=50,noise=5")
+    assert dims == (("identity", 50), ("expression", 50), ("viseme", 50), ("noise", 5))
+    for bad in ("identity=50,expression=50,viseme=50", "expression=50,identity=50,viseme=50,noise=5",
+                "identity=50,expression=0,viseme=50,noise=5", "identity=5x,expression=5,viseme=5,noise=5",
+                "identity,expression=5,viseme=5,noise=5", ""):
+        with pytest.raises(ValueError):
+            parse_factor_dims(bad)
+
+
+def test_a_run_with_other_factor_widths_trains_resumes_and_loads(tmp_path):
+    from mien_training.gan.config import parse_factor_dims
+
+    torch.set_num_threads(1)
+    dims = parse_factor_dims("identity=7,expression=9,viseme=4,noise=3")
+    cfg = lambda steps: dataclasses.replace(  # noqa: E731
+        _tiny_config(steps=steps, pair=1.0, pair_exp=1.0),
+        generator=GeneratorConfig(hidden=32, factor_dims=dims))
+    data = _tiny_data()
+    run(run_dir=tmp_path / "r", config=cfg(2), resume=False, data=data)
+    tr = run(run_dir=tmp_path / "r", config=cfg(3), resume=True, data=data)
+    assert tr.step == 3 and tr.G.factor_dims == dict(dims)
+    assert tr.fixed_codes["expression"].shape == (7, 9) and tr.fixed_codes["viseme"].shape == (15, 4)
+    g, meta = load_generator(tmp_path / "r")
+    assert meta.config.generator.factor_dims == dims
+    codes = g.sample_codes(batch=2)
+    assert codes["identity"].shape == (2, 7)
+    with torch.no_grad():
+        assert torch.equal(g(**codes), tr.G(**codes))
+    from mien_training.gan.train import main
+    with pytest.raises(SystemExit) as e:     # widths cannot change on resume: refused before any loading
+        main(["--run", str(tmp_path / "r"), "--resume", "--factor-dims", "identity=8,expression=9,viseme=4,noise=3"])
+    assert e.value.code == 2

@@ -31,6 +31,7 @@ __all__ = [
     "GanConfig",
     "gan_config_to_dict",
     "gan_config_from_dict",
+    "parse_factor_dims",
 ]
 
 #: latent factors, in the order in which their codes are concatenated into ``z``
@@ -46,7 +47,9 @@ class GeneratorConfig:
     """MLP generator (thesis Appendix A.1 (a)): z -> Linear -> LReLU(0.2) -> Linear -> 3 n_v.
 
     ``factor_dims``: thesis §5.4.1 uses (z_id, z_exp, z_noise) = (65, 15, 5); we use
-    z_exp = 20 and add z_vis = 10 for the viseme factor of §5.4.6 (ours).
+    z_exp = 20 and add z_vis = 10 for the viseme factor of §5.4.6 (ours). The thesis' own
+    identity / expression / viseme model (§5.4.6) uses (50, 50, 50, 5): ``--factor-dims
+    identity=50,expression=50,viseme=50,noise=5`` (``parse_factor_dims``).
     ``displacement_scale_mm``: the last linear layer outputs displacements in units of this
     many mm (ours; keeps the network's output O(1), same scale as the discriminator input).
     """
@@ -63,6 +66,22 @@ class GeneratorConfig:
     @property
     def latent_dim(self) -> int:
         return sum(d for _, d in self.factor_dims)
+
+
+def parse_factor_dims(text: str) -> tuple[tuple[str, int], ...]:
+    """``"identity=50,expression=50,viseme=50,noise=5"`` -> ``GeneratorConfig.factor_dims``. Every
+    factor of ``FACTORS`` once, in that order (the critic's heads and the label codes are keyed by
+    them), each a positive width."""
+    out = []
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        name, sep, width = item.partition("=")
+        if not sep or not width.strip().isdigit() or int(width) <= 0:
+            raise ValueError(f"factor width {item!r}: expected name=positive integer")
+        out.append((name.strip(), int(width)))
+    names = tuple(n for n, _ in out)
+    if names != FACTORS:
+        raise ValueError(f"factor dims must name {', '.join(FACTORS)} once each, in that order; got {', '.join(names) or 'none'}")
+    return tuple(out)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -61,7 +61,7 @@ import numpy as np
 import torch
 
 from .checkpoint import GanMeta, checkpoint_path, load_checkpoint, save_checkpoint
-from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict
+from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims
 from .discriminator import Discriminator, square_cutout
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
@@ -562,6 +562,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--expression-other", default=None,
                     help="comma-separated corpus kinds (arkit,mixture) labelled as the critic-only expression "
                          "class 'other' (gan/labels.py; default: config, none)")
+    ap.add_argument("--factor-dims", type=parse_factor_dims, default=None,
+                    help="latent widths, e.g. identity=50,expression=50,viseme=50,noise=5 (thesis §5.4.6; "
+                         "default: config, 65/20/10/5); a new run only")
     ap.add_argument("--lambda-neutral", type=float, default=None,
                     help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
     a = ap.parse_args(argv)
@@ -588,6 +591,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.expression_other is not None:
         kinds = tuple(k for k in a.expression_other.split(",") if k)
         cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
+    if a.factor_dims is not None and a.factor_dims != cfg.generator.factor_dims:
+        if a.resume and ck.exists():
+            ap.error(f"--factor-dims: {a.run} was trained with {dict(cfg.generator.factor_dims)}; "
+                     "the latent widths of a run cannot change on resume")
+        cfg = dataclasses.replace(cfg, generator=dataclasses.replace(cfg.generator, factor_dims=a.factor_dims))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
