@@ -49,7 +49,11 @@ class GeneratorConfig:
     ``factor_dims``: thesis §5.4.1 uses (z_id, z_exp, z_noise) = (65, 15, 5); we use
     z_exp = 20 and add z_vis = 10 for the viseme factor of §5.4.6 (ours). The thesis' own
     identity / expression / viseme model (§5.4.6) uses (50, 50, 50, 5): ``--factor-dims
-    identity=50,expression=50,viseme=50,noise=5`` (``parse_factor_dims``).
+    identity=50,expression=50,viseme=50,noise=5`` (``parse_factor_dims``). Measured with pair_id's
+    settings (``reports/gan_factor_dims.md``, _probe.md): it delays the identity code's take-over of
+    the expression part (56.1% vs 89.4% at step 900) but does not prevent it (83.6% vs 76.0% at
+    2400); at 2400 Dec-Id 85.6 vs 79.8 and Dec-Exp 44.8 vs 41.5, but 3.7 points over chance
+    against the control's 6.3, and the neutral label codes' expression part is 5.93 vs 3.94 mm.
     ``displacement_scale_mm``: the last linear layer outputs displacements in units of this
     many mm (ours; keeps the network's output O(1), same scale as the discriminator input).
     """
@@ -151,7 +155,10 @@ class LossConfig:
     lambda_pair: float = 0.0
     pair_count: int = 16
     # ours (0 = off): weight of the same-expression pair critic (real: two identities with one corpus
-    # expression label; generated: shared expression + viseme codes), ``pair_count`` pairs per batch
+    # expression label; generated: shared expression + viseme codes), ``pair_count`` pairs per batch.
+    # Measured worse at 1 (reports/gan_expression_pair.md, fp32 from scratch against pair_id_fp32): the
+    # identity code's share of the expression part is 99.6 / 96.5 / 97.3 / 96.6% at steps 450 / 600 / 900 /
+    # 1200 (control 76.8 / 89.1 / 89.4 / 94.2%), the expression code's 4.1-4.8% (control 18.0-5.6%)
     lambda_pair_expression: float = 0.0
     # ours (0 = off): weight of the neutral anchor critic (``gan/neutral_critic.py``; real: the labelled
     # neutral train faces, generated: the neutral + silence label codes on prior identity / noise codes),

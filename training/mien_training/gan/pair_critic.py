@@ -39,6 +39,12 @@ one-face expression head (7 emotions on 8 % of the samples) does not pin it.
   viseme codes shared (the evaluation's "expression factors"), identity and noise independent.
 * The same critic architecture and loss, its own weights (``lambda_pair_expression``).
 
+Measured: the expression pair critic does the opposite of its aim. With it (weight 1, on top of
+the identity pair critic) the identity code moves 96.5-99.6 % of the expression part over steps
+450-1200 against 76.8-94.2 % without it, and the expression code 4-5 % (``reports/gan_expression_pair.md``):
+why is not measured (one reading: a critic that sees two different identities in every pair, real or
+generated, does not tell an identity-driven expression from a shared one). Off by default.
+
 Both are off by default (``LossConfig.lambda_pair = lambda_pair_expression = 0``): the runs that
 reproduce the thesis do not use them.
 """
