@@ -50,21 +50,22 @@ def probe(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), log=print)
     gt = GroundTruthConfig(n_identity=sizes.gt_identities, n_expression=sizes.gt_expressions, seed=sizes.seed)
     div = DiversityConfig(pairs=sizes.diversity_pairs, seed=sizes.seed)
     rows = []
-    models = [(shown_path(b), None, lambda b=b: load_gan_bundle(b, name=shown_path(b), threads=torch.get_num_threads()))
-              for b in bundles]
-    models += [(shown_path(ck), ck, lambda ck=ck: GanFaceModel.from_run(ck, name=shown_path(ck))) for ck in checkpoints]
-    for shown, ck, load in models:
+    # loaded one at a time, in the loop; a bundle has no training step (None)
+    loaders = [lambda b=b: load_gan_bundle(b, name=shown_path(b), threads=torch.get_num_threads()) for b in bundles]
+    loaders += [lambda ck=ck: GanFaceModel.from_run(ck, name=shown_path(ck)) for ck in checkpoints]
+    for load in loaders:
         t0 = time.time()
         m = load()
         dd = model_decoupling(m, emb, config=dec)
-        r = {"checkpoint": shown, "step": None if ck is None else int(m.meta.step),
+        meta = getattr(m, "meta", None)
+        r = {"checkpoint": m.name, "step": None if meta is None else int(meta.step),
              "identity": dd["identity"]["percent_same"], "expression": dd["expression"]["percent_same"],
              **{k: v["percent_same"] for k, v in dd.items() if k.startswith("identity_resample_")},
              "chance": {j: dd["chance"][j]["percent_same"] for j in ("identity", "expression")}}
         r["ground_truth"] = model_ground_truth_decoupling(m, readout, config=gt)
         r["diversity"] = model_diversity(m, region=corpus.region, config=div)
         r["seconds"] = time.time() - t0
-        log(f"{r['checkpoint']} ({_step_text(r['step'])}): dec-id {r['identity']:.1f} dec-exp {r['expression']:.1f} "
+        log(f"{r['checkpoint']} ({_step_label(r['step'])}): dec-id {r['identity']:.1f} dec-exp {r['expression']:.1f} "
             f"chance {r['chance']} ({r['seconds']:.0f}s)")
         rows.append(r)
     return {"rows": rows, "sizes": {"decoupling_n": dec.n, "decoupling_m": dec.m, "seed": dec.seed,
@@ -73,8 +74,8 @@ def probe(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), log=print)
             "threads": torch.get_num_threads(), "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
 
 
-def _step_text(step: int | None) -> str:
-    return "bundle" if step is None else f"step {step}"
+def _step_label(step: int | None) -> str:
+    return "bundle" if step is None else str(step)
 
 
 def render(d: dict, *, command: str) -> str:
@@ -90,7 +91,7 @@ def render(d: dict, *, command: str) -> str:
          "|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         g, v = r["ground_truth"], r["diversity"]
-        L.append(f"| `{r['checkpoint']}` ({'bundle' if r['step'] is None else r['step']}) | {r['identity']:.1f} | {r['expression']:.1f} | "
+        L.append(f"| `{r['checkpoint']}` ({_step_label(r['step'])}) | {r['identity']:.1f} | {r['expression']:.1f} | "
                  f"{r['chance']['identity']:.1f} / {r['chance']['expression']:.1f} | "
                  f"{r.get('identity_resample_expression', float('nan')):.1f} / "
                  f"{r.get('identity_resample_viseme', float('nan')):.1f} | "
