@@ -1,7 +1,7 @@
 """Where reports are written and how they name files: shared by the report-writing commands.
 
-Owns only path naming and writing a report's markdown with its JSON next to it; knows nothing
-of what a report measures.
+Owns only path naming, writing a report's markdown with its JSON next to it, and putting a
+report's section into a model card between its markers; knows nothing of what a report measures.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["TRAINING_ROOT", "shown_path", "cli_command", "write_markdown_and_json"]
+__all__ = ["TRAINING_ROOT", "shown_path", "cli_command", "write_markdown_and_json", "update_card_section"]
 
 TRAINING_ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,3 +36,18 @@ def write_markdown_and_json(out: Path, *, markdown: str, data: dict) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps(data, indent=1, default=float))
     out.write_text(markdown)
+
+
+def update_card_section(card: Path, section: str, *, begin: str, end: str) -> None:
+    """Put ``section`` (which starts with the marker ``begin`` and ends with ``end``) into the model card:
+    in place of an earlier one between the same markers, else before "## Limitations" (else at the end)."""
+    text = card.read_text()
+    if begin in text and end in text:
+        a, b = text.index(begin), text.index(end) + len(end)
+        text = text[:a] + section.rstrip("\n") + text[b:]
+    elif "\n## Limitations" in text:
+        a = text.index("\n## Limitations") + 1
+        text = text[:a] + section + "\n" + text[a:]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    card.write_text(text)

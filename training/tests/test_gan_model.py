@@ -426,3 +426,29 @@ def test_a_run_with_other_factor_widths_trains_resumes_and_loads(tmp_path):
     with pytest.raises(SystemExit) as e:     # widths cannot change on resume: refused before any loading
         main(["--run", str(tmp_path / "r"), "--resume", "--factor-dims", "identity=8,expression=9,viseme=4,noise=3"])
     assert e.value.code == 2
+
+
+def test_generated_class_widens_the_head_and_enters_the_critic_loss_only(tmp_path):
+    torch.set_num_threads(1)
+    base = _tiny_config()
+    cfg = dataclasses.replace(base, discriminator=dataclasses.replace(base.discriminator,
+                                                                      generated_class_heads=("identity",)))
+    a, b = Trainer(config=base, data=_tiny_data()), Trainer(config=cfg, data=_tiny_data())
+    assert a.n_classes["identity"] == 6 and b.n_classes["identity"] == 7      # + "generated"
+    assert b.n_classes["expression"] == a.n_classes["expression"] and b.fixed_codes["identity"].shape[0] == 6
+    la, lb = a.train_step(), b.train_step()
+    assert "cls_generated_identity" not in la and lb["cls_generated_identity"] > 0
+    # the critic's loss gains lambda_c * CE(fakes -> generated) on the last critic step
+    assert lb["loss_d"] == pytest.approx(
+        lb["wasserstein"] * -1 + cfg.loss.gp_weight * lb["gp"]
+        + cfg.loss.lambda_c * (lb["cls_real_identity"] + lb["cls_real_expression"] + lb["cls_real_viseme"]
+                               + lb["cls_generated_identity"]), rel=1e-4)
+    with pytest.raises(ValueError, match="not class heads"):
+        Trainer(config=dataclasses.replace(cfg, ablation="no_expression_classifier", discriminator=dataclasses.replace(
+            cfg.discriminator, generated_class_heads=("expression",))), data=_tiny_data())
+    run(run_dir=tmp_path / "r", config=dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, steps=2)),
+        resume=False, data=_tiny_data())
+    from mien_training.gan.train import main
+    with pytest.raises(SystemExit) as e:     # the heads cannot change on resume
+        main(["--run", str(tmp_path / "r"), "--resume", "--generated-class", ""])
+    assert e.value.code == 2

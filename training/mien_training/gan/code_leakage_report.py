@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..report_files import TRAINING_ROOT, cli_command, shown_path, write_markdown_and_json
+from ..report_files import TRAINING_ROOT, cli_command, shown_path, update_card_section, write_markdown_and_json
 
 __all__ = ["leakage", "neutral_label_codes", "render", "card_section", "update_card", "main"]
 
@@ -188,18 +188,8 @@ def card_section(d: dict, *, command: str) -> str:
 
 
 def update_card(card: Path, section: str) -> None:
-    """Put ``section`` into the model card: in place of an earlier one, else before "## Limitations" (else at
-    the end)."""
-    text = card.read_text()
-    if CARD_BEGIN in text and CARD_END in text:
-        a, b = text.index(CARD_BEGIN), text.index(CARD_END) + len(CARD_END)
-        text = text[:a] + section.rstrip("\n") + text[b:]
-    elif "\n## Limitations" in text:
-        a = text.index("\n## Limitations") + 1
-        text = text[:a] + section + "\n" + text[a:]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    card.write_text(text)
+    """Put ``section`` into the model card between this report's markers (``report_files.update_card_section``)."""
+    update_card_section(card, section, begin=CARD_BEGIN, end=CARD_END)
 
 
 def main(argv: list[str] | None = None) -> int:

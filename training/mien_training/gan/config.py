@@ -115,6 +115,21 @@ class DiscriminatorConfig:
     # ``LossConfig.lambda_pair`` / ``lambda_pair_expression`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
     # the branch size of Appendix A.1)
     pair_channels: tuple[int, ...] = (32, 64, 128, 128)
+    # ours (not in the thesis, whose class heads learn real faces only, eq. 5.6): class heads with one
+    # more output, "generated", that the critic learns on its fakes (weight lambda_c, unweighted), so
+    # that the generator's cross entropy toward class c (eq. 5.9) also counts "looks generated" against
+    # it and a label code must make a face the head takes for a *real* face of class c (the K+1-class
+    # discriminator of semi-supervised GANs, Salimans et al. 2016, "Improved techniques for training
+    # GANs"). Motivation (reports/gan_label_codes.md): with the real-only head, the control's
+    # identity head calls 24.9% of G(T^id[c], prior codes) identity c at step 5000 while the ground
+    # truth (nearest train identity by the ICT read-out) says 1.7% (chance 0.5%): the head is fooled
+    # by faces 9.0 mm from identity c. Measured (reports/gan_generated_class.md, _probe.md; pair_id_fp32's
+    # settings, 1200 steps): on the identity head the identity code's share of the expression part is
+    # 68.5 / 87.3 / 98.0 / 97.7% at 450 / 600 / 900 / 1200 (control 76.8 / 89.1 / 89.4 / 94.2) and Dec-Id
+    # at 1200 is 73.4 (control 83.9); on every head 59.0 / 70.9 / 93.4 / 97.0%, Dec-Id 81.5, Dec-Exp 35.2
+    # (chance 30.6) vs 35.4 (32.8); the critic then calls ~all fakes "generated" (acc_fake 0.0-0.07):
+    # worse at 1200, not used. () = off, as in the thesis
+    generated_class_heads: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -3,7 +3,7 @@
     python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
-        [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS]
+        [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -34,7 +34,10 @@ codes (generated). With ``LossConfig.lambda_neutral`` > 0 (ours) a neutral ancho
 neutral train faces and as many G(z_id, T^exp[neutral], T^vis[sil], z_noise), and the generator adds
 ``lambda_neutral * (-E[N(fake)])``. With ``LabelConfig.expression_other_kinds`` (ours) the critic's
 expression head has one more, critic-only class ``other`` (``gan/labels.py``): the critic learns it on
-real faces, the generator's targets stay the seven label-code classes. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+real faces, the generator's targets stay the seven label-code classes. With
+``DiscriminatorConfig.generated_class_heads`` (ours) those class heads have one more output,
+"generated", which the critic's loss adds on its fakes (``+ lambda_C CE(C_f(fake), generated)``), so
+the generator's CE toward class c competes with it. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -154,7 +157,12 @@ class Trainer:
         self.heads = _heads(config)
         names = data.labels.names
         # critic heads: the label-code classes plus any critic-only ones (``GanLabels.critic_only``)
-        self.n_classes = {f: data.labels.class_count(f) for f in self.heads}
+        # ... and one "generated" output for the heads of DiscriminatorConfig.generated_class_heads
+        bad = set(config.discriminator.generated_class_heads) - set(self.heads)
+        if bad:
+            raise ValueError(f"generated_class_heads {sorted(bad)} are not class heads of this run {self.heads}")
+        self.n_classes = {f: data.labels.class_count(f) + (f in config.discriminator.generated_class_heads)
+                          for f in self.heads}
         self.G = Generator(reference=data.reference, config=config.generator)
         self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
                                n_classes=self.n_classes, config=config.discriminator)
@@ -327,6 +335,10 @@ class Trainer:
                 gp = gradient_penalty(critic_real, img_r[:k], img_f[:k], generator=self.gen)
                 cls = {f: weighted_cross_entropy(out_r[f], labels[f], class_weights=self.class_weights[f])
                        for f in self.heads}
+                for f in cfg.discriminator.generated_class_heads:   # fakes -> the head's last output
+                    out_f = self.D.critic.head(f, h[b:])
+                    cls[f"{f}_generated"] = weighted_cross_entropy(
+                        out_f, torch.full((out_f.shape[0],), out_f.shape[1] - 1, dtype=torch.long))
             loss_d = w + lc.gp_weight * gp + lc.lambda_c * sum(cls.values())
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
@@ -334,6 +346,8 @@ class Trainer:
             for kind in self.side_critics:
                 log.update(self.side_critic_step(kind=kind, sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
+        for f in cfg.discriminator.generated_class_heads:
+            log[f"cls_generated_{f}"] = float(cls[f"{f}_generated"].detach())
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
             m = labels[f] >= 0
@@ -567,6 +581,9 @@ def main(argv: list[str] | None = None) -> int:
                          "default: config, 65/20/10/5); a new run only")
     ap.add_argument("--lambda-neutral", type=float, default=None,
                     help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
+    ap.add_argument("--generated-class", default=None,
+                    help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
+                         "(config.DiscriminatorConfig.generated_class_heads; default: config, none); a new run only")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -596,6 +613,12 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--factor-dims: {a.run} was trained with {dict(cfg.generator.factor_dims)}; "
                      "the latent widths of a run cannot change on resume")
         cfg = dataclasses.replace(cfg, generator=dataclasses.replace(cfg.generator, factor_dims=a.factor_dims))
+    if a.generated_class is not None:
+        heads = tuple(h for h in a.generated_class.split(",") if h)
+        if heads != cfg.discriminator.generated_class_heads and a.resume and ck.exists():
+            ap.error(f"--generated-class: {a.run} was trained with {cfg.discriminator.generated_class_heads}; "
+                     "the critic's heads cannot change on resume")
+        cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, generated_class_heads=heads))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
