@@ -932,7 +932,9 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "- Decoupling is learned through the critic's classifiers, not enforced (see the decoupling scores above):"
         " moving one factor can change what the others show; the noise factor can carry identity or expression"
         " detail.",
-        "- Identity presets are training identities (seen by the model); their codes are not ICT identity weights.",
+        "- Identity presets are the fixed codes that training identities had in the identity phases; by ground truth"
+        " they do not reproduce those corpus faces (\"Measured presets\", `gan.label_code_report`), and their codes"
+        " are not ICT identity weights.",
         *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step, rel=_rel(metrics_path))],
         *[f"- {w}" for w in rc_weak],
         "- fp16 weights: the shipped graph differs from the trained fp32 generator by the error above.",
