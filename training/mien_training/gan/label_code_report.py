@@ -98,6 +98,9 @@ class _Setup:
         first = {int(i): k for k, i in reversed(list(enumerate(c.identity)))}
         ti = np.asarray(labels.train_index)
         exp_lab = labels.expression[ti]
+        empty = [n for k, n in enumerate(names["expression"]) if not (exp_lab == k).any()]
+        if empty:
+            raise ValueError(f"expression classes {empty} have no labelled train face: no ground-truth centre")
         self.centres = {
             "identity": c.identity_weights[[first[int(s)] for s in names["identity"]]],
             "expression": np.stack([c.expression_weights[ti[exp_lab == k]].mean(0)
@@ -208,6 +211,7 @@ def measure_bundle(model, *, setup: _Setup) -> list[dict]:
     presets (named by the expression classes) with prior other codes, and the identity presets with the
     ``neutral`` + ``viseme_sil`` presets and noise 0."""
     from ..evaluation.face_models import decode_numpy
+    from .code_leakage_report import neutral_label_codes
 
     presets = {p["name"]: p for p in model.presets}
     g = torch.Generator().manual_seed(setup.seed)
@@ -224,11 +228,11 @@ def measure_bundle(model, *, setup: _Setup) -> list[dict]:
         codes = {ff: v.float() for ff, v in model.sample_codes(len(pick), generator=g).items()}
         codes[f] = code[pick]
         kinds = [(f"{len(have)} presets, prior other codes", codes)]
-        if f == "identity" and "neutral" in presets and "viseme_sil" in presets:
+        nc = neutral_label_codes(model) if f == "identity" else None
+        if nc is not None:
             neutral = {ff: torch.zeros_like(v) for ff, v in codes.items()}
             neutral["identity"] = codes["identity"]
-            for name, ff in (("neutral", "expression"), ("viseme_sil", "viseme")):
-                neutral[ff] = torch.from_numpy(np.asarray(presets[name]["code"], np.float32)).expand(len(pick), -1)
+            neutral["expression"], neutral["viseme"] = (torch.from_numpy(x).expand(len(pick), -1) for x in nc[:2])
             kinds.append((f"{len(have)} presets, neutral + viseme_sil presets", neutral))
         for kind, c in kinds:
             faces = decode_numpy(model, c, vertex_count=setup.readout.region)
