@@ -61,7 +61,8 @@ def test_render_has_one_line_per_factor_and_kind_of_face():
            "gt_accuracy": 0.017, "own_mm": 9.02, "other_mm": 4.24, "agreement": 0.049,
            "critic": {"accuracy": 0.249, "distinct": 145, "top_share": 0.156, "p_target": 0.23}}
     exp = {**row, "factor": "expression", "faces": 1400, "gt_accuracy": 0.5,
-           "gt_accuracy_by_class": {"neutral": 0.9, "happiness": 0.1}}
+           "gt_accuracy_by_class": {"neutral": 0.9, "happiness": 0.1},
+           "part_mm_by_class": {"neutral": 5.79, "happiness": 11.38}}
     d = {"models": [{"checkpoint": "real train faces", "step": None,
                      "rows": [{"factor": "identity", "kind": "corpus", "faces": 1600, "nearest_mm": 0.29,
                                "gt_accuracy": 1.0, "own_mm": 0.29, "other_mm": 4.33}]},
@@ -78,6 +79,8 @@ def test_render_has_one_line_per_factor_and_kind_of_face():
     assert "| expression: label codes, prior other codes | 1400 | 24.9 | 145 | 15.6 | 0.23 | 50.0 |" in md
     assert "| neutral | happiness |" in md
     assert "| `training/runs/gan/x/checkpoint_step5000.pt` (5000) | label codes, prior other codes | 90.0 | 10.0 |" in md
+    assert "Median size of the expression part" in md
+    assert "| `training/runs/gan/x/checkpoint_step5000.pt` (5000) | label codes, prior other codes | 5.79 | 11.38 |" in md
     assert "| real train faces | identity: corpus | 1600 | – | – | – | – | 100.0 | 0.29 | 4.33 | 0.29 | – |" in md
     assert "| `training/runs/gan/x/checkpoint_step5000.pt` (5000) | 99.9, 1.00 |" in md
 
@@ -157,3 +160,16 @@ def test_card_section_states_the_bundle_presets_ground_truth_and_replaces_itself
     assert text.count(CARD_BEGIN) == 1 and "41.0%" in text and text.index(CARD_BEGIN) < text.index("## Limitations")
     with pytest.raises(ValueError):
         card_section({**d, "models": d["models"][:1]}, command="c")
+
+
+def test_expression_rows_measure_the_size_of_the_expression_part_per_class():
+    from mien_training.gan.label_code_report import _Setup
+
+    setup = object.__new__(_Setup)                 # only what row() reads
+    setup.names = {"expression": ("neutral", "joy")}
+    setup.metric = {"expression": np.diag([4.0, 1.0])}
+    setup.centres = {"expression": np.array([[0.0, 0.0], [1.0, 0.0]])}
+    w = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 4.0], [0.0, 2.0]])
+    r = setup.row("expression", "faces", logits=None, parts={"expression": w}, targets=np.array([0, 1, 1, 0]))
+    # sizes sqrt(w' M w): 0, 2, sqrt(36 + 16), 2
+    assert r["part_mm_by_class"] == {"neutral": pytest.approx(1.0), "joy": pytest.approx((2 + np.sqrt(52)) / 2)}

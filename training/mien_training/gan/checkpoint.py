@@ -24,7 +24,8 @@ import torch
 from .config import GanConfig, gan_config_from_dict, gan_config_to_dict
 from .generator import Generator
 
-__all__ = ["GanMeta", "CHECKPOINT_NAME", "checkpoint_path", "save_checkpoint", "load_checkpoint", "load_generator"]
+__all__ = ["GanMeta", "CHECKPOINT_NAME", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
+           "save_checkpoint", "load_checkpoint", "load_generator"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 FORMAT = "mien-gan-v1"
@@ -40,6 +41,20 @@ class GanMeta:
     fixed_codes: dict[str, np.ndarray]          # T^id (n_id, 65), T^exp (7, 20), T^vis (15, 10), float32
     ablation: str
     corpus_cache_key: str                       # name of the corpus cache folder the run trained on
+
+
+class CorpusMismatchError(ValueError):
+    """A checkpoint is evaluated against (or resumed on) a corpus other than the one it was trained on:
+    its label classes and the read-out's faces would not belong together."""
+
+
+def require_same_corpus(meta: GanMeta, corpus_key: str, *, what: str) -> None:
+    """Raise :class:`CorpusMismatchError` unless the run of ``meta`` trained on corpus ``corpus_key``
+    (the cache folder name, e.g. ``corpus-6540368db0e23309``); ``what`` names the checkpoint."""
+    if meta.corpus_cache_key != corpus_key:
+        raise CorpusMismatchError(f"{what} (step {meta.step}) was trained on corpus {meta.corpus_cache_key}, "
+                                  f"but the corpus here is {corpus_key}: rebuild that corpus or evaluate a run "
+                                  "trained on this one")
 
 
 def checkpoint_path(run_dir: Path | str) -> Path:

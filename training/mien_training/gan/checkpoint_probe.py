@@ -38,7 +38,7 @@ def probe(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), log=print)
     from ..evaluation.decoupling_ground_truth import GroundTruthConfig, fit_readout, model_ground_truth_decoupling
     from ..evaluation.diversity import DiversityConfig, model_diversity
     from ..evaluation.embedding import DEFAULT_CACHE, load_or_train_embeddings
-    from ..evaluation.face_models import GanFaceModel, load_gan_bundle
+    from ..evaluation.face_models import load_gan_bundle
 
     sizes = EvalSizes()
     corpus = load_eval_corpus()
@@ -52,7 +52,7 @@ def probe(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), log=print)
     rows = []
     # loaded one at a time, in the loop; a bundle has no training step (None)
     loaders = [lambda b=b: load_gan_bundle(b, name=shown_path(b), threads=torch.get_num_threads()) for b in bundles]
-    loaders += [lambda ck=ck: GanFaceModel.from_run(ck, name=shown_path(ck)) for ck in checkpoints]
+    loaders += [lambda ck=ck: _checked_run(ck, corpus_key=corpus.key) for ck in checkpoints]
     for load in loaders:
         t0 = time.time()
         m = load()
@@ -72,6 +72,17 @@ def probe(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), log=print)
                                     "gt_identities": gt.n_identity, "gt_expressions": gt.n_expression,
                                     "diversity_pairs": div.pairs},
             "threads": torch.get_num_threads(), "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
+
+
+def _checked_run(checkpoint: Path, *, corpus_key: str):
+    """The checkpoint's generator as a face model, refused (``CorpusMismatchError``) when it was trained on
+    another corpus than the one the judges are read from."""
+    from ..evaluation.face_models import GanFaceModel
+    from .checkpoint import require_same_corpus
+
+    m = GanFaceModel.from_run(checkpoint, name=shown_path(checkpoint))
+    require_same_corpus(m.meta, corpus_key, what=shown_path(checkpoint))
+    return m
 
 
 def _step_label(step: int | None) -> str:

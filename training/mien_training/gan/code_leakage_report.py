@@ -38,6 +38,7 @@ def leakage(*, gan_bundle: Path | None, checkpoints: list[Path], log=print) -> d
     from ..evaluation.decoupling_ground_truth import fit_readout
     from ..evaluation.face_models import (GanFaceModel, OnnxGanFaceModel, fit_linear_from_corpus, load_gan_bundle,
                                           load_mae_bundle)
+    from .checkpoint import require_same_corpus
 
     corpus = load_eval_corpus()
     tr = np.nonzero(corpus.split == "train")[0]
@@ -48,6 +49,7 @@ def leakage(*, gan_bundle: Path | None, checkpoints: list[Path], log=print) -> d
         models.append((load_gan_bundle(gan_bundle, name=f"GAN bundle `{shown_path(gan_bundle)}`"), None))
     for ck in checkpoints:
         m = GanFaceModel.from_run(ck, name=f"GAN `{shown_path(ck)}`")
+        require_same_corpus(m.meta, corpus.key, what=shown_path(ck))
         models.append((m, int(m.meta.step)))
     models.append((load_mae_bundle(name="MAE bundle `assets/models/ict-mae`"), None))
     models.append((fit_linear_from_corpus(corpus, name="Linear (additive, fitted on the corpus)"), None))

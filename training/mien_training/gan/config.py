@@ -180,6 +180,26 @@ class LossConfig:
     # ``neutral_count`` faces of each per critic step
     lambda_neutral: float = 0.0
     neutral_count: int = 16
+    # ours (0 = off, as the thesis): weight of the nearest-class-mean judge's cross entropy on the
+    # label-code faces (``gan/nearest_mean_judge.py``), added to the critic-head one (lambda_2, eq. 5.9),
+    # and its temperature tau in mm² per vertex (1: real train faces score CE 0.06 / 0.05 / 0.40 on
+    # identity / expression / viseme). Measured as a fine-tune of pair_id_fp32 from step 7000 to 8000
+    # (reports/gan_nearest_mean_ft*.md, _ls_ft, _neu_ft, _neu_ft8000.md; weight 1, margin quantile 0.5,
+    # neutraliser): the label codes make their class far more often by ground truth (expression 66.5% vs
+    # 38.6%, identity 13.2% vs 1.9%), Dec-Id 96.3 vs 90.2, Div-Id 2.90 mm (data 2.84), landmark RMSE 4.62 vs
+    # 4.79 mm; but Dec-Exp over chance falls (43.6 - 31.2 vs 46.2 - 19.6), specificity 5.57 vs 4.51 mm, the
+    # identity code's share of the expression part 66.8% vs 58.9%, the neutral face's expression part 4.27
+    # vs 3.41 mm: mixed, not shipped. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
+    # it stopped the identity code's take-over of the expression part (70.8% vs 94.2%) but made caricatures
+    # (Dec-Exp 73.3 at chance 73.8)
+    lambda_nearest_mean: float = 0.0
+    nearest_mean_temperature_mm2: float = 1.0
+    # ours: None = plain cross entropy (it rewards caricatures, see gan/nearest_mean_judge.py); q in (0, 1) =
+    # label smoothing whose optimum is the q-quantile margin of the real labelled train faces
+    nearest_mean_margin_quantile: float | None = None
+    # ours: what the expression / viseme judges classify: "neutral_code" = G(z) − G(z with the neutral label
+    # code), "neutralizer" = E(G(z)) of gan/linear_neutralizer.py (anchors the neutral class at no expression)
+    nearest_mean_expression_from: str = "neutral_code"
 
 
 @dataclass(frozen=True, kw_only=True)

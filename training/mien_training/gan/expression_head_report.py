@@ -184,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
                           expression_weights=corpus.expression_weights[tr_idx], region=corpus.region)
 
     def measure(tr) -> dict:
-        if tr.data.corpus_cache_key != corpus.key:
-            raise SystemExit(f"the checkpoint at step {tr.step} was trained on corpus {tr.data.corpus_cache_key}, "
-                             f"the read-out is of {corpus.key}")
+        if tr.data.corpus_cache_key != corpus.key:   # the checkpoint's own corpus: checked by load_trainer
+            raise SystemExit(f"the cached training corpus {tr.data.corpus_cache_key} is not the evaluation "
+                             f"corpus {corpus.key}")
         res = head_on_corpus(tr, corpus, readout, per_group=a.per_group) + head_at_label_codes(
             tr, readout, per_class=a.per_class)
         return {"rows": [dataclasses.asdict(r) for r in res]}

@@ -135,9 +135,13 @@ class _Setup:
         if targets is not None:
             row.update(gt_accuracy=float((ni.label == targets).mean()), own_mm=float(np.median(ni.own_mm)),
                        other_mm=float(np.median(ni.other_mm)))
-            if factor == "expression":     # few classes: which of them the faces make
+            if factor == "expression":     # few classes: which of them the faces make, and how strongly
                 row["gt_accuracy_by_class"] = {n: float((ni.label[targets == k] == k).mean())
                                                for k, n in enumerate(self.names[factor]) if (targets == k).any()}
+                # the expression part's size: rms per vertex of the part, i.e. the distance to the neutral face
+                size = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", w, self.metric[factor], w), 0.0))
+                row["part_mm_by_class"] = {n: float(np.median(size[targets == k]))
+                                           for k, n in enumerate(self.names[factor]) if (targets == k).any()}
         if logits is not None and targets is not None:
             cs = critic_summary(logits, targets)
             row["agreement"] = float((cs.pop("predicted") == ni.label).mean())
@@ -308,6 +312,15 @@ def render(d: dict, *, command: str) -> str:
             name = f"`{m['checkpoint']}` ({m['step']})" if m["step"] is not None else m["checkpoint"]
             L.append(f"| {name} | {r['kind']} | " + " | ".join(
                 _pct(r["gt_accuracy_by_class"].get(n)) for n in names) + " |")
+    sized = [(m, r) for m in d["models"] for r in m["rows"] if r.get("part_mm_by_class")]
+    if sized:
+        names = list(sized[0][1]["part_mm_by_class"])
+        L += ["", "Median size of the expression part, mm rms per vertex (distance from the neutral face in the "
+              "read-out; the real faces' row is what each class looks like in the data):", "",
+              "| model | faces | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+        for m, r in sized:
+            name = f"`{m['checkpoint']}` ({m['step']})" if m["step"] is not None else m["checkpoint"]
+            L.append(f"| {name} | {r['kind']} | " + " | ".join(_mm(r["part_mm_by_class"].get(n)) for n in names) + " |")
     crit = [m for m in d["models"] if m.get("critic_on_real_train")]
     if crit:
         fs = [f for f in FACTORS if any(f in m["critic_on_real_train"] for m in crit)]

@@ -4,6 +4,7 @@
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
         [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
+        [--lambda-nearest-mean W] [--nearest-mean-temperature MM2]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -37,7 +38,10 @@ expression head has one more, critic-only class ``other`` (``gan/labels.py``): t
 real faces, the generator's targets stay the seven label-code classes. With
 ``DiscriminatorConfig.generated_class_heads`` (ours) those class heads have one more output,
 "generated", which the critic's loss adds on its fakes (``+ lambda_C CE(C_f(fake), generated)``), so
-the generator's CE toward class c competes with it. Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+the generator's CE toward class c competes with it. With ``LossConfig.lambda_nearest_mean`` > 0 (ours) the
+generator adds ``lambda_nearest_mean * CE(J_f(G(z)), c)``, J_f the fixed nearest-class-mean judge of
+``gan/nearest_mean_judge.py`` (identity: the face; expression / viseme: its displacement from the same
+codes with the neutral label code). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -70,7 +74,9 @@ from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
-from .neutral_critic import neutral_codes, neutral_train_index
+from .linear_neutralizer import LinearNeutralizer, fit_linear_neutralizer
+from .nearest_mean_judge import NearestMeanJudge, class_means, displacement_class_means, margins, smoothing_for_margin
+from .neutral_critic import NEUTRAL_CODES, neutral_codes, neutral_train_index
 from .pair_critic import PairCritic, pair_input, same_label_pairs
 
 __all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main", "PAIR_SHARED"]
@@ -199,8 +205,107 @@ class Trainer:
             self.side_critics[kind] = net
             self.side_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
             self.side_weights[kind] = float(weight)
+        # nearest-class-mean judges by factor (gan/nearest_mean_judge.py); no parameters, no random draws
+        self.judges: dict[str, NearestMeanJudge] = {}
+        self.judge_smoothing: dict[str, float] = {}
+        self.neutralizer: LinearNeutralizer | None = None
+        if lc.lambda_nearest_mean > 0:
+            if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
+                raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
+                                 f"{lc.nearest_mean_expression_from!r}")
+            if lc.nearest_mean_expression_from == "neutralizer":
+                self.neutralizer = self._fit_neutralizer()
+            self.judges = self._nearest_mean_judges()
+            if lc.nearest_mean_margin_quantile is not None:
+                self.judge_smoothing = self._judge_smoothing(lc.nearest_mean_margin_quantile)
         self.step = 0
         self.elapsed_s = 0.0
+
+    def _nearest_mean_judges(self) -> dict[str, NearestMeanJudge]:
+        """One judge per class head: identity on the faces, expression / viseme on the displacement
+        from the neutral code's face (centres: the real labelled train faces, see the judge module)."""
+        lab, v = self.data.labels, self.data.vertices
+        tau = self.loss_cfg.nearest_mean_temperature_mm2
+        out: dict[str, NearestMeanJudge] = {}
+        for f in self.heads:
+            k = len(lab.names[f])
+            if f == "identity":
+                c = class_means(v, lab.identity, index=self.train_index, classes=k)
+            elif self.neutralizer is None:
+                c = displacement_class_means(v, lab.of(f), identity=lab.identity, index=self.train_index,
+                                             neutral_index=self._one_neutral_per_identity(), classes=k)
+            else:
+                arr = lab.of(f)
+                idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
+                c = class_means(self._real_judged(f, idx), arr[idx], index=np.arange(idx.size), classes=k)
+            out[f] = NearestMeanJudge(centres=c, temperature_mm2=tau)
+        return out
+
+    def _fit_neutralizer(self, *, faces: int = 3000) -> LinearNeutralizer:
+        """``gan/linear_neutralizer.py`` fitted on (at most ``faces``, evenly spaced) train faces."""
+        lab = self.data.labels
+        slot = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
+        idx = self.train_index[np.isin(lab.identity[self.train_index], list(slot))]
+        idx = np.unique(idx[np.linspace(0, idx.size - 1, min(faces, idx.size)).astype(np.int64)])
+        fit = fit_linear_neutralizer(self.data.vertices, index=idx, components=min(150, idx.size),
+                                     neutral_of=np.asarray([slot[int(i)] for i in lab.identity[idx]]))
+        self.neutralizer_fit = {"faces": int(idx.size), "residual_mm": fit.residual_mm,
+                                "neutral_rms_mm": fit.neutral_rms_mm}
+        return LinearNeutralizer(fit)
+
+    def _real_judged(self, factor: str, idx: np.ndarray, *, chunk: int = 500) -> np.ndarray:
+        """(len(idx), n_v, 3) what the judge of ``factor`` sees of the real train faces ``idx`` (sorted):
+        the face (identity), its displacement from its identity's neutral face, or its neutraliser
+        expression E(x)."""
+        lab, v = self.data.labels, self.data.vertices
+        x = np.asarray(v[idx], np.float32)
+        if factor == "identity":
+            return x
+        if self.neutralizer is None:
+            slot = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
+            return x - np.asarray(v[[slot[int(i)] for i in lab.identity[idx]]], np.float32)
+        with torch.no_grad():
+            return np.concatenate([self.neutralizer(torch.from_numpy(x[s:s + chunk])).numpy()
+                                   for s in range(0, len(x), chunk)])
+
+    def _judge_smoothing(self, quantile: float, *, faces: int = 2000) -> dict[str, float]:
+        """Label smoothing per judge whose optimum margin is the ``quantile`` of the margins of (at most
+        ``faces``, evenly spaced) real labelled train faces, judged as the generated ones are."""
+        if not 0.0 < quantile < 1.0:
+            raise ValueError(f"nearest_mean_margin_quantile must be in (0, 1), got {quantile}")
+        lab = self.data.labels
+        out: dict[str, float] = {}
+        for f, judge in self.judges.items():
+            k = len(lab.names[f])
+            arr = lab.of(f)
+            idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
+            idx = np.unique(idx[np.linspace(0, idx.size - 1, min(faces, idx.size)).astype(np.int64)])
+            x = torch.from_numpy(self._real_judged(f, idx))
+            with torch.no_grad():
+                m = margins(judge(x).numpy(), arr[idx])
+            out[f] = smoothing_for_margin(float(np.quantile(m, quantile)), classes=k)
+        return out
+
+    def _one_neutral_per_identity(self) -> np.ndarray:
+        """The train faces labelled neutral, one per identity (the first where there are several)."""
+        idx = neutral_train_index(self.data.labels)
+        _, first = np.unique(self.data.labels.identity[idx], return_index=True)
+        return idx[np.sort(first)]
+
+    def judged_faces(self, *, phase: str, codes: dict[str, torch.Tensor], faces: torch.Tensor) -> torch.Tensor:
+        """What the nearest-mean judge of ``phase`` classifies: the faces (identity), their neutraliser
+        expression E(faces), or their displacement from the same codes with ``phase``'s neutral label code
+        (held constant)."""
+        if phase not in NEUTRAL_CODES:
+            return faces
+        if self.neutralizer is not None:
+            return self.neutralizer(faces)
+        c = tuple(self.data.labels.names[phase]).index(NEUTRAL_CODES[phase])
+        ref_codes = dict(codes)
+        ref_codes[phase] = self.fixed_codes[phase][c].expand(faces.shape[0], -1)
+        with torch.no_grad():
+            ref = self.G(**ref_codes)
+        return faces - ref
 
     # ------------------------------------------------------------------ sampling
     def sample_codes(self, *, phase: str, batch: int) -> tuple[dict[str, torch.Tensor], torch.Tensor, dict[str, torch.Tensor]]:
@@ -398,6 +503,13 @@ class Trainer:
         if lc.lambda_3 > 0:
             terms.update({f"feature_{f}": lc.lambda_3 * v for f, v in feat.items()})
         log: dict[str, float] = {}
+        if phase in self.judges:
+            ncm_logits = self.judges[phase](self.judged_faces(phase=phase, codes=codes, faces=x))
+            ncm = torch.nn.functional.cross_entropy(ncm_logits.float(), cls_lab,
+                                                    label_smoothing=self.judge_smoothing.get(phase, 0.0))
+            terms["nearest_mean"] = lc.lambda_nearest_mean * ncm
+            log.update(cls_nearest_mean=float(ncm.detach()),
+                       acc_nearest_mean=float((ncm_logits.argmax(1) == cls_lab).float().mean()))
         for kind, net in self.side_critics.items():
             with self._autocast():
                 adv_side = generator_adversarial(net(self.side_input(kind, self.G(**self.side_fake_codes(kind)),
@@ -512,6 +624,10 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     (run_dir / "config.json").write_text(json.dumps(gan_config_to_dict(config), indent=1))
     print(f"[gan] setup {time.time() - t0:.1f} s; heads {tr.n_classes}; ablation {config.ablation}; "
           f"loss {dataclasses.asdict(tr.loss_cfg)}", file=out, flush=True)
+    if tr.judge_smoothing:
+        print(f"[gan] nearest-mean judge label smoothing {tr.judge_smoothing}", file=out, flush=True)
+    if tr.neutralizer is not None:
+        print(f"[gan] linear neutraliser {tr.neutralizer_fit}", file=out, flush=True)
     oc = config.optim
     last_ck = time.time()
     stop = {"flag": False}
@@ -581,6 +697,17 @@ def main(argv: list[str] | None = None) -> int:
                          "default: config, 65/20/10/5); a new run only")
     ap.add_argument("--lambda-neutral", type=float, default=None,
                     help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
+    ap.add_argument("--lambda-nearest-mean", type=float, default=None,
+                    help="weight of the nearest-class-mean judge's CE on label-code faces "
+                         "(gan/nearest_mean_judge.py; default: config, 0 = off); may change on resume")
+    ap.add_argument("--nearest-mean-temperature", type=float, default=None,
+                    help="its temperature in mm² per vertex (default: config, 1)")
+    ap.add_argument("--nearest-mean-margin-quantile", type=float, default=None,
+                    help="bound the judge's margin at this quantile of the real faces' margins (label smoothing; "
+                         "default: config, none = plain cross entropy)")
+    ap.add_argument("--nearest-mean-expression-from", choices=["neutral_code", "neutralizer"], default=None,
+                    help="what the expression / viseme judges classify: the displacement from the neutral label "
+                         "code's face, or the linear neutraliser's expression (gan/linear_neutralizer.py)")
     ap.add_argument("--generated-class", default=None,
                     help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
                          "(config.DiscriminatorConfig.generated_class_heads; default: config, none); a new run only")
@@ -605,6 +732,17 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_2_identity=a.lambda_2_identity))
     if a.lambda_neutral is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_neutral=a.lambda_neutral))
+    if a.lambda_nearest_mean is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_nearest_mean=a.lambda_nearest_mean))
+    if a.nearest_mean_temperature is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
+                                                                nearest_mean_temperature_mm2=a.nearest_mean_temperature))
+    if a.nearest_mean_margin_quantile is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
+                                                                nearest_mean_margin_quantile=a.nearest_mean_margin_quantile))
+    if a.nearest_mean_expression_from is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
+                                                                nearest_mean_expression_from=a.nearest_mean_expression_from))
     if a.expression_other is not None:
         kinds = tuple(k for k in a.expression_other.split(",") if k)
         cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))

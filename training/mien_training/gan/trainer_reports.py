@@ -23,12 +23,15 @@ __all__ = ["load_trainer", "checkpoint_arguments", "measure_checkpoints", "write
 
 
 def load_trainer(checkpoint: Path):
-    """A ``Trainer`` with a checkpoint's config, corpus, networks and side critics loaded."""
-    from .checkpoint import load_checkpoint
+    """A ``Trainer`` with a checkpoint's config, corpus, networks and side critics loaded; a checkpoint
+    trained on another corpus than the cached one is a ``CorpusMismatchError``."""
+    from .checkpoint import load_checkpoint, require_same_corpus
     from .train import Trainer, load_training_data
 
-    cfg = load_checkpoint(checkpoint)[1].config
-    tr = Trainer(config=cfg, data=load_training_data(config=cfg))
+    meta = load_checkpoint(checkpoint)[1]
+    data = load_training_data(config=meta.config)
+    require_same_corpus(meta, data.corpus_cache_key, what=shown_path(checkpoint))
+    tr = Trainer(config=meta.config, data=data)
     tr.load(checkpoint)
     return tr
 
