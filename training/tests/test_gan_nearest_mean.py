@@ -242,3 +242,19 @@ def test_trainer_can_judge_expressions_through_the_neutralizer():
     with pytest.raises(ValueError, match="nearest_mean_expression_from"):
         Trainer(config=dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, nearest_mean_expression_from="x")),
                 data=data)
+
+
+def test_fitting_the_neutralizer_leaves_the_global_random_state_alone():
+    from mien_training.gan.linear_neutralizer import fit_linear_neutralizer
+
+    data, _, _ = _data()
+    lab = data.labels
+    neutral = {int(lab.identity[i]): int(i) for i in np.nonzero(lab.viseme == 0)[0]}
+    rows = np.arange(len(lab.identity))
+    before = torch.random.get_rng_state()
+    a = fit_linear_neutralizer(data.vertices, index=rows, neutral_of=np.array([neutral[int(i)] for i in lab.identity]),
+                               components=8)
+    assert torch.equal(torch.random.get_rng_state(), before)
+    b = fit_linear_neutralizer(data.vertices, index=rows, neutral_of=np.array([neutral[int(i)] for i in lab.identity]),
+                               components=8)
+    np.testing.assert_array_equal(a.weights, b.weights)            # the fit is deterministic

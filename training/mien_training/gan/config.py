@@ -189,7 +189,8 @@ class LossConfig:
     # 38.6%, identity 13.2% vs 1.9%), Dec-Id 96.3 vs 90.2, Div-Id 2.90 mm (data 2.84), landmark RMSE 4.62 vs
     # 4.79 mm; but Dec-Exp over chance falls (43.6 - 31.2 vs 46.2 - 19.6), specificity 5.57 vs 4.51 mm, the
     # identity code's share of the expression part 66.8% vs 58.9%, the neutral face's expression part 4.27
-    # vs 3.41 mm: mixed, not shipped. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
+    # vs 3.41 mm: mixed, not shipped. At weight 0.3 (500 steps, reports/gan_nearest_mean_neu03_ft*.md) expression
+    # GT 66.7% and Dec-Id 93.6, but specificity 5.06 mm and landmark RMSE 5.15 mm. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
     # it stopped the identity code's take-over of the expression part (70.8% vs 94.2%) but made caricatures
     # (Dec-Exp 73.3 at chance 73.8)
     lambda_nearest_mean: float = 0.0

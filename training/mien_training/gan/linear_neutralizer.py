@@ -63,9 +63,10 @@ def fit_linear_neutralizer(vertices: np.ndarray, *, index: np.ndarray, neutral_o
     x = np.asarray(vertices[index[order]], np.float32).reshape(index.size, -1)
     x = x[np.argsort(order)]
     mean = x.mean(0, dtype=np.float64).astype(np.float32)
-    torch.manual_seed(seed)
     xc = torch.from_numpy(x - mean)
-    _, _, v = torch.svd_lowrank(xc, q=components + 10, niter=3)
+    with torch.random.fork_rng():            # svd_lowrank draws from the global generator: leave it as it was
+        torch.manual_seed(seed)
+        _, _, v = torch.svd_lowrank(xc, q=components + 10, niter=3)
     basis = v[:, :components].T.contiguous()                      # (k, 3 n_v)
     a = xc @ basis.T                                              # (F, k)
     uniq, inv = np.unique(neutral_of, return_inverse=True)

@@ -209,6 +209,7 @@ class Trainer:
         self.judges: dict[str, NearestMeanJudge] = {}
         self.judge_smoothing: dict[str, float] = {}
         self.neutralizer: LinearNeutralizer | None = None
+        self.neutralizer_fit: dict[str, float] | None = None   # its fit's figures (faces, residual_mm, neutral_rms_mm)
         if lc.lambda_nearest_mean > 0:
             if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
                 raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
