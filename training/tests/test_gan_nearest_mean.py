@@ -258,3 +258,16 @@ def test_fitting_the_neutralizer_leaves_the_global_random_state_alone():
     b = fit_linear_neutralizer(data.vertices, index=rows, neutral_of=np.array([neutral[int(i)] for i in lab.identity]),
                                components=8)
     np.testing.assert_array_equal(a.weights, b.weights)            # the fit is deterministic
+
+
+def test_the_judge_can_be_limited_to_some_factors():
+    torch.set_num_threads(1)
+    data, _, _ = _data()
+    cfg = _config(1.0)
+    only = lambda fs: dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, nearest_mean_factors=fs))  # noqa: E731
+    tr = Trainer(config=only(("identity",)), data=data)
+    assert set(tr.judges) == {"identity"} and tr.neutralizer is None
+    logs = [tr.train_step() for _ in range(2)]                     # identity, then expression phase
+    assert "cls_nearest_mean" in logs[0] and "cls_nearest_mean" not in logs[1]
+    with pytest.raises(ValueError, match="not class heads"):
+        Trainer(config=only(("jaw",)), data=data)

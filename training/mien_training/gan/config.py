@@ -201,6 +201,8 @@ class LossConfig:
     # ours: what the expression / viseme judges classify: "neutral_code" = G(z) − G(z with the neutral label
     # code), "neutralizer" = E(G(z)) of gan/linear_neutralizer.py (anchors the neutral class at no expression)
     nearest_mean_expression_from: str = "neutral_code"
+    # ours: the factors whose label codes the judge classifies (() = every class head)
+    nearest_mean_factors: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)

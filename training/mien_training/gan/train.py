@@ -214,7 +214,7 @@ class Trainer:
             if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
                 raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
                                  f"{lc.nearest_mean_expression_from!r}")
-            if lc.nearest_mean_expression_from == "neutralizer":
+            if lc.nearest_mean_expression_from == "neutralizer" and set(lc.nearest_mean_factors or self.heads) - {"identity"}:
                 self.neutralizer = self._fit_neutralizer()
             self.judges = self._nearest_mean_judges()
             if lc.nearest_mean_margin_quantile is not None:
@@ -228,7 +228,11 @@ class Trainer:
         lab, v = self.data.labels, self.data.vertices
         tau = self.loss_cfg.nearest_mean_temperature_mm2
         out: dict[str, NearestMeanJudge] = {}
-        for f in self.heads:
+        wanted = self.loss_cfg.nearest_mean_factors or self.heads
+        bad = set(wanted) - set(self.heads)
+        if bad:
+            raise ValueError(f"nearest_mean_factors {sorted(bad)} are not class heads of this run {self.heads}")
+        for f in (h for h in self.heads if h in wanted):
             k = len(lab.names[f])
             if f == "identity":
                 c = class_means(v, lab.identity, index=self.train_index, classes=k)
@@ -709,6 +713,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nearest-mean-expression-from", choices=["neutral_code", "neutralizer"], default=None,
                     help="what the expression / viseme judges classify: the displacement from the neutral label "
                          "code's face, or the linear neutraliser's expression (gan/linear_neutralizer.py)")
+    ap.add_argument("--nearest-mean-factors", default=None,
+                    help="comma-separated factors the judge classifies (default: config, every class head)")
     ap.add_argument("--generated-class", default=None,
                     help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
                          "(config.DiscriminatorConfig.generated_class_heads; default: config, none); a new run only")
@@ -744,6 +750,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.nearest_mean_expression_from is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
                                                                 nearest_mean_expression_from=a.nearest_mean_expression_from))
+    if a.nearest_mean_factors is not None:
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(
+            cfg.loss, nearest_mean_factors=tuple(f for f in a.nearest_mean_factors.split(",") if f)))
     if a.expression_other is not None:
         kinds = tuple(k for k in a.expression_other.split(",") if k)
         cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
