@@ -11,7 +11,7 @@ import torch
 from gan_synthetic import ring_mesh
 from mien_training.gan.config import DiscriminatorConfig, GanConfig, GeneratorConfig, LossConfig, OptimConfig
 from mien_training.gan.labels import GanLabels
-from mien_training.gan.nearest_mean_judge import NearestMeanJudge, class_means, displacement_class_means
+from mien_training.gan.nearest_mean_judge import NearestMeanJudge, class_means
 from mien_training.gan.train import Trainer, TrainData, main
 from mien_training.gan.uv_parameterization import harmonic_uv
 
@@ -64,17 +64,17 @@ def test_class_means_average_each_labelled_class_and_refuse_an_empty_one():
         class_means(v, lab, index=np.array([0, 2, 3]), classes=2)
 
 
-def test_displacement_means_recover_the_displacements_of_every_identity():
-    data, de, dv = _data()
+def test_expression_judges_need_a_neutral_face_for_every_labelled_identity():
+    torch.set_num_threads(1)
+    data, _, _ = _data()
     lab = data.labels
-    neutral = np.nonzero(lab.viseme == 0)[0]
-    for f, truth in (("expression", de), ("viseme", dv)):
-        c = displacement_class_means(data.vertices, lab.of(f), identity=lab.identity, index=lab.train_index,
-                                     neutral_index=neutral, classes=truth.shape[0])
-        np.testing.assert_allclose(c, truth, atol=1e-5)
-    with pytest.raises(ValueError, match="no neutral face of their identity"):
-        displacement_class_means(data.vertices, lab.expression, identity=lab.identity, index=lab.train_index,
-                                 neutral_index=neutral[:-1], classes=EXPRS)
+    vis = lab.viseme.copy()
+    vis[np.nonzero((lab.viseme == 0) & (lab.identity == 2))[0]] = -1      # identity 2 loses its neutral face
+    exp = lab.expression.copy()
+    exp[np.nonzero((lab.expression == 0) & (lab.identity == 2))[0]] = -1
+    broken = dataclasses.replace(data, labels=dataclasses.replace(lab, viseme=vis, expression=exp))
+    with pytest.raises(ValueError, match=r"identities \[2\] have labelled expression faces but no neutral face"):
+        Trainer(config=_config(1.0), data=broken)
 
 
 def test_judge_logits_are_minus_the_mean_squared_distance_over_tau():
@@ -110,6 +110,8 @@ def test_trainer_judges_identity_faces_and_expression_displacements():
     data, de, dv = _data()
     tr = Trainer(config=_config(1.0), data=data)
     assert set(tr.judges) == {"identity", "expression", "viseme"}
+    # the real labelled faces, judged as the generated ones are: every one nearest its own class
+    assert {f: r["accuracy"] for f, r in tr.judge_on_real.items()} == {"identity": 1.0, "expression": 1.0, "viseme": 1.0}
     for f, truth in (("expression", de), ("viseme", dv)):
         np.testing.assert_allclose((tr.judges[f].centres + tr.judges[f].origin).numpy(),
                                    truth.reshape(truth.shape[0], -1), atol=1e-5)

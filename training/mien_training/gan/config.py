@@ -182,15 +182,18 @@ class LossConfig:
     neutral_count: int = 16
     # ours (0 = off, as the thesis): weight of the nearest-class-mean judge's cross entropy on the
     # label-code faces (``gan/nearest_mean_judge.py``), added to the critic-head one (lambda_2, eq. 5.9),
-    # and its temperature tau in mm² per vertex (1: real train faces score CE 0.06 / 0.05 / 0.40 on
-    # identity / expression / viseme). Measured as a fine-tune of pair_id_fp32 from step 7000 to 8000
+    # and its temperature tau in mm² per vertex (1: real labelled train faces score CE 0.071 / 0.049 / 0.40 on
+    # identity / expression / viseme, logged by gan.train at set-up). Measured as a fine-tune of pair_id_fp32 from step 7000 to 8000
     # (reports/gan_nearest_mean_ft*.md, _ls_ft, _neu_ft, _neu_ft8000.md; weight 1, margin quantile 0.5,
     # neutraliser): the label codes make their class far more often by ground truth (expression 66.5% vs
     # 38.6%, identity 13.2% vs 1.9%), Dec-Id 96.3 vs 90.2, Div-Id 2.90 mm (data 2.84), landmark RMSE 4.62 vs
     # 4.79 mm; but Dec-Exp over chance falls (43.6 - 31.2 vs 46.2 - 19.6), specificity 5.57 vs 4.51 mm, the
     # identity code's share of the expression part 66.8% vs 58.9%, the neutral face's expression part 4.27
     # vs 3.41 mm: mixed, not shipped. At weight 0.3 (500 steps, reports/gan_nearest_mean_neu03_ft*.md) expression
-    # GT 66.7% and Dec-Id 93.6, but specificity 5.06 mm and landmark RMSE 5.15 mm. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
+    # GT 66.7% and Dec-Id 93.6, but specificity 5.06 mm and landmark RMSE 5.15 mm. One factor at a time (500 steps,
+    # --nearest-mean-factors): identity only costs the specificity (5.30 mm, reports/gan_nearest_mean_id_ft7500.md);
+    # expression + viseme only, neutraliser: Dec-Exp 52.6 at chance 25.9, specificity 4.72 mm, expression label
+    # codes GT 65.5% (reports/gan_nearest_mean_exp_ft7500.md), the most promising variant. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
     # it stopped the identity code's take-over of the expression part (70.8% vs 94.2%) but made caricatures
     # (Dec-Exp 73.3 at chance 73.8)
     lambda_nearest_mean: float = 0.0

@@ -25,21 +25,26 @@ decision. ``τ`` (mm², ``LossConfig.nearest_mean_temperature_mm2``) sets how so
 clearly nearest its own class (loss and gradient fade as the margin grows beyond a few τ).
 
 What is classified (``Trainer``): for identity, the face itself, with μ_k the mean train face of
-identity k (on real train faces: 99.4% nearest their own identity, median margin d²_other − d²_own
-26 mm²); for expression and viseme, the face's displacement from the face its code would make with
+identity k; for expression and viseme, the face's displacement from the face its code would make with
 the neutral label code instead (G(·, T^exp[e], ·) − G(·, T^exp[neutral], ·), all other codes equal,
 the subtrahend held constant), with μ_k the mean displacement of the real labelled train faces of
-class k from their identity's neutral face (real train faces: expression 100%, median margin
-5.7 mm²; viseme 99.1%, 1.1 mm²). Raw faces would not do for these two: identity differences (13 mm
-between train identities) swamp expression differences (4.5 mm between class centres) and the raw
-nearest mean gets 53% of the real expression faces right (measured 2026-12-18 on the default corpus).
+class k from their identity's neutral face, or (``nearest_mean_expression_from = "neutralizer"``) the
+expression E(x) of ``gan/linear_neutralizer.py`` of both. Raw faces would not do for these two: the
+identity differences (two train identities are a median 13.16 mm apart in the ICT read-out,
+``reports/gan_label_codes.md``) are larger than the expression differences the judge must see.
+``gan.train`` logs the judges on real labelled train faces at set-up (``Trainer.judge_on_real``);
+with the default corpus (``python -m mien_training.gan.train --run /tmp/judge --steps 0 --lambda-pair 1
+--lambda-nearest-mean 1 --nearest-mean-margin-quantile 0.5``, 2000 / 560 / 1000 faces): identity 99.35%
+nearest their own class, median margin (logit_own − best other) 26.6, CE 0.071; expression 100%, 5.67,
+0.049; viseme 99.1%, 1.11, 0.40; with ``--nearest-mean-expression-from neutralizer`` expression 100%,
+5.69, viseme 98.4%, 1.05.
 
 Bounded margin (``LossConfig.nearest_mean_margin_quantile``): the judge is linear in x, so plain cross
 entropy keeps rewarding a face for moving further along μ_c − μ_k, past the class mean: a caricature
 scores better than the class' real faces. Measured (fine-tune of the control from step 7000 to 8000,
-plain CE, 2026-12-18): the expression part of G(·, T^exp[happiness], ·) grew to 11.4 mm rms where the
-real happy train faces have 4.7 mm (control 3.8 mm), and the neutral label code's face carried 5.8 mm
-(real neutral faces 0). With the quantile q set, the target of the cross entropy is label-smoothed
+plain CE; ``reports/gan_nearest_mean_ft_labels.md``, ``gan_nearest_mean_ft.md``): the median expression part
+of G(·, T^exp[happiness], ·) grew to 11.12 mm rms where the real happy train faces have 4.99 mm (control
+4.24 mm), and the neutral label codes' faces carried 6.93 mm (real neutral faces 0.15 mm, control 3.41). With the quantile q set, the target of the cross entropy is label-smoothed
 (ε of :func:`smoothing_for_margin`) so that its minimum lies where the face's margin to every other
 class is m_q, the q-quantile of the margins of the real labelled train faces of that factor
 (margin of a face of class c: min over k ≠ c of logit_c − logit_k, in units of τ): a generated face
@@ -65,7 +70,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["class_means", "displacement_class_means", "margins", "smoothing_for_margin", "NearestMeanJudge"]
+__all__ = ["class_means", "margins", "smoothing_for_margin", "NearestMeanJudge"]
 
 
 def class_means(vertices: np.ndarray, labels: np.ndarray, *, index: np.ndarray, classes: int,
@@ -89,35 +94,6 @@ def class_means(vertices: np.ndarray, labels: np.ndarray, *, index: np.ndarray, 
         ii = index[s:s + chunk]
         np.add.at(acc, lab[s:s + chunk], np.asarray(vertices[ii], np.float64))
     return (acc / counts[:, None, None]).astype(np.float32)
-
-
-def displacement_class_means(vertices: np.ndarray, labels: np.ndarray, *, identity: np.ndarray,
-                             index: np.ndarray, neutral_index: np.ndarray, classes: int) -> np.ndarray:
-    """(classes, n_v, 3) float32 mean displacement (mm) from the face's own identity's neutral face,
-    over the samples ``index`` of each label 0..classes−1.
-
-    ``identity``: (N,) identity class of every sample; ``neutral_index``: the neutral face of each
-    identity (one per identity, ``neutral_critic.neutral_train_index``). Every labelled sample's
-    identity must have a neutral face (``ValueError`` otherwise), as must every class (see
-    :func:`class_means`).
-    """
-    ident = np.asarray(identity, np.int64)
-    neutral_index = np.sort(np.asarray(neutral_index, np.int64))
-    ids = ident[neutral_index]
-    if np.unique(ids).size != ids.size:
-        raise ValueError("more than one neutral face for an identity: the displacement is ambiguous")
-    index = np.sort(np.asarray(index, np.int64))
-    lab = np.asarray(labels, np.int64)[index]
-    keep = (lab >= 0) & (lab < classes)
-    index = index[keep]
-    slot = np.full(max(int(ident.max()), int(ids.max())) + 1, -1, np.int64)
-    slot[ids] = np.arange(ids.size)
-    own = slot[ident[index]]
-    if (own < 0).any():
-        raise ValueError(f"{int((own < 0).sum())} labelled samples have no neutral face of their identity")
-    neutral = np.asarray(vertices[neutral_index], np.float32)
-    disp = np.asarray(vertices[index], np.float32) - neutral[own]
-    return class_means(disp, np.asarray(labels, np.int64)[index], index=np.arange(index.size), classes=classes)
 
 
 def margins(logits: np.ndarray, labels: np.ndarray) -> np.ndarray:

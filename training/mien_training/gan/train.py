@@ -4,7 +4,8 @@
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
         [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
-        [--lambda-nearest-mean W] [--nearest-mean-temperature MM2]
+        [--lambda-nearest-mean W] [--nearest-mean-temperature MM2] [--nearest-mean-margin-quantile Q]
+        [--nearest-mean-expression-from neutral_code|neutralizer] [--nearest-mean-factors FACTORS]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -41,7 +42,8 @@ real faces, the generator's targets stay the seven label-code classes. With
 the generator's CE toward class c competes with it. With ``LossConfig.lambda_nearest_mean`` > 0 (ours) the
 generator adds ``lambda_nearest_mean * CE(J_f(G(z)), c)``, J_f the fixed nearest-class-mean judge of
 ``gan/nearest_mean_judge.py`` (identity: the face; expression / viseme: its displacement from the same
-codes with the neutral label code). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+codes with the neutral label code, or its expression by the linear neutraliser of
+``gan/linear_neutralizer.py``). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
@@ -75,7 +77,7 @@ from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
 from .linear_neutralizer import LinearNeutralizer, fit_linear_neutralizer
-from .nearest_mean_judge import NearestMeanJudge, class_means, displacement_class_means, margins, smoothing_for_margin
+from .nearest_mean_judge import NearestMeanJudge, class_means, margins, smoothing_for_margin
 from .neutral_critic import NEUTRAL_CODES, neutral_codes, neutral_train_index
 from .pair_critic import PairCritic, pair_input, same_label_pairs
 
@@ -208,52 +210,62 @@ class Trainer:
         # nearest-class-mean judges by factor (gan/nearest_mean_judge.py); no parameters, no random draws
         self.judges: dict[str, NearestMeanJudge] = {}
         self.judge_smoothing: dict[str, float] = {}
+        self.judge_on_real: dict[str, dict[str, float]] = {}   # the judges on real labelled train faces
         self.neutralizer: LinearNeutralizer | None = None
         self.neutralizer_fit: dict[str, float] | None = None   # its fit's figures (faces, residual_mm, neutral_rms_mm)
         if lc.lambda_nearest_mean > 0:
-            if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
-                raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
-                                 f"{lc.nearest_mean_expression_from!r}")
-            if lc.nearest_mean_expression_from == "neutralizer" and set(lc.nearest_mean_factors or self.heads) - {"identity"}:
-                self.neutralizer = self._fit_neutralizer()
-            self.judges = self._nearest_mean_judges()
-            if lc.nearest_mean_margin_quantile is not None:
-                self.judge_smoothing = self._judge_smoothing(lc.nearest_mean_margin_quantile)
+            self._set_up_judges()
         self.step = 0
         self.elapsed_s = 0.0
 
-    def _nearest_mean_judges(self) -> dict[str, NearestMeanJudge]:
-        """One judge per class head: identity on the faces, expression / viseme on the displacement
-        from the neutral code's face (centres: the real labelled train faces, see the judge module)."""
-        lab, v = self.data.labels, self.data.vertices
-        tau = self.loss_cfg.nearest_mean_temperature_mm2
-        out: dict[str, NearestMeanJudge] = {}
-        wanted = self.loss_cfg.nearest_mean_factors or self.heads
+    def _set_up_judges(self, *, real_faces: int = 2000) -> None:
+        """The judges of ``LossConfig.nearest_mean_factors`` (centres: the real labelled train faces, seen as
+        the generated ones are, see ``judged_faces``), the neutraliser they need, and, from the margins of
+        (at most ``real_faces``, evenly spaced) real labelled faces, ``judge_on_real`` and the label
+        smoothing of ``nearest_mean_margin_quantile``."""
+        lc, lab = self.loss_cfg, self.data.labels
+        if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
+            raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
+                             f"{lc.nearest_mean_expression_from!r}")
+        q = lc.nearest_mean_margin_quantile
+        if q is not None and not 0.0 < q < 1.0:
+            raise ValueError(f"nearest_mean_margin_quantile must be in (0, 1), got {q}")
+        wanted = lc.nearest_mean_factors or self.heads
         bad = set(wanted) - set(self.heads)
         if bad:
             raise ValueError(f"nearest_mean_factors {sorted(bad)} are not class heads of this run {self.heads}")
-        for f in (h for h in self.heads if h in wanted):
-            k = len(lab.names[f])
-            if f == "identity":
-                c = class_means(v, lab.identity, index=self.train_index, classes=k)
-            elif self.neutralizer is None:
-                c = displacement_class_means(v, lab.of(f), identity=lab.identity, index=self.train_index,
-                                             neutral_index=self._one_neutral_per_identity(), classes=k)
+        factors = [h for h in self.heads if h in wanted]
+        # the neutral face (corpus row) of every train identity that has one
+        self.neutral_row = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
+        if lc.nearest_mean_expression_from == "neutralizer" and set(factors) - {"identity"}:
+            self.neutralizer = self._fit_neutralizer()
+        for f in factors:
+            k, arr = len(lab.names[f]), lab.of(f)
+            idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
+            if f == "identity":   # every train face: read in chunks
+                c = class_means(self.data.vertices, arr, index=idx, classes=k)
             else:
-                arr = lab.of(f)
-                idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
                 c = class_means(self._real_judged(f, idx), arr[idx], index=np.arange(idx.size), classes=k)
-            out[f] = NearestMeanJudge(centres=c, temperature_mm2=tau)
-        return out
+            judge = NearestMeanJudge(centres=c, temperature_mm2=lc.nearest_mean_temperature_mm2)
+            sub = np.unique(idx[np.linspace(0, idx.size - 1, min(real_faces, idx.size)).astype(np.int64)])
+            with torch.no_grad():
+                lg = judge(torch.from_numpy(self._real_judged(f, sub)))
+            m = margins(lg.numpy(), arr[sub])
+            self.judge_on_real[f] = {
+                "faces": int(sub.size), "accuracy": float((lg.argmax(1).numpy() == arr[sub]).mean()),
+                "median_margin": float(np.median(m)),
+                "cross_entropy": float(torch.nn.functional.cross_entropy(lg, torch.from_numpy(arr[sub])))}
+            if q is not None:
+                self.judge_smoothing[f] = smoothing_for_margin(float(np.quantile(m, q)), classes=k)
+            self.judges[f] = judge
 
     def _fit_neutralizer(self, *, faces: int = 3000) -> LinearNeutralizer:
         """``gan/linear_neutralizer.py`` fitted on (at most ``faces``, evenly spaced) train faces."""
         lab = self.data.labels
-        slot = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
-        idx = self.train_index[np.isin(lab.identity[self.train_index], list(slot))]
+        idx = self.train_index[np.isin(lab.identity[self.train_index], list(self.neutral_row))]
         idx = np.unique(idx[np.linspace(0, idx.size - 1, min(faces, idx.size)).astype(np.int64)])
         fit = fit_linear_neutralizer(self.data.vertices, index=idx, components=min(150, idx.size),
-                                     neutral_of=np.asarray([slot[int(i)] for i in lab.identity[idx]]))
+                                     neutral_of=np.asarray([self.neutral_row[int(i)] for i in lab.identity[idx]]))
         self.neutralizer_fit = {"faces": int(idx.size), "residual_mm": fit.residual_mm,
                                 "neutral_rms_mm": fit.neutral_rms_mm}
         return LinearNeutralizer(fit)
@@ -261,35 +273,20 @@ class Trainer:
     def _real_judged(self, factor: str, idx: np.ndarray, *, chunk: int = 500) -> np.ndarray:
         """(len(idx), n_v, 3) what the judge of ``factor`` sees of the real train faces ``idx`` (sorted):
         the face (identity), its displacement from its identity's neutral face, or its neutraliser
-        expression E(x)."""
+        expression E(x). A labelled face whose identity has no neutral face is a ``ValueError``."""
         lab, v = self.data.labels, self.data.vertices
         x = np.asarray(v[idx], np.float32)
         if factor == "identity":
             return x
         if self.neutralizer is None:
-            slot = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
-            return x - np.asarray(v[[slot[int(i)] for i in lab.identity[idx]]], np.float32)
+            missing = sorted({int(i) for i in lab.identity[idx]} - set(self.neutral_row))
+            if missing:
+                raise ValueError(f"identities {missing[:10]} have labelled {factor} faces but no neutral face: "
+                                 "no displacement to judge")
+            return x - np.asarray(v[[self.neutral_row[int(i)] for i in lab.identity[idx]]], np.float32)
         with torch.no_grad():
             return np.concatenate([self.neutralizer(torch.from_numpy(x[s:s + chunk])).numpy()
                                    for s in range(0, len(x), chunk)])
-
-    def _judge_smoothing(self, quantile: float, *, faces: int = 2000) -> dict[str, float]:
-        """Label smoothing per judge whose optimum margin is the ``quantile`` of the margins of (at most
-        ``faces``, evenly spaced) real labelled train faces, judged as the generated ones are."""
-        if not 0.0 < quantile < 1.0:
-            raise ValueError(f"nearest_mean_margin_quantile must be in (0, 1), got {quantile}")
-        lab = self.data.labels
-        out: dict[str, float] = {}
-        for f, judge in self.judges.items():
-            k = len(lab.names[f])
-            arr = lab.of(f)
-            idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
-            idx = np.unique(idx[np.linspace(0, idx.size - 1, min(faces, idx.size)).astype(np.int64)])
-            x = torch.from_numpy(self._real_judged(f, idx))
-            with torch.no_grad():
-                m = margins(judge(x).numpy(), arr[idx])
-            out[f] = smoothing_for_margin(float(np.quantile(m, quantile)), classes=k)
-        return out
 
     def _one_neutral_per_identity(self) -> np.ndarray:
         """The train faces labelled neutral, one per identity (the first where there are several)."""
@@ -629,6 +626,8 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     (run_dir / "config.json").write_text(json.dumps(gan_config_to_dict(config), indent=1))
     print(f"[gan] setup {time.time() - t0:.1f} s; heads {tr.n_classes}; ablation {config.ablation}; "
           f"loss {dataclasses.asdict(tr.loss_cfg)}", file=out, flush=True)
+    if tr.judges:
+        print(f"[gan] nearest-mean judges on real labelled train faces {tr.judge_on_real}", file=out, flush=True)
     if tr.judge_smoothing:
         print(f"[gan] nearest-mean judge label smoothing {tr.judge_smoothing}", file=out, flush=True)
     if tr.neutralizer is not None:
