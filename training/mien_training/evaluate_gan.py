@@ -49,6 +49,7 @@ from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_m
 from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
 from .evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
 from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
+from .gan.config import settings_beyond_defaults
 from .report_files import shown_path
 
 TRAINING_ROOT = Path(__file__).resolve().parents[1]
@@ -127,7 +128,8 @@ def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
             missing.append({"name": name, "run": _shown_path(run), "why": f"load failed: {type(e).__name__}: {e}"})
             continue
         meta = m.meta
-        gan_info[name] = {"run": _shown_path(run),
+        gan_info[name] = {"run": _shown_path(run), "checkpoint": _shown_path(run / "checkpoint.pt"),
+                          "settings": settings_beyond_defaults(meta.config),
                           "step": int(meta.step), "ablation": meta.ablation, "corpus_cache_key": meta.corpus_cache_key,
                           "corpus_matches": meta.corpus_cache_key == corpus.key,
                           "checkpoint_mtime_utc": time.strftime("%Y-%m-%d %H:%M:%S",
@@ -390,8 +392,14 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
     if d["gan_runs"]:
         L.append("GAN runs evaluated: " + "; ".join(
             f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
+            + ("" if g.get("checkpoint", f"{g['run']}/checkpoint.pt") == f"{g['run']}/checkpoint.pt"
+               else f", `{g['checkpoint']}`")
             + ("" if g["corpus_matches"] else f", **trained on corpus {g['corpus_cache_key']}**") + ")"
             for n, g in d["gan_runs"].items()) + ".\n")
+        set_lines = [f"- {n}, settings beyond the defaults: " + ", ".join(f"`{k}` = {v}" for k, v in g["settings"].items())
+                     for n, g in d["gan_runs"].items() if g.get("settings")]
+        if set_lines:
+            L.extend([*set_lines, ""])
     L.append("## Against the goals\n")
     L.extend(goal_lines(d))
     L.append("")
@@ -459,6 +467,18 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
     return "\n".join(L) + "\n"
 
 
+def _run_said(g: dict) -> str:
+    """How the goals name a GAN run: its run directory and step, plus the checkpoint file where the run
+    directory links elsewhere (a gan-root made to evaluate one checkpoint) and its settings beyond the
+    defaults (so a fine-tune is not read as its row's name alone)."""
+    said = f"`{g['run']}`, step {g['step']}"
+    if g.get("checkpoint") and g["checkpoint"] != f"{g['run']}/checkpoint.pt":
+        said += f", checkpoint `{g['checkpoint']}`"
+    if g.get("settings"):
+        said += "; " + ", ".join(f"{k.split('.', 1)[1]} = {v}" for k, v in g["settings"].items())
+    return said
+
+
 def goal_lines(d: dict) -> list[str]:
     res, data = d["results"], d["data"]
     out = []
@@ -471,7 +491,7 @@ def goal_lines(d: dict) -> list[str]:
         return out
     primary, others = present[0], present[1:]
     gan = res[primary]
-    out.append(f"- Checked on **{primary}** (`{d['gan_runs'][primary]['run']}`, step {d['gan_runs'][primary]['step']}).")
+    out.append(f"- Checked on **{primary}** ({_run_said(d['gan_runs'][primary])}).")
     de, di = gan["decoupling"]["expression"]["percent_same"], gan["decoupling"]["identity"]["percent_same"]
     if mae is not None:
         me = mae["decoupling"]["expression"]["percent_same"]
@@ -500,9 +520,8 @@ def goal_lines(d: dict) -> list[str]:
                   else "**not within 20% everywhere**") + ".")
     for other in others:
         second = res[other]
-        st = d["gan_runs"][other]["step"]
         lv, sv = second["diversity"], second["specificity"]["mean_mm"]
-        out.append(f"- {other} (`{d['gan_runs'][other]['run']}`, step {st}): "
+        out.append(f"- {other} ({_run_said(d['gan_runs'][other])}): "
                    f"Dec-Id {second['decoupling']['identity']['percent_same']:.1f}%, "
                    f"Dec-Exp {second['decoupling']['expression']['percent_same']:.1f}%, diversity {lv['global']:.2f} / "
                    f"{lv['identity']:.2f} / {lv['expression']:.2f} mm, specificity {sv:.2f} mm, RMSE λ = 0 "

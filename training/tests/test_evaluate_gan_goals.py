@@ -73,3 +73,26 @@ def test_goals_prefer_the_shipped_pair_critic_run_when_present(preferred, other)
     text = "\n".join(goal_lines(_report(res, runs)))
     assert f"Checked on **{name[preferred]}** (`training/runs/gan/{preferred}`, step 3722)" in text
     assert f"- {name[other]} (`training/runs/gan/{other}`, step 7500): Dec-Id 45.0%" in text
+
+
+def test_goals_name_a_linked_checkpoint_and_its_settings():
+    import dataclasses
+
+    from mien_training.evaluate_gan import PAIR
+    from mien_training.gan.config import GanConfig, settings_beyond_defaults
+
+    assert settings_beyond_defaults(GanConfig()) == {}
+    cfg = GanConfig()
+    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=1.0, lambda_nearest_mean=1.0,
+                                                            nearest_mean_factors=("expression", "viseme")),
+                              optim=dataclasses.replace(cfg.optim, steps=123, threads=1))   # optimiser: left out
+    settings = settings_beyond_defaults(cfg)
+    assert settings == {"loss.lambda_pair": 1.0, "loss.lambda_nearest_mean": 1.0,
+                        "loss.nearest_mean_factors": ["expression", "viseme"]}
+    res = {PAIR: _row(dec_id=90.0, dec_exp=50.0, spec=4.5), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
+    runs = {PAIR: {"run": "training/runs/gan_x/pair_id", "step": 5000, "settings": settings,
+                   "checkpoint": "training/runs/gan/ft/checkpoint_step5000.pt"}}
+    text = "\n".join(goal_lines(_report(res, runs)))
+    assert (f"Checked on **{PAIR}** (`training/runs/gan_x/pair_id`, step 5000, checkpoint "
+            "`training/runs/gan/ft/checkpoint_step5000.pt`; lambda_pair = 1.0, lambda_nearest_mean = 1.0, "
+            "nearest_mean_factors = ['expression', 'viseme'])") in text

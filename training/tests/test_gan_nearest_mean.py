@@ -273,3 +273,40 @@ def test_the_judge_can_be_limited_to_some_factors():
     assert "cls_nearest_mean" in logs[0] and "cls_nearest_mean" not in logs[1]
     with pytest.raises(ValueError, match="not class heads"):
         Trainer(config=only(("jaw",)), data=data)
+
+
+def test_judge_options_are_checked_by_the_command_line(tmp_path, capsys):
+    from mien_training.gan.config import parse_labelled_factors, parse_open_unit_interval
+
+    assert parse_labelled_factors("viseme, expression") == ("expression", "viseme")   # LABELLED_FACTORS order
+    assert parse_labelled_factors("") == ()
+    for bad in ("identity,smile", "noise", "expression,expression"):
+        with pytest.raises(ValueError):
+            parse_labelled_factors(bad)
+    assert parse_open_unit_interval("0.5") == 0.5
+    for bad in ("0", "1", "1.5", "-0.1", "half", "nan"):
+        with pytest.raises(ValueError):
+            parse_open_unit_interval(bad)
+    # argparse refuses them before any data is loaded, with the parser's own message
+    for argv, msg in ((["--nearest-mean-factors", "identity,smile"], "unknown factor(s) smile"),
+                      (["--nearest-mean-margin-quantile", "1.5"], "not strictly between 0 and 1"),
+                      (["--factor-dims", "identity=5"], "factor dims must name")):
+        with pytest.raises(SystemExit) as e:
+            main(["--run", str(tmp_path / "never"), *argv])
+        assert e.value.code == 2 and msg in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_report_trainer_may_skip_the_judges_and_loads_the_same_networks(tmp_path):
+    from mien_training.gan.train import run
+
+    torch.set_num_threads(1)
+    data, _, _ = _data()
+    run(run_dir=tmp_path / "r", config=_config(1.0), resume=False, data=data)
+    with_j = Trainer(config=_config(1.0), data=data)
+    without = Trainer(config=_config(1.0), data=data, with_judges=False)
+    assert set(with_j.judges) == {"identity", "expression", "viseme"} and without.judges == {}
+    for tr in (with_j, without):
+        tr.load(tmp_path / "r" / "checkpoint.pt")
+    assert all(torch.equal(a, b) for a, b in zip(with_j.G.state_dict().values(), without.G.state_dict().values()))
+    assert torch.equal(with_j.gen.get_state(), without.gen.get_state())

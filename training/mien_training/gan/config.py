@@ -88,6 +88,30 @@ def parse_factor_dims(text: str) -> tuple[tuple[str, int], ...]:
     return tuple(out)
 
 
+def parse_labelled_factors(text: str) -> tuple[str, ...]:
+    """``"expression,viseme"`` -> ``LossConfig.nearest_mean_factors``: names of ``LABELLED_FACTORS``, each
+    at most once, kept in ``LABELLED_FACTORS`` order (the empty string: every class head). Whether each is a
+    class head of the run (an ablation removes the expression head) is the trainer's check."""
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [n for n in names if n not in LABELLED_FACTORS]
+    if bad:
+        raise ValueError(f"unknown factor(s) {', '.join(bad)}: expected some of {', '.join(LABELLED_FACTORS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"factor named twice in {text!r}")
+    return tuple(f for f in LABELLED_FACTORS if f in names)
+
+
+def parse_open_unit_interval(text: str) -> float:
+    """A float strictly between 0 and 1 (``LossConfig.nearest_mean_margin_quantile``)."""
+    try:
+        q = float(text)
+    except ValueError:
+        raise ValueError(f"{text!r} is not a number") from None
+    if not 0.0 < q < 1.0:
+        raise ValueError(f"{q} is not strictly between 0 and 1")
+    return q
+
+
 @dataclass(frozen=True, kw_only=True)
 class DiscriminatorConfig:
     """Geometry mapping + DC-GAN-like conv net (thesis Appendix A.1 (b)).
@@ -268,6 +292,15 @@ class GanConfig:
 def gan_config_to_dict(config: GanConfig) -> dict:
     """JSON-able dict of a GanConfig (tuples become lists)."""
     return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def settings_beyond_defaults(config: GanConfig) -> dict[str, object]:
+    """The model-defining settings of ``config`` that differ from ``GanConfig``'s defaults, as
+    ``"section.field": value`` (sections generator, discriminator, loss, labels; the optimiser's and the
+    ablation are left out), so a report can say what a run is beyond its row's name."""
+    got, base = gan_config_to_dict(config), gan_config_to_dict(GanConfig())
+    return {f"{sec}.{k}": v for sec in ("generator", "discriminator", "loss", "labels")
+            for k, v in got[sec].items() if base[sec].get(k) != v}
 
 
 def _tuplify(x):

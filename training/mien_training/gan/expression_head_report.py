@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
             tr, readout, per_class=a.per_class)
         return {"rows": [dataclasses.asdict(r) for r in res]}
 
-    rows = measure_checkpoints(a.checkpoint, threads=a.threads, measure=measure)
+    rows = measure_checkpoints(a.checkpoint, threads=a.threads, measure=measure, with_judges=False)
     write_checkpoint_report(module="mien_training.gan.expression_head_report", args=a, default_out=DEFAULT_OUT,
                             options=(("per-group", a.per_group, 300), ("per-class", a.per_class, 200)),
                             fields={"corpus": corpus.key, "checkpoints": rows}, render=render)

@@ -263,7 +263,7 @@ def label_report(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), thr
     for b in bundles:
         m = load_gan_bundle(b, name=shown_path(b), threads=threads)
         floors.append({"checkpoint": f"bundle `{shown_path(b)}`", "step": None, "rows": measure_bundle(m, setup=setup)})
-    rows = measure_checkpoints(checkpoints, threads=threads,
+    rows = measure_checkpoints(checkpoints, threads=threads, with_judges=False,   # no generator loss is taken
                                measure=lambda tr: measure_trainer(tr, setup=setup, floors=floors))
     return {"models": floors + rows, "per_class": PER_CLASS,
             "classes": {f: len(v) for f, v in (setup.names or {}).items()}, "seed": seed,

@@ -70,7 +70,8 @@ import numpy as np
 import torch
 
 from .checkpoint import GanMeta, checkpoint_path, load_checkpoint, save_checkpoint
-from .config import FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims
+from .config import (FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims,
+                     parse_labelled_factors, parse_open_unit_interval)
 from .discriminator import Discriminator, square_cutout
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
@@ -155,7 +156,7 @@ def _heads(config: GanConfig) -> tuple[str, ...]:
 class Trainer:
     """Models, optimisers, fixed codes and the training step (see the module docstring)."""
 
-    def __init__(self, *, config: GanConfig, data: TrainData) -> None:
+    def __init__(self, *, config: GanConfig, data: TrainData, with_judges: bool = True) -> None:
         self.config = config
         self.data = data
         self.loss_cfg = effective_loss(config)
@@ -213,7 +214,9 @@ class Trainer:
         self.judge_on_real: dict[str, dict[str, float]] = {}   # the judges on real labelled train faces
         self.neutralizer: LinearNeutralizer | None = None
         self.neutralizer_fit: dict[str, float] | None = None   # its fit's figures (faces, residual_mm, neutral_rms_mm)
-        if lc.lambda_nearest_mean > 0:
+        # with_judges=False: a report that never takes a generator step skips the judges' set-up (~20 s:
+        # class centres over the train faces, the neutraliser's fit); the judge term is then absent
+        if lc.lambda_nearest_mean > 0 and with_judges:
             self._set_up_judges()
         self.step = 0
         self.elapsed_s = 0.0
@@ -674,6 +677,18 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     return tr
 
 
+def _cli_type(parse):
+    """An argparse ``type`` from a parser that raises ``ValueError``: argparse shows the parser's message
+    (it hides a plain ValueError's behind "invalid value")."""
+    def convert(text: str):
+        try:
+            return parse(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    convert.__name__ = parse.__name__
+    return convert
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, type=Path, help="run directory (checkpoints, metrics)")
@@ -696,7 +711,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--expression-other", default=None,
                     help="comma-separated corpus kinds (arkit,mixture) labelled as the critic-only expression "
                          "class 'other' (gan/labels.py; default: config, none)")
-    ap.add_argument("--factor-dims", type=parse_factor_dims, default=None,
+    ap.add_argument("--factor-dims", type=_cli_type(parse_factor_dims), default=None,
                     help="latent widths, e.g. identity=50,expression=50,viseme=50,noise=5 (thesis §5.4.6; "
                          "default: config, 65/20/10/5); a new run only")
     ap.add_argument("--lambda-neutral", type=float, default=None,
@@ -706,13 +721,13 @@ def main(argv: list[str] | None = None) -> int:
                          "(gan/nearest_mean_judge.py; default: config, 0 = off); may change on resume")
     ap.add_argument("--nearest-mean-temperature", type=float, default=None,
                     help="its temperature in mm² per vertex (default: config, 1)")
-    ap.add_argument("--nearest-mean-margin-quantile", type=float, default=None,
+    ap.add_argument("--nearest-mean-margin-quantile", type=_cli_type(parse_open_unit_interval), default=None,
                     help="bound the judge's margin at this quantile of the real faces' margins (label smoothing; "
                          "default: config, none = plain cross entropy)")
     ap.add_argument("--nearest-mean-expression-from", choices=["neutral_code", "neutralizer"], default=None,
                     help="what the expression / viseme judges classify: the displacement from the neutral label "
                          "code's face, or the linear neutraliser's expression (gan/linear_neutralizer.py)")
-    ap.add_argument("--nearest-mean-factors", default=None,
+    ap.add_argument("--nearest-mean-factors", type=_cli_type(parse_labelled_factors), default=None,
                     help="comma-separated factors the judge classifies (default: config, every class head)")
     ap.add_argument("--generated-class", default=None,
                     help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
@@ -750,8 +765,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
                                                                 nearest_mean_expression_from=a.nearest_mean_expression_from))
     if a.nearest_mean_factors is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(
-            cfg.loss, nearest_mean_factors=tuple(f for f in a.nearest_mean_factors.split(",") if f)))
+        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, nearest_mean_factors=a.nearest_mean_factors))
     if a.expression_other is not None:
         kinds = tuple(k for k in a.expression_other.split(",") if k)
         cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
