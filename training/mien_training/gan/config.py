@@ -217,7 +217,9 @@ class LossConfig:
     # GT 66.7% and Dec-Id 93.6, but specificity 5.06 mm and landmark RMSE 5.15 mm. One factor at a time (500 steps,
     # --nearest-mean-factors): identity only costs the specificity (5.30 mm, reports/gan_nearest_mean_id_ft7500.md);
     # expression + viseme only, neutraliser: Dec-Exp 52.6 at chance 25.9, specificity 4.72 mm, expression label
-    # codes GT 65.5% (reports/gan_nearest_mean_exp_ft7500.md), the most promising variant. From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
+    # codes GT 65.5% (reports/gan_nearest_mean_exp_ft7500.md), the most promising variant; run for 1322 steps from
+    # the control's 2400 (reports/gan_nearest_mean_exp2k*.md) it costs specificity too (5.10 mm at 3722; control
+    # 4.66 at 5000) with expression label codes GT 57.0% (control 36.6% at 3722). From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
     # it stopped the identity code's take-over of the expression part (70.8% vs 94.2%) but made caricatures
     # (Dec-Exp 73.3 at chance 73.8)
     lambda_nearest_mean: float = 0.0
