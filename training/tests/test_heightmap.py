@@ -88,8 +88,12 @@ def test_rust_twin_fixture_is_current():
     case = json.loads(path.read_text())
     fresh = fixture_case()
     assert case["spec"] == fresh["spec"]
-    assert case["vertices"] == fresh["vertices"] and case["triangles"] == fresh["triangles"]
-    np.testing.assert_array_equal(np.asarray(case["expected"], np.float32), np.asarray(fresh["expected"], np.float32))
+    # the fixture's mesh is made with numpy's trigonometry, whose last bit differs between CPUs / builds
+    # (seen: 18.840169797139296 vs ...303 mm on an AMD EPYC): equal to 1e-9 mm, the image to float32 rounding
+    assert case["triangles"] == fresh["triangles"]
+    np.testing.assert_allclose(np.asarray(case["vertices"]), np.asarray(fresh["vertices"]), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(case["expected"], np.float32), np.asarray(fresh["expected"], np.float32),
+                               rtol=0, atol=1e-5)
     spec = HeightmapSpec.from_manifest(case["spec"])
     img = render_heightmap(np.asarray(case["vertices"]), np.asarray(case["triangles"]), spec=spec)
     np.testing.assert_array_equal(img, np.asarray(case["expected"], np.float32))
