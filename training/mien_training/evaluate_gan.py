@@ -392,8 +392,7 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
     if d["gan_runs"]:
         L.append("GAN runs evaluated: " + "; ".join(
             f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
-            + ("" if g.get("checkpoint", f"{g['run']}/checkpoint.pt") == f"{g['run']}/checkpoint.pt"
-               else f", `{g['checkpoint']}`")
+            + (f", `{_linked_checkpoint(g)}`" if _linked_checkpoint(g) else "")
             + ("" if g["corpus_matches"] else f", **trained on corpus {g['corpus_cache_key']}**") + ")"
             for n, g in d["gan_runs"].items()) + ".\n")
         set_lines = [f"- {n}, settings beyond the defaults: " + ", ".join(f"`{k}` = {v}" for k, v in g["settings"].items())
@@ -467,13 +466,20 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
     return "\n".join(L) + "\n"
 
 
+def _linked_checkpoint(g: dict) -> str | None:
+    """The checkpoint file a GAN row was read from, where its run directory links elsewhere (a gan-root
+    made to evaluate one checkpoint); None for a run's own ``checkpoint.pt`` (and older reports)."""
+    ck = g.get("checkpoint")
+    return ck if ck and ck != f"{g['run']}/checkpoint.pt" else None
+
+
 def _run_said(g: dict) -> str:
     """How the goals name a GAN run: its run directory and step, plus the checkpoint file where the run
     directory links elsewhere (a gan-root made to evaluate one checkpoint) and its settings beyond the
     defaults (so a fine-tune is not read as its row's name alone)."""
     said = f"`{g['run']}`, step {g['step']}"
-    if g.get("checkpoint") and g["checkpoint"] != f"{g['run']}/checkpoint.pt":
-        said += f", checkpoint `{g['checkpoint']}`"
+    if _linked_checkpoint(g):
+        said += f", checkpoint `{_linked_checkpoint(g)}`"
     if g.get("settings"):
         said += "; " + ", ".join(f"{k.split('.', 1)[1]} = {v}" for k, v in g["settings"].items())
     return said

@@ -214,8 +214,10 @@ class Trainer:
         self.judge_on_real: dict[str, dict[str, float]] = {}   # the judges on real labelled train faces
         self.neutralizer: LinearNeutralizer | None = None
         self.neutralizer_fit: dict[str, float] | None = None   # its fit's figures (faces, residual_mm, neutral_rms_mm)
-        # with_judges=False: a report that never takes a generator step skips the judges' set-up (~20 s:
-        # class centres over the train faces, the neutraliser's fit); the judge term is then absent
+        # with_judges=False: a report that never takes a generator step skips the judges' set-up (class
+        # centres over the train faces, the neutraliser's fit; trainer_reports.load_trainer of an expression +
+        # viseme neutraliser-judge checkpoint took 10.0 s with it and 2.4-2.7 s without, 2 threads, 2026-12-21);
+        # the judge term is then absent
         if lc.lambda_nearest_mean > 0 and with_judges:
             self._set_up_judges()
         self.step = 0
