@@ -24,6 +24,11 @@ area-weighted Laplacian), ``pair_id`` (``area_lap`` plus the same-identity pair 
 ``gan/pair_critic.py``, ours) and ``pair_id_exp`` (``pair_id`` plus the same-expression pair critic,
 ours) when present, the MAE bundle ``assets/models/ict-mae`` and the additive
 linear model fitted on the corpus.
+
+``--bundle NAME=PATH`` (repeatable) adds a GAN row read from a bundle's ``decoder.onnx``
+(``export.gan_bundle.load_bundle_generator``): the shipped model when its training run is not at
+hand, or a bundle made from it (``gan.output_subspace``). The goals are checked on the first such
+row when there is one.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shlex
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -114,8 +120,39 @@ def _log(msg: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
 
-def load_models(*, gan_root: Path, corpus, log=_log) -> tuple[list, list, dict]:
-    models, missing, gan_info = [], [], {}
+def parse_bundle_row(text: str) -> tuple[str, Path]:
+    """``NAME=PATH`` of ``--bundle`` -> (row name, bundle folder); raises ``ValueError``."""
+    name, sep, path = text.partition("=")
+    if not sep or not name.strip() or not path.strip():
+        raise ValueError(f"expected NAME=PATH, got {text!r}")
+    p = Path(path.strip())
+    if not (p / "manifest.json").is_file():
+        raise ValueError(f"{p} is not a bundle folder (no manifest.json)")
+    return name.strip(), p
+
+
+def load_bundle_rows(bundles: list[tuple[str, Path]], *, log=_log) -> tuple[list, dict]:
+    """GAN rows read from bundles: (models, gan_info entries)."""
+    import hashlib
+
+    from .export.gan_bundle import load_bundle_generator
+
+    models, info = [], {}
+    for name, path in bundles:
+        bg = load_bundle_generator(path)
+        models.append(GanFaceModel(name=name, generator=bg.generator))
+        dec = path / bg.manifest["graphs"]["decoder"]["file"]
+        info[name] = {"run": _shown_path(path), "bundle": _shown_path(path), "checkpoint": _shown_path(dec),
+                      "decoder_sha256": hashlib.sha256(dec.read_bytes()).hexdigest(), "step": None, "settings": {},
+                      "ablation": None, "corpus_cache_key": None, "corpus_matches": True,
+                      "checkpoint_mtime_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(dec.stat().st_mtime))}
+        log(f"loaded {name} from bundle {path}")
+    return models, info
+
+
+def load_models(*, gan_root: Path, corpus, bundles: list[tuple[str, Path]] = (), log=_log) -> tuple[list, list, dict]:
+    models, gan_info = load_bundle_rows(list(bundles), log=log)
+    missing = []
     for sub, name in GAN_RUNS:
         run = gan_root / sub
         if not (run / "checkpoint.pt").is_file():
@@ -171,7 +208,7 @@ def landmark_targets(corpus, *, limit: int | None, seed: int) -> np.ndarray:
 
 
 def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetup, embedding_cache: Path,
-             log=_log) -> dict:
+             bundles: list[tuple[str, Path]] = (), log=_log) -> dict:
     t_all = time.time()
     timings: dict[str, float] = {}
     corpus = load_eval_corpus()
@@ -184,7 +221,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
     timings["embeddings_s"] = time.time() - t0
     log(f"embeddings: {json.dumps(emb.thresholds)}")
 
-    models, missing, gan_info = load_models(gan_root=gan_root, corpus=corpus, log=log)
+    models, missing, gan_info = load_models(gan_root=gan_root, corpus=corpus, bundles=bundles, log=log)
 
     # ---- training data --------------------------------------------------------------
     t0 = time.time()
@@ -250,7 +287,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
 
     timings["total_s"] = time.time() - t_all
     return {
-        "command": "python -m mien_training.evaluate_gan " + " ".join(sys.argv[1:]),
+        "command": "python -m mien_training.evaluate_gan " + shlex.join(sys.argv[1:]),
         "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "host": {"machine": platform.machine(), "python": platform.python_version(), "torch": torch.__version__,
                  "threads": torch.get_num_threads()},
@@ -391,9 +428,11 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
         L.append("")
     if d["gan_runs"]:
         L.append("GAN runs evaluated: " + "; ".join(
-            f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
+            (f"{n}: bundle `{g['bundle']}` (decoder.onnx {g['checkpoint_mtime_utc']} UTC, sha256 "
+             f"{g['decoder_sha256'][:12]}…)" if g.get("bundle") else
+             f"{n}: `{g['run']}` step {g['step']} (checkpoint {g['checkpoint_mtime_utc']} UTC"
             + (f", `{_linked_checkpoint(g)}`" if _linked_checkpoint(g) else "")
-            + ("" if g["corpus_matches"] else f", **trained on corpus {g['corpus_cache_key']}**") + ")"
+            + ("" if g["corpus_matches"] else f", **trained on corpus {g['corpus_cache_key']}**") + ")")
             for n, g in d["gan_runs"].items()) + ".\n")
         set_lines = [f"- {n}, settings beyond the defaults: " + ", ".join(f"`{k}` = {v}" for k, v in g["settings"].items())
                      for n, g in d["gan_runs"].items() if g.get("settings")]
@@ -477,6 +516,8 @@ def _run_said(g: dict) -> str:
     """How the goals name a GAN run: its run directory and step, plus the checkpoint file where the run
     directory links elsewhere (a gan-root made to evaluate one checkpoint) and its settings beyond the
     defaults (so a fine-tune is not read as its row's name alone)."""
+    if g.get("bundle"):
+        return f"bundle `{g['bundle']}`, decoder.onnx sha256 {g['decoder_sha256'][:12]}…"
     said = f"`{g['run']}`, step {g['step']}"
     if _linked_checkpoint(g):
         said += f", checkpoint `{_linked_checkpoint(g)}`"
@@ -490,7 +531,8 @@ def goal_lines(d: dict) -> list[str]:
     out = []
     # The goals are checked on the first evaluated row of GOAL_ORDER (the one a bundle would ship);
     # the other full-model rows are summarised below it.
-    present = [n for n in GOAL_ORDER if n in res]
+    bundle_rows = [n for n, g in d.get("gan_runs", {}).items() if g.get("bundle") and n in res]
+    present = bundle_rows + [n for n in GOAL_ORDER if n in res]
     mae = res.get("MAE")
     if not present:
         out.append("- The full GAN run is missing: no goal can be checked.")
@@ -543,6 +585,13 @@ def goal_lines(d: dict) -> list[str]:
     return out
 
 
+def _cli_bundle(text: str) -> tuple[str, Path]:
+    try:
+        return parse_bundle_row(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from e
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--gan-root", type=Path, default=GAN_ROOT)
@@ -555,6 +604,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--diversity-pairs", type=int)
     p.add_argument("--specificity-n", type=int)
     p.add_argument("--landmark-steps", type=int)
+    p.add_argument("--bundle", action="append", default=[], type=_cli_bundle, metavar="NAME=PATH",
+                   help="also evaluate the GAN bundle PATH as the row NAME (repeatable; goals on the first)")
     p.add_argument("--rewrite-only", action="store_true", help="re-render the .md from the .json (no measurement)")
     a = p.parse_args(argv)
     if a.rewrite_only:
@@ -569,7 +620,8 @@ def main(argv: list[str] | None = None) -> None:
     sizes = replace(sizes, **over)
     emb_cfg = EmbeddingSetup.quick() if a.quick else EmbeddingSetup()
     emb_cache = a.embeddings if not (a.quick and a.embeddings == DEFAULT_CACHE) else DEFAULT_CACHE.with_name("embeddings-quick.pt")
-    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_setup=emb_cfg, embedding_cache=emb_cache)
+    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_setup=emb_cfg, embedding_cache=emb_cache,
+                 bundles=a.bundle)
     write_report(a.report, d)
     _log(f"wrote {a.report} and {a.report.with_suffix('.json')}")
 

@@ -96,3 +96,24 @@ def test_goals_name_a_linked_checkpoint_and_its_settings():
     assert (f"Checked on **{PAIR}** (`training/runs/gan_x/pair_id`, step 5000, checkpoint "
             "`training/runs/gan/ft/checkpoint_step5000.pt`; lambda_pair = 1.0, lambda_nearest_mean = 1.0, "
             "nearest_mean_factors = ['expression', 'viseme'])") in text
+
+
+def test_goals_are_checked_on_a_bundle_row_first_and_name_its_decoder(tmp_path):
+    from mien_training.evaluate_gan import PAIR, parse_bundle_row
+
+    res = {"GAN (projected bundle)": _row(dec_id=95.0, dec_exp=44.0, spec=4.0),
+           PAIR: _row(dec_id=90.0, dec_exp=46.0, spec=4.5), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.2)}
+    runs = {"GAN (projected bundle)": {"run": "training/runs/bundles/x", "bundle": "training/runs/bundles/x",
+                                       "decoder_sha256": "ab" * 32, "step": None, "settings": {}},
+            PAIR: {"run": "training/runs/gan/pair_id", "step": 7000}}
+    text = "\n".join(goal_lines(_report(res, runs)))
+    assert "Checked on **GAN (projected bundle)** (bundle `training/runs/bundles/x`, decoder.onnx sha256 abababababab…)" in text
+    assert "GAN 4.00 mm vs MAE 4.20 mm — met" in text
+    assert f"- {PAIR} (`training/runs/gan/pair_id`, step 7000): Dec-Id 90.0%" in text
+    # NAME=PATH of --bundle: a bundle folder, both parts given
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "manifest.json").write_text("{}")
+    assert parse_bundle_row(f"GAN (b)={tmp_path / 'b'}") == ("GAN (b)", tmp_path / "b")
+    for bad in ("no-equals-sign", f"={tmp_path / 'b'}", "GAN (c)=", f"GAN (c)={tmp_path}"):
+        with pytest.raises(ValueError):
+            parse_bundle_row(bad)

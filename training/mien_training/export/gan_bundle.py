@@ -58,7 +58,7 @@ __all__ = [
     "FACTORS", "GanTemplate", "corpus_template", "round_generator_fp16", "export_generator",
     "label_presets", "factor_priors", "write_gan_bundle", "ort_cast_folding", "ort_latency",
     "compare_outputs", "run_checks", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
-    "main",
+    "BundleGenerator", "load_bundle_generator", "main",
 ]
 
 FACTORS = ("identity", "expression", "viseme", "noise")
@@ -380,6 +380,92 @@ def write_gan_bundle(*, out: Path, generator: nn.Module, factor_dims: Mapping[st
     return manifest, conv
 
 
+@dataclass(frozen=True, kw_only=True)
+class BundleGenerator:
+    """The generator a GAN bundle ships, as a PyTorch module, with what the bundle says about it."""
+
+    generator: nn.Module                          # mien_training.gan.generator.Generator, eval mode, float32
+    priors: dict[str, tuple[np.ndarray, np.ndarray]]   # factor -> (mean, std) of the manifest
+    presets: list[dict]                           # the manifest's presets (name, group, factor, code, description)
+    manifest: dict
+
+
+def load_bundle_generator(bundle: Path) -> BundleGenerator:
+    """Rebuild the generator of a GAN bundle (``kind: gan``) from its ``decoder.onnx``.
+
+    The graph ``write_gan_bundle`` writes is z = concat(factors) -> Gemm -> LeakyRelu -> Gemm -> Mul(scale)
+    -> Reshape -> Add(reference); its initializers (float16 behind a Cast, or float32) are read back into a
+    :class:`~mien_training.gan.generator.Generator` in float32, so the module computes what ONNX Runtime
+    computes (up to summation order). For a shipped model whose training checkpoint is not at hand.
+    Raises ``ValueError`` for a bundle that is not such a graph."""
+    from ..gan.config import GeneratorConfig
+    from ..gan.generator import Generator
+
+    man = json.loads((bundle / "manifest.json").read_text())
+    if man.get("kind") != "gan":
+        raise ValueError(f"{bundle}: kind {man.get('kind')!r} is not gan")
+    try:
+        factors = {f["name"]: f for f in man["factors"]}
+        path = bundle / man["graphs"]["decoder"]["file"]
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{bundle}/manifest.json: no decoder graph or factors ({e!r})") from e
+    if tuple(factors) != FACTORS:
+        raise ValueError(f"{bundle}: factors {list(factors)} are not {list(FACTORS)}")
+    model = onnx.load(str(path))
+    inits = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
+    consts = {}
+    for node in model.graph.node:
+        if node.op_type == "Constant":
+            for a in node.attribute:
+                if a.name == "value":
+                    consts[node.output[0]] = numpy_helper.to_array(a.t)
+    produced = {o: n for n in model.graph.node for o in n.output}
+
+    def value(name: str) -> np.ndarray:
+        """An initializer, through the Cast that follows an fp16 one, as float32."""
+        if name in inits:
+            return inits[name].astype(np.float32)
+        n = produced.get(name)
+        if n is not None and n.op_type == "Cast" and n.input[0] in inits:
+            return inits[n.input[0]].astype(np.float32)
+        if name in consts:
+            return consts[name].astype(np.float32)
+        raise ValueError(f"{path}: {name} is not a constant of the graph")
+
+    ops = [n for n in model.graph.node if n.op_type in ("Gemm", "LeakyRelu", "Mul", "Add")]
+    gemms = [n for n in ops if n.op_type == "Gemm"]
+    leaky = [n for n in ops if n.op_type == "LeakyRelu"]
+    muls = [n for n in ops if n.op_type == "Mul"]
+    adds = [n for n in ops if n.op_type == "Add" and n.output[0] == "vertices"]
+    if len(gemms) != 2 or len(leaky) != 1 or len(muls) != 1 or len(adds) != 1:
+        raise ValueError(f"{path}: not the two-layer generator graph of write_gan_bundle")
+    for g in gemms:
+        attrs = {a.name: onnx.helper.get_attribute_value(a) for a in g.attribute}
+        if attrs.get("transB", 0) != 1 or attrs.get("alpha", 1.0) != 1.0 or attrs.get("beta", 1.0) != 1.0:
+            raise ValueError(f"{path}: unexpected Gemm attributes {attrs}")
+    w1, b1 = value(gemms[0].input[1]), value(gemms[0].input[2])
+    w2, b2 = value(gemms[1].input[1]), value(gemms[1].input[2])
+    slope = float(onnx.helper.get_attribute_value(next(a for a in leaky[0].attribute if a.name == "alpha")))
+    scale_in = [i for i in muls[0].input if i != gemms[1].output[0]]
+    scale = value(scale_in[0]).reshape(-1)
+    ref_name = [i for i in adds[0].input if i in inits]
+    if len(scale) != 1 or len(ref_name) != 1:
+        raise ValueError(f"{path}: no scalar displacement scale or reference mesh")
+    ref = value(ref_name[0]).reshape(-1, 3)
+    dims = tuple((f, int(factors[f]["dim"])) for f in FACTORS)
+    cfg = GeneratorConfig(factor_dims=dims, hidden=int(w1.shape[0]), leaky_slope=round(slope, 6),
+                          displacement_scale_mm=float(scale[0]))
+    if w1.shape[1] != sum(d for _, d in dims) or w2.shape != (3 * len(ref), w1.shape[0]):
+        raise ValueError(f"{path}: weight shapes {w1.shape} / {w2.shape} do not fit {dims} and {len(ref)} vertices")
+    gen = Generator(reference=ref, config=cfg)
+    with torch.no_grad():
+        for t, v in ((gen.fc1.weight, w1), (gen.fc1.bias, b1), (gen.fc2.weight, w2), (gen.fc2.bias, b2)):
+            t.copy_(torch.from_numpy(np.ascontiguousarray(v)))
+    priors = {f: (np.asarray(factors[f]["prior"]["mean"], np.float64), np.asarray(factors[f]["prior"]["std"], np.float64))
+              for f in FACTORS}
+    return BundleGenerator(generator=gen.eval(), priors=priors, presets=list(man.get("presets", [])), manifest=man)
+
+
 def check_sizes(out: Path) -> dict[str, int]:
     """File sizes of the bundle; ``ValueError`` if one is ``MAX_FILE_BYTES`` (32 MiB) or more."""
     sizes = {f.name: f.stat().st_size for f in sorted(out.iterdir()) if f.is_file()}
@@ -563,16 +649,17 @@ def _flatten(d: Any, prefix: str = "", depth: int = 0, limit: int = 4) -> list[t
 
 
 def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, run_dir: Path | None = None,
-                     step: int | None = None) -> list[str]:
+                     step: int | None = None, row: str | None = None) -> list[str]:
     """The card's metrics: the evaluation table of ``training/reports/gan.json`` (schema of
     ``mien_training.evaluate_gan``; any other JSON is listed key by key), with a warning when the
-    evaluated checkpoint is not the exported one."""
+    evaluated checkpoint is not the exported one. ``row`` names the bundle's row directly (a bundle
+    evaluated as a bundle, ``evaluate_gan --bundle``); otherwise it is the row of ``run_dir``."""
     rel = _rel(metrics_path)
     if not metrics:
         return [f"**Not yet evaluated**: `{rel}` did not exist when this bundle was exported; re-export after"
                 " the evaluation to fill this section.", ""]
     try:
-        return _evaluation_table(metrics, rel=rel, run_dir=run_dir, step=step)
+        return _evaluation_table(metrics, rel=rel, run_dir=run_dir, step=step, row=row)
     except (KeyError, TypeError, ValueError, AttributeError):
         pass
     lines = [f"From `{rel}`:", ""]
@@ -584,11 +671,14 @@ def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, r
     return lines + [""]
 
 
-def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, step: int | None) -> list[str]:
+def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, step: int | None,
+                      row: str | None = None) -> list[str]:
     res, data = m["results"], m["data"]
     this = None
     for name, info in (m.get("gan_runs") or {}).items():
-        if run_dir is not None and Path(str(info["run"])).name == Path(run_dir).name:
+        if row is not None and name == row:
+            this = (name, info)
+        elif row is None and run_dir is not None and Path(str(info["run"])).name == Path(run_dir).name:
             this = (name, info)
     lines = [f"From `{rel}` (`{str(m.get('command', 'python -m mien_training.evaluate_gan')).strip()}`, finished"
              f" {m.get('finished_utc', '?')} UTC; the report with the protocol: `{Path(rel).with_suffix('.md')}`).", ""]
@@ -596,10 +686,14 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
         lines += ["**The evaluation does not list this run**: the numbers below describe other models.", ""]
     else:
         name, info = this
-        same = step is None or int(info["step"]) == int(step)
-        lines += [f"This bundle is the row **{name}** (`{info['run']}`, evaluated at step {info['step']}"
-                  + ("" if same else f"; **the exported checkpoint is at step {step}: re-run the evaluation**")
-                  + ").", ""]
+        same = step is None or info.get("step") is None or int(info["step"]) == int(step)
+        if info.get("bundle"):
+            lines += [f"This bundle is the row **{name}** (evaluated as the bundle `{info['bundle']}`, decoder.onnx"
+                      f" sha256 {str(info.get('decoder_sha256', '?'))[:12]}…).", ""]
+        else:
+            lines += [f"This bundle is the row **{name}** (`{info['run']}`, evaluated at step {info['step']}"
+                      + ("" if same else f"; **the exported checkpoint is at step {step}: re-run the evaluation**")
+                      + ").", ""]
     lines += ["| model | Dec-Id % | Dec-Exp % | GT exp. spread ratio | Div / Div-Id / Div-Exp (mm) | Sp. (mm) |"
               " landmark RMSE λ=0 / 0.01 / 10 (mm) |", "|---|---|---|---|---|---|---|"]
     dv, gt = data["diversity"], data["ground_truth"]
@@ -635,12 +729,14 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
 
 
 def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | None, step: int | None,
-                       rel: str = "training/reports/gan.json") -> list[str]:
-    """Weakness bullets comparing this run's evaluation row with the MAE row of the evaluation ``rel``."""
+                       rel: str = "training/reports/gan.json", row: str | None = None) -> list[str]:
+    """Weakness bullets comparing this run's evaluation row (or the row named ``row``) with the MAE row of
+    the evaluation ``rel``."""
     try:
         res = metrics["results"]  # type: ignore[index]
-        name = next(n for n, i in metrics["gan_runs"].items()  # type: ignore[index]
-                    if run_dir is not None and Path(str(i["run"])).name == Path(run_dir).name)
+        name = row if row is not None else next(
+            n for n, i in metrics["gan_runs"].items()  # type: ignore[index]
+            if run_dir is not None and Path(str(i["run"])).name == Path(run_dir).name)
         g, m = res[name], res["MAE"]
         worse = []
         for label, a, b, higher in (
@@ -656,7 +752,8 @@ def _metric_weaknesses(metrics: Mapping[str, Any] | None, *, run_dir: Path | Non
         return []
     if not worse:
         return []
-    return [f"At {step} steps this GAN is behind ict-mae on " + "; ".join(worse) + f" ({rel}):"
+    at = f"At {step} steps this GAN" if step is not None else "This GAN"
+    return [f"{at} is behind ict-mae on " + "; ".join(worse) + f" ({rel}):"
             " prefer ict-mae for fitting and identity work; this bundle is for exploring the label-conditioned"
             " factors and presets."]
 

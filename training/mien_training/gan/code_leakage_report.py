@@ -155,7 +155,7 @@ def render(d: dict, *, command: str) -> str:
     return "\n".join(L) + "\n"
 
 
-def card_section(d: dict, *, command: str) -> str:
+def card_section(d: dict, *, command: str, report: str = "training/reports/gan_leakage.md") -> str:
     """The model card's "Measured code leakage" section: the bundle's row of ``d`` (``leakage``)."""
     rows = [r for r in d["rows"] if r["model"].startswith("GAN bundle")]
     if not rows:
@@ -169,7 +169,7 @@ def card_section(d: dict, *, command: str) -> str:
 
     L = [CARD_BEGIN, "## Measured code leakage", "",
          f"Measured on this bundle (decoder.onnx through ONNX Runtime) by `{command}` (run from `training/`; "
-         f"`training/reports/gan_leakage.md`), finished {d['finished_utc']} UTC. Each face is read out with the "
+         f"`{report}`), finished {d['finished_utc']} UTC. Each face is read out with the "
          "least-squares ICT model; the figures are the share of the variance of one part of the face (mm) that "
          "resampling one code alone moves. A decoupled model's identity code moves ~100% of the identity part and "
          "~0% of the expression part, its expression and viseme codes the reverse.", "",
@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     write_markdown_and_json(a.out, markdown=render(d, command=cmd), data={"command": cmd, **d})
     print(f"wrote {a.out}")
     if a.card is not None:
-        update_card(a.card, card_section(d, command=cmd))
+        update_card(a.card, card_section(d, command=cmd, report=shown_path(a.out)))
         print(f"wrote the measured section of {a.card}")
     return 0
 

@@ -337,8 +337,9 @@ CARD_BEGIN = "<!-- label_code_report: begin -->"
 CARD_END = "<!-- label_code_report: end -->"
 
 
-def card_section(d: dict, *, command: str) -> str:
-    """The model card's "Measured presets (ground truth)" section: the first bundle's rows of ``d``."""
+def card_section(d: dict, *, command: str, report: str = "training/reports/gan_label_codes.md") -> str:
+    """The model card's "Measured presets (ground truth)" section: the first bundle's rows of ``d``
+    (``report``: the report file it names)."""
     bundle = next((m for m in d["models"] if m["checkpoint"].startswith("bundle")), None)
     if bundle is None:
         raise ValueError("the report has no bundle rows (run without --gan-bundle?)")
@@ -346,12 +347,12 @@ def card_section(d: dict, *, command: str) -> str:
     k = d["classes"]
     L = [CARD_BEGIN, "## Measured presets (ground truth)", "",
          f"Measured on this bundle (decoder.onnx through ONNX Runtime) by `{command}` (run from `training/`; "
-         f"`training/reports/gan_label_codes.md`), finished {d['finished']}. Each preset is decoded with "
+         f"`{report}`), finished {d['finished']}. Each preset is decoded with "
          f"{PRESET_FACES} random prior codes for the other factors; every face is read out with the least-squares "
          "ICT model and given the nearest class: the emotion whose labelled training faces have the nearest mean "
          "ICT expression weights, the training identity with the nearest ICT identity weights (distances: rms "
          "per vertex of the part, mm). The critic that trained these presets scores its own label codes far "
-         "higher (`gan_label_codes.md`, training checkpoints).", ""]
+         "higher (`training/reports/gan_label_codes.md`, training checkpoints).", ""]
     e = rows.get(("expression", False))
     if e:
         per = ", ".join(f"{n} {_pct(v)}%" for n, v in e["gt_accuracy_by_class"].items())
@@ -373,10 +374,11 @@ def card_section(d: dict, *, command: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from ..report_files import shown_path
     from .trainer_reports import checkpoint_arguments, write_checkpoint_report
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    checkpoint_arguments(ap, default_out=DEFAULT_OUT)
+    checkpoint_arguments(ap, default_out=DEFAULT_OUT, required=False)
     ap.add_argument("--gan-bundle", type=Path, action="append", default=[],
                     help="a shipped GAN bundle: ground truth of its identity and emotion presets (repeatable)")
     ap.add_argument("--card", type=Path, default=None,
@@ -384,12 +386,15 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.card is not None and not a.gan_bundle:
         ap.error("--card needs --gan-bundle")
+    if not a.checkpoint and not a.gan_bundle:
+        ap.error("give at least one --checkpoint or --gan-bundle")
     d = label_report(a.checkpoint, bundles=tuple(a.gan_bundle), threads=a.threads)
     r = write_checkpoint_report(module="mien_training.gan.label_code_report", args=a, default_out=DEFAULT_OUT,
                                 options=tuple(("gan-bundle", b, None) for b in a.gan_bundle), fields=d,
                                 render=lambda res: render(res, command=res["command"]))
     if a.card is not None:
-        update_card_section(a.card, card_section(r, command=r["command"]), begin=CARD_BEGIN, end=CARD_END)
+        update_card_section(a.card, card_section(r, command=r["command"], report=shown_path(a.out)),
+                            begin=CARD_BEGIN, end=CARD_END)
         print(f"wrote the measured section of {a.card}")
     return 0
 

@@ -37,9 +37,10 @@ def load_trainer(checkpoint: Path, *, with_judges: bool = True):
     return tr
 
 
-def checkpoint_arguments(ap: argparse.ArgumentParser, *, default_out: Path) -> None:
-    """``--checkpoint`` (repeatable, required), ``--threads`` (1) and ``--out`` (``default_out``)."""
-    ap.add_argument("--checkpoint", type=Path, action="append", required=True,
+def checkpoint_arguments(ap: argparse.ArgumentParser, *, default_out: Path, required: bool = True) -> None:
+    """``--checkpoint`` (repeatable; ``required`` unless the report has other inputs), ``--threads`` (1) and
+    ``--out`` (``default_out``)."""
+    ap.add_argument("--checkpoint", type=Path, action="append", required=required, default=None if required else [],
                     help="a GAN run directory or checkpoint .pt file (repeatable)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=default_out)
