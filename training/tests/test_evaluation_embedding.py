@@ -62,3 +62,68 @@ def test_batch_all_loss_zero_when_separated_positive_when_mixed():
     sep = torch.nn.functional.normalize(torch.tensor([[1.0, 0], [1, 0.01], [-1, 0], [-1, 0.01]]), dim=1)
     assert float(batch_all_triplet_loss(sep, lab, margin=0.2)) == 0.0
     assert float(batch_all_triplet_loss(sep[[0, 2, 1, 3]], lab, margin=0.2)) > 1.0
+
+
+def _tiny_corpus(key: str):
+    from types import SimpleNamespace
+
+    tris = np.array([[0, 1, 2], [0, 2, 3]])
+    tpl = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]])
+    return SimpleNamespace(key=key, triangles=tris, template=tpl, region=4)
+
+
+def _nets_state(key: str, setup) -> dict:
+    from mien_training.evaluation.embedding import _cache_key
+
+    state = {"keys": {}, "nets": {}, "thresholds": {}, "info": {}}
+    for k, c in (("identity", setup.identity), ("expression", setup.expression)):
+        state["keys"][k] = _cache_key(key, c)
+        state["nets"][k] = EmbeddingNet(width=c.width, embed_dim=c.embed_dim).state_dict()
+        state["thresholds"][k] = {"tau": 0.5}
+    return state
+
+
+def test_without_a_cache_the_shipped_nets_are_used_when_they_fit(tmp_path, monkeypatch):
+    import mien_training.evaluation.embedding as E
+
+    setup = E.EmbeddingSetup()
+    shipped = tmp_path / "shipped.pt"
+    torch.save(_nets_state("corpus-a", setup), shipped)
+
+    def no_training(*a, **k):
+        raise AssertionError("trained although the shipped nets fit")
+
+    monkeypatch.setattr(E, "_train", no_training)
+    emb = E.load_or_train_embeddings(_tiny_corpus("corpus-a"), setup=setup, cache=tmp_path / "none.pt",
+                                     shipped=shipped, log=lambda m: None)
+    assert set(emb.nets) == {"identity", "expression"} and emb.thresholds["identity"]["tau"] == 0.5
+    assert emb.info["identity_origin"] == f"shipped {shipped}"
+    # nets for another corpus are retrained, not used
+    trained = []
+
+    def fake_train(corpus, renderer, *, configs, keys, cache, state, log):
+        trained.extend(configs)
+        fresh = _nets_state(corpus.key, setup)
+        return {**fresh, "info": {k + "_origin": f"trained {cache}" for k in configs}}
+
+    monkeypatch.setattr(E, "_train", fake_train)
+    emb = E.load_or_train_embeddings(_tiny_corpus("corpus-b"), setup=setup, cache=tmp_path / "none.pt",
+                                     shipped=shipped, log=lambda m: None)
+    assert sorted(trained) == ["expression", "identity"]
+
+
+def test_the_shipped_nets_are_for_the_corpus_and_configs_of_this_checkout():
+    from mien_training.evaluation.embedding import SHIPPED, EmbeddingSetup, _cache_key
+
+    if not SHIPPED.is_file():
+        pytest.skip(f"{SHIPPED} is not in this checkout")
+    state = torch.load(SHIPPED, map_location="cpu", weights_only=True)   # no pickled code
+    setup = EmbeddingSetup()
+    key = "corpus-6540368db0e23309"   # the corpus the shipped nets were trained on (training/reports/gan_output_subspace.json)
+    for k, c in (("identity", setup.identity), ("expression", setup.expression)):
+        assert state["keys"][k] == _cache_key(key, c), (
+            f"{SHIPPED}: the {k} net was trained for another config or corpus; retrain "
+            "(python -m mien_training.evaluation.embedding --retrain) and ship the new cache file")
+        net = EmbeddingNet(width=c.width, embed_dim=c.embed_dim)
+        net.load_state_dict(state["nets"][k])
+        assert 0 < state["thresholds"][k]["tau"] < 2

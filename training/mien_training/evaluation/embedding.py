@@ -30,6 +30,11 @@ identities, negatives = different labels (any identities).
 
 ``python -m mien_training.evaluation.embedding`` trains both nets and caches them (keyed by
 corpus) in ``training/runs/eval/embeddings.pt``; ``load_or_train_embeddings`` reuses it.
+Without a cache it takes the nets the project ships, ``training/eval_nets/embeddings.pt``
+(:data:`SHIPPED`, the cache file of 2026-12-21, read with ``weights_only=True``), when they are for
+this corpus and config: nets retrained on another machine are not the same nets (the training is
+not bit-reproducible across CPUs and thread counts; measured: the MAE's Dec-Id 63.1% under one
+pair, 69.5% under another), so the shipped pair keeps Dec-Id / Dec-Exp comparable across sessions.
 """
 
 from __future__ import annotations
@@ -52,6 +57,7 @@ __all__ = ["EmbeddingConfig", "EmbeddingNet", "Embedder", "batch_hard_triplet_lo
 
 TRAINING_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CACHE = TRAINING_ROOT / "runs" / "eval" / "embeddings.pt"
+SHIPPED = TRAINING_ROOT / "eval_nets" / "embeddings.pt"
 FORMAT = 1
 
 
@@ -308,21 +314,28 @@ def _cache_key(corpus_key: str, config: EmbeddingConfig) -> str:
 
 
 def load_or_train_embeddings(corpus, *, setup: EmbeddingSetup = EmbeddingSetup(), cache: Path = DEFAULT_CACHE,
-                             retrain: bool = False, log=print) -> Embedder:
-    """The cached nets for this corpus + configs, or train the missing / outdated ones (each
-    is checkpointed into ``cache`` as soon as it is trained)."""
+                             retrain: bool = False, shipped: Path | None = SHIPPED, log=print) -> Embedder:
+    """The cached nets for this corpus + configs (without a ``cache`` file: the ``shipped`` ones), or
+    train the missing / outdated ones (each is checkpointed into ``cache`` as soon as it is trained).
+    ``info["origin"]`` says where each net came from."""
     res = setup.identity.resolution
     renderer = make_renderer(triangles=corpus.triangles, template=corpus.template,
                              config=RenderConfig(resolution=res, region=corpus.region))
     configs = {"identity": setup.identity, "expression": setup.expression}
     keys = {k: _cache_key(corpus.key, c) for k, c in configs.items()}
     state = {"keys": {}, "nets": {}, "thresholds": {}, "info": {}}
-    if cache.is_file() and not retrain:
-        state = torch.load(cache, map_location="cpu", weights_only=False)
+    origin = "trained"
+    source = cache if cache.is_file() else (shipped if shipped is not None and shipped.is_file() else None)
+    if source is not None and not retrain:
+        state = torch.load(source, map_location="cpu", weights_only=source != cache)
+        origin = "cache" if source == cache else "shipped"
         for k in list(state["nets"]):
             if state.get("keys", {}).get(k) != keys.get(k):
-                log(f"embedding cache {cache}: {k} net is for another corpus/config: retraining it")
+                log(f"embedding nets {source}: {k} net is for another corpus/config: retraining it")
                 del state["nets"][k]
+    state.setdefault("info", {})
+    for k in state["nets"]:
+        state["info"][f"{k}_origin"] = f"{origin} {source}"
     missing = [k for k in configs if k not in state["nets"]]
     if missing:
         state = _train(corpus, renderer, configs={k: configs[k] for k in missing}, keys=keys, cache=cache,
@@ -370,6 +383,7 @@ def _train(corpus, renderer, *, configs: dict, keys: dict, cache: Path, state: d
         state["info"][f"{which}_train_samples"] = int(len(sel_tr))
         state["info"][f"{which}_labels"] = int(len(np.unique(lab)))
         state["info"][f"{which}_final_loss"] = float(np.mean(hist[-100:]))
+        state["info"][f"{which}_origin"] = f"trained {cache}"
         state["info"]["val_samples"] = int(len(va))
         cache.parent.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
