@@ -184,12 +184,14 @@ def project_generator(generator: nn.Module, subspace: OutputSubspace) -> nn.Modu
 # ---- the bundle command --------------------------------------------------------------------------------
 
 def _card_section(*, source: str, sub: OutputSubspace, before: dict, after: dict, checks: dict,
-                  command: str) -> list[str]:
+                  command: str, in_place: bool = False) -> list[str]:
     cmp = checks["compare"]
     ranks = ", ".join(f"{k}: {v:.3f}" for k, v in sub.val_rms_by_rank.items())
     return [
         CARD_SECTION, "",
-        f"The generator of this bundle is the generator of `{source}` with its faces projected onto the principal "
+        ("The generator of this bundle is the generator this folder held before (its previous export, kept in the "
+         "repository's history)" if in_place else f"The generator of this bundle is the generator of `{source}`")
+        + " with its faces projected onto the principal "
         f"subspace of the corpus' {sub.training_faces} training faces (`training/mien_training/gan/output_subspace.py`, "
         "ours, not in the thesis): P(x) = mu + U U^T (x - mu), folded into the last linear layer, so the graph, the "
         "inputs, the presets and the runtime are unchanged. Made by "
@@ -198,7 +200,7 @@ def _card_section(*, source: str, sub: OutputSubspace, before: dict, after: dict
         f"to <= 0.1 mm rms ({sub.val_rms_mm:.3f} mm; training faces {sub.train_rms_mm:.3f} mm; "
         f"{100 * sub.variance_fraction:.4f}% of the training variance). Validation rms by rank (mm): {ranks};",
         f"- the source generator's prior samples lie {before['residual_rms_mm']:.2f} mm rms (evaluation region, "
-        f"{before['samples']} samples) outside that subspace; after the projection {after['residual_rms_mm']:.3f} mm "
+        f"{before['samples']} samples) outside that subspace; after the projection {after['residual_rms_mm']:.4f} mm "
         "(what fp16 rounding of the folded weights puts back);",
         f"- the projection moves each prior sample by {before['residual_rms_mm']:.2f} mm rms; the emotion and viseme "
         "presets keep their codes (their faces change by the same projection);",
@@ -338,8 +340,9 @@ def project_bundle(*, bundle: Path, out: Path, config: OutputSubspaceConfig = Ou
                                   bundle_label=_rel(out))
         checks["parity"] = fx
     shown = command or "python -m mien_training.gan.output_subspace"
+    in_place = out.resolve() == bundle.resolve()
     card = _replace_section(card, CARD_SECTION, _card_section(source=_rel(bundle), sub=sub, before=before, after=after,
-                                                             checks=checks, command=shown),
+                                                             checks=checks, command=shown, in_place=in_place),
                             before="## Measured metrics")
     if metrics_path is not None:
         metrics = json.loads(metrics_path.read_text())
