@@ -131,15 +131,22 @@ def parse_bundle_row(text: str) -> tuple[str, Path]:
     return name.strip(), p
 
 
+class BundleRowError(ValueError):
+    """A ``--bundle`` that cannot be evaluated (not a readable GAN bundle of the two-layer generator)."""
+
+
 def load_bundle_rows(bundles: list[tuple[str, Path]], *, log=_log) -> tuple[list, dict]:
-    """GAN rows read from bundles: (models, gan_info entries)."""
+    """GAN rows read from bundles: (models, gan_info entries); :class:`BundleRowError` for a bad bundle."""
     import hashlib
 
     from .export.gan_bundle import load_bundle_generator
 
     models, info = [], {}
     for name, path in bundles:
-        bg = load_bundle_generator(path)
+        try:
+            bg = load_bundle_generator(path)
+        except (ValueError, OSError) as e:
+            raise BundleRowError(f"--bundle {name}={path}: {e}") from e
         models.append(GanFaceModel(name=name, generator=bg.generator))
         dec = path / bg.manifest["graphs"]["decoder"]["file"]
         info[name] = {"run": _shown_path(path), "bundle": _shown_path(path), "checkpoint": _shown_path(dec),
@@ -216,12 +223,13 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
     tr = np.nonzero(corpus.split == "train")[0]
     log(f"corpus {corpus.key}: {len(corpus.identity)} samples, train {len(tr)}, region {region}")
 
+    # the models first: a bad --bundle fails before the embedding nets are loaded or trained
+    models, missing, gan_info = load_models(gan_root=gan_root, corpus=corpus, bundles=bundles, log=log)
+
     t0 = time.time()
     emb = load_or_train_embeddings(corpus, setup=embedding_setup, cache=embedding_cache, log=log)
     timings["embeddings_s"] = time.time() - t0
     log(f"embeddings: {json.dumps(emb.thresholds)}")
-
-    models, missing, gan_info = load_models(gan_root=gan_root, corpus=corpus, bundles=bundles, log=log)
 
     # ---- training data --------------------------------------------------------------
     t0 = time.time()
@@ -620,8 +628,11 @@ def main(argv: list[str] | None = None) -> None:
     sizes = replace(sizes, **over)
     emb_cfg = EmbeddingSetup.quick() if a.quick else EmbeddingSetup()
     emb_cache = a.embeddings if not (a.quick and a.embeddings == DEFAULT_CACHE) else DEFAULT_CACHE.with_name("embeddings-quick.pt")
-    d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_setup=emb_cfg, embedding_cache=emb_cache,
-                 bundles=a.bundle)
+    try:
+        d = evaluate(gan_root=a.gan_root, sizes=sizes, embedding_setup=emb_cfg, embedding_cache=emb_cache,
+                     bundles=a.bundle)
+    except BundleRowError as e:
+        p.error(str(e))
     write_report(a.report, d)
     _log(f"wrote {a.report} and {a.report.with_suffix('.json')}")
 

@@ -106,9 +106,7 @@ def test_a_bundle_generator_computes_what_onnx_runtime_computes(tmp_path):
     gen16, _ = round_generator_fp16(generator=tiny_generator(seed=3), n_vertices=TINY)
     names, codes = stand_in_meta()
     presets = label_presets(label_names=names, fixed_codes=codes, factor_dims=DIMS)
-    out = tmp_path / "tiny-gan"
-    write_gan_bundle(out=out, generator=gen16, factor_dims=DIMS, template=grid_template(),
-                     priors=factor_priors(factor_dims=DIMS), presets=presets, bundle_id="tiny-gan", model_card="# t\n")
+    out = _tiny_bundle(tmp_path)                 # the same generator, names and codes
     bg = load_bundle_generator(out)
     assert bg.generator.factor_dims == DIMS and bg.generator.scale == gen16.scale
     assert [p["name"] for p in bg.presets] == [p["name"] for p in presets]
@@ -162,3 +160,45 @@ def test_the_comparison_picture_has_one_column_per_code_and_measures_the_change(
     img2, dist2 = comparison_image(source=gen, projected=other, triangles=tpl.triangles, template=tpl.positions,
                                    region=300, count=3, resolution=32)
     assert np.array_equal(img2[:32], img[:32]) and min(dist2) > 0
+
+
+def _tiny_bundle(tmp_path) -> Path:
+    gen16, _ = round_generator_fp16(generator=tiny_generator(seed=3), n_vertices=TINY)
+    names, codes = stand_in_meta()
+    out = tmp_path / "tiny-gan"
+    write_gan_bundle(out=out, generator=gen16, factor_dims=DIMS, template=grid_template(),
+                     priors=factor_priors(factor_dims=DIMS),
+                     presets=label_presets(label_names=names, fixed_codes=codes, factor_dims=DIMS),
+                     bundle_id="tiny-gan", model_card="# t\n")
+    return out
+
+
+def test_a_damaged_bundle_is_a_clear_error(tmp_path):
+    from mien_training.evaluate_gan import BundleRowError, load_bundle_rows
+
+    out = _tiny_bundle(tmp_path)
+    (out / "decoder.onnx").write_bytes(b"\x08\x07not a protobuf" * 10)
+    with pytest.raises(ValueError, match="not a readable ONNX model"):
+        load_bundle_generator(out)
+    with pytest.raises(BundleRowError, match="--bundle GAN x="):
+        load_bundle_rows([("GAN x", out)], log=lambda m: None)
+    (out / "decoder.onnx").unlink()
+    with pytest.raises(ValueError, match="missing"):
+        load_bundle_generator(out)
+    (out / "manifest.json").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot be read"):
+        load_bundle_generator(out)
+
+
+def test_a_bad_metrics_row_stops_the_projection_before_anything_is_written(tmp_path):
+    import json
+
+    from mien_training.gan.output_subspace import project_bundle
+
+    out = _tiny_bundle(tmp_path)
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    metrics = tmp_path / "m.json"
+    metrics.write_text(json.dumps({"results": {"other row": {}}}))
+    with pytest.raises(ValueError, match="no row"):
+        project_bundle(bundle=out, out=out, metrics_path=metrics, metrics_row="GAN (projected)", log=lambda m: None)
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before

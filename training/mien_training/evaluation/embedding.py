@@ -317,25 +317,23 @@ def load_or_train_embeddings(corpus, *, setup: EmbeddingSetup = EmbeddingSetup()
                              retrain: bool = False, shipped: Path | None = SHIPPED, log=print) -> Embedder:
     """The cached nets for this corpus + configs (without a ``cache`` file: the ``shipped`` ones), or
     train the missing / outdated ones (each is checkpointed into ``cache`` as soon as it is trained).
-    ``info["origin"]`` says where each net came from."""
+    ``info["<net>_origin"]`` says where each net came from."""
     res = setup.identity.resolution
     renderer = make_renderer(triangles=corpus.triangles, template=corpus.template,
                              config=RenderConfig(resolution=res, region=corpus.region))
     configs = {"identity": setup.identity, "expression": setup.expression}
     keys = {k: _cache_key(corpus.key, c) for k, c in configs.items()}
     state = {"keys": {}, "nets": {}, "thresholds": {}, "info": {}}
-    origin = "trained"
     source = cache if cache.is_file() else (shipped if shipped is not None and shipped.is_file() else None)
     if source is not None and not retrain:
         state = torch.load(source, map_location="cpu", weights_only=source != cache)
-        origin = "cache" if source == cache else "shipped"
+        state.setdefault("info", {})
         for k in list(state["nets"]):
             if state.get("keys", {}).get(k) != keys.get(k):
                 log(f"embedding nets {source}: {k} net is for another corpus/config: retraining it")
                 del state["nets"][k]
-    state.setdefault("info", {})
-    for k in state["nets"]:
-        state["info"][f"{k}_origin"] = f"{origin} {source}"
+            else:
+                state["info"][f"{k}_origin"] = f"{'cache' if source == cache else 'shipped'} {source}"
     missing = [k for k in configs if k not in state["nets"]]
     if missing:
         state = _train(corpus, renderer, configs={k: configs[k] for k in missing}, keys=keys, cache=cache,

@@ -252,17 +252,11 @@ class OnnxGanFaceModel(PriorFaceModel):
 def load_gan_bundle(bundle: Path = REPO_ROOT / "assets" / "models" / "ict-gan", *, name: str = "GAN (bundle)",
                     threads: int = 1) -> OnnxGanFaceModel:
     """The GAN of a mien bundle (``kind: gan``): its decoder graph through ONNX Runtime."""
-    from ..export.gan_bundle import ort_session
+    from ..export.gan_bundle import ort_session, read_gan_manifest
 
-    man = json.loads((bundle / "manifest.json").read_text())
-    if man.get("kind") != "gan":
-        raise ValueError(f"{bundle}: kind {man.get('kind')!r} is not gan")
-    try:
-        decoder, factors = bundle / man["graphs"]["decoder"]["file"], man["factors"]
-    except (KeyError, TypeError) as e:
-        raise ValueError(f"{bundle}/manifest.json: no decoder graph or factors ({e!r})") from e
+    man, decoder = read_gan_manifest(bundle)
     session = ort_session(decoder, threads=threads)
-    return OnnxGanFaceModel(name=name, session=session, factors=factors, presets=man.get("presets", []))
+    return OnnxGanFaceModel(name=name, session=session, factors=man["factors"], presets=man.get("presets", []))
 
 
 @torch.no_grad()

@@ -58,7 +58,7 @@ __all__ = [
     "FACTORS", "GanTemplate", "corpus_template", "round_generator_fp16", "export_generator",
     "label_presets", "factor_priors", "write_gan_bundle", "ort_cast_folding", "ort_latency",
     "compare_outputs", "run_checks", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
-    "BundleGenerator", "load_bundle_generator", "main",
+    "BundleGenerator", "read_gan_manifest", "load_bundle_generator", "main",
 ]
 
 FACTORS = ("identity", "expression", "viseme", "noise")
@@ -380,6 +380,25 @@ def write_gan_bundle(*, out: Path, generator: nn.Module, factor_dims: Mapping[st
     return manifest, conv
 
 
+def read_gan_manifest(bundle: Path) -> tuple[dict, Path]:
+    """(manifest, decoder.onnx path) of a GAN bundle folder; ``ValueError`` for a missing or damaged
+    manifest, another kind of bundle, or no decoder graph (the file itself is not opened)."""
+    try:
+        man = json.loads((bundle / "manifest.json").read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{bundle}/manifest.json: cannot be read ({e})") from e
+    if not isinstance(man, dict) or man.get("kind") != "gan":
+        raise ValueError(f"{bundle}: kind {man.get('kind') if isinstance(man, dict) else None!r} is not gan")
+    try:
+        decoder = bundle / man["graphs"]["decoder"]["file"]
+        man["factors"]
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{bundle}/manifest.json: no decoder graph or factors ({e!r})") from e
+    if not decoder.is_file():
+        raise ValueError(f"{bundle}: decoder {decoder.name} is missing")
+    return man, decoder
+
+
 @dataclass(frozen=True, kw_only=True)
 class BundleGenerator:
     """The generator a GAN bundle ships, as a PyTorch module, with what the bundle says about it."""
@@ -401,17 +420,17 @@ def load_bundle_generator(bundle: Path) -> BundleGenerator:
     from ..gan.config import GeneratorConfig
     from ..gan.generator import Generator
 
-    man = json.loads((bundle / "manifest.json").read_text())
-    if man.get("kind") != "gan":
-        raise ValueError(f"{bundle}: kind {man.get('kind')!r} is not gan")
+    man, path = read_gan_manifest(bundle)
     try:
         factors = {f["name"]: f for f in man["factors"]}
-        path = bundle / man["graphs"]["decoder"]["file"]
     except (KeyError, TypeError) as e:
-        raise ValueError(f"{bundle}/manifest.json: no decoder graph or factors ({e!r})") from e
+        raise ValueError(f"{bundle}/manifest.json: malformed factors ({e!r})") from e
     if tuple(factors) != FACTORS:
         raise ValueError(f"{bundle}: factors {list(factors)} are not {list(FACTORS)}")
-    model = onnx.load(str(path))
+    try:
+        model = onnx.load(str(path))
+    except Exception as e:  # noqa: BLE001 - protobuf's DecodeError and friends: a damaged file
+        raise ValueError(f"{path}: not a readable ONNX model ({type(e).__name__}: {e})") from e
     inits = {i.name: numpy_helper.to_array(i) for i in model.graph.initializer}
     consts = {}
     for node in model.graph.node:

@@ -1,13 +1,12 @@
 """The generator's faces restricted to the training faces' principal subspace (ours, not in the thesis).
 
 Why: the generator's last layer can place a face anywhere in the span of its 512 output directions,
-while the corpus' faces lie, to 0.1 mm, in an affine subspace of about 200 dimensions (100 ICT
-identity modes, 53 expression units, deformation transfer's small remainder). Nothing in training
-removes what lies outside it: the critic sees a 64^2 geometry image and the Laplacian term
-(eq. 5.12) only penalises roughness. Measured on the shipped ``ict-gan`` (step 7000): each prior
-sample has 2.3 mm rms outside the rank-200 subspace of the training faces, content no training face
-has, which costs specificity (thesis §5.4.3) and shows as off-manifold detail
-(``evaluation.off_manifold``).
+while the corpus' faces lie, to 0.1 mm, in an affine subspace of 178 dimensions (100 ICT identity
+modes, 53 expression units, deformation transfer's small remainder). Nothing in training removes
+what lies outside it: the critic sees a 64^2 geometry image and the Laplacian term (eq. 5.12) only
+penalises roughness. Measured on the ``ict-gan`` of step 7000 (``reports/gan_output_subspace_export.json``,
+"before"): each prior sample has 2.34 mm rms outside that subspace, content no training face has,
+which costs specificity (thesis §5.4.3) and shows as off-manifold detail (``evaluation.off_manifold``).
 
 Objective: the affine projection onto the training faces' top-K principal subspace,
 
@@ -61,7 +60,7 @@ CARD_SECTION = "## Output subspace projection"
 class OutputSubspaceConfig:
     tolerance_mm: float = 0.1     # rms vertex error of the validation faces' projection (whole mesh)
     max_rank: int = 600           # the rank is searched in 1..max_rank
-    chunk: int = 512              # faces per block when reading the (memmapped) corpus
+    chunk: int = 512              # faces per block of the Gram matrix and of the validation pass
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,10 +80,6 @@ class OutputSubspace:
         return self.mean.size // 3
 
 
-def _flat(faces: np.ndarray, rows: slice) -> np.ndarray:
-    return np.asarray(faces[rows], np.float64).reshape(-1, np.prod(faces.shape[1:]))
-
-
 def fit_output_subspace(train_faces: np.ndarray, val_faces: np.ndarray, *,
                         config: OutputSubspaceConfig = OutputSubspaceConfig()) -> OutputSubspace:
     """Principal subspace of ``train_faces`` (N, n_v, 3) mm with the rank chosen on ``val_faces`` (M, n_v, 3).
@@ -98,16 +93,18 @@ def fit_output_subspace(train_faces: np.ndarray, val_faces: np.ndarray, *,
         raise ValueError("need at least two training faces and one validation face")
     nv = train_faces.shape[1]
     c = config.chunk
+    x = np.asarray(train_faces, np.float32).reshape(n, 3 * nv)
+    bad = np.nonzero(~np.isfinite(x).all(axis=1))[0]
+    if len(bad):
+        raise ValueError(f"training face {int(bad[0])}: non-finite coordinates")
     mu = np.zeros(3 * nv)
     for a in range(0, n, c):
-        x = _flat(train_faces, slice(a, a + c))
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"training faces {a}..{a + len(x) - 1}: non-finite coordinates")
-        mu += x.sum(0)
+        mu += x[a:a + c].astype(np.float64).sum(0)
     mu /= n
     # Gram matrix of the centred training faces, block by block (float64: the trailing ranks matter)
-    xc = torch.from_numpy(np.concatenate([(_flat(train_faces, slice(a, a + c)) - mu).astype(np.float32)
+    xc = torch.from_numpy(np.concatenate([(x[a:a + c].astype(np.float64) - mu).astype(np.float32)
                                           for a in range(0, n, c)]))
+    del x
     gram = torch.zeros(n, n, dtype=torch.float64)
     for a in range(0, n, c):
         ba = xc[a:a + c].double()
@@ -122,7 +119,7 @@ def fit_output_subspace(train_faces: np.ndarray, val_faces: np.ndarray, *,
     # residual energy of the validation faces at each rank: |v|^2 - cumsum of squared coefficients
     res = np.zeros(kmax)
     for a in range(0, m, c):
-        v = torch.from_numpy(_flat(val_faces, slice(a, a + c)) - mu)
+        v = torch.from_numpy(np.asarray(val_faces[a:a + c], np.float64).reshape(-1, 3 * nv) - mu)
         if not torch.isfinite(v).all():
             raise ValueError(f"validation faces {a}..{a + len(v) - 1}: non-finite coordinates")
         coef = v @ basis
@@ -202,7 +199,7 @@ def _card_section(*, source: str, sub: OutputSubspace, before: dict, after: dict
         f"- the source generator's prior samples lie {before['residual_rms_mm']:.2f} mm rms (evaluation region, "
         f"{before['samples']} samples) outside that subspace; after the projection {after['residual_rms_mm']:.4f} mm "
         "(what fp16 rounding of the folded weights puts back);",
-        f"- the projection moves each prior sample by {before['residual_rms_mm']:.2f} mm rms; the emotion and viseme "
+        f"- the projection moves each prior sample by {after['moved_rms_mm']:.2f} mm rms; the emotion and viseme "
         "presets keep their codes (their faces change by the same projection);",
         f"- ONNX Runtime vs PyTorch (fp16-rounded folded weights): {cmp['ort_vs_torch_fp16_weights_max_abs_mm']:.1e} mm "
         f"max; fp16 vs float32 folded weights: {cmp['torch_fp16_vs_fp32_max_vertex_mm']:.4f} mm max vertex distance "
@@ -288,16 +285,21 @@ def project_bundle(*, bundle: Path, out: Path, config: OutputSubspaceConfig = Ou
     row ``metrics_row`` of that ``evaluate_gan`` JSON), and, with ``fixture``, the Rust parity fixture.
     Returns the figures (also what the card states)."""
     from ..evaluation.data import load_eval_corpus
-    from ..export.gan_bundle import (FACTORS, _metric_weaknesses, _metrics_section, compare_outputs, export_generator, load_bundle_generator,
-                                     ort_cast_folding, parity_cases, preset_effects, round_generator_fp16,
-                                     sample_prior,
-                                     write_parity_fixture, _rel)
+    from ..export.bundle import MAX_FILE_BYTES
+    from ..export.gan_bundle import (FACTORS, _metric_weaknesses, _metrics_section, _rel, compare_outputs,
+                                     export_generator, load_bundle_generator, ort_cast_folding, parity_cases,
+                                     preset_effects, round_generator_fp16, sample_prior, write_parity_fixture)
 
     t0 = time.time()
     src = load_bundle_generator(bundle)
     card = (bundle / "MODEL_CARD.md").read_text()
     if CARD_SECTION in card:
         raise ValueError(f"{bundle} is already projected ({CARD_SECTION!r} in its card): project its source instead")
+    metrics = None
+    if metrics_path is not None:        # checked before anything is written (the bundle may be projected in place)
+        metrics = json.loads(metrics_path.read_text())
+        if metrics_row not in (metrics.get("results") or {}):
+            raise ValueError(f"{metrics_path} has no row {metrics_row!r}")
     corpus = load_eval_corpus()
     tr, va = np.nonzero(corpus.split == "train")[0], np.nonzero(corpus.split == "val")[0]
     g0 = src.generator
@@ -326,8 +328,10 @@ def project_bundle(*, bundle: Path, out: Path, config: OutputSubspaceConfig = Ou
     dims = {f: int(g0.factor_dims[f]) for f in FACTORS}
     tmp = out / "decoder.onnx.tmp"
     conv = export_generator(generator=g16, path=tmp, factor_dims=dims, n_vertices=n)
+    if conv["bytes"] >= MAX_FILE_BYTES:
+        tmp.unlink()
+        raise ValueError(f"the projected decoder.onnx would be {conv['bytes']} bytes (limit {MAX_FILE_BYTES})")
     tmp.replace(out / "decoder.onnx")
-    conv["bytes"] = (out / "decoder.onnx").stat().st_size
     check_codes = sample_prior(priors=src.priors, count=256, seed=1)
     checks = {"conversion": conv,
               "compare": compare_outputs(path=out / "decoder.onnx", generator16=g16, generator32=g32, codes=check_codes),
@@ -344,10 +348,7 @@ def project_bundle(*, bundle: Path, out: Path, config: OutputSubspaceConfig = Ou
     card = _replace_section(card, CARD_SECTION, _card_section(source=_rel(bundle), sub=sub, before=before, after=after,
                                                              checks=checks, command=shown, in_place=in_place),
                             before="## Measured metrics")
-    if metrics_path is not None:
-        metrics = json.loads(metrics_path.read_text())
-        if metrics_row not in (metrics.get("results") or {}):
-            raise ValueError(f"{metrics_path} has no row {metrics_row!r}")
+    if metrics is not None:
         lines = ["## Measured metrics", "", *_metrics_section(metrics, metrics_path, row=metrics_row),
                  *_source_run_checks(card), *_preset_effect_lines(effects)]
         card = _replace_section(card, "## Measured metrics", lines)
@@ -382,7 +383,6 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--tolerance-mm must be > 0")
     if (a.metrics is None) != (a.metrics_row is None):
         p.error("--metrics and --metrics-row go together")
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     try:
         r = project_bundle(bundle=a.bundle, out=a.out, config=OutputSubspaceConfig(tolerance_mm=a.tolerance_mm),
                            fixture=a.fixture, metrics_path=a.metrics, metrics_row=a.metrics_row,
