@@ -89,6 +89,29 @@ def test_gan_adapter_subset_matches_full_forward():
     assert torch.allclose(m.decode(c, vertices=idx), full[:, idx], atol=1e-5)
 
 
+def test_gan_adapter_decodes_a_generator_with_its_output_subspace_on_vertex_subsets_too():
+    """A generator trained with its output subspace: the adapter's row-subset decode (the landmark fit's) gives the
+    projected faces, not fc2's unprojected rows."""
+    from mien_training.gan.config import GeneratorConfig
+    from mien_training.gan.generator import Generator
+
+    torch.manual_seed(0)
+    gen = Generator(reference=np.random.default_rng(0).normal(size=(40, 3)), config=GeneratorConfig())
+    with torch.no_grad():
+        gen.fc2.weight.normal_(0, 0.3)
+    basis = np.linalg.qr(np.random.default_rng(2).normal(size=(120, 6)))[0]
+    gen.set_output_subspace(mean=np.random.default_rng(3).normal(size=120), basis=basis)
+    m = GanFaceModel(name="g", generator=gen)
+    c = m.sample_codes(5, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        want = gen(**c)
+    assert torch.allclose(m.decode(c), want, atol=1e-4)
+    idx = torch.tensor([3, 39, 0])
+    assert torch.allclose(m.decode(c, vertices=idx), want[:, idx], atol=1e-4)
+    plain_rows = gen.reference[idx] + (gen.fc2(gen.act(gen.fc1(gen.latent(**c)))) * gen.scale).reshape(5, 40, 3)[:, idx]
+    assert float((plain_rows - want[:, idx]).abs().max()) > 0.1     # the unprojected rows differ
+
+
 def test_linear_decode_is_additive():
     rng = np.random.default_rng(0)
     n = 20

@@ -249,3 +249,62 @@ def test_export_run_from_a_checkpoint(tmp_path):
     (tmp_path / "gan.json").write_text(json.dumps({"other": {"specificity_mm": 1.5}}))
     export_run(metrics_path=tmp_path / "gan.json", **kw)
     assert "| other.specificity_mm | 1.5 |" in (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
+
+
+def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
+    """A run trained with its output subspace (``GeneratorConfig.output_subspace_tolerance_mm``): the bundle is
+    the plain MLP graph (no projection buffers), ONNX Runtime gives the trained generator's faces, the card
+    names the subspace and its rank."""
+    from mien_training.gan.checkpoint import load_generator
+    from mien_training.gan.output_subspace import OutputSubspaceConfig, fit_output_subspace
+
+    names, codes = stand_in_meta()
+    gen = tiny_generator(seed=4)
+    rng = np.random.default_rng(0)
+    base = gen.reference.numpy()
+    modes = rng.standard_normal((8, TINY, 3)).astype(np.float32)
+    faces = lambda n, seed: (base + np.einsum("nk,kvc->nvc", np.random.default_rng(seed).standard_normal((n, 8)),  # noqa: E731
+                                             modes)).astype(np.float32)
+    sub = fit_output_subspace(faces(60, 1), faces(20, 2), config=OutputSubspaceConfig(tolerance_mm=0.01))
+    assert sub.rank == 8
+    gen.set_output_subspace(mean=sub.mean, basis=sub.basis)
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32, output_subspace_tolerance_mm=0.01)), step=5,
+                   label_names={k: tuple(v) for k, v in names.items()},
+                   fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
+                   corpus_cache_key="corpus-test")
+    save_checkpoint(tmp_path / "run", meta=meta, generator=gen)
+    r = export_run(run=tmp_path / "run", out=tmp_path / "b", fixture=tmp_path / "ref.json",
+                   report_path=tmp_path / "rep.json", check_codes=8, template=grid_template(),
+                   metrics_path=tmp_path / "absent.json")
+    assert r["checks"]["output_subspace_rank"] == 8
+    card = (tmp_path / "b" / "MODEL_CARD.md").read_text()
+    assert "output subspace in training" in card and "(rank 8," in card and "rank-8 principal subspace" in card
+    sess = ort_session(tmp_path / "b" / "decoder.onnx")
+    assert {i.name for i in sess.get_inputs()} == set(FACTORS)
+    trained, _ = load_generator(tmp_path / "run")
+    z = trained.sample_codes(batch=4, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        want = trained(**z).numpy()
+    got = sess.run(None, {f: z[f].numpy() for f in FACTORS})[0]
+    assert np.abs(got - want).max() < 0.05          # fp16 weights of ~100 mm faces
+    assert r["checks"]["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4
+    # a candidate evaluated as a bundle: the card shows the named row; a row the evaluation lacks is refused
+    # before anything is written
+    row = {"decoupling": {"identity": {"percent_same": 99.5}, "expression": {"percent_same": 60.0}},
+           "ground_truth": {"expression_ratio": 0.5}, "diversity": {"global": 4.0, "identity": 2.0, "expression": 3.0},
+           "specificity": {"mean_mm": 1.5}, "landmarks": {k: {"rmse_mm": 2.0} for k in ("0", "0.01", "10")}}
+    ev = {"command": "python -m mien_training.evaluate_gan --bundle ...", "finished_utc": "now",
+          "data": {"diversity": {"global": 4.5, "identity": 2.2, "expression": 3.3}, "ground_truth": {"expression_ratio": 0.1}},
+          "results": {"GAN (candidate)": row, "MAE": dict(row, specificity={"mean_mm": 1.0})},
+          "gan_runs": {"GAN (candidate)": {"run": None, "bundle": "training/runs/bundles/x", "decoder_sha256": "ab" * 32}}}
+    (tmp_path / "ev.json").write_text(json.dumps(ev))
+    kw = dict(run=tmp_path / "run", out=tmp_path / "b", fixture=tmp_path / "ref.json", report_path=tmp_path / "rep.json",
+              check_codes=8, template=grid_template(), metrics_path=tmp_path / "ev.json")
+    export_run(metrics_row="GAN (candidate)", **kw)
+    card = (tmp_path / "b" / "MODEL_CARD.md").read_text()
+    assert "This bundle is the row **GAN (candidate)**" in card and "| **GAN (candidate)** | 99.5 | 60.0 |" in card
+    assert "specificity 1.50 mm vs 1.00 mm" in card
+    before = (tmp_path / "b" / "decoder.onnx").stat().st_mtime_ns
+    with pytest.raises(ValueError, match="no row"):
+        export_run(metrics_row="GAN (other)", **dict(kw, out=tmp_path / "c"))
+    assert not (tmp_path / "c").exists() and (tmp_path / "b" / "decoder.onnx").stat().st_mtime_ns == before

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -452,3 +453,41 @@ def test_generated_class_widens_the_head_and_enters_the_critic_loss_only(tmp_pat
     with pytest.raises(SystemExit) as e:     # the heads cannot change on resume
         main(["--run", str(tmp_path / "r"), "--resume", "--generated-class", ""])
     assert e.value.code == 2
+
+
+def test_a_plain_run_forked_with_an_output_subspace_trains_in_it_and_resumes(tmp_path):
+    """``--output-subspace-tolerance`` on a plain checkpoint: the fork starts from its weights, every face it
+    makes afterwards lies in the training faces' subspace, resume is exact, and a plain run is refused a
+    resume of the projected checkpoint."""
+    from mien_training.gan.output_subspace import OutputSubspaceConfig, fit_output_subspace, subspace_residual_rms
+
+    torch.set_num_threads(1)
+    data = _tiny_data()
+    plain = _tiny_config(steps=2)
+    run(run_dir=tmp_path / "p", config=plain, resume=False, data=data)
+    sub_cfg = lambda steps: dataclasses.replace(  # noqa: E731
+        _tiny_config(steps=steps), generator=GeneratorConfig(hidden=32, output_subspace_tolerance_mm=0.45))
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        shutil.copyfile(tmp_path / "p" / "checkpoint.pt", tmp_path / name / "checkpoint.pt")
+    p, _ = load_generator(tmp_path / "p")
+    tr = Trainer(config=sub_cfg(2), data=data)
+    tr.load(tmp_path / "a" / "checkpoint.pt")              # the fork: plain weights, the subspace attached
+    assert tr.step == 2 and tr.output_subspace_fit["training_faces"] == 30
+    assert tr.output_subspace_fit["validation_faces"] == 10
+    assert torch.equal(tr.G.fc2.weight, p.fc2.weight)
+    a = run(run_dir=tmp_path / "a", config=sub_cfg(4), resume=True, data=data)
+    run(run_dir=tmp_path / "b", config=sub_cfg(3), resume=True, data=data)
+    b = run(run_dir=tmp_path / "b", config=sub_cfg(4), resume=True, data=data)
+    for x, y in zip(a.G.state_dict().values(), b.G.state_dict().values()):
+        assert torch.equal(x, y)
+    sub = fit_output_subspace(data.vertices[:30], data.vertices[30:], config=OutputSubspaceConfig(tolerance_mm=0.45))
+    g, meta = load_generator(tmp_path / "a")
+    assert g.has_output_subspace and meta.config.generator.output_subspace_tolerance_mm == 0.45
+    codes = g.sample_codes(batch=16, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        faces, before = g(**codes), p(**codes)
+        assert float((g.folded()(**codes) - faces).abs().max()) < 1e-3
+    assert subspace_residual_rms(faces, sub) < 1e-3 < subspace_residual_rms(before, sub)
+    with pytest.raises(ValueError, match="output subspace"):
+        Trainer(config=_tiny_config(), data=data).load(tmp_path / "a" / "checkpoint.pt")

@@ -73,17 +73,21 @@ def test_bad_faces_are_refused():
         fit_output_subspace(train, val[:, :100])
 
 
-def test_the_folded_generator_makes_the_projection_of_the_original():
-    gen = tiny_generator()
+def _subspace_off_the_generator(gen):
+    """Prior codes, their faces and a subspace that does not hold them (fitted on other low-rank faces around them)."""
     g = torch.Generator().manual_seed(0)
     codes = gen.sample_codes(batch=64, generator=g)
     with torch.no_grad():
         faces = gen(**codes)
-    # a subspace that does not hold the generator's faces: fitted on other low-rank faces around them
     base = faces.numpy().mean(0) - low_rank_faces(n=1, rank=20, seed=6)[0]
     train = (base + low_rank_faces(n=300, rank=20, seed=5)).astype(np.float32)
     val = (base + low_rank_faces(n=40, rank=20, seed=7)).astype(np.float32)
-    sub = fit_output_subspace(train, val, config=OutputSubspaceConfig(tolerance_mm=0.5))
+    return codes, faces, fit_output_subspace(train, val, config=OutputSubspaceConfig(tolerance_mm=0.5))
+
+
+def test_the_folded_generator_makes_the_projection_of_the_original():
+    gen = tiny_generator()
+    codes, faces, sub = _subspace_off_the_generator(gen)
     assert subspace_residual_rms(faces, sub) > 1.0              # the original is far off that subspace
     folded = project_generator(gen, sub)
     with torch.no_grad():
@@ -98,8 +102,55 @@ def test_the_folded_generator_makes_the_projection_of_the_original():
     with torch.no_grad():
         assert torch.equal(gen(**codes), faces)
     with pytest.raises(ValueError, match="vertices"):
-        small = fit_output_subspace(train[:, :100], val[:, :100], config=OutputSubspaceConfig(tolerance_mm=0.5))
+        small = fit_output_subspace(low_rank_faces(n=50, rank=5, seed=5, n_v=100), low_rank_faces(n=10, rank=5, seed=7, n_v=100),
+                                    config=OutputSubspaceConfig(tolerance_mm=0.5))
         project_generator(gen, small)
+
+
+def test_a_generator_with_its_output_subspace_projects_inside_the_network_and_folds_to_the_plain_mlp(tmp_path):
+    from mien_training.gan.checkpoint import GanMeta, load_generator, save_checkpoint
+    from mien_training.gan.config import GanConfig
+
+    gen = tiny_generator()
+    codes, faces, sub = _subspace_off_the_generator(gen)
+    gen.set_output_subspace(mean=sub.mean, basis=sub.basis)
+    assert gen.has_output_subspace
+    with torch.no_grad():
+        out = gen(**codes)
+        disp = gen.displacements(**codes)
+    assert float((out - project_faces(faces, sub)).abs().max()) < 2e-3
+    assert subspace_residual_rms(out, sub) < 1e-3
+    assert torch.allclose(out, gen.reference + disp)           # the Laplacian term sees the projected face
+    # gradients reach fc2 only through the subspace: the loss of an off-subspace direction has none
+    gen.zero_grad()
+    off = torch.randn(out.shape[1:], generator=torch.Generator().manual_seed(3))
+    off = off - project_faces(off[None] + torch.from_numpy(sub.mean.astype(np.float32)).reshape(-1, 3), sub)[0] \
+        + torch.from_numpy(sub.mean.astype(np.float32)).reshape(-1, 3)
+    (gen(**codes) * off).sum().backward()
+    assert float(gen.fc2.weight.grad.abs().max()) < 1e-3 * float(off.abs().max()) * 64
+    # folded: a plain MLP (no buffers) with the same faces, the original untouched
+    plain = gen.folded()
+    assert not plain.has_output_subspace and "output_basis" not in plain.state_dict()
+    with torch.no_grad():
+        assert float((plain(**codes) - out).abs().max()) < 2e-3
+        assert torch.equal(gen(**codes), out)
+    # a checkpoint keeps the subspace
+    meta = GanMeta(config=GanConfig(generator=gen.config), step=1, label_names={}, fixed_codes={}, ablation="none",
+                   corpus_cache_key="k")
+    save_checkpoint(tmp_path / "run", meta=meta, generator=gen)
+    back, _ = load_generator(tmp_path / "run")
+    assert back.has_output_subspace
+    with torch.no_grad():
+        assert torch.equal(back(**codes), out)
+    # bad subspaces are refused
+    with pytest.raises(ValueError, match="orthonormal"):
+        tiny_generator().set_output_subspace(mean=sub.mean, basis=sub.basis * 2)
+    with pytest.raises(ValueError, match="must be mean"):
+        tiny_generator().set_output_subspace(mean=sub.mean[:-3], basis=sub.basis)
+    bad = sub.basis.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        tiny_generator().set_output_subspace(mean=sub.mean, basis=bad)
 
 
 def test_a_bundle_generator_computes_what_onnx_runtime_computes(tmp_path):

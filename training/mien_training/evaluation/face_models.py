@@ -193,6 +193,8 @@ class GanFaceModel(PriorFaceModel):
         dims = dict(factor_dims if factor_dims is not None else getattr(generator, "factor_dims"))
         super().__init__(name=name, prior_mean={k: np.zeros(d) for k, d in dims.items()},
                          prior_std={k: np.ones(d) for k, d in dims.items()})
+        if getattr(generator, "has_output_subspace", False):
+            generator = generator.folded()   # same faces; decode(vertices=...) below reads fc2's rows
         self.generator = generator.eval()
         for p in self.generator.parameters():
             p.requires_grad_(False)

@@ -37,6 +37,7 @@ import copy
 import hashlib
 import json
 import statistics
+import shlex
 import sys
 import tempfile
 import time
@@ -884,7 +885,8 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
                    factor_dims: Mapping[str, int], ablation: Any, corpus_key: str, metrics: Mapping[str, Any] | None,
                    metrics_path: Path, checks: Mapping[str, Any], sizes: Mapping[str, int], template: GanTemplate,
                    presets: Sequence[dict], effects: Mapping[str, dict] | None = None,
-                   run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None) -> str:
+                   run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None,
+                   metrics_row: str | None = None) -> str:
     """MODEL_CARD.md of the GAN bundle: every number comes from the checkpoint, the
     evaluation report or the export checks passed in."""
     emo = list(label_names.get("expression", []))
@@ -989,6 +991,12 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            f" the neutral expression and silence viseme label codes on prior identity and noise codes),"
            f" {loss.get('neutral_count', '?')} faces per step, weight lambda_neutral {loss.get('lambda_neutral')}"
            f" in the generator loss."] if float(loss.get("lambda_neutral", 0) or 0) > 0 else []),
+        *([f"- output subspace in training (ours, not in the thesis; `training/mien_training/gan/output_subspace.py`):"
+           f" every face G makes is projected, inside the network and during training, onto the principal subspace"
+           f" of the training faces (rank {checks.get('output_subspace_rank', '?')}, the smallest that reconstructs the"
+           f" validation faces to {gcfg.get('output_subspace_tolerance_mm')} mm rms), so the critic, its classifiers"
+           " and the Laplacian term only see faces in it; the projection is folded into the last linear layer at"
+           " export (same graph and runtime)."] if gcfg.get("output_subspace_tolerance_mm") is not None else []),
         "",
         "All settings:",
         "",
@@ -998,7 +1006,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "",
         "## Measured metrics",
         "",
-        *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step),
+        *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step, row=metrics_row),
     ]
     rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(run_dir) if run_dir else "run")
     lines += rc_lines
@@ -1051,9 +1059,13 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "- Identity presets are the fixed codes that training identities had in the identity phases; by ground truth"
         " they do not reproduce those corpus faces (\"Measured presets\", `gan.label_code_report`), and their codes"
         " are not ICT identity weights.",
-        *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step, rel=_rel(metrics_path))],
+        *[f"- {w}" for w in _metric_weaknesses(metrics, run_dir=run_dir, step=step, rel=_rel(metrics_path),
+                                               row=metrics_row)],
         *[f"- {w}" for w in rc_weak],
         "- fp16 weights: the shipped graph differs from the trained fp32 generator by the error above.",
+        *([f"- Every face lies in the rank-{checks.get('output_subspace_rank', '?')} principal subspace of the synthetic"
+           " corpus' training faces: the model cannot make a face that subspace lacks."]
+          if gcfg.get("output_subspace_tolerance_mm") is not None else []),
     ]
     return "\n".join(lines) + "\n"
 
@@ -1093,15 +1105,21 @@ def _jsonable(x: Any) -> Any:
 
 def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: Path = DEFAULT_METRICS,
                report_path: Path = DEFAULT_REPORT, check_codes: int = 256, template: GanTemplate | None = None,
-               command: str = "") -> dict:
+               command: str = "", metrics_row: str | None = None) -> dict:
     """Export the generator of the GAN run ``run`` into the bundle ``out``; write the parity
     ``fixture`` and the export report ``report_path``. ``template`` defaults to the corpus
-    template (``corpus_template``). Returns the report."""
+    template (``corpus_template``). ``metrics_row`` names the bundle's row of the evaluation (a candidate evaluated
+    as a bundle, ``evaluate_gan --bundle``); without it the row is the one of ``run``. Returns the report."""
     t0 = time.time()
     from ..gan.checkpoint import load_generator
 
-    gen32, meta = load_generator(run)
-    gen32 = gen32.eval()
+    if metrics_row is not None:     # checked before anything is written
+        m = json.loads(metrics_path.read_text()) if metrics_path.is_file() else {}
+        if metrics_row not in (m.get("results") or {}):
+            raise ValueError(f"{metrics_path} has no row {metrics_row!r}")
+    trained, meta = load_generator(run)
+    subspace_rank = int(trained.output_basis.shape[1]) if trained.has_output_subspace else None
+    gen32 = trained.folded().eval()   # an output subspace (if any) folded into fc2: the bundle is the plain MLP
     dims = {f: int(gen32.factor_dims[f]) for f in FACTORS}
     config = _config_dict(_meta_get(meta, "config"))
     label_names = {k: [str(x) for x in v] for k, v in (_meta_get(meta, "label_names") or {}).items()}
@@ -1124,6 +1142,8 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
         c[pr["factor"]] = np.asarray(_as_numpy(pr["code"]), np.float32)[None]
         codes = {f: np.concatenate([codes[f], c[f]]) for f in FACTORS}
     checks: dict[str, Any] = {"conversion": conv, "kept_fp32_tensors": kept}
+    if subspace_rank is not None:
+        checks["output_subspace_rank"] = subspace_rank
     checks["compare"] = compare_outputs(path=out / "decoder.onnx", generator16=gen16, generator32=gen32, codes=codes)
     checks["batch_shapes_ok"] = _batch_shapes_ok(out / "decoder.onnx", factor_dims=dims, n_vertices=n)
     checks["cast_folding"] = ort_cast_folding(out / "decoder.onnx")
@@ -1146,7 +1166,7 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
                      metrics_path=metrics_path, checks=checks, template=template, presets=presets, effects=effects,
-                     run_dir=run, run_check=rc)
+                     run_dir=run, run_check=rc, metrics_row=metrics_row)
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
     # the card's own size is part of the listing: write it once more with the final sizes
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
@@ -1193,11 +1213,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--metrics", type=Path, default=DEFAULT_METRICS)
     p.add_argument("--report", type=Path, default=DEFAULT_REPORT)
     p.add_argument("--check-codes", type=int, default=256, help="prior samples for the ORT/PyTorch comparison")
+    p.add_argument("--metrics-row", help="the --metrics row of this bundle (a candidate evaluated with evaluate_gan "
+                                         "--bundle); default: the row of --run")
     args = list(argv) if argv is not None else sys.argv[1:]
     a = p.parse_args(args)
     torch.set_num_threads(1)
-    r = export_run(run=a.run, out=a.out, fixture=a.fixture, metrics_path=a.metrics, report_path=a.report,
-                   check_codes=a.check_codes, command="python -m mien_training.export.gan_bundle " + " ".join(args))
+    try:
+        r = export_run(run=a.run, out=a.out, fixture=a.fixture, metrics_path=a.metrics, report_path=a.report,
+                       check_codes=a.check_codes, command="python -m mien_training.export.gan_bundle " + shlex.join(args),
+                       metrics_row=a.metrics_row)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     cm, ck = r["checks"]["compare"], r["checks"]
     print(f"wrote {a.out}: " + ", ".join(f"{k} {v / 1048576:.2f} MiB" for k, v in r["sizes"].items()))
     print(f"ORT vs torch fp16 weights {cm['ort_vs_torch_fp16_weights_max_abs_mm']:.2e} mm, vs fp32"

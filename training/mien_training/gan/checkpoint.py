@@ -119,11 +119,14 @@ def load_checkpoint(path: Path | str, *, map_location="cpu") -> tuple[dict, GanM
 def load_generator(run_dir: Path | str, *, map_location="cpu") -> tuple[Generator, GanMeta]:
     """The trained generator of a run (eval mode, float32) and its :class:`GanMeta`.
 
-    ``run_dir`` is a run directory (its latest ``checkpoint.pt``) or a ``.pt`` file.
+    ``run_dir`` is a run directory (its latest ``checkpoint.pt``) or a ``.pt`` file. A generator trained with
+    its output subspace keeps it (``Generator.folded()`` gives the equivalent plain MLP).
     """
     payload, meta = load_checkpoint(run_dir, map_location=map_location)
     sd = payload["generator"]
     g = Generator(reference=sd["reference"].float().cpu().numpy(), config=meta.config.generator)
+    if "output_basis" in sd:   # trained with its output subspace (GeneratorConfig.output_subspace_tolerance_mm)
+        g.set_output_subspace(mean=sd["output_mean"].float().cpu().numpy(), basis=sd["output_basis"].float().cpu().numpy())
     g.load_state_dict(sd)
     g.to(map_location if not callable(map_location) else "cpu")
     g.eval()

@@ -62,6 +62,12 @@ class GeneratorConfig:
     hidden: int = 512                 # thesis Appendix A.1
     leaky_slope: float = 0.2          # thesis Appendix A.1 ("Leaky ReLU with a slope of 0.2")
     displacement_scale_mm: float = 8.0  # ours (train displacement std from the mean face: 6.7 mm)
+    # ours (None = off, as the thesis): project the generator's faces, inside the network and during training,
+    # onto the training faces' principal subspace whose rank is the smallest that reconstructs the validation
+    # faces to this rms (mm; gan/output_subspace.py, 0.1 there), so the critic only sees in-subspace faces.
+    # Motivation: applied after training to the shipped generator (step 7000) that projection raised Dec-Id
+    # 84.7 -> 95.0 and lowered specificity 4.51 -> 4.05 mm (reports/gan_output_subspace.md)
+    output_subspace_tolerance_mm: float | None = None
 
     @property
     def dims(self) -> dict[str, int]:

@@ -9,6 +9,14 @@ and the output is ``reference + d.reshape(B, n_v, 3)``: vertex positions in mm, 
 order, corpus frame (+y up, +z out). The reference mesh (mean training face) is a buffer of the
 module, so the network is self-contained (ONNX export, ``checkpoint.load_generator``).
 ``displacements`` returns ``d`` alone (used by the Laplacian regulariser, eq. 5.12).
+
+Output subspace (ours, not in the thesis; ``GeneratorConfig.output_subspace_tolerance_mm``): with
+:meth:`Generator.set_output_subspace` the faces are projected, inside the network and during training,
+onto the affine subspace ``mu + span(U)`` of the training faces (``gan/output_subspace.py``):
+``x' = mu + U U^T (x - mu)``, ``mu`` (3 n_v) and ``U`` (3 n_v, K) buffers. The critic, the class heads
+and the Laplacian term then only ever see (and shape) faces in that subspace. :func:`fold_output_projection`
+folds the projection into ``fc2`` (the bundle's graph is the plain MLP); :meth:`Generator.folded` returns
+that plain generator.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from torch import Tensor, nn
 
 from .config import FACTORS, GeneratorConfig
 
-__all__ = ["Generator"]
+__all__ = ["Generator", "fold_output_projection"]
 
 
 class Generator(nn.Module):
@@ -46,6 +54,41 @@ class Generator(nn.Module):
             self.fc2.weight.mul_(0.1)
             self.fc2.bias.zero_()
 
+    # ---- output subspace (ours) -------------------------------------------------------------
+    @property
+    def has_output_subspace(self) -> bool:
+        return getattr(self, "output_basis", None) is not None
+
+    def set_output_subspace(self, *, mean: np.ndarray | Tensor, basis: np.ndarray | Tensor) -> None:
+        """Project every face onto ``mean + span(basis)``: ``mean`` (3 n_v,) mm, ``basis`` (3 n_v, K) with
+        orthonormal columns (``gan.output_subspace.OutputSubspace``). Stored as buffers (saved with the state)."""
+        mu = torch.as_tensor(np.asarray(mean, dtype=np.float32)).reshape(-1)
+        u = torch.as_tensor(np.asarray(basis, dtype=np.float32))
+        n3 = 3 * self.n_vertices
+        if mu.shape != (n3,) or u.ndim != 2 or u.shape[0] != n3 or not 0 < u.shape[1] <= n3:
+            raise ValueError(f"output subspace must be mean ({n3},) and basis ({n3}, K), got {tuple(mu.shape)} "
+                             f"and {tuple(u.shape)}")
+        if not (torch.isfinite(mu).all() and torch.isfinite(u).all()):
+            raise ValueError("output subspace has non-finite entries")
+        gram = u.double().T @ u.double()
+        if float((gram - torch.eye(u.shape[1], dtype=torch.float64)).abs().max()) > 1e-3:
+            raise ValueError("output subspace basis columns are not orthonormal")
+        self.register_buffer("output_mean", mu.clone())
+        self.register_buffer("output_basis", u.clone())
+
+    def folded(self) -> "Generator":
+        """A plain generator (no subspace buffers) with the same faces: the projection folded into ``fc2``."""
+        g = Generator(reference=self.reference.detach().cpu().numpy(), config=self.config)
+        g.load_state_dict({k: v for k, v in self.state_dict().items() if not k.startswith("output_")})
+        if self.has_output_subspace:
+            w, b = fold_output_projection(weight=self.fc2.weight.detach(), bias=self.fc2.bias.detach(),
+                                          reference=self.reference.detach(), scale=self.scale,
+                                          mean=self.output_mean, basis=self.output_basis)
+            with torch.no_grad():
+                g.fc2.weight.copy_(w)
+                g.fc2.bias.copy_(b)
+        return g.train(self.training)
+
     def latent(self, identity: Tensor, expression: Tensor, viseme: Tensor, noise: Tensor) -> Tensor:
         """Concatenate the factor codes into z (B, latent_dim), checking their widths."""
         parts = (identity, expression, viseme, noise)
@@ -58,8 +101,11 @@ class Generator(nn.Module):
     def displacements(self, identity: Tensor, expression: Tensor, viseme: Tensor, noise: Tensor) -> Tensor:
         """(B, n_v, 3) displacement from the reference, mm."""
         z = self.latent(identity, expression, viseme, noise)
-        d = self.fc2(self.act(self.fc1(z)))
-        return (d * self.scale).reshape(z.shape[0], self.n_vertices, 3)
+        d = self.fc2(self.act(self.fc1(z))) * self.scale
+        if self.has_output_subspace:   # x = r + d -> mu + U U^T (x - mu); d' = x' - r
+            f = d + (self.reference.reshape(1, -1) - self.output_mean)
+            d = (self.output_mean - self.reference.reshape(1, -1)) + (f @ self.output_basis) @ self.output_basis.T
+        return d.reshape(z.shape[0], self.n_vertices, 3)
 
     def forward(self, identity: Tensor, expression: Tensor, viseme: Tensor, noise: Tensor) -> Tensor:
         """(B, n_v, 3) float32 vertex positions, mm (reference + displacement), template order."""
@@ -68,3 +114,19 @@ class Generator(nn.Module):
     def sample_codes(self, *, batch: int, generator: torch.Generator | None = None) -> dict[str, Tensor]:
         """Codes of all factors drawn from their N(0, I) priors."""
         return {k: torch.randn(batch, d, generator=generator) for k, d in self.factor_dims.items()}
+
+
+def fold_output_projection(*, weight: Tensor, bias: Tensor, reference: Tensor, scale: float, mean: np.ndarray | Tensor,
+                           basis: np.ndarray | Tensor) -> tuple[Tensor, Tensor]:
+    """(W', b') of the last linear layer such that ``r + s (W' h + b') = P(r + s (W h + b))`` for every h, with
+    P(x) = mu + U U^T (x - mu): ``W' = U U^T W``, ``b' = U U^T b + (I - U U^T)(mu - r) / s``. ``weight``
+    (3 n_v, H), ``bias`` and ``reference`` 3 n_v entries (mm), ``basis`` (3 n_v, K) orthonormal columns; computed
+    in float64, returned float32."""
+    u = torch.as_tensor(basis).double()
+    mu = torch.as_tensor(mean).double().reshape(-1)
+    r = torch.as_tensor(reference).detach().double().reshape(-1)
+    w, b = weight.detach().double(), bias.detach().double()
+    off = mu - r
+    w_new = u @ (u.T @ w)
+    b_new = u @ (u.T @ b) + (off - u @ (u.T @ off)) / float(scale)
+    return w_new.float(), b_new.float()

@@ -50,6 +50,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from .generator import fold_output_projection
+
 __all__ = ["OutputSubspaceConfig", "OutputSubspace", "fit_output_subspace", "project_faces", "subspace_residual_rms",
            "project_generator", "project_bundle", "main"]
 
@@ -163,18 +165,11 @@ def project_generator(generator: nn.Module, subspace: OutputSubspace) -> nn.Modu
     n = int(g.reference.shape[0])
     if subspace.vertex_count != n:
         raise ValueError(f"subspace of {subspace.vertex_count} vertices, generator of {n}")
-    u = torch.from_numpy(subspace.basis).double()
-    mu = torch.from_numpy(subspace.mean)
-    r = g.reference.detach().double().reshape(-1)
-    s = float(g.scale)
+    w, b = fold_output_projection(weight=g.fc2.weight, bias=g.fc2.bias, reference=g.reference, scale=float(g.scale),
+                                  mean=subspace.mean, basis=subspace.basis)
     with torch.no_grad():
-        w = g.fc2.weight.detach().double()
-        b = g.fc2.bias.detach().double()
-        w_new = u @ (u.T @ w)
-        off = mu - r
-        b_new = u @ (u.T @ b) + (off - u @ (u.T @ off)) / s
-        g.fc2.weight.copy_(w_new.float())
-        g.fc2.bias.copy_(b_new.float())
+        g.fc2.weight.copy_(w)
+        g.fc2.bias.copy_(b)
     return g
 
 

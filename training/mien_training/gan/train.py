@@ -6,6 +6,7 @@
         [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
         [--lambda-nearest-mean W] [--nearest-mean-temperature MM2] [--nearest-mean-margin-quantile Q]
         [--nearest-mean-expression-from neutral_code|neutralizer] [--nearest-mean-factors FACTORS]
+        [--output-subspace-tolerance MM]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -173,6 +174,9 @@ class Trainer:
         self.n_classes = {f: data.labels.class_count(f) + (f in config.discriminator.generated_class_heads)
                           for f in self.heads}
         self.G = Generator(reference=data.reference, config=config.generator)
+        self.output_subspace_fit: dict[str, float] | None = None
+        if config.generator.output_subspace_tolerance_mm is not None:
+            self._set_output_subspace(config.generator.output_subspace_tolerance_mm)
         self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
                                n_classes=self.n_classes, config=config.discriminator)
         if config.discriminator.channels_last:
@@ -222,6 +226,23 @@ class Trainer:
             self._set_up_judges()
         self.step = 0
         self.elapsed_s = 0.0
+
+    def _set_output_subspace(self, tolerance_mm: float) -> None:
+        """The generator's output subspace (``gan/output_subspace.py``): the train split's faces, the rank chosen on
+        the val split's. Deterministic (no random draws), so a resumed run recomputes the saved one."""
+        from .output_subspace import OutputSubspaceConfig, fit_output_subspace
+
+        t0 = time.time()
+        split = np.asarray(self.data.labels.split).astype(str)
+        va = np.nonzero(split == "val")[0]
+        tr = np.sort(np.asarray(self.data.labels.train_index))
+        sub = fit_output_subspace(np.asarray(self.data.vertices[tr], np.float32),
+                                  np.asarray(self.data.vertices[va], np.float32),
+                                  config=OutputSubspaceConfig(tolerance_mm=float(tolerance_mm)))
+        self.G.set_output_subspace(mean=sub.mean, basis=sub.basis)
+        self.output_subspace_fit = {"rank": sub.rank, "val_rms_mm": sub.val_rms_mm, "train_rms_mm": sub.train_rms_mm,
+                                    "training_faces": sub.training_faces, "validation_faces": sub.validation_faces,
+                                    "seconds": round(time.time() - t0, 1)}
 
     def _set_up_judges(self, *, real_faces: int = 2000) -> None:
         """The judges of ``LossConfig.nearest_mean_factors`` (centres: the real labelled train faces, seen as
@@ -580,7 +601,13 @@ class Trainer:
 
     def load(self, path: Path | str) -> None:
         payload, meta = load_checkpoint(path)
-        self.G.load_state_dict(payload["generator"])
+        sd = dict(payload["generator"])
+        if self.G.has_output_subspace and "output_basis" not in sd:
+            # a plain checkpoint resumed with an output subspace (a fork): the projection starts here
+            sd.update(output_mean=self.G.output_mean, output_basis=self.G.output_basis)
+        elif "output_basis" in sd and not self.G.has_output_subspace:
+            raise ValueError(f"{path} was trained with an output subspace; resume it with one")
+        self.G.load_state_dict(sd)
         self.D.load_state_dict(payload["discriminator"])
         st = payload["state"]
         self.opt_g.load_state_dict(st["opt_g"])
@@ -635,6 +662,8 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
         print(f"[gan] nearest-mean judges on real labelled train faces {tr.judge_on_real}", file=out, flush=True)
     if tr.judge_smoothing:
         print(f"[gan] nearest-mean judge label smoothing {tr.judge_smoothing}", file=out, flush=True)
+    if tr.output_subspace_fit is not None:
+        print(f"[gan] output subspace {tr.output_subspace_fit}", file=out, flush=True)
     if tr.neutralizer is not None:
         print(f"[gan] linear neutraliser {tr.neutralizer_fit}", file=out, flush=True)
     oc = config.optim
@@ -731,6 +760,10 @@ def main(argv: list[str] | None = None) -> int:
                          "code's face, or the linear neutraliser's expression (gan/linear_neutralizer.py)")
     ap.add_argument("--nearest-mean-factors", type=_cli_type(parse_labelled_factors), default=None,
                     help="comma-separated factors the judge classifies (default: config, every class head)")
+    ap.add_argument("--output-subspace-tolerance", type=float, default=None,
+                    help="project G's faces during training onto the training faces' principal subspace of the "
+                         "smallest rank that reconstructs the val faces to this rms in mm (gan/output_subspace.py; "
+                         "default: config, off); may be added when resuming a plain run (a fork)")
     ap.add_argument("--generated-class", default=None,
                     help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
                          "(config.DiscriminatorConfig.generated_class_heads; default: config, none); a new run only")
@@ -782,6 +815,11 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--generated-class: {a.run} was trained with {cfg.discriminator.generated_class_heads}; "
                      "the critic's heads cannot change on resume")
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, generated_class_heads=heads))
+    if a.output_subspace_tolerance is not None:
+        if not a.output_subspace_tolerance > 0:
+            ap.error("--output-subspace-tolerance must be > 0")
+        cfg = dataclasses.replace(cfg, generator=dataclasses.replace(
+            cfg.generator, output_subspace_tolerance_mm=a.output_subspace_tolerance))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume)
