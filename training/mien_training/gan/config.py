@@ -66,7 +66,11 @@ class GeneratorConfig:
     # onto the training faces' principal subspace whose rank is the smallest that reconstructs the validation
     # faces to this rms (mm; gan/output_subspace.py, 0.1 there), so the critic only sees in-subspace faces.
     # Motivation: applied after training to the shipped generator (step 7000) that projection raised Dec-Id
-    # 84.7 -> 95.0 and lowered specificity 4.51 -> 4.05 mm (reports/gan_output_subspace.md)
+    # 84.7 -> 95.0 and lowered specificity 4.51 -> 4.05 mm (reports/gan_output_subspace.md). Measured in training
+    # (0.1 mm, rank 178; a fork of the control at step 2400, reports/gan_subspace_training.md, _steps.md): against the
+    # control projected after training at step 3900, diversity 14.14 vs 12.62 mm (data 14.37), specificity 4.04 vs
+    # 4.28 mm, landmark RMSE 3.75 vs 4.79 mm, Dec-Exp 44.5 vs 37.7 (chance 20.8 vs 23.0), GT expression ratio 0.82 vs
+    # 0.86, but Dec-Id 79.9 vs 96.8 (73.0 / 77.6 at 3300 / 3600: the expression code moves identity); not shipped
     output_subspace_tolerance_mm: float | None = None
 
     @property
