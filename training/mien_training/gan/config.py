@@ -70,7 +70,9 @@ class GeneratorConfig:
     # (0.1 mm, rank 178; a fork of the control at step 2400, reports/gan_subspace_training.md, _steps.md): against the
     # control projected after training at step 3900, diversity 14.14 vs 12.62 mm (data 14.37), specificity 4.04 vs
     # 4.28 mm, landmark RMSE 3.75 vs 4.79 mm, Dec-Exp 44.5 vs 37.7 (chance 20.8 vs 23.0), GT expression ratio 0.82 vs
-    # 0.86, but Dec-Id 79.9 vs 96.8 (73.0 / 77.6 at 3300 / 3600: the expression code moves identity); not shipped
+    # 0.86, but Dec-Id 79.9 vs 96.8 (73.0 / 77.6 at 3300 / 3600: the expression code moves identity). Resumed to
+    # 4200 / 4500 (reports/gan_subspace_training_late.md) Dec-Id recovers to 90.8 / 92.4, landmark RMSE 3.56 / 3.43 mm,
+    # specificity 4.10 / 4.04 mm, Dec-Exp 45.9 / 41.5 (chance 21.1 / 22.4); the shipped bundle has 95.0 / 44.2: not shipped
     output_subspace_tolerance_mm: float | None = None
 
     @property
