@@ -491,3 +491,8 @@ def test_a_plain_run_forked_with_an_output_subspace_trains_in_it_and_resumes(tmp
     assert subspace_residual_rms(faces, sub) < 1e-3 < subspace_residual_rms(before, sub)
     with pytest.raises(ValueError, match="output subspace"):
         Trainer(config=_tiny_config(), data=data).load(tmp_path / "a" / "checkpoint.pt")
+    # a resume takes the saved subspace instead of fitting it again
+    again = Trainer(config=sub_cfg(4), data=data, fit_output_subspace=False)
+    assert not again.G.has_output_subspace
+    again.load(tmp_path / "a" / "checkpoint.pt")
+    assert again.output_subspace_fit is None and torch.equal(again.G.output_basis, a.G.output_basis)

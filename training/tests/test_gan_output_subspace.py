@@ -129,7 +129,9 @@ def test_a_generator_with_its_output_subspace_projects_inside_the_network_and_fo
     (gen(**codes) * off).sum().backward()
     assert float(gen.fc2.weight.grad.abs().max()) < 1e-3 * float(off.abs().max()) * 64
     # folded: a plain MLP (no buffers) with the same faces, the original untouched
+    rng = torch.get_rng_state()
     plain = gen.folded()
+    assert torch.equal(torch.get_rng_state(), rng)             # folding draws no random numbers
     assert not plain.has_output_subspace and "output_basis" not in plain.state_dict()
     with torch.no_grad():
         assert float((plain(**codes) - out).abs().max()) < 2e-3

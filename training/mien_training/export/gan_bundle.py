@@ -1113,10 +1113,9 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     t0 = time.time()
     from ..gan.checkpoint import load_generator
 
-    if metrics_row is not None:     # checked before anything is written
-        m = json.loads(metrics_path.read_text()) if metrics_path.is_file() else {}
-        if metrics_row not in (m.get("results") or {}):
-            raise ValueError(f"{metrics_path} has no row {metrics_row!r}")
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
+    if metrics_row is not None and metrics_row not in ((metrics or {}).get("results") or {}):
+        raise ValueError(f"{metrics_path} has no row {metrics_row!r}")   # before anything is written
     trained, meta = load_generator(run)
     subspace_rank = int(trained.output_basis.shape[1]) if trained.has_output_subspace else None
     gen32 = trained.folded().eval()   # an output subspace (if any) folded into fc2: the bundle is the plain MLP
@@ -1160,7 +1159,6 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
                               bundle_label=_rel(out))
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
-    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     rc = run_checks(run, step=_meta_get(meta, "step"))
     checks["training_run"] = rc
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,

@@ -51,7 +51,7 @@ def measure_run(run: Path, *, embedder, pairs: int = 256, seed: int = 0) -> dict
     ck = checkpoint_path(run)
     _, meta = load_checkpoint(ck)
     data = load_training_data(config=meta.config)
-    tr = Trainer(config=meta.config, data=data)
+    tr = Trainer(config=meta.config, data=data, fit_output_subspace=False)
     tr.load(ck)
     D, G, lab = tr.D.eval(), tr.G.eval(), data.labels
     rng = np.random.default_rng(seed)

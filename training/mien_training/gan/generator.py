@@ -21,6 +21,8 @@ that plain generator.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 from torch import Tensor, nn
@@ -78,16 +80,15 @@ class Generator(nn.Module):
 
     def folded(self) -> "Generator":
         """A plain generator (no subspace buffers) with the same faces: the projection folded into ``fc2``."""
-        g = Generator(reference=self.reference.detach().cpu().numpy(), config=self.config)
-        g.load_state_dict({k: v for k, v in self.state_dict().items() if not k.startswith("output_")})
+        g = copy.deepcopy(self)        # (a new Generator would draw its initial weights from the global RNG)
         if self.has_output_subspace:
-            w, b = fold_output_projection(weight=self.fc2.weight.detach(), bias=self.fc2.bias.detach(),
-                                          reference=self.reference.detach(), scale=self.scale,
-                                          mean=self.output_mean, basis=self.output_basis)
+            w, b = fold_output_projection(weight=self.fc2.weight, bias=self.fc2.bias, reference=self.reference,
+                                          scale=self.scale, mean=self.output_mean, basis=self.output_basis)
+            del g.output_mean, g.output_basis
             with torch.no_grad():
                 g.fc2.weight.copy_(w)
                 g.fc2.bias.copy_(b)
-        return g.train(self.training)
+        return g
 
     def latent(self, identity: Tensor, expression: Tensor, viseme: Tensor, noise: Tensor) -> Tensor:
         """Concatenate the factor codes into z (B, latent_dim), checking their widths."""

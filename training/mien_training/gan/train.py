@@ -157,7 +157,8 @@ def _heads(config: GanConfig) -> tuple[str, ...]:
 class Trainer:
     """Models, optimisers, fixed codes and the training step (see the module docstring)."""
 
-    def __init__(self, *, config: GanConfig, data: TrainData, with_judges: bool = True) -> None:
+    def __init__(self, *, config: GanConfig, data: TrainData, with_judges: bool = True,
+                 fit_output_subspace: bool = True) -> None:
         self.config = config
         self.data = data
         self.loss_cfg = effective_loss(config)
@@ -174,8 +175,10 @@ class Trainer:
         self.n_classes = {f: data.labels.class_count(f) + (f in config.discriminator.generated_class_heads)
                           for f in self.heads}
         self.G = Generator(reference=data.reference, config=config.generator)
+        # the output subspace of GeneratorConfig.output_subspace_tolerance_mm; fit_output_subspace=False when a
+        # checkpoint is loaded next: ``load`` takes the saved one (or fits it for a fork of a plain checkpoint)
         self.output_subspace_fit: dict[str, float] | None = None
-        if config.generator.output_subspace_tolerance_mm is not None:
+        if config.generator.output_subspace_tolerance_mm is not None and fit_output_subspace:
             self._set_output_subspace(config.generator.output_subspace_tolerance_mm)
         self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
                                n_classes=self.n_classes, config=config.discriminator)
@@ -229,7 +232,7 @@ class Trainer:
 
     def _set_output_subspace(self, tolerance_mm: float) -> None:
         """The generator's output subspace (``gan/output_subspace.py``): the train split's faces, the rank chosen on
-        the val split's. Deterministic (no random draws), so a resumed run recomputes the saved one."""
+        the val split's (deterministic, no random draws). A resume takes the checkpoint's buffers instead (``load``)."""
         from .output_subspace import OutputSubspaceConfig, fit_output_subspace
 
         t0 = time.time()
@@ -602,11 +605,16 @@ class Trainer:
     def load(self, path: Path | str) -> None:
         payload, meta = load_checkpoint(path)
         sd = dict(payload["generator"])
-        if self.G.has_output_subspace and "output_basis" not in sd:
+        tolerance = self.config.generator.output_subspace_tolerance_mm
+        if "output_basis" in sd:
+            if tolerance is None:
+                raise ValueError(f"{path} was trained with an output subspace; resume it with one")
+            self.G.set_output_subspace(mean=sd["output_mean"], basis=sd["output_basis"])
+        elif tolerance is not None:
             # a plain checkpoint resumed with an output subspace (a fork): the projection starts here
+            if not self.G.has_output_subspace:
+                self._set_output_subspace(tolerance)
             sd.update(output_mean=self.G.output_mean, output_basis=self.G.output_basis)
-        elif "output_basis" in sd and not self.G.has_output_subspace:
-            raise ValueError(f"{path} was trained with an output subspace; resume it with one")
         self.G.load_state_dict(sd)
         self.D.load_state_dict(payload["discriminator"])
         st = payload["state"]
@@ -651,7 +659,7 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     t0 = time.time()
     if data is None:
         data = load_training_data(config=config)
-    tr = Trainer(config=config, data=data)
+    tr = Trainer(config=config, data=data, fit_output_subspace=not (resume and ck.exists()))
     if resume and ck.exists():
         tr.load(ck)
         print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)

@@ -32,7 +32,7 @@ def load_trainer(checkpoint: Path, *, with_judges: bool = True):
     meta = load_checkpoint(checkpoint)[1]
     data = load_training_data(config=meta.config)
     require_same_corpus(meta, data.corpus_cache_key, what=shown_path(checkpoint))
-    tr = Trainer(config=meta.config, data=data, with_judges=with_judges)
+    tr = Trainer(config=meta.config, data=data, with_judges=with_judges, fit_output_subspace=False)
     tr.load(checkpoint)
     return tr
 
