@@ -360,7 +360,8 @@ def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> s
              f"{d['timings']['total_s'] / 60:.1f} min on the CPU (finished {d['finished_utc']} UTC, "
              f"{d['host']['threads']} torch thread(s)); every number in the table below was measured in that run. "
              f"All numbers, settings, seeds and timings: `{json_name}`. Corpus `{d['corpus']['key']}` "
-             f"({d['corpus']['train']} training samples; evaluation region = vertices 0..{d['corpus']['region_vertices'] - 1}).\n")
+             f"({d['corpus']['train']} training samples; evaluation region = vertices 0..{d['corpus']['region_vertices'] - 1}); "
+             f"seed of the sampled sets {s.get('seed', 0)}.\n")
     if d["missing"]:
         L.append("**Missing models** (not evaluated, not faked): " + "; ".join(
             f"{m['name']} (`{m['run']}`: {m['why']})" for m in d["missing"]) + ".\n")
@@ -534,13 +535,19 @@ def _run_said(g: dict) -> str:
     return said
 
 
-def goal_lines(d: dict) -> list[str]:
+def goal_lines(d: dict, *, primary: str | None = None) -> list[str]:
+    """The goal checks of evaluation ``d``. They are checked on ``primary`` (a GAN row of ``d``; the model card of
+    a bundle exported from that row) or else on the first ``--bundle`` row, else the first evaluated row of
+    ``GOAL_ORDER``; the other full-model rows are summarised below it. Raises ``KeyError`` for an unknown
+    ``primary``."""
     res, data = d["results"], d["data"]
     out = []
-    # The goals are checked on the first evaluated row of GOAL_ORDER (the one a bundle would ship);
-    # the other full-model rows are summarised below it.
     bundle_rows = [n for n, g in d.get("gan_runs", {}).items() if g.get("bundle") and n in res]
     present = bundle_rows + [n for n in GOAL_ORDER if n in res]
+    if primary is not None:
+        if primary not in res or primary not in d.get("gan_runs", {}):
+            raise KeyError(f"no GAN row {primary!r} in the evaluation")
+        present = [primary] + [n for n in present if n != primary]
     mae = res.get("MAE")
     if not present:
         out.append("- The full GAN run is missing: no goal can be checked.")
@@ -612,6 +619,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--diversity-pairs", type=int)
     p.add_argument("--specificity-n", type=int)
     p.add_argument("--landmark-steps", type=int)
+    p.add_argument("--seed", type=int,
+                   help="seed of every sampled set (default 0): another seed re-measures a row chosen on seed 0 "
+                        "on fresh samples")
     p.add_argument("--bundle", action="append", default=[], type=_cli_bundle, metavar="NAME=PATH",
                    help="also evaluate the GAN bundle PATH as the row NAME (repeatable; goals on the first)")
     p.add_argument("--rewrite-only", action="store_true", help="re-render the .md from the .json (no measurement)")
@@ -624,7 +634,7 @@ def main(argv: list[str] | None = None) -> None:
     sizes = EvalSizes.quick() if a.quick else EvalSizes()
     over = {k: v for k, v in {"decoupling_n": a.decoupling_n, "decoupling_m": a.decoupling_m,
                               "diversity_pairs": a.diversity_pairs, "specificity_n": a.specificity_n,
-                              "landmark_steps": a.landmark_steps}.items() if v is not None}
+                              "landmark_steps": a.landmark_steps, "seed": a.seed}.items() if v is not None}
     sizes = replace(sizes, **over)
     emb_cfg = EmbeddingSetup.quick() if a.quick else EmbeddingSetup()
     emb_cache = a.embeddings if not (a.quick and a.embeddings == DEFAULT_CACHE) else DEFAULT_CACHE.with_name("embeddings-quick.pt")

@@ -210,6 +210,18 @@ def test_export_run_from_a_checkpoint(tmp_path):
           "acc_real_train_expression": 1.0, "acc_fake_expression": 0.95}
     (tmp_path / "run" / "metrics.jsonl").write_text(json.dumps({"kind": "train", "step": 12}) + "\n" + json.dumps(ev))
     (tmp_path / "run" / "sanity.json").write_text(json.dumps({"step": 11, "expression_argmax_matches": 0}))
+    # its history: copied in at step 5 from a run without the pair critic, then resumed twice (the start at the
+    # exported step 12 did not train it)
+    from mien_training.gan.config import gan_config_to_dict
+    then = gan_config_to_dict(meta.config)
+    then["loss"]["lambda_pair"] = 0.0
+    (tmp_path / "run" / "history.jsonl").write_text("\n".join(json.dumps(r) for r in (
+        {"kind": "origin", "step": 5, "note": "copied from runs/gan/other at step 5"},
+        {"kind": "start", "step": 5, "resumed": True, "threads": 1, "utc": "t1", "output_subspace": None, "config": then},
+        {"kind": "start", "step": 9, "resumed": True, "threads": 2, "utc": "t2", "output_subspace": None,
+         "config": gan_config_to_dict(meta.config)},
+        {"kind": "start", "step": 12, "resumed": True, "threads": 2, "utc": "t3", "output_subspace": None,
+         "config": then})) + "\nnot json\n")
     kw = dict(run=tmp_path / "run", out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
               report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template())
     r = export_run(metrics_path=tmp_path / "absent.json", **kw)
@@ -218,6 +230,10 @@ def test_export_run_from_a_checkpoint(tmp_path):
     # the run's own eval record of this step is used (and its weak identity accuracy named), the stale sanity not
     assert "| G(fixed label code) | 2.0% | 95.0% |" in card and "identity label in only 2%" in card
     assert "Emotion fields" not in card
+    assert "- step 5: copied from runs/gan/other at step 5" in card
+    assert "- from step 5 (resumed, t1, 1 thread(s)): no output subspace; settings then, changed by the exported" \
+           " step: loss.lambda_pair: 0 -> 1." in card
+    assert "- from step 9 (resumed, t2, 2 thread(s)): no output subspace." in card and "(resumed, t3" not in card
     assert "same-identity pair critic" in card and "weight lambda_pair 1.0 in the generator loss" in card
     assert "same-expression pair critic" in card and "weight 0.5 in the generator loss" in card
     assert "neutral anchor critic" in card and "8 faces per step, weight lambda_neutral 2.0" in card
@@ -249,6 +265,26 @@ def test_export_run_from_a_checkpoint(tmp_path):
     (tmp_path / "gan.json").write_text(json.dumps({"other": {"specificity_mm": 1.5}}))
     export_run(metrics_path=tmp_path / "gan.json", **kw)
     assert "| other.specificity_mm | 1.5 |" in (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
+
+
+def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):
+    """A kept checkpoint (``checkpoint_step<N>.pt``) exported while the run went on: the eval record of
+    step N (not the run's last one) and that checkpoint's sanity file (``sanity_checkpoint_step<N>.json``)."""
+    from mien_training.export.gan_bundle import run_checks
+
+    run = tmp_path / "run"
+    run.mkdir()
+    recs = [{"kind": "eval", "step": 12, "acc_fake_identity": 0.1}, {"kind": "train", "step": 12},
+            {"kind": "eval", "step": 12, "acc_fake_identity": 0.3}, {"kind": "eval", "step": 14, "acc_fake_identity": 0.9}]
+    (run / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n{broken")
+    (run / "sanity.json").write_text(json.dumps({"step": 14, "specificity_mm_samples": 1.0}))
+    (run / "sanity_checkpoint_step12.json").write_text(json.dumps({"step": 12, "specificity_mm_samples": 2.0}))
+    kept = run_checks(run / "checkpoint_step12.pt", step=12)
+    assert kept["eval"]["acc_fake_identity"] == 0.3 and kept["sanity"]["specificity_mm_samples"] == 2.0
+    last = run_checks(run / "checkpoint.pt", step=14)
+    assert last["eval"]["acc_fake_identity"] == 0.9 and last["sanity"]["specificity_mm_samples"] == 1.0
+    assert run_checks(run, step=14) == last
+    assert run_checks(run / "checkpoint_step13.pt", step=13) == {}
 
 
 def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
@@ -290,13 +326,19 @@ def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
     assert r["checks"]["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4
     # a candidate evaluated as a bundle: the card shows the named row; a row the evaluation lacks is refused
     # before anything is written
-    row = {"decoupling": {"identity": {"percent_same": 99.5}, "expression": {"percent_same": 60.0}},
+    chance = {"identity": {"percent_same": 0.5}, "expression": {"percent_same": 20.0}}
+    row = {"decoupling": {"identity": {"percent_same": 99.5}, "expression": {"percent_same": 60.0}, "chance": chance},
            "ground_truth": {"expression_ratio": 0.5}, "diversity": {"global": 4.0, "identity": 2.0, "expression": 3.0},
            "specificity": {"mean_mm": 1.5}, "landmarks": {k: {"rmse_mm": 2.0} for k in ("0", "0.01", "10")}}
+    earlier = dict(row, decoupling={"identity": {"percent_same": 90.0}, "expression": {"percent_same": 40.0},
+                                    "chance": chance})
     ev = {"command": "python -m mien_training.evaluate_gan --bundle ...", "finished_utc": "now",
           "data": {"diversity": {"global": 4.5, "identity": 2.2, "expression": 3.3}, "ground_truth": {"expression_ratio": 0.1}},
-          "results": {"GAN (candidate)": row, "MAE": dict(row, specificity={"mean_mm": 1.0})},
-          "gan_runs": {"GAN (candidate)": {"run": None, "bundle": "training/runs/bundles/x", "decoder_sha256": "ab" * 32}}}
+          "results": {"GAN (folder before)": earlier, "GAN (candidate)": row,
+                      "MAE": dict(row, specificity={"mean_mm": 1.0})},
+          # the first bundle row (the report checks its goals on it) is what the output folder held before
+          "gan_runs": {"GAN (folder before)": {"run": None, "bundle": str(tmp_path / "b"), "decoder_sha256": "cd" * 32},
+                       "GAN (candidate)": {"run": None, "bundle": "training/runs/bundles/x", "decoder_sha256": "ab" * 32}}}
     (tmp_path / "ev.json").write_text(json.dumps(ev))
     kw = dict(run=tmp_path / "run", out=tmp_path / "b", fixture=tmp_path / "ref.json", report_path=tmp_path / "rep.json",
               check_codes=8, template=grid_template(), metrics_path=tmp_path / "ev.json")
@@ -304,6 +346,12 @@ def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
     card = (tmp_path / "b" / "MODEL_CARD.md").read_text()
     assert "This bundle is the row **GAN (candidate)**" in card and "| **GAN (candidate)** | 99.5 | 60.0 |" in card
     assert "specificity 1.50 mm vs 1.00 mm" in card
+    # the card checks the goals on its own row, not on the report's first row, and says which row is the folder's past
+    goals = card[card.index("Against the evaluation's goals"):]
+    assert goals.startswith("Against the evaluation's goals (this bundle's row of")
+    assert "- Checked on **GAN (candidate)**" in goals and "Identity decoupling ≥ 98%: GAN 99.5% — met" in goals
+    assert "GAN 60.0% vs MAE 60.0% — **missed**" in goals and "- GAN (folder before) (" in goals
+    assert f"previous version, kept in the repository's history): GAN (folder before) (decoder.onnx sha256 {'cd' * 6}…)" in card
     before = (tmp_path / "b" / "decoder.onnx").stat().st_mtime_ns
     with pytest.raises(ValueError, match="no row"):
         export_run(metrics_row="GAN (other)", **dict(kw, out=tmp_path / "c"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 from types import SimpleNamespace
 
@@ -241,6 +242,11 @@ def test_resume_restores_the_exact_state(tmp_path, pair, pair_exp):
         assert torch.equal(g(**codes), b.G(**codes))
     with pytest.raises(SystemExit):
         run(run_dir=tmp_path / "b", config=_tiny_config(steps=5), resume=False, data=data)
+    # each start and resume is one history record with the step it started from and its settings
+    hist = [json.loads(x) for x in (tmp_path / "b" / "history.jsonl").read_text().splitlines()]
+    assert [(h["kind"], h["step"], h["resumed"]) for h in hist] == [("start", 0, False), ("start", 2, True)]
+    assert hist[0]["config"]["optim"]["steps"] == 2 and hist[1]["config"]["optim"]["steps"] == 4
+    assert hist[0]["output_subspace"] is None and hist[1]["threads"] == 1
 
 
 def test_square_cutout_zeroes_one_square_per_image_inside_the_image():

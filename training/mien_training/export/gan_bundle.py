@@ -58,7 +58,7 @@ from .onnx_export import FP16_MIN_ELEMENTS, OPSET, _export, _name_outputs, _to_f
 __all__ = [
     "FACTORS", "GanTemplate", "corpus_template", "round_generator_fp16", "export_generator",
     "label_presets", "factor_priors", "write_gan_bundle", "ort_cast_folding", "ort_latency",
-    "compare_outputs", "run_checks", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
+    "compare_outputs", "run_checks", "run_history", "parity_cases", "parity_tolerance", "write_parity_fixture", "gan_model_card", "export_run",
     "BundleGenerator", "read_gan_manifest", "load_bundle_generator", "main",
 ]
 
@@ -669,7 +669,7 @@ def _flatten(d: Any, prefix: str = "", depth: int = 0, limit: int = 4) -> list[t
 
 
 def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, run_dir: Path | None = None,
-                     step: int | None = None, row: str | None = None) -> list[str]:
+                     step: int | None = None, row: str | None = None, bundle_dir: Path | None = None) -> list[str]:
     """The card's metrics: the evaluation table of ``training/reports/gan.json`` (schema of
     ``mien_training.evaluate_gan``; any other JSON is listed key by key), with a warning when the
     evaluated checkpoint is not the exported one. ``row`` names the bundle's row directly (a bundle
@@ -679,7 +679,7 @@ def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, r
         return [f"**Not yet evaluated**: `{rel}` did not exist when this bundle was exported; re-export after"
                 " the evaluation to fill this section.", ""]
     try:
-        return _evaluation_table(metrics, rel=rel, run_dir=run_dir, step=step, row=row)
+        return _evaluation_table(metrics, rel=rel, run_dir=run_dir, step=step, row=row, bundle_dir=bundle_dir)
     except (KeyError, TypeError, ValueError, AttributeError):
         pass
     lines = [f"From `{rel}`:", ""]
@@ -692,7 +692,7 @@ def _metrics_section(metrics: Mapping[str, Any] | None, metrics_path: Path, *, r
 
 
 def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, step: int | None,
-                      row: str | None = None) -> list[str]:
+                      row: str | None = None, bundle_dir: Path | None = None) -> list[str]:
     res, data = m["results"], m["data"]
     this = None
     for name, info in (m.get("gan_runs") or {}).items():
@@ -742,9 +742,29 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
     missing = m.get("missing") or []
     if missing:
         lines += ["Not evaluated: " + "; ".join(f"{x['name']} ({x['why']})" for x in missing) + ".", ""]
-    goals = _report_section(REPO_ROOT / Path(rel).with_suffix(".md"), "## Against the goals")
+    if bundle_dir is not None and (Path(bundle_dir) / "decoder.onnx").is_file():
+        # rows evaluated from this very folder before this export wrote another decoder into it
+        sha = hashlib.sha256((Path(bundle_dir) / "decoder.onnx").read_bytes()).hexdigest()
+        prev = [f"{n} (decoder.onnx sha256 {str(i.get('decoder_sha256'))[:12]}…)"
+                for n, i in (m.get("gan_runs") or {}).items()
+                if i.get("bundle") and str(i["bundle"]) == _rel(Path(bundle_dir))
+                and i.get("decoder_sha256") not in (None, sha)]
+        if prev:
+            lines += ["Evaluated from this folder before this export replaced its decoder (so not this bundle: its"
+                      " previous version, kept in the repository's history): " + "; ".join(prev) + ".", ""]
+    goals: list[str] = []
+    if this is not None and this[1].get("bundle"):
+        from ..evaluate_gan import goal_lines   # lazy: evaluate_gan imports this module
+        try:
+            goals = goal_lines(dict(m), primary=this[0])
+        except (KeyError, TypeError, ValueError, AttributeError):
+            goals = []
     if goals:
-        lines += [f"Against the evaluation's goals (from `{Path(rel).with_suffix('.md')}`):", "", *goals, ""]
+        lines += [f"Against the evaluation's goals (this bundle's row of `{rel}`):", "", *goals, ""]
+    else:
+        goals = _report_section(REPO_ROOT / Path(rel).with_suffix(".md"), "## Against the goals")
+        if goals:
+            lines += [f"Against the evaluation's goals (from `{Path(rel).with_suffix('.md')}`):", "", *goals, ""]
     return lines
 
 
@@ -801,12 +821,17 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
-def run_checks(run_dir: Path, *, step: int | None) -> dict:
-    """The training run's own checks of the exported step: the last ``"eval"`` record of
-    ``metrics.jsonl`` (critic classifier accuracies on real and generated faces) and
-    ``sanity.json`` (``python -m mien_training.gan.sanity``), each only if it is of ``step``."""
+def run_checks(run: Path, *, step: int | None) -> dict:
+    """The training run's own checks of the exported step: the last ``"eval"`` record of that
+    step in ``metrics.jsonl`` (critic classifier accuracies on real and generated faces) and the
+    sanity file of ``python -m mien_training.gan.sanity`` (``sanity.json`` for the run's
+    ``checkpoint.pt``, ``sanity_<stem>.json`` for a kept checkpoint file), each only if it is of
+    ``step``. ``run``: a run directory or one of its checkpoint files."""
+    run = Path(run)
+    run_dir, sanity_name = ((run.parent, "sanity.json" if run.name == "checkpoint.pt" else f"sanity_{run.stem}.json")
+                            if run.suffix == ".pt" else (run, "sanity.json"))
     out: dict[str, Any] = {}
-    mj = Path(run_dir) / "metrics.jsonl"
+    mj = run_dir / "metrics.jsonl"
     if mj.is_file():
         evals = []
         for line in mj.read_text().splitlines():
@@ -814,11 +839,11 @@ def run_checks(run_dir: Path, *, step: int | None) -> dict:
                 r = json.loads(line)
             except json.JSONDecodeError:
                 continue
-            if r.get("kind") == "eval":
+            if r.get("kind") == "eval" and (step is None or int(r.get("step", -1)) == int(step)):
                 evals.append(r)
-        if evals and (step is None or int(evals[-1].get("step", -1)) == int(step)):
+        if evals:
             out["eval"] = evals[-1]
-    sj = Path(run_dir) / "sanity.json"
+    sj = run_dir / sanity_name
     if sj.is_file():
         try:
             sd = json.loads(sj.read_text())
@@ -829,13 +854,73 @@ def run_checks(run_dir: Path, *, step: int | None) -> dict:
     return out
 
 
+def run_history(run: Path, *, step: int | None) -> list[dict]:
+    """The records of the run's ``history.jsonl`` (``gan.train.append_history``) up to ``step`` (a start at or
+    after the exported step did not train it); ``run``: a run directory or one of its checkpoint files.
+    Unreadable lines are skipped."""
+    run = Path(run)
+    hf = (run.parent if run.suffix == ".pt" else run) / "history.jsonl"
+    out = []
+    if hf.is_file():
+        for line in hf.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(r, dict) and (step is None or int(r.get("step", -1)) < int(step)
+                                        or (r.get("kind") == "origin" and int(r.get("step", -1)) <= int(step))):
+                out.append(r)
+    return out
+
+
+def _config_changes(before: Mapping[str, Any], after: Mapping[str, Any]) -> list[str]:
+    """``key: old -> new`` for every flattened setting that differs (the optimiser's bookkeeping excluded)."""
+    skip = ("optim.steps", "optim.threads", "optim.keep_steps", "optim.checkpoint_every_s", "optim.log_every",
+            "optim.eval_every")
+    norm = lambda d: json.loads(json.dumps(dict(d), default=str))   # noqa: E731  (tuples vs lists, as stored)
+    a, b = dict(_flatten(norm(before))), dict(_flatten(norm(after)))
+    return [f"{k}: {_fmt(a.get(k))} -> {_fmt(b.get(k))}" for k in sorted(set(a) | set(b))
+            if k not in skip and a.get(k) != b.get(k)]
+
+
+def _history_rel(run_dir: Path | None) -> str:
+    if run_dir is None:
+        return "history.jsonl"
+    d = Path(run_dir).parent if Path(run_dir).suffix == ".pt" else Path(run_dir)
+    return _rel(d / "history.jsonl")
+
+
+def _history_lines(history: Sequence[Mapping[str, Any]], *, step: int | None, config: Mapping[str, Any],
+                   rel: str) -> list[str]:
+    """The card's "Training history" from ``run_history``: one bullet per record; the settings of each start
+    that differ from the exported checkpoint's."""
+    if not history:
+        return []
+    lines = [f"Training history (`{rel}`; each start or resume of the run up to the exported step {step}):", ""]
+    for r in history:
+        if r.get("kind") == "origin":
+            lines.append(f"- step {r.get('step')}: {r.get('note', '')}")
+            continue
+        sub = r.get("output_subspace")
+        said = ("no output subspace" if not sub else
+                f"output subspace rank {sub.get('rank')} " + ("fitted at this start" if sub.get("fitted_here")
+                                                             else "read from the checkpoint"))
+        diff = _config_changes(r.get("config") or {}, config)
+        lines.append(f"- from step {r.get('step')} ({'resumed' if r.get('resumed') else 'new run'},"
+                     f" {r.get('utc', '?')}, {r.get('threads', '?')} thread(s)): {said}"
+                     + (f"; settings then, changed by the exported step: {'; '.join(diff)}" if diff else "")
+                     + (f"; {r['note']}" if r.get("note") else "") + ".")
+    return lines + [""]
+
+
 def _run_checks_lines(rc: Mapping[str, Any], run_rel: str) -> tuple[list[str], list[str]]:
     """(card section, weakness bullets) from ``run_checks``."""
     lines, weak = [], []
     ev, sa = rc.get("eval"), rc.get("sanity")
     if not ev and not sa:
         return lines, weak
-    lines += [f"Quick checks of the training run at the exported step (`{run_rel}/metrics.jsonl`, `sanity.json`;"
+    lines += [f"Quick checks of the training run at the exported step (`{run_rel}/metrics.jsonl`, `sanity*.json` of"
+              " `gan.sanity`;"
               " not the evaluation protocol):", ""]
     if ev:
         facs = [f for f in ("identity", "expression", "viseme") if f"acc_fake_{f}" in ev]
@@ -886,9 +971,10 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
                    metrics_path: Path, checks: Mapping[str, Any], sizes: Mapping[str, int], template: GanTemplate,
                    presets: Sequence[dict], effects: Mapping[str, dict] | None = None,
                    run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None,
-                   metrics_row: str | None = None) -> str:
-    """MODEL_CARD.md of the GAN bundle: every number comes from the checkpoint, the
-    evaluation report or the export checks passed in."""
+                   metrics_row: str | None = None, bundle_dir: Path | None = None,
+                   history: Sequence[Mapping[str, Any]] | None = None) -> str:
+    """MODEL_CARD.md of the GAN bundle (the folder ``bundle_dir``, once its decoder is written): every number
+    comes from the checkpoint, the evaluation report or the export checks passed in."""
     emo = list(label_names.get("expression", []))
     vis = list(label_names.get("viseme", []))
     n_id_presets = sum(p["group"] == "identity" for p in presets)
@@ -998,6 +1084,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            " and the Laplacian term only see faces in it; the projection is folded into the last linear layer at"
            " export (same graph and runtime)."] if gcfg.get("output_subspace_tolerance_mm") is not None else []),
         "",
+        *_history_lines(history or [], step=step, config=config, rel=_history_rel(run_dir)),
         "All settings:",
         "",
         "| setting | value |",
@@ -1006,9 +1093,10 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "",
         "## Measured metrics",
         "",
-        *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step, row=metrics_row),
+        *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step, row=metrics_row, bundle_dir=bundle_dir),
     ]
-    rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(run_dir) if run_dir else "run")
+    rc_dir = (Path(run_dir).parent if Path(run_dir).suffix == ".pt" else Path(run_dir)) if run_dir else None
+    rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(rc_dir) if rc_dir else "run")
     lines += rc_lines
     if effects:
         emo_fx = [(k, v) for k, v in effects.items() if "vs" in v and v["vs"] == "neutral"]
@@ -1164,7 +1252,8 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
                      metrics_path=metrics_path, checks=checks, template=template, presets=presets, effects=effects,
-                     run_dir=run, run_check=rc, metrics_row=metrics_row)
+                     run_dir=run, run_check=rc, metrics_row=metrics_row, bundle_dir=out,
+                     history=run_history(run, step=_meta_get(meta, "step")))
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
     # the card's own size is part of the listing: write it once more with the final sizes
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))

@@ -72,7 +72,9 @@ class GeneratorConfig:
     # 4.28 mm, landmark RMSE 3.75 vs 4.79 mm, Dec-Exp 44.5 vs 37.7 (chance 20.8 vs 23.0), GT expression ratio 0.82 vs
     # 0.86, but Dec-Id 79.9 vs 96.8 (73.0 / 77.6 at 3300 / 3600: the expression code moves identity). Resumed to
     # 4200 / 4500 (reports/gan_subspace_training_late.md) Dec-Id recovers to 90.8 / 92.4, landmark RMSE 3.56 / 3.43 mm,
-    # specificity 4.10 / 4.04 mm, Dec-Exp 45.9 / 41.5 (chance 21.1 / 22.4); the shipped bundle has 95.0 / 44.2: not shipped
+    # specificity 4.10 / 4.04 mm, Dec-Exp 45.9 / 41.5 (chance 21.1 / 22.4); the shipped bundle had 95.0 / 44.2. Resumed
+    # to 7000 (reports/gan_subspace_training_7000.md): from 5400 on Dec-Id 94.6-97.5, Dec-Exp 60.1-69.0 (chance
+    # 14.8-22.0), specificity 3.86-4.16 mm, landmark RMSE 3.06-3.22 mm; step 6000 ships as ict-gan.
     output_subspace_tolerance_mm: float | None = None
 
     @property

@@ -344,7 +344,7 @@ def project_bundle(*, bundle: Path, out: Path, config: OutputSubspaceConfig = Ou
                                                              checks=checks, command=shown, in_place=in_place),
                             before="## Measured metrics")
     if metrics is not None:
-        lines = ["## Measured metrics", "", *_metrics_section(metrics, metrics_path, row=metrics_row),
+        lines = ["## Measured metrics", "", *_metrics_section(metrics, metrics_path, row=metrics_row, bundle_dir=out),
                  *_source_run_checks(card), *_preset_effect_lines(effects)]
         card = _replace_section(card, "## Measured metrics", lines)
         card = _limitations(card, weak=_metric_weaknesses(metrics, run_dir=None, step=None, rel=_rel(metrics_path),

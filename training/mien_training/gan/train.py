@@ -638,6 +638,20 @@ def _log_line(fh, obj: dict) -> None:
     fh.flush()
 
 
+HISTORY_FILE = "history.jsonl"
+
+
+def append_history(run_dir: Path, record: dict) -> None:
+    """Append one record to the run's training history ``run_dir/history.jsonl`` (one JSON object per line).
+    ``run`` writes a ``"start"`` record each time it starts or resumes: the step it starts from, the settings
+    it trains with from there (``config``), threads, and whether the output subspace was fitted at this start
+    (a fork of a plain checkpoint). A checkpoint copied in from another run is a fork too: a record of kind
+    ``"origin"`` (``step``, ``note``) says where it came from. The model card shows the history
+    (``export.gan_bundle``)."""
+    with open(Path(run_dir) / HISTORY_FILE, "a") as fh:
+        fh.write(json.dumps(record) + "\n")
+
+
 def _target_steps(run_dir: Path, default: int) -> int:
     """The step target: ``run_dir/target_steps`` (one integer, may be edited while the run is going)
     overrides ``default`` (``--steps``)."""
@@ -659,10 +673,17 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     t0 = time.time()
     if data is None:
         data = load_training_data(config=config)
-    tr = Trainer(config=config, data=data, fit_output_subspace=not (resume and ck.exists()))
-    if resume and ck.exists():
+    resumed = resume and ck.exists()
+    tr = Trainer(config=config, data=data, fit_output_subspace=not resumed)
+    if resumed:
         tr.load(ck)
         print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)
+    append_history(run_dir, {"kind": "start", "step": tr.step, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                             "resumed": bool(resumed), "threads": config.optim.threads,
+                             "output_subspace": (None if not tr.G.has_output_subspace else
+                                                 {"rank": int(tr.G.output_basis.shape[1]),
+                                                  "fitted_here": tr.output_subspace_fit is not None}),
+                             "config": gan_config_to_dict(config)})
     (run_dir / "config.json").write_text(json.dumps(gan_config_to_dict(config), indent=1))
     print(f"[gan] setup {time.time() - t0:.1f} s; heads {tr.n_classes}; ablation {config.ablation}; "
           f"loss {dataclasses.asdict(tr.loss_cfg)}", file=out, flush=True)
