@@ -221,7 +221,7 @@ def test_export_run_from_a_checkpoint(tmp_path):
         {"kind": "start", "step": 9, "resumed": True, "threads": 2, "utc": "t2", "output_subspace": None,
          "config": gan_config_to_dict(meta.config)},
         {"kind": "start", "step": 12, "resumed": True, "threads": 2, "utc": "t3", "output_subspace": None,
-         "config": then})) + "\nnot json\n")
+         "config": then}, {"kind": "start", "step": None})) + "\nnot json\n")
     kw = dict(run=tmp_path / "run", out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
               report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template())
     r = export_run(metrics_path=tmp_path / "absent.json", **kw)

@@ -52,6 +52,7 @@ from onnx import TensorProto, numpy_helper
 from torch import nn
 
 from .. import REPO_ROOT, TRAINING_ROOT
+from ..gan.checkpoint import history_path, run_dir_of, sanity_path
 from .bundle import MAX_FILE_BYTES, _io_entries, write_obj
 from .onnx_export import FP16_MIN_ELEMENTS, OPSET, _export, _name_outputs, _to_fp16_initializers, graph_io
 
@@ -756,7 +757,7 @@ def _evaluation_table(m: Mapping[str, Any], *, rel: str, run_dir: Path | None, s
     if this is not None and this[1].get("bundle"):
         from ..evaluate_gan import goal_lines   # lazy: evaluate_gan imports this module
         try:
-            goals = goal_lines(dict(m), primary=this[0])
+            goals = goal_lines(m, primary=this[0])
         except (KeyError, TypeError, ValueError, AttributeError):
             goals = []
     if goals:
@@ -827,11 +828,8 @@ def run_checks(run: Path, *, step: int | None) -> dict:
     sanity file of ``python -m mien_training.gan.sanity`` (``sanity.json`` for the run's
     ``checkpoint.pt``, ``sanity_<stem>.json`` for a kept checkpoint file), each only if it is of
     ``step``. ``run``: a run directory or one of its checkpoint files."""
-    run = Path(run)
-    run_dir, sanity_name = ((run.parent, "sanity.json" if run.name == "checkpoint.pt" else f"sanity_{run.stem}.json")
-                            if run.suffix == ".pt" else (run, "sanity.json"))
     out: dict[str, Any] = {}
-    mj = run_dir / "metrics.jsonl"
+    mj = run_dir_of(run) / "metrics.jsonl"
     if mj.is_file():
         evals = []
         for line in mj.read_text().splitlines():
@@ -843,7 +841,7 @@ def run_checks(run: Path, *, step: int | None) -> dict:
                 evals.append(r)
         if evals:
             out["eval"] = evals[-1]
-    sj = run_dir / sanity_name
+    sj = sanity_path(run)
     if sj.is_file():
         try:
             sd = json.loads(sj.read_text())
@@ -858,17 +856,16 @@ def run_history(run: Path, *, step: int | None) -> list[dict]:
     """The records of the run's ``history.jsonl`` (``gan.train.append_history``) up to ``step`` (a start at or
     after the exported step did not train it); ``run``: a run directory or one of its checkpoint files.
     Unreadable lines are skipped."""
-    run = Path(run)
-    hf = (run.parent if run.suffix == ".pt" else run) / "history.jsonl"
+    hf = history_path(run)
     out = []
     if hf.is_file():
         for line in hf.read_text().splitlines():
             try:
                 r = json.loads(line)
-            except json.JSONDecodeError:
+                at = int(r["step"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
                 continue
-            if isinstance(r, dict) and (step is None or int(r.get("step", -1)) < int(step)
-                                        or (r.get("kind") == "origin" and int(r.get("step", -1)) <= int(step))):
+            if step is None or at < int(step) or (r.get("kind") == "origin" and at <= int(step)):
                 out.append(r)
     return out
 
@@ -881,13 +878,6 @@ def _config_changes(before: Mapping[str, Any], after: Mapping[str, Any]) -> list
     a, b = dict(_flatten(norm(before))), dict(_flatten(norm(after)))
     return [f"{k}: {_fmt(a.get(k))} -> {_fmt(b.get(k))}" for k in sorted(set(a) | set(b))
             if k not in skip and a.get(k) != b.get(k)]
-
-
-def _history_rel(run_dir: Path | None) -> str:
-    if run_dir is None:
-        return "history.jsonl"
-    d = Path(run_dir).parent if Path(run_dir).suffix == ".pt" else Path(run_dir)
-    return _rel(d / "history.jsonl")
 
 
 def _history_lines(history: Sequence[Mapping[str, Any]], *, step: int | None, config: Mapping[str, Any],
@@ -1084,7 +1074,8 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            " and the Laplacian term only see faces in it; the projection is folded into the last linear layer at"
            " export (same graph and runtime)."] if gcfg.get("output_subspace_tolerance_mm") is not None else []),
         "",
-        *_history_lines(history or [], step=step, config=config, rel=_history_rel(run_dir)),
+        *_history_lines(history or [], step=step, config=config,
+                        rel=_rel(history_path(run_dir)) if run_dir else "history.jsonl"),
         "All settings:",
         "",
         "| setting | value |",
@@ -1095,8 +1086,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         "",
         *_metrics_section(metrics, metrics_path, run_dir=run_dir, step=step, row=metrics_row, bundle_dir=bundle_dir),
     ]
-    rc_dir = (Path(run_dir).parent if Path(run_dir).suffix == ".pt" else Path(run_dir)) if run_dir else None
-    rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(rc_dir) if rc_dir else "run")
+    rc_lines, rc_weak = _run_checks_lines(run_check or {}, _rel(run_dir_of(run_dir)) if run_dir else "run")
     lines += rc_lines
     if effects:
         emo_fx = [(k, v) for k, v in effects.items() if "vs" in v and v["vs"] == "neutral"]

@@ -63,6 +63,26 @@ def checkpoint_path(run_dir: Path | str) -> Path:
     return p if p.suffix == ".pt" else p / CHECKPOINT_NAME
 
 
+HISTORY_NAME = "history.jsonl"
+
+
+def run_dir_of(run: Path | str) -> Path:
+    """The run directory of ``run``: a run directory, or one of its checkpoint files."""
+    return checkpoint_path(run).parent
+
+
+def sanity_path(run: Path | str) -> Path:
+    """Where ``gan.sanity`` writes the checks of ``run`` (a run directory or a checkpoint file):
+    ``sanity.json`` for the run's ``checkpoint.pt``, ``sanity_<stem>.json`` for a kept checkpoint."""
+    ck = checkpoint_path(run)
+    return ck.parent / ("sanity.json" if ck.name == CHECKPOINT_NAME else f"sanity_{ck.stem}.json")
+
+
+def history_path(run: Path | str) -> Path:
+    """The run's training history (``gan.train.append_history``): ``<run dir>/history.jsonl``."""
+    return run_dir_of(run) / HISTORY_NAME
+
+
 def _meta_to_payload(meta: GanMeta) -> tuple[dict, dict]:
     m = {
         "config": gan_config_to_dict(meta.config),

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import checkpoint_path, load_generator
+from .checkpoint import checkpoint_path, load_generator, sanity_path
 from .labels import select_labels
 
 __all__ = ["main"]
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         "diversity_mm_samples": round(div, 3), "diversity_mm_real_train": round(div_real, 3),
         "settings": {"n_id": k, "n_samples": n, "n_train_bank": int(len(bank_idx)), "region_vertices": ev},
     }
-    path = Path(ck).parent / ("sanity.json" if Path(ck).name == "checkpoint.pt" else f"sanity_{Path(ck).stem}.json")
+    path = sanity_path(ck)
     path.write_text(json.dumps(out, indent=1))
     print(json.dumps(out, indent=1))
     return 0

@@ -70,7 +70,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import GanMeta, checkpoint_path, load_checkpoint, save_checkpoint
+from .checkpoint import GanMeta, checkpoint_path, history_path, load_checkpoint, save_checkpoint
 from .config import (FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims,
                      parse_labelled_factors, parse_open_unit_interval)
 from .discriminator import Discriminator, square_cutout
@@ -638,9 +638,6 @@ def _log_line(fh, obj: dict) -> None:
     fh.flush()
 
 
-HISTORY_FILE = "history.jsonl"
-
-
 def append_history(run_dir: Path, record: dict) -> None:
     """Append one record to the run's training history ``run_dir/history.jsonl`` (one JSON object per line).
     ``run`` writes a ``"start"`` record each time it starts or resumes: the step it starts from, the settings
@@ -648,7 +645,7 @@ def append_history(run_dir: Path, record: dict) -> None:
     (a fork of a plain checkpoint). A checkpoint copied in from another run is a fork too: a record of kind
     ``"origin"`` (``step``, ``note``) says where it came from. The model card shows the history
     (``export.gan_bundle``)."""
-    with open(Path(run_dir) / HISTORY_FILE, "a") as fh:
+    with open(history_path(run_dir), "a") as fh:
         fh.write(json.dumps(record) + "\n")
 
 
