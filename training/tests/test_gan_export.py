@@ -267,6 +267,36 @@ def test_export_run_from_a_checkpoint(tmp_path):
     assert "| other.specificity_mm | 1.5 |" in (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
 
 
+def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path):
+    """``gan.weight_average`` of two kept checkpoints -> bundle: the card names the averaged steps and the
+    source run's history, and uses no eval record (the run's record of the last step is another generator's)."""
+    from mien_training.gan.weight_average import average_checkpoints
+
+    names, codes = stand_in_meta()
+    run = tmp_path / "run"
+    for step, seed in ((10, 3), (12, 4)):
+        gen = tiny_generator(seed=3)                        # one reference mesh; the weights differ by step
+        with torch.no_grad():
+            for p in gen.parameters():
+                p.add_(torch.randn(p.shape, generator=torch.Generator().manual_seed(seed)) * 0.05)
+        meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32)), step=step,
+                       label_names={k: tuple(v) for k, v in names.items()},
+                       fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
+                       corpus_cache_key="corpus-test")
+        save_checkpoint(run / f"checkpoint_step{step}.pt", meta=meta, generator=gen)
+    (run / "metrics.jsonl").write_text(json.dumps({"kind": "eval", "step": 12, "acc_fake_identity": 0.5}))
+    (run / "history.jsonl").write_text(json.dumps({"kind": "origin", "step": 0, "note": "a test run"}) + "\n")
+    avg = average_checkpoints([run / "checkpoint_step10.pt", run / "checkpoint_step12.pt"], out=tmp_path / "avg.pt")
+    r = export_run(run=avg, out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
+                   report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template(),
+                   metrics_path=tmp_path / "absent.json")
+    card = (tmp_path / "ict-gan" / "MODEL_CARD.md").read_text()
+    assert "Generator weights: the element-wise mean of the 2 generators of steps 10, 12 of" in card
+    assert "- step 0: a test run" in card and "G(fixed label code)" not in card
+    assert [a["step"] for a in r["averaged_from"]] == [10, 12] and r["step"] == 12
+    assert r["checks"]["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4
+
+
 def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):
     """A kept checkpoint (``checkpoint_step<N>.pt``) exported while the run went on: the eval record of
     step N (not the run's last one) and that checkpoint's sanity file (``sanity_checkpoint_step<N>.json``)."""

@@ -249,6 +249,53 @@ def test_resume_restores_the_exact_state(tmp_path, pair, pair_exp):
     assert hist[0]["output_subspace"] is None and hist[1]["threads"] == 1
 
 
+def test_a_fork_without_changes_continues_exactly_like_the_source_run(tmp_path):
+    torch.set_num_threads(1)
+    data = _tiny_data()
+    a = run(run_dir=tmp_path / "a", config=_tiny_config(steps=4, pair=1.0), resume=False, data=data)
+    run(run_dir=tmp_path / "b", config=_tiny_config(steps=2, pair=1.0), resume=False, data=data)
+    c = run(run_dir=tmp_path / "c", config=_tiny_config(steps=4, pair=1.0), resume=False, data=data,
+            fork_from=tmp_path / "b" / "checkpoint.pt")
+    assert c.step == 4
+    for x, y in zip(a.G.state_dict().values(), c.G.state_dict().values()):
+        assert torch.equal(x, y)
+    for x, y in zip(a.D.state_dict().values(), c.D.state_dict().values()):
+        assert torch.equal(x, y)
+    for x, y in zip(a.side_critics["identity"].state_dict().values(), c.side_critics["identity"].state_dict().values()):
+        assert torch.equal(x, y)
+    # the fork's history: the source's records before the fork step, then where it came from, then its start
+    hist = [json.loads(x) for x in (tmp_path / "c" / "history.jsonl").read_text().splitlines()]
+    assert [(h["kind"], h["step"]) for h in hist] == [("start", 0), ("origin", 2), ("start", 2)]
+    assert hist[0]["note"].startswith(f"(source run {tmp_path / 'b'})")
+    assert hist[1]["source"] == str(tmp_path / "b" / "checkpoint.pt") and "ablation here none" in hist[1]["note"]
+    assert hist[2]["resumed"] is True
+    with pytest.raises(SystemExit):                       # a fork starts a new run only
+        run(run_dir=tmp_path / "c", config=_tiny_config(steps=5), resume=True, data=data,
+            fork_from=tmp_path / "b" / "checkpoint.pt")
+
+
+def test_a_fork_into_no_expression_classifier_drops_that_head_and_keeps_the_other_moments(tmp_path):
+    torch.set_num_threads(1)
+    data = _tiny_data()
+    src = run(run_dir=tmp_path / "src", config=_tiny_config(steps=2), resume=False, data=data)
+    before = {n: src.opt_d.state[p]["exp_avg_sq"].clone() for n, p in src.D.named_parameters()}
+    tr = Trainer(config=_tiny_config("no_expression_classifier", steps=3), data=data, fit_output_subspace=False)
+    tr.load(tmp_path / "src" / "checkpoint.pt", fork=True)
+    names = [n for n, _ in tr.D.named_parameters()]
+    assert not any(".expression." in n for n in names) and any(".expression." in n for n in before)
+    for n, p in tr.D.named_parameters():               # every kept parameter: its value and its own Adam moments
+        assert torch.equal(p.detach(), dict(src.D.named_parameters())[n].detach())
+        assert torch.equal(tr.opt_d.state[p]["exp_avg_sq"], before[n])
+    tr.train_step()                                    # and it trains on
+    assert tr.step == 3
+    # a fork cannot add the head back
+    from mien_training.gan.fork import ForkError
+    run(run_dir=tmp_path / "abl", config=_tiny_config("no_expression_classifier", steps=2), resume=False, data=data)
+    back = Trainer(config=_tiny_config(steps=3), data=data, fit_output_subspace=False)
+    with pytest.raises(ForkError, match="drop a head, not add one"):
+        back.load(tmp_path / "abl" / "checkpoint.pt", fork=True)
+
+
 def test_square_cutout_zeroes_one_square_per_image_inside_the_image():
     from mien_training.gan.discriminator import square_cutout
     img = torch.ones(5, 3, 16, 16)

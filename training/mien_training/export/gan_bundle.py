@@ -52,7 +52,8 @@ from onnx import TensorProto, numpy_helper
 from torch import nn
 
 from .. import REPO_ROOT, TRAINING_ROOT
-from ..gan.checkpoint import history_path, run_dir_of, sanity_path
+from ..gan.checkpoint import history_path, load_checkpoint, run_dir_of, run_history, sanity_path
+from ..gan.weight_average import AVERAGED_FROM
 from .bundle import MAX_FILE_BYTES, _io_entries, write_obj
 from .onnx_export import FP16_MIN_ELEMENTS, OPSET, _export, _name_outputs, _to_fp16_initializers, graph_io
 
@@ -852,24 +853,6 @@ def run_checks(run: Path, *, step: int | None) -> dict:
     return out
 
 
-def run_history(run: Path, *, step: int | None) -> list[dict]:
-    """The records of the run's ``history.jsonl`` (``gan.train.append_history``) up to ``step`` (a start at or
-    after the exported step did not train it); ``run``: a run directory or one of its checkpoint files.
-    Unreadable lines are skipped."""
-    hf = history_path(run)
-    out = []
-    if hf.is_file():
-        for line in hf.read_text().splitlines():
-            try:
-                r = json.loads(line)
-                at = int(r["step"])
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-                continue
-            if step is None or at < int(step) or (r.get("kind") == "origin" and at <= int(step)):
-                out.append(r)
-    return out
-
-
 def _config_changes(before: Mapping[str, Any], after: Mapping[str, Any]) -> list[str]:
     """``key: old -> new`` for every flattened setting that differs (the optimiser's bookkeeping excluded)."""
     skip = ("optim.steps", "optim.threads", "optim.keep_steps", "optim.checkpoint_every_s", "optim.log_every",
@@ -962,9 +945,11 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
                    presets: Sequence[dict], effects: Mapping[str, dict] | None = None,
                    run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None,
                    metrics_row: str | None = None, bundle_dir: Path | None = None,
-                   history: Sequence[Mapping[str, Any]] | None = None) -> str:
+                   history: Sequence[Mapping[str, Any]] | None = None,
+                   averaged_from: Sequence[Mapping[str, Any]] | None = None) -> str:
     """MODEL_CARD.md of the GAN bundle (the folder ``bundle_dir``, once its decoder is written): every number
-    comes from the checkpoint, the evaluation report or the export checks passed in."""
+    comes from the checkpoint, the evaluation report or the export checks passed in. ``averaged_from``: the
+    sources (path, step) of a weight-averaged generator (``gan.weight_average``)."""
     emo = list(label_names.get("expression", []))
     vis = list(label_names.get("viseme", []))
     n_id_presets = sum(p["group"] == "identity" for p in presets)
@@ -1028,6 +1013,12 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
         f" (each after {opt.get('d_steps_per_g_step', '?')} critic steps), batch {opt.get('batch_size', '?')},"
         f" Adam lr {opt.get('lr', '?')}, betas {_fmt(opt.get('betas'))}; ablation: {_fmt(ablation)}.",
         "",
+        *([f"Generator weights: the element-wise mean of the {len(averaged_from)} generators of steps"
+           f" {', '.join(str(a.get('step')) for a in averaged_from)} of"
+           f" `{_rel(Path(str(averaged_from[-1].get('path'))).parent)}` (`training/mien_training/gan/weight_average.py`;"
+           " averaging the late iterates of GAN training, Yazıcı et al., ICLR 2019); the settings and step count"
+           " above are the last one's, and the training history below is that run's.", ""]
+          if averaged_from else []),
         f"- generator (thesis Appendix A.1 (a)): z = concat(identity, expression, viseme, noise)"
         f" ({sum(int(v) for v in factor_dims.values())}) -> Linear({gcfg.get('hidden', '?')}) ->"
         f" LeakyReLU({gcfg.get('leaky_slope', '?')}) -> Linear(3 x {template.vertex_count}) x"
@@ -1075,7 +1066,8 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            " export (same graph and runtime)."] if gcfg.get("output_subspace_tolerance_mm") is not None else []),
         "",
         *_history_lines(history or [], step=step, config=config,
-                        rel=_rel(history_path(run_dir)) if run_dir else "history.jsonl"),
+                        rel=_rel(history_path(Path(str(averaged_from[-1].get("path"))) if averaged_from else run_dir))
+                        if run_dir or averaged_from else "history.jsonl"),
         "All settings:",
         "",
         "| setting | value |",
@@ -1237,13 +1229,17 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
                               bundle_label=_rel(out))
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
-    rc = run_checks(run, step=_meta_get(meta, "step"))
+    averaged = load_checkpoint(run)[0].get(AVERAGED_FROM)
+    # a weight average has no eval record or sanity file of its own: the run's checks of its last source would
+    # describe another generator; its history is the sources' run's
+    history_run = Path(str(averaged[-1]["path"])) if averaged else run
+    rc = {} if averaged else run_checks(run, step=_meta_get(meta, "step"))
     checks["training_run"] = rc
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
                      metrics_path=metrics_path, checks=checks, template=template, presets=presets, effects=effects,
                      run_dir=run, run_check=rc, metrics_row=metrics_row, bundle_dir=out,
-                     history=run_history(run, step=_meta_get(meta, "step")))
+                     history=run_history(history_run, step=_meta_get(meta, "step")), averaged_from=averaged)
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
     # the card's own size is part of the listing: write it once more with the final sizes
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
@@ -1253,6 +1249,7 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     report = {
         "command": command, "generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "run": _rel(run), "step": _meta_get(meta, "step"), "ablation": _meta_get(meta, "ablation"),
+        "averaged_from": averaged,
         "corpus_cache_key": want_key, "bundle": _rel(out),
         "metrics_source": _rel(metrics_path) if metrics else None,
         "factor_dims": dims, "presets": {g: sum(p["group"] == g for p in presets) for g in ("emotion", "viseme",

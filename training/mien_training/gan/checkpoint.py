@@ -14,6 +14,7 @@ tensors / plain Python values only, so it loads with ``weights_only=True``:
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ from .config import GanConfig, gan_config_from_dict, gan_config_to_dict
 from .generator import Generator
 
 __all__ = ["GanMeta", "CHECKPOINT_NAME", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
-           "save_checkpoint", "load_checkpoint", "load_generator"]
+           "save_checkpoint", "load_checkpoint", "load_generator", "run_history"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 FORMAT = "mien-gan-v1"
@@ -83,6 +84,24 @@ def history_path(run: Path | str) -> Path:
     return run_dir_of(run) / HISTORY_NAME
 
 
+def run_history(run: Path, *, step: int | None) -> list[dict]:
+    """The records of the run's ``history.jsonl`` (``gan.train.append_history``) up to ``step`` (a start at or
+    after that step did not train it); ``run``: a run directory or one of its checkpoint files.
+    Unreadable lines are skipped."""
+    hf = history_path(run)
+    out = []
+    if hf.is_file():
+        for line in hf.read_text().splitlines():
+            try:
+                r = json.loads(line)
+                at = int(r["step"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                continue
+            if step is None or at < int(step) or (r.get("kind") == "origin" and at <= int(step)):
+                out.append(r)
+    return out
+
+
 def _meta_to_payload(meta: GanMeta) -> tuple[dict, dict]:
     m = {
         "config": gan_config_to_dict(meta.config),
@@ -108,8 +127,10 @@ def _meta_from_payload(payload: dict) -> GanMeta:
 
 
 def save_checkpoint(path: Path | str, *, meta: GanMeta, generator: torch.nn.Module,
-                    discriminator: torch.nn.Module | None = None, state: dict | None = None) -> Path:
-    """Write a checkpoint atomically to ``path`` (a run dir or a ``.pt`` file)."""
+                    discriminator: torch.nn.Module | None = None, state: dict | None = None,
+                    extra: dict | None = None) -> Path:
+    """Write a checkpoint atomically to ``path`` (a run dir or a ``.pt`` file); ``extra``: more top-level
+    entries (plain values), e.g. ``averaged_from`` of ``gan.weight_average``."""
     path = checkpoint_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     m, codes = _meta_to_payload(meta)
@@ -119,6 +140,10 @@ def save_checkpoint(path: Path | str, *, meta: GanMeta, generator: torch.nn.Modu
         payload["discriminator"] = {k: v.detach().cpu() for k, v in discriminator.state_dict().items()}
     if state is not None:
         payload["state"] = state
+    for k, v in (extra or {}).items():
+        if k in payload:
+            raise ValueError(f"extra entry {k!r} would replace the checkpoint's own")
+        payload[k] = v
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     with open(tmp, "wb") as fh:
         torch.save(payload, fh)

@@ -1,6 +1,6 @@
 """Training of the chapter-5 GAN (thesis §5.3.3, §5.4.1) and its CLI.
 
-    python -m mien_training.gan.train --run runs/gan/full [--resume] [--steps N]
+    python -m mien_training.gan.train --run runs/gan/full [--resume | --fork-from CHECKPOINT] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
         [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
         [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
@@ -70,10 +70,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import GanMeta, checkpoint_path, history_path, load_checkpoint, save_checkpoint
+from .checkpoint import (GanMeta, checkpoint_path, history_path, load_checkpoint, run_dir_of, run_history,
+                         save_checkpoint)
 from .config import (FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims,
                      parse_labelled_factors, parse_open_unit_interval)
 from .discriminator import Discriminator, square_cutout
+from .fork import fork_critic_state
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
@@ -602,8 +604,13 @@ class Trainer:
             state.update({key: net.state_dict(), okey: self.side_optims[kind].state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
-    def load(self, path: Path | str) -> None:
+    def load(self, path: Path | str, *, fork: bool = False) -> None:
+        """Continue the training state of checkpoint ``path``. ``fork=True``: ``path`` is another run's
+        checkpoint and this run's config may drop parts of it (``gan/fork.py``)."""
         payload, meta = load_checkpoint(path)
+        if "state" not in payload or "discriminator" not in payload:
+            raise ValueError(f"{path} holds a generator only (an averaged or exported one, no critic or optimiser "
+                             "state): it cannot be resumed or forked")
         sd = dict(payload["generator"])
         tolerance = self.config.generator.output_subspace_tolerance_mm
         if "output_basis" in sd:
@@ -616,10 +623,13 @@ class Trainer:
                 self._set_output_subspace(tolerance)
             sd.update(output_mean=self.G.output_mean, output_basis=self.G.output_basis)
         self.G.load_state_dict(sd)
-        self.D.load_state_dict(payload["discriminator"])
         st = payload["state"]
+        d_state, d_opt = payload["discriminator"], st["opt_d"]
+        if fork:
+            d_state, d_opt = fork_critic_state(source_state=d_state, source_optimizer=d_opt, critic=self.D)
+        self.D.load_state_dict(d_state)
         self.opt_g.load_state_dict(st["opt_g"])
-        self.opt_d.load_state_dict(st["opt_d"])
+        self.opt_d.load_state_dict(d_opt)
         for kind, net in self.side_critics.items():
             key, okey = SIDE_STATE_KEYS[kind]
             if key not in st:
@@ -660,23 +670,38 @@ def _target_steps(run_dir: Path, default: int) -> int:
 
 
 def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | None = None,
-        out=sys.stdout) -> Trainer:
-    """Train (or resume) a run until ``config.optim.steps`` steps are done."""
+        fork_from: Path | None = None, out=sys.stdout) -> Trainer:
+    """Train (or resume) a run until ``config.optim.steps`` steps are done. ``fork_from``: a new run that
+    continues another run's checkpoint under ``config`` (``gan/fork.py``); its history starts with the
+    source run's records up to the fork, then an ``"origin"`` record."""
     run_dir.mkdir(parents=True, exist_ok=True)
     ck = checkpoint_path(run_dir)
     if ck.exists() and not resume:
         raise SystemExit(f"{ck} exists: pass --resume to continue, or use another --run")
+    if fork_from is not None and ck.exists():
+        raise SystemExit(f"{ck} exists: a fork starts a new run; resume this one with --resume alone")
     torch.set_num_threads(config.optim.threads)
     t0 = time.time()
     if data is None:
         data = load_training_data(config=config)
     resumed = resume and ck.exists()
-    tr = Trainer(config=config, data=data, fit_output_subspace=not resumed)
+    tr = Trainer(config=config, data=data, fit_output_subspace=not resumed and fork_from is None)
     if resumed:
         tr.load(ck)
         print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)
+    if fork_from is not None:
+        source = checkpoint_path(fork_from)
+        tr.load(source, fork=True)
+        source_meta = load_checkpoint(source)[1]
+        for r in run_history(source, step=tr.step):
+            append_history(run_dir, {**r, "note": f"(source run {run_dir_of(source)}) {r.get('note', '')}".strip()})
+        append_history(run_dir, {"kind": "origin", "step": tr.step, "source": str(source),
+                                 "source_config": gan_config_to_dict(source_meta.config),
+                                 "note": f"forked from {source} (step {tr.step}, ablation {source_meta.ablation}) "
+                                         f"by gan.train --fork-from; ablation here {config.ablation}"})
+        print(f"[gan] forked {source} at step {tr.step}", file=out, flush=True)
     append_history(run_dir, {"kind": "start", "step": tr.step, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                             "resumed": bool(resumed), "threads": config.optim.threads,
+                             "resumed": bool(resumed or fork_from is not None), "threads": config.optim.threads,
                              "output_subspace": (None if not tr.G.has_output_subspace else
                                                  {"rank": int(tr.G.output_basis.shape[1]),
                                                   "fitted_here": tr.output_subspace_fit is not None}),
@@ -750,6 +775,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, type=Path, help="run directory (checkpoints, metrics)")
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--fork-from", type=Path, default=None,
+                    help="start this new run from another run's checkpoint (file or run directory), with its "
+                         "settings and random state, changed by the options given here (e.g. --ablation; gan/fork.py)")
     ap.add_argument("--steps", type=int, default=None, help="total generator steps (default: config)")
     ap.add_argument("--ablation", default="none",
                     choices=["none", "no_feature_loss", "no_laplacian", "no_expression_classifier"])
@@ -796,8 +824,12 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
+    if a.fork_from is not None and a.resume:
+        ap.error("--fork-from starts a new run: resume it later with --resume alone")
     if a.resume and ck.exists():
         cfg = dataclasses.replace(load_checkpoint(ck)[1].config, ablation=a.ablation)
+    if a.fork_from is not None:
+        cfg = dataclasses.replace(load_checkpoint(checkpoint_path(a.fork_from))[1].config, ablation=a.ablation)
     o = cfg.optim
     o = dataclasses.replace(o, steps=a.steps if a.steps is not None else o.steps,
                             threads=a.threads if a.threads is not None else o.threads,
@@ -831,13 +863,13 @@ def main(argv: list[str] | None = None) -> int:
         kinds = tuple(k for k in a.expression_other.split(",") if k)
         cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
     if a.factor_dims is not None and a.factor_dims != cfg.generator.factor_dims:
-        if a.resume and ck.exists():
+        if (a.resume and ck.exists()) or a.fork_from is not None:
             ap.error(f"--factor-dims: {a.run} was trained with {dict(cfg.generator.factor_dims)}; "
                      "the latent widths of a run cannot change on resume")
         cfg = dataclasses.replace(cfg, generator=dataclasses.replace(cfg.generator, factor_dims=a.factor_dims))
     if a.generated_class is not None:
         heads = tuple(h for h in a.generated_class.split(",") if h)
-        if heads != cfg.discriminator.generated_class_heads and a.resume and ck.exists():
+        if heads != cfg.discriminator.generated_class_heads and ((a.resume and ck.exists()) or a.fork_from is not None):
             ap.error(f"--generated-class: {a.run} was trained with {cfg.discriminator.generated_class_heads}; "
                      "the critic's heads cannot change on resume")
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, generated_class_heads=heads))
@@ -848,7 +880,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg.generator, output_subspace_tolerance_mm=a.output_subspace_tolerance))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
-    run(run_dir=a.run, config=cfg, resume=a.resume)
+    run(run_dir=a.run, config=cfg, resume=a.resume, fork_from=a.fork_from)
     return 0
 
 
