@@ -1230,10 +1230,12 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
     averaged = load_checkpoint(run)[0].get(AVERAGED_FROM)
-    # a weight average has no eval record or sanity file of its own: the run's checks of its last source would
-    # describe another generator; its history is the sources' run's
+    # a weight average has its own sanity file but no eval record: a record of its step in the folder's
+    # metrics.jsonl would be another generator's (its last source); its history is the sources' run's
     history_run = Path(str(averaged[-1]["path"])) if averaged else run
-    rc = {} if averaged else run_checks(run, step=_meta_get(meta, "step"))
+    rc = run_checks(run, step=_meta_get(meta, "step"))
+    if averaged:
+        rc.pop("eval", None)
     checks["training_run"] = rc
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
