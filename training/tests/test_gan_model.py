@@ -272,6 +272,10 @@ def test_a_fork_without_changes_continues_exactly_like_the_source_run(tmp_path):
     with pytest.raises(SystemExit):                       # a fork starts a new run only
         run(run_dir=tmp_path / "c", config=_tiny_config(steps=5), resume=True, data=data,
             fork_from=tmp_path / "b" / "checkpoint.pt")
+    from mien_training.gan.train import main
+    with pytest.raises(SystemExit) as e:                  # a missing source: a usage error before anything is made
+        main(["--run", str(tmp_path / "d"), "--fork-from", str(tmp_path / "nowhere" / "checkpoint.pt")])
+    assert e.value.code == 2 and not (tmp_path / "d").exists()
 
 
 def test_a_fork_into_no_expression_classifier_drops_that_head_and_keeps_the_other_moments(tmp_path):

@@ -56,3 +56,16 @@ def test_checkpoints_of_another_run_are_refused(tmp_path):
     with pytest.raises(SystemExit):                       # the CLI shows the reason, no traceback
         main([str(a), str(tmp_path / "o" / "checkpoint.pt"), "--out", str(tmp_path / "x.pt")])
     assert not (tmp_path / "x.pt").exists()
+    # a corrupt file: a clear CLI error, not a traceback
+    (tmp_path / "broken.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(SystemExit) as e:
+        main([str(a), str(tmp_path / "broken.pt"), "--out", str(tmp_path / "x.pt")])
+    assert e.value.code == 2
+    # --out may not be one of the sources (it would overwrite a checkpoint), nor may a source be an average
+    before = a.read_bytes()
+    with pytest.raises(AverageError, match="would be overwritten"):
+        average_checkpoints([a, tmp_path / "r" / "checkpoint_step3.pt"], out=a)
+    assert a.read_bytes() == before
+    avg = average_checkpoints([a, tmp_path / "r" / "checkpoint_step3.pt"], out=tmp_path / "avg.pt")
+    with pytest.raises(AverageError, match="itself an average"):
+        average_checkpoints([avg, a], out=tmp_path / "y.pt")

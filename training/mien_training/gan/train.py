@@ -604,9 +604,9 @@ class Trainer:
             state.update({key: net.state_dict(), okey: self.side_optims[kind].state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
 
-    def load(self, path: Path | str, *, fork: bool = False) -> None:
-        """Continue the training state of checkpoint ``path``. ``fork=True``: ``path`` is another run's
-        checkpoint and this run's config may drop parts of it (``gan/fork.py``)."""
+    def load(self, path: Path | str, *, fork: bool = False) -> GanMeta:
+        """Continue the training state of checkpoint ``path`` (returns its meta). ``fork=True``: ``path`` is
+        another run's checkpoint and this run's config may drop parts of it (``gan/fork.py``)."""
         payload, meta = load_checkpoint(path)
         if "state" not in payload or "discriminator" not in payload:
             raise ValueError(f"{path} holds a generator only (an averaged or exported one, no critic or optimiser "
@@ -640,6 +640,7 @@ class Trainer:
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
         self.fixed_codes = {f: torch.as_tensor(v) for f, v in meta.fixed_codes.items()}
+        return meta
 
 
 # ---------------------------------------------------------------------- CLI
@@ -691,8 +692,7 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
         print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)
     if fork_from is not None:
         source = checkpoint_path(fork_from)
-        tr.load(source, fork=True)
-        source_meta = load_checkpoint(source)[1]
+        source_meta = tr.load(source, fork=True)
         for r in run_history(source, step=tr.step):
             append_history(run_dir, {**r, "note": f"(source run {run_dir_of(source)}) {r.get('note', '')}".strip()})
         append_history(run_dir, {"kind": "origin", "step": tr.step, "source": str(source),
@@ -829,6 +829,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.resume and ck.exists():
         cfg = dataclasses.replace(load_checkpoint(ck)[1].config, ablation=a.ablation)
     if a.fork_from is not None:
+        if not checkpoint_path(a.fork_from).is_file():
+            ap.error(f"--fork-from: no checkpoint {checkpoint_path(a.fork_from)}")
         cfg = dataclasses.replace(load_checkpoint(checkpoint_path(a.fork_from))[1].config, ablation=a.ablation)
     o = cfg.optim
     o = dataclasses.replace(o, steps=a.steps if a.steps is not None else o.steps,
@@ -865,13 +867,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.factor_dims is not None and a.factor_dims != cfg.generator.factor_dims:
         if (a.resume and ck.exists()) or a.fork_from is not None:
             ap.error(f"--factor-dims: {a.run} was trained with {dict(cfg.generator.factor_dims)}; "
-                     "the latent widths of a run cannot change on resume")
+                     "the latent widths of a run cannot change on resume or fork")
         cfg = dataclasses.replace(cfg, generator=dataclasses.replace(cfg.generator, factor_dims=a.factor_dims))
     if a.generated_class is not None:
         heads = tuple(h for h in a.generated_class.split(",") if h)
         if heads != cfg.discriminator.generated_class_heads and ((a.resume and ck.exists()) or a.fork_from is not None):
             ap.error(f"--generated-class: {a.run} was trained with {cfg.discriminator.generated_class_heads}; "
-                     "the critic's heads cannot change on resume")
+                     "the critic's heads cannot change on resume or fork")
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, generated_class_heads=heads))
     if a.output_subspace_tolerance is not None:
         if not a.output_subspace_tolerance > 0:

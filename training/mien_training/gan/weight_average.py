@@ -22,13 +22,14 @@ checkpoint's (its ``step``), and ``averaged_from`` lists the sources (path, step
 from __future__ import annotations
 
 import argparse
+import pickle
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from .checkpoint import checkpoint_path, load_checkpoint, save_checkpoint
+from .checkpoint import checkpoint_path, load_checkpoint, load_generator, save_checkpoint
 
 __all__ = ["AverageError", "average_checkpoints", "AVERAGED_FROM"]
 
@@ -43,7 +44,12 @@ def average_checkpoints(paths: Sequence[Path | str], *, out: Path | str) -> Path
     """Write the weight average of the generators of ``paths`` (>= 2 checkpoint files) to ``out``."""
     if len(paths) < 2:
         raise AverageError("averaging needs at least two checkpoints")
+    if any(checkpoint_path(p).resolve() == Path(out).resolve() for p in paths):
+        raise AverageError(f"--out {out} is one of the checkpoints averaged: it would be overwritten")
     loaded = [load_checkpoint(p) for p in paths]
+    for p, (payload, _) in zip(paths, loaded):
+        if AVERAGED_FROM in payload:
+            raise AverageError(f"{p} is itself an average: average the original checkpoints instead")
     (first, m0) = loaded[0]
     g0 = first["generator"]
     params = {k for k, v in g0.items() if k not in _BUFFERS and torch.is_floating_point(v)}
@@ -66,22 +72,13 @@ def average_checkpoints(paths: Sequence[Path | str], *, out: Path | str) -> Path
             total[k] += g[k].double()
     avg = {k: (total[k] / len(paths)).to(g0[k].dtype) if k in params else v for k, v in g0.items()}
     sources = [{"path": str(checkpoint_path(p)), "step": int(m.step)} for p, (_, m) in zip(paths, loaded)]
-    return save_checkpoint(out, meta=loaded[-1][1], generator=_StateHolder(avg), extra={AVERAGED_FROM: sources})
+    gen, meta = load_generator(paths[-1])      # the last one's generator (subspace and all), with the mean weights
+    gen.load_state_dict(avg)
+    return save_checkpoint(out, meta=meta, generator=gen, extra={AVERAGED_FROM: sources})
 
 
 # generator buffers, never averaged (they must be equal): gan.generator.Generator
 _BUFFERS = ("reference", "output_mean", "output_basis")
-
-
-class _StateHolder(torch.nn.Module):
-    """A stand-in module whose ``state_dict`` is a given dict (for ``save_checkpoint``)."""
-
-    def __init__(self, state: dict[str, torch.Tensor]) -> None:
-        super().__init__()
-        self._state = state
-
-    def state_dict(self, *args, **kwargs):  # noqa: ARG002
-        return dict(self._state)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--out must be a .pt file")
     try:
         out = average_checkpoints(a.checkpoints, out=a.out)
-    except AverageError as e:
+    except (ValueError, OSError, RuntimeError, pickle.UnpicklingError) as e:   # AverageError, unreadable files
         ap.error(str(e))
     print(f"[average] {len(a.checkpoints)} generators -> {out}")
     return 0
