@@ -52,6 +52,7 @@ from .evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_
 from .evaluation.diversity import DiversityConfig, data_diversity, model_diversity
 from .evaluation.embedding import DEFAULT_CACHE, EmbeddingSetup, load_or_train_embeddings
 from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle, REPO_ROOT
+from .evaluation.goals import diversity_ratio_met, expression_margin_met, identity_decoupling_met, specificity_met
 from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
 from .evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
 from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
@@ -559,13 +560,13 @@ def goal_lines(d: dict, *, primary: str | None = None) -> list[str]:
     if mae is not None:
         me = mae["decoupling"]["expression"]["percent_same"]
         out.append(f"- Expression decoupling well above the multilinear model (thesis 89.7% vs 53.3%): GAN {de:.1f}% vs "
-                   f"MAE {me:.1f}% — " + ("met" if de >= me + 10 else ("above, but not by 10 points" if de > me else
+                   f"MAE {me:.1f}% — " + ("met" if expression_margin_met(de - me) else ("above, but not by 10 points" if de > me else
                                                                         "**missed**")) + ".")
         mg, gg = mae["ground_truth"]["expression_ratio"], gan["ground_truth"]["expression_ratio"]
         out.append(f"- Ground-truth expression spread ratio (lower = better decoupled): GAN {gg:.2f} vs MAE {mg:.2f} "
                    f"(corpus floor {data['ground_truth']['expression_ratio']:.2f}) — "
                    + ("GAN better" if gg < mg else "**GAN not better**") + ".")
-    out.append(f"- Identity decoupling ≥ 98%: GAN {di:.1f}% — " + ("met" if di >= 98 else "**missed**") + ".")
+    out.append(f"- Identity decoupling ≥ 98%: GAN {di:.1f}% — " + ("met" if identity_decoupling_met(di) else "**missed**") + ".")
     ch = gan["decoupling"]["chance"]
     out.append(f"- Chance levels of the GAN's own faces (unrelated pairs judged same): identity "
                f"{ch['identity']['percent_same']:.1f}%, expression {ch['expression']['percent_same']:.1f}%"
@@ -579,7 +580,7 @@ def goal_lines(d: dict, *, primary: str | None = None) -> list[str]:
                f"{g['expression']:.2f} mm vs data {dv['global']:.2f} / {dv['identity']:.2f} / {dv['expression']:.2f} mm "
                f"(global / same identity / same expression; ratios {g['global'] / dv['global']:.2f} / "
                f"{g['identity'] / dv['identity']:.2f} / {g['expression'] / dv['expression']:.2f}) — "
-               + ("met (all within 20%)" if all(0.8 <= g[k] / dv[k] <= 1.2 for k in ("global", "identity", "expression"))
+               + ("met (all within 20%)" if all(diversity_ratio_met(g[k] / dv[k]) for k in ("global", "identity", "expression"))
                   else "**not within 20% everywhere**") + ".")
     for other in others:
         second = res[other]
@@ -592,7 +593,7 @@ def goal_lines(d: dict, *, primary: str | None = None) -> list[str]:
     if mae is not None:
         gs, ms = gan["specificity"]["mean_mm"], mae["specificity"]["mean_mm"]
         out.append(f"- Specificity no worse than the multilinear model: GAN {gs:.2f} mm vs MAE {ms:.2f} mm — "
-                   + ("met" if gs <= ms * 1.02 else "**missed**") + ".")
+                   + ("met" if specificity_met(gs, ms) else "**missed**") + ".")
         gl, ml = gan["landmarks"]["0"]["rmse_mm"], mae["landmarks"]["0"]["rmse_mm"]
         out.append(f"- Sparse reconstruction (thesis: GAN best at every λ): λ = 0 GAN {gl:.2f} vs MAE {ml:.2f} mm; "
                    + ", ".join(f"λ = {k}: best {min(res, key=lambda n: res[n]['landmarks'][k]['rmse_mm'])}"

@@ -287,6 +287,7 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
     (run / "metrics.jsonl").write_text(json.dumps({"kind": "eval", "step": 12, "acc_fake_identity": 0.5}))
     (run / "history.jsonl").write_text(json.dumps({"kind": "origin", "step": 0, "note": "a test run"}) + "\n")
     avg = average_checkpoints([run / "checkpoint_step10.pt", run / "checkpoint_step12.pt"], out=tmp_path / "avg.pt")
+    (tmp_path / "sanity_avg.json").write_text(json.dumps({"step": 12, "specificity_mm_samples": 2.5}))
     r = export_run(run=avg, out=tmp_path / "ict-gan", fixture=tmp_path / "ref.json",
                    report_path=tmp_path / "gan_export.json", check_codes=16, template=grid_template(),
                    metrics_path=tmp_path / "absent.json")
@@ -295,6 +296,10 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
     assert "- step 0: a test run" in card and "G(fixed label code)" not in card
     assert [a["step"] for a in r["averaged_from"]] == [10, 12] and r["step"] == 12
     assert r["checks"]["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4
+    # the quick checks name the average's own sanity file, and no metrics.jsonl (it has none of its own)
+    quick = next(line for line in card.splitlines() if line.startswith("Quick checks"))
+    assert "sanity_avg.json` of `gan.sanity`" in quick and "metrics.jsonl" not in quick
+    assert "Specificity (mean distance of prior samples to the nearest training face): 2.50 mm" in card
 
 
 def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):

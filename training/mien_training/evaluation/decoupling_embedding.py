@@ -26,7 +26,7 @@ import torch
 
 from .face_models import FaceModel, decode_numpy, sample_with_shared
 
-__all__ = ["EmbeddingDecouplingConfig", "embedding_decoupling", "embedding_chance"]
+__all__ = ["EmbeddingDecouplingConfig", "DecouplingPairs", "decoupling_pairs", "embedding_decoupling", "embedding_chance"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -36,17 +36,35 @@ class EmbeddingDecouplingConfig:
     seed: int = 0
 
 
+@dataclass(frozen=True)
+class DecouplingPairs:
+    """The (anchor, partner) pairs of one decoupling test, anchor-major (partner k of anchor i is row i * m + k)."""
+
+    anchors: np.ndarray       # (n, V, 3) mm
+    partners: np.ndarray      # (n * m, V, 3) mm
+    distance: np.ndarray      # (n * m,) embedding distance of each partner to its anchor
+    same: np.ndarray          # (n * m,) bool: distance < tau
+
+
+def decoupling_pairs(model: FaceModel, embedder, *, shared: tuple[str, ...], judge: str,
+                     config: EmbeddingDecouplingConfig) -> DecouplingPairs:
+    """Draw the test's pairs (``config.seed``: the same pairs on every call) and judge them."""
+    g = torch.Generator().manual_seed(config.seed)
+    anchors = model.sample_codes(config.n, generator=g)
+    partners = sample_with_shared(model, anchors, repeats=config.m, shared=shared, generator=g)
+    va, vp = decode_numpy(model, anchors), decode_numpy(model, partners)
+    ea = embedder.embed(va, which=judge)
+    ep = embedder.embed(vp, which=judge)
+    d = np.linalg.norm(np.repeat(ea, config.m, axis=0) - ep, axis=1)
+    return DecouplingPairs(anchors=va, partners=vp, distance=d, same=d < embedder.thresholds[judge]["tau"])
+
+
 def embedding_decoupling(model: FaceModel, embedder, *, shared: tuple[str, ...], judge: str,
                          config: EmbeddingDecouplingConfig, region: int | None = None) -> dict:
     """Percentage of (anchor, partner) pairs judged "same" by ``embedder``'s ``judge`` net."""
     t0 = time.time()
-    g = torch.Generator().manual_seed(config.seed)
-    anchors = model.sample_codes(config.n, generator=g)
-    partners = sample_with_shared(model, anchors, repeats=config.m, shared=shared, generator=g)
-    ea = embedder.embed(decode_numpy(model, anchors), which=judge)
-    ep = embedder.embed(decode_numpy(model, partners), which=judge)
-    d = np.linalg.norm(np.repeat(ea, config.m, axis=0) - ep, axis=1)
-    same = d < embedder.thresholds[judge]["tau"]
+    pairs = decoupling_pairs(model, embedder, shared=shared, judge=judge, config=config)
+    d, same = pairs.distance, pairs.same
     per_anchor = same.reshape(config.n, config.m).mean(1)
     return {"percent_same": float(100.0 * same.mean()), "std_over_anchors": float(100.0 * per_anchor.std()),
             "mean_distance": float(d.mean()), "tau": float(embedder.thresholds[judge]["tau"]), "n": config.n,

@@ -850,6 +850,7 @@ def run_checks(run: Path, *, step: int | None) -> dict:
             sd = {}
         if sd and (step is None or int(sd.get("step", -1)) == int(step)):
             out["sanity"] = sd
+            out["sanity_file"] = sj.name
     return out
 
 
@@ -892,8 +893,10 @@ def _run_checks_lines(rc: Mapping[str, Any], run_rel: str) -> tuple[list[str], l
     ev, sa = rc.get("eval"), rc.get("sanity")
     if not ev and not sa:
         return lines, weak
-    lines += [f"Quick checks of the training run at the exported step (`{run_rel}/metrics.jsonl`, `sanity*.json` of"
-              " `gan.sanity`;"
+    # name only the files the checks were read from (a weight average has a sanity file, no eval record)
+    sources = ([f"`{run_rel}/metrics.jsonl`"] if ev else []) + (
+        [f"`{run_rel}/{rc.get('sanity_file', 'sanity*.json')}` of `gan.sanity`"] if sa else [])
+    lines += [f"Quick checks of the training run at the exported step ({', '.join(sources)};"
               " not the evaluation protocol):", ""]
     if ev:
         facs = [f for f in ("identity", "expression", "viseme") if f"acc_fake_{f}" in ev]
@@ -945,11 +948,12 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
                    presets: Sequence[dict], effects: Mapping[str, dict] | None = None,
                    run_dir: Path | None = None, run_check: Mapping[str, Any] | None = None,
                    metrics_row: str | None = None, bundle_dir: Path | None = None,
-                   history: Sequence[Mapping[str, Any]] | None = None,
+                   history: Sequence[Mapping[str, Any]] | None = None, history_file: Path | None = None,
                    averaged_from: Sequence[Mapping[str, Any]] | None = None) -> str:
     """MODEL_CARD.md of the GAN bundle (the folder ``bundle_dir``, once its decoder is written): every number
-    comes from the checkpoint, the evaluation report or the export checks passed in. ``averaged_from``: the
-    sources (path, step) of a weight-averaged generator (``gan.weight_average``)."""
+    comes from the checkpoint, the evaluation report or the export checks passed in. ``history``: the records
+    of ``history_file`` (``run_history``). ``averaged_from``: the sources (path, step) of a weight-averaged
+    generator (``gan.weight_average``)."""
     emo = list(label_names.get("expression", []))
     vis = list(label_names.get("viseme", []))
     n_id_presets = sum(p["group"] == "identity" for p in presets)
@@ -1066,8 +1070,7 @@ def gan_model_card(*, config: Mapping[str, Any], step: int | None, label_names: 
            " export (same graph and runtime)."] if gcfg.get("output_subspace_tolerance_mm") is not None else []),
         "",
         *_history_lines(history or [], step=step, config=config,
-                        rel=_rel(history_path(Path(str(averaged_from[-1].get("path"))) if averaged_from else run_dir))
-                        if run_dir or averaged_from else "history.jsonl"),
+                        rel=_rel(history_file) if history_file is not None else "history.jsonl"),
         "All settings:",
         "",
         "| setting | value |",
@@ -1181,12 +1184,14 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
     template (``corpus_template``). ``metrics_row`` names the bundle's row of the evaluation (a candidate evaluated
     as a bundle, ``evaluate_gan --bundle``); without it the row is the one of ``run``. Returns the report."""
     t0 = time.time()
-    from ..gan.checkpoint import load_generator
+    from ..gan.checkpoint import generator_from_payload
 
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     if metrics_row is not None and metrics_row not in ((metrics or {}).get("results") or {}):
         raise ValueError(f"{metrics_path} has no row {metrics_row!r}")   # before anything is written
-    trained, meta = load_generator(run)
+    payload, meta = load_checkpoint(run)     # read once: the generator and its averaged_from
+    trained = generator_from_payload(payload, meta)
+    averaged = payload.get(AVERAGED_FROM)
     subspace_rank = int(trained.output_basis.shape[1]) if trained.has_output_subspace else None
     gen32 = trained.folded().eval()   # an output subspace (if any) folded into fc2: the bundle is the plain MLP
     dims = {f: int(gen32.factor_dims[f]) for f in FACTORS}
@@ -1229,7 +1234,6 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
                               bundle_label=_rel(out))
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
-    averaged = load_checkpoint(run)[0].get(AVERAGED_FROM)
     # a weight average has its own sanity file but no eval record: a record of its step in the folder's
     # metrics.jsonl would be another generator's (its last source); its history is the sources' run's
     history_run = Path(str(averaged[-1]["path"])) if averaged else run
@@ -1241,7 +1245,8 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,
                      metrics_path=metrics_path, checks=checks, template=template, presets=presets, effects=effects,
                      run_dir=run, run_check=rc, metrics_row=metrics_row, bundle_dir=out,
-                     history=run_history(history_run, step=_meta_get(meta, "step")), averaged_from=averaged)
+                     history=run_history(history_run, step=_meta_get(meta, "step")),
+                     history_file=history_path(history_run), averaged_from=averaged)
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))
     # the card's own size is part of the listing: write it once more with the final sizes
     (out / "MODEL_CARD.md").write_text(gan_model_card(sizes=check_sizes(out), **card_args))

@@ -25,7 +25,7 @@ import torch
 from .config import GanConfig, gan_config_from_dict, gan_config_to_dict
 from .generator import Generator
 
-__all__ = ["GanMeta", "CHECKPOINT_NAME", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
+__all__ = ["GanMeta", "CHECKPOINT_NAME", "generator_from_payload", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
            "save_checkpoint", "load_checkpoint", "load_generator", "run_history"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -168,6 +168,12 @@ def load_generator(run_dir: Path | str, *, map_location="cpu") -> tuple[Generato
     its output subspace keeps it (``Generator.folded()`` gives the equivalent plain MLP).
     """
     payload, meta = load_checkpoint(run_dir, map_location=map_location)
+    return generator_from_payload(payload, meta, map_location=map_location), meta
+
+
+def generator_from_payload(payload: dict, meta: GanMeta, *, map_location="cpu") -> Generator:
+    """The generator (eval mode, float32) of a checkpoint payload already read by :func:`load_checkpoint`
+    (for a caller that also needs the payload's other entries, without reading the file twice)."""
     sd = payload["generator"]
     g = Generator(reference=sd["reference"].float().cpu().numpy(), config=meta.config.generator)
     if "output_basis" in sd:   # trained with its output subspace (GeneratorConfig.output_subspace_tolerance_mm)
@@ -175,4 +181,4 @@ def load_generator(run_dir: Path | str, *, map_location="cpu") -> tuple[Generato
     g.load_state_dict(sd)
     g.to(map_location if not callable(map_location) else "cpu")
     g.eval()
-    return g, meta
+    return g

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import checkpoint_path, load_checkpoint, load_generator, save_checkpoint
+from .checkpoint import checkpoint_path, generator_from_payload, load_checkpoint, save_checkpoint
 
 __all__ = ["AverageError", "average_checkpoints", "AVERAGED_FROM"]
 
@@ -72,8 +72,9 @@ def average_checkpoints(paths: Sequence[Path | str], *, out: Path | str) -> Path
             total[k] += g[k].double()
     avg = {k: (total[k] / len(paths)).to(g0[k].dtype) if k in params else v for k, v in g0.items()}
     sources = [{"path": str(checkpoint_path(p)), "step": int(m.step)} for p, (_, m) in zip(paths, loaded)]
-    gen, meta = load_generator(paths[-1])      # the last one's generator (subspace and all), with the mean weights
+    gen = generator_from_payload(*loaded[-1])  # the last one's generator (subspace and all), with the mean weights
     gen.load_state_dict(avg)
+    meta = loaded[-1][1]
     return save_checkpoint(out, meta=meta, generator=gen, extra={AVERAGED_FROM: sources})
 
 
