@@ -285,6 +285,8 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
                        corpus_cache_key="corpus-test")
         save_checkpoint(run / f"checkpoint_step{step}.pt", meta=meta, generator=gen)
     (run / "metrics.jsonl").write_text(json.dumps({"kind": "eval", "step": 12, "acc_fake_identity": 0.5}))
+    # the folder the average is written to has an eval record of its step too (another generator's)
+    (tmp_path / "metrics.jsonl").write_text(json.dumps({"kind": "eval", "step": 12, "acc_fake_identity": 0.5}))
     (run / "history.jsonl").write_text(json.dumps({"kind": "origin", "step": 0, "note": "a test run"}) + "\n")
     avg = average_checkpoints([run / "checkpoint_step10.pt", run / "checkpoint_step12.pt"], out=tmp_path / "avg.pt")
     (tmp_path / "sanity_avg.json").write_text(json.dumps({"step": 12, "specificity_mm_samples": 2.5}))
@@ -299,6 +301,7 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
     # the quick checks name the average's own sanity file, and no metrics.jsonl (it has none of its own)
     quick = next(line for line in card.splitlines() if line.startswith("Quick checks"))
     assert "sanity_avg.json` of `gan.sanity`" in quick and "metrics.jsonl" not in quick
+    assert set(r["checks"]["training_run"]) == {"sanity", "sanity_file"}
     assert "Specificity (mean distance of prior samples to the nearest training face): 2.50 mm" in card
 
 
@@ -320,6 +323,30 @@ def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):
     assert last["eval"]["acc_fake_identity"] == 0.9 and last["sanity"]["specificity_mm_samples"] == 1.0
     assert run_checks(run, step=14) == last
     assert run_checks(run / "checkpoint_step13.pt", step=13) == {}
+    assert run_checks(run / "checkpoint.pt", step=14, training_eval=False) == {
+        "sanity": {"step": 14, "specificity_mm_samples": 1.0}, "sanity_file": "sanity.json"}
+
+
+def test_checkpoint_meta_reads_the_meta_of_a_checkpoint_without_its_tensors(tmp_path):
+    """``checkpoint_meta`` (memory-mapped, for gan.train's config read before the state is loaded) gives the
+    same meta as a full ``load_checkpoint``; a file that is not a GAN checkpoint is a ValueError."""
+    from mien_training.gan.checkpoint import checkpoint_meta, load_checkpoint
+
+    names, codes = stand_in_meta()
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32)), step=7,
+                   label_names={k: tuple(v) for k, v in names.items()},
+                   fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="no_laplacian",
+                   corpus_cache_key="corpus-test")
+    save_checkpoint(tmp_path / "run", meta=meta, generator=tiny_generator(seed=1))
+    lazy, full = checkpoint_meta(tmp_path / "run"), load_checkpoint(tmp_path / "run")[1]
+    assert (lazy.config, lazy.step, lazy.label_names, lazy.ablation, lazy.corpus_cache_key) == (
+        full.config, 7, full.label_names, "no_laplacian", "corpus-test")
+    assert lazy.fixed_codes.keys() == full.fixed_codes.keys()
+    for k, v in full.fixed_codes.items():
+        np.testing.assert_array_equal(lazy.fixed_codes[k], v)
+    torch.save({"format": "something else"}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="not a"):
+        checkpoint_meta(tmp_path / "other.pt")
 
 
 def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):

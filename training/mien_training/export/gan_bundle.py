@@ -823,15 +823,17 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
-def run_checks(run: Path, *, step: int | None) -> dict:
+def run_checks(run: Path, *, step: int | None, training_eval: bool = True) -> dict:
     """The training run's own checks of the exported step: the last ``"eval"`` record of that
     step in ``metrics.jsonl`` (critic classifier accuracies on real and generated faces) and the
     sanity file of ``python -m mien_training.gan.sanity`` (``sanity.json`` for the run's
     ``checkpoint.pt``, ``sanity_<stem>.json`` for a kept checkpoint file), each only if it is of
-    ``step``. ``run``: a run directory or one of its checkpoint files."""
+    ``step``. ``run``: a run directory or one of its checkpoint files. ``training_eval=False``: no
+    ``metrics.jsonl`` record is read (a weight average has none of its own: a record of its step in the
+    folder would be another generator's)."""
     out: dict[str, Any] = {}
     mj = run_dir_of(run) / "metrics.jsonl"
-    if mj.is_file():
+    if training_eval and mj.is_file():
         evals = []
         for line in mj.read_text().splitlines():
             try:
@@ -1234,12 +1236,10 @@ def export_run(*, run: Path, out: Path, fixture: Path = FIXTURE, metrics_path: P
                               bundle_label=_rel(out))
     tol = fx["tolerance_mm"]
     checks["parity"] = fx
-    # a weight average has its own sanity file but no eval record: a record of its step in the folder's
-    # metrics.jsonl would be another generator's (its last source); its history is the sources' run's
+    # a weight average has its own sanity file but no eval record (run_checks' training_eval); its history is
+    # the sources' run's
     history_run = Path(str(averaged[-1]["path"])) if averaged else run
-    rc = run_checks(run, step=_meta_get(meta, "step"))
-    if averaged:
-        rc.pop("eval", None)
+    rc = run_checks(run, step=_meta_get(meta, "step"), training_eval=not averaged)
     checks["training_run"] = rc
     card_args = dict(config=config, step=_meta_get(meta, "step"), label_names=label_names, factor_dims=dims,
                      ablation=_meta_get(meta, "ablation"), corpus_key=want_key, metrics=metrics,

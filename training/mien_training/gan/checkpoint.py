@@ -161,6 +161,16 @@ def load_checkpoint(path: Path | str, *, map_location="cpu") -> tuple[dict, GanM
     return payload, _meta_from_payload(payload)
 
 
+def checkpoint_meta(path: Path | str) -> GanMeta:
+    """The :class:`GanMeta` of a checkpoint file or run directory without reading its tensors: the file is
+    memory-mapped, so only the pickled record and the fixed codes are read (for a caller that needs the
+    config before the training state is loaded, e.g. ``gan.train --resume`` / ``--fork-from``)."""
+    payload = torch.load(checkpoint_path(path), map_location="cpu", weights_only=True, mmap=True)
+    if payload.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} checkpoint (format={payload.get('format')!r})")
+    return _meta_from_payload(payload)
+
+
 def load_generator(run_dir: Path | str, *, map_location="cpu") -> tuple[Generator, GanMeta]:
     """The trained generator of a run (eval mode, float32) and its :class:`GanMeta`.
 

@@ -70,8 +70,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import (GanMeta, checkpoint_path, history_path, load_checkpoint, run_dir_of, run_history,
-                         save_checkpoint)
+from .checkpoint import (GanMeta, checkpoint_meta, checkpoint_path, history_path, load_checkpoint, run_dir_of,
+                         run_history, save_checkpoint)
 from .config import (FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims,
                      parse_labelled_factors, parse_open_unit_interval)
 from .discriminator import Discriminator, square_cutout
@@ -753,7 +753,7 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
                 tr.save(run_dir)
                 last_ck = time.time()
     signal.signal(signal.SIGTERM, old)
-    if not ck.exists() or load_checkpoint(ck)[1].step != tr.step:
+    if not ck.exists() or checkpoint_meta(ck).step != tr.step:
         tr.save(run_dir)
     print(f"[gan] done: {tr.step} steps, {tr.elapsed_s:.0f} s of steps", file=out, flush=True)
     return tr
@@ -827,11 +827,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.fork_from is not None and a.resume:
         ap.error("--fork-from starts a new run: resume it later with --resume alone")
     if a.resume and ck.exists():
-        cfg = dataclasses.replace(load_checkpoint(ck)[1].config, ablation=a.ablation)
+        cfg = dataclasses.replace(checkpoint_meta(ck).config, ablation=a.ablation)
     if a.fork_from is not None:
         if not checkpoint_path(a.fork_from).is_file():
             ap.error(f"--fork-from: no checkpoint {checkpoint_path(a.fork_from)}")
-        cfg = dataclasses.replace(load_checkpoint(checkpoint_path(a.fork_from))[1].config, ablation=a.ablation)
+        cfg = dataclasses.replace(checkpoint_meta(a.fork_from).config, ablation=a.ablation)
     o = cfg.optim
     o = dataclasses.replace(o, steps=a.steps if a.steps is not None else o.steps,
                             threads=a.threads if a.threads is not None else o.threads,
