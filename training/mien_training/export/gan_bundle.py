@@ -883,7 +883,8 @@ def _history_lines(history: Sequence[Mapping[str, Any]], *, step: int | None, co
                                                              else "read from the checkpoint"))
         diff = _config_changes(r.get("config") or {}, config)
         lines.append(f"- from step {r.get('step')} ({'resumed' if r.get('resumed') else 'new run'},"
-                     f" {r.get('utc', '?')}, {r.get('threads', '?')} thread(s)): {said}"
+                     f" {r.get('utc', '?')}, {r.get('threads', '?')} thread(s)"
+                     + (f" on {r['device']}" if r.get("device", "cpu") != "cpu" else "") + f"): {said}"
                      + (f"; settings then, changed by the exported step: {'; '.join(diff)}" if diff else "")
                      + (f"; {r['note']}" if r.get("note") else "") + ".")
     return lines + [""]

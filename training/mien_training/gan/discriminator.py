@@ -22,6 +22,7 @@ from torch import Tensor, nn
 
 from .config import DiscriminatorConfig
 from .geometry_mapping import GeometryMapping
+from .random_draws import randn_on
 
 __all__ = ["Discriminator", "ImageCritic", "square_cutout"]
 
@@ -40,7 +41,7 @@ def square_cutout(image: Tensor, *, side: int, generator: torch.Generator | None
     in_r = (rows >= r0[:, None]) & (rows < r0[:, None] + side)      # (B, n)
     in_c = (cols >= c0[:, None]) & (cols < c0[:, None] + side)      # (B, m)
     keep = ~(in_r[:, :, None] & in_c[:, None, :])                   # (B, n, m)
-    return image * keep[:, None].to(image.dtype)
+    return image * keep[:, None].to(device=image.device, dtype=image.dtype)
 
 
 def _block(cin: int, cout: int, slope: float) -> nn.Sequential:
@@ -97,7 +98,7 @@ class Discriminator(nn.Module):
         """Normalised geometry image (B, 3, n, n), with instance noise ``noise`` (sigma)."""
         img = (self.mapping(vertices) - self.reference_image) * (self.mapping.mask / self.scale)
         if noise > 0:
-            eps = torch.randn(img.shape, generator=generator, dtype=img.dtype, device=img.device)
+            eps = randn_on(img.shape, generator=generator, dtype=img.dtype, device=img.device)
             img = img + noise * eps * self.mapping.mask
         if self.config.channels_last:
             img = img.contiguous(memory_format=torch.channels_last)

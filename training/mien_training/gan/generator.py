@@ -63,9 +63,10 @@ class Generator(nn.Module):
 
     def set_output_subspace(self, *, mean: np.ndarray | Tensor, basis: np.ndarray | Tensor) -> None:
         """Project every face onto ``mean + span(basis)``: ``mean`` (3 n_v,) mm, ``basis`` (3 n_v, K) with
-        orthonormal columns (``gan.output_subspace.OutputSubspace``). Stored as buffers (saved with the state)."""
-        mu = torch.as_tensor(np.asarray(mean, dtype=np.float32)).reshape(-1)
-        u = torch.as_tensor(np.asarray(basis, dtype=np.float32))
+        orthonormal columns (``gan.output_subspace.OutputSubspace``). Stored as buffers (saved with the state) on
+        the device of the generator's reference mesh, wherever ``mean`` and ``basis`` are."""
+        mu = _cpu_float32(mean).reshape(-1)
+        u = _cpu_float32(basis)
         n3 = 3 * self.n_vertices
         if mu.shape != (n3,) or u.ndim != 2 or u.shape[0] != n3 or not 0 < u.shape[1] <= n3:
             raise ValueError(f"output subspace must be mean ({n3},) and basis ({n3}, K), got {tuple(mu.shape)} "
@@ -75,8 +76,8 @@ class Generator(nn.Module):
         gram = u.double().T @ u.double()
         if float((gram - torch.eye(u.shape[1], dtype=torch.float64)).abs().max()) > 1e-3:
             raise ValueError("output subspace basis columns are not orthonormal")
-        self.register_buffer("output_mean", mu.clone())
-        self.register_buffer("output_basis", u.clone())
+        self.register_buffer("output_mean", mu.clone().to(self.reference.device))
+        self.register_buffer("output_basis", u.clone().to(self.reference.device))
 
     def folded(self) -> "Generator":
         """A plain generator (no subspace buffers) with the same faces: the projection folded into ``fc2``."""
@@ -115,6 +116,13 @@ class Generator(nn.Module):
     def sample_codes(self, *, batch: int, generator: torch.Generator | None = None) -> dict[str, Tensor]:
         """Codes of all factors drawn from their N(0, I) priors."""
         return {k: torch.randn(batch, d, generator=generator) for k, d in self.factor_dims.items()}
+
+
+def _cpu_float32(x: np.ndarray | Tensor) -> Tensor:
+    """A float32 CPU tensor of an array or a tensor on any device."""
+    if isinstance(x, Tensor):
+        return x.detach().to(device="cpu", dtype=torch.float32)
+    return torch.as_tensor(np.asarray(x, dtype=np.float32))
 
 
 def fold_output_projection(*, weight: Tensor, bias: Tensor, reference: Tensor, scale: float, mean: np.ndarray | Tensor,

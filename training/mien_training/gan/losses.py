@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .random_draws import rand_on
 from .uv_parameterization import cotangent_weights
 
 __all__ = ["critic_wasserstein", "generator_adversarial", "gradient_penalty", "weighted_cross_entropy",
@@ -45,7 +46,7 @@ def gradient_penalty(critic, real: Tensor, fake: Tensor, *, generator: torch.Gen
 
     ``critic``: callable image (B, C, H, W) -> score (B, 1).
     """
-    a = torch.rand(real.shape[0], 1, 1, 1, generator=generator, dtype=real.dtype, device=real.device)
+    a = rand_on((real.shape[0], 1, 1, 1), generator=generator, dtype=real.dtype, device=real.device)
     x = (a * real.detach() + (1 - a) * fake.detach()).requires_grad_(True)
     score = critic(x)
     (g,) = torch.autograd.grad(score.sum(), x, create_graph=True)

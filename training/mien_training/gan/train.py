@@ -6,7 +6,7 @@
         [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
         [--lambda-nearest-mean W] [--nearest-mean-temperature MM2] [--nearest-mean-margin-quantile Q]
         [--nearest-mean-expression-from neutral_code|neutralizer] [--nearest-mean-factors FACTORS]
-        [--output-subspace-tolerance MM]
+        [--output-subspace-tolerance MM] [--device cpu|cuda]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -49,7 +49,10 @@ codes with the neutral label code, or its expression by the linear neutraliser o
 classification and no expression feature loss; z_exp stays an unlabelled input).
 
 Everything random comes from one ``torch.Generator`` stored in the checkpoint, so ``--resume``
-continues bit-exactly. Checkpoints: ``checkpoint.pt`` every ``checkpoint_every_s`` seconds and at
+continues bit-exactly. That generator stays on the CPU when the networks train on a GPU (``--device
+cuda``; ``gan/random_draws.py``): the draws are the same on either device, the arithmetic is not, so a
+GPU run follows the CPU run's random stream but not its numbers, and a run can be resumed on the other
+device. The nearest-mean judge term trains on the CPU only. Checkpoints: ``checkpoint.pt`` every ``checkpoint_every_s`` seconds and at
 the end (also on SIGTERM), plus ``checkpoint_step<k>.pt`` at ``keep_steps``. The step target can be
 changed while a run is going by writing an integer to ``run_dir/target_steps``. Metrics: ``metrics.jsonl`` (one JSON
 object per logged step; ``"kind": "train"`` or ``"eval"``), ``log.txt`` (stdout).
@@ -160,9 +163,14 @@ class Trainer:
     """Models, optimisers, fixed codes and the training step (see the module docstring)."""
 
     def __init__(self, *, config: GanConfig, data: TrainData, with_judges: bool = True,
-                 fit_output_subspace: bool = True) -> None:
+                 fit_output_subspace: bool = True, device: str | torch.device = "cpu") -> None:
         self.config = config
         self.data = data
+        # where the networks train (``--device``); the random draws stay on the CPU (gan/random_draws.py)
+        self.device = torch.device(device)
+        if self.device.type != "cpu" and config.loss.lambda_nearest_mean > 0 and with_judges:
+            raise ValueError("the nearest-mean judge term (lambda_nearest_mean > 0) trains on the CPU only "
+                             f"(its judges and neutraliser are not moved to {self.device})")
         self.loss_cfg = effective_loss(config)
         oc = config.optim
         self.gen = torch.Generator().manual_seed(oc.seed)
@@ -189,13 +197,15 @@ class Trainer:
         self.reg = LaplacianRegularizer(positions=data.reference, triangles=data.triangles,
                                         unit_mm=config.loss.laplacian_unit_mm,
                                         weighting=config.loss.laplacian_weighting)
+        for net in (self.G, self.D, self.reg):
+            net.to(self.device)
         self.opt_g = torch.optim.Adam(self.G.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         self.opt_d = torch.optim.Adam(self.D.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         dims = self.G.factor_dims
         # T^f: one code per label, sampled once and kept (thesis §5.3.3)
         self.fixed_codes = {f: torch.randn(len(names[f]), dims[f], generator=self.gen) for f in LABELLED_FACTORS}
-        self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32)
-                              for f in self.heads}
+        self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32,
+                                                 device=self.device) for f in self.heads}
         self.train_index = np.asarray(data.labels.train_index)
         # side critics by kind, in SIDE_STATE_KEYS' order (an identity-only run draws its random numbers
         # exactly as before the other critics existed)
@@ -213,7 +223,7 @@ class Trainer:
             if kind == "neutral":
                 self.neutral_index = neutral_train_index(data.labels)
             net = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope,
-                             images=2 if kind in PAIR_SHARED else 1)
+                             images=2 if kind in PAIR_SHARED else 1).to(self.device)
             self.side_critics[kind] = net
             self.side_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
             self.side_weights[kind] = float(weight)
@@ -362,7 +372,11 @@ class Trainer:
                 pm = torch.zeros(batch, dtype=torch.bool)
                 pm[: 2 * npairs] = m.repeat_interleave(2)
                 pair_masks[f] = pm
-        return codes, cls, pair_masks
+        return self._on_device(codes), cls.to(self.device), self._on_device(pair_masks)
+
+    def _on_device(self, tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """``tensors`` (drawn on the CPU) on the training device (a no-op on the CPU)."""
+        return {k: v.to(self.device) for k, v in tensors.items()}
 
     def pair_codes(self, pairs: int, *, kind: str = "identity") -> dict[str, torch.Tensor]:
         """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing the codes of ``kind``
@@ -370,14 +384,18 @@ class Trainer:
         codes = {f: torch.randn(2 * pairs, d, generator=self.gen) for f, d in self.G.factor_dims.items()}
         for f in PAIR_SHARED[kind]:
             codes[f] = codes[f][0::2].repeat_interleave(2, dim=0)
-        return codes
+        return self._on_device(codes)
 
     def real_pairs(self, pairs: int, *, kind: str = "identity") -> torch.Tensor:
         """(2 pairs, n_v, 3) real train samples in pairs (rows 2k, 2k+1) of one identity, or of one
         corpus expression label (and so two identities)."""
         label = self.data.labels.identity if kind == "identity" else self.data.pair_expression_label
         idx = same_label_pairs(label=label, train_index=self.train_index, pairs=pairs, generator=self.gen)
-        return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
+        return self._real_faces(idx)
+
+    def _real_faces(self, idx: np.ndarray) -> torch.Tensor:
+        """(len(idx), n_v, 3) float32 corpus faces ``idx`` (mm) on the training device."""
+        return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32)).to(self.device)
 
     def side_fake_codes(self, kind: str) -> dict[str, torch.Tensor]:
         """Codes of one batch of generated inputs of the side critic ``kind``: ``pair_count`` pairs, or
@@ -418,26 +436,25 @@ class Trainer:
 
     def neutral_face_codes(self, count: int) -> dict[str, torch.Tensor]:
         """Codes of ``count`` generated neutral faces (``gan/neutral_critic.neutral_codes``)."""
-        return neutral_codes(fixed_codes=self.fixed_codes, factor_dims=self.G.factor_dims,
-                             label_names=self.data.labels.names, count=count, generator=self.gen)
+        return self._on_device(neutral_codes(fixed_codes=self.fixed_codes, factor_dims=self.G.factor_dims,
+                                             label_names=self.data.labels.names, count=count, generator=self.gen))
 
     def real_neutral_faces(self, count: int) -> torch.Tensor:
         """(count, n_v, 3) labelled neutral train faces, uniform with replacement."""
         pos = torch.randint(0, self.neutral_index.size, (count,), generator=self.gen).numpy()
         idx = np.sort(self.neutral_index[pos])
-        return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
+        return self._real_faces(idx)
 
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
         idx = np.sort(self.train_index[pos])
-        x = torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32))
-        labels = {f: torch.from_numpy(self.data.labels.of(f)[idx]) for f in self.heads}
-        return x, labels
+        labels = {f: torch.from_numpy(self.data.labels.of(f)[idx]).to(self.device) for f in self.heads}
+        return self._real_faces(idx), labels
 
     def _autocast(self):
         if self.config.optim.bf16_autocast:
-            return torch.autocast("cpu", dtype=torch.bfloat16)
+            return torch.autocast(self.device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
     # ------------------------------------------------------------------ one step
@@ -476,7 +493,7 @@ class Trainer:
                 for f in cfg.discriminator.generated_class_heads:   # fakes -> the head's last output
                     out_f = self.D.critic.head(f, h[b:])
                     cls[f"{f}_generated"] = weighted_cross_entropy(
-                        out_f, torch.full((out_f.shape[0],), out_f.shape[1] - 1, dtype=torch.long))
+                        out_f, torch.full((out_f.shape[0],), out_f.shape[1] - 1, dtype=torch.long, device=out_f.device))
             loss_d = w + lc.gp_weight * gp + lc.lambda_c * sum(cls.values())
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
@@ -573,9 +590,8 @@ class Trainer:
                 correct = 0
                 for s in range(0, idx.size, 256):
                     ii = idx[s:s + 256]
-                    x = torch.from_numpy(np.ascontiguousarray(self.data.vertices[ii], dtype=np.float32))
-                    out, _ = self.D.critic(self.D.image(x), heads=(f,))
-                    correct += int((out[f].argmax(1).numpy() == arr[ii]).sum())
+                    out, _ = self.D.critic(self.D.image(self._real_faces(ii)), heads=(f,))
+                    correct += int((out[f].argmax(1).cpu().numpy() == arr[ii]).sum())
                 res[f"acc_real_{split_name}_{f}"] = correct / idx.size
             k = self.fixed_codes[f].shape[0]
             g = torch.Generator().manual_seed(99)
@@ -585,8 +601,8 @@ class Trainer:
                 c = cls[s:s + 256]
                 codes = {ff: torch.randn(c.numel(), dd, generator=g) for ff, dd in self.G.factor_dims.items()}
                 codes[f] = self.fixed_codes[f][c]
-                out, _ = self.D.critic(self.D.image(self.G(**codes)), heads=(f,))
-                correct += int((out[f].argmax(1) == c).sum())
+                out, _ = self.D.critic(self.D.image(self.G(**self._on_device(codes))), heads=(f,))
+                correct += int((out[f].argmax(1).cpu() == c).sum())
             res[f"acc_fake_{f}"] = correct / cls.numel()
         return res
 
@@ -602,7 +618,7 @@ class Trainer:
         for kind, net in self.side_critics.items():
             key, okey = SIDE_STATE_KEYS[kind]
             state.update({key: net.state_dict(), okey: self.side_optims[kind].state_dict()})
-        return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=state)
+        return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=_on_cpu(state))
 
     def load(self, path: Path | str, *, fork: bool = False) -> GanMeta:
         """Continue the training state of checkpoint ``path`` (returns its meta). ``fork=True``: ``path`` is
@@ -643,6 +659,19 @@ class Trainer:
         return meta
 
 
+def _on_cpu(tree):
+    """``tree`` (dicts, lists, tuples of tensors and plain values) with every tensor on the CPU, so a
+    checkpoint written by a run on a GPU holds no device tensors (``Optimizer.load_state_dict`` moves the
+    moments back to the parameters' device on load)."""
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().cpu()
+    if isinstance(tree, dict):
+        return {k: _on_cpu(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(_on_cpu(v) for v in tree)
+    return tree
+
+
 # ---------------------------------------------------------------------- CLI
 def _log_line(fh, obj: dict) -> None:
     fh.write(json.dumps(obj) + "\n")
@@ -671,10 +700,11 @@ def _target_steps(run_dir: Path, default: int) -> int:
 
 
 def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | None = None,
-        fork_from: Path | None = None, out=sys.stdout) -> Trainer:
+        fork_from: Path | None = None, device: str = "cpu", out=sys.stdout) -> Trainer:
     """Train (or resume) a run until ``config.optim.steps`` steps are done. ``fork_from``: a new run that
     continues another run's checkpoint under ``config`` (``gan/fork.py``); its history starts with the
-    source run's records up to the fork, then an ``"origin"`` record."""
+    source run's records up to the fork, then an ``"origin"`` record. ``device``: where the networks train
+    (``"cpu"``, ``"cuda"``); a run can be resumed on another device."""
     run_dir.mkdir(parents=True, exist_ok=True)
     ck = checkpoint_path(run_dir)
     if ck.exists() and not resume:
@@ -686,7 +716,7 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     if data is None:
         data = load_training_data(config=config)
     resumed = resume and ck.exists()
-    tr = Trainer(config=config, data=data, fit_output_subspace=not resumed and fork_from is None)
+    tr = Trainer(config=config, data=data, fit_output_subspace=not resumed and fork_from is None, device=device)
     if resumed:
         tr.load(ck)
         print(f"[gan] resumed {ck} at step {tr.step}", file=out, flush=True)
@@ -702,6 +732,7 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
         print(f"[gan] forked {source} at step {tr.step}", file=out, flush=True)
     append_history(run_dir, {"kind": "start", "step": tr.step, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                              "resumed": bool(resumed or fork_from is not None), "threads": config.optim.threads,
+                             "device": str(tr.device),
                              "output_subspace": (None if not tr.G.has_output_subspace else
                                                  {"rank": int(tr.G.output_basis.shape[1]),
                                                   "fitted_here": tr.output_subspace_fit is not None}),
@@ -771,6 +802,20 @@ def _cli_type(parse):
     return convert
 
 
+def training_device_arg(text: str) -> str:
+    """argparse ``type`` of ``--device``: a torch device this torch can train on (``cpu``, ``cuda``, ``cuda:1``),
+    as its canonical name; anything else is a usage error with the reason."""
+    try:
+        device = torch.device(text)
+    except RuntimeError as e:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a torch device ({e})") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise argparse.ArgumentTypeError(f"{text}: this torch sees no CUDA device")
+    if device.type not in ("cpu", "cuda"):
+        raise argparse.ArgumentTypeError(f"{text}: gan.train runs on cpu or cuda only")
+    return str(device)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", required=True, type=Path, help="run directory (checkpoints, metrics)")
@@ -782,8 +827,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ablation", default="none",
                     choices=["none", "no_feature_loss", "no_laplacian", "no_expression_classifier"])
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--device", default="cpu", type=training_device_arg,
+                    help="where the networks train: cpu (default) or cuda[:N]; the random draws stay on the CPU, "
+                         "so a run resumes on either device (gan/random_draws.py)")
     ap.add_argument("--keep-steps", default="", help="comma-separated steps at which to keep a checkpoint copy")
-    ap.add_argument("--bf16", action="store_true", help="bf16 autocast of the critic (CPU)")
+    ap.add_argument("--bf16", action="store_true", help="bf16 autocast of the critic (on the training device)")
     ap.add_argument("--lambda-3", type=float, default=None, help="feature-loss weight (default: config, thesis 0.5)")
     ap.add_argument("--class-cutout", type=int, default=None,
                     help="side (px) of the square cut out of real images for the critic's class heads (0 = off)")
@@ -882,7 +930,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg.generator, output_subspace_tolerance_mm=a.output_subspace_tolerance))
     if a.class_cutout is not None:
         cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
-    run(run_dir=a.run, config=cfg, resume=a.resume, fork_from=a.fork_from)
+    run(run_dir=a.run, config=cfg, resume=a.resume, fork_from=a.fork_from, device=a.device)
     return 0
 
 

@@ -1,0 +1,109 @@
+"""gan.recipe: the shipped recipe as one program (plain run -> fork with the output subspace -> weight
+average) and its pack for a machine whose outputs come back in bounded files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from mien_training.export.gan_bundle import _flatten, _fmt
+from mien_training.gan.checkpoint import history_path, load_generator, run_history
+from mien_training.gan.config import gan_config_to_dict
+from mien_training.gan.recipe import (PackError, RecipeConfig, main, pack_average, recipe_configs, train_recipe,
+                                      unpack_average)
+from test_gan_model import _tiny_config, _tiny_data
+
+CARD = Path(__file__).resolve().parents[2] / "assets" / "models" / "ict-gan" / "MODEL_CARD.md"
+
+
+def test_the_recipe_defaults_are_the_shipped_bundles_settings():
+    """The fork's config, rendered as the card renders it, is the shipped card's settings table (threads aside:
+    a machine setting); the plain run differs from it only by the output subspace and its length."""
+    rows = {}
+    lines = CARD.read_text().splitlines()
+    start = lines.index("| setting | value |")
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        key, value = [c.strip() for c in line.strip("|").split("|")]
+        rows[key] = value
+    plain, fork = recipe_configs(RecipeConfig())
+    mine = {k: _fmt(v) for k, v in _flatten(gan_config_to_dict(fork))}
+    rows.pop("optim.threads"), mine.pop("optim.threads")
+    assert mine == rows
+    p = {k: _fmt(v) for k, v in _flatten(gan_config_to_dict(plain))}
+    assert {k for k in p if p[k] != mine.get(k)} == {"generator.output_subspace_tolerance_mm", "optim.steps",
+                                                     "optim.keep_steps", "optim.threads"}
+    assert p["optim.steps"] == "2400" and p["generator.output_subspace_tolerance_mm"] == "None"
+    with pytest.raises(ValueError, match="keep_steps"):
+        RecipeConfig(keep_steps=(2400, 7000))
+    with pytest.raises(ValueError, match="fork_step"):
+        RecipeConfig(fork_step=7000)
+
+
+def _tiny_recipe(seed: int = 0) -> RecipeConfig:
+    base = _tiny_config()
+    return RecipeConfig(fork_step=2, steps=5, keep_steps=(4, 5), lambda_pair=1.0, output_subspace_tolerance_mm=0.5,
+                        seed=seed, threads=1, base=base)
+
+
+def test_the_recipe_trains_forks_averages_and_its_pack_comes_back_as_the_same_generator(tmp_path):
+    torch.set_num_threads(1)
+    data = _tiny_data()
+    res = train_recipe(recipe=_tiny_recipe(), root=tmp_path / "dev", data=data, out=open("/dev/null", "w"))
+    g, meta = load_generator(res.average)
+    assert meta.step == 5 and g.has_output_subspace and meta.config.loss.lambda_pair == 1.0
+    hist = run_history(res.fork_run, step=None)
+    assert [h["kind"] for h in hist] == ["start", "origin", "start"] and hist[1]["step"] == 2
+    # packed in small parts, with a part size that splits it
+    info = pack_average(root=tmp_path / "dev", pack_dir=tmp_path / "out", part_mib=0.01, extra={"seconds": 1.0})
+    assert len(info["parts"]) >= 2 and "fc2.weight" in info["float16_parameters"]
+    assert "reference" not in info["float16_parameters"] and info["seconds"] == 1.0
+    assert {s["file"] for s in info["side_files"]} == {"fork_history.jsonl", "plain_metrics.jsonl", "fork_metrics.jsonl"}
+    assert all((tmp_path / "out" / p["file"]).stat().st_size <= 0.01 * 2 ** 20 for p in info["parts"])
+    # here: unpacked into another root, the same faces up to float16 weights, the history found beside it
+    assert main(["unpack", "--pack-dir", str(tmp_path / "out"), "--root", str(tmp_path / "here")]) == 0
+    h, hmeta = load_generator(tmp_path / "here" / "average.pt")
+    assert hmeta.step == 5 and torch.equal(h.reference, g.reference) and torch.equal(h.output_basis, g.output_basis)
+    assert h.fc2.weight.dtype == torch.float32
+    assert torch.equal(h.fc2.weight, g.fc2.weight.half().float())
+    codes = g.sample_codes(batch=4)
+    with torch.no_grad():
+        diff = (h(**codes) - g(**codes)).abs().max().item()
+    assert 0 < diff < 1e-2
+    raw = torch.load(tmp_path / "here" / "average.pt", weights_only=True)
+    assert [Path(a["path"]).parent for a in raw["averaged_from"]] == [tmp_path / "here" / "fork"] * 2
+    assert history_path(tmp_path / "here" / "fork").read_text() == history_path(res.fork_run).read_text()
+    assert "packed_float16" not in raw
+
+
+def test_an_altered_or_incomplete_pack_is_refused_and_writes_nothing(tmp_path):
+    torch.set_num_threads(1)
+    recipe = dataclasses.replace(_tiny_recipe(seed=3), steps=4, keep_steps=(3, 4))
+    train_recipe(recipe=recipe, root=tmp_path / "dev", data=_tiny_data(), out=open("/dev/null", "w"))
+    info = pack_average(root=tmp_path / "dev", pack_dir=tmp_path / "out", part_mib=0.01)
+    part = tmp_path / "out" / info["parts"][1]["file"]
+    data = bytearray(part.read_bytes())
+    data[10] ^= 0xFF
+    part.write_bytes(bytes(data))
+    with pytest.raises(PackError, match="does not match"):
+        unpack_average(pack_dir=tmp_path / "out", root=tmp_path / "here")
+    part.unlink()
+    with pytest.raises(PackError, match="missing"):
+        unpack_average(pack_dir=tmp_path / "out", root=tmp_path / "here")
+    assert not (tmp_path / "here").exists()
+    (tmp_path / "out" / "pack.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(SystemExit) as e:
+        main(["unpack", "--pack-dir", str(tmp_path / "out"), "--root", str(tmp_path / "here")])
+    assert e.value.code == 2
+    with pytest.raises(PackError, match="cannot be read"):
+        pack_average(root=tmp_path / "dev" / "fork", pack_dir=tmp_path / "x")
+    shutil.copy(tmp_path / "dev" / "fork" / "checkpoint_step4.pt", tmp_path / "dev" / "fork" / "average.pt")
+    with pytest.raises(PackError, match="not a weight-averaged"):
+        pack_average(root=tmp_path / "dev" / "fork", pack_dir=tmp_path / "x")
+    assert not (tmp_path / "x").exists()
