@@ -4,6 +4,7 @@ average) and its pack for a machine whose outputs come back in bounded files."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import shutil
 from pathlib import Path
@@ -55,7 +56,7 @@ def _tiny_recipe(seed: int = 0) -> RecipeConfig:
 def test_the_recipe_trains_forks_averages_and_its_pack_comes_back_as_the_same_generator(tmp_path):
     torch.set_num_threads(1)
     data = _tiny_data()
-    res = train_recipe(recipe=_tiny_recipe(), root=tmp_path / "dev", data=data, out=open("/dev/null", "w"))
+    res = train_recipe(recipe=_tiny_recipe(), root=tmp_path / "dev", data=data, out=io.StringIO())
     g, meta = load_generator(res.average)
     assert meta.step == 5 and g.has_output_subspace and meta.config.loss.lambda_pair == 1.0
     hist = run_history(res.fork_run, step=None)
@@ -85,7 +86,7 @@ def test_the_recipe_trains_forks_averages_and_its_pack_comes_back_as_the_same_ge
 def test_an_altered_or_incomplete_pack_is_refused_and_writes_nothing(tmp_path):
     torch.set_num_threads(1)
     recipe = dataclasses.replace(_tiny_recipe(seed=3), steps=4, keep_steps=(3, 4))
-    train_recipe(recipe=recipe, root=tmp_path / "dev", data=_tiny_data(), out=open("/dev/null", "w"))
+    train_recipe(recipe=recipe, root=tmp_path / "dev", data=_tiny_data(), out=io.StringIO())
     info = pack_average(root=tmp_path / "dev", pack_dir=tmp_path / "out", part_mib=0.01)
     part = tmp_path / "out" / info["parts"][1]["file"]
     data = bytearray(part.read_bytes())
