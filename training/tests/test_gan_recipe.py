@@ -7,16 +7,18 @@ import dataclasses
 import io
 import json
 import shutil
+import time
 from pathlib import Path
 
 import pytest
 import torch
 
 from mien_training.export.gan_bundle import _flatten, _fmt
-from mien_training.gan.checkpoint import history_path, load_generator, run_history
+from mien_training.gan.checkpoint import checkpoint_meta, checkpoint_path, history_path, load_generator, run_history
 from mien_training.gan.config import gan_config_to_dict
 from mien_training.gan.recipe import (PackError, RecipeConfig, main, pack_average, recipe_configs, train_recipe,
                                       unpack_average)
+from mien_training.gan.train import run as train_run
 from test_gan_model import _tiny_config, _tiny_data
 
 CARD = Path(__file__).resolve().parents[2] / "assets" / "models" / "ict-gan" / "MODEL_CARD.md"
@@ -108,3 +110,54 @@ def test_an_altered_or_incomplete_pack_is_refused_and_writes_nothing(tmp_path):
     with pytest.raises(PackError, match="not a weight-averaged"):
         pack_average(root=tmp_path / "dev" / "fork", pack_dir=tmp_path / "x")
     assert not (tmp_path / "x").exists()
+
+
+def test_a_recipe_stopped_by_its_time_budget_goes_no_further_and_the_same_call_finishes_it_identically(tmp_path):
+    """A budget that has run out stops the plain run before the fork exists, and the fork before any average is
+    made; calling again continues from the saved checkpoints to the same average as one uninterrupted call."""
+    torch.set_num_threads(1)
+    recipe = dataclasses.replace(_tiny_recipe(seed=5), steps=4, keep_steps=(3, 4))
+    data = _tiny_data()
+    whole = train_recipe(recipe=recipe, root=tmp_path / "whole", data=data, out=io.StringIO())
+    assert whole.finished and whole.step == 4
+
+    root = tmp_path / "parts"
+    spent = time.time() - 1.0   # a budget already used up: no G step starts
+    res = train_recipe(recipe=recipe, root=root, data=data, stop_at=spent, out=io.StringIO())
+    assert (res.finished, res.stage, res.step, res.average) == (False, "plain", 0, None)
+    assert checkpoint_meta(checkpoint_path(root / "plain")).step == 0
+    assert not (root / "fork").exists() and not (root / "average.pt").exists()
+    # the plain run finished (as a call with budget left would): no fork is set up once the budget is out
+    plain_cfg, fork_cfg = recipe_configs(recipe)
+    train_run(run_dir=root / "plain", config=plain_cfg, resume=True, data=data, out=io.StringIO())
+    res = train_recipe(recipe=recipe, root=root, data=data, stop_at=spent, out=io.StringIO())
+    assert (res.finished, res.stage, res.step, res.average) == (False, "plain", 2, None)
+    assert not (root / "fork").exists()
+    # a fork set up inside its budget that ran out before its first step: the recipe resumes it, no step either
+    train_run(run_dir=root / "fork", config=fork_cfg, resume=False, data=data, stop_at=spent, out=io.StringIO(),
+              fork_from=checkpoint_path(root / "plain"))
+    res = train_recipe(recipe=recipe, root=root, data=data, stop_at=spent, out=io.StringIO())
+    assert (res.finished, res.stage, res.step, res.average) == (False, "fork", 2, None)
+    assert checkpoint_meta(checkpoint_path(root / "fork")).step == 2 and not (root / "average.pt").exists()
+    res = train_recipe(recipe=recipe, root=root, data=data, out=io.StringIO())
+    assert res.finished and res.average == root / "average.pt"
+    a = torch.load(whole.average, weights_only=True)["generator"]
+    b = torch.load(res.average, weights_only=True)["generator"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_cli_exits_3_when_its_time_budget_stops_the_training(tmp_path, monkeypatch, capsys):
+    import mien_training.gan.recipe as recipe_mod
+
+    calls = {}
+
+    def fake_train_recipe(*, recipe, root, device, stop_at):
+        calls["stop_at"] = stop_at
+        return recipe_mod.RecipeResult(plain_run=root / "plain", fork_run=root / "fork", average=None, kept=(),
+                                       seconds=1.0, device=device, finished=False, stage="plain", step=17)
+
+    monkeypatch.setattr(recipe_mod, "train_recipe", fake_train_recipe)
+    t0 = time.time()
+    code = main(["train", "--root", str(tmp_path / "r"), "--time-budget-s", "30", "--pack-dir", str(tmp_path / "p")])
+    assert code == 3 and t0 + 30 <= calls["stop_at"] <= time.time() + 30
+    assert "step 17 (of 2400)" in capsys.readouterr().out and not (tmp_path / "p").exists()

@@ -2,6 +2,7 @@
 
     python -m mien_training.gan.recipe train --root runs/gan/recipe_seed0 [--device cuda] [--seed N] [--threads N]
         [--fork-step 2400] [--steps 7000] [--keep-steps 5100,...,7000] [--pack-dir DIR] [--part-mib 15]
+        [--time-budget-s S]     (exit 3: stopped by the budget with its checkpoint saved; run it again to go on)
     python -m mien_training.gan.recipe unpack --pack-dir DIR --root runs/gan/recipe_seed0
 
 What it trains (the README's ict-gan commands, which grew over several sessions on a 2-core CPU, in one go):
@@ -55,6 +56,7 @@ __all__ = ["RecipeConfig", "RecipeResult", "PackError", "recipe_configs", "train
            "unpack_average"]
 
 PACK_FORMAT = "mien-gan-recipe-pack"
+UNFINISHED = 3   # the CLI's exit status when --time-budget-s stopped the training before its end
 # generator tensors that are buffers, kept float32 in a pack (gan.generator.Generator)
 _BUFFERS = ("reference", "output_mean", "output_basis")
 _SIDE_FILES = {"fork_history.jsonl": ("fork", "history.jsonl"), "plain_metrics.jsonl": ("plain", "metrics.jsonl"),
@@ -84,12 +86,19 @@ class RecipeConfig:
 
 @dataclass(frozen=True)
 class RecipeResult:
+    """Where a (possibly partial) recipe training stands. ``finished`` False: the time budget ran out in
+    ``stage`` (``"plain"`` or ``"fork"``) at G step ``step``, the checkpoint is saved, there is no average yet,
+    and the same call again continues it."""
+
     plain_run: Path
     fork_run: Path
-    average: Path
+    average: Path | None
     kept: tuple[Path, ...]
     seconds: float
     device: str
+    finished: bool = True
+    stage: str = "fork"
+    step: int = 0
 
 
 class PackError(ValueError):
@@ -108,25 +117,43 @@ def recipe_configs(recipe: RecipeConfig) -> tuple[GanConfig, GanConfig]:
     return plain, fork
 
 
-def train_recipe(*, recipe: RecipeConfig, root: Path, device: str = "cpu", data=None, out=sys.stdout) -> RecipeResult:
+def train_recipe(*, recipe: RecipeConfig, root: Path, device: str = "cpu", data=None, stop_at: float | None = None,
+                 out=sys.stdout) -> RecipeResult:
     """Train the recipe under ``root`` (resuming whatever part of it is already there) and write the average.
-    ``data``: a ``gan.train.TrainData`` (default: the cached corpus, built if absent)."""
+    ``data``: a ``gan.train.TrainData`` (default: the cached corpus, built if absent). ``stop_at``: a wall-clock
+    time (``time.time()``) after which no further G step starts (``gan.train.run``) and no fork is set up; a run
+    stopped by it is saved, the recipe goes no further (the fork never starts from an unfinished plain run, no
+    average is made of missing checkpoints) and the result says ``finished=False``: the same call again
+    continues. The budget is checked between steps only: a fork's setup (the output-subspace fit, 218-226 s on
+    this project's 2-core CPU) that starts inside the budget runs to its end."""
     plain_cfg, fork_cfg = recipe_configs(recipe)
     plain_dir, fork_dir = root / "plain", root / "fork"
     t0 = time.time()
+    kept = tuple(fork_dir / f"checkpoint_step{s}.pt" for s in fork_cfg.optim.keep_steps)
+
+    def result(*, stage: str, step: int, average: Path | None) -> RecipeResult:
+        return RecipeResult(plain_run=plain_dir, fork_run=fork_dir, average=average, kept=kept,
+                            seconds=round(time.time() - t0, 1), device=str(device), finished=average is not None,
+                            stage=stage, step=step)
+
     if data is None:
         from .train import load_training_data
         data = load_training_data(config=plain_cfg)
     if not checkpoint_path(fork_dir).exists():
-        train_run(run_dir=plain_dir, config=plain_cfg, resume=True, data=data, device=device, out=out)
-        train_run(run_dir=fork_dir, config=fork_cfg, resume=False, data=data, device=device, out=out,
-                  fork_from=checkpoint_path(plain_dir))
+        plain = train_run(run_dir=plain_dir, config=plain_cfg, resume=True, data=data, device=device,
+                          stop_at=stop_at, out=out)
+        if plain.step < plain_cfg.optim.steps or (stop_at is not None and time.time() >= stop_at):
+            # unfinished, or finished with no budget left for the fork's setup (its output-subspace fit takes
+            # minutes and cannot stop half-way)
+            return result(stage="plain", step=plain.step, average=None)
+        fork = train_run(run_dir=fork_dir, config=fork_cfg, resume=False, data=data, device=device, stop_at=stop_at,
+                         out=out, fork_from=checkpoint_path(plain_dir))
     else:
-        train_run(run_dir=fork_dir, config=fork_cfg, resume=True, data=data, device=device, out=out)
-    kept = tuple(fork_dir / f"checkpoint_step{s}.pt" for s in fork_cfg.optim.keep_steps)
-    average = average_checkpoints(list(kept), out=root / "average.pt")
-    return RecipeResult(plain_run=plain_dir, fork_run=fork_dir, average=average, kept=kept,
-                        seconds=round(time.time() - t0, 1), device=str(device))
+        fork = train_run(run_dir=fork_dir, config=fork_cfg, resume=True, data=data, device=device, stop_at=stop_at,
+                         out=out)
+    if fork.step < fork_cfg.optim.steps:
+        return result(stage="fork", step=fork.step, average=None)
+    return result(stage="fork", step=fork.step, average=average_checkpoints(list(kept), out=root / "average.pt"))
 
 
 def _sha256(data: bytes) -> str:
@@ -225,6 +252,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="comma-separated steps averaged (default: the shipped recipe's)")
     t.add_argument("--pack-dir", type=Path, default=None, help="also pack the average into this folder")
     t.add_argument("--part-mib", type=float, default=15.0)
+    t.add_argument("--time-budget-s", type=float, default=None,
+                   help="start no G step after this many seconds from now; the run stops with its checkpoint "
+                        "saved and the command exits with 3: the same command again continues it")
     u = sub.add_parser("unpack", help="reassemble a pack into --root/average.pt")
     u.add_argument("--pack-dir", type=Path, required=True)
     u.add_argument("--root", type=Path, required=True)
@@ -243,12 +273,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as e:
         ap.error(str(e))
     torch.set_num_threads(a.threads)
-    res = train_recipe(recipe=recipe, root=a.root, device=str(device))
+    stop_at = None if a.time_budget_s is None else time.time() + a.time_budget_s
+    res = train_recipe(recipe=recipe, root=a.root, device=str(device), stop_at=stop_at)
+    if not res.finished:
+        print(f"[recipe] time budget ({a.time_budget_s:g} s) reached in the {res.stage} run at step {res.step} "
+              f"(of {recipe.fork_step if res.stage == 'plain' else recipe.steps}); its checkpoint is saved: run the "
+              f"same command again to continue", flush=True)
+        return UNFINISHED
     print(f"[recipe] {res.average} from {len(res.kept)} kept generators; {res.seconds:.0f} s on {res.device}",
           flush=True)
     if a.pack_dir is not None:
         info = pack_average(root=a.root, pack_dir=a.pack_dir, part_mib=a.part_mib,
-                            extra={"seconds": res.seconds, "device": res.device, "seed": a.seed,
+                            extra={"seconds_last_call": res.seconds, "device": res.device, "seed": a.seed,
                                    "torch": torch.__version__,
                                    "gpu": torch.cuda.get_device_name(device) if device.type == "cuda" else None})
         print(f"[recipe] packed {info['bytes']} bytes in {len(info['parts'])} part(s) into {a.pack_dir}", flush=True)

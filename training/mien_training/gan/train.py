@@ -700,11 +700,14 @@ def _target_steps(run_dir: Path, default: int) -> int:
 
 
 def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | None = None,
-        fork_from: Path | None = None, device: str = "cpu", out=sys.stdout) -> Trainer:
+        fork_from: Path | None = None, device: str = "cpu", stop_at: float | None = None,
+        out=sys.stdout) -> Trainer:
     """Train (or resume) a run until ``config.optim.steps`` steps are done. ``fork_from``: a new run that
     continues another run's checkpoint under ``config`` (``gan/fork.py``); its history starts with the
     source run's records up to the fork, then an ``"origin"`` record. ``device``: where the networks train
-    (``"cpu"``, ``"cuda"``); a run can be resumed on another device."""
+    (``"cpu"``, ``"cuda"``); a run can be resumed on another device. ``stop_at``: a wall-clock time
+    (``time.time()``) after which no further step starts; the run then stops and saves its checkpoint as on
+    SIGTERM, and a resume continues it (the returned trainer's ``step`` says how far it got)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     ck = checkpoint_path(run_dir)
     if ck.exists() and not resume:
@@ -761,6 +764,9 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
         while tr.step < target and not stop["flag"]:
             target = _target_steps(run_dir, oc.steps)
             if tr.step >= target:
+                break
+            if stop_at is not None and time.time() >= stop_at:
+                print(f"[gan] time budget reached at step {tr.step}; stopping with a checkpoint", file=out, flush=True)
                 break
             ts = time.time()
             log = tr.train_step()
