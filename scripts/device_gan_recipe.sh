@@ -23,13 +23,15 @@ SEED="${SEED:-0}"
 DEVICE="${DEVICE:-cuda}"
 THREADS="${THREADS:-8}"
 BUDGET="${BUDGET:-540}"
+RECIPE="${RECIPE:-}"
 if [ ! -f "$MIEN_ICT_PATH/ict_facekit_shapes.npz" ]; then
   echo "[device] no ICT Face Model at $MIEN_ICT_PATH (copy ../shared/data/ict-facekit to .device/ict and carry .device)" >&2
   exit 2
 fi
 "$PY" -c "import torch, sys; print('[device] torch', torch.__version__, 'cuda', torch.cuda.is_available(), torch.cuda.get_device_name(0) if torch.cuda.is_available() else '', 'python', sys.version.split()[0])"
-"$PY" -m mien_training.corpus.build > /tmp/corpus.json
-echo "[device] corpus built in $(( $(date +%s) - t0 )) s: $("$PY" -c "import json,sys; d=json.load(open(sys.argv[1])); print(d.get('cache_path') or d.get('cache') or sorted(d)[:6])" /tmp/corpus.json)"
+corpus_json="$(mktemp)"
+"$PY" -m mien_training.corpus.build > "$corpus_json"
+echo "[device] corpus built in $(( $(date +%s) - t0 )) s: $("$PY" -c "import json,sys; d=json.load(open(sys.argv[1])); print(d.get('cache_path') or d.get('cache') or sorted(d)[:6])" "$corpus_json")"
 budget_args=()
 if [ "$BUDGET" != 0 ]; then
   left=$(( BUDGET - ($(date +%s) - t0) ))
