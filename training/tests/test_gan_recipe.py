@@ -100,10 +100,33 @@ def test_an_altered_or_incomplete_pack_is_refused_and_writes_nothing(tmp_path):
     with pytest.raises(PackError, match="missing"):
         unpack_average(pack_dir=tmp_path / "out", root=tmp_path / "here")
     assert not (tmp_path / "here").exists()
+    good = dict(info)
+    for bad, match in (({**good, "parts": [{"file": "../../pack.json", "sha256": "0"}]}, "not a file of the pack"),
+                       ({**good, "parts": [{"bytes": 1}]}, "lacks or mangles"),
+                       ({**good, "side_files": [{"file": "notes.txt", "sha256": "0"}]}, "does not know"),
+                       ([1, 2], "is not a")):
+        (tmp_path / "out" / "pack.json").write_text(json.dumps(bad))
+        with pytest.raises(PackError, match=match):
+            unpack_average(pack_dir=tmp_path / "out", root=tmp_path / "here")
+    assert not (tmp_path / "here").exists()
     (tmp_path / "out" / "pack.json").write_text(json.dumps({"format": "other"}))
     with pytest.raises(SystemExit) as e:
         main(["unpack", "--pack-dir", str(tmp_path / "out"), "--root", str(tmp_path / "here")])
     assert e.value.code == 2
+    # a complete pack is not unpacked over a training run: its history and metrics would be overwritten
+    info = pack_average(root=tmp_path / "dev", pack_dir=tmp_path / "out2")
+    history = history_path(tmp_path / "dev" / "fork").read_bytes()
+    with pytest.raises(PackError, match="holds a training run"):
+        unpack_average(pack_dir=tmp_path / "out2", root=tmp_path / "dev")
+    assert history_path(tmp_path / "dev" / "fork").read_bytes() == history
+    (tmp_path / "mine" / "fork").mkdir(parents=True)
+    history_path(tmp_path / "mine" / "fork").write_text("{}\n")
+    with pytest.raises(PackError, match="is not this pack's fork_history.jsonl"):
+        unpack_average(pack_dir=tmp_path / "out2", root=tmp_path / "mine")
+    assert history_path(tmp_path / "mine" / "fork").read_text() == "{}\n"
+    assert not (tmp_path / "mine" / "average.pt").exists()
+    unpack_average(pack_dir=tmp_path / "out2", root=tmp_path / "again")
+    assert unpack_average(pack_dir=tmp_path / "out2", root=tmp_path / "again").is_file()   # the same pack again
     with pytest.raises(PackError, match="cannot be read"):
         pack_average(root=tmp_path / "dev" / "fork", pack_dir=tmp_path / "x")
     shutil.copy(tmp_path / "dev" / "fork" / "checkpoint_step4.pt", tmp_path / "dev" / "fork" / "average.pt")

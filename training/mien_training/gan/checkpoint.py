@@ -25,8 +25,9 @@ import torch
 from .config import GanConfig, gan_config_from_dict, gan_config_to_dict
 from .generator import Generator
 
-__all__ = ["GanMeta", "CHECKPOINT_NAME", "generator_from_payload", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
-           "save_checkpoint", "load_checkpoint", "load_generator", "run_history"]
+__all__ = ["GanMeta", "CHECKPOINT_NAME", "CorpusMismatchError", "require_same_corpus", "checkpoint_path",
+           "save_checkpoint", "load_checkpoint", "checkpoint_meta", "load_generator", "generator_from_payload",
+           "run_history"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 FORMAT = "mien-gan-v1"

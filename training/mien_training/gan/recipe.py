@@ -46,7 +46,7 @@ from pathlib import Path
 
 import torch
 
-from .checkpoint import FORMAT, checkpoint_path, history_path
+from .checkpoint import CHECKPOINT_NAME, FORMAT, checkpoint_path
 from .config import GanConfig
 from .train import run as train_run
 from .train import training_device_arg
@@ -169,15 +169,15 @@ def pack_average(*, root: Path, pack_dir: Path, part_mib: float = 15.0, extra: d
         raise PackError(f"{root / 'average.pt'} cannot be read ({e})") from e
     if not isinstance(payload, dict) or payload.get("format") != FORMAT or AVERAGED_FROM not in payload:
         raise PackError(f"{root / 'average.pt'} is not a weight-averaged GAN checkpoint")
+    size = int(part_mib * 2 ** 20)
+    if size <= 0:
+        raise PackError("part_mib must be > 0")
     narrowed = [k for k, v in payload["generator"].items() if k not in _BUFFERS and v.dtype == torch.float32]
     payload["generator"] = {k: (v.half() if k in narrowed else v) for k, v in payload["generator"].items()}
     payload["packed_float16"] = narrowed
     buf = io.BytesIO()
     torch.save(payload, buf)
     blob = buf.getvalue()
-    size = int(part_mib * 2 ** 20)
-    if size <= 0:
-        raise PackError("part_mib must be > 0")
     pack_dir.mkdir(parents=True, exist_ok=True)
     parts = []
     for k, s in enumerate(range(0, len(blob), size)):
@@ -199,17 +199,57 @@ def pack_average(*, root: Path, pack_dir: Path, part_mib: float = 15.0, extra: d
 
 
 def unpack_average(*, pack_dir: Path, root: Path) -> Path:
-    """Reassemble a pack into ``<root>/average.pt`` (parameters float32 again) and the side files; a missing or
-    altered part is a :class:`PackError` and nothing is written."""
+    """Reassemble a pack into ``<root>/average.pt`` (parameters float32 again) and the side files. A missing,
+    altered or malformed pack is a :class:`PackError` and nothing is written; so is a ``root`` that holds a
+    training run (a ``checkpoint.pt`` in ``plain/`` or ``fork/``) or side files other than the pack's, which
+    the unpacking would overwrite (unpacking the same pack again is fine)."""
     try:
         info = json.loads((pack_dir / "pack.json").read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise PackError(f"{pack_dir}: no readable pack.json ({e})") from e
-    if info.get("format") != PACK_FORMAT:
-        raise PackError(f"{pack_dir}/pack.json is not a {PACK_FORMAT} (format={info.get('format')!r})")
+    if not isinstance(info, dict) or info.get("format") != PACK_FORMAT:
+        got = info.get("format") if isinstance(info, dict) else type(info).__name__
+        raise PackError(f"{pack_dir}/pack.json is not a {PACK_FORMAT} (format={got!r})")
+    try:
+        blob, side = _read_pack(pack_dir, info)
+    except (KeyError, TypeError, AttributeError) as e:
+        raise PackError(f"{pack_dir}/pack.json lacks or mangles an entry ({e!r})") from e
+    for run in ("plain", "fork"):
+        if checkpoint_path(root / run).exists():
+            raise PackError(f"{root / run} holds a training run ({CHECKPOINT_NAME}): unpack into another --root, "
+                            "its history and metrics would be overwritten")
+    for name, data in side.items():
+        dst = root.joinpath(*_SIDE_FILES[name])
+        if dst.exists() and dst.read_bytes() != data:
+            raise PackError(f"{dst} exists and is not this pack's {name}: unpack into another --root")
+    try:
+        payload = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+        widened = set(payload.pop("packed_float16", []))
+        payload["generator"] = {k: (v.float() if k in widened else v) for k, v in payload["generator"].items()}
+        fork_dir = root / "fork"
+        payload[AVERAGED_FROM] = [dict(a, path=str(fork_dir / Path(str(a["path"])).name))
+                                  for a in payload[AVERAGED_FROM]]
+    except (RuntimeError, pickle.UnpicklingError, KeyError, TypeError, AttributeError) as e:
+        raise PackError(f"{pack_dir}: the joined parts are not a weight-averaged GAN checkpoint ({e!r})") from e
+    fork_dir.mkdir(parents=True, exist_ok=True)
+    (root / "plain").mkdir(parents=True, exist_ok=True)
+    for name, data in side.items():
+        root.joinpath(*_SIDE_FILES[name]).write_bytes(data)
+    out = root / "average.pt"
+    tmp = out.with_name(out.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(out)
+    return out
+
+
+def _read_pack(pack_dir: Path, info: dict) -> tuple[bytes, dict[str, bytes]]:
+    """(joined checkpoint bytes, side file name -> bytes) of a pack, each file checked against ``pack.json``."""
 
     def read_checked(entry: dict) -> bytes:
-        f = pack_dir / str(entry["file"])
+        name = str(entry["file"])
+        if Path(name).name != name or name in ("", ".", ".."):
+            raise PackError(f"{pack_dir}/pack.json names {name!r}: not a file of the pack folder")
+        f = pack_dir / name
         if not f.is_file():
             raise PackError(f"{f} is missing")
         data = f.read_bytes()
@@ -217,25 +257,14 @@ def unpack_average(*, pack_dir: Path, root: Path) -> Path:
             raise PackError(f"{f} does not match pack.json (sha256)")
         return data
 
+    side_entries = list(info.get("side_files", []))
+    for e in side_entries:
+        if str(e["file"]) not in _SIDE_FILES:
+            raise PackError(f"{pack_dir}/pack.json lists a side file {e['file']!r} this version does not know")
     blob = b"".join(read_checked(p) for p in info["parts"])
     if _sha256(blob) != info["sha256"]:
         raise PackError(f"{pack_dir}: the joined parts do not match pack.json")
-    side = {e["file"]: read_checked(e) for e in info.get("side_files", [])}
-    payload = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
-    widened = set(payload.pop("packed_float16", []))
-    payload["generator"] = {k: (v.float() if k in widened else v) for k, v in payload["generator"].items()}
-    fork_dir = root / "fork"
-    payload[AVERAGED_FROM] = [dict(a, path=str(fork_dir / Path(str(a["path"])).name)) for a in payload[AVERAGED_FROM]]
-    fork_dir.mkdir(parents=True, exist_ok=True)
-    (root / "plain").mkdir(parents=True, exist_ok=True)
-    for name, data in side.items():
-        run, fname = _SIDE_FILES[name]
-        (root / run / fname).write_bytes(data)
-    out = root / "average.pt"
-    tmp = out.with_name(out.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(out)
-    return out
+    return blob, {str(e["file"]): read_checked(e) for e in side_entries}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
