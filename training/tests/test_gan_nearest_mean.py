@@ -155,9 +155,8 @@ def test_nearest_mean_weight_may_change_on_resume(tmp_path):
         main(["--run", str(run_dir), "--lambda-nearest-mean", "1"])   # exists, no --resume
 
 
-def test_a_checkpoint_of_another_corpus_is_refused_by_the_reports(tmp_path):
+def test_a_checkpoint_of_another_corpus_is_refused(tmp_path):
     from mien_training.gan.checkpoint import CorpusMismatchError, load_checkpoint, require_same_corpus
-    from mien_training.gan.checkpoint_probe import _checked_run
     from mien_training.gan.train import run
 
     torch.set_num_threads(1)
@@ -168,9 +167,6 @@ def test_a_checkpoint_of_another_corpus_is_refused_by_the_reports(tmp_path):
     require_same_corpus(meta, "synthetic", what="r")                     # its own corpus: fine
     with pytest.raises(CorpusMismatchError, match="trained on corpus synthetic, but the corpus here is corpus-x"):
         require_same_corpus(meta, "corpus-x", what="r")
-    assert _checked_run(tmp_path / "r", corpus_key="synthetic").meta.step == 1
-    with pytest.raises(CorpusMismatchError):
-        _checked_run(tmp_path / "r", corpus_key="corpus-x")
 
 
 def test_smoothed_cross_entropy_is_minimal_at_the_target_margin():

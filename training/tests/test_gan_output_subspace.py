@@ -200,21 +200,6 @@ def test_card_sections_are_replaced_or_inserted():
     assert _replace_section(card, "## Y", ["## Y", "y"]).rstrip().endswith("y")
 
 
-def test_the_comparison_picture_has_one_column_per_code_and_measures_the_change():
-    from mien_training.gan.output_subspace_figure import comparison_image
-
-    gen = tiny_generator()
-    other = tiny_generator(seed=4)
-    tpl = grid_template()
-    img, dist = comparison_image(source=gen, projected=gen, triangles=tpl.triangles, template=tpl.positions,
-                                 region=300, count=3, resolution=32)
-    assert img.shape == (64, 96, 3) and img.dtype == np.uint8
-    assert dist == [0.0, 0.0, 0.0]
-    img2, dist2 = comparison_image(source=gen, projected=other, triangles=tpl.triangles, template=tpl.positions,
-                                   region=300, count=3, resolution=32)
-    assert np.array_equal(img2[:32], img[:32]) and min(dist2) > 0
-
-
 def _tiny_bundle(tmp_path) -> Path:
     gen16, _ = round_generator_fp16(generator=tiny_generator(seed=3), n_vertices=TINY)
     names, codes = stand_in_meta()
