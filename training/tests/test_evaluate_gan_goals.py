@@ -2,7 +2,7 @@
 
 import pytest
 
-from mien_training.evaluate_gan import AREA, LONGER, goal_lines
+from mien_training.gan.evaluate import AREA, LONGER, goal_lines
 
 
 def _row(*, dec_id: float, dec_exp: float, spec: float) -> dict:
@@ -40,11 +40,12 @@ def test_goals_fall_back_to_the_full_run():
 
 
 def test_report_names_its_own_json(tmp_path):
-    from mien_training.evaluate_gan import REPORT, _shown_path
-    assert _shown_path(REPORT.with_suffix(".json")) == "training/reports/gan.json"
-    assert _shown_path(REPORT.with_name("gan_long.json")) == "training/reports/gan_long.json"
+    from mien_training.gan.evaluate import REPORT
+    from mien_training.report_files import shown_path
+    assert shown_path(REPORT.with_suffix(".json")) == "training/reports/gan.json"
+    assert shown_path(REPORT.with_name("gan_long.json")) == "training/reports/gan_long.json"
     outside = tmp_path / "x.json"
-    assert _shown_path(outside) == str(outside)
+    assert shown_path(outside) == str(outside)
 
 
 def test_goals_prefer_the_area_weighted_run_and_summarise_both_others():
@@ -64,7 +65,7 @@ def test_goals_prefer_the_area_weighted_run_and_summarise_both_others():
                                              ("pair_id_exp", "area_lap")])
 def test_goals_prefer_the_shipped_pair_critic_run_when_present(preferred, other):
     """GOAL_ORDER: the shipped identity pair critic run first, then the two-critic experiment, then area_lap."""
-    from mien_training.evaluate_gan import GAN_RUNS
+    from mien_training.gan.evaluate import GAN_RUNS
     name = dict(GAN_RUNS)
     res = {name[other]: _row(dec_id=45.0, dec_exp=31.0, spec=5.2), name[preferred]: _row(dec_id=80.0, dec_exp=50.0, spec=5.0),
            "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
@@ -78,28 +79,26 @@ def test_goals_prefer_the_shipped_pair_critic_run_when_present(preferred, other)
 def test_goals_name_a_linked_checkpoint_and_its_settings():
     import dataclasses
 
-    from mien_training.evaluate_gan import PAIR
+    from mien_training.gan.evaluate import PAIR
     from mien_training.gan.config import GanConfig, settings_beyond_defaults
 
     assert settings_beyond_defaults(GanConfig()) == {}
     cfg = GanConfig()
-    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=1.0, lambda_nearest_mean=1.0,
-                                                            nearest_mean_factors=("expression", "viseme")),
+    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=1.0, lambda_3=2.0),
+                              labels=dataclasses.replace(cfg.labels, seed=7),
                               optim=dataclasses.replace(cfg.optim, steps=123, threads=1))   # optimiser: left out
     settings = settings_beyond_defaults(cfg)
-    assert settings == {"loss.lambda_pair": 1.0, "loss.lambda_nearest_mean": 1.0,
-                        "loss.nearest_mean_factors": ["expression", "viseme"]}
+    assert settings == {"loss.lambda_3": 2.0, "loss.lambda_pair": 1.0, "labels.seed": 7}
     res = {PAIR: _row(dec_id=90.0, dec_exp=50.0, spec=4.5), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.0)}
     runs = {PAIR: {"run": "training/runs/gan_x/pair_id", "step": 5000, "settings": settings,
                    "checkpoint": "training/runs/gan/ft/checkpoint_step5000.pt"}}
     text = "\n".join(goal_lines(_report(res, runs)))
     assert (f"Checked on **{PAIR}** (`training/runs/gan_x/pair_id`, step 5000, checkpoint "
-            "`training/runs/gan/ft/checkpoint_step5000.pt`; lambda_pair = 1.0, lambda_nearest_mean = 1.0, "
-            "nearest_mean_factors = ['expression', 'viseme'])") in text
+            "`training/runs/gan/ft/checkpoint_step5000.pt`; lambda_3 = 2.0, lambda_pair = 1.0, seed = 7)") in text
 
 
 def test_goals_are_checked_on_a_bundle_row_first_and_name_its_decoder(tmp_path):
-    from mien_training.evaluate_gan import PAIR, parse_bundle_row
+    from mien_training.gan.evaluate import PAIR, parse_bundle_row
 
     res = {"GAN (projected bundle)": _row(dec_id=95.0, dec_exp=44.0, spec=4.0),
            PAIR: _row(dec_id=90.0, dec_exp=46.0, spec=4.5), "MAE": _row(dec_id=60.0, dec_exp=40.0, spec=4.2)}

@@ -12,7 +12,7 @@ import torch
 
 from mien_training.gan.checkpoint import load_checkpoint
 from mien_training.gan.random_draws import rand_on, randn_on
-from mien_training.gan.train import Trainer, run
+from mien_training.gan.train import run
 from test_gan_model import _tiny_config, _tiny_data
 
 needs_cuda = pytest.mark.skipif(not torch.cuda.is_available(),
@@ -27,14 +27,6 @@ def test_draws_come_from_the_generator_in_the_same_order_as_plain_torch_calls():
     assert torch.equal(x, torch.randn(3, 4, generator=b)) and x.device.type == "cpu"
     assert torch.equal(u, torch.rand(2, 1, 1, 1, generator=b, dtype=torch.bfloat16)) and u.dtype == torch.bfloat16
     assert torch.equal(a.get_state(), b.get_state())
-
-
-def test_the_judge_term_is_refused_off_the_cpu_before_anything_is_built():
-    cfg = _tiny_config()
-    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_nearest_mean=1.0,
-                                                            nearest_mean_factors=("identity",)))
-    with pytest.raises(ValueError, match="CPU only"):
-        Trainer(config=cfg, data=_tiny_data(), device="cuda")
 
 
 def test_the_cli_refuses_a_cuda_device_that_torch_cannot_see(tmp_path, monkeypatch):

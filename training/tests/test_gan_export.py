@@ -17,12 +17,14 @@ from torch import nn
 TRAINING = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(TRAINING))
 
-from mien_training.export.gan_bundle import (FACTORS, GanTemplate, compare_outputs, export_run,  # noqa: E402
-                                             factor_priors, label_presets, ort_cast_folding, ort_session,
-                                             parity_cases, round_generator_fp16, write_gan_bundle,
-                                             write_parity_fixture)
+from mien_training.bundles.gan import FACTORS, GanTemplate  # noqa: E402
+from mien_training.bundles.ort import ort_session  # noqa: E402
+from mien_training.export.gan_bundle import (export_run, factor_priors, label_presets,  # noqa: E402
+                                             round_generator_fp16, write_gan_bundle)
+from mien_training.export.gan_checks import compare_outputs, ort_cast_folding  # noqa: E402
+from mien_training.export.gan_parity import parity_cases, write_parity_fixture  # noqa: E402
 from mien_training.gan.checkpoint import GanMeta, save_checkpoint  # noqa: E402
-from mien_training.gan.config import GanConfig, GeneratorConfig, LabelConfig, LossConfig  # noqa: E402
+from mien_training.gan.config import GanConfig, GeneratorConfig, LossConfig  # noqa: E402
 from mien_training.gan.generator import Generator  # noqa: E402
 
 torch.set_num_threads(1)
@@ -197,11 +199,8 @@ def test_export_run_from_a_checkpoint(tmp_path):
     card ("not yet evaluated" without gan.json, the metrics once it exists), fixture, report."""
     names, codes = stand_in_meta()
     gen = tiny_generator(seed=3)
-    # a run that used both pair critics (gan/pair_critic.py) and the neutral critic: the card must say so
-    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32),
-                                    loss=LossConfig(lambda_pair=1.0, lambda_pair_expression=0.5, lambda_neutral=2.0,
-                                                    neutral_count=8, lambda_2_identity=0.25),
-                                    labels=LabelConfig(expression_other_kinds=("arkit", "mixture"))), step=12,
+    # a run that used the same-identity pair critic (gan/pair_critic.py): the card must say so
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32), loss=LossConfig(lambda_pair=1.0)), step=12,
                    label_names={k: tuple(v) for k, v in names.items()},
                    fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
                    corpus_cache_key="corpus-test")
@@ -235,10 +234,6 @@ def test_export_run_from_a_checkpoint(tmp_path):
            " step: loss.lambda_pair: 0 -> 1." in card
     assert "- from step 9 (resumed, t2, 2 thread(s)): no output subspace." in card and "(resumed, t3" not in card
     assert "same-identity pair critic" in card and "weight lambda_pair 1.0 in the generator loss" in card
-    assert "same-expression pair critic" in card and "weight 0.5 in the generator loss" in card
-    assert "neutral anchor critic" in card and "8 faces per step, weight lambda_neutral 2.0" in card
-    assert "identity-phase classification weight (ours, not in the thesis): 0.25" in card
-    assert "critic-only expression class `other`" in card and "corpus kinds arkit, mixture (0.04 of" in card
     c = r["checks"]
     assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
     assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0
@@ -308,7 +303,7 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
 def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):
     """A kept checkpoint (``checkpoint_step<N>.pt``) exported while the run went on: the eval record of
     step N (not the run's last one) and that checkpoint's sanity file (``sanity_checkpoint_step<N>.json``)."""
-    from mien_training.export.gan_bundle import run_checks
+    from mien_training.export.model_card import run_checks
 
     run = tmp_path / "run"
     run.mkdir()

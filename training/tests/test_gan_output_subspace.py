@@ -16,11 +16,13 @@ TRAINING = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(TRAINING))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from mien_training.export.gan_bundle import (factor_priors, label_presets, load_bundle_generator,  # noqa: E402
-                                             ort_session, round_generator_fp16, write_gan_bundle)
-from mien_training.gan.output_subspace import (OutputSubspaceConfig, _replace_section,  # noqa: E402
-                                               fit_output_subspace, project_faces, project_generator,
-                                               subspace_residual_rms)
+from mien_training.bundles.gan import load_bundle_generator  # noqa: E402
+from mien_training.bundles.ort import ort_session  # noqa: E402
+from mien_training.export.gan_bundle import (factor_priors, label_presets, round_generator_fp16,  # noqa: E402
+                                             write_gan_bundle)
+from mien_training.export.output_subspace_bundle import _replace_section  # noqa: E402
+from mien_training.gan.output_subspace import (OutputSubspaceConfig, fit_output_subspace,  # noqa: E402
+                                               project_faces, project_generator, subspace_residual_rms)
 from test_gan_export import DIMS, TINY, grid_template, stand_in_meta, tiny_generator  # noqa: E402
 
 torch.set_num_threads(1)
@@ -212,7 +214,7 @@ def _tiny_bundle(tmp_path) -> Path:
 
 
 def test_a_damaged_bundle_is_a_clear_error(tmp_path):
-    from mien_training.evaluate_gan import BundleRowError, load_bundle_rows
+    from mien_training.gan.evaluate import BundleRowError, load_bundle_rows
 
     out = _tiny_bundle(tmp_path)
     (out / "decoder.onnx").write_bytes(b"\x08\x07not a protobuf" * 10)
@@ -231,7 +233,7 @@ def test_a_damaged_bundle_is_a_clear_error(tmp_path):
 def test_a_bad_metrics_row_stops_the_projection_before_anything_is_written(tmp_path):
     import json
 
-    from mien_training.gan.output_subspace import project_bundle
+    from mien_training.export.output_subspace_bundle import project_bundle
 
     out = _tiny_bundle(tmp_path)
     before = {f.name: f.read_bytes() for f in out.iterdir()}

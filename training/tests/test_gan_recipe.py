@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from mien_training.export.gan_bundle import _flatten, _fmt
+from mien_training.export.model_card import flatten, fmt_value
 from mien_training.gan.checkpoint import checkpoint_meta, checkpoint_path, history_path, load_generator, run_history
-from mien_training.gan.config import gan_config_to_dict
+from mien_training.gan.config import ANY_VALUE, REMOVED_SETTINGS, gan_config_to_dict
 from mien_training.gan.recipe import (PackError, RecipeConfig, main, pack_average, recipe_configs, train_recipe,
                                       unpack_average)
 from mien_training.gan.train import run as train_run
@@ -36,10 +36,15 @@ def test_the_recipe_defaults_are_the_shipped_bundles_settings():
         key, value = [c.strip() for c in line.strip("|").split("|")]
         rows[key] = value
     plain, fork = recipe_configs(RecipeConfig())
-    mine = {k: _fmt(v) for k, v in _flatten(gan_config_to_dict(fork))}
+    mine = {k: fmt_value(v) for k, v in flatten(gan_config_to_dict(fork))}
     rows.pop("optim.threads"), mine.pop("optim.threads")
+    # the card was written before the measured-worse experiments were removed: it lists them, each off
+    for sec, removed in REMOVED_SETTINGS.items():
+        for key, off in removed.items():
+            shown = rows.pop(f"{sec}.{key}")
+            assert off is ANY_VALUE or shown == fmt_value(list(off) if isinstance(off, tuple) else off), (key, shown)
     assert mine == rows
-    p = {k: _fmt(v) for k, v in _flatten(gan_config_to_dict(plain))}
+    p = {k: fmt_value(v) for k, v in flatten(gan_config_to_dict(plain))}
     assert {k for k in p if p[k] != mine.get(k)} == {"generator.output_subspace_tolerance_mm", "optim.steps",
                                                      "optim.keep_steps", "optim.threads"}
     assert p["optim.steps"] == "2400" and p["generator.output_subspace_tolerance_mm"] == "None"

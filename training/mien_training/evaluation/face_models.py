@@ -254,7 +254,8 @@ class OnnxGanFaceModel(PriorFaceModel):
 def load_gan_bundle(bundle: Path = REPO_ROOT / "assets" / "models" / "ict-gan", *, name: str = "GAN (bundle)",
                     threads: int = 1) -> OnnxGanFaceModel:
     """The GAN of a mien bundle (``kind: gan``): its decoder graph through ONNX Runtime."""
-    from ..export.gan_bundle import ort_session, read_gan_manifest
+    from ..bundles.gan import read_gan_manifest
+    from ..bundles.ort import ort_session
 
     man, decoder = read_gan_manifest(bundle)
     session = ort_session(decoder, threads=threads)

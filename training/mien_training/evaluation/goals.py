@@ -1,4 +1,4 @@
-"""The goals of the chapter-5 GAN evaluation (issue 4), in one place: ``evaluate_gan``'s "Against the goals"
+"""The goals of the chapter-5 GAN evaluation (issue 4), in one place: ``gan.evaluate``'s "Against the goals"
 and ``gan.seed_spread_report`` check the same thresholds.
 
 Units: decoupling in percent of pairs judged the same, specificity in mm, diversity as a ratio to the

@@ -3,9 +3,11 @@
 Modules (one algorithm per file): ``uv_parameterization`` (harmonic UV map of the template),
 ``geometry_mapping`` (vertices -> geometry image, eq. 5.5), ``generator`` / ``discriminator``
 (Appendix A.1), ``labels`` (which samples carry which label), ``losses`` (WGAN-GP, weighted
-classification, feature loss, Laplacian regulariser), ``checkpoint`` and ``train`` (CLI); side
-critics and judges of our own, off by default: ``pair_critic``, ``neutral_critic``,
-``nearest_mean_judge`` (fixed nearest-class-mean judge of the label-code faces).
+classification, feature loss, Laplacian regulariser), ``checkpoint`` and ``train`` (CLI); ours:
+``pair_critic`` (same-identity pair critic), ``output_subspace`` (faces kept in the training faces'
+principal subspace), ``fork``, ``weight_average``, ``recipe`` (the shipped ict-gan's training in one
+program), ``sanity``; the reports that write sections of the shipped card: ``code_leakage_report``,
+``label_code_report``, ``seed_spread_report``.
 Public API used by evaluation / ONNX export: ``Generator`` and ``checkpoint.load_generator``.
 """
 

@@ -80,7 +80,7 @@ def neutral_label_codes(model) -> tuple[np.ndarray, np.ndarray, str] | None:
     presets = {p["name"]: np.asarray(p["code"], np.float32) for p in getattr(model, "presets", [])}
     if "neutral" in presets and "viseme_sil" in presets:
         return presets["neutral"], presets["viseme_sil"], "presets neutral + viseme_sil"
-    from .neutral_critic import NEUTRAL_CODES
+    from .labels import NEUTRAL_CODES
 
     meta = getattr(model, "meta", None)
     try:

@@ -32,6 +32,7 @@ __all__ = [
     "gan_config_to_dict",
     "gan_config_from_dict",
     "parse_factor_dims",
+    "REMOVED_SETTINGS",
 ]
 
 #: latent factors, in the order in which their codes are concatenated into ``z``
@@ -102,30 +103,6 @@ def parse_factor_dims(text: str) -> tuple[tuple[str, int], ...]:
     return tuple(out)
 
 
-def parse_labelled_factors(text: str) -> tuple[str, ...]:
-    """``"expression,viseme"`` -> ``LossConfig.nearest_mean_factors``: names of ``LABELLED_FACTORS``, each
-    at most once, kept in ``LABELLED_FACTORS`` order (the empty string: every class head). Whether each is a
-    class head of the run (an ablation removes the expression head) is the trainer's check."""
-    names = [t.strip() for t in text.split(",") if t.strip()]
-    bad = [n for n in names if n not in LABELLED_FACTORS]
-    if bad:
-        raise ValueError(f"unknown factor(s) {', '.join(bad)}: expected some of {', '.join(LABELLED_FACTORS)}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"factor named twice in {text!r}")
-    return tuple(f for f in LABELLED_FACTORS if f in names)
-
-
-def parse_open_unit_interval(text: str) -> float:
-    """A float strictly between 0 and 1 (``LossConfig.nearest_mean_margin_quantile``)."""
-    try:
-        q = float(text)
-    except ValueError:
-        raise ValueError(f"{text!r} is not a number") from None
-    if not 0.0 < q < 1.0:
-        raise ValueError(f"{q} is not strictly between 0 and 1")
-    return q
-
-
 @dataclass(frozen=True, kw_only=True)
 class DiscriminatorConfig:
     """Geometry mapping + DC-GAN-like conv net (thesis Appendix A.1 (b)).
@@ -144,30 +121,10 @@ class DiscriminatorConfig:
     # measured on the 2-core CPU (critic trunk + 1 branch, batch 64, fwd+bwd): 77 ms NCHW fp32, 91 ms
     # channels_last, 86 ms bf16 autocast (no bf16 matrix units): both off
     channels_last: bool = False
-    # ours (not in the thesis): side in pixels of one random square of each *real* image that is set to
-    # 0 (= the reference face) before the class heads see it in the critic's classification loss, so
-    # that the identity / expression branches cannot rest on a few local cues the generator can
-    # satisfy while changing the rest (reports/gan_critic.md); 0 = off, as in the thesis
-    class_cutout_px: int = 0
-    # ours: conv blocks of each pair critic (``gan/pair_critic.py``), used when
-    # ``LossConfig.lambda_pair`` / ``lambda_pair_expression`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
+    # ours: conv blocks of the same-identity pair critic (``gan/pair_critic.py``), used when
+    # ``LossConfig.lambda_pair`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
     # the branch size of Appendix A.1)
     pair_channels: tuple[int, ...] = (32, 64, 128, 128)
-    # ours (not in the thesis, whose class heads learn real faces only, eq. 5.6): class heads with one
-    # more output, "generated", that the critic learns on its fakes (weight lambda_c, unweighted), so
-    # that the generator's cross entropy toward class c (eq. 5.9) also counts "looks generated" against
-    # it and a label code must make a face the head takes for a *real* face of class c (the K+1-class
-    # discriminator of semi-supervised GANs, Salimans et al. 2016, "Improved techniques for training
-    # GANs"). Motivation (reports/gan_label_codes.md): with the real-only head, the control's
-    # identity head calls 24.9% of G(T^id[c], prior codes) identity c at step 5000 while the ground
-    # truth (nearest train identity by the ICT read-out) says 1.7% (chance 0.5%): the head is fooled
-    # by faces 9.0 mm from identity c. Measured (reports/gan_generated_class.md, _probe.md; pair_id_fp32's
-    # settings, 1200 steps): on the identity head the identity code's share of the expression part is
-    # 68.5 / 87.3 / 98.0 / 97.7% at 450 / 600 / 900 / 1200 (control 76.8 / 89.1 / 89.4 / 94.2) and Dec-Id
-    # at 1200 is 73.4 (control 83.9); on every head 59.0 / 70.9 / 93.4 / 97.0%, Dec-Id 81.5, Dec-Exp 35.2
-    # (chance 30.6) vs 35.4 (32.8); the critic then calls ~all fakes "generated" (acc_fake 0.0-0.07):
-    # worse at 1200, not used. () = off, as in the thesis
-    generated_class_heads: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -177,13 +134,6 @@ class LossConfig:
     lambda_c: float = 0.1     # thesis §5.4.1, eq. 5.6 (D classification)
     lambda_1: float = 1.0     # thesis §5.4.1, eq. 5.8 (G adversarial)
     lambda_2: float = 1.0     # thesis §5.4.1, eq. 5.8 (G classification)
-    # ours (None = lambda_2, as the thesis): the G classification weight in the identity phases only. The
-    # generator's 200-class identity cross entropy stays near 30 (acc 0.01-0.02) over steps 600-900 while
-    # the expression one is 0.6-0.8 (runs pair_id_fp32 / pair_id_neutral), so it is the largest term of
-    # the identity phases' G loss. Measured at 0.1 (reports/gan_identity_cls_weight.md): it delays the
-    # identity code's take-over of the expression part (step 450: 67.9% vs 76.8%) but does not prevent it
-    # (step 900: 90.9% vs 89.3%; expression code 11.8% vs 9.6%)
-    lambda_2_identity: float | None = None
     lambda_3: float = 0.5     # thesis §5.4.1, eq. 5.8 (G feature loss)
     lambda_4: float = 100.0   # thesis §5.4.1, eq. 5.8 (Laplacian regulariser)
     gp_weight: float = 10.0   # Gulrajani et al. 2017 default (the thesis uses WGAN-GP, weight not stated)
@@ -207,45 +157,6 @@ class LossConfig:
     # adversarial term in the generator loss (``gan/pair_critic.py``), and pairs per batch
     lambda_pair: float = 0.0
     pair_count: int = 16
-    # ours (0 = off): weight of the same-expression pair critic (real: two identities with one corpus
-    # expression label; generated: shared expression + viseme codes), ``pair_count`` pairs per batch.
-    # Measured worse at 1 (reports/gan_expression_pair.md, fp32 from scratch against pair_id_fp32): the
-    # identity code's share of the expression part is 99.6 / 96.5 / 97.3 / 96.6% at steps 450 / 600 / 900 /
-    # 1200 (control 76.8 / 89.1 / 89.4 / 94.2%), the expression code's 4.1-4.8% (control 18.0-5.6%)
-    lambda_pair_expression: float = 0.0
-    # ours (0 = off): weight of the neutral anchor critic (``gan/neutral_critic.py``; real: the labelled
-    # neutral train faces, generated: the neutral + silence label codes on prior identity / noise codes),
-    # ``neutral_count`` faces of each per critic step
-    lambda_neutral: float = 0.0
-    neutral_count: int = 16
-    # ours (0 = off, as the thesis): weight of the nearest-class-mean judge's cross entropy on the
-    # label-code faces (``gan/nearest_mean_judge.py``), added to the critic-head one (lambda_2, eq. 5.9),
-    # and its temperature tau in mm² per vertex (1: real labelled train faces score CE 0.071 / 0.049 / 0.40 on
-    # identity / expression / viseme, logged by gan.train at set-up). Measured as a fine-tune of pair_id_fp32 from step 7000 to 8000
-    # (reports/gan_nearest_mean_ft*.md, _ls_ft, _neu_ft, _neu_ft8000.md; weight 1, margin quantile 0.5,
-    # neutraliser): the label codes make their class far more often by ground truth (expression 66.5% vs
-    # 38.6%, identity 13.2% vs 1.9%), Dec-Id 96.3 vs 90.2, Div-Id 2.90 mm (data 2.84), landmark RMSE 4.62 vs
-    # 4.79 mm; but Dec-Exp over chance falls (43.6 - 31.2 vs 46.2 - 19.6), specificity 5.57 vs 4.51 mm, the
-    # identity code's share of the expression part 66.8% vs 58.9%, the neutral face's expression part 4.27
-    # vs 3.41 mm: mixed, not shipped. At weight 0.3 (500 steps, reports/gan_nearest_mean_neu03_ft*.md) expression
-    # GT 66.7% and Dec-Id 93.6, but specificity 5.06 mm and landmark RMSE 5.15 mm. One factor at a time (500 steps,
-    # --nearest-mean-factors): identity only costs the specificity (5.30 mm, reports/gan_nearest_mean_id_ft7500.md);
-    # expression + viseme only, neutraliser: Dec-Exp 52.6 at chance 25.9, specificity 4.72 mm, expression label
-    # codes GT 65.5% (reports/gan_nearest_mean_exp_ft7500.md), the most promising variant; run for 1322 steps from
-    # the control's 2400 (reports/gan_nearest_mean_exp2k*.md) it costs specificity too (5.10 mm at 3722; control
-    # 4.66 at 5000) with expression label codes GT 57.0% (control 36.6% at 3722). From scratch with plain CE (reports/gan_nearest_mean*.md, 1200 steps)
-    # it stopped the identity code's take-over of the expression part (70.8% vs 94.2%) but made caricatures
-    # (Dec-Exp 73.3 at chance 73.8)
-    lambda_nearest_mean: float = 0.0
-    nearest_mean_temperature_mm2: float = 1.0
-    # ours: None = plain cross entropy (it rewards caricatures, see gan/nearest_mean_judge.py); q in (0, 1) =
-    # label smoothing whose optimum is the q-quantile margin of the real labelled train faces
-    nearest_mean_margin_quantile: float | None = None
-    # ours: what the expression / viseme judges classify: "neutral_code" = G(z) − G(z with the neutral label
-    # code), "neutralizer" = E(G(z)) of gan/linear_neutralizer.py (anchors the neutral class at no expression)
-    nearest_mean_expression_from: str = "neutral_code"
-    # ours: the factors whose label codes the judge classifies (() = every class head)
-    nearest_mean_factors: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -256,19 +167,6 @@ class LabelConfig:
     expression_label_fraction: float = 0.08    # fraction of train samples with an expression label (thesis: 7%)
     viseme_label_fraction: float | None = None  # None: every viseme sample (+ sil on neutral) is labelled
     seed: int = 5
-    # ours (() = off, as the thesis): corpus kinds (of 'arkit', 'mixture', ...) whose faces form one more
-    # expression class, ``other``, that only the critic's expression head learns (no label code T^exp,
-    # never a generator target). The thesis' head sees the seven emotions only; on our corpus it called
-    # 92% of held-out single ARKit units and 71% of mixtures neutral (run pair_id_fp32 step 900,
-    # reports/gan_expression_head.md), so the generator was not held to a neutral face at T^exp[neutral].
-    # Measured worse (reports/gan_expression_other.md, _mix.md; 900 steps against pair_id_fp32): the head
-    # then calls most true neutral faces `other` (73% at step 900 with arkit + mixture) and the identity
-    # code's share of the expression part grows (94.1% arkit + mixture, 94.9% with lambda_3 100, 96.3%
-    # mixture only, vs 89.4%); off by default
-    expression_other_kinds: tuple[str, ...] = ()
-    # fraction of all train samples labelled ``other`` (drawn at random from those kinds; every
-    # held-out sample of those kinds is labelled)
-    expression_other_fraction: float = 0.04
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -333,23 +231,49 @@ def _legacy_loss(loss: dict) -> dict:
     return loss
 
 
+#: a removed setting that did nothing while its experiment was off: any saved value reads
+ANY_VALUE = object()
+#: settings of experiments that were measured worse, off by default and removed (git keeps their code and the
+#: reports/ that measured them), by config section: field -> its "off" value. The same-expression pair critic,
+#: neutral anchor critic, nearest-class-mean judge (+ linear neutraliser), critic-only expression class
+#: ``other``, generated-class heads, identity-phase classification weight and class-head cutout.
+REMOVED_SETTINGS: dict[str, dict[str, object]] = {
+    "discriminator": {"class_cutout_px": 0, "generated_class_heads": ()},
+    "loss": {"lambda_2_identity": None, "lambda_pair_expression": 0.0, "lambda_neutral": 0.0,
+             "neutral_count": ANY_VALUE, "lambda_nearest_mean": 0.0, "nearest_mean_temperature_mm2": ANY_VALUE,
+             "nearest_mean_margin_quantile": ANY_VALUE, "nearest_mean_expression_from": ANY_VALUE,
+             "nearest_mean_factors": ANY_VALUE},
+    "labels": {"expression_other_kinds": (), "expression_other_fraction": ANY_VALUE},
+}
+
+
+def _without_removed(section: str, d: dict) -> dict:
+    """``d`` (a saved config section) without the removed settings of ``REMOVED_SETTINGS``; a ``ValueError``
+    when one holds other than its off value (the run used an experiment this code no longer has)."""
+    removed = REMOVED_SETTINGS.get(section, {})
+    on = [f"{section}.{k} = {d[k]!r} (off: {off!r})" for k, off in removed.items()
+          if k in d and off is not ANY_VALUE and _tuplify(d[k]) != off]
+    if on:
+        raise ValueError(f"the config turns on removed experiments: {'; '.join(on)}; read or train it with the "
+                         "code of a commit before they were removed (git history)")
+    return {k: v for k, v in d.items() if k not in removed}
+
+
 def gan_config_from_dict(data: dict) -> GanConfig:
-    """Inverse of :func:`gan_config_to_dict` (unknown keys are rejected). A loss section saved
-    before the area-weighted Laplacian existed reads as what those runs used ("vertex", 20 mm)."""
-    def build(cls, d):
-        kw = {}
-        for f in dataclasses.fields(cls):
-            if f.name not in d:
-                continue
-            v = d[f.name]
-            kw[f.name] = _tuplify(v)
-        return cls(**kw)
+    """Inverse of :func:`gan_config_to_dict`. Keys of no field are ignored; a setting of ``REMOVED_SETTINGS`` is
+    dropped when it holds its off value and refused (``ValueError``) otherwise. A loss section saved before the
+    area-weighted Laplacian existed reads as what those runs used ("vertex", 20 mm)."""
+    def build(cls, section):
+        d = _without_removed(section, data.get(section, {}))
+        if section == "loss":
+            d = _legacy_loss(d)
+        return cls(**{f.name: _tuplify(d[f.name]) for f in dataclasses.fields(cls) if f.name in d})
 
     return GanConfig(
-        generator=build(GeneratorConfig, data.get("generator", {})),
-        discriminator=build(DiscriminatorConfig, data.get("discriminator", {})),
-        loss=build(LossConfig, _legacy_loss(data.get("loss", {}))),
-        labels=build(LabelConfig, data.get("labels", {})),
-        optim=build(OptimConfig, data.get("optim", {})),
+        generator=build(GeneratorConfig, "generator"),
+        discriminator=build(DiscriminatorConfig, "discriminator"),
+        loss=build(LossConfig, "loss"),
+        labels=build(LabelConfig, "labels"),
+        optim=build(OptimConfig, "optim"),
         ablation=data.get("ablation", "none"),
     )

@@ -24,24 +24,7 @@ from .config import DiscriminatorConfig
 from .geometry_mapping import GeometryMapping
 from .random_draws import randn_on
 
-__all__ = ["Discriminator", "ImageCritic", "square_cutout"]
-
-
-def square_cutout(image: Tensor, *, side: int, generator: torch.Generator | None = None) -> Tensor:
-    """A copy of ``image`` (B, C, n, n) with one random ``side`` x ``side`` square per image set to 0
-    (the square lies entirely inside the image; corners uniform)."""
-    b, _, n, m = image.shape
-    side = int(min(side, n, m))
-    if side <= 0:
-        return image
-    r0 = torch.randint(0, n - side + 1, (b,), generator=generator)
-    c0 = torch.randint(0, m - side + 1, (b,), generator=generator)
-    rows = torch.arange(n)[None, :]
-    cols = torch.arange(m)[None, :]
-    in_r = (rows >= r0[:, None]) & (rows < r0[:, None] + side)      # (B, n)
-    in_c = (cols >= c0[:, None]) & (cols < c0[:, None] + side)      # (B, m)
-    keep = ~(in_r[:, :, None] & in_c[:, None, :])                   # (B, n, m)
-    return image * keep[:, None].to(device=image.device, dtype=image.dtype)
+__all__ = ["Discriminator", "ImageCritic"]
 
 
 def _block(cin: int, cout: int, slope: float) -> nn.Sequential:

@@ -153,7 +153,7 @@ class _Setup:
 def measure_trainer(tr, *, setup: _Setup, floors: list) -> dict:
     """The rows of one checkpoint (``Trainer`` with its networks loaded); appends the floor rows to
     ``floors`` on the first call."""
-    from .neutral_critic import NEUTRAL_CODES
+    from .labels import NEUTRAL_CODES
 
     floors += setup.bind(tr.data.labels)
     G, D, fixed, names = tr.G.eval(), tr.D.eval(), tr.fixed_codes, tr.data.labels.names
@@ -263,7 +263,7 @@ def label_report(checkpoints: list[Path], *, bundles: tuple[Path, ...] = (), thr
     for b in bundles:
         m = load_gan_bundle(b, name=shown_path(b), threads=threads)
         floors.append({"checkpoint": f"bundle `{shown_path(b)}`", "step": None, "rows": measure_bundle(m, setup=setup)})
-    rows = measure_checkpoints(checkpoints, threads=threads, with_judges=False,   # no generator loss is taken
+    rows = measure_checkpoints(checkpoints, threads=threads,
                                measure=lambda tr: measure_trainer(tr, setup=setup, floors=floors))
     return {"models": floors + rows, "per_class": PER_CLASS,
             "classes": {f: len(v) for f, v in (setup.names or {}).items()}, "seed": seed,

@@ -11,12 +11,6 @@ synthetic and fully labelled, so we *choose* a comparable sparse labelling:
   (3 of 1..4: clearly expressed); in the train split a random subset of them is labelled so that
   ``expression_label_fraction`` (8 %) of all train samples carry an expression label. In val/test
   every candidate is labelled (used only to measure classification accuracy on unseen identities);
-* optionally (``expression_other_kinds``, ours) one more expression class ``other`` on samples of the
-  given corpus kinds (single ARKit units, mixtures): a *critic-only* class
-  (``GanLabels.critic_only``) that the critic's expression head learns but that has no label code
-  and is never a generator target, so that the head no longer calls those faces neutral. In the
-  train split a random ``expression_other_fraction`` of all train samples is labelled (drawn after
-  every other label, so the other labels do not change); in val/test all of them;
 * viseme: 15 classes, ``sil`` (on the neutral samples) + the corpus' 14 visemes (on the viseme
   samples); all of them labelled (``viseme_label_fraction`` None) or a random fraction of the train ones.
 
@@ -27,17 +21,18 @@ population fractions tau_c taken uniform (1/K) and ybar_c the labelled train fra
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .config import LabelConfig
 
-__all__ = ["EXPRESSION_CLASSES", "VISEME_CLASSES", "OTHER_EXPRESSION", "GanLabels", "select_labels", "king_zeng_weights"]
+__all__ = ["EXPRESSION_CLASSES", "VISEME_CLASSES", "NEUTRAL_CODES", "GanLabels", "select_labels", "king_zeng_weights"]
 
 EXPRESSION_CLASSES: tuple[str, ...] = ("neutral", "anger", "disgust", "fear", "happiness", "sadness", "surprise")
-OTHER_EXPRESSION = "other"   # the critic-only expression class (see the module docstring)
 VISEME_CLASSES: tuple[str, ...] = ("sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "ih", "oh", "ou")
+#: the class of each factor that means "no expression": its label code makes the neutral face
+NEUTRAL_CODES: dict[str, str] = {"expression": "neutral", "viseme": "sil"}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -46,23 +41,16 @@ class GanLabels:
 
     train_index: np.ndarray           # (n_train,) corpus indices of the train split
     identity: np.ndarray              # (N,) int64 in 0..n_id-1, -1 outside train
-    expression: np.ndarray            # (N,) int64 in 0..6 (7 = critic-only ``other``) or -1
+    expression: np.ndarray            # (N,) int64 in 0..6 or -1
     viseme: np.ndarray                # (N,) int64 in 0..14 or -1
     split: np.ndarray                 # (N,) str
     names: dict[str, tuple[str, ...]]  # class names per factor ("identity": corpus ids as str)
-    # classes after ``names[f]`` that only the critic learns (label len(names[f]) + k; no label code)
-    critic_only: dict[str, tuple[str, ...]] = field(default_factory=dict)
-
     def of(self, factor: str) -> np.ndarray:
         return {"identity": self.identity, "expression": self.expression, "viseme": self.viseme}[factor]
 
     def class_count(self, factor: str) -> int:
-        """Outputs of the critic's head of ``factor``: the label-code classes plus the critic-only ones."""
-        return len(self.head_names(factor))
-
-    def head_names(self, factor: str) -> tuple[str, ...]:
-        """Names of the critic head's outputs, in order."""
-        return tuple(self.names[factor]) + tuple(self.critic_only.get(factor, ()))
+        """Outputs of the critic's head of ``factor``: one per class (label code)."""
+        return len(self.names[factor])
 
     def counts(self, factor: str) -> np.ndarray:
         """(K,) labelled train samples per class of the critic's head (``class_count``)."""
@@ -119,18 +107,6 @@ def select_labels(corpus, *, config: LabelConfig = LabelConfig()) -> GanLabels:
         keep = rng.choice(tv, size=int(round(config.viseme_label_fraction * train.sum())), replace=False)
         drop = np.setdiff1d(tv, keep)
         viseme[drop] = -1
-    critic_only: dict[str, tuple[str, ...]] = {}
-    if config.expression_other_kinds:
-        unknown = sorted(set(config.expression_other_kinds) - set(kind.tolist()))
-        if unknown:
-            raise ValueError(f"expression_other_kinds {unknown} are not corpus kinds {sorted(set(kind.tolist()))}")
-        other = len(EXPRESSION_CLASSES)
-        oc = np.isin(kind, config.expression_other_kinds) & (expression < 0)
-        expression[oc & ~train] = other
-        to = np.nonzero(oc & train)[0]
-        k = min(len(to), int(round(config.expression_other_fraction * train.sum())))
-        expression[np.sort(rng.choice(to, size=k, replace=False))] = other
-        critic_only["expression"] = (OTHER_EXPRESSION,)
     return GanLabels(train_index=train_index, identity=identity, expression=expression, viseme=viseme,
                      split=split, names={"identity": tuple(str(i) for i in ids), "expression": EXPRESSION_CLASSES,
-                                         "viseme": VISEME_CLASSES}, critic_only=critic_only)
+                                         "viseme": VISEME_CLASSES})

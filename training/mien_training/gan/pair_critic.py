@@ -1,6 +1,5 @@
-"""Pair critics (ours, not in the thesis): adversaries on *pairs* of faces that share an identity
-(so that the non-identity codes cannot move identity) or an expression (so that the identity code
-cannot move the expression).
+"""Same-identity pair critic (ours, not in the thesis): an adversary on *pairs* of faces that share an
+identity, so that the non-identity codes cannot move identity.
 
 Why: the thesis' critic judges one face at a time. Its identity head (200-class cross entropy)
 and the feature loss (eqs. 5.10-5.11) left the expression / viseme codes free to shift the ICT
@@ -23,30 +22,9 @@ data, so it also keeps the generated pairs from collapsing to one expression.
   minimises E[P(fake)] - E[P(real)] + gp E[(|grad| - 1)^2]; the generator adds
   ``lambda_pair * (-E[P(fake)])`` to eq. 5.8.
 
-The same-expression pair critic is its mirror image, for the expression side of the decoupling:
-the identity pair critic left Dec-Exp at 46.6 % (chance 31.9 %) and the ground-truth expression
-spread ratio at 0.88 (``reports/gan_long.md``): the identity code still moves the expression
-(67.9 % of the expression part's variance, the noise code 0.6 %; ``reports/gan_leakage.md``), and the
-one-face expression head (7 emotions on 8 % of the samples) does not pin it.
-
-* Real pairs: two train samples of *different* identities with the same corpus expression label
-  (``corpus.expression_label``: 25 tensor expressions, 53 single ARKit units, 14 visemes; in the
-  corpus every identity carries a label at most once, so two samples of one label are two
-  identities). These labels cover the 5600 non-mixture train samples (80 %): more expression
-  supervision than the thesis' 7 % emotion frames and than the GAN's own classifier labels; the
-  multilinear model is trained on the same tensor structure.
-* Generated pairs: G(z_id1, z_exp, z_vis, z_n1), G(z_id2, z_exp, z_vis, z_n2), expression and
-  viseme codes shared (the evaluation's "expression factors"), identity and noise independent.
-* The same critic architecture and loss, its own weights (``lambda_pair_expression``).
-
-Measured: the expression pair critic does the opposite of its aim. With it (weight 1, on top of
-the identity pair critic) the identity code moves 96.5-99.6 % of the expression part over steps
-450-1200 against 76.8-94.2 % without it, and the expression code 4-5 % (``reports/gan_expression_pair.md``):
-why is not measured (one reading: a critic that sees two different identities in every pair, real or
-generated, does not tell an identity-driven expression from a shared one). Off by default.
-
-Both are off by default (``LossConfig.lambda_pair = lambda_pair_expression = 0``): the runs that
-reproduce the thesis do not use them.
+Off by default (``LossConfig.lambda_pair = 0``, as the thesis); the shipped ict-gan trains with it
+(``lambda_pair`` 1, ``gan/recipe.py``). A same-expression mirror image was measured worse
+(``reports/gan_expression_pair.md``) and removed.
 """
 
 from __future__ import annotations
@@ -59,16 +37,15 @@ __all__ = ["PairCritic", "pair_input", "same_identity_pairs", "same_label_pairs"
 
 
 class PairCritic(nn.Module):
-    """(P, ``images`` c, n, n) stacked images -> (P, 1) score; see the module docstring (``images`` = 2:
-    a pair; 1: the single-face neutral anchor critic of ``gan/neutral_critic.py``)."""
+    """(P, 2 c, n, n) pair images (``pair_input``) -> (P, 1) score; see the module docstring."""
 
     def __init__(self, *, image_size: int, channels: tuple[int, ...], image_channels: int = 3,
-                 leaky_slope: float = 0.2, images: int = 2) -> None:
+                 leaky_slope: float = 0.2) -> None:
         super().__init__()
         side = image_size // 2 ** len(channels)
         if side < 1:
             raise ValueError(f"{len(channels)} stride-2 blocks do not fit a {image_size}-px image")
-        ch = (images * image_channels,) + tuple(channels)
+        ch = (2 * image_channels,) + tuple(channels)
         blocks = [nn.Sequential(nn.Conv2d(a, b, kernel_size=3, stride=2, padding=1), nn.LeakyReLU(leaky_slope))
                   for a, b in zip(ch[:-1], ch[1:])]
         self.net = nn.Sequential(*blocks, nn.Flatten(), nn.Linear(ch[-1] * side * side, 1))

@@ -1,10 +1,10 @@
-"""How much an ``evaluate_gan`` table moves with its sampling seed: one bundle's row over several seeds.
+"""How much a ``gan.evaluate`` table moves with its sampling seed: one bundle's row over several seeds.
 
     python -m mien_training.gan.seed_spread_report --eval reports/A.json --eval reports/B.json ...
         [--gan-bundle ../assets/models/ict-gan] [--out reports/gan_seed_spread.md]
         [--card ../assets/models/ict-gan/MODEL_CARD.md]
 
-Every number of ``evaluate_gan`` is measured on sampled sets (anchors and pairs of the decoupling
+Every number of ``gan.evaluate`` is measured on sampled sets (anchors and pairs of the decoupling
 test, diversity pairs, specificity samples, landmark targets) drawn from ``--seed``. One run's
 Dec-Id comes from 100 anchor codes with 10 pairs each, so a single run cannot say whether a goal
 such as "identity decoupling >= 98%" holds or was drawn. This report reads several evaluation
@@ -126,7 +126,7 @@ def _check_poolable(reports: Sequence[tuple[str, Mapping[str, Any]]]) -> None:
 
 def seed_spread(*, reports: Sequence[tuple[str, Mapping[str, Any]]], bundle_sha256: str,
                 bundle_label: str) -> dict[str, Any]:
-    """Pool ``reports`` ((shown path, evaluate_gan JSON) pairs at distinct seeds) into per-row statistics.
+    """Pool ``reports`` ((shown path, gan.evaluate JSON) pairs at distinct seeds) into per-row statistics.
 
     ``bundle_sha256``: the decoder.onnx sha256 of the GAN bundle whose row the goals are checked on; it must
     be in every report. Returns a JSON-able dict (``rows``: key -> name, seeds, per-metric statistics)."""
@@ -159,7 +159,7 @@ def _seed_spread(*, reports: Sequence[tuple[str, Mapping[str, Any]]], bundle_sha
         have = [p for p, d in reports if any(_row_key(d, n) == bundle_key for n in d["results"])]
         raise SeedSpreadError(f"the bundle {bundle_label} (decoder.onnx sha256 {bundle_sha256[:12]}…) is a row of "
                               f"{len(have)} of the {len(reports)} reports ({', '.join(have) or 'none'}): "
-                              "evaluate it at every seed (evaluate_gan --bundle)")
+                              "evaluate it at every seed (gan.evaluate --bundle)")
     out_rows: dict[str, Any] = {}
     for key, row in rows.items():
         if len(row["seeds"]) < 2:
@@ -388,7 +388,7 @@ def card_section(d: Mapping[str, Any], *, report: str) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--eval", type=Path, action="append", required=True, metavar="REPORT.json",
-                    help="an evaluate_gan JSON (repeatable, one per seed)")
+                    help="a gan.evaluate JSON (repeatable, one per seed)")
     ap.add_argument("--gan-bundle", type=Path, default=DEFAULT_BUNDLE,
                     help="the bundle whose row the goals are checked on (matched by its decoder.onnx sha256)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)

@@ -2,11 +2,8 @@
 
     python -m mien_training.gan.train --run runs/gan/full [--resume | --fork-from CHECKPOINT] [--steps N]
         [--ablation none|no_feature_loss|no_laplacian|no_expression_classifier] [--keep-steps 1500,...]
-        [--bf16] [--class-cutout PX] [--lambda-3 W] [--lambda-pair W] [--lambda-pair-expression W]
-        [--lambda-neutral W] [--lambda-2-identity W] [--expression-other KINDS] [--generated-class HEADS]
-        [--lambda-nearest-mean W] [--nearest-mean-temperature MM2] [--nearest-mean-margin-quantile Q]
-        [--nearest-mean-expression-from neutral_code|neutralizer] [--nearest-mean-factors FACTORS]
-        [--output-subspace-tolerance MM] [--device cpu|cuda]
+        [--bf16] [--lambda-3 W] [--lambda-pair W] [--factor-dims DIMS] [--output-subspace-tolerance MM]
+        [--device cpu|cuda]
 
 One *step* = one generator update preceded by ``d_steps_per_g_step`` (3) critic updates
 (thesis §5.4.1). Per step the labelled factor f cycles identity -> expression -> viseme (the
@@ -21,38 +18,23 @@ the critic minimises (eq. 5.6, WGAN-GP)
 
     E[D(fake)] - E[D(real)] + gp E[(|grad| - 1)^2] + lambda_C sum_f CE_w(C_f(real), label_f),
 
-(with ``DiscriminatorConfig.class_cutout_px`` > 0 the class terms see the real images with one random
-square cut out, ours),
-
 with King & Zeng class weights, unlabelled real samples ignored, and the critic's fakes drawn by the
 same sampler. Real batches: uniform over the train split. Instance noise sigma on every
 critic input (real, fake, G step). With ``LossConfig.lambda_pair`` > 0 (ours) a same-identity pair
 critic P (``gan/pair_critic.py``) takes one WGAN-GP step after each critic step, on ``pair_count``
 real pairs (two samples of one identity) and as many generated pairs (shared prior z_id, everything
 else independent), and the generator adds ``lambda_pair * (-E[P(fake pairs)])``. With
-``LossConfig.lambda_pair_expression`` > 0 (ours) a same-expression pair critic does the same on pairs of
-two identities with one corpus expression label (real) and pairs sharing the expression and viseme
-codes (generated). With ``LossConfig.lambda_neutral`` > 0 (ours) a neutral anchor critic
-(``gan/neutral_critic.py``) takes one WGAN-GP step after each critic step on ``neutral_count`` labelled
-neutral train faces and as many G(z_id, T^exp[neutral], T^vis[sil], z_noise), and the generator adds
-``lambda_neutral * (-E[N(fake)])``. With ``LabelConfig.expression_other_kinds`` (ours) the critic's
-expression head has one more, critic-only class ``other`` (``gan/labels.py``): the critic learns it on
-real faces, the generator's targets stay the seven label-code classes. With
-``DiscriminatorConfig.generated_class_heads`` (ours) those class heads have one more output,
-"generated", which the critic's loss adds on its fakes (``+ lambda_C CE(C_f(fake), generated)``), so
-the generator's CE toward class c competes with it. With ``LossConfig.lambda_nearest_mean`` > 0 (ours) the
-generator adds ``lambda_nearest_mean * CE(J_f(G(z)), c)``, J_f the fixed nearest-class-mean judge of
-``gan/nearest_mean_judge.py`` (identity: the face; expression / viseme: its displacement from the same
-codes with the neutral label code, or its expression by the linear neutraliser of
-``gan/linear_neutralizer.py``). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
+``GeneratorConfig.output_subspace_tolerance_mm`` (ours) every generated face is projected onto the
+training faces' principal subspace inside the network (``gan/output_subspace.py``). Ablations (thesis Table 5.1): ``no_feature_loss`` (lambda_3 = 0),
 ``no_laplacian`` (lambda_4 = 0), ``no_expression_classifier`` (no C_exp head: no expression
-classification and no expression feature loss; z_exp stays an unlabelled input).
+classification and no expression feature loss; z_exp stays an unlabelled input). Experiments measured
+worse were removed (``config.REMOVED_SETTINGS``; git keeps them).
 
 Everything random comes from one ``torch.Generator`` stored in the checkpoint, so ``--resume``
 continues bit-exactly. That generator stays on the CPU when the networks train on a GPU (``--device
 cuda``; ``gan/random_draws.py``): the draws are the same on either device, the arithmetic is not, so a
 GPU run follows the CPU run's random stream but not its numbers, and a run can be resumed on the other
-device. The nearest-mean judge term trains on the CPU only. Checkpoints: ``checkpoint.pt`` every ``checkpoint_every_s`` seconds and at
+device. Checkpoints: ``checkpoint.pt`` every ``checkpoint_every_s`` seconds and at
 the end (also on SIGTERM), plus ``checkpoint_step<k>.pt`` at ``keep_steps``. The step target can be
 changed while a run is going by writing an integer to ``run_dir/target_steps``. Metrics: ``metrics.jsonl`` (one JSON
 object per logged step; ``"kind": "train"`` or ``"eval"``), ``log.txt`` (stdout).
@@ -75,29 +57,20 @@ import torch
 
 from .checkpoint import (GanMeta, checkpoint_meta, checkpoint_path, history_path, load_checkpoint, run_dir_of,
                          run_history, save_checkpoint)
-from .config import (FACTORS, LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims,
-                     parse_labelled_factors, parse_open_unit_interval)
-from .discriminator import Discriminator, square_cutout
+from .config import LABELLED_FACTORS, GanConfig, LossConfig, gan_config_to_dict, parse_factor_dims
+from .discriminator import Discriminator
 from .fork import fork_critic_state
 from .generator import Generator
 from .labels import GanLabels, king_zeng_weights, select_labels
 from .losses import (LaplacianRegularizer, critic_wasserstein, feature_loss, generator_adversarial,
                      gradient_penalty, weighted_cross_entropy)
-from .linear_neutralizer import LinearNeutralizer, fit_linear_neutralizer
-from .nearest_mean_judge import NearestMeanJudge, class_means, margins, smoothing_for_margin
-from .neutral_critic import NEUTRAL_CODES, neutral_codes, neutral_train_index
-from .pair_critic import PairCritic, pair_input, same_label_pairs
+from .pair_critic import PairCritic, pair_input, same_identity_pairs
 
-__all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main", "PAIR_SHARED"]
+__all__ = ["TrainData", "load_training_data", "effective_loss", "Trainer", "main"]
 
-# side critics, in their fixed order (each draws its random numbers after the ones before it): the
-# pair critics (``gan/pair_critic.py``) by the codes a generated pair shares, and the neutral anchor
-# critic (``gan/neutral_critic.py``); their log tags and checkpoint keys (the identity critic's keys
-# predate the others)
-PAIR_SHARED: dict[str, tuple[str, ...]] = {"identity": ("identity",), "expression": ("expression", "viseme")}
-SIDE_LOG_TAG = {"identity": "pair", "expression": "pair_exp", "neutral": "neutral"}
-SIDE_STATE_KEYS = {"identity": ("pair_critic", "opt_p"), "expression": ("pair_critic_expression", "opt_p_expression"),
-                   "neutral": ("neutral_critic", "opt_neutral")}
+# the same-identity pair critic's log tag and checkpoint keys (critic weights, optimiser)
+PAIR_LOG_TAG = "pair"
+PAIR_STATE_KEYS = ("pair_critic", "opt_p")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -110,9 +83,6 @@ class TrainData:
     triangles: np.ndarray      # (T, 3) int64
     uv: np.ndarray             # (n_v, 2) float64, harmonic parameterisation
     corpus_cache_key: str
-    # (N,) int64 corpus expression labels (-1 = unlabelled mixture): the same-expression pair
-    # critic's real pairs (``gan/pair_critic.py``); None where the data has none
-    pair_expression_label: np.ndarray | None = None
 
 
 def mean_face(vertices: np.ndarray, index: np.ndarray, *, chunk: int = 500) -> np.ndarray:
@@ -140,7 +110,7 @@ def load_training_data(*, config: GanConfig) -> TrainData:
     ref = mean_face(corpus.vertices, labels.train_index)
     key = Path(str(corpus.cache_path)).name if getattr(corpus, "cache_path", None) else "unknown"
     return TrainData(vertices=corpus.vertices, labels=labels, reference=ref, triangles=tris, uv=uv,
-                     corpus_cache_key=key, pair_expression_label=np.asarray(corpus.expression_label, np.int64))
+                     corpus_cache_key=key)
 
 
 def effective_loss(config: GanConfig) -> LossConfig:
@@ -162,28 +132,19 @@ def _heads(config: GanConfig) -> tuple[str, ...]:
 class Trainer:
     """Models, optimisers, fixed codes and the training step (see the module docstring)."""
 
-    def __init__(self, *, config: GanConfig, data: TrainData, with_judges: bool = True,
-                 fit_output_subspace: bool = True, device: str | torch.device = "cpu") -> None:
+    def __init__(self, *, config: GanConfig, data: TrainData, fit_output_subspace: bool = True,
+                 device: str | torch.device = "cpu") -> None:
         self.config = config
         self.data = data
         # where the networks train (``--device``); the random draws stay on the CPU (gan/random_draws.py)
         self.device = torch.device(device)
-        if self.device.type != "cpu" and config.loss.lambda_nearest_mean > 0 and with_judges:
-            raise ValueError("the nearest-mean judge term (lambda_nearest_mean > 0) trains on the CPU only "
-                             f"(its judges and neutraliser are not moved to {self.device})")
         self.loss_cfg = effective_loss(config)
         oc = config.optim
         self.gen = torch.Generator().manual_seed(oc.seed)
         torch.manual_seed(oc.seed)   # module initialisation
         self.heads = _heads(config)
         names = data.labels.names
-        # critic heads: the label-code classes plus any critic-only ones (``GanLabels.critic_only``)
-        # ... and one "generated" output for the heads of DiscriminatorConfig.generated_class_heads
-        bad = set(config.discriminator.generated_class_heads) - set(self.heads)
-        if bad:
-            raise ValueError(f"generated_class_heads {sorted(bad)} are not class heads of this run {self.heads}")
-        self.n_classes = {f: data.labels.class_count(f) + (f in config.discriminator.generated_class_heads)
-                          for f in self.heads}
+        self.n_classes = {f: data.labels.class_count(f) for f in self.heads}
         self.G = Generator(reference=data.reference, config=config.generator)
         # the output subspace of GeneratorConfig.output_subspace_tolerance_mm; fit_output_subspace=False when a
         # checkpoint is loaded next: ``load`` takes the saved one (or fits it for a fork of a plain checkpoint)
@@ -207,38 +168,14 @@ class Trainer:
         self.class_weights = {f: torch.as_tensor(king_zeng_weights(data.labels.counts(f)), dtype=torch.float32,
                                                  device=self.device) for f in self.heads}
         self.train_index = np.asarray(data.labels.train_index)
-        # side critics by kind, in SIDE_STATE_KEYS' order (an identity-only run draws its random numbers
-        # exactly as before the other critics existed)
-        self.side_critics: dict[str, PairCritic] = {}
-        self.side_optims: dict[str, torch.optim.Optimizer] = {}
-        self.side_weights: dict[str, float] = {}
+        # the same-identity pair critic (lambda_pair > 0), initialised after everything above
+        self.pair_critic: PairCritic | None = None
+        self.opt_p: torch.optim.Optimizer | None = None
         dc = config.discriminator
-        lc = self.loss_cfg
-        for kind, weight in (("identity", lc.lambda_pair), ("expression", lc.lambda_pair_expression),
-                             ("neutral", lc.lambda_neutral)):
-            if weight <= 0:
-                continue
-            if kind == "expression" and data.pair_expression_label is None:
-                raise ValueError("lambda_pair_expression > 0 needs TrainData.pair_expression_label")
-            if kind == "neutral":
-                self.neutral_index = neutral_train_index(data.labels)
-            net = PairCritic(image_size=dc.image_size, channels=dc.pair_channels, leaky_slope=dc.leaky_slope,
-                             images=2 if kind in PAIR_SHARED else 1).to(self.device)
-            self.side_critics[kind] = net
-            self.side_optims[kind] = torch.optim.Adam(net.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
-            self.side_weights[kind] = float(weight)
-        # nearest-class-mean judges by factor (gan/nearest_mean_judge.py); no parameters, no random draws
-        self.judges: dict[str, NearestMeanJudge] = {}
-        self.judge_smoothing: dict[str, float] = {}
-        self.judge_on_real: dict[str, dict[str, float]] = {}   # the judges on real labelled train faces
-        self.neutralizer: LinearNeutralizer | None = None
-        self.neutralizer_fit: dict[str, float] | None = None   # its fit's figures (faces, residual_mm, neutral_rms_mm)
-        # with_judges=False: a report that never takes a generator step skips the judges' set-up (class
-        # centres over the train faces, the neutraliser's fit; trainer_reports.load_trainer of an expression +
-        # viseme neutraliser-judge checkpoint took 10.0 s with it and 2.4-2.7 s without, 2 threads, 2026-12-21);
-        # the judge term is then absent
-        if lc.lambda_nearest_mean > 0 and with_judges:
-            self._set_up_judges()
+        if self.loss_cfg.lambda_pair > 0:
+            self.pair_critic = PairCritic(image_size=dc.image_size, channels=dc.pair_channels,
+                                          leaky_slope=dc.leaky_slope).to(self.device)
+            self.opt_p = torch.optim.Adam(self.pair_critic.parameters(), lr=oc.lr, betas=oc.betas, foreach=True)
         self.step = 0
         self.elapsed_s = 0.0
 
@@ -258,97 +195,6 @@ class Trainer:
         self.output_subspace_fit = {"rank": sub.rank, "val_rms_mm": sub.val_rms_mm, "train_rms_mm": sub.train_rms_mm,
                                     "training_faces": sub.training_faces, "validation_faces": sub.validation_faces,
                                     "seconds": round(time.time() - t0, 1)}
-
-    def _set_up_judges(self, *, real_faces: int = 2000) -> None:
-        """The judges of ``LossConfig.nearest_mean_factors`` (centres: the real labelled train faces, seen as
-        the generated ones are, see ``judged_faces``), the neutraliser they need, and, from the margins of
-        (at most ``real_faces``, evenly spaced) real labelled faces, ``judge_on_real`` and the label
-        smoothing of ``nearest_mean_margin_quantile``."""
-        lc, lab = self.loss_cfg, self.data.labels
-        if lc.nearest_mean_expression_from not in ("neutral_code", "neutralizer"):
-            raise ValueError("nearest_mean_expression_from must be 'neutral_code' or 'neutralizer', got "
-                             f"{lc.nearest_mean_expression_from!r}")
-        q = lc.nearest_mean_margin_quantile
-        if q is not None and not 0.0 < q < 1.0:
-            raise ValueError(f"nearest_mean_margin_quantile must be in (0, 1), got {q}")
-        wanted = lc.nearest_mean_factors or self.heads
-        bad = set(wanted) - set(self.heads)
-        if bad:
-            raise ValueError(f"nearest_mean_factors {sorted(bad)} are not class heads of this run {self.heads}")
-        factors = [h for h in self.heads if h in wanted]
-        # the neutral face (corpus row) of every train identity that has one
-        self.neutral_row = {int(lab.identity[i]): int(i) for i in self._one_neutral_per_identity()}
-        if lc.nearest_mean_expression_from == "neutralizer" and set(factors) - {"identity"}:
-            self.neutralizer = self._fit_neutralizer()
-        for f in factors:
-            k, arr = len(lab.names[f]), lab.of(f)
-            idx = self.train_index[(arr[self.train_index] >= 0) & (arr[self.train_index] < k)]
-            if f == "identity":   # every train face: read in chunks
-                c = class_means(self.data.vertices, arr, index=idx, classes=k)
-            else:
-                c = class_means(self._real_judged(f, idx), arr[idx], index=np.arange(idx.size), classes=k)
-            judge = NearestMeanJudge(centres=c, temperature_mm2=lc.nearest_mean_temperature_mm2)
-            sub = np.unique(idx[np.linspace(0, idx.size - 1, min(real_faces, idx.size)).astype(np.int64)])
-            with torch.no_grad():
-                lg = judge(torch.from_numpy(self._real_judged(f, sub)))
-            m = margins(lg.numpy(), arr[sub])
-            self.judge_on_real[f] = {
-                "faces": int(sub.size), "accuracy": float((lg.argmax(1).numpy() == arr[sub]).mean()),
-                "median_margin": float(np.median(m)),
-                "cross_entropy": float(torch.nn.functional.cross_entropy(lg, torch.from_numpy(arr[sub])))}
-            if q is not None:
-                self.judge_smoothing[f] = smoothing_for_margin(float(np.quantile(m, q)), classes=k)
-            self.judges[f] = judge
-
-    def _fit_neutralizer(self, *, faces: int = 3000) -> LinearNeutralizer:
-        """``gan/linear_neutralizer.py`` fitted on (at most ``faces``, evenly spaced) train faces."""
-        lab = self.data.labels
-        idx = self.train_index[np.isin(lab.identity[self.train_index], list(self.neutral_row))]
-        idx = np.unique(idx[np.linspace(0, idx.size - 1, min(faces, idx.size)).astype(np.int64)])
-        fit = fit_linear_neutralizer(self.data.vertices, index=idx, components=min(150, idx.size),
-                                     neutral_of=np.asarray([self.neutral_row[int(i)] for i in lab.identity[idx]]))
-        self.neutralizer_fit = {"faces": int(idx.size), "residual_mm": fit.residual_mm,
-                                "neutral_rms_mm": fit.neutral_rms_mm}
-        return LinearNeutralizer(fit)
-
-    def _real_judged(self, factor: str, idx: np.ndarray, *, chunk: int = 500) -> np.ndarray:
-        """(len(idx), n_v, 3) what the judge of ``factor`` sees of the real train faces ``idx`` (sorted):
-        the face (identity), its displacement from its identity's neutral face, or its neutraliser
-        expression E(x). A labelled face whose identity has no neutral face is a ``ValueError``."""
-        lab, v = self.data.labels, self.data.vertices
-        x = np.asarray(v[idx], np.float32)
-        if factor == "identity":
-            return x
-        if self.neutralizer is None:
-            missing = sorted({int(i) for i in lab.identity[idx]} - set(self.neutral_row))
-            if missing:
-                raise ValueError(f"identities {missing[:10]} have labelled {factor} faces but no neutral face: "
-                                 "no displacement to judge")
-            return x - np.asarray(v[[self.neutral_row[int(i)] for i in lab.identity[idx]]], np.float32)
-        with torch.no_grad():
-            return np.concatenate([self.neutralizer(torch.from_numpy(x[s:s + chunk])).numpy()
-                                   for s in range(0, len(x), chunk)])
-
-    def _one_neutral_per_identity(self) -> np.ndarray:
-        """The train faces labelled neutral, one per identity (the first where there are several)."""
-        idx = neutral_train_index(self.data.labels)
-        _, first = np.unique(self.data.labels.identity[idx], return_index=True)
-        return idx[np.sort(first)]
-
-    def judged_faces(self, *, phase: str, codes: dict[str, torch.Tensor], faces: torch.Tensor) -> torch.Tensor:
-        """What the nearest-mean judge of ``phase`` classifies: the faces (identity), their neutraliser
-        expression E(faces), or their displacement from the same codes with ``phase``'s neutral label code
-        (held constant)."""
-        if phase not in NEUTRAL_CODES:
-            return faces
-        if self.neutralizer is not None:
-            return self.neutralizer(faces)
-        c = tuple(self.data.labels.names[phase]).index(NEUTRAL_CODES[phase])
-        ref_codes = dict(codes)
-        ref_codes[phase] = self.fixed_codes[phase][c].expand(faces.shape[0], -1)
-        with torch.no_grad():
-            ref = self.G(**ref_codes)
-        return faces - ref
 
     # ------------------------------------------------------------------ sampling
     def sample_codes(self, *, phase: str, batch: int) -> tuple[dict[str, torch.Tensor], torch.Tensor, dict[str, torch.Tensor]]:
@@ -378,51 +224,34 @@ class Trainer:
         """``tensors`` (drawn on the CPU) on the training device (a no-op on the CPU)."""
         return {k: v.to(self.device) for k, v in tensors.items()}
 
-    def pair_codes(self, pairs: int, *, kind: str = "identity") -> dict[str, torch.Tensor]:
-        """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing the codes of ``kind``
-        (PAIR_SHARED: z_id, or z_exp and z_vis), all else independent."""
+    def pair_codes(self, pairs: int) -> dict[str, torch.Tensor]:
+        """Prior codes of ``pairs`` generated pairs (rows 2k, 2k+1) sharing z_id, all else independent."""
         codes = {f: torch.randn(2 * pairs, d, generator=self.gen) for f, d in self.G.factor_dims.items()}
-        for f in PAIR_SHARED[kind]:
-            codes[f] = codes[f][0::2].repeat_interleave(2, dim=0)
+        codes["identity"] = codes["identity"][0::2].repeat_interleave(2, dim=0)
         return self._on_device(codes)
 
-    def real_pairs(self, pairs: int, *, kind: str = "identity") -> torch.Tensor:
-        """(2 pairs, n_v, 3) real train samples in pairs (rows 2k, 2k+1) of one identity, or of one
-        corpus expression label (and so two identities)."""
-        label = self.data.labels.identity if kind == "identity" else self.data.pair_expression_label
-        idx = same_label_pairs(label=label, train_index=self.train_index, pairs=pairs, generator=self.gen)
+    def real_pairs(self, pairs: int) -> torch.Tensor:
+        """(2 pairs, n_v, 3) real train samples in pairs (rows 2k, 2k+1) of one identity."""
+        idx = same_identity_pairs(identity=self.data.labels.identity, train_index=self.train_index, pairs=pairs,
+                                  generator=self.gen)
         return self._real_faces(idx)
 
     def _real_faces(self, idx: np.ndarray) -> torch.Tensor:
         """(len(idx), n_v, 3) float32 corpus faces ``idx`` (mm) on the training device."""
         return torch.from_numpy(np.ascontiguousarray(self.data.vertices[idx], dtype=np.float32)).to(self.device)
 
-    def side_fake_codes(self, kind: str) -> dict[str, torch.Tensor]:
-        """Codes of one batch of generated inputs of the side critic ``kind``: ``pair_count`` pairs, or
-        ``neutral_count`` neutral faces."""
-        if kind in PAIR_SHARED:
-            return self.pair_codes(self.loss_cfg.pair_count, kind=kind)
-        return self.neutral_face_codes(self.loss_cfg.neutral_count)
+    def pair_images(self, faces: torch.Tensor, *, sigma: float) -> torch.Tensor:
+        """Faces in pairs (2P, n_v, 3) -> the pair critic's input (P, 6, n, n), with instance noise."""
+        return pair_input(self.D.image(faces, noise=sigma, generator=self.gen))
 
-    def side_real_faces(self, kind: str) -> torch.Tensor:
-        if kind in PAIR_SHARED:
-            return self.real_pairs(self.loss_cfg.pair_count, kind=kind)
-        return self.real_neutral_faces(self.loss_cfg.neutral_count)
-
-    def side_input(self, kind: str, faces: torch.Tensor, *, sigma: float) -> torch.Tensor:
-        """Faces -> the side critic's input: geometry images (with instance noise), stacked in pairs for a
-        pair critic."""
-        img = self.D.image(faces, noise=sigma, generator=self.gen)
-        return pair_input(img) if kind in PAIR_SHARED else img
-
-    def side_critic_step(self, *, kind: str, sigma: float) -> dict[str, float]:
-        """One WGAN-GP update of the side critic ``kind`` on equally many real and generated inputs."""
-        net, opt = self.side_critics[kind], self.side_optims[kind]
+    def pair_critic_step(self, *, sigma: float) -> dict[str, float]:
+        """One WGAN-GP update of the pair critic on ``pair_count`` real and as many generated pairs."""
+        net, opt, n = self.pair_critic, self.opt_p, self.loss_cfg.pair_count
         with torch.no_grad():
-            x_fake = self.G(**self.side_fake_codes(kind))
+            x_fake = self.G(**self.pair_codes(n))
         with self._autocast():
-            real = self.side_input(kind, self.side_real_faces(kind), sigma=sigma)
-            fake = self.side_input(kind, x_fake, sigma=sigma)
+            real = self.pair_images(self.real_pairs(n), sigma=sigma)
+            fake = self.pair_images(x_fake, sigma=sigma)
             k = real.shape[0]
             s = net(torch.cat([real, fake])).float()
             w = critic_wasserstein(s[:k], s[k:])
@@ -431,20 +260,7 @@ class Trainer:
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        tag = SIDE_LOG_TAG[kind]
-        return {f"{tag}_wasserstein": float(-w.detach()), f"{tag}_gp": float(gp.detach())}
-
-    def neutral_face_codes(self, count: int) -> dict[str, torch.Tensor]:
-        """Codes of ``count`` generated neutral faces (``gan/neutral_critic.neutral_codes``)."""
-        return self._on_device(neutral_codes(fixed_codes=self.fixed_codes, factor_dims=self.G.factor_dims,
-                                             label_names=self.data.labels.names, count=count, generator=self.gen))
-
-    def real_neutral_faces(self, count: int) -> torch.Tensor:
-        """(count, n_v, 3) labelled neutral train faces, uniform with replacement."""
-        pos = torch.randint(0, self.neutral_index.size, (count,), generator=self.gen).numpy()
-        idx = np.sort(self.neutral_index[pos])
-        return self._real_faces(idx)
-
+        return {f"{PAIR_LOG_TAG}_wasserstein": float(-w.detach()), f"{PAIR_LOG_TAG}_gp": float(gp.detach())}
 
     def real_batch(self, batch: int) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         pos = torch.randint(0, len(self.train_index), (batch,), generator=self.gen).numpy()
@@ -479,30 +295,19 @@ class Trainer:
                 # one trunk pass over real + fake; class heads on the real half only
                 h = self.D.critic.trunk(torch.cat([img_r, img_f]))
                 score = self.D.critic.head("real", h)
-                if cfg.discriminator.class_cutout_px > 0:   # class heads on cut-out real images (see config)
-                    hc = self.D.critic.trunk(square_cutout(img_r, side=cfg.discriminator.class_cutout_px,
-                                                           generator=self.gen))
-                    out_r = {f: self.D.critic.head(f, hc) for f in self.heads}
-                else:
-                    out_r = {f: self.D.critic.head(f, h[:b]) for f in self.heads}
+                out_r = {f: self.D.critic.head(f, h[:b]) for f in self.heads}
                 w = critic_wasserstein(score[:b].float(), score[b:].float())
                 k = lc.gp_samples or b
                 gp = gradient_penalty(critic_real, img_r[:k], img_f[:k], generator=self.gen)
                 cls = {f: weighted_cross_entropy(out_r[f], labels[f], class_weights=self.class_weights[f])
                        for f in self.heads}
-                for f in cfg.discriminator.generated_class_heads:   # fakes -> the head's last output
-                    out_f = self.D.critic.head(f, h[b:])
-                    cls[f"{f}_generated"] = weighted_cross_entropy(
-                        out_f, torch.full((out_f.shape[0],), out_f.shape[1] - 1, dtype=torch.long, device=out_f.device))
             loss_d = w + lc.gp_weight * gp + lc.lambda_c * sum(cls.values())
             self.opt_d.zero_grad(set_to_none=True)
             loss_d.backward()
             self.opt_d.step()
-            for kind in self.side_critics:
-                log.update(self.side_critic_step(kind=kind, sigma=sigma))
+            if self.pair_critic is not None:
+                log.update(self.pair_critic_step(sigma=sigma))
         log.update(loss_d=float(loss_d.detach()), wasserstein=float(-w.detach()), gp=float(gp.detach()))
-        for f in cfg.discriminator.generated_class_heads:
-            log[f"cls_generated_{f}"] = float(cls[f"{f}_generated"].detach())
         for f in self.heads:
             log[f"cls_real_{f}"] = float(cls[f].detach())
             m = labels[f] >= 0
@@ -510,7 +315,7 @@ class Trainer:
                 log[f"acc_real_{f}"] = float((out_r[f][m].argmax(1) == labels[f][m]).float().mean())
         # generator
         codes, cls_lab, pair_masks = self.sample_codes(phase=phase, batch=b)
-        frozen = list(self.D.parameters()) + [p for net in self.side_critics.values() for p in net.parameters()]
+        frozen = list(self.D.parameters()) + (list(self.pair_critic.parameters()) if self.pair_critic else [])
         for p in frozen:
             p.requires_grad_(False)
         terms, g_log = self.generator_terms(phase=phase, codes=codes, cls_lab=cls_lab, pair_masks=pair_masks,
@@ -528,14 +333,14 @@ class Trainer:
     def generator_terms(self, *, phase: str, codes: dict[str, torch.Tensor], cls_lab: torch.Tensor,
                         pair_masks: dict[str, torch.Tensor], sigma: float
                         ) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
-        """The generator loss of one batch (eq. 5.8 plus the side critics) as its weighted terms, whose
+        """The generator loss of one batch (eq. 5.8 plus the pair critic) as its weighted terms, whose
         sum is the loss the step minimises, and the raw values for the log.
 
         Terms (each already multiplied by its weight): ``adversarial`` (lambda_1), ``classification``
-        (lambda_2, or lambda_2_identity in the identity phases), ``laplacian`` (lambda_4), one
-        ``feature_<g>`` per factor g with pairs in the batch (lambda_3; absent when lambda_3 = 0) and
-        one ``side_<tag>`` per side critic. Random draws (instance noise, the side critics' codes)
-        come from ``self.gen`` in a fixed order, so a step is reproducible.
+        (lambda_2), ``laplacian`` (lambda_4), one ``feature_<g>`` per factor g with pairs in the batch
+        (lambda_3; absent when lambda_3 = 0) and ``side_pair`` (lambda_pair; with the pair critic). Random
+        draws (instance noise, the pair critic's codes) come from ``self.gen`` in a fixed order, so a step
+        is reproducible.
         """
         lc = self.loss_cfg
         d = self.G.displacements(**codes)
@@ -547,25 +352,17 @@ class Trainer:
             cl = weighted_cross_entropy(out[phase], cls_lab)
             feat = {f: feature_loss(feats[f][m]) for f, m in pair_masks.items() if bool(m.any())}
         lap = self.reg(d) if lc.lambda_4 > 0 else self.reg(d.detach())
-        w_cls = lc.lambda_2_identity if phase == "identity" and lc.lambda_2_identity is not None else lc.lambda_2
-        terms: dict[str, torch.Tensor] = {"adversarial": lc.lambda_1 * adv, "classification": w_cls * cl,
+        terms: dict[str, torch.Tensor] = {"adversarial": lc.lambda_1 * adv, "classification": lc.lambda_2 * cl,
                                           "laplacian": lc.lambda_4 * lap}
         if lc.lambda_3 > 0:
             terms.update({f"feature_{f}": lc.lambda_3 * v for f, v in feat.items()})
         log: dict[str, float] = {}
-        if phase in self.judges:
-            ncm_logits = self.judges[phase](self.judged_faces(phase=phase, codes=codes, faces=x))
-            ncm = torch.nn.functional.cross_entropy(ncm_logits.float(), cls_lab,
-                                                    label_smoothing=self.judge_smoothing.get(phase, 0.0))
-            terms["nearest_mean"] = lc.lambda_nearest_mean * ncm
-            log.update(cls_nearest_mean=float(ncm.detach()),
-                       acc_nearest_mean=float((ncm_logits.argmax(1) == cls_lab).float().mean()))
-        for kind, net in self.side_critics.items():
+        if self.pair_critic is not None:
             with self._autocast():
-                adv_side = generator_adversarial(net(self.side_input(kind, self.G(**self.side_fake_codes(kind)),
-                                                                     sigma=sigma)).float())
-            terms[f"side_{SIDE_LOG_TAG[kind]}"] = self.side_weights[kind] * adv_side
-            log[f"adv_{SIDE_LOG_TAG[kind]}"] = float(adv_side.detach())
+                adv_pair = generator_adversarial(self.pair_critic(self.pair_images(
+                    self.G(**self.pair_codes(lc.pair_count)), sigma=sigma)).float())
+            terms[f"side_{PAIR_LOG_TAG}"] = lc.lambda_pair * adv_pair
+            log[f"adv_{PAIR_LOG_TAG}"] = float(adv_pair.detach())
         log.update(adv=float(adv.detach()), cls_fake=float(cl.detach()), lap=float(lap.detach()),
                    acc_fake=float((out[phase].argmax(1) == cls_lab).float().mean()),
                    disp_rms_mm=float(d.detach().pow(2).sum(-1).mean().sqrt()))
@@ -615,9 +412,9 @@ class Trainer:
     def save(self, path: Path | str) -> Path:
         state = {"opt_g": self.opt_g.state_dict(), "opt_d": self.opt_d.state_dict(),
                  "rng": self.gen.get_state(), "step": self.step, "elapsed_s": self.elapsed_s}
-        for kind, net in self.side_critics.items():
-            key, okey = SIDE_STATE_KEYS[kind]
-            state.update({key: net.state_dict(), okey: self.side_optims[kind].state_dict()})
+        if self.pair_critic is not None:
+            key, okey = PAIR_STATE_KEYS
+            state.update({key: self.pair_critic.state_dict(), okey: self.opt_p.state_dict()})
         return save_checkpoint(path, meta=self.meta(), generator=self.G, discriminator=self.D, state=_on_cpu(state))
 
     def load(self, path: Path | str, *, fork: bool = False) -> GanMeta:
@@ -646,12 +443,12 @@ class Trainer:
         self.D.load_state_dict(d_state)
         self.opt_g.load_state_dict(st["opt_g"])
         self.opt_d.load_state_dict(d_opt)
-        for kind, net in self.side_critics.items():
-            key, okey = SIDE_STATE_KEYS[kind]
+        if self.pair_critic is not None:
+            key, okey = PAIR_STATE_KEYS
             if key not in st:
-                raise ValueError(f"{path} has no {kind} critic state ({key}) but the config asks for one")
-            net.load_state_dict(st[key])
-            self.side_optims[kind].load_state_dict(st[okey])
+                raise ValueError(f"{path} has no identity pair critic state ({key}) but the config asks for one")
+            self.pair_critic.load_state_dict(st[key])
+            self.opt_p.load_state_dict(st[okey])
         self.gen.set_state(st["rng"])
         self.step = int(st["step"])
         self.elapsed_s = float(st["elapsed_s"])
@@ -684,7 +481,7 @@ def append_history(run_dir: Path, record: dict) -> None:
     it trains with from there (``config``), threads, and whether the output subspace was fitted at this start
     (a fork of a plain checkpoint). A checkpoint copied in from another run is a fork too: a record of kind
     ``"origin"`` (``step``, ``note``) says where it came from. The model card shows the history
-    (``export.gan_bundle``)."""
+    (``export.model_card``)."""
     with open(history_path(run_dir), "a") as fh:
         fh.write(json.dumps(record) + "\n")
 
@@ -743,14 +540,8 @@ def run(*, run_dir: Path, config: GanConfig, resume: bool, data: TrainData | Non
     (run_dir / "config.json").write_text(json.dumps(gan_config_to_dict(config), indent=1))
     print(f"[gan] setup {time.time() - t0:.1f} s; heads {tr.n_classes}; ablation {config.ablation}; "
           f"loss {dataclasses.asdict(tr.loss_cfg)}", file=out, flush=True)
-    if tr.judges:
-        print(f"[gan] nearest-mean judges on real labelled train faces {tr.judge_on_real}", file=out, flush=True)
-    if tr.judge_smoothing:
-        print(f"[gan] nearest-mean judge label smoothing {tr.judge_smoothing}", file=out, flush=True)
     if tr.output_subspace_fit is not None:
         print(f"[gan] output subspace {tr.output_subspace_fit}", file=out, flush=True)
-    if tr.neutralizer is not None:
-        print(f"[gan] linear neutraliser {tr.neutralizer_fit}", file=out, flush=True)
     oc = config.optim
     last_ck = time.time()
     stop = {"flag": False}
@@ -839,42 +630,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep-steps", default="", help="comma-separated steps at which to keep a checkpoint copy")
     ap.add_argument("--bf16", action="store_true", help="bf16 autocast of the critic (on the training device)")
     ap.add_argument("--lambda-3", type=float, default=None, help="feature-loss weight (default: config, thesis 0.5)")
-    ap.add_argument("--class-cutout", type=int, default=None,
-                    help="side (px) of the square cut out of real images for the critic's class heads (0 = off)")
     ap.add_argument("--lambda-pair", type=float, default=None,
                     help="weight of the same-identity pair critic (gan/pair_critic.py; default: config, 0 = off)")
-    ap.add_argument("--lambda-pair-expression", type=float, default=None,
-                    help="weight of the same-expression pair critic (gan/pair_critic.py; default: config, 0 = off)")
-    ap.add_argument("--lambda-2-identity", type=float, default=None,
-                    help="G classification weight in the identity phases (default: config, None = lambda_2)")
-    ap.add_argument("--expression-other", default=None,
-                    help="comma-separated corpus kinds (arkit,mixture) labelled as the critic-only expression "
-                         "class 'other' (gan/labels.py; default: config, none)")
     ap.add_argument("--factor-dims", type=_cli_type(parse_factor_dims), default=None,
                     help="latent widths, e.g. identity=50,expression=50,viseme=50,noise=5 (thesis §5.4.6; "
                          "default: config, 65/20/10/5); a new run only")
-    ap.add_argument("--lambda-neutral", type=float, default=None,
-                    help="weight of the neutral anchor critic (gan/neutral_critic.py; default: config, 0 = off)")
-    ap.add_argument("--lambda-nearest-mean", type=float, default=None,
-                    help="weight of the nearest-class-mean judge's CE on label-code faces "
-                         "(gan/nearest_mean_judge.py; default: config, 0 = off); may change on resume")
-    ap.add_argument("--nearest-mean-temperature", type=float, default=None,
-                    help="its temperature in mm² per vertex (default: config, 1)")
-    ap.add_argument("--nearest-mean-margin-quantile", type=_cli_type(parse_open_unit_interval), default=None,
-                    help="bound the judge's margin at this quantile of the real faces' margins (label smoothing; "
-                         "default: config, none = plain cross entropy)")
-    ap.add_argument("--nearest-mean-expression-from", choices=["neutral_code", "neutralizer"], default=None,
-                    help="what the expression / viseme judges classify: the displacement from the neutral label "
-                         "code's face, or the linear neutraliser's expression (gan/linear_neutralizer.py)")
-    ap.add_argument("--nearest-mean-factors", type=_cli_type(parse_labelled_factors), default=None,
-                    help="comma-separated factors the judge classifies (default: config, every class head)")
     ap.add_argument("--output-subspace-tolerance", type=float, default=None,
                     help="project G's faces during training onto the training faces' principal subspace of the "
                          "smallest rank that reconstructs the val faces to this rms in mm (gan/output_subspace.py; "
                          "default: config, off); may be added when resuming a plain run (a fork)")
-    ap.add_argument("--generated-class", default=None,
-                    help="comma-separated class heads (e.g. identity) with a critic-learned 'generated' class "
-                         "(config.DiscriminatorConfig.generated_class_heads; default: config, none); a new run only")
     a = ap.parse_args(argv)
     cfg = GanConfig(ablation=a.ablation)
     ck = checkpoint_path(a.run)
@@ -896,46 +660,16 @@ def main(argv: list[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_3=a.lambda_3))
     if a.lambda_pair is not None:
         cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair=a.lambda_pair))
-    if a.lambda_pair_expression is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_pair_expression=a.lambda_pair_expression))
-    if a.lambda_2_identity is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_2_identity=a.lambda_2_identity))
-    if a.lambda_neutral is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_neutral=a.lambda_neutral))
-    if a.lambda_nearest_mean is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, lambda_nearest_mean=a.lambda_nearest_mean))
-    if a.nearest_mean_temperature is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
-                                                                nearest_mean_temperature_mm2=a.nearest_mean_temperature))
-    if a.nearest_mean_margin_quantile is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
-                                                                nearest_mean_margin_quantile=a.nearest_mean_margin_quantile))
-    if a.nearest_mean_expression_from is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss,
-                                                                nearest_mean_expression_from=a.nearest_mean_expression_from))
-    if a.nearest_mean_factors is not None:
-        cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, nearest_mean_factors=a.nearest_mean_factors))
-    if a.expression_other is not None:
-        kinds = tuple(k for k in a.expression_other.split(",") if k)
-        cfg = dataclasses.replace(cfg, labels=dataclasses.replace(cfg.labels, expression_other_kinds=kinds))
     if a.factor_dims is not None and a.factor_dims != cfg.generator.factor_dims:
         if (a.resume and ck.exists()) or a.fork_from is not None:
             ap.error(f"--factor-dims: {a.run} was trained with {dict(cfg.generator.factor_dims)}; "
                      "the latent widths of a run cannot change on resume or fork")
         cfg = dataclasses.replace(cfg, generator=dataclasses.replace(cfg.generator, factor_dims=a.factor_dims))
-    if a.generated_class is not None:
-        heads = tuple(h for h in a.generated_class.split(",") if h)
-        if heads != cfg.discriminator.generated_class_heads and ((a.resume and ck.exists()) or a.fork_from is not None):
-            ap.error(f"--generated-class: {a.run} was trained with {cfg.discriminator.generated_class_heads}; "
-                     "the critic's heads cannot change on resume or fork")
-        cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, generated_class_heads=heads))
     if a.output_subspace_tolerance is not None:
         if not a.output_subspace_tolerance > 0:
             ap.error("--output-subspace-tolerance must be > 0")
         cfg = dataclasses.replace(cfg, generator=dataclasses.replace(
             cfg.generator, output_subspace_tolerance_mm=a.output_subspace_tolerance))
-    if a.class_cutout is not None:
-        cfg = dataclasses.replace(cfg, discriminator=dataclasses.replace(cfg.discriminator, class_cutout_px=a.class_cutout))
     run(run_dir=a.run, config=cfg, resume=a.resume, fork_from=a.fork_from, device=a.device)
     return 0
 

@@ -22,17 +22,16 @@ from ..report_files import cli_command, shown_path, write_markdown_and_json
 __all__ = ["load_trainer", "checkpoint_arguments", "measure_checkpoints", "write_checkpoint_report"]
 
 
-def load_trainer(checkpoint: Path, *, with_judges: bool = True):
+def load_trainer(checkpoint: Path):
     """A ``Trainer`` with a checkpoint's config, corpus, networks and side critics loaded; a checkpoint
-    trained on another corpus than the cached one is a ``CorpusMismatchError``. ``with_judges=False``
-    skips the nearest-mean judges' set-up (for reports that use no generator loss term)."""
+    trained on another corpus than the cached one is a ``CorpusMismatchError``."""
     from .checkpoint import load_checkpoint, require_same_corpus
     from .train import Trainer, load_training_data
 
     meta = load_checkpoint(checkpoint)[1]
     data = load_training_data(config=meta.config)
     require_same_corpus(meta, data.corpus_cache_key, what=shown_path(checkpoint))
-    tr = Trainer(config=meta.config, data=data, with_judges=with_judges, fit_output_subspace=False)
+    tr = Trainer(config=meta.config, data=data, fit_output_subspace=False)
     tr.load(checkpoint)
     return tr
 
@@ -46,15 +45,15 @@ def checkpoint_arguments(ap: argparse.ArgumentParser, *, default_out: Path, requ
     ap.add_argument("--out", type=Path, default=default_out)
 
 
-def measure_checkpoints(checkpoints: list[Path], *, threads: int, measure: Callable[[Any], dict[str, Any]],
-                        with_judges: bool = True) -> list[dict[str, Any]]:
-    """``{"checkpoint", "step", **measure(trainer)}`` per checkpoint, with ``threads`` torch threads
-    (``with_judges``: see :func:`load_trainer`); prints one progress line each."""
+def measure_checkpoints(checkpoints: list[Path], *, threads: int,
+                        measure: Callable[[Any], dict[str, Any]]) -> list[dict[str, Any]]:
+    """``{"checkpoint", "step", **measure(trainer)}`` per checkpoint, with ``threads`` torch threads; prints one
+    progress line each."""
     torch.set_num_threads(threads)
     rows = []
     for ck in checkpoints:
         t0 = time.time()
-        tr = load_trainer(ck, with_judges=with_judges)
+        tr = load_trainer(ck)
         row = {"checkpoint": shown_path(ck), "step": int(tr.step), **measure(tr)}
         rows.append(row)
         print(f"{shown_path(ck)} (step {tr.step}) measured in {time.time() - t0:.0f}s", flush=True)

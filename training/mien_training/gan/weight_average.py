@@ -6,7 +6,7 @@
 Objective: G_avg = (1/k) sum_i theta_i, the element-wise mean of the k generators' parameters. Averaging the
 late iterates of GAN training is known to damp the oscillation of the adversarial game (Yazıcı et al.,
 "The Unusual Effectiveness of Averaging in GAN Training", ICLR 2019); whether it helps here is measured
-by ``evaluate_gan`` like any other row.
+by ``gan.evaluate`` like any other row.
 
 Requirements, each checked (:class:`AverageError`): the checkpoints come from one run lineage (the same
 fixed label codes T^f, label names, corpus and generator config) and carry the same buffers (the

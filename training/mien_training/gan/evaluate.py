@@ -1,6 +1,6 @@
 """Evaluate the chapter-5 GAN, its ablations, the MAE and the additive linear model.
 
-    cd training && python -m mien_training.evaluate_gan
+    cd training && python -m mien_training.gan.evaluate
 
 One command, one table (``training/reports/gan.md``, all numbers in ``gan.json``), every
 row measured in this run (thesis §5.4.3-5.4.5, Tables 5.1 and 5.2; protocol differences in
@@ -26,8 +26,8 @@ ours) when present, the MAE bundle ``assets/models/ict-mae`` and the additive
 linear model fitted on the corpus.
 
 ``--bundle NAME=PATH`` (repeatable) adds a GAN row read from a bundle's ``decoder.onnx``
-(``export.gan_bundle.load_bundle_generator``): the shipped model when its training run is not at
-hand, or a bundle made from it (``gan.output_subspace``). The goals are checked on the first such
+(``bundles.gan.load_bundle_generator``): the shipped model when its training run is not at
+hand, or a bundle made from it (``export.output_subspace_bundle``). The goals are checked on the first such
 row when there is one.
 """
 
@@ -45,21 +45,22 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .evaluation.data import load_eval_corpus
-from .evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_chance, embedding_decoupling
-from .evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_truth_decoupling, fit_readout,
+from ..bundles.gan import load_bundle_generator
+from ..evaluation.data import load_eval_corpus
+from ..evaluation.decoupling_embedding import EmbeddingDecouplingConfig, embedding_chance, embedding_decoupling
+from ..evaluation.decoupling_ground_truth import (GroundTruthConfig, data_ground_truth_decoupling, fit_readout,
                                                  model_ground_truth_decoupling)
-from .evaluation.diversity import DiversityConfig, data_diversity, model_diversity
-from .evaluation.embedding import DEFAULT_CACHE, EmbeddingSetup, load_or_train_embeddings
-from .evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle, REPO_ROOT
-from .evaluation.goals import diversity_ratio_met, expression_margin_met, identity_decoupling_met, specificity_met
-from .evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
-from .evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
-from .evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
-from .gan.config import settings_beyond_defaults
-from .report_files import shown_path
+from ..evaluation.diversity import DiversityConfig, data_diversity, model_diversity
+from ..evaluation.embedding import DEFAULT_CACHE, EmbeddingSetup, load_or_train_embeddings
+from ..evaluation.face_models import GanFaceModel, fit_linear_from_corpus, load_mae_bundle
+from ..evaluation.goals import diversity_ratio_met, expression_margin_met, identity_decoupling_met, specificity_met
+from ..evaluation.landmark_fit import LandmarkFitConfig, landmark_reconstruction
+from ..evaluation.off_manifold import OffManifoldConfig, model_off_manifold, off_manifold_stats, ring_mean_operator
+from ..evaluation.specificity import SpecificityConfig, TrainingIndex, specificity
+from ..report_files import shown_path
+from .config import settings_beyond_defaults
 
-TRAINING_ROOT = Path(__file__).resolve().parents[1]
+TRAINING_ROOT = Path(__file__).resolve().parents[2]
 REPORT = TRAINING_ROOT / "reports" / "gan.md"
 GAN_ROOT = TRAINING_ROOT / "runs" / "gan"
 LONGER = "GAN (full, longer training)"
@@ -140,8 +141,6 @@ def load_bundle_rows(bundles: list[tuple[str, Path]], *, log=_log) -> tuple[list
     """GAN rows read from bundles: (models, gan_info entries); :class:`BundleRowError` for a bad bundle."""
     import hashlib
 
-    from .export.gan_bundle import load_bundle_generator
-
     models, info = [], {}
     for name, path in bundles:
         try:
@@ -150,7 +149,7 @@ def load_bundle_rows(bundles: list[tuple[str, Path]], *, log=_log) -> tuple[list
             raise BundleRowError(f"--bundle {name}={path}: {e}") from e
         models.append(GanFaceModel(name=name, generator=bg.generator))
         dec = path / bg.manifest["graphs"]["decoder"]["file"]
-        info[name] = {"run": _shown_path(path), "bundle": _shown_path(path), "checkpoint": _shown_path(dec),
+        info[name] = {"run": shown_path(path), "bundle": shown_path(path), "checkpoint": shown_path(dec),
                       "decoder_sha256": hashlib.sha256(dec.read_bytes()).hexdigest(), "step": None, "settings": {},
                       "ablation": None, "corpus_cache_key": None, "corpus_matches": True,
                       "checkpoint_mtime_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(dec.stat().st_mtime))}
@@ -165,15 +164,15 @@ def load_models(*, gan_root: Path, corpus, bundles: list[tuple[str, Path]] = (),
         run = gan_root / sub
         if not (run / "checkpoint.pt").is_file():
             if sub not in OPTIONAL_RUNS:
-                missing.append({"name": name, "run": _shown_path(run), "why": "no checkpoint.pt"})
+                missing.append({"name": name, "run": shown_path(run), "why": "no checkpoint.pt"})
             continue
         try:
             m = GanFaceModel.from_run(run, name=name)
         except Exception as e:  # noqa: BLE001 - a broken run is reported, not fatal
-            missing.append({"name": name, "run": _shown_path(run), "why": f"load failed: {type(e).__name__}: {e}"})
+            missing.append({"name": name, "run": shown_path(run), "why": f"load failed: {type(e).__name__}: {e}"})
             continue
         meta = m.meta
-        gan_info[name] = {"run": _shown_path(run), "checkpoint": _shown_path(run / "checkpoint.pt"),
+        gan_info[name] = {"run": shown_path(run), "checkpoint": shown_path(run / "checkpoint.pt"),
                           "settings": settings_beyond_defaults(meta.config),
                           "step": int(meta.step), "ablation": meta.ablation, "corpus_cache_key": meta.corpus_cache_key,
                           "corpus_matches": meta.corpus_cache_key == corpus.key,
@@ -296,7 +295,7 @@ def evaluate(*, gan_root: Path, sizes: EvalSizes, embedding_setup: EmbeddingSetu
 
     timings["total_s"] = time.time() - t_all
     return {
-        "command": "python -m mien_training.evaluate_gan " + shlex.join(sys.argv[1:]),
+        "command": "python -m mien_training.gan.evaluate " + shlex.join(sys.argv[1:]),
         "finished_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "host": {"machine": platform.machine(), "python": platform.python_version(), "torch": torch.__version__,
                  "threads": torch.get_num_threads()},
@@ -344,10 +343,9 @@ def _f(x, fmt="{:.2f}") -> str:
 def write_report(path: Path, d: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.with_suffix(".json").write_text(json.dumps(d, indent=2, default=float))
-    path.write_text(render_report(d, json_name=_shown_path(path.with_suffix(".json"))))
+    path.write_text(render_report(d, json_name=shown_path(path.with_suffix(".json"))))
 
 
-_shown_path = shown_path   # the name the report code and its tests use
 
 
 def render_report(d: dict, *, json_name: str = "training/reports/gan.json") -> str:
@@ -629,7 +627,7 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     if a.rewrite_only:
         a.report.write_text(render_report(json.loads(a.report.with_suffix(".json").read_text()),
-                                          json_name=_shown_path(a.report.with_suffix(".json"))))
+                                          json_name=shown_path(a.report.with_suffix(".json"))))
         return
     torch.set_num_threads(a.threads)
     sizes = EvalSizes.quick() if a.quick else EvalSizes()
