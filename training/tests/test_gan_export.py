@@ -12,7 +12,6 @@ import numpy as np
 import onnx
 import pytest
 import torch
-from torch import nn
 
 TRAINING = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(TRAINING))

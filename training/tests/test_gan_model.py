@@ -52,7 +52,7 @@ def test_a_saved_config_naming_removed_experiments_loads_only_while_they_are_off
 
     cfg = GanConfig(ablation="no_laplacian")
     old = gan_config_to_dict(cfg)
-    old["discriminator"].update(class_cutout_px=0, generated_class_heads=[])
+    old["discriminator"].update(channels_last=False, class_cutout_px=0, generated_class_heads=[])
     old["loss"].update(lambda_2_identity=None, lambda_pair_expression=0.0, lambda_neutral=0.0, neutral_count=16,
                        lambda_nearest_mean=0.0, nearest_mean_temperature_mm2=1.0, nearest_mean_margin_quantile=None,
                        nearest_mean_expression_from="neutral_code", nearest_mean_factors=[])
@@ -64,7 +64,8 @@ def test_a_saved_config_naming_removed_experiments_loads_only_while_they_are_off
     for sec, key, on in (("loss", "lambda_neutral", 1.0), ("loss", "lambda_nearest_mean", 0.5),
                          ("labels", "expression_other_kinds", ["arkit"]), ("loss", "lambda_2_identity", 0.1),
                          ("discriminator", "generated_class_heads", ["identity"]),
-                         ("loss", "lambda_pair_expression", 1.0), ("discriminator", "class_cutout_px", 6)):
+                         ("loss", "lambda_pair_expression", 1.0), ("discriminator", "class_cutout_px", 6),
+                         ("discriminator", "channels_last", True)):
         bad = json.loads(json.dumps(old))
         bad[sec][key] = on
         with pytest.raises(ValueError, match=f"removed experiments: {sec}.{key}"):

@@ -118,9 +118,6 @@ class DiscriminatorConfig:
     leaky_slope: float = 0.2                      # thesis Appendix A.1
     input_scale_mm: float = 8.0                   # ours, see the module docstring (data std 6.7 mm)
     instance_noise: float = 0.1                   # thesis §5.4.1 (sigma, on the normalised input)
-    # measured on the 2-core CPU (critic trunk + 1 branch, batch 64, fwd+bwd): 77 ms NCHW fp32, 91 ms
-    # channels_last, 86 ms bf16 autocast (no bf16 matrix units): both off
-    channels_last: bool = False
     # ours: conv blocks of the same-identity pair critic (``gan/pair_critic.py``), used when
     # ``LossConfig.lambda_pair`` > 0; four stride-2 blocks take 64^2 to 4^2 (128 x 16 = 2048 features,
     # the branch size of Appendix A.1)
@@ -180,7 +177,9 @@ class OptimConfig:
     steps: int = 3000                     # G steps (ours: CPU budget; the thesis trains 200 epochs)
     seed: int = 0
     threads: int = 2
-    bf16_autocast: bool = False           # off: slower on this CPU (see DiscriminatorConfig.channels_last)
+    # off: on the 2-core CPU (critic trunk + 1 branch, batch 64, fwd+bwd) 86 ms with bf16 autocast vs 77 ms fp32
+    # (no bf16 matrix units; a channels_last memory format, 91 ms, was removed)
+    bf16_autocast: bool = False
     checkpoint_every_s: float = 180.0
     log_every: int = 10
     eval_every: int = 250
@@ -236,9 +235,10 @@ ANY_VALUE = object()
 #: settings of experiments that were measured worse, off by default and removed (git keeps their code and the
 #: reports/ that measured them), by config section: field -> its "off" value. The same-expression pair critic,
 #: neutral anchor critic, nearest-class-mean judge (+ linear neutraliser), critic-only expression class
-#: ``other``, generated-class heads, identity-phase classification weight and class-head cutout.
+#: ``other``, generated-class heads, identity-phase classification weight, class-head cutout, and the critic's
+#: channels_last memory format (measured slower).
 REMOVED_SETTINGS: dict[str, dict[str, object]] = {
-    "discriminator": {"class_cutout_px": 0, "generated_class_heads": ()},
+    "discriminator": {"channels_last": False, "class_cutout_px": 0, "generated_class_heads": ()},
     "loss": {"lambda_2_identity": None, "lambda_pair_expression": 0.0, "lambda_neutral": 0.0,
              "neutral_count": ANY_VALUE, "lambda_nearest_mean": 0.0, "nearest_mean_temperature_mm2": ANY_VALUE,
              "nearest_mean_margin_quantile": ANY_VALUE, "nearest_mean_expression_from": ANY_VALUE,

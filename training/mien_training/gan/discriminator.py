@@ -83,8 +83,6 @@ class Discriminator(nn.Module):
         if noise > 0:
             eps = randn_on(img.shape, generator=generator, dtype=img.dtype, device=img.device)
             img = img + noise * eps * self.mapping.mask
-        if self.config.channels_last:
-            img = img.contiguous(memory_format=torch.channels_last)
         return img
 
     def forward(self, vertices: Tensor, *, heads: tuple[str, ...] | None = None, noise: float = 0.0,

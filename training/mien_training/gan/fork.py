@@ -1,11 +1,11 @@
 """Fork a GAN run: start a new run from another run's checkpoint with other settings (e.g. an ablation).
 
-A fork continues the source's full training state (generator, critic, side critics, both Adam
+A fork continues the source's full training state (generator, critic, pair critic, both Adam
 optimisers with their moments, the random-number generator, the step counter) under the new run's
 config. What the new config no longer has is dropped: with the ``no_expression_classifier`` ablation
 the critic has no expression branch, so the source critic's ``critic.branches.expression.*`` and
 ``critic.linear.expression.*`` parameters and their Adam moments are left out and every other critic
-parameter keeps its own moments. A fork cannot *add* parameters (a head, a side critic the source
+parameter keeps its own moments. A fork cannot *add* parameters (a head, a pair critic the source
 did not train): that would be a new model, not a continuation, and :class:`ForkError` says so.
 
 Why: the late-fork ablation (README, "ablations of the shipped recipe") removes one loss term for the

@@ -153,8 +153,6 @@ class Trainer:
             self._set_output_subspace(config.generator.output_subspace_tolerance_mm)
         self.D = Discriminator(uv=data.uv, triangles=data.triangles, reference=data.reference,
                                n_classes=self.n_classes, config=config.discriminator)
-        if config.discriminator.channels_last:
-            self.D.critic.to(memory_format=torch.channels_last)
         self.reg = LaplacianRegularizer(positions=data.reference, triangles=data.triangles,
                                         unit_mm=config.loss.laplacian_unit_mm,
                                         weighting=config.loss.laplacian_weighting)

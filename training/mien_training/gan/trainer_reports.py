@@ -1,7 +1,7 @@
 """What the reports that read a whole training state (critic included) share; ours.
 
 ``load_trainer`` rebuilds a :class:`gan.train.Trainer` from a checkpoint (its config, the cached
-corpus, both networks and the side critics); ``checkpoint_arguments`` adds the CLI options those
+corpus, both networks and the pair critic); ``checkpoint_arguments`` adds the CLI options those
 reports have in common; ``measure_checkpoints`` loads each checkpoint in turn, applies a
 measurement and collects one row per checkpoint with its shown path and step;
 ``write_checkpoint_report`` writes the markdown + JSON with the command that reproduces them. The exported bundle
@@ -23,7 +23,7 @@ __all__ = ["load_trainer", "checkpoint_arguments", "measure_checkpoints", "write
 
 
 def load_trainer(checkpoint: Path):
-    """A ``Trainer`` with a checkpoint's config, corpus, networks and side critics loaded; a checkpoint
+    """A ``Trainer`` with a checkpoint's config, corpus, networks and pair critic loaded; a checkpoint
     trained on another corpus than the cached one is a ``CorpusMismatchError``."""
     from .checkpoint import load_checkpoint, require_same_corpus
     from .train import Trainer, load_training_data

@@ -1,4 +1,4 @@
-"""The goals section of ``evaluate_gan``: checked on the longest-trained full model when there is one."""
+"""The goals section of ``gan.evaluate``: checked on the longest-trained full model when there is one."""
 
 import pytest
 
