@@ -67,20 +67,10 @@ __all__ = ["corpus_template", "round_generator_fp16", "export_generator", "label
            "write_gan_bundle", "check_sizes", "export_run", "main"]
 
 FIXTURE = TRAINING_ROOT / "tests" / "fixtures" / "gan_reference.json"
-
-
 DEFAULT_RUN = TRAINING_ROOT / "runs" / "gan" / "full"
-
-
 DEFAULT_OUT = REPO_ROOT / "assets" / "models" / "ict-gan"
-
-
 DEFAULT_METRICS = TRAINING_ROOT / "reports" / "gan.json"
-
-
 DEFAULT_REPORT = TRAINING_ROOT / "reports" / "gan_export.json"
-
-
 N_IDENTITY_PRESETS = 6
 
 IO_MEANINGS = {

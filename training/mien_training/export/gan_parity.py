@@ -25,8 +25,6 @@ from .gan_checks import as_numpy, run_torch, sample_prior
 __all__ = ["FIXTURE_VERTEX_STEP", "FIXTURE_TOLERANCE_MM", "parity_cases", "write_parity_fixture", "parity_tolerance"]
 
 FIXTURE_VERTEX_STEP = 61
-
-
 FIXTURE_TOLERANCE_MM = 1e-3
 
 
