@@ -412,3 +412,34 @@ def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
     with pytest.raises(ValueError, match="no row"):
         export_run(metrics_row="GAN (other)", **dict(kw, out=tmp_path / "c"))
     assert not (tmp_path / "c").exists() and (tmp_path / "b" / "decoder.onnx").stat().st_mtime_ns == before
+
+
+SHIPPED = TRAINING.parent / "assets" / "models" / "ict-gan"
+
+
+@pytest.mark.skipif(not (SHIPPED / "decoder.onnx").is_file(), reason="the shipped ict-gan bundle is not checked out")
+def test_the_shipped_bundle_re_exports_byte_identically(tmp_path):
+    """The shipped generator read back from its decoder.onnx and written again gives the same decoder.onnx,
+    manifest.json and template.obj bytes: reading and writing agree with the format the bundle was made by."""
+    from mien_training.bundles.gan import load_bundle_generator
+
+    man = json.loads((SHIPPED / "manifest.json").read_text())
+    v, vt, f = [], [], []
+    for line in (SHIPPED / "template.obj").read_text().splitlines():
+        p = line.split()
+        if p and p[0] == "v":
+            v.append([float(x) for x in p[1:4]])
+        elif p and p[0] == "vt":
+            vt.append([float(x) for x in p[1:3]])
+        elif p and p[0] == "f":
+            f.append([int(x.split("/")[0]) - 1 for x in p[1:4]])
+    t = man["template"]
+    tpl = GanTemplate(positions=np.asarray(v), triangles=np.asarray(f, np.int64), uvs=np.asarray(vt),
+                      landmarks=np.asarray(t["landmarks"], np.int64),
+                      eval_vertex_count=int(t["evaluation_region"]["vertex_count"]))
+    bg = load_bundle_generator(SHIPPED)
+    gen16, _ = round_generator_fp16(generator=bg.generator, n_vertices=tpl.vertex_count)
+    write_gan_bundle(out=tmp_path / "ict-gan", generator=gen16, factor_dims={x["name"]: x["dim"] for x in man["factors"]},
+                     template=tpl, priors=bg.priors, presets=bg.presets, bundle_id=man["id"], model_card="")
+    for name in ("decoder.onnx", "manifest.json", "template.obj"):
+        assert (tmp_path / "ict-gan" / name).read_bytes() == (SHIPPED / name).read_bytes(), name
