@@ -12,17 +12,18 @@ import numpy as np
 import onnx
 import pytest
 import torch
-from torch import nn
 
 TRAINING = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(TRAINING))
 
-from mien_training.export.gan_bundle import (FACTORS, GanTemplate, compare_outputs, export_run,  # noqa: E402
-                                             factor_priors, label_presets, ort_cast_folding, ort_session,
-                                             parity_cases, round_generator_fp16, write_gan_bundle,
-                                             write_parity_fixture)
+from mien_training.bundles.gan import FACTORS, GanTemplate  # noqa: E402
+from mien_training.bundles.ort import ort_session  # noqa: E402
+from mien_training.export.gan_bundle import (export_run, factor_priors, label_presets,  # noqa: E402
+                                             round_generator_fp16, write_gan_bundle)
+from mien_training.export.gan_checks import compare_outputs, ort_cast_folding  # noqa: E402
+from mien_training.export.gan_parity import parity_cases, write_parity_fixture  # noqa: E402
 from mien_training.gan.checkpoint import GanMeta, save_checkpoint  # noqa: E402
-from mien_training.gan.config import GanConfig, GeneratorConfig, LabelConfig, LossConfig  # noqa: E402
+from mien_training.gan.config import GanConfig, GeneratorConfig, LossConfig  # noqa: E402
 from mien_training.gan.generator import Generator  # noqa: E402
 
 torch.set_num_threads(1)
@@ -197,11 +198,8 @@ def test_export_run_from_a_checkpoint(tmp_path):
     card ("not yet evaluated" without gan.json, the metrics once it exists), fixture, report."""
     names, codes = stand_in_meta()
     gen = tiny_generator(seed=3)
-    # a run that used both pair critics (gan/pair_critic.py) and the neutral critic: the card must say so
-    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32),
-                                    loss=LossConfig(lambda_pair=1.0, lambda_pair_expression=0.5, lambda_neutral=2.0,
-                                                    neutral_count=8, lambda_2_identity=0.25),
-                                    labels=LabelConfig(expression_other_kinds=("arkit", "mixture"))), step=12,
+    # a run that used the same-identity pair critic (gan/pair_critic.py): the card must say so
+    meta = GanMeta(config=GanConfig(generator=GeneratorConfig(hidden=32), loss=LossConfig(lambda_pair=1.0)), step=12,
                    label_names={k: tuple(v) for k, v in names.items()},
                    fixed_codes={k: v.astype(np.float32) for k, v in codes.items()}, ablation="none",
                    corpus_cache_key="corpus-test")
@@ -235,10 +233,6 @@ def test_export_run_from_a_checkpoint(tmp_path):
            " step: loss.lambda_pair: 0 -> 1." in card
     assert "- from step 9 (resumed, t2, 2 thread(s)): no output subspace." in card and "(resumed, t3" not in card
     assert "same-identity pair critic" in card and "weight lambda_pair 1.0 in the generator loss" in card
-    assert "same-expression pair critic" in card and "weight 0.5 in the generator loss" in card
-    assert "neutral anchor critic" in card and "8 faces per step, weight lambda_neutral 2.0" in card
-    assert "identity-phase classification weight (ours, not in the thesis): 0.25" in card
-    assert "critic-only expression class `other`" in card and "corpus kinds arkit, mixture (0.04 of" in card
     c = r["checks"]
     assert c["compare"]["ort_vs_torch_fp16_weights_max_abs_mm"] < 1e-4 and c["batch_shapes_ok"]
     assert c["cast_folding"]["cast_nodes_after_ort_folding"] == 0
@@ -308,7 +302,7 @@ def test_export_of_a_weight_average_says_so_and_takes_its_runs_history(tmp_path)
 def test_run_checks_of_a_kept_checkpoint_read_its_own_step(tmp_path):
     """A kept checkpoint (``checkpoint_step<N>.pt``) exported while the run went on: the eval record of
     step N (not the run's last one) and that checkpoint's sanity file (``sanity_checkpoint_step<N>.json``)."""
-    from mien_training.export.gan_bundle import run_checks
+    from mien_training.export.model_card import run_checks
 
     run = tmp_path / "run"
     run.mkdir()
@@ -418,3 +412,34 @@ def test_export_run_folds_an_output_subspace_into_the_plain_graph(tmp_path):
     with pytest.raises(ValueError, match="no row"):
         export_run(metrics_row="GAN (other)", **dict(kw, out=tmp_path / "c"))
     assert not (tmp_path / "c").exists() and (tmp_path / "b" / "decoder.onnx").stat().st_mtime_ns == before
+
+
+SHIPPED = TRAINING.parent / "assets" / "models" / "ict-gan"
+
+
+@pytest.mark.skipif(not (SHIPPED / "decoder.onnx").is_file(), reason="the shipped ict-gan bundle is not checked out")
+def test_the_shipped_bundle_re_exports_byte_identically(tmp_path):
+    """The shipped generator read back from its decoder.onnx and written again gives the same decoder.onnx,
+    manifest.json and template.obj bytes: reading and writing agree with the format the bundle was made by."""
+    from mien_training.bundles.gan import load_bundle_generator
+
+    man = json.loads((SHIPPED / "manifest.json").read_text())
+    v, vt, f = [], [], []
+    for line in (SHIPPED / "template.obj").read_text().splitlines():
+        p = line.split()
+        if p and p[0] == "v":
+            v.append([float(x) for x in p[1:4]])
+        elif p and p[0] == "vt":
+            vt.append([float(x) for x in p[1:3]])
+        elif p and p[0] == "f":
+            f.append([int(x.split("/")[0]) - 1 for x in p[1:4]])
+    t = man["template"]
+    tpl = GanTemplate(positions=np.asarray(v), triangles=np.asarray(f, np.int64), uvs=np.asarray(vt),
+                      landmarks=np.asarray(t["landmarks"], np.int64),
+                      eval_vertex_count=int(t["evaluation_region"]["vertex_count"]))
+    bg = load_bundle_generator(SHIPPED)
+    gen16, _ = round_generator_fp16(generator=bg.generator, n_vertices=tpl.vertex_count)
+    write_gan_bundle(out=tmp_path / "ict-gan", generator=gen16, factor_dims={x["name"]: x["dim"] for x in man["factors"]},
+                     template=tpl, priors=bg.priors, presets=bg.presets, bundle_id=man["id"], model_card="")
+    for name in ("decoder.onnx", "manifest.json", "template.obj"):
+        assert (tmp_path / "ict-gan" / name).read_bytes() == (SHIPPED / name).read_bytes(), name
