@@ -1,10 +1,11 @@
 """mien_training: the Python side of mien.
 
 Corpus synthesis from the ICT Face Model (``mien_training.corpus``), the encoder's heightmap
-(``mien_training.heightmap``, see docs/heightmap.md) and its augmentation
-(``mien_training.augment``), classic baselines (``mien_training.baselines``: HOSVD, HOOI,
-linear 3DMM), evaluation metrics (``mien_training.metrics``), and the multilinear
-autoencoder itself (``models``, ``losses``, ``train_*``, ``export``, ``evaluate_*``).
+(``mien_training.heightmap``, see docs/heightmap.md) and its scan-like augmentation
+(``mien_training.augment``), the multilinear autoencoder (``mien_training.mae``: model,
+losses, training, evaluation), classic baselines (``mien_training.baselines``: HOSVD, HOOI,
+linear 3DMM), the GAN (``mien_training.gan``), evaluation metrics (``mien_training.evaluation``)
+and bundle export (``mien_training.export``).
 
 Units are millimetres everywhere; the model frame is +y up, +z out of the face.
 """

@@ -15,7 +15,7 @@ sys.path.insert(0, str(TRAINING))
 
 from mien_training.export.onnx_export import (export_decoder, export_encoder, graph_io, ort_session,  # noqa: E402
                                               round_weights_fp16)
-from mien_training.models import HeightmapEncoder, MultilinearDecoder  # noqa: E402
+from mien_training.mae import HeightmapEncoder, MultilinearDecoder  # noqa: E402
 
 BUNDLE = TRAINING.parent / "assets" / "models" / "ict-mae"
 FIXTURE = TRAINING / "tests" / "fixtures" / "mae_reference.json"

@@ -11,10 +11,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mien_training.losses import LatentBank, generative_loss, latent_loss  # noqa: E402
-from mien_training.models import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init  # noqa: E402
-from mien_training.models.fitting import MultilinearFitter  # noqa: E402
-from mien_training.train_mae import load_checkpoint, save_checkpoint, scaled_hosvd, TrainConfig  # noqa: E402
+from mien_training.mae.losses import LatentBank, generative_loss, latent_loss  # noqa: E402
+from mien_training.mae import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init  # noqa: E402
+from mien_training.mae.fitting import MultilinearFitter  # noqa: E402
+from mien_training.mae.train import load_checkpoint, save_checkpoint, scaled_hosvd, TrainConfig  # noqa: E402
 
 torch.set_num_threads(2)
 
@@ -190,7 +190,7 @@ def test_vectorised_rasteriser_matches_heightmap_spec_implementation():
 
 def test_train_interrupt_and_resume_on_small_corpus(tmp_path, ict_path):
     """End-to-end: stage 1 + 2 on the tiny corpus, interrupted by a time limit and resumed."""
-    from mien_training.train_mae import TrainConfig, load_trained, train
+    from mien_training.mae.train import TrainConfig, load_trained, train
     cfg = TrainConfig(run_dir=tmp_path / "run", d_id=3, d_exp=6, rank=16, width=4, pool_copies=2, batch_size=4,
                       pretrain_steps=6, finetune_steps=4, log_every=2, small=True, checkpoint_every_s=0.0)
     train(cfg, max_seconds=0.0)                      # stops right after setup, checkpoint written

@@ -2,7 +2,7 @@
 
     python -m mien_training.export --run training/runs/mae [--out assets/models/ict-mae]
 
-Run ``python -m mien_training.evaluate_mae --run ...`` first: the priors (``mae_priors.npz``)
+Run ``python -m mien_training.mae.evaluate --run ...`` first: the priors (``mae_priors.npz``)
 and the metrics of the model card come from it. The exported weights are rounded to fp16
 (decoder.onnx / encoder.onnx store fp16 initializers + Cast; multilinear.bin stores the same
 rounded values as float32), and the fp16-vs-fp32 vertex error is measured and reported.
@@ -23,10 +23,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..models.corpus_adapter import load_mae_data
-from ..models.fitting import MultilinearFitter
-from ..models.heightmap_pool import HeightmapSpec, clean_heightmap
-from ..train_mae import TRAINING_ROOT, load_trained
+from .. import TRAINING_ROOT
+from ..mae.corpus_adapter import load_mae_data
+from ..mae.evaluate import trained_summary
+from ..mae.fitting import MultilinearFitter
+from ..mae.heightmap_pool import HeightmapSpec, clean_heightmap
+from ..mae.train import load_trained
 from .bundle import BundleContent, write_bundle
 from .onnx_export import ort_session, round_weights_fp16
 
@@ -191,7 +193,7 @@ def main(argv: list[str] | None = None) -> None:
     region = int(data.eval_vertices)
     pz = a.run / "mae_priors.npz"
     if not pz.exists():
-        raise SystemExit(f"{pz} missing: run python -m mien_training.evaluate_mae --run {a.run} first")
+        raise SystemExit(f"{pz} missing: run python -m mien_training.mae.evaluate --run {a.run} first")
     pr = {k: v for k, v in np.load(pz).items()}
     checks = {}
     # fp16 vs fp32
@@ -242,7 +244,6 @@ def main(argv: list[str] | None = None) -> None:
         dv = model.decoder(torch.from_numpy(oi), torch.from_numpy(oe)).double()
     checks["ort_encoder_vertex_max_mm"] = float((dv - d16).abs().max())
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}
-    from ..evaluate_mae import trained_summary
     (a.out / "MODEL_CARD.md").write_text(model_card(data=data, cfg=cfg, metrics=metrics, export_checks=checks,
                                                     spec=spec.as_dict(), sizes=sizes, trained=trained_summary(st)))
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..models import HeightmapEncoder, MultilinearDecoder
+from ..mae import HeightmapEncoder, MultilinearDecoder
 from .onnx_export import export_decoder, export_encoder, graph_io
 
 MAX_FILE_BYTES = 32 * 1024 * 1024

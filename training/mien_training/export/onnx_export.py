@@ -19,7 +19,7 @@ import torch
 from onnx import TensorProto, helper, numpy_helper
 from torch import nn
 
-from ..models import HeightmapEncoder, MultilinearDecoder
+from ..mae import HeightmapEncoder, MultilinearDecoder
 
 OPSET = 17
 FP16_MIN_ELEMENTS = 1024

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     from mien_training.config import CorpusConfig
-    from mien_training.models.corpus_adapter import _load_cached_corpus
+    from mien_training.mae.corpus_adapter import _load_cached_corpus
 
     ck = a.checkpoint or checkpoint_path(a.run)
     g, meta = load_generator(ck)

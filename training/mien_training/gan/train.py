@@ -127,7 +127,7 @@ def load_training_data(*, config: GanConfig) -> TrainData:
     mean train face and harmonic UVs of the template."""
     from mien_training.config import CorpusConfig
     from mien_training.corpus.build import build_corpus
-    from mien_training.models.corpus_adapter import _load_cached_corpus
+    from mien_training.mae.corpus_adapter import _load_cached_corpus
 
     from .uv_parameterization import harmonic_uv
 

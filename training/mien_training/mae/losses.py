@@ -1,4 +1,8 @@
-"""Latent loss, thesis eq. 3.7-3.9.
+"""Losses of the multilinear autoencoder (thesis eq. 3.5-3.10).
+
+Generative loss (``generative_loss``), eq. 3.5: squared vertex L2 between reconstruction and target.
+
+Latent loss (``LatentBank``, ``latent_loss``), eq. 3.7-3.9.
 
 For a mode j (identity or expression) and a labelled code w_i in the batch, eq. 3.7 averages
 ||w_i - w_p||^2 over all training codes w_p that share its label. The average over the
@@ -17,6 +21,18 @@ where w_i appears in the other codes' sums); we reproduce it exactly by using
 from __future__ import annotations
 
 import torch
+
+__all__ = ["generative_loss", "LatentBank", "latent_loss"]
+
+
+def generative_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of the per-vertex squared Euclidean error, averaged over vertices.
+
+    pred, target: (B, n, 3) in mm. Eq. 3.5 sums ||x_i - x_hat_i||^2 over all 3n coordinates;
+    we divide by n (a constant factor) so that the value reads as a mean squared vertex
+    distance in mm^2.
+    """
+    return ((pred.float() - target.float()) ** 2).sum(-1).mean()
 
 
 class LatentBank:

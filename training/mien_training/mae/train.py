@@ -1,6 +1,6 @@
 """Train the multilinear autoencoder (thesis ch. 3).
 
-    python -m mien_training.train_mae --run training/runs/mae [--resume] [--pretrain-steps N] ...
+    python -m mien_training.mae.train --run training/runs/mae [--resume] [--pretrain-steps N] ...
 
 Stage 0 (data): build the corpus, initialise the decoder by HOSVD of the complete
   identity x expression tensor of the training identities (vertex mode compressed to
@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .. import TRAINING_ROOT
+from .autoencoder import MultilinearAutoencoder
+from .corpus_adapter import MaeData, load_mae_data
+from .encoder import HeightmapEncoder
+from .heightmap_pool import AugmentConfig, HeightmapSpec
 from .losses import LatentBank, generative_loss, latent_loss
-from .models import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init
-from .models.corpus_adapter import MaeData, load_mae_data
-from .models.heightmap_pool import AugmentConfig, HeightmapSpec, build_pool
-
-TRAINING_ROOT = Path(__file__).resolve().parents[1]
+from .multilinear_decoder import MultilinearDecoder, hosvd_init
 
 
 @dataclass(frozen=True, kw_only=True)
