@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from mien_training.baselines import (MultilinearModel, Prior, fit_hooi, fit_hosvd, fit_linear_from_tensor)
-from mien_training.metrics import (code_prior, generalization, ground_truth_transfer_error, medoid,
-                                   nearest_mean_distance, specificity, transfer_expressions)
+from mien_training.evaluation.generalization import generalization
+from mien_training.evaluation.priors import code_prior, medoid
+from mien_training.evaluation.specificity import TrainingIndex, prior_specificity
+from mien_training.evaluation.transfer import ground_truth_transfer_error, transfer_expressions
 
 
 def synthetic_tensor(rng, i=7, e=6, n=30, rank=(3, 3)):
@@ -142,11 +144,13 @@ def test_specificity_and_priors(rng):
     assert isinstance(p, Prior) and (p.std > 0).all()
     train = rng.normal(size=(40, 25, 3))
     samp = train[:5] + 0.01 * rng.normal(size=(5, 25, 3))
-    exact = nearest_mean_distance(samp, train, vertex_count=25, n_candidates=None)
-    approx = nearest_mean_distance(samp, train, vertex_count=25, n_candidates=5, prefilter_stride=2)
+    exact = TrainingIndex(train, np.arange(40), region=25, stride=1).nearest(samp, candidates=40)
+    approx = TrainingIndex(train, np.arange(40), region=25, stride=2).nearest(samp, candidates=5)
     np.testing.assert_allclose(exact, approx)
     assert exact.max() < 0.05
     t = synthetic_tensor(rng)
     res = fit_hosvd(t, rank_id=3, rank_exp=3, rank_vertex=9)
-    s = specificity(res.model, training_vertices=t.reshape(-1, *t.shape[2:]), eval_vertex_count=30, n_samples=50)
+    faces = t.reshape(-1, *t.shape[2:])
+    s = prior_specificity(lambda a, b: res.model.decode(a, b, vertex_count=30), res.model.prior_id,
+                          res.model.prior_exp, TrainingIndex(faces, np.arange(len(faces)), region=30, stride=8), n=50)
     assert 0 < s.mean_mm < 50 and s.per_sample_mm.shape == (50,)

@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mien_training.mae.losses import LatentBank, generative_loss, latent_loss  # noqa: E402
 from mien_training.mae import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init  # noqa: E402
 from mien_training.mae.fitting import MultilinearFitter  # noqa: E402
-from mien_training.mae.train import load_checkpoint, save_checkpoint, scaled_hosvd, TrainConfig  # noqa: E402
+from mien_training.mae.train import load_checkpoint, save_checkpoint, TrainConfig  # noqa: E402
 
 torch.set_num_threads(2)
 
@@ -45,17 +45,17 @@ def test_decoder_from_hosvd_reproduces_hosvd_reconstruction(dims):
         np.testing.assert_allclose(ref.reshape(t.shape), t, atol=1e-3)
 
 
-def test_scaled_hosvd_same_reconstruction_unit_codes():
+def test_unit_code_hosvd_same_reconstruction_unit_codes():
     t = synthetic_tensor()
     a = hosvd_init(t, d_id=4, d_exp=3, rank=50)
-    b = scaled_hosvd(t, d_id=4, d_exp=3, rank=50)
+    b = hosvd_init(t, d_id=4, d_exp=3, rank=50, unit_codes=True)
     np.testing.assert_allclose(a.reconstruct(), b.reconstruct(), atol=1e-6)
     np.testing.assert_allclose((b.id_factor**2).mean(0), 1.0, atol=1e-9)
 
 
 def test_fitter_recovers_codes_of_model_samples():
     t = synthetic_tensor()
-    init = scaled_hosvd(t, d_id=4, d_exp=3, rank=60)
+    init = hosvd_init(t, d_id=4, d_exp=3, rank=60, unit_codes=True)
     x = init.reconstruct().reshape(-1, t.shape[2] * 3)
     fit = MultilinearFitter(init.mean, init.basis, init.core)
     n_id, n_exp = t.shape[:2]
@@ -69,7 +69,7 @@ def test_fitter_recovers_codes_of_model_samples():
 
 def tiny_mae(d_id=3, d_exp=2, n=30, rank=8):
     t = synthetic_tensor(n_id=4, n_exp=3, n=n)
-    init = scaled_hosvd(t, d_id=d_id, d_exp=d_exp, rank=rank)
+    init = hosvd_init(t, d_id=d_id, d_exp=d_exp, rank=rank, unit_codes=True)
     dec = MultilinearDecoder.from_hosvd(init)
     enc = HeightmapEncoder(d_id=d_id, d_exp=d_exp, width=4, hidden=16, input_pool=2)
     return MultilinearAutoencoder(enc, dec), t

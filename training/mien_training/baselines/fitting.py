@@ -37,9 +37,10 @@ class Prior:
     std: np.ndarray    # (d,) > 0
 
     @classmethod
-    def from_codes(cls, codes: np.ndarray, *, min_std: float = 1e-8) -> "Prior":
+    def from_codes(cls, codes: np.ndarray, *, ddof: int = 1, min_std: float = 1e-8) -> "Prior":
+        """Sample mean and std (``ddof`` delta degrees of freedom, floored at ``min_std``) of codes (N, d)."""
         c = np.asarray(codes, np.float64)
-        sd = c.std(axis=0, ddof=1) if len(c) > 1 else np.ones(c.shape[1])
+        sd = c.std(axis=0, ddof=ddof) if len(c) > ddof else np.ones(c.shape[1])
         return cls(mean=c.mean(axis=0), std=np.maximum(sd, min_std))
 
     def sample(self, n: int, *, rng: np.random.Generator) -> np.ndarray:

@@ -36,36 +36,35 @@ def centred_tensor(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     i, e = tensor.shape[:2]
     x = np.asarray(tensor, dtype=np.float64).reshape(i, e, -1)
     mean = x.mean(axis=(0, 1))
-    x -= mean
-    return x, mean
+    return x - mean, mean     # a new array: a float64 input is not modified
 
 
-def leading_left_singular_vectors(a: np.ndarray, rank: int) -> tuple[np.ndarray, np.ndarray]:
-    """Leading ``rank`` left singular vectors of a (p x q) matrix and all its singular values,
-    via the Gram matrix of the smaller side."""
+def leading_left_singular_vectors(a: np.ndarray, rank: int, *, orient: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Leading ``rank`` left singular vectors of a (p x q) matrix and all its singular values
+    (descending), via the Gram matrix of the smaller side.
+
+    For p > q the vectors a v / s are re-orthonormalised by QR (the Gram route loses accuracy
+    for tiny singular values); QR fixes each column's sign arbitrarily, ``orient=True`` flips
+    the columns back to the signs of a v / s (the MAE decoder's initialisation convention; the
+    baselines and the GAN evaluation's linear model keep the QR signs)."""
     p, q = a.shape
+    ev, vec = np.linalg.eigh(a @ a.T if p <= q else a.T @ a)
+    order = np.argsort(ev)[::-1]
+    s = np.sqrt(np.maximum(ev[order], 0.0))
+    top = order[:rank]
     if p <= q:
-        g = a @ a.T
-        ev, vec = np.linalg.eigh(g)
-        ev, vec = ev[::-1], vec[:, ::-1]
-        s = np.sqrt(np.maximum(ev, 0.0))
-        return vec[:, :rank], s
-    g = a.T @ a
-    ev, vec = np.linalg.eigh(g)
-    ev, vec = ev[::-1], vec[:, ::-1]
-    s = np.sqrt(np.maximum(ev, 0.0))
-    keep = min(rank, q)
-    u = a @ (vec[:, :keep] / np.where(s[:keep] > 0, s[:keep], 1.0))
-    # re-orthonormalise (Gram route loses accuracy for tiny singular values)
-    u, _ = np.linalg.qr(u)
-    return u, s
+        return vec[:, top], s
+    u = (a @ vec[:, top]) / np.sqrt(np.maximum(ev[top], 1e-30))[None, :]
+    qm, _ = np.linalg.qr(u)
+    if orient:
+        qm = qm * np.sign(np.sum(qm * u, axis=0, keepdims=True) + 1e-30)
+    return qm, s
 
 
 def tucker_core(x: np.ndarray, u_v: np.ndarray, u_id: np.ndarray, u_exp: np.ndarray) -> np.ndarray:
     """C = X x1 U_v^T x2 U_id^T x3 U_exp^T with X (I, E, 3n): (r_v, r_id, r_exp)."""
-    i, e, p = x.shape
-    pv = (x.reshape(i * e, p) @ u_v).reshape(i, e, -1)         # (I, E, r_v)
-    return np.einsum("iek,ia,eb->kab", pv, u_id, u_exp, optimize=True)
+    core = np.einsum("abv,vr->rab", x, u_v, optimize=True)
+    return np.einsum("rab,ai,be->rie", core, u_id, u_exp, optimize=True)
 
 
 def _result(x: np.ndarray, mean: np.ndarray, n: int, u_v, u_id, u_exp, svals, name: str, iterations: int = 0) -> TuckerResult:
@@ -79,13 +78,14 @@ def _result(x: np.ndarray, mean: np.ndarray, n: int, u_v, u_id, u_exp, svals, na
                         iterations=iterations)
 
 
-def fit_hosvd(tensor: np.ndarray, *, rank_id: int, rank_exp: int, rank_vertex: int) -> TuckerResult:
-    """HOSVD of ``tensor`` (I, E, n, 3) mm at the given ranks (see module docstring)."""
+def fit_hosvd(tensor: np.ndarray, *, rank_id: int, rank_exp: int, rank_vertex: int, orient: bool = False) -> TuckerResult:
+    """HOSVD of ``tensor`` (I, E, n, 3) mm at the given ranks (see module docstring);
+    ``orient``: sign convention of the vertex basis (``leading_left_singular_vectors``)."""
     i, e, n = tensor.shape[:3]
     if not (1 <= rank_id <= i and 1 <= rank_exp <= e and 1 <= rank_vertex <= min(3 * n, i * e)):
         raise ValueError(f"ranks ({rank_id}, {rank_exp}, {rank_vertex}) exceed the tensor ({i}, {e}, {3 * n})")
     x, mean = centred_tensor(tensor)
-    u_id, s_id = leading_left_singular_vectors(x.reshape(i, -1), rank_id)
-    u_exp, s_exp = leading_left_singular_vectors(x.transpose(1, 0, 2).reshape(e, -1), rank_exp)
-    u_v, s_v = leading_left_singular_vectors(x.reshape(i * e, -1).T, rank_vertex)
+    u_id, s_id = leading_left_singular_vectors(x.reshape(i, -1), rank_id, orient=orient)
+    u_exp, s_exp = leading_left_singular_vectors(x.transpose(1, 0, 2).reshape(e, -1), rank_exp, orient=orient)
+    u_v, s_v = leading_left_singular_vectors(x.reshape(i * e, -1).T, rank_vertex, orient=orient)
     return _result(x, mean, n, u_v, u_id, u_exp, {"identity": s_id, "expression": s_exp, "vertex": s_v}, "hosvd")

@@ -22,7 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config import BaselineConfig, CorpusConfig
-from ..metrics import code_prior, generalization, ground_truth_transfer_error, specificity
+from ..evaluation.generalization import generalization
+from ..evaluation.priors import code_prior
+from ..evaluation.specificity import TrainingIndex, prior_specificity
+from ..evaluation.transfer import ground_truth_transfer_error
 from .hooi import fit_hooi
 from .hosvd import centred_tensor, fit_hosvd
 from .linear import fit_linear_from_tensor
@@ -92,6 +95,8 @@ def run_baselines(corpus, *, config: BaselineConfig = BaselineConfig(), sweep: t
     models["linear"] = fit_linear_from_tensor(tensor, rank_id=r_id, rank_exp=r_exp)
     out["linear_s"] = time.perf_counter() - t0
     out["models"] = {}
+    # nearest training face: candidates by L2 on every 8th region vertex, exact distance for the 20 nearest
+    index = TrainingIndex(train_faces, np.arange(len(train_faces)), region=ev, stride=8)
     for name, res in models.items():
         m = res.model
         t0 = time.perf_counter()
@@ -125,7 +130,8 @@ def run_baselines(corpus, *, config: BaselineConfig = BaselineConfig(), sweep: t
             if sel.any():
                 per_kind[kd] = float(np.median(g.per_sample_median_mm[sel]))
         rec["generalization_per_kind_median_of_sample_medians_mm"] = per_kind
-        sp = specificity(m, training_vertices=train_faces, eval_vertex_count=ev, n_samples=n_specificity, seed=0)
+        sp = prior_specificity(lambda a, b: m.decode(a, b, vertex_count=ev), m.prior_id, m.prior_exp, index,
+                               n=n_specificity, seed=0, candidates=20)
         rec["specificity_mm"] = sp.mean_mm
         tr = ground_truth_transfer_error(m, vertices=np.asarray(corpus.vertices[test_t]), identity=corpus.identity_id[test_t],
                                          expression=corpus.expression_label[test_t], eval_vertex_count=ev,

@@ -4,6 +4,12 @@ Objective: draw n codes from the model's prior, decode, and for each sample take
 over the training faces of the mean vertex distance (mm, evaluation region); report the mean
 of the n minima (lower is better). Thesis: n = 1000 against the whole training set.
 
+One nearest-face search (:class:`TrainingIndex`) serves two samplers: :func:`specificity`
+draws codes through the :class:`face_models.FaceModel` interface (torch generator; the GAN
+evaluation), :func:`prior_specificity` draws (w_id, w_exp) from two numpy
+:class:`baselines.fitting.Prior` objects and decodes with any callable (the MAE evaluation
+and the baselines report).
+
 Nearest training face: candidates by squared L2 on every ``stride``-th evaluation-region
 vertex (a Gram-matrix computation over all training faces), then the exact mean vertex
 distance on all region vertices for the ``candidates`` nearest; the minimum over those is
@@ -15,14 +21,16 @@ Shapes/units: mm; training faces (T, n, 3) (a memmap is fine).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from ..baselines.fitting import Prior
 from .face_models import FaceModel, decode_numpy
 
-__all__ = ["SpecificityConfig", "TrainingIndex", "specificity"]
+__all__ = ["SpecificityConfig", "SpecificityResult", "TrainingIndex", "specificity", "prior_specificity"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -69,3 +77,23 @@ def specificity(model: FaceModel, index: TrainingIndex, *, config: SpecificityCo
     d = np.concatenate(out)
     return {"mean_mm": float(d.mean()), "std_mm": float(d.std()), "median_mm": float(np.median(d)), "n": config.n,
             "training_faces": int(len(index.indices)), "stride": config.stride, "candidates": config.candidates}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SpecificityResult:
+    mean_mm: float
+    std_mm: float
+    per_sample_mm: np.ndarray   # (n,)
+
+
+def prior_specificity(decode: Callable[[np.ndarray, np.ndarray], np.ndarray], prior_id: Prior, prior_exp: Prior,
+                      index: TrainingIndex, *, n: int = 1000, seed: int = 0, candidates: int = 16,
+                      batch: int = 250) -> SpecificityResult:
+    """Specificity of a (w_id, w_exp) model: ``n`` identity codes then ``n`` expression codes from
+    ``np.random.default_rng(seed)`` via the priors, ``decode(w_id, w_exp)`` -> (B, >= region, 3) mm."""
+    rng = np.random.default_rng(seed)
+    w_id = prior_id.sample(n, rng=rng)
+    w_exp = prior_exp.sample(n, rng=rng)
+    out = np.concatenate([index.nearest(np.asarray(decode(w_id[a:a + batch], w_exp[a:a + batch])), candidates=candidates)
+                          for a in range(0, n, batch)])
+    return SpecificityResult(mean_mm=float(out.mean()), std_mm=float(out.std()), per_sample_mm=out)

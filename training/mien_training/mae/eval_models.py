@@ -110,24 +110,3 @@ class LinearEval:
             w_id[sel] = sol[:di].numpy()
             w_exp[sel] = sol[di:].reshape(k, self.d_exp).numpy()
         return w_id, w_exp
-
-
-def hooi(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int, iters: int = 10):
-    """Higher-order orthogonal iteration (De Lathauwer 2000b), initialised by HOSVD.
-    Returns (mean, U, core, id_factor, exp_factor) with codes scaled as in ``scaled_hosvd``."""
-    from .multilinear_decoder import hosvd_init, _leading_left_singular
-    init = hosvd_init(tensor, d_id=d_id, d_exp=d_exp, rank=rank)
-    t = np.asarray(tensor, np.float64).reshape(tensor.shape[0], tensor.shape[1], -1) - init.mean
-    u, a, b = init.basis, init.id_factor, init.exp_factor
-    n_id, n_exp = t.shape[:2]
-    for _ in range(iters):
-        # identity: T x1 U^T x3 B^T, leading vectors over identity mode
-        y = np.einsum("abv,vr,be->are", t, u, b, optimize=True).reshape(n_id, -1)
-        a = _leading_left_singular(y, d_id)
-        y = np.einsum("abv,vr,ai->bri", t, u, a, optimize=True).reshape(n_exp, -1)
-        b = _leading_left_singular(y, d_exp)
-        y = np.einsum("abv,ai,be->vie", t, a, b, optimize=True).reshape(t.shape[2], -1)
-        u = _leading_left_singular(y, min(rank, y.shape[1]))
-    core = np.einsum("abv,vr,ai,be->rie", t, u, a, b, optimize=True)
-    si, se = np.sqrt(n_id), np.sqrt(n_exp)
-    return init.mean, u, core / (si * se), a * si, b * se

@@ -31,13 +31,17 @@ import numpy as np
 import torch
 
 from .. import TRAINING_ROOT
+from ..baselines.fitting import Prior
+from ..baselines.hooi import fit_hooi
 from ..classifier.expression_classifier import ClassifierConfig, train_classifier
+from ..evaluation.priors import code_prior
+from ..evaluation.specificity import TrainingIndex, prior_specificity
 from ..export.onnx_export import round_weights_fp16
 from .corpus_adapter import load_mae_data
-from .eval_models import LinearEval, MultilinearEval, hooi
+from .eval_models import LinearEval, MultilinearEval
 from .heightmap_pool import AugmentConfig, HeightmapSpec
-from .priors import medoid_prior
-from .train import Logger, encode_pool, load_trained, scaled_hosvd
+from .multilinear_decoder import HosvdInit, hosvd_init
+from .train import Logger, encode_pool, load_trained
 
 REPORT = TRAINING_ROOT / "reports" / "mae.md"
 
@@ -78,25 +82,6 @@ def fit_training_codes(model, x_flat: np.ndarray, init, *, iters: int = 10, star
     return np.concatenate(out_a), np.concatenate(out_b)
 
 
-def specificity(model, prior: dict, train_region: torch.Tensor, *, n: int = 1000, seed: int = 0, topk: int = 8) -> float:
-    rng = np.random.default_rng(seed)
-    w_id = prior["identity_mean"] + rng.standard_normal((n, model.d_id)) * prior["identity_std"]
-    w_exp = prior["expression_mean"] + rng.standard_normal((n, model.d_exp)) * prior["expression_std"]
-    samples = torch.as_tensor(model.decode_region(w_id, w_exp).reshape(n, -1), dtype=torch.float32)
-    tr = train_region
-    tr_sq = (tr**2).sum(1)
-    best = []
-    for s in range(0, n, 100):
-        q = samples[s:s + 100]
-        d2 = (q**2).sum(1, keepdim=True) - 2 * q @ tr.T + tr_sq[None]
-        cand = torch.topk(d2, k=min(topk, tr.shape[0]), dim=1, largest=False).indices
-        qq = q.reshape(len(q), 1, -1, 3)
-        tt = tr[cand].reshape(len(q), cand.shape[1], -1, 3)
-        md = torch.linalg.norm(qq - tt, dim=-1).mean(-1)  # (q, k) mean vertex distance
-        best.append(md.min(1).values)
-    return float(torch.cat(best).mean())
-
-
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", type=Path, default=TRAINING_ROOT / "runs" / "mae")
@@ -132,11 +117,14 @@ def main(argv: list[str] | None = None) -> None:
     # ---- models ----
     dt = model.decoder.numpy_tensors()
     mae = MultilinearEval("MAE (ours)", dt["mean"], dt["basis"], dt["core"], region_vertices=region)
-    init = scaled_hosvd(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank)
+    init = hosvd_init(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, unit_codes=True)
     hos = MultilinearEval("HOSVD", init.mean, init.basis, init.core, region_vertices=region)
     t0 = time.time()
-    hm, hu, hc, _, hoo_exp = hooi(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, iters=a.hooi_iters)
-    hoo = MultilinearEval("HOOI", hm, hu, hc, region_vertices=region)
+    # a fixed number of sweeps from the HOSVD (tol 0), codes scaled like the HOSVD's
+    ho = HosvdInit.from_tucker(fit_hooi(data.tensor, rank_id=d_id, rank_exp=d_exp, rank_vertex=init.basis.shape[1],
+                                        max_iter=a.hooi_iters, tol=0.0), unit_codes=True)
+    hoo_exp = ho.exp_factor
+    hoo = MultilinearEval("HOOI", ho.mean, ho.basis, ho.core, region_vertices=region)
     log(f"HOOI {time.time() - t0:.0f}s")
     lin = linear_model(data, train_idx, d_id=d_id, d_exp=d_exp, region=region)
     models = [mae, hos, hoo, lin]
@@ -194,11 +182,12 @@ def main(argv: list[str] | None = None) -> None:
             te = data.tensor_expression[train_idx]
             mae.starts = np.stack([c[1][te == e].mean(0) for e in start_labels])
         train_codes[m.name] = c
-        pi = medoid_prior(c[0], ident_lab)
-        pe = medoid_prior(c[1], exp_lab)
+        # bundle priors: std with ddof 0, floored at 1e-6
+        pi = code_prior(c[0], labels=ident_lab, ddof=0, min_std=1e-6)
+        pe = code_prior(c[1], labels=exp_lab, ddof=0, min_std=1e-6)
         neutral_code = c[1][exp_lab == 0].mean(0)
-        priors[m.name] = {"identity_mean": pi[0], "identity_std": pi[1], "expression_mean": pe[0], "expression_std": pe[1],
-                          "expression_neutral": neutral_code}
+        priors[m.name] = {"identity_mean": pi.mean, "identity_std": pi.std, "expression_mean": pe.mean,
+                          "expression_std": pe.std, "expression_neutral": neutral_code}
         log(f"{m.name}: training codes fitted in {time.time() - t0:.0f}s")
 
     results = {m.name: {} for m in models}
@@ -232,12 +221,16 @@ def main(argv: list[str] | None = None) -> None:
     log(f"encoder only (augmented): median {results[mae.name]['encoder_aug_median_mm']:.3f} mm")
 
     # ---- specificity ----
-    tr_region = torch.as_tensor(x_train.reshape(len(train_idx), -1, 3)[:, :region].reshape(len(train_idx), -1))
+    # nearest training face: candidates by L2 over all region vertices, exact distance for the 8 nearest
+    index = TrainingIndex(data.vertices, train_idx, region=region, stride=1)
     for m in models:
         t0 = time.time()
-        results[m.name]["specificity_mm"] = specificity(m, priors[m.name], tr_region)
+        pr = priors[m.name]
+        results[m.name]["specificity_mm"] = prior_specificity(
+            m.decode_region, Prior(mean=pr["identity_mean"], std=pr["identity_std"]),
+            Prior(mean=pr["expression_mean"], std=pr["expression_std"]), index, candidates=8).mean_mm
         log(f"{m.name}: specificity {results[m.name]['specificity_mm']:.3f} mm ({time.time() - t0:.0f}s)")
-    del tr_region
+    del index
 
     # ---- expression classifier ----
     emo = data.emotion_class

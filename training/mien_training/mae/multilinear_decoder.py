@@ -3,7 +3,8 @@
 The core tensor M of eq. 3.1 is stored factored as U (3n x r, the vertex mode compressed
 to rank r) times a small core C (r x d_id x d_exp): M_(1) = U C_(1). Both U and C are
 learnable parameters; they are initialised from a HOSVD of the complete
-identity x expression training tensor (``hosvd_init``), the mean face is a fixed buffer.
+identity x expression training tensor (``hosvd_init``, on ``baselines.hosvd``), the mean
+face is a fixed buffer.
 
 Shapes: vertices are xyz-interleaved, i.e. x[3*v + c] is coordinate c of vertex v, so
 ``x.reshape(B, n, 3)`` gives vertex positions (mm).
@@ -11,11 +12,14 @@ Shapes: vertices are xyz-interleaved, i.e. x[3*v + c] is coordinate c of vertex 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
+
+from ..baselines.hosvd import TuckerResult, fit_hosvd
 
 
 @dataclass(frozen=True)
@@ -33,51 +37,38 @@ class HosvdInit:
     id_factor: np.ndarray
     exp_factor: np.ndarray
 
+    @classmethod
+    def from_tucker(cls, res: TuckerResult, *, unit_codes: bool = False) -> "HosvdInit":
+        """The decoder tensors of a HOSVD / HOOI result (``unit_codes``: see ``hosvd_init``)."""
+        a, b, core = res.w_id_train, res.w_exp_train, res.model.core
+        if unit_codes:
+            si, se = math.sqrt(len(a)), math.sqrt(len(b))
+            a, b, core = a * si, b * se, core / (si * se)
+        return cls(mean=res.model.mean.reshape(-1), basis=res.model.basis, core=core, id_factor=a, exp_factor=b)
+
     def reconstruct(self) -> np.ndarray:
         """HOSVD reconstruction of the whole tensor, (n_id, n_exp, 3n)."""
         m = np.einsum("rie,ai,be->abr", self.core, self.id_factor, self.exp_factor, optimize=True)
         return self.mean[None, None, :] + m @ self.basis.T
 
 
-def _leading_left_singular(mat: np.ndarray, k: int) -> np.ndarray:
-    """First k left singular vectors of mat (rows x cols), via the smaller Gram matrix."""
-    rows, cols = mat.shape
-    if rows <= cols:
-        g = mat @ mat.T
-        w, v = np.linalg.eigh(g)
-        order = np.argsort(w)[::-1][:k]
-        return v[:, order]
-    g = mat.T @ mat
-    w, v = np.linalg.eigh(g)
-    order = np.argsort(w)[::-1][:k]
-    w = np.maximum(w[order], 1e-30)
-    u = (mat @ v[:, order]) / np.sqrt(w)[None, :]
-    # re-orthonormalise (numerical safety for tiny singular values)
-    q, _ = np.linalg.qr(u)
-    return q * np.sign(np.sum(q * u, axis=0, keepdims=True) + 1e-30)
-
-
-def hosvd_init(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int) -> HosvdInit:
-    """Truncated HOSVD (De Lathauwer 2000) of a complete data tensor.
+def hosvd_init(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int, unit_codes: bool = False) -> HosvdInit:
+    """Truncated HOSVD (De Lathauwer 2000; ``baselines.hosvd.fit_hosvd``, vertex basis signs
+    ``orient``-ed) of a complete data tensor.
 
     tensor: (n_id, n_exp, n, 3) or (n_id, n_exp, 3n), in mm. The mean face over all
     entries is subtracted; modes are truncated to d_id (identity), d_exp (expression) and
-    ``rank`` (vertex mode). Computed in float64.
+    ``rank`` (vertex mode, capped at min(n_id n_exp, 3n)). Computed in float64.
+    ``unit_codes``: scale the factor rows by sqrt(n_id) / sqrt(n_exp) (and the core by the
+    inverse) so that the codes have unit mean square per dimension.
     """
-    t = np.asarray(tensor, dtype=np.float64)
-    n_id, n_exp = t.shape[:2]
-    t = t.reshape(n_id, n_exp, -1)
+    n_id, n_exp = tensor.shape[:2]
     if d_id > n_id or d_exp > n_exp:
         raise ValueError(f"HOSVD dims ({d_id}, {d_exp}) exceed tensor size ({n_id}, {n_exp})")
-    mean = t.mean(axis=(0, 1))
-    c = t - mean
-    rank = min(rank, n_id * n_exp, c.shape[2])
-    id_f = _leading_left_singular(c.reshape(n_id, -1), d_id)                       # (n_id, d_id)
-    exp_f = _leading_left_singular(c.transpose(1, 0, 2).reshape(n_exp, -1), d_exp)  # (n_exp, d_exp)
-    u = _leading_left_singular(c.reshape(n_id * n_exp, -1).T, rank)                # (3n, r)
-    core = np.einsum("abv,vr->rab", c, u, optimize=True)
-    core = np.einsum("rab,ai,be->rie", core, id_f, exp_f, optimize=True)
-    return HosvdInit(mean=mean, basis=u, core=core, id_factor=id_f, exp_factor=exp_f)
+    t = np.asarray(tensor).reshape(n_id, n_exp, -1, 3)
+    rank = min(rank, n_id * n_exp, 3 * t.shape[2])
+    return HosvdInit.from_tucker(fit_hosvd(t, rank_id=d_id, rank_exp=d_exp, rank_vertex=rank, orient=True),
+                                 unit_codes=unit_codes)
 
 
 class MultilinearDecoder(nn.Module):

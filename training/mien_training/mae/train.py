@@ -124,15 +124,6 @@ def _tensor_codes(data: MaeData, init, idx: np.ndarray) -> tuple[np.ndarray, np.
     return cid, cex
 
 
-def scaled_hosvd(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int):
-    """HOSVD with factor rows scaled so codes have unit mean square per dimension."""
-    init = hosvd_init(tensor, d_id=d_id, d_exp=d_exp, rank=rank)
-    n_id, n_exp = init.id_factor.shape[0], init.exp_factor.shape[0]
-    si, se = math.sqrt(n_id), math.sqrt(n_exp)
-    return dataclasses.replace(init, id_factor=init.id_factor * si, exp_factor=init.exp_factor * se,
-                               core=init.core / (si * se))
-
-
 _POOL_DATA = None
 
 
@@ -170,7 +161,7 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
     log(f"corpus: source={data.source} N={len(data.split)} train={len(train_idx)} val={len(val_idx)} "
         f"tensor={tuple(data.tensor.shape)}")
     t0 = time.time()
-    init = scaled_hosvd(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank)
+    init = hosvd_init(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank, unit_codes=True)
     log(f"HOSVD {cfg.d_id}x{cfg.d_exp} rank {init.basis.shape[1]}: {time.time() - t0:.1f}s")
     cid, cex = _tensor_codes(data, init, train_idx)
     if cache.exists():
