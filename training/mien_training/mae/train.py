@@ -237,6 +237,19 @@ def heightmap_batch(pool: np.ndarray, rows: np.ndarray, copies: np.ndarray) -> t
     return h.contiguous(memory_format=torch.channels_last)
 
 
+def forward_batch(model: MultilinearAutoencoder, prep: Prepared, rng: np.random.Generator, cfg: TrainConfig):
+    """A random batch of pool heightmaps (rows, then copies, from ``rng``) through the model:
+    (rows (B,), w_id (B, d_id), w_exp (B, d_exp) float32, generative loss L_G in mm^2)."""
+    rows = rng.integers(0, len(prep.train_idx), cfg.batch_size)
+    copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
+    x = heightmap_batch(prep.pool, rows, copies)
+    target = torch.from_numpy(np.asarray(prep.data.vertices[prep.train_idx[rows]], np.float32))
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+        a, b = model.encoder(x)
+    a, b = a.float(), b.float()
+    return rows, a, b, generative_loss(model.decoder(a, b), target)
+
+
 @torch.no_grad()
 def encode_pool(model, pool: np.ndarray, copy: int, *, batch: int = 128, bf16: bool = True):
     model.eval()
@@ -287,16 +300,36 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
     t_start = time.time()
     rng = np.random.default_rng(cfg.seed + 1000 + step + (0 if stage == "pretrain" else 10**6))
     data = prep.data
-    n_train = len(prep.train_idx)
-    verts_all = data.vertices
     has_code = np.isfinite(prep.init_codes_id[:, 0])
     cstd = model.encoder.code_std.clone()
     cid_t = torch.from_numpy(np.nan_to_num(prep.init_codes_id))
     cex_t = torch.from_numpy(np.nan_to_num(prep.init_codes_exp))
     timed_out = False
 
-    def time_up() -> bool:
-        return max_seconds is not None and time.time() - t_start > max_seconds
+    def progress(steps: int, seconds: float | None, elapsed0: float, t_stage: float) -> float | None:
+        """Progress of the running stage in [0, 1) (``lr_factor``), or None when it is over;
+        sets ``timed_out`` when this invocation's ``max_seconds`` ran out first."""
+        nonlocal timed_out
+        prog = stage_progress(step, steps, elapsed0 + time.time() - t_stage, seconds)
+        if prog >= 1.0:
+            return None
+        if max_seconds is not None and time.time() - t_start > max_seconds:
+            timed_out = True
+            return None
+        return prog
+
+    def after_step(stage_name: str, losses: dict, *, opt, bank, elapsed0: float, t_stage: float, last_ck: float) -> float:
+        """Log every ``log_every`` steps, checkpoint every ``checkpoint_every_s``; the time of the last checkpoint."""
+        if step % cfg.log_every == 0:
+            rec = {"stage": stage_name, "step": step, **{k: float(v) for k, v in losses.items()},
+                   "rms_mm": float(losses["L_G"].sqrt()), "t": round(time.time() - t_start, 1)}
+            history.append(rec)
+            log(json.dumps(rec))
+        if time.time() - last_ck > cfg.checkpoint_every_s:
+            save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage_name, step=step, cfg=cfg, bank=bank,
+                            history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
+            return time.time()
+        return last_ck
 
     # ---------------- stage 1: pretrain the encoder, decoder fixed ----------------
     if stage == "pretrain":
@@ -308,25 +341,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
         model.train()
         elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "pretrain" else 0.0
         t_stage = time.time()
-        while True:
-            elapsed = elapsed0 + time.time() - t_stage
-            prog = stage_progress(step, cfg.pretrain_steps, elapsed, cfg.pretrain_seconds)
-            if prog >= 1.0:
-                break
-            if time_up():
-                timed_out = True
-                break
+        while (prog := progress(cfg.pretrain_steps, cfg.pretrain_seconds, elapsed0, t_stage)) is not None:
             for g in opt.param_groups:
                 g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps, prog)
-            rows = rng.integers(0, n_train, cfg.batch_size)
-            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
-            x = heightmap_batch(prep.pool, rows, copies)
-            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                a, b = model.encoder(x)
-            a, b = a.float(), b.float()
-            pred = model.decoder(a, b)
-            lg = generative_loss(pred, target)
+            rows, a, b, lg = forward_batch(model, prep, rng, cfg)
             hc = torch.from_numpy(has_code[rows])
             if cfg.code_weight > 0 and bool(hc.any()):
                 za = (a[hc] - cid_t[rows][hc]) / cstd[: cfg.d_id]
@@ -339,15 +357,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             loss.backward()
             opt.step()
             step += 1
-            if step % cfg.log_every == 0:
-                rec = {"stage": "pretrain", "step": step, "L_G": float(lg), "L_code": float(lc),
-                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
-                history.append(rec)
-                log(json.dumps(rec))
-            if time.time() - last_ck > cfg.checkpoint_every_s:
-                save_checkpoint(ckpt_path, model=model, opt=opt, stage="pretrain", step=step, cfg=cfg, bank=None,
-                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
-                last_ck = time.time()
+            last_ck = after_step("pretrain", {"L_G": lg, "L_code": lc}, opt=opt, bank=None, elapsed0=elapsed0,
+                                 t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
             v = validate(model, prep, cfg)
             history.append({"stage": "pretrain_end", **v})
@@ -377,26 +388,11 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
         model.train()
         elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "finetune" else 0.0
         t_stage = time.time()
-        while True:
-            elapsed = elapsed0 + time.time() - t_stage
-            prog = stage_progress(step, cfg.finetune_steps, elapsed, cfg.finetune_seconds)
-            if prog >= 1.0:
-                break
-            if time_up():
-                timed_out = True
-                break
+        while (prog := progress(cfg.finetune_steps, cfg.finetune_seconds, elapsed0, t_stage)) is not None:
             f = lr_factor(step, cfg.finetune_steps, prog)
             opt.param_groups[0]["lr"] = cfg.lr_finetune * f
             opt.param_groups[1]["lr"] = cfg.lr_finetune * f * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)
-            rows = rng.integers(0, n_train, cfg.batch_size)
-            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
-            x = heightmap_batch(prep.pool, rows, copies)
-            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                a, b = model.encoder(x)
-            a, b = a.float(), b.float()
-            pred = model.decoder(a, b)
-            lg = generative_loss(pred, target)
+            rows, a, b, lg = forward_batch(model, prep, rng, cfg)
             bl = {"identity": labels["identity"][rows], "expression": labels["expression"][rows]}
             stats = {m: bank.group_stats(m) for m in ("identity", "expression")}
             ll, ll_val = latent_loss({"identity": a, "expression": b}, bl, group_stats=stats)
@@ -408,15 +404,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             bank.update("identity", rt, a)
             bank.update("expression", rt, b)
             step += 1
-            if step % cfg.log_every == 0:
-                rec = {"stage": "finetune", "step": step, "L_G": float(lg), "L_L": float(ll_val),
-                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
-                history.append(rec)
-                log(json.dumps(rec))
-            if time.time() - last_ck > cfg.checkpoint_every_s:
-                save_checkpoint(ckpt_path, model=model, opt=opt, stage="finetune", step=step, cfg=cfg, bank=bank,
-                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
-                last_ck = time.time()
+            last_ck = after_step("finetune", {"L_G": lg, "L_L": ll_val}, opt=opt, bank=bank, elapsed0=elapsed0,
+                                 t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
             v = validate(model, prep, cfg)
             history.append({"stage": "finetune_end", **v})
