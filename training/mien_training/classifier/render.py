@@ -2,10 +2,10 @@
 
 Implements the pixel/coverage/depth rules of docs/heightmap.md (pixel centres, barycentric
 coverage >= -1e-6, both orientations, skip |area| < 1e-12, front-most z wins), but
-vectorised over triangles instead of a per-triangle Python loop, so that thousands of
-augmented heightmaps can be generated on a CPU. ``heightmap`` returns the docs/heightmap.md
-value image; ``normal_map`` returns per-pixel interpolated vertex normals of the front-most
-surface (used by the expression classifier).
+vectorised over triangles instead of a per-triangle Python loop. ``rasterize`` also
+interpolates per-vertex attributes of the front-most surface: ``normal_map`` returns the
+interpolated vertex normals (the expression classifier's input). Heightmaps are rendered by
+``mien_training.heightmap``.
 """
 
 from __future__ import annotations
@@ -85,16 +85,6 @@ def rasterize(vertices: np.ndarray, triangles: np.ndarray, *, resolution: int, c
         attr[pix[order]] = vals
         attr = attr.reshape(r, r, -1)
     return zbuf.reshape(r, r), attr
-
-
-def heightmap(vertices: np.ndarray, triangles: np.ndarray, *, resolution: int, center_mm, extent_mm: float,
-              z_near_mm: float, z_far_mm: float) -> np.ndarray:
-    """docs/heightmap.md value image (R, R) float32."""
-    zb, _ = rasterize(vertices, triangles, resolution=resolution, center_mm=center_mm, extent_mm=extent_mm)
-    cov = np.isfinite(zb)
-    out = np.zeros_like(zb)
-    out[cov] = np.clip((zb[cov] - z_far_mm) / (z_near_mm - z_far_mm), 0.0, 1.0)
-    return out.astype(np.float32)
 
 
 def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:

@@ -24,10 +24,11 @@ import numpy as np
 import torch
 
 from .. import TRAINING_ROOT
+from ..config import HeightmapSpec
+from ..heightmap import render_heightmap
 from ..mae.corpus_adapter import load_mae_data
 from ..mae.evaluate import trained_summary
 from ..mae.fitting import MultilinearFitter
-from ..mae.heightmap_pool import HeightmapSpec, clean_heightmap
 from ..mae.train import load_trained
 from .bundle import BundleContent, write_bundle
 from .onnx_export import ort_session, round_weights_fp16
@@ -74,19 +75,14 @@ def fit_presets(model, data, meshes, *, prior: dict, region: int | None = None):
     dt = model.decoder.numpy_tensors()
     fitter = MultilinearFitter(dt["mean"], dt["basis"], dt["core"], region_vertices=region)
     x = np.stack([m for _, _, m, _ in meshes]).reshape(len(meshes), -1)
-    spec = HeightmapSpec(**_spec_kwargs(model.heightmap_spec))
-    hm = np.stack([clean_heightmap(m, data.triangles, spec) for _, _, m, _ in meshes])
+    spec = HeightmapSpec.from_manifest(model.heightmap_spec)
+    hm = np.stack([render_heightmap(m, data.triangles, spec=spec) for _, _, m, _ in meshes])
     with torch.no_grad():
         a, b = model.encoder(torch.from_numpy(hm).unsqueeze(1))
     wi, we = fitter.fit(x, w_id0=a.double(), w_exp0=b.double(), iters=15, reg=1.0, prior=prior,
                         shared_identity=np.zeros(len(meshes), np.int64))
     err = fitter.residual_error(x, wi, we)
     return wi[0].numpy(), we.numpy(), err.numpy(), (a.numpy(), b.numpy())
-
-
-def _spec_kwargs(d: dict) -> dict:
-    return {"resolution": int(d["resolution"]), "center_mm": tuple(float(v) for v in d["center_mm"]),
-            "extent_mm": float(d["extent_mm"]), "z_near_mm": float(d["z_near_mm"]), "z_far_mm": float(d["z_far_mm"])}
 
 
 def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, spec: dict, sizes: dict,
@@ -189,7 +185,7 @@ def main(argv: list[str] | None = None) -> None:
     cfg = st["config"]
     model = round_weights_fp16(copy.deepcopy(model32))
     model.heightmap_spec = st["heightmap"]
-    data = load_mae_data(prefer_corpus=cfg.get("prefer_corpus", True), small=cfg.get("small", False))
+    data = load_mae_data(small=cfg.get("small", False))
     region = int(data.eval_vertices)
     pz = a.run / "mae_priors.npz"
     if not pz.exists():
@@ -204,9 +200,9 @@ def main(argv: list[str] | None = None) -> None:
         v32 = model32.decoder(wi, we).double()
         v16 = model.decoder(wi, we).double()
     checks["fp16_vs_fp32_decoder_max_mm"] = float(torch.linalg.norm(v32 - v16, dim=-1).max())
-    spec = HeightmapSpec(**_spec_kwargs(st["heightmap"]))
+    spec = HeightmapSpec.from_manifest(st["heightmap"])
     test_idx = np.nonzero(data.split == "test")[0][:64]
-    hm = np.stack([clean_heightmap(np.asarray(data.vertices[i]), data.triangles, spec) for i in test_idx])
+    hm = np.stack([render_heightmap(np.asarray(data.vertices[i]), data.triangles, spec=spec) for i in test_idx])
     hmt = torch.from_numpy(hm).unsqueeze(1)
     with torch.no_grad():
         a32 = model32.encoder(hmt)
@@ -231,7 +227,7 @@ def main(argv: list[str] | None = None) -> None:
         landmarks=data.landmarks, eval_region_vertices=region,
         priors={"identity": (pr["identity_mean"], pr["identity_std"]),
                 "expression": (pr["expression_mean"], pr["expression_std"])},
-        presets=presets, heightmap=spec.as_dict(), model_card="")
+        presets=presets, heightmap=spec.to_manifest(), model_card="")
     write_bundle(a.out, decoder=model.decoder, encoder=model.encoder, content=content)
     # ONNX Runtime vs PyTorch
     sd = ort_session(a.out / "decoder.onnx")
@@ -245,7 +241,7 @@ def main(argv: list[str] | None = None) -> None:
     checks["ort_encoder_vertex_max_mm"] = float((dv - d16).abs().max())
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}
     (a.out / "MODEL_CARD.md").write_text(model_card(data=data, cfg=cfg, metrics=metrics, export_checks=checks,
-                                                    spec=spec.as_dict(), sizes=sizes, trained=trained_summary(st)))
+                                                    spec=spec.to_manifest(), sizes=sizes, trained=trained_summary(st)))
     sizes = {f.name: f.stat().st_size for f in sorted(a.out.iterdir())}
     write_fixture(a.fixture, model, pr, presets, a.out)
     (TRAINING_ROOT / "reports" / "mae_export.json").write_text(json.dumps({"checks": checks, "sizes": sizes}, indent=2))

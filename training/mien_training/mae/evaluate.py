@@ -34,12 +34,12 @@ from .. import TRAINING_ROOT
 from ..baselines.fitting import Prior
 from ..baselines.hooi import fit_hooi
 from ..classifier.expression_classifier import ClassifierConfig, train_classifier
+from ..config import HeightmapSpec
 from ..evaluation.priors import code_prior
 from ..evaluation.specificity import TrainingIndex, prior_specificity
 from ..export.onnx_export import round_weights_fp16
 from .corpus_adapter import load_mae_data
 from .eval_models import LinearEval, MultilinearEval
-from .heightmap_pool import AugmentConfig, HeightmapSpec
 from .multilinear_decoder import HosvdInit, hosvd_init
 from .train import Logger, encode_pool, load_trained
 
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
     model, st = load_trained(a.run)
     cfg = st["config"]
     round_weights_fp16(model)                      # evaluate exactly the exported (fp16-weight) model
-    data = load_mae_data(prefer_corpus=cfg.get("prefer_corpus", True), small=cfg.get("small", False))
+    data = load_mae_data(small=cfg.get("small", False))
     region = int(data.eval_vertices)
     d_id, d_exp, rank = cfg["d_id"], cfg["d_exp"], cfg["rank"]
     train_idx = np.nonzero(data.split == "train")[0]
@@ -130,17 +130,9 @@ def main(argv: list[str] | None = None) -> None:
     models = [mae, hos, hoo, lin]
 
     # ---- encoder codes (clean and augmented heightmaps of test samples) ----
-    hs = st["heightmap"]
-    spec = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]), extent_mm=hs["extent_mm"],
-                         z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
-    aug_cfg = AugmentConfig()
-    if "augment" in cfg and isinstance(cfg["augment"], dict):
-        try:
-            aug_cfg = AugmentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["augment"].items()})
-        except TypeError:
-            pass
+    spec = HeightmapSpec.from_manifest(st["heightmap"])
     t0 = time.time()
-    test_pool = data.render_pool(test_idx, copies=2, spec=spec, aug=aug_cfg, seed=12345)
+    test_pool = data.render_pool(test_idx, copies=2, spec=spec, seed=12345)
     log(f"test heightmaps {time.time() - t0:.0f}s")
     enc_clean = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 0)]
     enc_aug = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 1)]

@@ -23,17 +23,17 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from .. import TRAINING_ROOT
+from ..config import HeightmapSpec
 from .autoencoder import MultilinearAutoencoder
 from .corpus_adapter import MaeData, load_mae_data
 from .encoder import HeightmapEncoder
-from .heightmap_pool import AugmentConfig, HeightmapSpec
 from .losses import LatentBank, generative_loss, latent_loss
 from .multilinear_decoder import MultilinearDecoder, hosvd_init
 
@@ -65,9 +65,7 @@ class TrainConfig:
     seed: int = 0
     checkpoint_every_s: float = 180.0
     log_every: int = 25
-    prefer_corpus: bool = True
     heightmap: HeightmapSpec | None = None   # None: the corpus' heightmap.DEFAULT_HEIGHTMAP_SPEC
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
     small: bool = False               # tiny corpus (tests)
     init_state: Path | None = None    # warm start: model state dict (e.g. <run>/pretrained.pt) loaded before stage 1
 
@@ -128,23 +126,23 @@ _POOL_DATA = None
 
 
 def _pool_chunk(args):
-    idx, copies, spec, aug, seed = args
-    return _POOL_DATA.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed)
+    idx, copies, spec, seed = args
+    return _POOL_DATA.render_pool(idx, copies=copies, spec=spec, seed=seed)
 
 
-def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec, aug, seed: int, workers: int = 2,
+def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec: HeightmapSpec, seed: int, workers: int = 2,
                          log=None) -> np.ndarray:
     """data.render_pool over ``workers`` forked processes (chunks get seeds seed*1000 + k)."""
     global _POOL_DATA
     idx = np.asarray(idx)
     if workers <= 1 or len(idx) < 64:
-        return data.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed, log=log)
+        return data.render_pool(idx, copies=copies, spec=spec, seed=seed, log=log)
     import multiprocessing as mp
     _POOL_DATA = data
     chunks = np.array_split(idx, workers * 4)
     with mp.get_context("fork").Pool(workers) as pool:
         parts = []
-        for k, part in enumerate(pool.imap(_pool_chunk, [(c, copies, spec, aug, seed * 1000 + k) for k, c in enumerate(chunks)])):
+        for k, part in enumerate(pool.imap(_pool_chunk, [(c, copies, spec, seed * 1000 + k) for k, c in enumerate(chunks)])):
             parts.append(part)
             if log is not None:
                 log(f"pool chunk {k + 1}/{len(chunks)}")
@@ -154,8 +152,8 @@ def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec, a
 
 def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
     cache = cfg.run_dir / "data_cache.npz"
-    data = load_mae_data(prefer_corpus=cfg.prefer_corpus, small=cfg.small)
-    spec = cfg.heightmap or data.heightmap_spec or HeightmapSpec()
+    data = load_mae_data(small=cfg.small)
+    spec = cfg.heightmap or data.heightmap_spec
     train_idx = np.nonzero(data.split == "train")[0]
     val_idx = np.nonzero(data.split == "val")[0]
     log(f"corpus: source={data.source} N={len(data.split)} train={len(train_idx)} val={len(val_idx)} "
@@ -170,9 +168,9 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
         log(f"heightmap pool from cache {pool.shape}")
     else:
         t0 = time.time()
-        pool = render_pool_parallel(data, train_idx, copies=cfg.pool_copies, spec=spec, aug=cfg.augment, seed=cfg.seed,
+        pool = render_pool_parallel(data, train_idx, copies=cfg.pool_copies, spec=spec, seed=cfg.seed,
                                     workers=cfg.threads, log=log)
-        val_pool = render_pool_parallel(data, val_idx, copies=2, spec=spec, aug=cfg.augment, seed=cfg.seed + 1,
+        val_pool = render_pool_parallel(data, val_idx, copies=2, spec=spec, seed=cfg.seed + 1,
                                         workers=cfg.threads)
         cfg.run_dir.mkdir(parents=True, exist_ok=True)
         np.savez(cache, pool=pool, val_pool=val_pool)
@@ -418,7 +416,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
                         history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
     if stage == "done":
         torch.save({"model": model.state_dict(), "config": config_dict(cfg), "history": history,
-                    "heightmap": prep.spec.as_dict() if hasattr(prep.spec, "as_dict") else prep.spec.to_manifest()},
+                    "heightmap": prep.spec.to_manifest()},
                    cfg.run_dir / "final.pt")
         log("saved final.pt")
     return ckpt_path
@@ -435,7 +433,6 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--width", type=int)
     p.add_argument("--pool-copies", type=int)
     p.add_argument("--latent-lambda", type=float)
-    p.add_argument("--fallback-corpus", action="store_true", help="use the built-in ICT synthesis")
     p.add_argument("--small", action="store_true")
     p.add_argument("--init-run", type=Path, help="warm start from <run>/pretrained.pt, reusing its heightmap spec and pool")
     p.add_argument("--max-seconds", type=float, help="stop (and checkpoint) after this many seconds of this invocation")
@@ -450,15 +447,12 @@ def main(argv: list[str] | None = None) -> None:
     if a.optimizer == "adadelta":
         kw.setdefault("lr_pretrain", 0.01)
         kw.setdefault("lr_finetune", 1.0)
-    if a.fallback_corpus:
-        kw["prefer_corpus"] = False
     kw["small"] = a.small
     if a.init_run is not None:
         import shutil
         kw["init_state"] = a.init_run / "pretrained.pt"
         hs = torch.load(a.init_run / "final.pt", map_location="cpu", weights_only=False)["heightmap"]
-        kw["heightmap"] = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]),
-                                        extent_mm=hs["extent_mm"], z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
+        kw["heightmap"] = HeightmapSpec.from_manifest(hs)
         a.run.mkdir(parents=True, exist_ok=True)
         if not (a.run / "data_cache.npz").exists():
             shutil.copy(a.init_run / "data_cache.npz", a.run / "data_cache.npz")
