@@ -29,7 +29,7 @@ import numpy as np
 
 from .config import HeightmapSpec
 
-__all__ = ["HeightmapSpec", "BARYCENTRIC_EPS", "AREA_EPS_MM2", "pixel_centers", "rasterize_depth",
+__all__ = ["HeightmapSpec", "BARYCENTRIC_EPS", "AREA_EPS_MM2", "pixel_centers", "rasterize", "rasterize_depth",
            "render_heightmap", "render_heightmaps", "depth_to_value", "default_heightmap_spec",
            "DEFAULT_HEIGHTMAP_SPEC", "fixture_case", "write_fixture"]
 
@@ -50,6 +50,15 @@ def pixel_centers(spec: HeightmapSpec) -> tuple[np.ndarray, np.ndarray]:
 
 def rasterize_depth(vertices: np.ndarray, triangles: np.ndarray, *, spec: HeightmapSpec) -> np.ndarray:
     """Front-most z (R, R) float64 of the mesh at each pixel centre, -inf where uncovered."""
+    return rasterize(vertices, triangles, spec=spec)[0]
+
+
+def rasterize(vertices: np.ndarray, triangles: np.ndarray, *, spec: HeightmapSpec,
+              attributes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Front-most z (R, R) float64 (-inf where uncovered) and, given per-vertex ``attributes``
+    (n, k), their barycentric interpolation on the front-most triangle at each covered pixel
+    centre (R, R, k) float64 (0 where uncovered; among exactly equal depths the later triangle);
+    ``None`` without attributes or when nothing is covered."""
     r = int(spec.resolution)
     e = float(spec.extent_mm)
     cx, cy = float(spec.center_mm[0]), float(spec.center_mm[1])
@@ -57,7 +66,7 @@ def rasterize_depth(vertices: np.ndarray, triangles: np.ndarray, *, spec: Height
     t = np.asarray(triangles, dtype=np.int64)
     out = np.full(r * r, -np.inf)
     if t.size == 0:
-        return out.reshape(r, r)
+        return out.reshape(r, r), None
     x0, y0, z0 = p[t[:, 0], 0], p[t[:, 0], 1], p[t[:, 0], 2]
     x1, y1, z1 = p[t[:, 1], 0], p[t[:, 1], 1], p[t[:, 1], 2]
     x2, y2, z2 = p[t[:, 2], 0], p[t[:, 2], 1], p[t[:, 2], 2]
@@ -80,7 +89,7 @@ def rasterize_depth(vertices: np.ndarray, triangles: np.ndarray, *, spec: Height
     ok &= np.isfinite(j_lo) & np.isfinite(i_lo) & np.isfinite(j_hi) & np.isfinite(i_hi)
     idx = np.nonzero(ok)[0]
     if idx.size == 0:
-        return out.reshape(r, r)
+        return out.reshape(r, r), None
     w = (j_hi[idx] - j_lo[idx] + 1).astype(np.int64)
     h = (i_hi[idx] - i_lo[idx] + 1).astype(np.int64)
     cnt = w * h
@@ -100,8 +109,18 @@ def rasterize_depth(vertices: np.ndarray, triangles: np.ndarray, *, spec: Height
     b0 = 1.0 - b1 - b2
     cov = (b0 >= -BARYCENTRIC_EPS) & (b1 >= -BARYCENTRIC_EPS) & (b2 >= -BARYCENTRIC_EPS)
     z = b0 * z0[g] + b1 * z1[g] + b2 * z2[g]
-    np.maximum.at(out, (ii * r + jj)[cov], z[cov])
-    return out.reshape(r, r)
+    pix = (ii * r + jj)[cov]
+    np.maximum.at(out, pix, z[cov])
+    if attributes is None or pix.size == 0:
+        return out.reshape(r, r), None
+    win = np.nonzero(z[cov] >= out[pix])[0]                    # candidates that hold the front-most z
+    gw = g[cov][win]
+    att = np.asarray(attributes, dtype=np.float64)
+    vals = (b0[cov][win, None] * att[t[gw, 0]] + b1[cov][win, None] * att[t[gw, 1]]
+            + b2[cov][win, None] * att[t[gw, 2]])
+    image = np.zeros((r * r, att.shape[1]))
+    image[pix[win]] = vals
+    return out.reshape(r, r), image.reshape(r, r, -1)
 
 
 def depth_to_value(depth: np.ndarray, *, spec: HeightmapSpec) -> np.ndarray:

@@ -179,3 +179,29 @@ def test_extra_geometry_and_holes():
     assert (h == 0).sum() > (clean == 0).sum() and ((h == clean) | (h == 0)).all()
     noisy = corrupt_heightmap(clean, rng=np.random.default_rng(3), config=AugmentConfig(p_holes=0.0), spec=spec)
     assert (noisy[clean == 0] == 0).all() and np.abs(noisy - clean).max() > 0
+
+
+def test_rasterize_attributes_interpolate_the_front_most_surface():
+    """Interpolated vertex positions reproduce the pixel centres and the depth image (so the
+    attribute comes from the front-most of two stacked surfaces); 0 where nothing covers."""
+    from mien_training.heightmap import rasterize
+    rng = np.random.default_rng(1)
+    g = np.stack(np.meshgrid(np.linspace(-40, 40, 15), np.linspace(-50, 50, 17), indexing="xy"), -1).reshape(-1, 2)
+    front = np.concatenate([g + rng.normal(scale=1.5, size=g.shape), 20 * np.cos(g[:, :1] / 30) + rng.normal(size=(len(g), 1))], 1)
+    back = front - [0.0, 0.0, 30.0]
+    grid = np.asarray([[a, a + 1, a + 15] for i in range(16) for j in range(14) for a in [i * 15 + j]]
+                      + [[a + 1, a + 16, a + 15] for i in range(16) for j in range(14) for a in [i * 15 + j]])
+    v = np.concatenate([back, front])
+    tris = np.concatenate([grid, grid + len(back)])              # the back surface is drawn first
+    spec = HeightmapSpec(resolution=48, center_mm=(2.0, -3.0), extent_mm=120.0, z_near_mm=40.0, z_far_mm=-10.0)
+    depth, att = rasterize(v, tris, spec=spec, attributes=v)
+    assert np.array_equal(depth, rasterize_depth(v, tris, spec=spec))
+    cov = np.isfinite(depth)
+    assert 100 < cov.sum() < cov.size
+    xs, ys = pixel_centers(spec)
+    np.testing.assert_allclose(att[..., 0][cov], np.broadcast_to(xs[None, :], cov.shape)[cov], atol=1e-9)
+    np.testing.assert_allclose(att[..., 1][cov], np.broadcast_to(ys[:, None], cov.shape)[cov], atol=1e-9)
+    np.testing.assert_allclose(att[..., 2][cov], depth[cov], atol=1e-9)
+    assert (att[~cov] == 0).all()
+    assert rasterize(v, tris, spec=spec)[1] is None
+

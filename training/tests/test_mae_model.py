@@ -167,27 +167,6 @@ def test_checkpoint_save_resume_round_trip(tmp_path):
         assert torch.equal(model(x)[0], model2(x)[0])
 
 
-def test_vectorised_rasteriser_matches_heightmap_spec_implementation():
-    """classifier.render.rasterize (normal maps) covers and depths like mien_training.heightmap (docs/heightmap.md)."""
-    from mien_training import heightmap as hm
-    from mien_training.classifier.render import rasterize
-    from mien_training.config import HeightmapSpec
-    rng = np.random.default_rng(1)
-    g = np.stack(np.meshgrid(np.linspace(-40, 40, 15), np.linspace(-50, 50, 17), indexing="xy"), -1).reshape(-1, 2)
-    v = np.concatenate([g + rng.normal(scale=1.5, size=g.shape), 20 * np.cos(g[:, :1] / 30) + rng.normal(size=(len(g), 1))], 1)
-    tris = []
-    for i in range(16):
-        for j in range(14):
-            a = i * 15 + j
-            tris += [[a, a + 1, a + 15], [a + 1, a + 16, a + 15]]
-    tris = np.asarray(tris)
-    spec = HeightmapSpec(resolution=48, center_mm=(2.0, -3.0), extent_mm=120.0, z_near_mm=40.0, z_far_mm=-10.0)
-    zb, _ = rasterize(v, tris, resolution=48, center_mm=spec.center_mm, extent_mm=spec.extent_mm)
-    ref = hm.rasterize_depth(v, tris, spec=spec)
-    assert np.array_equal(np.isfinite(zb), np.isfinite(ref)) and np.isfinite(ref).sum() > 100
-    np.testing.assert_allclose(hm.depth_to_value(zb, spec=spec), hm.render_heightmap(v, tris, spec=spec), atol=1e-6)
-
-
 def test_train_interrupt_and_resume_on_small_corpus(tmp_path, ict_path):
     """End-to-end: stage 1 + 2 on the tiny corpus, interrupted by a time limit and resumed."""
     from mien_training.mae.train import TrainConfig, load_trained, train

@@ -147,7 +147,7 @@ class LinearFaceModel(PriorFaceModel):
 def fit_linear_from_corpus(corpus, *, rank_id: int = 65, rank_exp: int = 20, seed: int = 0,
                            name: str = "Linear (additive)") -> LinearFaceModel:
     """Amberg et al. 2008 / thesis "3DMM" on the corpus' training samples, as in
-    ``evaluate_mae.linear_model``: identity PCA of the training identities' neutral faces
+    ``mae.evaluate.linear_model``: identity PCA of the training identities' neutral faces
     (200), expression PCA (uncentred, so w_exp = 0 is the neutral) of every training
     sample's offset from its identity's neutral (labelled and unlabelled, 7000), leading
     directions by randomized SVD (``torch.svd_lowrank``, q = rank + 20, 6 power iterations).

@@ -1,10 +1,20 @@
-"""Uniform wrappers for evaluating the MAE decoder and the classic baselines.
+"""The models of the MAE evaluation table (``mae.evaluate``) behind one interface.
 
-Every model decodes (w_id, w_exp) -> vertices and fits codes to registered meshes:
+Every model decodes (w_id, w_exp) -> vertices (B, n, 3) mm (``decode``; ``decode_region``: the
+evaluation region only) and fits codes to registered meshes x_flat (B, 3n) (``fit``):
   * ``MultilinearEval``: x = mean + U (C x2 w_id x3 w_exp) (MAE decoder, HOSVD, HOOI), fitted by
     alternating least squares (``fitting.MultilinearFitter``);
   * ``LinearEval``: x = mean + A w_id + B w_exp (additive 3DMM), fitted by joint least squares.
 Both support a Tikhonov prior (thesis eq. 3.11) and a shared identity code per group.
+
+Overlap, kept on purpose: ``baselines.MultilinearModel`` / ``LinearModel`` (fitted by
+``baselines.fitting.fit_alternating``, the baselines report) and
+``evaluation.face_models.FaceModel`` (torch, the GAN evaluation) describe the same two model
+families. The three fitters solve the same least-squares problems with different starts,
+ridge terms and objective scaling, so their codes agree only to rounding: moving this table or
+the shipped presets (``export``, which fit with ``MultilinearFitter``) to another fitter would
+change the published numbers and the bundle's preset codes. The metrics themselves are shared
+(``evaluation.specificity``, ``evaluation.priors``).
 """
 
 from __future__ import annotations
@@ -27,14 +37,14 @@ class MultilinearEval:
         self.fitter = MultilinearFitter(self.mean, self.basis, self.core, region_vertices=region_vertices)
         self.region = region_vertices
 
-    def decode(self, w_id, w_exp) -> np.ndarray:
-        m = np.einsum("rie,ni,ne->nr", self.core, np.asarray(w_id, np.float64), np.asarray(w_exp, np.float64), optimize=True)
-        return (self.mean + m @ self.basis.T).reshape(len(m), -1, 3)
-
-    def decode_region(self, w_id, w_exp) -> np.ndarray:
-        rows = np.arange(3 * self.region)
+    def decode(self, w_id, w_exp, *, vertex_count: int | None = None) -> np.ndarray:
+        """(B, n, 3) mm, or the first ``vertex_count`` vertices only."""
+        rows = slice(None) if vertex_count is None else slice(0, 3 * vertex_count)
         m = np.einsum("rie,ni,ne->nr", self.core, np.asarray(w_id, np.float64), np.asarray(w_exp, np.float64), optimize=True)
         return (self.mean[rows] + m @ self.basis[rows].T).reshape(len(m), -1, 3)
+
+    def decode_region(self, w_id, w_exp) -> np.ndarray:
+        return self.decode(w_id, w_exp, vertex_count=self.region)
 
     def fit(self, x_flat, *, w_id0, w_exp0, iters=10, reg=0.0, prior=None, shared_identity=None, starts_exp=None):
         """ALS from (w_id0, w_exp0), or, with ``starts_exp`` (K, d_exp), multi-start ALS."""
@@ -58,15 +68,15 @@ class LinearEval:
         self.d_id, self.d_exp = self.a_id.shape[1], self.a_exp.shape[1]
         self.region = region_vertices
 
-    def decode(self, w_id, w_exp) -> np.ndarray:
-        x = self.mean + np.asarray(w_id, np.float64) @ self.a_id.T + np.asarray(w_exp, np.float64) @ self.a_exp.T
-        return x.reshape(len(x), -1, 3)
-
-    def decode_region(self, w_id, w_exp) -> np.ndarray:
-        rows = np.arange(3 * self.region)
+    def decode(self, w_id, w_exp, *, vertex_count: int | None = None) -> np.ndarray:
+        """(B, n, 3) mm, or the first ``vertex_count`` vertices only."""
+        rows = slice(None) if vertex_count is None else slice(0, 3 * vertex_count)
         x = (self.mean[rows] + np.asarray(w_id, np.float64) @ self.a_id[rows].T
              + np.asarray(w_exp, np.float64) @ self.a_exp[rows].T)
         return x.reshape(len(x), -1, 3)
+
+    def decode_region(self, w_id, w_exp) -> np.ndarray:
+        return self.decode(w_id, w_exp, vertex_count=self.region)
 
     def fit(self, x_flat, *, w_id0=None, w_exp0=None, iters=1, reg=0.0, prior=None, shared_identity=None):
         rows = np.arange(3 * self.region)
