@@ -316,6 +316,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             return None
         return prog
 
+    def end_stage(stage_name: str) -> None:
+        """Validation errors at the end of a stage, into the history and the log."""
+        v = validate(model, prep, cfg)
+        history.append({"stage": f"{stage_name}_end", **v})
+        log(f"{stage_name} done: {v}")
+
     def after_step(stage_name: str, losses: dict, *, opt, bank, elapsed0: float, t_stage: float, last_ck: float) -> float:
         """Log every ``log_every`` steps, checkpoint every ``checkpoint_every_s``; the time of the last checkpoint."""
         if step % cfg.log_every == 0:
@@ -358,9 +364,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             last_ck = after_step("pretrain", {"L_G": lg, "L_code": lc}, opt=opt, bank=None, elapsed0=elapsed0,
                                  t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
-            v = validate(model, prep, cfg)
-            history.append({"stage": "pretrain_end", **v})
-            log(f"pretrain done: {v}")
+            end_stage("pretrain")
             torch.save(model.state_dict(), cfg.run_dir / "pretrained.pt")
             stage, step = "finetune", 0
             state = None
@@ -405,9 +409,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             last_ck = after_step("finetune", {"L_G": lg, "L_L": ll_val}, opt=opt, bank=bank, elapsed0=elapsed0,
                                  t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
-            v = validate(model, prep, cfg)
-            history.append({"stage": "finetune_end", **v})
-            log(f"finetune done: {v}")
+            end_stage("finetune")
             stage = "done"
         save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=bank,
                         history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
