@@ -87,10 +87,3 @@ class MultilinearModel:
         """Codes of meshes (B, n, 3) by alternating least squares (``fitting.fit_alternating``)."""
         return fit_alternating(self, vertices, vertex_count=vertex_count, reg_weight=reg_weight, n_iter=n_iter,
                                init_w_id=init_w_id, init_w_exp=init_w_exp, identity_groups=identity_groups, init=init)
-
-    def native_tensors(self) -> dict[str, np.ndarray]:
-        """float32 arrays in the bundle's ``native`` layout (docs/bundle-format.md)."""
-        if self.basis is None:
-            raise ValueError("native export needs a vertex basis")
-        return {"mean": self.mean.reshape(-1).astype(np.float32), "basis": self.basis.astype(np.float32),
-                "core": self.core.astype(np.float32)}

@@ -81,12 +81,6 @@ class ExpressionClassifier:
             out.append(self.net(x).argmax(1).numpy())
         return np.concatenate(out) if out else np.zeros(0, np.int64)
 
-    @torch.no_grad()
-    def predict_images(self, imgs: np.ndarray) -> np.ndarray:
-        self.net.eval()
-        return np.concatenate([self.net(torch.from_numpy(imgs[s:s + 256])).argmax(1).numpy()
-                               for s in range(0, len(imgs), 256)])
-
 
 def train_classifier(verts: np.ndarray, labels: np.ndarray, *, triangles: np.ndarray, region_vertices: int,
                      reference: np.ndarray, cfg: ClassifierConfig = ClassifierConfig(), log=print) -> ExpressionClassifier:

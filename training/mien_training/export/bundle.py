@@ -8,12 +8,10 @@
 from __future__ import annotations
 
 import json
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from ..mae import HeightmapEncoder, MultilinearDecoder
 from .onnx_export import export_decoder, export_encoder, graph_io

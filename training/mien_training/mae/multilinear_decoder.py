@@ -111,19 +111,6 @@ class MultilinearDecoder(nn.Module):
     def forward(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:
         return self.forward_flat(w_id, w_exp).reshape(-1, self.n_vertices, 3)
 
-    # --- helpers for fitting / evaluation -------------------------------------------------
-    @torch.no_grad()
-    def identity_basis(self, w_exp: torch.Tensor) -> torch.Tensor:
-        """For fixed expression codes (B, d_exp): linear map w_id -> offset, (B, 3n, d_id)."""
-        ce = torch.einsum("rie,be->bri", self.core, w_exp)
-        return torch.einsum("vr,bri->bvi", self.basis, ce)
-
-    @torch.no_grad()
-    def expression_basis(self, w_id: torch.Tensor) -> torch.Tensor:
-        """For fixed identity codes (B, d_id): linear map w_exp -> offset, (B, 3n, d_exp)."""
-        ci = torch.einsum("rie,bi->bre", self.core, w_id)
-        return torch.einsum("vr,bre->bve", self.basis, ci)
-
     def numpy_tensors(self) -> dict[str, np.ndarray]:
         return {
             "mean": self.mean.detach().cpu().numpy().astype(np.float32),
