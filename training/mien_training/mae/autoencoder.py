@@ -1,4 +1,7 @@
-"""The multilinear autoencoder: heightmap encoder followed by the multilinear decoder."""
+"""The multilinear autoencoder (thesis §3.3): heightmap encoder followed by the multilinear decoder.
+
+heightmap (B, 1, R, R) in [0, 1] -> (vertices (B, n, 3) mm, w_id (B, d_id), w_exp (B, d_exp)).
+"""
 
 from __future__ import annotations
 

@@ -4,7 +4,12 @@ Multilinear model: x = mean + U (C x2 w_id x3 w_exp). Restricted to a vertex sub
 with U_S = Q R (thin QR), ||x_S - mean_S - U_S m||^2 = ||Q^T (x_S - mean_S) - R m||^2 + const,
 so alternating least squares (Vlasic et al. 2005: fix one factor, solve the other) runs in
 the r-dimensional space with the effective core R C. Optional Tikhonov prior (thesis eq.
-3.11): sum_k ((w(k) - mean(k)) / std(k))^2 times ``reg`` for each factor.
+3.11): sum_k ((w(k) - mean(k)) / std(k))^2 times ``reg`` for each factor. torch float64.
+
+Used by the MAE evaluation table (``eval_models``) and the bundle's presets (``export``);
+``baselines.fitting.fit_alternating`` solves the same problems for the baselines report with
+other starts, ridge and objective scaling (see ``eval_models``), so the two are kept apart:
+either move would change published numbers.
 """
 
 from __future__ import annotations
