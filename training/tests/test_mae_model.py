@@ -11,10 +11,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mien_training.losses import LatentBank, generative_loss, latent_loss  # noqa: E402
-from mien_training.models import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init  # noqa: E402
-from mien_training.models.fitting import MultilinearFitter  # noqa: E402
-from mien_training.train_mae import load_checkpoint, save_checkpoint, scaled_hosvd, TrainConfig  # noqa: E402
+from mien_training.mae.losses import LatentBank, generative_loss, latent_loss  # noqa: E402
+from mien_training.mae import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init  # noqa: E402
+from mien_training.mae.fitting import MultilinearFitter  # noqa: E402
+from mien_training.mae.train import load_checkpoint, save_checkpoint, TrainConfig  # noqa: E402
 
 torch.set_num_threads(2)
 
@@ -45,17 +45,17 @@ def test_decoder_from_hosvd_reproduces_hosvd_reconstruction(dims):
         np.testing.assert_allclose(ref.reshape(t.shape), t, atol=1e-3)
 
 
-def test_scaled_hosvd_same_reconstruction_unit_codes():
+def test_unit_code_hosvd_same_reconstruction_unit_codes():
     t = synthetic_tensor()
     a = hosvd_init(t, d_id=4, d_exp=3, rank=50)
-    b = scaled_hosvd(t, d_id=4, d_exp=3, rank=50)
+    b = hosvd_init(t, d_id=4, d_exp=3, rank=50, unit_codes=True)
     np.testing.assert_allclose(a.reconstruct(), b.reconstruct(), atol=1e-6)
     np.testing.assert_allclose((b.id_factor**2).mean(0), 1.0, atol=1e-9)
 
 
 def test_fitter_recovers_codes_of_model_samples():
     t = synthetic_tensor()
-    init = scaled_hosvd(t, d_id=4, d_exp=3, rank=60)
+    init = hosvd_init(t, d_id=4, d_exp=3, rank=60, unit_codes=True)
     x = init.reconstruct().reshape(-1, t.shape[2] * 3)
     fit = MultilinearFitter(init.mean, init.basis, init.core)
     n_id, n_exp = t.shape[:2]
@@ -69,7 +69,7 @@ def test_fitter_recovers_codes_of_model_samples():
 
 def tiny_mae(d_id=3, d_exp=2, n=30, rank=8):
     t = synthetic_tensor(n_id=4, n_exp=3, n=n)
-    init = scaled_hosvd(t, d_id=d_id, d_exp=d_exp, rank=rank)
+    init = hosvd_init(t, d_id=d_id, d_exp=d_exp, rank=rank, unit_codes=True)
     dec = MultilinearDecoder.from_hosvd(init)
     enc = HeightmapEncoder(d_id=d_id, d_exp=d_exp, width=4, hidden=16, input_pool=2)
     return MultilinearAutoencoder(enc, dec), t
@@ -167,30 +167,9 @@ def test_checkpoint_save_resume_round_trip(tmp_path):
         assert torch.equal(model(x)[0], model2(x)[0])
 
 
-def test_vectorised_rasteriser_matches_heightmap_spec_implementation():
-    """classifier.render (used for normal maps / export) == mien_training.heightmap (docs/heightmap.md)."""
-    hm = pytest.importorskip("mien_training.heightmap")
-    from mien_training.classifier.render import heightmap as mine
-    from mien_training.config import HeightmapSpec
-    rng = np.random.default_rng(1)
-    g = np.stack(np.meshgrid(np.linspace(-40, 40, 15), np.linspace(-50, 50, 17), indexing="xy"), -1).reshape(-1, 2)
-    v = np.concatenate([g + rng.normal(scale=1.5, size=g.shape), 20 * np.cos(g[:, :1] / 30) + rng.normal(size=(len(g), 1))], 1)
-    tris = []
-    for i in range(16):
-        for j in range(14):
-            a = i * 15 + j
-            tris += [[a, a + 1, a + 15], [a + 1, a + 16, a + 15]]
-    tris = np.asarray(tris)
-    spec = HeightmapSpec(resolution=48, center_mm=(2.0, -3.0), extent_mm=120.0, z_near_mm=40.0, z_far_mm=-10.0)
-    a = mine(v, tris, resolution=48, center_mm=spec.center_mm, extent_mm=spec.extent_mm, z_near_mm=spec.z_near_mm,
-             z_far_mm=spec.z_far_mm)
-    b = hm.render_heightmap(v, tris, spec=spec)
-    np.testing.assert_allclose(a, b, atol=1e-6)
-
-
 def test_train_interrupt_and_resume_on_small_corpus(tmp_path, ict_path):
     """End-to-end: stage 1 + 2 on the tiny corpus, interrupted by a time limit and resumed."""
-    from mien_training.train_mae import TrainConfig, load_trained, train
+    from mien_training.mae.train import TrainConfig, load_trained, train
     cfg = TrainConfig(run_dir=tmp_path / "run", d_id=3, d_exp=6, rank=16, width=4, pool_copies=2, batch_size=4,
                       pretrain_steps=6, finetune_steps=4, log_every=2, small=True, checkpoint_every_s=0.0)
     train(cfg, max_seconds=0.0)                      # stops right after setup, checkpoint written

@@ -1,6 +1,6 @@
 """Evaluate the multilinear autoencoder against HOSVD, HOOI and an additive linear model.
 
-    python -m mien_training.evaluate_mae --run training/runs/mae
+    python -m mien_training.mae.evaluate --run training/runs/mae
 
 One command, one table (``training/reports/mae.md``), every row measured in this run
 (thesis §3.4.3 protocol, adapted; differences are listed in the report):
@@ -30,12 +30,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .classifier.expression_classifier import ClassifierConfig, train_classifier
-from .models.corpus_adapter import load_mae_data
-from .models.eval_models import LinearEval, MultilinearEval, hooi
-from .models.priors import medoid_prior
-from .train_mae import TRAINING_ROOT, Logger, encode_pool, load_trained, scaled_hosvd
-from .export.onnx_export import round_weights_fp16
+from .. import TRAINING_ROOT
+from ..baselines.fitting import Prior
+from ..baselines.hooi import fit_hooi
+from ..classifier.expression_classifier import ClassifierConfig, train_classifier
+from ..config import HeightmapSpec
+from ..evaluation.priors import code_prior
+from ..evaluation.specificity import TrainingIndex, prior_specificity
+from ..export.onnx_export import round_weights_fp16
+from .corpus_adapter import load_mae_data
+from .eval_models import LinearEval, MultilinearEval
+from .multilinear_decoder import HosvdInit, hosvd_init
+from .train import Logger, encode_pool, load_trained
 
 REPORT = TRAINING_ROOT / "reports" / "mae.md"
 
@@ -76,25 +82,6 @@ def fit_training_codes(model, x_flat: np.ndarray, init, *, iters: int = 10, star
     return np.concatenate(out_a), np.concatenate(out_b)
 
 
-def specificity(model, prior: dict, train_region: torch.Tensor, *, n: int = 1000, seed: int = 0, topk: int = 8) -> float:
-    rng = np.random.default_rng(seed)
-    w_id = prior["identity_mean"] + rng.standard_normal((n, model.d_id)) * prior["identity_std"]
-    w_exp = prior["expression_mean"] + rng.standard_normal((n, model.d_exp)) * prior["expression_std"]
-    samples = torch.as_tensor(model.decode_region(w_id, w_exp).reshape(n, -1), dtype=torch.float32)
-    tr = train_region
-    tr_sq = (tr**2).sum(1)
-    best = []
-    for s in range(0, n, 100):
-        q = samples[s:s + 100]
-        d2 = (q**2).sum(1, keepdim=True) - 2 * q @ tr.T + tr_sq[None]
-        cand = torch.topk(d2, k=min(topk, tr.shape[0]), dim=1, largest=False).indices
-        qq = q.reshape(len(q), 1, -1, 3)
-        tt = tr[cand].reshape(len(q), cand.shape[1], -1, 3)
-        md = torch.linalg.norm(qq - tt, dim=-1).mean(-1)  # (q, k) mean vertex distance
-        best.append(md.min(1).values)
-    return float(torch.cat(best).mean())
-
-
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", type=Path, default=TRAINING_ROOT / "runs" / "mae")
@@ -118,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
     model, st = load_trained(a.run)
     cfg = st["config"]
     round_weights_fp16(model)                      # evaluate exactly the exported (fp16-weight) model
-    data = load_mae_data(prefer_corpus=cfg.get("prefer_corpus", True), small=cfg.get("small", False))
+    data = load_mae_data(small=cfg.get("small", False))
     region = int(data.eval_vertices)
     d_id, d_exp, rank = cfg["d_id"], cfg["d_exp"], cfg["rank"]
     train_idx = np.nonzero(data.split == "train")[0]
@@ -130,28 +117,22 @@ def main(argv: list[str] | None = None) -> None:
     # ---- models ----
     dt = model.decoder.numpy_tensors()
     mae = MultilinearEval("MAE (ours)", dt["mean"], dt["basis"], dt["core"], region_vertices=region)
-    init = scaled_hosvd(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank)
+    init = hosvd_init(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, unit_codes=True)
     hos = MultilinearEval("HOSVD", init.mean, init.basis, init.core, region_vertices=region)
     t0 = time.time()
-    hm, hu, hc, _, hoo_exp = hooi(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, iters=a.hooi_iters)
-    hoo = MultilinearEval("HOOI", hm, hu, hc, region_vertices=region)
+    # a fixed number of sweeps from the HOSVD (tol 0), codes scaled like the HOSVD's
+    ho = HosvdInit.from_tucker(fit_hooi(data.tensor, rank_id=d_id, rank_exp=d_exp, rank_vertex=init.basis.shape[1],
+                                        max_iter=a.hooi_iters, tol=0.0), unit_codes=True)
+    hoo_exp = ho.exp_factor
+    hoo = MultilinearEval("HOOI", ho.mean, ho.basis, ho.core, region_vertices=region)
     log(f"HOOI {time.time() - t0:.0f}s")
     lin = linear_model(data, train_idx, d_id=d_id, d_exp=d_exp, region=region)
     models = [mae, hos, hoo, lin]
 
     # ---- encoder codes (clean and augmented heightmaps of test samples) ----
-    from .models.heightmap_pool import HeightmapSpec, AugmentConfig
-    hs = st["heightmap"]
-    spec = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]), extent_mm=hs["extent_mm"],
-                         z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
-    aug_cfg = AugmentConfig()
-    if "augment" in cfg and isinstance(cfg["augment"], dict):
-        try:
-            aug_cfg = AugmentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["augment"].items()})
-        except TypeError:
-            pass
+    spec = HeightmapSpec.from_manifest(st["heightmap"])
     t0 = time.time()
-    test_pool = data.render_pool(test_idx, copies=2, spec=spec, aug=aug_cfg, seed=12345)
+    test_pool = data.render_pool(test_idx, copies=2, spec=spec, seed=12345)
     log(f"test heightmaps {time.time() - t0:.0f}s")
     enc_clean = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 0)]
     enc_aug = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 1)]
@@ -193,11 +174,12 @@ def main(argv: list[str] | None = None) -> None:
             te = data.tensor_expression[train_idx]
             mae.starts = np.stack([c[1][te == e].mean(0) for e in start_labels])
         train_codes[m.name] = c
-        pi = medoid_prior(c[0], ident_lab)
-        pe = medoid_prior(c[1], exp_lab)
+        # bundle priors: std with ddof 0, floored at 1e-6
+        pi = code_prior(c[0], labels=ident_lab, ddof=0, min_std=1e-6)
+        pe = code_prior(c[1], labels=exp_lab, ddof=0, min_std=1e-6)
         neutral_code = c[1][exp_lab == 0].mean(0)
-        priors[m.name] = {"identity_mean": pi[0], "identity_std": pi[1], "expression_mean": pe[0], "expression_std": pe[1],
-                          "expression_neutral": neutral_code}
+        priors[m.name] = {"identity_mean": pi.mean, "identity_std": pi.std, "expression_mean": pe.mean,
+                          "expression_std": pe.std, "expression_neutral": neutral_code}
         log(f"{m.name}: training codes fitted in {time.time() - t0:.0f}s")
 
     results = {m.name: {} for m in models}
@@ -231,12 +213,16 @@ def main(argv: list[str] | None = None) -> None:
     log(f"encoder only (augmented): median {results[mae.name]['encoder_aug_median_mm']:.3f} mm")
 
     # ---- specificity ----
-    tr_region = torch.as_tensor(x_train.reshape(len(train_idx), -1, 3)[:, :region].reshape(len(train_idx), -1))
+    # nearest training face: candidates by L2 over all region vertices, exact distance for the 8 nearest
+    index = TrainingIndex(data.vertices, train_idx, region=region, stride=1)
     for m in models:
         t0 = time.time()
-        results[m.name]["specificity_mm"] = specificity(m, priors[m.name], tr_region)
+        pr = priors[m.name]
+        results[m.name]["specificity_mm"] = prior_specificity(
+            m.decode_region, Prior(mean=pr["identity_mean"], std=pr["identity_std"]),
+            Prior(mean=pr["expression_mean"], std=pr["expression_std"]), index, candidates=8).mean_mm
         log(f"{m.name}: specificity {results[m.name]['specificity_mm']:.3f} mm ({time.time() - t0:.0f}s)")
-    del tr_region
+    del index
 
     # ---- expression classifier ----
     emo = data.emotion_class
@@ -353,7 +339,7 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
     lines = [
         "# Multilinear autoencoder: evaluation",
         "",
-        f"Generated by `python -m mien_training.evaluate_mae` in one run ({meta['seconds']} s on the CPU); every row",
+        f"Generated by `python -m mien_training.mae.evaluate` in one run ({meta['seconds']} s on the CPU); every row",
         "below was measured in that run. Corpus: "
         f"{meta['source']}; {meta['n_train']} training samples, {meta['n_test']} test samples of "
         f"{meta['n_test_identities']} held-out test identities; evaluation region: vertices 0..{meta['region_vertices'] - 1}"

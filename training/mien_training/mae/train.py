@@ -1,6 +1,6 @@
 """Train the multilinear autoencoder (thesis ch. 3).
 
-    python -m mien_training.train_mae --run training/runs/mae [--resume] [--pretrain-steps N] ...
+    python -m mien_training.mae.train --run training/runs/mae [--resume] [--pretrain-steps N] ...
 
 Stage 0 (data): build the corpus, initialise the decoder by HOSVD of the complete
   identity x expression tensor of the training identities (vertex mode compressed to
@@ -23,18 +23,19 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from .. import TRAINING_ROOT
+from ..config import HeightmapSpec
+from .autoencoder import MultilinearAutoencoder
+from .corpus_adapter import MaeData, load_mae_data
+from .encoder import HeightmapEncoder
 from .losses import LatentBank, generative_loss, latent_loss
-from .models import HeightmapEncoder, MultilinearAutoencoder, MultilinearDecoder, hosvd_init
-from .models.corpus_adapter import MaeData, load_mae_data
-from .models.heightmap_pool import AugmentConfig, HeightmapSpec, build_pool
-
-TRAINING_ROOT = Path(__file__).resolve().parents[1]
+from .multilinear_decoder import MultilinearDecoder, hosvd_init
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,9 +65,7 @@ class TrainConfig:
     seed: int = 0
     checkpoint_every_s: float = 180.0
     log_every: int = 25
-    prefer_corpus: bool = True
     heightmap: HeightmapSpec | None = None   # None: the corpus' heightmap.DEFAULT_HEIGHTMAP_SPEC
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
     small: bool = False               # tiny corpus (tests)
     init_state: Path | None = None    # warm start: model state dict (e.g. <run>/pretrained.pt) loaded before stage 1
 
@@ -123,36 +122,27 @@ def _tensor_codes(data: MaeData, init, idx: np.ndarray) -> tuple[np.ndarray, np.
     return cid, cex
 
 
-def scaled_hosvd(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int):
-    """HOSVD with factor rows scaled so codes have unit mean square per dimension."""
-    init = hosvd_init(tensor, d_id=d_id, d_exp=d_exp, rank=rank)
-    n_id, n_exp = init.id_factor.shape[0], init.exp_factor.shape[0]
-    si, se = math.sqrt(n_id), math.sqrt(n_exp)
-    return dataclasses.replace(init, id_factor=init.id_factor * si, exp_factor=init.exp_factor * se,
-                               core=init.core / (si * se))
-
-
 _POOL_DATA = None
 
 
 def _pool_chunk(args):
-    idx, copies, spec, aug, seed = args
-    return _POOL_DATA.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed)
+    idx, copies, spec, seed = args
+    return _POOL_DATA.render_pool(idx, copies=copies, spec=spec, seed=seed)
 
 
-def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec, aug, seed: int, workers: int = 2,
+def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec: HeightmapSpec, seed: int, workers: int = 2,
                          log=None) -> np.ndarray:
     """data.render_pool over ``workers`` forked processes (chunks get seeds seed*1000 + k)."""
     global _POOL_DATA
     idx = np.asarray(idx)
     if workers <= 1 or len(idx) < 64:
-        return data.render_pool(idx, copies=copies, spec=spec, aug=aug, seed=seed, log=log)
+        return data.render_pool(idx, copies=copies, spec=spec, seed=seed, log=log)
     import multiprocessing as mp
     _POOL_DATA = data
     chunks = np.array_split(idx, workers * 4)
     with mp.get_context("fork").Pool(workers) as pool:
         parts = []
-        for k, part in enumerate(pool.imap(_pool_chunk, [(c, copies, spec, aug, seed * 1000 + k) for k, c in enumerate(chunks)])):
+        for k, part in enumerate(pool.imap(_pool_chunk, [(c, copies, spec, seed * 1000 + k) for k, c in enumerate(chunks)])):
             parts.append(part)
             if log is not None:
                 log(f"pool chunk {k + 1}/{len(chunks)}")
@@ -162,14 +152,14 @@ def render_pool_parallel(data: MaeData, idx: np.ndarray, *, copies: int, spec, a
 
 def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
     cache = cfg.run_dir / "data_cache.npz"
-    data = load_mae_data(prefer_corpus=cfg.prefer_corpus, small=cfg.small)
-    spec = cfg.heightmap or data.heightmap_spec or HeightmapSpec()
+    data = load_mae_data(small=cfg.small)
+    spec = cfg.heightmap or data.heightmap_spec
     train_idx = np.nonzero(data.split == "train")[0]
     val_idx = np.nonzero(data.split == "val")[0]
     log(f"corpus: source={data.source} N={len(data.split)} train={len(train_idx)} val={len(val_idx)} "
         f"tensor={tuple(data.tensor.shape)}")
     t0 = time.time()
-    init = scaled_hosvd(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank)
+    init = hosvd_init(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank, unit_codes=True)
     log(f"HOSVD {cfg.d_id}x{cfg.d_exp} rank {init.basis.shape[1]}: {time.time() - t0:.1f}s")
     cid, cex = _tensor_codes(data, init, train_idx)
     if cache.exists():
@@ -178,9 +168,9 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
         log(f"heightmap pool from cache {pool.shape}")
     else:
         t0 = time.time()
-        pool = render_pool_parallel(data, train_idx, copies=cfg.pool_copies, spec=spec, aug=cfg.augment, seed=cfg.seed,
+        pool = render_pool_parallel(data, train_idx, copies=cfg.pool_copies, spec=spec, seed=cfg.seed,
                                     workers=cfg.threads, log=log)
-        val_pool = render_pool_parallel(data, val_idx, copies=2, spec=spec, aug=cfg.augment, seed=cfg.seed + 1,
+        val_pool = render_pool_parallel(data, val_idx, copies=2, spec=spec, seed=cfg.seed + 1,
                                         workers=cfg.threads)
         cfg.run_dir.mkdir(parents=True, exist_ok=True)
         np.savez(cache, pool=pool, val_pool=val_pool)
@@ -245,6 +235,19 @@ def heightmap_batch(pool: np.ndarray, rows: np.ndarray, copies: np.ndarray) -> t
     return h.contiguous(memory_format=torch.channels_last)
 
 
+def forward_batch(model: MultilinearAutoencoder, prep: Prepared, rng: np.random.Generator, cfg: TrainConfig):
+    """A random batch of pool heightmaps (rows, then copies, from ``rng``) through the model:
+    (rows (B,), w_id (B, d_id), w_exp (B, d_exp) float32, generative loss L_G in mm^2)."""
+    rows = rng.integers(0, len(prep.train_idx), cfg.batch_size)
+    copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
+    x = heightmap_batch(prep.pool, rows, copies)
+    target = torch.from_numpy(np.asarray(prep.data.vertices[prep.train_idx[rows]], np.float32))
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+        a, b = model.encoder(x)
+    a, b = a.float(), b.float()
+    return rows, a, b, generative_loss(model.decoder(a, b), target)
+
+
 @torch.no_grad()
 def encode_pool(model, pool: np.ndarray, copy: int, *, batch: int = 128, bf16: bool = True):
     model.eval()
@@ -295,16 +298,42 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
     t_start = time.time()
     rng = np.random.default_rng(cfg.seed + 1000 + step + (0 if stage == "pretrain" else 10**6))
     data = prep.data
-    n_train = len(prep.train_idx)
-    verts_all = data.vertices
     has_code = np.isfinite(prep.init_codes_id[:, 0])
     cstd = model.encoder.code_std.clone()
     cid_t = torch.from_numpy(np.nan_to_num(prep.init_codes_id))
     cex_t = torch.from_numpy(np.nan_to_num(prep.init_codes_exp))
     timed_out = False
 
-    def time_up() -> bool:
-        return max_seconds is not None and time.time() - t_start > max_seconds
+    def progress(steps: int, seconds: float | None, elapsed0: float, t_stage: float) -> float | None:
+        """Progress of the running stage in [0, 1) (``lr_factor``), or None when it is over;
+        sets ``timed_out`` when this invocation's ``max_seconds`` ran out first."""
+        nonlocal timed_out
+        prog = stage_progress(step, steps, elapsed0 + time.time() - t_stage, seconds)
+        if prog >= 1.0:
+            return None
+        if max_seconds is not None and time.time() - t_start > max_seconds:
+            timed_out = True
+            return None
+        return prog
+
+    def end_stage(stage_name: str) -> None:
+        """Validation errors at the end of a stage, into the history and the log."""
+        v = validate(model, prep, cfg)
+        history.append({"stage": f"{stage_name}_end", **v})
+        log(f"{stage_name} done: {v}")
+
+    def after_step(stage_name: str, losses: dict, *, opt, bank, elapsed0: float, t_stage: float, last_ck: float) -> float:
+        """Log every ``log_every`` steps, checkpoint every ``checkpoint_every_s``; the time of the last checkpoint."""
+        if step % cfg.log_every == 0:
+            rec = {"stage": stage_name, "step": step, **{k: float(v) for k, v in losses.items()},
+                   "rms_mm": float(losses["L_G"].sqrt()), "t": round(time.time() - t_start, 1)}
+            history.append(rec)
+            log(json.dumps(rec))
+        if time.time() - last_ck > cfg.checkpoint_every_s:
+            save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage_name, step=step, cfg=cfg, bank=bank,
+                            history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
+            return time.time()
+        return last_ck
 
     # ---------------- stage 1: pretrain the encoder, decoder fixed ----------------
     if stage == "pretrain":
@@ -316,25 +345,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
         model.train()
         elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "pretrain" else 0.0
         t_stage = time.time()
-        while True:
-            elapsed = elapsed0 + time.time() - t_stage
-            prog = stage_progress(step, cfg.pretrain_steps, elapsed, cfg.pretrain_seconds)
-            if prog >= 1.0:
-                break
-            if time_up():
-                timed_out = True
-                break
+        while (prog := progress(cfg.pretrain_steps, cfg.pretrain_seconds, elapsed0, t_stage)) is not None:
             for g in opt.param_groups:
                 g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps, prog)
-            rows = rng.integers(0, n_train, cfg.batch_size)
-            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
-            x = heightmap_batch(prep.pool, rows, copies)
-            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                a, b = model.encoder(x)
-            a, b = a.float(), b.float()
-            pred = model.decoder(a, b)
-            lg = generative_loss(pred, target)
+            rows, a, b, lg = forward_batch(model, prep, rng, cfg)
             hc = torch.from_numpy(has_code[rows])
             if cfg.code_weight > 0 and bool(hc.any()):
                 za = (a[hc] - cid_t[rows][hc]) / cstd[: cfg.d_id]
@@ -347,19 +361,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             loss.backward()
             opt.step()
             step += 1
-            if step % cfg.log_every == 0:
-                rec = {"stage": "pretrain", "step": step, "L_G": float(lg), "L_code": float(lc),
-                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
-                history.append(rec)
-                log(json.dumps(rec))
-            if time.time() - last_ck > cfg.checkpoint_every_s:
-                save_checkpoint(ckpt_path, model=model, opt=opt, stage="pretrain", step=step, cfg=cfg, bank=None,
-                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
-                last_ck = time.time()
+            last_ck = after_step("pretrain", {"L_G": lg, "L_code": lc}, opt=opt, bank=None, elapsed0=elapsed0,
+                                 t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
-            v = validate(model, prep, cfg)
-            history.append({"stage": "pretrain_end", **v})
-            log(f"pretrain done: {v}")
+            end_stage("pretrain")
             torch.save(model.state_dict(), cfg.run_dir / "pretrained.pt")
             stage, step = "finetune", 0
             state = None
@@ -385,26 +390,11 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
         model.train()
         elapsed0 = state.get("stage_elapsed", 0.0) if state is not None and state["stage"] == "finetune" else 0.0
         t_stage = time.time()
-        while True:
-            elapsed = elapsed0 + time.time() - t_stage
-            prog = stage_progress(step, cfg.finetune_steps, elapsed, cfg.finetune_seconds)
-            if prog >= 1.0:
-                break
-            if time_up():
-                timed_out = True
-                break
+        while (prog := progress(cfg.finetune_steps, cfg.finetune_seconds, elapsed0, t_stage)) is not None:
             f = lr_factor(step, cfg.finetune_steps, prog)
             opt.param_groups[0]["lr"] = cfg.lr_finetune * f
             opt.param_groups[1]["lr"] = cfg.lr_finetune * f * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)
-            rows = rng.integers(0, n_train, cfg.batch_size)
-            copies = rng.integers(0, prep.pool.shape[1], cfg.batch_size)
-            x = heightmap_batch(prep.pool, rows, copies)
-            target = torch.from_numpy(np.asarray(verts_all[prep.train_idx[rows]], np.float32))
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                a, b = model.encoder(x)
-            a, b = a.float(), b.float()
-            pred = model.decoder(a, b)
-            lg = generative_loss(pred, target)
+            rows, a, b, lg = forward_batch(model, prep, rng, cfg)
             bl = {"identity": labels["identity"][rows], "expression": labels["expression"][rows]}
             stats = {m: bank.group_stats(m) for m in ("identity", "expression")}
             ll, ll_val = latent_loss({"identity": a, "expression": b}, bl, group_stats=stats)
@@ -416,19 +406,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             bank.update("identity", rt, a)
             bank.update("expression", rt, b)
             step += 1
-            if step % cfg.log_every == 0:
-                rec = {"stage": "finetune", "step": step, "L_G": float(lg), "L_L": float(ll_val),
-                       "rms_mm": float(lg.sqrt()), "t": round(time.time() - t_start, 1)}
-                history.append(rec)
-                log(json.dumps(rec))
-            if time.time() - last_ck > cfg.checkpoint_every_s:
-                save_checkpoint(ckpt_path, model=model, opt=opt, stage="finetune", step=step, cfg=cfg, bank=bank,
-                                history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
-                last_ck = time.time()
+            last_ck = after_step("finetune", {"L_G": lg, "L_L": ll_val}, opt=opt, bank=bank, elapsed0=elapsed0,
+                                 t_stage=t_stage, last_ck=last_ck)
         if not timed_out:
-            v = validate(model, prep, cfg)
-            history.append({"stage": "finetune_end", **v})
-            log(f"finetune done: {v}")
+            end_stage("finetune")
             stage = "done"
         save_checkpoint(ckpt_path, model=model, opt=opt, stage=stage, step=step, cfg=cfg, bank=bank,
                         history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
@@ -437,7 +418,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
                         history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
     if stage == "done":
         torch.save({"model": model.state_dict(), "config": config_dict(cfg), "history": history,
-                    "heightmap": prep.spec.as_dict() if hasattr(prep.spec, "as_dict") else prep.spec.to_manifest()},
+                    "heightmap": prep.spec.to_manifest()},
                    cfg.run_dir / "final.pt")
         log("saved final.pt")
     return ckpt_path
@@ -454,7 +435,6 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--width", type=int)
     p.add_argument("--pool-copies", type=int)
     p.add_argument("--latent-lambda", type=float)
-    p.add_argument("--fallback-corpus", action="store_true", help="use the built-in ICT synthesis")
     p.add_argument("--small", action="store_true")
     p.add_argument("--init-run", type=Path, help="warm start from <run>/pretrained.pt, reusing its heightmap spec and pool")
     p.add_argument("--max-seconds", type=float, help="stop (and checkpoint) after this many seconds of this invocation")
@@ -469,15 +449,12 @@ def main(argv: list[str] | None = None) -> None:
     if a.optimizer == "adadelta":
         kw.setdefault("lr_pretrain", 0.01)
         kw.setdefault("lr_finetune", 1.0)
-    if a.fallback_corpus:
-        kw["prefer_corpus"] = False
     kw["small"] = a.small
     if a.init_run is not None:
         import shutil
         kw["init_state"] = a.init_run / "pretrained.pt"
         hs = torch.load(a.init_run / "final.pt", map_location="cpu", weights_only=False)["heightmap"]
-        kw["heightmap"] = HeightmapSpec(resolution=int(hs["resolution"]), center_mm=tuple(hs["center_mm"]),
-                                        extent_mm=hs["extent_mm"], z_near_mm=hs["z_near_mm"], z_far_mm=hs["z_far_mm"])
+        kw["heightmap"] = HeightmapSpec.from_manifest(hs)
         a.run.mkdir(parents=True, exist_ok=True)
         if not (a.run / "data_cache.npz").exists():
             shutil.copy(a.init_run / "data_cache.npz", a.run / "data_cache.npz")
