@@ -56,11 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     from mien_training.config import CorpusConfig
-    from mien_training.mae.corpus_adapter import _load_cached_corpus
+    from mien_training.cached_corpus import load_cached_corpus
 
     ck = a.checkpoint or checkpoint_path(a.run)
     g, meta = load_generator(ck)
-    corpus = _load_cached_corpus(CorpusConfig())
+    corpus = load_cached_corpus(CorpusConfig())
     labels = select_labels(corpus, config=meta.config.labels)
     ev = int(corpus.template.eval_vertex_count)
     V = corpus.vertices

@@ -93,16 +93,16 @@ def mean_face(vertices: np.ndarray, index: np.ndarray, *, chunk: int = 500) -> n
 
 
 def load_training_data(*, config: GanConfig) -> TrainData:
-    """The cached default corpus (``models.corpus_adapter._load_cached_corpus``), GAN labels,
+    """The cached default corpus (``cached_corpus.load_cached_corpus``), GAN labels,
     mean train face and harmonic UVs of the template."""
     from mien_training.config import CorpusConfig
     from mien_training.corpus.build import build_corpus
-    from mien_training.mae.corpus_adapter import _load_cached_corpus
+    from mien_training.cached_corpus import load_cached_corpus
 
     from .uv_parameterization import harmonic_uv
 
     cc = CorpusConfig()
-    corpus = _load_cached_corpus(cc) or build_corpus(config=cc)
+    corpus = load_cached_corpus(cc) or build_corpus(config=cc)
     labels = select_labels(corpus, config=config.labels)
     tpl = corpus.template
     tris = np.asarray(tpl.triangles, np.int64)

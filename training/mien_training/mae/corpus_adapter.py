@@ -9,12 +9,11 @@ encoder's input pool (``heightmap_pool``).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from ..cached_corpus import load_cached_corpus
 from ..config import CorpusConfig, HeightmapSpec, config_to_dict
 from ..heightmap import DEFAULT_HEIGHTMAP_SPEC
 from .heightmap_pool import build_pool
@@ -57,7 +56,7 @@ def load_mae_data(*, small: bool = False) -> MaeData:
     from ..corpus import build_corpus
 
     cfg = CorpusConfig.small() if small else CorpusConfig()
-    c = _load_cached_corpus(cfg) or build_corpus(config=cfg)
+    c = load_cached_corpus(cfg) or build_corpus(config=cfg)
     tpl = c.template
     n_t = c.tensor_expression_count
     lab = np.asarray(c.expression_label)
@@ -75,42 +74,3 @@ def load_mae_data(*, small: bool = False) -> MaeData:
         heightmap_spec=DEFAULT_HEIGHTMAP_SPEC, emotion_class=emo,
         intensity=np.asarray(c.intensity).astype(np.float64) / 4.0,
     )
-
-
-def _load_cached_corpus(cfg):
-    """Load the cached corpus of this config. The corpus cache key also hashes the corpus
-    source code, so an edit there invalidates it; to avoid a rebuild (minutes) in the middle of
-    training/evaluation, a complete cache whose stats.json records the same config is reused
-    (the newest one). Returns None if there is none."""
-    import os
-
-    from ..corpus import build as cb
-    from ..corpus.ict import load_ict
-
-    if cfg.cache_dir is None:
-        return None
-    ict = load_ict(path=cfg.ict_path, cache_dir=cfg.cache_dir)
-    exact = Path(cfg.cache_dir) / f"corpus-{cb._cache_key(cfg, ict)}"
-    if (exact / "stats.json").is_file():
-        return cb._load(cfg, exact)
-    want = config_to_dict(cfg)
-    for k in ("cache_dir", "ict_path"):
-        want.pop(k, None)
-    cands = []
-    for d in Path(cfg.cache_dir).glob("corpus-*"):
-        st = d / "stats.json"
-        if ".tmp" in d.name or not st.is_file() or not (d / "vertices.npy").is_file():
-            continue
-        try:
-            got = json.loads(st.read_text()).get("config", {})
-        except Exception:
-            continue
-        for k in ("cache_dir", "ict_path"):
-            got.pop(k, None)
-        if json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True):
-            cands.append((os.path.getmtime(st), d))
-    if not cands:
-        return None
-    folder = max(cands)[1]
-    print(f"[corpus_adapter] reusing corpus cache {folder.name} (same config, older corpus source)", flush=True)
-    return cb._load(cfg, folder)
