@@ -1,4 +1,5 @@
-//! Command line of the `mien` binary: the window flags, and the headless subcommands.
+//! Command line of the `mien` binary: the window flags, and the headless subcommands,
+//! parsed with `clap` (derive).
 //!
 //! `mien [PATH] [--units auto|m|cm|mm] [--preset NAME[:INTENSITY]] [--screenshot OUT.png] [--size WxH]`
 //! opens the editor. A first argument naming a subcommand runs it without a window
@@ -8,51 +9,247 @@
 //! - `mien generate BUNDLE [--codes FILE] [--preset NAME[:T]]... --out FACE.obj|.ply|.glb`;
 //! - `mien bake BUNDLE [--codes FILE] [--groups G,...] [--intensity T] [--animation]
 //!   --out RIG.glb|RIG.obj` (a blendshape rig through `mien-rig`);
-//! - `mien random-codes BUNDLE [--seed N] [--sigma S] --out CODES.json` (docs/code-file.md).
+//! - `mien random-codes BUNDLE [--seed N] [--sigma S] --out CODES.json` (docs/code-file.md);
+//! - `mien help [SUBCOMMAND]`, `mien SUBCOMMAND --help`, `mien --version`.
 //!
-//! `BUNDLE` is a bundle folder, or the id of a bundle under `assets/models/`. Parsed by
-//! hand (no clap): the grammar is tiny and this keeps the binary lean. Errors are
-//! `anyhow` chains with the file and field named; the binary exits 2 on a usage error
-//! and 1 on a failure.
+//! `BUNDLE` is a bundle folder, or the id of a bundle under `assets/models/`
+//! ([`resolve_bundle`]). A first word that is neither a subcommand nor an existing path
+//! and has no file extension is an unknown subcommand (with clap's "did you mean"), not a
+//! file to open.
+//!
+//! Errors are one line (an `anyhow` chain with the file and field named). The binary
+//! exits 2 on a usage error — anything [`parse_args`] refuses, and a [`UsageError`] found
+//! while running (a `--preset` or `--groups` name the bundle does not have) — and 1 on a
+//! failure.
 
 use std::ffi::OsString;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context as _, anyhow, bail};
+use clap::error::{ContextKind, ContextValue, ErrorKind};
+use clap::{CommandFactory as _, Parser, Subcommand};
 
 use crate::document::UnitSetting;
 
-/// The usage text printed by `--help`.
-pub const USAGE: &str = "\
-mien — editor for learned 3D face models
+/// A mistake in what the user typed that is only found once the bundle is open (a
+/// preset or group name it does not have). The binary exits 2 for it, as for every
+/// error of [`parse_args`].
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
 
-USAGE:
-    mien [PATH] [OPTIONS]
+/// Whether `error` (or an error in its chain) is a [`UsageError`].
+pub fn is_usage_error(error: &anyhow::Error) -> bool {
+    error.chain().any(|e| e.is::<UsageError>())
+}
 
-ARGS:
-    PATH                  mesh to open (OBJ, PLY, GLB or GLTF) or a session (*.mien.json);
-                          without it the default face model (assets/models/ict-mae) is shown
+const BUNDLE_HELP: &str =
+    "Model bundle: a bundle folder, or the id of one under assets/models/ (e.g. ict-mae)";
 
-OPTIONS:
-    --units <UNIT>        length unit of the file: auto (default), m, cm or mm
-    --preset <NAME[:T]>   apply a preset of the default model at intensity T (default 1),
-                          e.g. happiness:0.8
-    --screenshot <OUT>    open the window, wait for the mesh to draw, save the window as PNG and exit
-    --size <WxH>          window size in logical pixels, e.g. 1280x800
-    -h, --help            print this help
-    -V, --version         print the version
+const CODES_HELP: &str = "Code file to start from (JSON, docs/code-file.md) [default: the prior mean]";
 
-SUBCOMMANDS (no window; `mien help <SUBCOMMAND>` for details):
-    list <BUNDLE>                           factors (dims, prior) and presets by group
-    generate <BUNDLE> --out <FACE>          decode a face (--codes FILE, --preset NAME[:T]) to OBJ, PLY or GLB
-    bake <BUNDLE> --out <RIG>               bake a blendshape rig (one morph target per preset) to GLB or OBJ
-    random-codes <BUNDLE> --out <FILE>      write a code file sampled from the prior (--seed N, --sigma S)
-    BUNDLE is a model bundle folder or the id of one under assets/models/ (e.g. ict-mae).
+const AFTER_HELP: &str = "\
+Examples:
+    mien                                          open the editor on the default face model
+    mien scan.ply --units cm                      open a mesh whose file is in centimetres
+    mien list ict-mae                             factors and presets of a model
+    mien random-codes ict-mae --seed 7 --out face.json
+    mien generate ict-mae --codes face.json --preset happiness:0.8 --out face.obj
+    mien bake ict-mae --codes face.json --out rig.glb
 
-ENVIRONMENT:
+Environment:
     MIEN_DEFAULT_MODEL    model bundle folder to open instead of assets/models/ict-mae
-    ORT_DYLIB_PATH        ONNX Runtime library to load (default: third_party/onnxruntime/lib)
-";
+    ORT_DYLIB_PATH        ONNX Runtime library to load [default: third_party/onnxruntime/lib,
+                          searched next to and above the executable and the current folder]
+
+Exit status: 0 success, 1 failure, 2 usage error.";
+
+/// The window flags and the subcommands, as clap parses them.
+#[derive(Debug, Parser)]
+#[command(
+    name = "mien",
+    version,
+    about = "mien — editor for learned 3D face models",
+    long_about = "mien — editor for learned 3D face models.\n\n\
+        Without a subcommand, opens the editor window on PATH (or on the default face \
+        model). The subcommands work without a window.",
+    override_usage = "mien [PATH] [--units UNIT] [--preset NAME[:T]] [--screenshot OUT.png] [--size WxH]\n       \
+        mien <SUBCOMMAND> [ARGS]   (`mien help <SUBCOMMAND>` for its options)",
+    after_help = AFTER_HELP,
+    args_conflicts_with_subcommands = true,
+    args_override_self = true,
+    subcommand_value_name = "SUBCOMMAND",
+    subcommand_help_heading = "Subcommands (no window)"
+)]
+struct Cli {
+    /// Mesh to open (OBJ, PLY, GLB or glTF) or a session (*.mien.json) [default: the face
+    /// model assets/models/ict-mae]
+    #[arg(value_name = "PATH")]
+    path: Option<PathBuf>,
+
+    /// Length unit of the file: auto, m, cm or mm
+    #[arg(long, value_name = "UNIT", value_parser = parse_units, allow_hyphen_values = true,
+          default_value = "auto", hide_default_value = false)]
+    units: UnitSetting,
+
+    /// Apply a preset of the model at intensity T (default 1) once it opens, e.g.
+    /// happiness:0.8 (`mien list ict-mae` lists the presets)
+    #[arg(long, value_name = "NAME[:T]", allow_hyphen_values = true)]
+    preset: Option<PresetArg>,
+
+    /// Open the window, wait for the mesh to draw, save the window as PNG and exit
+    #[arg(long, value_name = "OUT.png", allow_hyphen_values = true)]
+    screenshot: Option<PathBuf>,
+
+    /// Window size in logical pixels, e.g. 1280x800 [default: 1440x900]
+    #[arg(long, value_name = "WxH", allow_hyphen_values = true)]
+    size: Option<WindowSize>,
+
+    #[command(subcommand)]
+    tool: Option<Tool>,
+}
+
+/// The headless subcommands.
+#[derive(Debug, Subcommand)]
+enum Tool {
+    /// Print the model's factors (dimension, prior range) and its presets by group
+    #[command(
+        args_override_self = true,
+        long_about = "Prints the model's factors (dimension, prior mean and standard deviation \
+            range) and its presets by group. Opens no ONNX Runtime; every file of the bundle \
+            is still checked."
+    )]
+    List {
+        #[arg(value_name = "BUNDLE", help = BUNDLE_HELP)]
+        bundle: PathBuf,
+    },
+
+    /// Decode one face (from --codes and --preset) to OBJ, PLY or GLB
+    #[command(
+        args_override_self = true,
+        override_usage = "mien generate <BUNDLE> [--codes FILE.json] [--preset NAME[:T]]... \
+            --out FACE.obj|FACE.ply|FACE.glb",
+        long_about = "Decodes one face and writes it: millimetres in OBJ and PLY, metres in GLB \
+            (as glTF requires)."
+    )]
+    Generate {
+        #[arg(value_name = "BUNDLE", help = BUNDLE_HELP)]
+        bundle: PathBuf,
+        #[arg(long, value_name = "FILE", help = CODES_HELP, allow_hyphen_values = true)]
+        codes: Option<PathBuf>,
+        /// Then set the preset's factor to mean + T (preset − mean), T default 1; repeatable
+        /// (e.g. an emotion and a viseme of a model with both factors)
+        #[arg(long = "preset", value_name = "NAME[:T]", allow_hyphen_values = true)]
+        presets: Vec<PresetArg>,
+        /// Output mesh: .obj, .ply or .glb (the extension chooses the format)
+        #[arg(long, value_name = "FILE", allow_hyphen_values = true)]
+        out: PathBuf,
+    },
+
+    /// Bake a blendshape rig (one morph target per preset) to GLB or OBJ
+    #[command(
+        args_override_self = true,
+        override_usage = "mien bake <BUNDLE> [--codes FILE.json] [--groups G1,G2] [--intensity T] \
+            [--animation] --out RIG.glb|RIG.obj",
+        long_about = "Bakes a blendshape rig for the identity of the codes: the base face at the \
+            neutral expression (the bundle's neutral/sil presets, else the prior mean) and one \
+            morph target per preset of the chosen groups, named like the preset."
+    )]
+    Bake {
+        #[arg(value_name = "BUNDLE", help = BUNDLE_HELP)]
+        bundle: PathBuf,
+        #[arg(long, value_name = "FILE", help = CODES_HELP, allow_hyphen_values = true)]
+        codes: Option<PathBuf>,
+        /// Preset groups to bake, comma-separated, e.g. emotion,viseme,arkit [default: every
+        /// group but identity]
+        #[arg(long, value_name = "G1,G2", value_parser = parse_groups, allow_hyphen_values = true)]
+        groups: Option<GroupList>,
+        /// Preset intensity of every target, between -10 and 10
+        #[arg(long, value_name = "T", default_value = "1", value_parser = parse_intensity,
+              allow_hyphen_values = true)]
+        intensity: f32,
+        /// Add a weight animation that plays each target in turn (GLB)
+        #[arg(long)]
+        animation: bool,
+        /// RIG.glb: one GLB with morph targets named through mesh.extras.targetNames;
+        /// RIG.obj: the base face plus one RIG_<target>.obj per target
+        #[arg(long, value_name = "FILE", allow_hyphen_values = true)]
+        out: PathBuf,
+    },
+
+    /// Write a code file sampled from the model's prior
+    #[command(
+        name = "random-codes",
+        args_override_self = true,
+        override_usage = "mien random-codes <BUNDLE> [--seed N] [--sigma S] --out CODES.json",
+        long_about = "Writes a code file (docs/code-file.md) sampled from the model's prior, \
+            truncated at 3 standard deviations."
+    )]
+    RandomCodes {
+        #[arg(value_name = "BUNDLE", help = BUNDLE_HELP)]
+        bundle: PathBuf,
+        /// Seed of the generator; the same seed gives the same codes
+        #[arg(long, value_name = "N", default_value = "0", value_parser = parse_seed,
+              allow_hyphen_values = true)]
+        seed: u64,
+        /// Multiplies the prior standard deviation
+        #[arg(long, value_name = "S", default_value = "1", value_parser = parse_sigma,
+              allow_hyphen_values = true)]
+        sigma: f32,
+        /// The code file to write (.json)
+        #[arg(long, value_name = "FILE", allow_hyphen_values = true)]
+        out: PathBuf,
+    },
+}
+
+/// `--groups G1,G2`: at least one name.
+#[derive(Debug, Clone, PartialEq)]
+struct GroupList(Vec<String>);
+
+fn parse_units(s: &str) -> Result<UnitSetting, String> {
+    UnitSetting::parse(s).ok_or_else(|| format!("unknown unit {s:?}; expected auto, m, cm or mm"))
+}
+
+fn parse_groups(s: &str) -> Result<GroupList, String> {
+    let groups: Vec<String> = s
+        .split(',')
+        .map(str::trim)
+        .filter(|g| !g.is_empty())
+        .map(str::to_owned)
+        .collect();
+    if groups.is_empty() {
+        return Err("needs at least one group name, e.g. emotion,viseme".to_owned());
+    }
+    Ok(GroupList(groups))
+}
+
+fn parse_intensity(s: &str) -> Result<f32, String> {
+    let t: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if !t.is_finite() || t.abs() > 10.0 {
+        return Err(format!("must be a number between -10 and 10, got {s}"));
+    }
+    Ok(t)
+}
+
+fn parse_seed(s: &str) -> Result<u64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a non-negative integer"))
+}
+
+fn parse_sigma(s: &str) -> Result<f32, String> {
+    let sigma: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Err(format!("must be a non-negative number, got {s}"));
+    }
+    Ok(sigma)
+}
 
 /// A window size in logical pixels, as given by `--size WxH`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,13 +277,13 @@ impl std::str::FromStr for WindowSize {
         let width: u32 = w
             .trim()
             .parse()
-            .with_context(|| format!("invalid width {w:?} in --size {s:?}"))?;
+            .with_context(|| format!("invalid width {w:?} in {s:?}"))?;
         let height: u32 = h
             .trim()
             .parse()
-            .with_context(|| format!("invalid height {h:?} in --size {s:?}"))?;
+            .with_context(|| format!("invalid height {h:?} in {s:?}"))?;
         if !(64..=16384).contains(&width) || !(64..=16384).contains(&height) {
-            bail!("--size {s}: width and height must be between 64 and 16384");
+            bail!("{s}: width and height must be between 64 and 16384");
         }
         Ok(Self { width, height })
     }
@@ -123,17 +320,17 @@ impl std::str::FromStr for PresetArg {
                 let t: f32 = t
                     .trim()
                     .parse()
-                    .with_context(|| format!("invalid intensity {t:?} in --preset {s:?}"))?;
+                    .with_context(|| format!("invalid intensity {t:?} in {s:?}"))?;
                 (n, t)
             }
             None => (s, 1.0),
         };
         let name = name.trim();
         if name.is_empty() {
-            bail!("--preset needs a preset name, e.g. happiness or happiness:0.8");
+            bail!("needs a preset name, e.g. happiness or happiness:0.8");
         }
         if !intensity.is_finite() || intensity.abs() > 10.0 {
-            bail!("--preset {s}: the intensity must be a number between -10 and 10");
+            bail!("{s}: the intensity must be a number between -10 and 10");
         }
         Ok(Self {
             name: name.to_owned(),
@@ -146,161 +343,266 @@ impl std::str::FromStr for PresetArg {
 #[derive(Debug, Clone, PartialEq)]
 pub enum CliAction {
     Run(CliOptions),
+    /// `mien --help`, `mien -h`, `mien help`: print [`help`].
     PrintHelp,
     PrintVersion,
     /// A headless subcommand (see [`run_tool`]).
     Tool(ToolCommand),
-    /// `mien help SUBCOMMAND` / `mien SUBCOMMAND --help`: print that subcommand's usage.
-    PrintToolHelp(&'static str),
+    /// `mien help SUBCOMMAND` / `mien SUBCOMMAND --help`: print this text (that
+    /// subcommand's help).
+    PrintToolHelp(String),
 }
 
-/// Parses the arguments after the program name.
+/// The help of the window flags and the list of subcommands (`mien --help`).
+pub fn help() -> String {
+    Cli::command().render_long_help().to_string()
+}
+
+/// The version line of `mien --version`.
+pub fn version() -> String {
+    format!("mien {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// The names of the subcommands (without `help`).
+pub fn subcommands() -> Vec<String> {
+    Cli::command()
+        .get_subcommands()
+        .map(|c| c.get_name().to_owned())
+        .collect()
+}
+
+/// Parses the arguments after the program name. Every error is a usage error (exit 2),
+/// one line that names the flag.
 pub fn parse_args<I, S>(args: I) -> anyhow::Result<CliAction>
 where
     I: IntoIterator<Item = S>,
     S: Into<OsString>,
 {
-    let mut options = CliOptions::default();
-    let mut args = args.into_iter().map(Into::into).peekable();
-    if let Some(first) = args.peek().map(|a| a.to_string_lossy().into_owned()) {
-        if first == "help" {
-            args.next();
-            return Ok(match args.next() {
-                None => CliAction::PrintHelp,
-                Some(name) => {
-                    let name = name.to_string_lossy().into_owned();
-                    CliAction::PrintToolHelp(tool_usage(&name).ok_or_else(|| {
-                        anyhow!("unknown subcommand {name:?}; expected one of {SUBCOMMANDS:?}")
-                    })?)
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    let names = subcommands();
+    let word = |i: usize| args.get(i).and_then(|a| a.to_str());
+    // The subcommand the arguments are for, to point its errors to its help.
+    let tool = match word(0) {
+        Some("help") => word(1).filter(|w| names.iter().any(|n| n == w)),
+        Some(w) if names.iter().any(|n| n == w) => Some(w),
+        _ => None,
+    };
+    let parsed = Cli::try_parse_from(std::iter::once(OsString::from("mien")).chain(args.clone()));
+    let cli = match parsed {
+        Ok(cli) => cli,
+        Err(e) => {
+            return match e.kind() {
+                ErrorKind::DisplayHelp | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+                    Ok(match tool {
+                        Some(_) => CliAction::PrintToolHelp(e.render().to_string()),
+                        None => CliAction::PrintHelp,
+                    })
                 }
-            });
+                ErrorKind::DisplayVersion => Ok(CliAction::PrintVersion),
+                _ => {
+                    // `mien bak ict-mae --out r.glb`: the typo, not the extra argument.
+                    if tool.is_none()
+                        && !args.iter().any(|a| a == "--")
+                        && let Some(first) = word(0).filter(|w| !w.starts_with('-') && *w != "help")
+                    {
+                        check_not_a_subcommand(Path::new(first))?;
+                    }
+                    Err(anyhow!(usage_message(&e, tool)))
+                }
+            };
         }
-        if let Some(usage) = tool_usage(&first) {
-            args.next();
-            let rest: Vec<String> = args.map(|a| a.to_string_lossy().into_owned()).collect();
-            if rest.iter().any(|a| a == "-h" || a == "--help") {
-                return Ok(CliAction::PrintToolHelp(usage));
+    };
+    match cli.tool {
+        Some(tool) => tool_command(tool).map(CliAction::Tool),
+        None => {
+            let explicit_path = args.iter().any(|a| a == "--");
+            if let Some(path) = &cli.path
+                && !explicit_path
+            {
+                check_not_a_subcommand(path)?;
             }
-            return parse_tool(&first, rest)
-                .map(CliAction::Tool)
-                .with_context(|| format!("mien {first}"));
-        }
-    }
-    let mut only_positional = false;
-
-    while let Some(arg) = args.next() {
-        let text = arg.to_string_lossy().into_owned();
-        if only_positional || !text.starts_with('-') || text == "-" {
-            set_path(&mut options, PathBuf::from(arg))?;
-            continue;
-        }
-        // Accept both `--flag value` and `--flag=value`.
-        let (flag, inline_value) = match text.split_once('=') {
-            Some((f, v)) if f.starts_with("--") => (f.to_owned(), Some(v.to_owned())),
-            _ => (text.clone(), None),
-        };
-        let mut value = |name: &str| -> anyhow::Result<OsString> {
-            match &inline_value {
-                Some(v) => Ok(OsString::from(v)),
-                None => args
-                    .next()
-                    .ok_or_else(|| anyhow!("{name} needs a value (see --help)")),
-            }
-        };
-        match flag.as_str() {
-            "--" => only_positional = true,
-            "-h" | "--help" => return Ok(CliAction::PrintHelp),
-            "-V" | "--version" => return Ok(CliAction::PrintVersion),
-            "--units" => {
-                let v = value("--units")?;
-                let v = v.to_string_lossy();
-                options.units = UnitSetting::parse(&v).ok_or_else(|| {
-                    anyhow!("--units: unknown unit {v:?}; expected auto, m, cm or mm")
-                })?;
-            }
-            "--screenshot" => options.screenshot = Some(PathBuf::from(value("--screenshot")?)),
-            "--preset" => {
-                let v = value("--preset")?;
-                options.preset = Some(v.to_string_lossy().parse()?);
-            }
-            "--size" => {
-                let v = value("--size")?;
-                options.size = Some(v.to_string_lossy().parse()?);
-            }
-            _ => bail!("unknown option {text:?} (see --help)"),
+            Ok(CliAction::Run(CliOptions {
+                path: cli.path,
+                units: cli.units,
+                screenshot: cli.screenshot,
+                size: cli.size,
+                preset: cli.preset,
+            }))
         }
     }
-    Ok(CliAction::Run(options))
 }
 
-fn set_path(options: &mut CliOptions, path: PathBuf) -> anyhow::Result<()> {
-    if let Some(existing) = &options.path {
-        bail!(
-            "only one mesh path can be given (got {} and {})",
-            existing.display(),
-            path.display()
-        );
+/// Refuses a PATH that is a single word with no file extension and no file or folder
+/// of that name: a mistyped subcommand (`mien lsit`), not a mesh to open.
+fn check_not_a_subcommand(path: &Path) -> anyhow::Result<()> {
+    let Some(word) = path.to_str() else {
+        return Ok(());
+    };
+    let is_word = path.components().count() == 1
+        && path.extension().is_none()
+        && !word.starts_with('.')
+        && !word.is_empty();
+    if !is_word || path.exists() {
+        return Ok(());
     }
-    options.path = Some(path);
-    Ok(())
+    if subcommands().iter().any(|s| s == word) {
+        bail!("{word} is a subcommand: give it first, without the window flags (see --help)");
+    }
+    let suggestion = suggest_subcommand(word);
+    bail!(
+        "unknown subcommand {word:?}{} (subcommands: {}; to open a file, give its path with \
+         its extension; see --help)",
+        suggestion
+            .map(|s| format!("; did you mean {s:?}?"))
+            .unwrap_or_default(),
+        subcommands().join(", ")
+    )
+}
+
+/// Clap's "did you mean" for `word`: the word parsed again by the subcommands alone.
+fn suggest_subcommand(word: &str) -> Option<String> {
+    let only_subcommands = clap::Command::new("mien")
+        .subcommands(Cli::command().get_subcommands().cloned())
+        .try_get_matches_from(["mien", word]);
+    only_subcommands
+        .err()
+        .and_then(|e| suggested_subcommand(&e))
+}
+
+fn suggested_subcommand(e: &clap::Error) -> Option<String> {
+    match e.get(ContextKind::SuggestedSubcommand) {
+        Some(ContextValue::String(s)) => Some(s.clone()),
+        Some(ContextValue::Strings(s)) => s.first().cloned(),
+        _ => None,
+    }
+}
+
+fn context_string(e: &clap::Error, kind: ContextKind) -> Option<String> {
+    match e.get(kind)? {
+        ContextValue::String(s) => Some(s.clone()),
+        ContextValue::Strings(s) => Some(s.join(", ")),
+        _ => None,
+    }
+}
+
+/// `--units <UNIT>` → `--units`.
+fn flag_name(arg: &str) -> &str {
+    arg.split_whitespace().next().unwrap_or(arg)
+}
+
+/// One line for a clap parse error, in mien's style: what is wrong, with the flag, and
+/// where the help is.
+fn usage_message(e: &clap::Error, tool: Option<&str>) -> String {
+    let see = match tool {
+        Some(t) => format!("see `mien help {t}`"),
+        None => "see --help".to_owned(),
+    };
+    let arg = context_string(e, ContextKind::InvalidArg).unwrap_or_default();
+    let value = context_string(e, ContextKind::InvalidValue).unwrap_or_default();
+    match e.kind() {
+        ErrorKind::InvalidSubcommand => {
+            let word = context_string(e, ContextKind::InvalidSubcommand).unwrap_or_default();
+            format!(
+                "unknown subcommand {word:?}{} (subcommands: {}; {see})",
+                suggested_subcommand(e)
+                    .or_else(|| suggest_subcommand(&word))
+                    .map(|s| format!("; did you mean {s:?}?"))
+                    .unwrap_or_default(),
+                subcommands().join(", ")
+            )
+        }
+        ErrorKind::UnknownArgument if !arg.starts_with('-') && tool.is_none() => {
+            format!("only one mesh path can be given (unexpected {arg:?}; {see})")
+        }
+        ErrorKind::UnknownArgument if !arg.starts_with('-') => {
+            format!("unexpected argument {arg:?} (the bundle is given once; {see})")
+        }
+        ErrorKind::UnknownArgument => {
+            let suggestion = context_string(e, ContextKind::SuggestedArg)
+                .map(|s| format!("did you mean {s}? "))
+                .unwrap_or_default();
+            match tool {
+                Some(t) => format!(
+                    "unknown option {arg:?} ({suggestion}{see}; options: {})",
+                    tool_options(t)
+                ),
+                None => format!("unknown option {arg:?} ({suggestion}{see})"),
+            }
+        }
+        ErrorKind::MissingRequiredArgument => {
+            if arg.contains("<BUNDLE>") {
+                format!("missing the model bundle (a folder, or an id such as ict-mae); {see}")
+            } else if arg.contains("--out") {
+                let formats = match tool {
+                    Some("generate") => ".obj, .ply or .glb",
+                    Some("bake") => ".glb or .obj",
+                    _ => ".json",
+                };
+                format!("missing --out FILE ({formats}); {see}")
+            } else {
+                format!("missing {arg}; {see}")
+            }
+        }
+        ErrorKind::InvalidValue if value.is_empty() => {
+            format!("{} needs a value ({see})", flag_name(&arg))
+        }
+        ErrorKind::ValueValidation => {
+            let mut reason = String::new();
+            let mut source = std::error::Error::source(e);
+            while let Some(s) = source {
+                if !reason.is_empty() {
+                    reason.push_str(": ");
+                }
+                reason.push_str(&s.to_string());
+                source = s.source();
+            }
+            if reason.is_empty() {
+                reason = format!("invalid value {value:?}");
+            }
+            format!("{}: {reason}", flag_name(&arg))
+        }
+        ErrorKind::ArgumentConflict if e.get(ContextKind::InvalidSubcommand).is_some() => {
+            let sub = context_string(e, ContextKind::InvalidSubcommand).unwrap_or_default();
+            let flags = context_string(e, ContextKind::PriorArg).unwrap_or_default();
+            format!(
+                "{sub} is a subcommand: give it first, without the window flags ({flags}); {see}"
+            )
+        }
+        _ => {
+            // Clap's own first line, e.g. "unexpected value 'x' for '--animation' found".
+            let rendered = e.render().to_string();
+            let first = rendered
+                .lines()
+                .next()
+                .unwrap_or_default()
+                .trim_start_matches("error: ");
+            format!("{first} ({see})")
+        }
+    }
+}
+
+/// `--codes --preset --out` for `generate`: the options of subcommand `name`.
+fn tool_options(name: &str) -> String {
+    let command = Cli::command();
+    let options: Vec<String> = command
+        .find_subcommand(name)
+        .map(|c| {
+            c.get_arguments()
+                .filter_map(|a| a.get_long())
+                .filter(|l| *l != "help")
+                .map(|l| format!("--{l}"))
+                .collect()
+        })
+        .unwrap_or_default();
+    if options.is_empty() {
+        "none".to_owned()
+    } else {
+        options.join(" ")
+    }
 }
 
 // ------------------------------------------------------------------------------------
 // Headless subcommands
-
-/// The names of the subcommands.
-pub const SUBCOMMANDS: [&str; 4] = ["list", "generate", "bake", "random-codes"];
-
-const LIST_USAGE: &str = "\
-mien list <BUNDLE>
-
-Prints the model's factors (dimension, prior mean and standard deviation range) and its
-presets by group. BUNDLE is a bundle folder or the id of one under assets/models/.
-";
-
-const GENERATE_USAGE: &str = "\
-mien generate <BUNDLE> [--codes FILE.json] [--preset NAME[:T]]... --out FACE.obj|FACE.ply|FACE.glb
-
-Decodes one face and writes it (mm for OBJ/PLY, metres for GLB as glTF requires).
-    --codes FILE      code file (docs/code-file.md); default: the prior mean
-    --preset NAME[:T] then set the preset's factor to mean + T (preset - mean), T default 1;
-                      repeatable (e.g. an emotion and a viseme of a model with both factors)
-    --out FILE        output mesh; the extension chooses the format
-";
-
-const BAKE_USAGE: &str = "\
-mien bake <BUNDLE> [--codes FILE.json] [--groups G1,G2] [--intensity T] [--animation] --out RIG.glb|RIG.obj
-
-Bakes a blendshape rig for the identity of the codes: the base face at the neutral
-expression and one morph target per preset (named like the preset).
-    --codes FILE      code file (docs/code-file.md); default: the prior mean
-    --groups G1,G2    preset groups to bake, e.g. emotion,viseme,arkit; default: all but identity
-    --intensity T     preset intensity of every target (default 1)
-    --animation       add a weight animation that plays each target in turn (GLB)
-    --out FILE        RIG.glb: one GLB with morph targets named through mesh.extras.targetNames;
-                      RIG.obj: the base face plus one RIG_<target>.obj per target
-";
-
-const RANDOM_CODES_USAGE: &str = "\
-mien random-codes <BUNDLE> [--seed N] [--sigma S] --out CODES.json
-
-Writes a code file (docs/code-file.md) sampled from the model's prior.
-    --seed N          seed of the generator (default 0); the same seed gives the same codes
-    --sigma S         multiplies the prior standard deviation (default 1); samples are
-                      truncated at 3 standard deviations
-    --out FILE        the code file to write
-";
-
-/// The usage text of subcommand `name`.
-pub fn tool_usage(name: &str) -> Option<&'static str> {
-    match name {
-        "list" => Some(LIST_USAGE),
-        "generate" => Some(GENERATE_USAGE),
-        "bake" => Some(BAKE_USAGE),
-        "random-codes" => Some(RANDOM_CODES_USAGE),
-        _ => None,
-    }
-}
 
 /// A headless subcommand and its arguments.
 #[derive(Debug, Clone, PartialEq)]
@@ -332,187 +634,135 @@ pub enum ToolCommand {
 }
 
 /// Output formats of `generate` and `bake`, from the extension of `--out`.
-fn extension(path: &std::path::Path) -> String {
+fn extension(path: &Path) -> String {
     path.extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default()
 }
 
-fn parse_tool(name: &str, args: Vec<String>) -> anyhow::Result<ToolCommand> {
-    let mut bundle: Option<PathBuf> = None;
-    let mut codes = None;
-    let mut presets = Vec::new();
-    let mut out: Option<PathBuf> = None;
-    let mut groups = Vec::new();
-    let mut intensity = 1.0_f32;
-    let mut animation = false;
-    let mut seed = 0_u64;
-    let mut sigma = 1.0_f32;
-    let mut args = args.into_iter();
-    let mut only_positional = false;
-    while let Some(arg) = args.next() {
-        if only_positional || !arg.starts_with("--") {
-            if let Some(b) = &bundle {
-                bail!(
-                    "unexpected argument {arg:?} (the bundle is already {})",
-                    b.display()
-                );
-            }
-            bundle = Some(PathBuf::from(arg));
-            continue;
-        }
-        let (flag, inline) = match arg.split_once('=') {
-            Some((f, v)) => (f.to_owned(), Some(v.to_owned())),
-            None => (arg.clone(), None),
-        };
-        let allowed: &[&str] = match name {
-            "list" => &[],
-            "generate" => &["--codes", "--preset", "--out"],
-            "bake" => &["--codes", "--groups", "--intensity", "--animation", "--out"],
-            _ => &["--seed", "--sigma", "--out"],
-        };
-        if flag == "--" {
-            only_positional = true;
-            continue;
-        }
-        if !allowed.contains(&flag.as_str()) {
-            bail!(
-                "unknown option {flag:?} (see `mien help {name}`; options: {})",
-                if allowed.is_empty() {
-                    "none".to_owned()
-                } else {
-                    allowed.join(" ")
-                }
-            );
-        }
-        if flag == "--animation" {
-            if inline.is_some() {
-                bail!("--animation takes no value");
-            }
-            animation = true;
-            continue;
-        }
-        let value = match inline {
-            Some(v) => v,
-            None => args
-                .next()
-                .ok_or_else(|| anyhow!("{flag} needs a value (see `mien help {name}`)"))?,
-        };
-        match flag.as_str() {
-            "--codes" => codes = Some(PathBuf::from(value)),
-            "--preset" => presets.push(value.parse()?),
-            "--out" => out = Some(PathBuf::from(value)),
-            "--groups" => {
-                groups = value
-                    .split(',')
-                    .map(str::trim)
-                    .filter(|g| !g.is_empty())
-                    .map(str::to_owned)
-                    .collect();
-                if groups.is_empty() {
-                    bail!("--groups needs at least one group name, e.g. emotion,viseme");
-                }
-            }
-            "--intensity" => {
-                intensity = value
-                    .trim()
-                    .parse()
-                    .with_context(|| format!("--intensity: {value:?} is not a number"))?;
-                if !intensity.is_finite() || intensity.abs() > 10.0 {
-                    bail!("--intensity must be a number between -10 and 10, got {value}");
-                }
-            }
-            "--seed" => {
-                seed = value
-                    .trim()
-                    .parse()
-                    .with_context(|| format!("--seed: {value:?} is not a non-negative integer"))?;
-            }
-            "--sigma" => {
-                sigma = value
-                    .trim()
-                    .parse()
-                    .with_context(|| format!("--sigma: {value:?} is not a number"))?;
-                if !(sigma.is_finite() && sigma >= 0.0) {
-                    bail!("--sigma must be a non-negative number, got {value}");
-                }
-            }
-            _ => bail!("unknown option {flag:?}"),
-        }
+/// `out` if its extension is one of `formats`.
+fn output_file(out: PathBuf, formats: &[&str], tool: &str) -> anyhow::Result<PathBuf> {
+    let ext = extension(&out);
+    if !formats.contains(&ext.as_str()) {
+        bail!(
+            "--out {}: unsupported file type {:?}; expected .{} (see `mien help {tool}`)",
+            out.display(),
+            ext,
+            formats.join(", .")
+        );
     }
-    let bundle = bundle.ok_or_else(|| {
-        anyhow!(
-            "missing the model bundle (a folder, or an id such as ict-mae); see `mien help {name}`"
-        )
-    })?;
-    let need_out = |out: Option<PathBuf>, formats: &[&str]| -> anyhow::Result<PathBuf> {
-        let out = out.ok_or_else(|| {
-            anyhow!(
-                "missing --out FILE (.{}); see `mien help {name}`",
-                formats.join(", .")
-            )
-        })?;
-        let ext = extension(&out);
-        if !formats.contains(&ext.as_str()) {
-            bail!(
-                "--out {}: unsupported file type {:?}; expected .{}",
-                out.display(),
-                ext,
-                formats.join(", .")
-            );
-        }
-        Ok(out)
-    };
-    Ok(match name {
-        "list" => ToolCommand::List { bundle },
-        "generate" => ToolCommand::Generate {
+    Ok(out)
+}
+
+fn tool_command(tool: Tool) -> anyhow::Result<ToolCommand> {
+    Ok(match tool {
+        Tool::List { bundle } => ToolCommand::List { bundle },
+        Tool::Generate {
             bundle,
             codes,
             presets,
-            out: need_out(out, &["obj", "ply", "glb"])?,
+            out,
+        } => ToolCommand::Generate {
+            bundle,
+            codes,
+            presets,
+            out: output_file(out, &["obj", "ply", "glb"], "generate")?,
         },
-        "bake" => ToolCommand::Bake {
+        Tool::Bake {
             bundle,
             codes,
             groups,
             intensity,
             animation,
-            out: need_out(out, &["glb", "obj"])?,
+            out,
+        } => ToolCommand::Bake {
+            bundle,
+            codes,
+            groups: groups.map(|g| g.0).unwrap_or_default(),
+            intensity,
+            animation,
+            out: output_file(out, &["glb", "obj"], "bake")?,
         },
-        _ => ToolCommand::RandomCodes {
+        Tool::RandomCodes {
             bundle,
             seed,
             sigma,
-            out: need_out(out, &["json"])?,
+            out,
+        } => ToolCommand::RandomCodes {
+            bundle,
+            seed,
+            sigma,
+            out: output_file(out, &["json"], "random-codes")?,
         },
     })
 }
 
+/// Checks the window's `--preset` against the model it will apply to (the default
+/// bundle, when no PATH is given), before the window opens: a name the model does not
+/// have is a [`UsageError`] listing the presets it has. Nothing is checked when the
+/// bundle cannot be read (the window then shows why).
+pub fn check_start_preset(options: &CliOptions) -> Result<(), UsageError> {
+    let (Some(preset), None) = (&options.preset, &options.path) else {
+        return Ok(());
+    };
+    let Some(dir) = crate::model::find_default_bundle() else {
+        return Ok(());
+    };
+    let Ok(manifest) = crate::bundles::read_manifest(&dir) else {
+        return Ok(());
+    };
+    check_preset_names(&manifest, std::slice::from_ref(preset))
+}
+
+/// Every `--preset` name is a preset of the model.
+fn check_preset_names(
+    manifest: &mien_model::Manifest,
+    presets: &[PresetArg],
+) -> Result<(), UsageError> {
+    for p in presets {
+        if !manifest.presets.iter().any(|q| q.name == p.name) {
+            let known: Vec<&str> = manifest.presets.iter().map(|q| q.name.as_str()).collect();
+            return Err(UsageError(format!(
+                "--preset {}: unknown preset {:?}; model {} has: {}",
+                p.name,
+                p.name,
+                manifest.id,
+                if known.is_empty() {
+                    "no presets".to_owned()
+                } else {
+                    known.join(", ")
+                }
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Finds the bundle folder for `arg`: the folder itself, or, for a bare name that is not
-/// a folder, `assets/models/<name>` in or above the current directory, the executable's
-/// folder or the source tree. A name found nowhere is returned as is (opening it then
-/// says that the folder does not exist).
-pub fn resolve_bundle(arg: &std::path::Path) -> PathBuf {
+/// a folder, the bundle of that model id in the models folder
+/// ([`crate::bundles::find_bundle`]: `assets/models/` next to the default bundle, found
+/// from the executable, the source tree or the current directory). A folder of that name
+/// whose manifest cannot be read is returned too (opening it then names the broken file);
+/// a name found nowhere is returned as is (opening it says the folder does not exist).
+pub fn resolve_bundle(arg: &Path) -> PathBuf {
     if arg.is_dir() || arg.components().count() != 1 {
         return arg.to_path_buf();
     }
-    let roots = [
-        std::env::current_dir().ok(),
-        std::env::current_exe()
-            .ok()
-            .and_then(|e| e.parent().map(std::path::Path::to_path_buf)),
-        Some(PathBuf::from(env!("CARGO_MANIFEST_DIR"))),
-    ];
-    roots
-        .iter()
-        .flatten()
-        .flat_map(|r| r.ancestors().map(|d| d.join("assets/models").join(arg)))
-        .find(|d| d.join("manifest.json").is_file())
+    let Some(id) = arg.to_str() else {
+        return arg.to_path_buf();
+    };
+    let models_dir = crate::bundles::models_dir();
+    crate::bundles::find_bundle(id, None, models_dir.as_deref())
+        .or_else(|| {
+            models_dir
+                .map(|m| m.join(arg))
+                .filter(|d| d.join("manifest.json").is_file())
+        })
         .unwrap_or_else(|| arg.to_path_buf())
 }
 
 /// Opens the bundle for listing only (no ONNX Runtime; every file still checked).
-fn open_for_listing(dir: &std::path::Path) -> anyhow::Result<mien_model::Bundle> {
+fn open_for_listing(dir: &Path) -> anyhow::Result<mien_model::Bundle> {
     let options = mien_model::BundleOptions {
         onnx_runtime: false,
         load_encoder: false,
@@ -524,7 +774,7 @@ fn open_for_listing(dir: &std::path::Path) -> anyhow::Result<mien_model::Bundle>
 }
 
 /// Opens the bundle for decoding: ONNX Runtime when it loads, else the native decoder.
-fn open_for_decoding(dir: &std::path::Path) -> anyhow::Result<mien_model::Bundle> {
+fn open_for_decoding(dir: &Path) -> anyhow::Result<mien_model::Bundle> {
     let ort = mien_model::init_onnx_runtime();
     let options = mien_model::BundleOptions {
         onnx_runtime: ort.is_ok(),
@@ -547,7 +797,7 @@ fn open_for_decoding(dir: &std::path::Path) -> anyhow::Result<mien_model::Bundle
 /// The codes of `--codes FILE` (validated against the bundle), or the prior mean.
 fn read_codes(
     bundle: &mien_model::Bundle,
-    path: Option<&std::path::Path>,
+    path: Option<&Path>,
 ) -> anyhow::Result<mien_model::Codes> {
     match path {
         None => Ok(bundle.mean_codes()),
@@ -619,7 +869,7 @@ pub fn run_tool(command: &ToolCommand, out: &mut dyn std::io::Write) -> anyhow::
     }
 }
 
-fn list(dir: &std::path::Path, out: &mut dyn std::io::Write) -> anyhow::Result<()> {
+fn list(dir: &Path, out: &mut dyn std::io::Write) -> anyhow::Result<()> {
     let bundle = open_for_listing(dir)?;
     let m = bundle.manifest();
     writeln!(
@@ -688,13 +938,14 @@ fn list(dir: &std::path::Path, out: &mut dyn std::io::Write) -> anyhow::Result<(
 }
 
 fn generate(
-    dir: &std::path::Path,
-    codes_path: Option<&std::path::Path>,
+    dir: &Path,
+    codes_path: Option<&Path>,
     presets: &[PresetArg],
-    path: &std::path::Path,
+    path: &Path,
     out: &mut dyn std::io::Write,
 ) -> anyhow::Result<()> {
     let mut bundle = open_for_decoding(dir)?;
+    check_preset_names(bundle.manifest(), presets)?;
     let mut codes = read_codes(&bundle, codes_path)?;
     for p in presets {
         let preset = bundle
@@ -764,13 +1015,18 @@ fn generate(
 }
 
 fn bake(
-    dir: &std::path::Path,
-    codes_path: Option<&std::path::Path>,
+    dir: &Path,
+    codes_path: Option<&Path>,
     options: &mien_rig::BakeOptions,
-    path: &std::path::Path,
+    path: &Path,
     out: &mut dyn std::io::Write,
 ) -> anyhow::Result<()> {
     let mut bundle = open_for_decoding(dir)?;
+    if let Err(e @ mien_rig::RigError::UnknownGroup { .. }) =
+        mien_rig::selected_presets(&bundle.manifest().presets, options)
+    {
+        return Err(UsageError(format!("--groups: {e}")).into());
+    }
     let codes = read_codes(&bundle, codes_path)?;
     let rig = mien_rig::bake_rig(&mut bundle, &codes, options).context("could not bake the rig")?;
     for w in &rig.warnings {

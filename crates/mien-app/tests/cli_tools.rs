@@ -443,7 +443,8 @@ fn usage_errors_exit_2_with_the_reason() {
         let stderr = fails(&mien(&refs), 2);
         assert!(stderr.contains(message), "{args:?}: {stderr}");
     }
-    // Errors found when running (not parsing) exit 1.
+    // A preset or group name the bundle does not have is a usage error too (exit 2),
+    // found once the bundle is open; the message lists the names it has.
     let tmp = scratch("usage");
     let stderr = fails(
         &mien(&[
@@ -454,7 +455,7 @@ fn usage_errors_exit_2_with_the_reason() {
             &"--out",
             &tmp.join("r.glb"),
         ]),
-        1,
+        2,
     );
     assert!(stderr.contains("no preset group \"emotions\""), "{stderr}");
     assert!(stderr.contains("emotion, viseme"), "{stderr}");
@@ -467,12 +468,197 @@ fn usage_errors_exit_2_with_the_reason() {
             &"--out",
             &tmp.join("f.obj"),
         ]),
-        1,
+        2,
     );
     assert!(stderr.contains("unknown preset \"smile\""), "{stderr}");
+    assert!(stderr.contains("happiness"), "{stderr}");
+    assert!(!tmp.join("f.obj").exists() && !tmp.join("r.glb").exists());
     // Help of a subcommand.
     let stdout = ok(&mien(&[&"help", &"bake"]));
     assert!(stdout.contains("--groups"), "{stdout}");
     let stdout = ok(&mien(&[&"generate", &"--help"]));
     assert!(stdout.contains("--preset"), "{stdout}");
+}
+
+#[test]
+fn help_lists_every_subcommand_and_describes_each_flag() {
+    let stdout = ok(&mien(&[&"--help"]));
+    println!("{stdout}");
+    for word in [
+        "list",
+        "generate",
+        "bake",
+        "random-codes",
+        "help",
+        "--units",
+        "--preset",
+        "--screenshot",
+        "--size",
+        "--version",
+        "MIEN_DEFAULT_MODEL",
+        "ORT_DYLIB_PATH",
+        "Exit status",
+    ] {
+        assert!(stdout.contains(word), "{word}: {stdout}");
+    }
+    assert_eq!(ok(&mien(&[&"help"])), stdout);
+    // `mien help bake` and `mien bake --help`: every flag with a description.
+    for args in [&["help", "bake"][..], &["bake", "--help"]] {
+        let refs: Vec<&dyn AsRef<std::ffi::OsStr>> = args.iter().map(|a| a as _).collect();
+        let stdout = ok(&mien(&refs));
+        for (flag, words) in [
+            ("--codes", "Code file"),
+            ("--groups", "Preset groups"),
+            ("--intensity", "intensity"),
+            ("--animation", "weight animation"),
+            ("--out", "RIG.glb"),
+        ] {
+            let line = stdout
+                .lines()
+                .find(|l| l.trim_start().starts_with(flag))
+                .unwrap_or_else(|| panic!("{args:?}: no {flag} line in\n{stdout}"));
+            assert!(
+                stdout.contains(words),
+                "{args:?}: {flag} ({line}) undescribed:\n{stdout}"
+            );
+        }
+    }
+    for tool in ["list", "generate", "random-codes"] {
+        let stdout = ok(&mien(&[&"help", &tool]));
+        assert!(stdout.contains("BUNDLE"), "{tool}: {stdout}");
+    }
+    let version = ok(&mien(&[&"--version"]));
+    assert_eq!(version.trim(), format!("mien {}", env!("CARGO_PKG_VERSION")));
+}
+
+#[test]
+fn a_mistyped_subcommand_is_refused_with_a_suggestion() {
+    let tmp = scratch("typo");
+    let run_in = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_mien"))
+            .args(args)
+            .current_dir(&tmp)
+            // Would it try to open a window, fail fast instead of waiting for one.
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .output()
+            .expect("run mien");
+        let (stdout, stderr) = text(&out);
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        (out.status.code(), stdout, stderr)
+    };
+    for (args, word, suggestion) in [
+        (&["frobnicate"][..], "frobnicate", None),
+        (&["lsit", "ict-mae"], "lsit", Some("list")),
+        (&["bak", "ict-mae", "--out", "r.glb"], "bak", Some("bake")),
+        (&["generat"], "generat", Some("generate")),
+        (&["help", "bkae"], "bkae", Some("bake")),
+    ] {
+        let (code, stdout, stderr) = run_in(args);
+        assert_eq!(code, Some(2), "{args:?}:\n{stdout}\n{stderr}");
+        assert!(stderr.starts_with("mien: error: unknown subcommand"), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+        assert!(stderr.contains(&format!("\"{word}\"")), "{stderr}");
+        if let Some(s) = suggestion {
+            assert!(stderr.contains(&format!("did you mean \"{s}\"")), "{args:?}: {stderr}");
+        }
+        assert!(stderr.contains("list, generate, bake, random-codes"), "{stderr}");
+    }
+}
+
+#[test]
+fn an_unknown_window_preset_exits_2_before_any_window() {
+    let Some(_) = ict_mae() else { return };
+    let tmp = scratch("window-preset");
+    let shot = tmp.join("s.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_mien"))
+        .args(["--preset", "smile:0.5", "--screenshot"])
+        .arg(&shot)
+        .env_remove("MIEN_DEFAULT_MODEL")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .expect("run mien");
+    let stderr = fails(&out, 2);
+    assert!(stderr.contains("unknown preset \"smile\""), "{stderr}");
+    assert!(stderr.contains("happiness"), "{stderr}");
+    assert!(!shot.exists());
+}
+
+#[test]
+fn a_code_of_1e30_is_refused_with_file_factor_and_index() {
+    let Some(dir) = ict_mae() else { return };
+    for value in ["1e30", "-3.0e38", "1e7"] {
+        let codes = code_file(&dir, |t| {
+            let at = t.find("\"identity\": [").unwrap() + "\"identity\": [".len();
+            // Replace the 3rd value (index 2).
+            let mut i = at;
+            for _ in 0..2 {
+                i += t[i..].find(',').unwrap() + 1;
+            }
+            let end = i + t[i..].find(',').unwrap();
+            t.replace_range(i..end, &format!(" {value}"));
+        });
+        for cmd in ["generate", "bake"] {
+            let out_file = codes.with_file_name(if cmd == "bake" { "r.glb" } else { "f.obj" });
+            let stderr = fails(
+                &mien(&[&cmd, &dir, &"--codes", &codes, &"--out", &out_file]),
+                1,
+            );
+            assert!(stderr.contains("codes.json"), "{stderr}");
+            assert!(stderr.contains("identity[2] = "), "{value}: {stderr}");
+            assert!(
+                stderr.contains("standard deviations from the prior mean"),
+                "{stderr}"
+            );
+            assert!(!out_file.exists(), "{cmd} wrote a file despite the error");
+        }
+    }
+}
+
+/// A binary installed with `cargo install --path crates/mien-app` lives outside the
+/// checkout and runs from anywhere: it still finds the bundles and ONNX Runtime (the
+/// source tree it was built from).
+#[test]
+fn an_installed_binary_run_from_elsewhere_finds_bundles_and_onnx_runtime() {
+    let Some(_) = ict_mae() else { return };
+    let tmp = scratch("installed");
+    let bin_dir = tmp.join("bin");
+    std::fs::create_dir_all(&bin_dir).unwrap();
+    let bin = bin_dir.join("mien");
+    if std::fs::hard_link(env!("CARGO_BIN_EXE_mien"), &bin).is_err() {
+        std::fs::copy(env!("CARGO_BIN_EXE_mien"), &bin).unwrap();
+    }
+    let work = tmp.join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    let run = |args: &[&str]| {
+        Command::new(&bin)
+            .args(args)
+            .current_dir(&work)
+            .env_remove("CARGO_MANIFEST_DIR")
+            .env_remove("ORT_DYLIB_PATH")
+            .env_remove("MIEN_DEFAULT_MODEL")
+            .output()
+            .expect("run the installed mien")
+    };
+    let stdout = ok(&run(&["list", "ict-mae"]));
+    assert!(stdout.contains("model ict-mae"), "{stdout}");
+    ok(&run(&["random-codes", "ict-mae", "--seed", "7", "--out", "face.json"]));
+    ok(&run(&[
+        "generate", "ict-mae", "--codes", "face.json", "--preset", "happiness:0.8", "--out",
+        "face.obj",
+    ]));
+    assert!(work.join("face.obj").is_file());
+    // The GAN has no native decoder: generating needs ONNX Runtime, found in the
+    // checkout's third_party/ (when scripts/setup.sh has put it there).
+    let repo_ort = repo_root().join(format!(
+        "third_party/onnxruntime/lib/{}",
+        mien_model::runtime::ONNX_RUNTIME_LIBRARY
+    ));
+    if repo_root().join("assets/models/ict-gan/manifest.json").is_file() && repo_ort.is_file() {
+        let stdout = ok(&run(&["generate", "ict-gan", "--out", "gan.obj"]));
+        assert!(stdout.contains("model ict-gan"), "{stdout}");
+    } else {
+        println!("SKIPPED the ONNX Runtime part: no ict-gan bundle or no {}", repo_ort.display());
+    }
 }

@@ -392,6 +392,20 @@ fn cli_help_and_version() {
     assert_eq!(parse_args(["--help"]).ok(), Some(CliAction::PrintHelp));
     assert_eq!(parse_args(["-h"]).ok(), Some(CliAction::PrintHelp));
     assert_eq!(parse_args(["-V"]).ok(), Some(CliAction::PrintVersion));
+    assert_eq!(parse_args(["--version"]).ok(), Some(CliAction::PrintVersion));
+    assert_eq!(parse_args(["help"]).ok(), Some(CliAction::PrintHelp));
+    for args in [&["help", "bake"][..], &["bake", "--help"], &["bake", "-h"]] {
+        match parse_args(args.iter().copied()) {
+            Ok(CliAction::PrintToolHelp(text)) => {
+                assert!(text.contains("--intensity"), "{args:?}: {text}")
+            }
+            other => panic!("{args:?}: {other:?}"),
+        }
+    }
+    let help = mien_app::cli::help();
+    for name in mien_app::cli::subcommands() {
+        assert!(help.contains(&name), "{name}: {help}");
+    }
 }
 
 #[test]
@@ -409,6 +423,38 @@ fn cli_errors() {
     assert!(err(&["--size", "800xabc"]).contains("invalid height"));
     assert!(err(&["--frobnicate"]).contains("unknown option"));
     assert!(err(&["a.obj", "b.obj"]).contains("only one mesh path"));
+    assert!(err(&["--size", "800xabc"]).starts_with("--size: "));
+}
+
+#[test]
+fn cli_a_word_that_is_no_file_is_an_unknown_subcommand() {
+    let err = |args: &[&str]| {
+        parse_args(args.iter().copied())
+            .err()
+            .map(|e| format!("{e:#}"))
+            .unwrap_or_else(|| panic!("expected an error for {args:?}"))
+    };
+    let e = err(&["frobnicate"]);
+    assert!(e.starts_with("unknown subcommand \"frobnicate\""), "{e}");
+    assert!(!e.contains("did you mean"), "{e}");
+    assert!(err(&["lsit"]).contains("did you mean \"list\""));
+    assert!(err(&["random-code", "x"]).contains("did you mean \"random-codes\""));
+    assert!(err(&["--units", "cm", "list"]).contains("give it first"));
+    // A path with an extension, or one that exists, still opens the window (a missing
+    // mesh is reported there, as before); so does anything after `--`.
+    for path in ["missing-scan.ply", "missing/scan", "./frobnicate"] {
+        assert_eq!(run_options(&[path]).path, Some(PathBuf::from(path)));
+    }
+    assert_eq!(
+        run_options(&["--", "frobnicate"]).path,
+        Some(PathBuf::from("frobnicate"))
+    );
+    let dir = scratch_dir("cli-word");
+    let file = dir.join("scan");
+    std::fs::write(&file, "not a mesh").unwrap();
+    let o = run_options(&[file.to_str().unwrap()]);
+    assert_eq!(o.path, Some(file));
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 // ------------------------------------------------------------------------------------

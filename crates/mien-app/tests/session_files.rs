@@ -396,3 +396,31 @@ fn autosave_is_written_after_an_edit_and_offered_at_the_next_start() {
     assert!(take_recovered(&path).expect("take").is_none());
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn codes_far_from_the_prior_are_refused_like_a_nan() {
+    // 1e30 in a session (hand-edited or corrupt) would put vertices at 1e30 mm.
+    let text = good_text();
+    let json: serde_json::Value = serde_json::from_str(&text).expect("json");
+    for value in [1e30, -1e30, 0.25 + 0.5 * 1000.5] {
+        let mut bad = json.clone();
+        bad["faces"][1]["codes"]["codes"]["expression"][1] = value.into();
+        let err = refused(&bad.to_string());
+        match &err {
+            SessionError::Codes { source, .. } => assert!(
+                matches!(&source.kind, CodeFileErrorKind::FarFromPrior { factor, index: 1, .. }
+                    if factor == "expression"),
+                "{source:?}"
+            ),
+            other => panic!("expected a far-from-prior error, got {other:?}"),
+        }
+        assert!(err.to_string().contains("expression[1]"), "{err}");
+        assert!(err.to_string().contains("standard deviations"), "{err}");
+    }
+    // Far out but inside the bound (999σ) is kept.
+    let mut far = json.clone();
+    far["faces"][1]["codes"]["codes"]["expression"][1] = (0.25 + 0.5 * 999.0).into();
+    let mut editor = edited_editor();
+    let file = SessionFile::parse(&far.to_string()).expect("parses");
+    restore_into(&mut editor, &file, "open session").expect("999 sigma is accepted");
+}

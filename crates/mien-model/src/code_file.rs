@@ -16,7 +16,10 @@
 //! equals the bundle's (`OtherModel`); every factor of the file exists in the model
 //! (`UnknownFactor`); every factor of the model is in the file (`MissingFactor`); each
 //! list has the factor's dim (`Length`, expected vs got); every value is finite
-//! (`NonFinite`, factor and index). Errors carry the file path when there is one.
+//! (`NonFinite`, factor and index); every value is within [`MAX_CODE_SIGMA`] prior
+//! standard deviations of the prior mean (`FarFromPrior`, factor, index and how far).
+//! Errors carry the file path when there is one. Sessions and the autosave hold their
+//! codes as code files and are validated the same way.
 //!
 //! Saving goes through [`mien_mesh::io::write_atomically`]: a failed save leaves the
 //! previous file untouched. Codes are dimensionless; `f32` values round-trip exactly
@@ -30,7 +33,7 @@ use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::codes::{CodeSpace, Codes};
+use crate::codes::{CodeSpace, Codes, FactorPrior, MAX_CODE_SIGMA};
 use crate::lenient_json::{lenient_floats, quote_non_finite};
 use crate::manifest::Manifest;
 
@@ -128,6 +131,19 @@ pub enum CodeFileErrorKind {
         index: usize,
         value: f32,
     },
+    /// A value so far from the prior that it cannot be a face of the model (e.g. `1e30`).
+    #[error(
+        "{factor}[{index}] = {value:e} is {sigmas:.3e} standard deviations from the prior mean \
+         {mean} (std {std}); codes more than {MAX_CODE_SIGMA} standard deviations away are refused"
+    )]
+    FarFromPrior {
+        factor: String,
+        index: usize,
+        value: f32,
+        mean: f32,
+        std: f32,
+        sigmas: f64,
+    },
     /// The model refused the codes for another reason.
     #[error("{0}")]
     Model(#[source] crate::ModelError),
@@ -218,10 +234,20 @@ impl CodeFile {
 
     /// Checks the file against a model's manifest: id, factor names, lengths, finiteness.
     pub fn validate(&self, manifest: &Manifest) -> Result<(), CodeFileError> {
-        let factors: Vec<(&str, usize)> = manifest
+        let priors: Vec<FactorPrior> = manifest
             .factors
             .iter()
-            .map(|f| (f.name.as_str(), f.dim))
+            .map(|f| FactorPrior {
+                name: f.name.clone(),
+                mean: f.prior.mean.clone(),
+                std: f.prior.std.clone(),
+            })
+            .collect();
+        let factors: Vec<(&FactorPrior, usize)> = manifest
+            .factors
+            .iter()
+            .zip(&priors)
+            .map(|(f, p)| (p, f.dim))
             .collect();
         self.check(&manifest.id, &factors, None)
     }
@@ -238,15 +264,12 @@ impl CodeFile {
         space: &Arc<CodeSpace>,
         path: Option<&Path>,
     ) -> Result<Codes, CodeFileError> {
-        let factors: Vec<(&str, usize)> = space
-            .factors()
-            .iter()
-            .map(|f| (f.name.as_str(), f.dim()))
-            .collect();
+        let factors: Vec<(&FactorPrior, usize)> =
+            space.factors().iter().map(|f| (f, f.dim())).collect();
         self.check(model_id, &factors, path)?;
         let values = factors
             .iter()
-            .map(|(name, _)| self.codes.get(name).unwrap_or_default().to_vec())
+            .map(|(f, _)| self.codes.get(&f.name).unwrap_or_default().to_vec())
             .collect();
         // `check` established every invariant `CodeSpace::codes` tests.
         space
@@ -254,10 +277,11 @@ impl CodeFile {
             .map_err(|e| CodeFileErrorKind::Model(e).at(path))
     }
 
+    /// `factors`: each factor's prior and its dim (the manifest's `dim`).
     fn check(
         &self,
         model_id: &str,
-        factors: &[(&str, usize)],
+        factors: &[(&FactorPrior, usize)],
         path: Option<&Path>,
     ) -> Result<(), CodeFileError> {
         if self.model != model_id {
@@ -268,20 +292,21 @@ impl CodeFile {
             .at(path));
         }
         for (name, _) in &self.codes.0 {
-            if !factors.iter().any(|(n, _)| n == name) {
+            if !factors.iter().any(|(f, _)| f.name == *name) {
                 return Err(CodeFileErrorKind::UnknownFactor {
                     factor: name.clone(),
                     model: model_id.to_owned(),
                     known: factors
                         .iter()
-                        .map(|(n, _)| *n)
+                        .map(|(f, _)| f.name.as_str())
                         .collect::<Vec<_>>()
                         .join(", "),
                 }
                 .at(path));
             }
         }
-        for &(name, dim) in factors {
+        for &(prior, dim) in factors {
+            let name = prior.name.as_str();
             let Some(values) = self.codes.get(name) else {
                 return Err(CodeFileErrorKind::MissingFactor {
                     factor: name.to_owned(),
@@ -303,6 +328,21 @@ impl CodeFile {
                     factor: name.to_owned(),
                     index,
                     value: values[index],
+                }
+                .at(path));
+            }
+            let far = values.iter().enumerate().find_map(|(index, &value)| {
+                let sigmas = prior.sigmas(index, value)?;
+                (sigmas > f64::from(MAX_CODE_SIGMA)).then_some((index, value, sigmas))
+            });
+            if let Some((index, value, sigmas)) = far {
+                return Err(CodeFileErrorKind::FarFromPrior {
+                    factor: name.to_owned(),
+                    index,
+                    value,
+                    mean: prior.mean[index],
+                    std: prior.std[index],
+                    sigmas,
                 }
                 .at(path));
             }
@@ -408,13 +448,55 @@ mod tests {
     fn round_trip_keeps_values_bit_for_bit_and_model_order() {
         let s = space();
         let mut c = s.prior_mean();
-        c.set_factor("identity", &[0.1, -1.0e-7, 3.4028235e38])
+        c.set_factor("identity", &[0.1, -1.0e-7, 999.99994])
             .unwrap();
         c.set_factor("expression", &[1.0 / 3.0, -2.5]).unwrap();
         let json = CodeFile::from_codes("m", &c).to_json();
         assert!(json.find("identity").unwrap() < json.find("expression").unwrap());
         let back = CodeFile::parse(&json).unwrap().codes("m", &s).unwrap();
         assert_eq!(back, c);
+        // The text keeps the largest f32 too (validation refuses it, see below).
+        let mut file = CodeFile::from_codes("m", &c);
+        file.codes.0[0].1[2] = 3.4028235e38;
+        assert_eq!(CodeFile::parse(&file.to_json()).unwrap(), file);
+    }
+
+    #[test]
+    fn codes_far_from_the_prior_are_refused_with_factor_index_and_bound() {
+        // identity: mean 0, std 1; expression: mean 0.5, std 2.
+        for (codes, factor, index) in [
+            (r#""identity":[0,1e30,0],"expression":[0,0]"#, "identity", 1),
+            (r#""identity":[0,0,-1000.5],"expression":[0,0]"#, "identity", 2),
+            (r#""identity":[0,0,0],"expression":[0,2001.6]"#, "expression", 1),
+        ] {
+            let e = kind(codes);
+            assert!(
+                matches!(&e, CodeFileErrorKind::FarFromPrior { factor: f, index: i, .. }
+                    if f == factor && *i == index),
+                "{codes}: {e}"
+            );
+            let text = e.to_string();
+            assert!(text.contains(&format!("{factor}[{index}]")), "{text}");
+            assert!(text.contains("standard deviations"), "{text}");
+            assert!(text.contains("1000"), "{text}");
+        }
+        // Up to the bound is accepted: 999.9σ, and the mean ± 1000σ exactly.
+        let c = CodeFile::parse(&text(r#""identity":[999.9,-1000,0],"expression":[-1999.5,2000.5]"#))
+            .unwrap()
+            .codes("m", &space())
+            .unwrap();
+        assert!(c.max_sigma() <= MAX_CODE_SIGMA, "{}", c.max_sigma());
+        // validate() (manifest priors) refuses the same way.
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/tiny-bundle/manifest.json"
+        );
+        let manifest = Manifest::parse(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let space = CodeSpace::from_manifest(&manifest).unwrap();
+        let mut far = CodeFile::from_codes(&manifest.id, &space.prior_mean());
+        far.codes.0[0].1[0] = 1e30;
+        let e = far.validate(&manifest).unwrap_err().kind;
+        assert!(matches!(e, CodeFileErrorKind::FarFromPrior { index: 0, .. }), "{e}");
     }
 
     #[test]

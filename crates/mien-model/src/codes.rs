@@ -16,6 +16,10 @@
 //! - [`CodeSpace::random`] / [`Codes::randomize_factor`]: seeded samples from the prior;
 //! - [`Codes::apply_preset`]: `code_f = mean_f + t (preset − mean_f)`;
 //! - [`Codes::clamp_sigma`]: each component to `mean ± k · std`.
+//!
+//! Codes read from a file (code files, sessions, the autosave) must also lie within
+//! [`MAX_CODE_SIGMA`] standard deviations of the prior mean ([`FactorPrior::sigmas`]);
+//! see `code_file`.
 
 use std::sync::Arc;
 
@@ -25,6 +29,18 @@ use rand_distr::StandardNormal;
 
 use crate::ModelError;
 use crate::manifest::{Manifest, PresetSpec};
+
+/// How far from the prior mean, in prior standard deviations, a code read from a file
+/// may be: `|code − mean| ≤ MAX_CODE_SIGMA · std` for every component. Beyond it the
+/// file is refused (a value such as `1e30` would put vertices at `1e30` mm).
+///
+/// Far above anything the editor or the shipped bundles produce in normal use: the
+/// largest preset is 43.1σ (ict-mae's `mouthLeft`, expression component 0), 86.1σ at
+/// intensity 2 and 431σ at the command line's largest intensity, 10. The editor can
+/// compound edits (a preset at 1.5 plus a transfer added at weight 2 is already 194σ,
+/// an interpolation extrapolated to t = 2 as much), so the bound is loose on purpose: it
+/// refuses corrupt or absurd values, not unusual faces.
+pub const MAX_CODE_SIGMA: f32 = 1000.0;
 
 /// A named preset: a full code of one factor.
 pub type Preset = PresetSpec;
@@ -40,6 +56,13 @@ pub struct FactorPrior {
 impl FactorPrior {
     pub fn dim(&self) -> usize {
         self.mean.len()
+    }
+
+    /// `|value − mean| / std` of component `index` (in f64: no overflow for values far
+    /// out), or `None` for an index beyond the factor.
+    pub fn sigmas(&self, index: usize, value: f32) -> Option<f64> {
+        let (m, s) = (*self.mean.get(index)?, *self.std.get(index)?);
+        Some((f64::from(value) - f64::from(m)).abs() / f64::from(s))
     }
 }
 

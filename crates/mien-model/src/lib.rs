@@ -32,7 +32,7 @@ mod validate;
 
 pub use bundle::{Bundle, BundleOptions};
 pub use code_file::{CodeFile, CodeFileError, CodeFileErrorKind, load_codes, save_codes};
-pub use codes::{CodeSpace, Codes, FactorPrior, Preset, RandomOptions};
+pub use codes::{CodeSpace, Codes, FactorPrior, MAX_CODE_SIGMA, Preset, RandomOptions};
 pub use decoder::Decoder;
 pub use encoder::Encoder;
 pub use error::ModelError;

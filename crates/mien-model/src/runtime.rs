@@ -11,7 +11,11 @@
 //! 3. walking up from the executable's folder, from `CARGO_MANIFEST_DIR` (set by cargo
 //!    for `cargo run/test/bench`) and from the current directory, the first
 //!    `third_party/onnxruntime/lib/<lib>`, then a development venv's copy
-//!    (`.venv/lib/python3*/site-packages/onnxruntime/capi/<lib>`).
+//!    (`.venv/lib/python3*/site-packages/onnxruntime/capi/<lib>`);
+//! 4. last, the same above the source tree this crate was compiled from (its
+//!    `CARGO_MANIFEST_DIR` at build time): a binary installed with
+//!    `cargo install --path crates/mien-app` and run from anywhere still finds the
+//!    checkout's `third_party/onnxruntime/lib/`.
 //!
 //! The result (success or failure) is cached for the life of the process: ort can load
 //! one library and build one environment per process.
@@ -131,11 +135,16 @@ fn find_library() -> Result<PathBuf, String> {
         .and_then(|e| e.parent().map(Path::to_path_buf));
     let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
     let current_dir = std::env::current_dir().ok();
-    let candidates = candidate_paths(
+    let mut candidates = candidate_paths(
         exe_dir.as_deref(),
         manifest_dir.as_deref(),
         current_dir.as_deref(),
     );
+    for c in candidate_paths(None, Some(Path::new(SOURCE_DIR)), None) {
+        if !candidates.contains(&c) {
+            candidates.push(c);
+        }
+    }
     if let Some(found) = candidates.iter().find(|p| p.is_file()) {
         return Ok(found.clone());
     }
@@ -153,7 +162,11 @@ fn find_library() -> Result<PathBuf, String> {
     Err(message)
 }
 
-/// Every place [`init_onnx_runtime`] looks, in order (without `ORT_DYLIB_PATH`).
+/// This crate's folder at build time (the fallback root of the search).
+const SOURCE_DIR: &str = env!("CARGO_MANIFEST_DIR");
+
+/// Every place [`init_onnx_runtime`] looks from these roots, in order (without
+/// `ORT_DYLIB_PATH`; the build-time source tree is searched after them).
 fn candidate_paths(
     exe_dir: Option<&Path>,
     manifest_dir: Option<&Path>,
@@ -266,5 +279,16 @@ mod tests {
         ));
         let unique: std::collections::HashSet<_> = c.iter().collect();
         assert_eq!(unique.len(), c.len());
+    }
+
+    #[test]
+    fn the_build_time_source_tree_is_searched() {
+        let c = candidate_paths(None, Some(Path::new(SOURCE_DIR)), None);
+        // crates/mien-model → the checkout's third_party/.
+        let checkout = Path::new(SOURCE_DIR)
+            .ancestors()
+            .nth(2)
+            .map(|d| d.join("third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY));
+        assert!(checkout.is_some_and(|p| c.contains(&p)), "{c:?}");
     }
 }
