@@ -481,6 +481,13 @@ fn context_string(e: &clap::Error, kind: ContextKind) -> Option<String> {
     match e.get(kind)? {
         ContextValue::String(s) => Some(s.clone()),
         ContextValue::Strings(s) => Some(s.join(", ")),
+        ContextValue::StyledStr(s) => Some(s.to_string()),
+        ContextValue::StyledStrs(s) => Some(
+            s.iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
         _ => None,
     }
 }
@@ -563,6 +570,10 @@ fn usage_message(e: &clap::Error, tool: Option<&str>) -> String {
         }
         ErrorKind::ArgumentConflict if e.get(ContextKind::InvalidSubcommand).is_some() => {
             let sub = context_string(e, ContextKind::InvalidSubcommand).unwrap_or_default();
+            if !subcommands().contains(&sub) {
+                // `mien a.obj b.obj`: clap takes the second word for a subcommand.
+                return format!("only one mesh path can be given (unexpected {sub:?}; {see})");
+            }
             let flags = context_string(e, ContextKind::PriorArg).unwrap_or_default();
             format!(
                 "{sub} is a subcommand: give it first, without the window flags ({flags}); {see}"

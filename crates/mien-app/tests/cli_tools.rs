@@ -622,7 +622,10 @@ fn a_code_of_1e30_is_refused_with_file_factor_and_index() {
 #[test]
 fn an_installed_binary_run_from_elsewhere_finds_bundles_and_onnx_runtime() {
     let Some(_) = ict_mae() else { return };
-    let tmp = scratch("installed");
+    // Outside the checkout (the scratch folders are under target/, inside it), so that
+    // nothing is found by walking up from the executable or the current folder.
+    let tmp = std::env::temp_dir().join(format!("mien-installed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
     let bin_dir = tmp.join("bin");
     std::fs::create_dir_all(&bin_dir).unwrap();
     let bin = bin_dir.join("mien");
@@ -661,4 +664,5 @@ fn an_installed_binary_run_from_elsewhere_finds_bundles_and_onnx_runtime() {
     } else {
         println!("SKIPPED the ONNX Runtime part: no ict-gan bundle or no {}", repo_ort.display());
     }
+    let _ = std::fs::remove_dir_all(&tmp);
 }
