@@ -46,7 +46,8 @@ pub fn is_usage_error(error: &anyhow::Error) -> bool {
 const BUNDLE_HELP: &str =
     "Model bundle: a bundle folder, or the id of one under assets/models/ (e.g. ict-mae)";
 
-const CODES_HELP: &str = "Code file to start from (JSON, docs/code-file.md) [default: the prior mean]";
+const CODES_HELP: &str =
+    "Code file to start from (JSON, docs/code-file.md) [default: the prior mean]";
 
 const AFTER_HELP: &str = "\
 Examples:

@@ -528,7 +528,10 @@ fn help_lists_every_subcommand_and_describes_each_flag() {
         assert!(stdout.contains("BUNDLE"), "{tool}: {stdout}");
     }
     let version = ok(&mien(&[&"--version"]));
-    assert_eq!(version.trim(), format!("mien {}", env!("CARGO_PKG_VERSION")));
+    assert_eq!(
+        version.trim(),
+        format!("mien {}", env!("CARGO_PKG_VERSION"))
+    );
 }
 
 #[test]
@@ -556,13 +559,22 @@ fn a_mistyped_subcommand_is_refused_with_a_suggestion() {
     ] {
         let (code, stdout, stderr) = run_in(args);
         assert_eq!(code, Some(2), "{args:?}:\n{stdout}\n{stderr}");
-        assert!(stderr.starts_with("mien: error: unknown subcommand"), "{args:?}: {stderr}");
+        assert!(
+            stderr.starts_with("mien: error: unknown subcommand"),
+            "{args:?}: {stderr}"
+        );
         assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
         assert!(stderr.contains(&format!("\"{word}\"")), "{stderr}");
         if let Some(s) = suggestion {
-            assert!(stderr.contains(&format!("did you mean \"{s}\"")), "{args:?}: {stderr}");
+            assert!(
+                stderr.contains(&format!("did you mean \"{s}\"")),
+                "{args:?}: {stderr}"
+            );
         }
-        assert!(stderr.contains("list, generate, bake, random-codes"), "{stderr}");
+        assert!(
+            stderr.contains("list, generate, bake, random-codes"),
+            "{stderr}"
+        );
     }
 }
 
@@ -646,9 +658,22 @@ fn an_installed_binary_run_from_elsewhere_finds_bundles_and_onnx_runtime() {
     };
     let stdout = ok(&run(&["list", "ict-mae"]));
     assert!(stdout.contains("model ict-mae"), "{stdout}");
-    ok(&run(&["random-codes", "ict-mae", "--seed", "7", "--out", "face.json"]));
     ok(&run(&[
-        "generate", "ict-mae", "--codes", "face.json", "--preset", "happiness:0.8", "--out",
+        "random-codes",
+        "ict-mae",
+        "--seed",
+        "7",
+        "--out",
+        "face.json",
+    ]));
+    ok(&run(&[
+        "generate",
+        "ict-mae",
+        "--codes",
+        "face.json",
+        "--preset",
+        "happiness:0.8",
+        "--out",
         "face.obj",
     ]));
     assert!(work.join("face.obj").is_file());
@@ -658,11 +683,18 @@ fn an_installed_binary_run_from_elsewhere_finds_bundles_and_onnx_runtime() {
         "third_party/onnxruntime/lib/{}",
         mien_model::runtime::ONNX_RUNTIME_LIBRARY
     ));
-    if repo_root().join("assets/models/ict-gan/manifest.json").is_file() && repo_ort.is_file() {
+    if repo_root()
+        .join("assets/models/ict-gan/manifest.json")
+        .is_file()
+        && repo_ort.is_file()
+    {
         let stdout = ok(&run(&["generate", "ict-gan", "--out", "gan.obj"]));
         assert!(stdout.contains("model ict-gan"), "{stdout}");
     } else {
-        println!("SKIPPED the ONNX Runtime part: no ict-gan bundle or no {}", repo_ort.display());
+        println!(
+            "SKIPPED the ONNX Runtime part: no ict-gan bundle or no {}",
+            repo_ort.display()
+        );
     }
     let _ = std::fs::remove_dir_all(&tmp);
 }

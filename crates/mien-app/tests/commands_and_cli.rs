@@ -392,7 +392,10 @@ fn cli_help_and_version() {
     assert_eq!(parse_args(["--help"]).ok(), Some(CliAction::PrintHelp));
     assert_eq!(parse_args(["-h"]).ok(), Some(CliAction::PrintHelp));
     assert_eq!(parse_args(["-V"]).ok(), Some(CliAction::PrintVersion));
-    assert_eq!(parse_args(["--version"]).ok(), Some(CliAction::PrintVersion));
+    assert_eq!(
+        parse_args(["--version"]).ok(),
+        Some(CliAction::PrintVersion)
+    );
     assert_eq!(parse_args(["help"]).ok(), Some(CliAction::PrintHelp));
     for args in [&["help", "bake"][..], &["bake", "--help"], &["bake", "-h"]] {
         match parse_args(args.iter().copied()) {

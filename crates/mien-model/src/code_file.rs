@@ -466,8 +466,16 @@ mod tests {
         // identity: mean 0, std 1; expression: mean 0.5, std 2.
         for (codes, factor, index) in [
             (r#""identity":[0,1e30,0],"expression":[0,0]"#, "identity", 1),
-            (r#""identity":[0,0,-1000.5],"expression":[0,0]"#, "identity", 2),
-            (r#""identity":[0,0,0],"expression":[0,2001.6]"#, "expression", 1),
+            (
+                r#""identity":[0,0,-1000.5],"expression":[0,0]"#,
+                "identity",
+                2,
+            ),
+            (
+                r#""identity":[0,0,0],"expression":[0,2001.6]"#,
+                "expression",
+                1,
+            ),
         ] {
             let e = kind(codes);
             assert!(
@@ -481,10 +489,12 @@ mod tests {
             assert!(text.contains("1000"), "{text}");
         }
         // Up to the bound is accepted: 999.9σ, and the mean ± 1000σ exactly.
-        let c = CodeFile::parse(&text(r#""identity":[999.9,-1000,0],"expression":[-1999.5,2000.5]"#))
-            .unwrap()
-            .codes("m", &space())
-            .unwrap();
+        let c = CodeFile::parse(&text(
+            r#""identity":[999.9,-1000,0],"expression":[-1999.5,2000.5]"#,
+        ))
+        .unwrap()
+        .codes("m", &space())
+        .unwrap();
         assert!(c.max_sigma() <= MAX_CODE_SIGMA, "{}", c.max_sigma());
         // validate() (manifest priors) refuses the same way.
         let path = concat!(
@@ -496,7 +506,10 @@ mod tests {
         let mut far = CodeFile::from_codes(&manifest.id, &space.prior_mean());
         far.codes.0[0].1[0] = 1e30;
         let e = far.validate(&manifest).unwrap_err().kind;
-        assert!(matches!(e, CodeFileErrorKind::FarFromPrior { index: 0, .. }), "{e}");
+        assert!(
+            matches!(e, CodeFileErrorKind::FarFromPrior { index: 0, .. }),
+            "{e}"
+        );
     }
 
     #[test]

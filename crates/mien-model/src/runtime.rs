@@ -285,10 +285,10 @@ mod tests {
     fn the_build_time_source_tree_is_searched() {
         let c = candidate_paths(None, Some(Path::new(SOURCE_DIR)), None);
         // crates/mien-model → the checkout's third_party/.
-        let checkout = Path::new(SOURCE_DIR)
-            .ancestors()
-            .nth(2)
-            .map(|d| d.join("third_party/onnxruntime/lib").join(ONNX_RUNTIME_LIBRARY));
+        let checkout = Path::new(SOURCE_DIR).ancestors().nth(2).map(|d| {
+            d.join("third_party/onnxruntime/lib")
+                .join(ONNX_RUNTIME_LIBRARY)
+        });
         assert!(checkout.is_some_and(|p| c.contains(&p)), "{c:?}");
     }
 }

@@ -33,10 +33,13 @@ fn every_shipped_preset_up_to_intensity_10_passes_the_code_file_bound() {
             for intensity in [-2.0, 1.5, 2.0, 10.0] {
                 let mut codes = space.prior_mean();
                 codes.apply_preset(preset, intensity).unwrap();
-                let file = CodeFile::parse(&CodeFile::from_codes(&manifest.id, &codes).to_json())
-                    .unwrap();
+                let file =
+                    CodeFile::parse(&CodeFile::from_codes(&manifest.id, &codes).to_json()).unwrap();
                 file.validate(&manifest).unwrap_or_else(|e| {
-                    panic!("{}: preset {} at {intensity}: {e}", manifest.id, preset.name)
+                    panic!(
+                        "{}: preset {} at {intensity}: {e}",
+                        manifest.id, preset.name
+                    )
                 });
                 assert_eq!(file.codes(&manifest.id, &space).unwrap(), codes);
             }
