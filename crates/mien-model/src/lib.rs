@@ -22,7 +22,6 @@ mod decoder;
 mod encoder;
 mod error;
 mod graph;
-mod half;
 mod lenient_json;
 pub mod manifest;
 mod native_multilinear;

@@ -19,7 +19,9 @@
 //! is exactly a float16 (the exporter rounds the weights to fp16) and the CPU has F16C,
 //! U is kept as float16 bit patterns and widened in registers. The values, the order of
 //! operations and so the results are the same as with the float32 basis, bit for bit;
-//! memory and bytes read per decode are halved.
+//! memory and bytes read per decode are halved. The scalar conversions (the exactness
+//! check at construction, the widening of the few tail values the vector loop leaves)
+//! are the `half` crate's.
 //!
 //! It is the reference that the ONNX decoder is checked against, and a fallback for
 //! bundles whose decoder is multilinear when ONNX Runtime is unavailable.
@@ -28,7 +30,6 @@ use std::path::Path;
 
 use crate::ModelError;
 use crate::codes::Codes;
-use crate::half::{f16_to_f32, f32_to_f16_exact};
 use crate::manifest::{Manifest, NativeSpec, TensorLocation};
 
 /// Options of [`NativeMultilinear::new_with`].
@@ -270,6 +271,19 @@ impl NativeMultilinear {
     }
 }
 
+/// The float16 bit pattern of `v` if float16 holds `v` exactly (±0, subnormals, normals
+/// up to 65504); `None` otherwise, and for infinities and NaN.
+fn f32_to_f16_exact(v: f32) -> Option<u16> {
+    let h = half::f16::from_f32(v);
+    (v.is_finite() && h.to_f32().to_bits() == v.to_bits()).then(|| h.to_bits())
+}
+
+/// The `f32` value of a float16 bit pattern (exact).
+#[inline]
+fn f16_to_f32(h: u16) -> f32 {
+    half::f16::from_bits(h).to_f32()
+}
+
 /// `out[i] += Σ_k u[i · cols + k] · t[k]` for a row-major `u` of `out.len()` rows and
 /// `cols = t.len()` columns.
 fn matvec_add(u: &[f32], cols: usize, t: &[f32], out: &mut [f32]) {
@@ -481,6 +495,39 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_finite_float16_round_trips() {
+        for h in 0..=u16::MAX {
+            let v = f16_to_f32(h);
+            if !v.is_finite() {
+                assert_eq!(f32_to_f16_exact(v), None);
+                continue;
+            }
+            assert_eq!(f32_to_f16_exact(v), Some(h), "pattern {h:#06x} = {v:e}");
+        }
+    }
+
+    #[test]
+    fn inexact_values_are_refused() {
+        // Rounding would change these values, so the basis must stay float32.
+        for v in [
+            0.1f32,
+            1.0 + f32::EPSILON,
+            65520.0,
+            1e-8,
+            3.0e-8,
+            f32::MIN_POSITIVE,
+            1e30,
+            f32::INFINITY,
+            f32::NAN,
+        ] {
+            assert_eq!(f32_to_f16_exact(v), None, "{v:e}");
+        }
+        assert_eq!(f32_to_f16_exact(65504.0), Some(0x7bff));
+        assert_eq!(f32_to_f16_exact(f32::powi(2.0, -24)), Some(0x0001));
+        assert_eq!(f32_to_f16_exact(-0.0), Some(0x8000));
+    }
 
     #[test]
     fn float16_basis_gives_identical_results() {
