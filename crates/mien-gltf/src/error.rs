@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use mien_mesh::MeshError;
 
-/// Everything that can go wrong when exporting a face to glTF/GLB or OBJ.
+/// Everything that can go wrong when exporting a face to glTF/GLB.
 #[derive(Debug, thiserror::Error)]
 pub enum GltfError {
     /// The mesh has no vertices or no triangles.

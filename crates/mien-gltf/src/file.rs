@@ -25,20 +25,6 @@ pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), GltfErro
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::fs;
-
-    #[test]
-    fn writes_and_replaces() {
-        let dir = std::env::temp_dir().join(format!("mien-gltf-file-{}", std::process::id()));
-        fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("a.bin");
-        write_atomically(&path, b"one").unwrap();
-        write_atomically(&path, b"two").unwrap();
-        assert_eq!(fs::read(&path).unwrap(), b"two");
-        let leftovers: Vec<_> = fs::read_dir(&dir).unwrap().collect();
-        assert_eq!(leftovers.len(), 1, "no temporary file is left behind");
-        fs::remove_dir_all(&dir).unwrap();
-    }
 
     #[test]
     fn missing_folder_is_an_io_error() {

@@ -1,20 +1,22 @@
-//! `mien-gltf`: glTF 2.0 (GLB) and OBJ export of mien faces with blendshapes.
+//! `mien-gltf`: glTF 2.0 (GLB) export of mien faces with blendshapes.
 //!
 //! Owns turning a face — the neutral [`TriangleMesh`](mien_mesh::TriangleMesh) of the
 //! current identity, its blendshapes as absolute morph targets, a normal map, a base
 //! colour and an optional keyframed animation of the blendshape weights — into a GLB
-//! file that Blender, three.js and the Khronos validator accept, and into a plain OBJ.
+//! file that Blender, three.js and the Khronos validator accept. (OBJ, which has no
+//! blendshapes, is written by `mien_mesh::io::obj`, the project's one OBJ writer; glTF
+//! *reading* is `mien_mesh::io::glb`, next to the other readers of `mien_mesh::load_mesh`.)
 //!
 //! Units and conventions: inputs are in **millimetres** (mien's unit, +y up, +z out of
 //! the face, triangles counter-clockwise from outside); glTF requires **metres**, so
-//! positions and morph deltas are scaled by 0.001 on export (OBJ stays in mm unless asked
-//! otherwise). Input UVs have their origin bottom-left (OBJ convention); glTF's is
-//! top-left, so GLB export writes `v' = 1 − v`. Target names go to
+//! positions and morph deltas are scaled by 0.001 on export. Input UVs have their origin
+//! bottom-left (OBJ convention); glTF's is top-left, so GLB export writes `v' = 1 − v`. Target names go to
 //! `mesh.extras.targetNames`, the de-facto convention Blender and three.js read.
 //!
 //! Every input is validated before anything is built ([`validate`]); a failure is a typed
-//! [`GltfError`] and nothing is written. The `write_*` functions write a temporary file
-//! and rename it, so a failed export never leaves a half-written user file.
+//! [`GltfError`] and nothing is written. [`write_glb`] writes a temporary file and renames
+//! it (`mien_mesh::io::write_atomically`), so a failed export never leaves a half-written
+//! user file.
 //!
 //! Must not depend on egui, eframe, wgpu, the app or the model crate: it is driven by
 //! plain meshes and runs headless.
@@ -48,7 +50,6 @@ mod glb;
 mod input;
 mod material;
 mod morph;
-mod obj;
 mod validate;
 
 use std::path::Path;
@@ -58,8 +59,6 @@ pub use input::{
     DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NormalMap,
     WeightAnimation,
 };
-pub use mien_mesh::LengthUnit;
-pub use obj::{ObjOptions, export_obj, write_obj};
 pub use validate::validate;
 
 /// Exports `export` as a GLB 2.0 file in memory (validated first).

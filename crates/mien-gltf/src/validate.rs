@@ -130,8 +130,8 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
     Ok(())
 }
 
-/// Mesh checks shared with the OBJ writer.
-pub(crate) fn validate_mesh(mesh: &mien_mesh::TriangleMesh) -> Result<(), GltfError> {
+/// Checks of the base mesh.
+fn validate_mesh(mesh: &mien_mesh::TriangleMesh) -> Result<(), GltfError> {
     if mesh.positions.is_empty() || mesh.triangles.is_empty() {
         return Err(GltfError::EmptyMesh {
             vertices: mesh.positions.len(),

@@ -170,6 +170,7 @@ fn save_obj_and_save_ply_files_load_back_through_load_mesh() {
         &mesh,
         &ObjWriteOptions {
             units: LengthUnit::Centimetre,
+            ..Default::default()
         },
     )
     .unwrap();

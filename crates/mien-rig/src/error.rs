@@ -33,11 +33,19 @@ pub enum RigError {
     #[error("geometry of the baked face: {0}")]
     Mesh(#[from] mien_mesh::MeshError),
 
-    /// The GLB or OBJ export failed (nothing was written).
+    /// The GLB export failed (nothing was written).
     #[error("{}: export failed: {source}", path.display())]
     Export {
         path: PathBuf,
         #[source]
         source: mien_gltf::GltfError,
+    },
+
+    /// The OBJ export failed (that file was not written).
+    #[error("{}: export failed: {source}", path.display())]
+    ExportObj {
+        path: PathBuf,
+        #[source]
+        source: mien_mesh::MeshError,
     },
 }

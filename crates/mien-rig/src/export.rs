@@ -1,4 +1,4 @@
-//! Writing a baked rig: GLB (through `mien-gltf`) and OBJ.
+//! Writing a baked rig: GLB (through `mien-gltf`) and OBJ (through `mien_mesh::io::obj`).
 //!
 //! GLB: the base face (positions, normals, UVs, tangents, indices; metres on disk), a
 //! PBR material (with the normal map of [`RigGlbOptions::normal_map`] when given), one
@@ -10,7 +10,8 @@
 
 use std::path::{Path, PathBuf};
 
-use mien_gltf::{DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MorphTarget, NormalMap, ObjOptions};
+use mien_gltf::{DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MorphTarget, NormalMap};
+use mien_mesh::{ObjNormals, ObjWriteOptions};
 
 use crate::{BakedRig, RigError};
 
@@ -42,13 +43,26 @@ impl Default for RigGlbOptions {
 }
 
 /// OBJ export settings of a rig.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RigObjOptions {
-    /// Units, UVs and normals of each file.
-    pub obj: ObjOptions,
+    /// Units, UVs and normals of each file (default: mm, UVs, the face's normals or
+    /// area-weighted ones).
+    pub obj: ObjWriteOptions,
     /// Also write one OBJ per target (`<stem>_<target>.obj`, the name reduced to
     /// letters, digits, `-` and `_`). Default false: the base face only.
     pub targets: bool,
+}
+
+impl Default for RigObjOptions {
+    fn default() -> Self {
+        RigObjOptions {
+            obj: ObjWriteOptions {
+                normals: ObjNormals::ComputeMissing,
+                ..Default::default()
+            },
+            targets: false,
+        }
+    }
 }
 
 /// The `mien-gltf` export of `rig` (borrows its base mesh).
@@ -88,9 +102,9 @@ pub fn write_rig_obj(
 ) -> Result<Vec<PathBuf>, RigError> {
     let export_err = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| RigError::Export { path, source }
+        move |source| RigError::ExportObj { path, source }
     };
-    mien_gltf::write_obj(path, &rig.base, &options.obj).map_err(export_err(path))?;
+    mien_mesh::save_obj(path, &rig.base, &options.obj).map_err(export_err(path))?;
     let mut written = vec![path.to_path_buf()];
     if options.targets {
         let stem = path
@@ -117,7 +131,7 @@ pub fn write_rig_obj(
                 })
                 .collect();
             let target_path = path.with_file_name(format!("{stem}_{name}.obj"));
-            mien_gltf::write_obj(&target_path, &mesh, &options.obj)
+            mien_mesh::save_obj(&target_path, &mesh, &options.obj)
                 .map_err(export_err(&target_path))?;
             written.push(target_path);
         }

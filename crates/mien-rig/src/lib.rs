@@ -16,7 +16,8 @@
 //! [`write_rig_glb`] writes it as GLB through `mien-gltf` (positions, normals, UVs,
 //! MikkTSpace tangents, indices, a PBR material with an optional normal map, morph
 //! targets named through `mesh.extras.targetNames`, an optional weight animation);
-//! [`write_rig_obj`] writes the base and, optionally, one OBJ per target.
+//! [`write_rig_obj`] writes the base and, optionally, one OBJ per target, through
+//! `mien-mesh`'s OBJ writer.
 //!
 //! Units: millimetres, +y up, +z out of the face (glTF export converts to metres).
 //! Depends on `mien-model`, `mien-mesh` and `mien-gltf`; knows nothing of egui or wgpu.
@@ -31,5 +32,5 @@ pub use bake::{BakeOptions, BakedRig, BakedTarget, NeutralChoice, bake_rig, sele
 pub use error::RigError;
 pub use export::{RigGlbOptions, RigObjOptions, rig_export, write_rig_glb, write_rig_obj};
 
-/// The GLB/OBJ exporter the rig is written with (for callers that export a plain face).
+/// The GLB exporter the rig is written with (for callers that export a plain face).
 pub use mien_gltf;

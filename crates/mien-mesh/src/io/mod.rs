@@ -34,7 +34,7 @@ pub mod obj;
 pub mod ply;
 
 pub use atomic_write::{AtomicWriteError, write_atomically};
-pub use obj::{ObjWriteOptions, save_obj, write_obj};
+pub use obj::{ObjNormals, ObjWriteOptions, save_obj, write_obj};
 pub use ply::{PlyEncoding, PlyWriteOptions, save_ply, write_ply};
 
 /// File formats the loader understands.

@@ -22,6 +22,7 @@
 //! triangle, index arithmetic is overflow-checked, and the limits of
 //! [`super::LoadOptions`] are enforced while reading.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::io::Write;
 use std::path::Path;
@@ -411,26 +412,83 @@ fn build_mesh(
     })
 }
 
+/// Which normals [`write_obj`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObjNormals {
+    /// The mesh's normals when it has them, no `vn` lines otherwise (default).
+    #[default]
+    AsGiven,
+    /// The mesh's normals, or area-weighted ones computed when it has none (what an
+    /// export to other tools wants).
+    ComputeMissing,
+    /// No `vn` lines.
+    Omit,
+}
+
 /// Options of [`write_obj`] / [`save_obj`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjWriteOptions {
     /// Unit to write the coordinates in (the mesh is in mm). Default: millimetres.
     pub units: LengthUnit,
+    /// Write `vt` lines when the mesh has UVs (default true).
+    pub uvs: bool,
+    /// Which normals to write (default: the mesh's, if any).
+    pub normals: ObjNormals,
 }
 
-/// Writes `mesh` as OBJ text: `v` (with colours when present), `vt`, `vn` and one `f`
-/// line per triangle, every attribute sharing the vertex index.
+impl Default for ObjWriteOptions {
+    fn default() -> Self {
+        ObjWriteOptions {
+            units: LengthUnit::Millimetre,
+            uvs: true,
+            normals: ObjNormals::AsGiven,
+        }
+    }
+}
+
+/// Writes `mesh` as OBJ text: a header comment naming the unit, `v` (with colours when
+/// present), `vt`, `vn` and one `f` line per triangle, every attribute sharing the
+/// vertex index (`f a/a/a`).
+///
+/// The mesh is validated first ([`TriangleMesh::validate`]: an empty mesh, a NaN or
+/// infinity, an index out of range or a wrong attribute length is refused before a
+/// byte is written). Positions are divided by the unit's size in mm; UVs keep the OBJ
+/// convention (origin bottom-left) and are written unchanged. Numbers use Rust's
+/// shortest round-trip formatting, so reading the file back gives the same `f32`
+/// values (in that unit).
 pub fn write_obj(
     writer: &mut impl Write,
     mesh: &TriangleMesh,
     options: &ObjWriteOptions,
 ) -> Result<(), MeshError> {
+    mesh.validate()?;
+    let mut mesh = Cow::Borrowed(mesh);
+    if !options.uvs && mesh.uvs.is_some() {
+        mesh.to_mut().uvs = None;
+    }
+    match options.normals {
+        ObjNormals::AsGiven => {}
+        ObjNormals::Omit if mesh.normals.is_some() => mesh.to_mut().normals = None,
+        ObjNormals::Omit => {}
+        ObjNormals::ComputeMissing if mesh.normals.is_none() => {
+            mesh.to_mut().recompute_normals()?
+        }
+        ObjNormals::ComputeMissing => {}
+    }
+    write_text(writer, &mesh, options.units)
+}
+
+fn write_text(
+    writer: &mut impl Write,
+    mesh: &TriangleMesh,
+    units: LengthUnit,
+) -> Result<(), MeshError> {
     let io = |source| MeshError::Io {
         path: "<OBJ writer>".into(),
         source,
     };
-    let inv = 1.0 / options.units.mm_per_unit();
-    writeln!(writer, "# written by mien-mesh; units: {}", options.units).map_err(io)?;
+    let inv = 1.0 / units.mm_per_unit();
+    writeln!(writer, "# written by mien-mesh; units: {units}").map_err(io)?;
     for (i, p) in mesh.positions.iter().enumerate() {
         let p = *p * inv;
         match mesh.colors.as_ref().and_then(|c| c.get(i)) {
@@ -463,7 +521,8 @@ pub fn write_obj(
     Ok(())
 }
 
-/// Writes `mesh` to an OBJ file (see [`write_obj`]).
+/// Writes `mesh` to an OBJ file (see [`write_obj`]), atomically: on any error the file at
+/// `path` is left as it was.
 pub fn save_obj(
     path: impl AsRef<Path>,
     mesh: &TriangleMesh,
