@@ -1,1 +1,193 @@
-//! Cross-crate integration tests live in tests/.
+//! `mien-tests`: what the tests of several mien crates share, and (in `tests/tests/`)
+//! the tests that cross crates.
+//!
+//! The library is test support only: the repository root, the shipped bundles, scratch
+//! folders, and the external tools with the project's policy (a missing tool fails the
+//! test with the install instruction, unless `MIEN_SKIP_EXTERNAL_TOOLS=1`, where the test
+//! skips): the Khronos glTF validator (`tools/gltf-validator/validate.mjs`) and Blender's
+//! glTF importer (`scripts/blender_check_glb.py`).
+//!
+//! Must not depend on any mien crate (only on `serde_json`), so that every crate can take
+//! it as a dev-dependency without a cycle; the cross-crate tests in `tests/tests/` take
+//! the mien crates as dev-dependencies of their own.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The repository root (the parent of this crate's folder).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .canonicalize()
+        .expect("repo root")
+}
+
+/// Every bundle folder under `assets/models/` (those with a `manifest.json`), sorted;
+/// prints a skip note when there is none.
+pub fn bundles() -> Vec<PathBuf> {
+    let dir = repo_root().join("assets/models");
+    let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|it| {
+            it.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.join("manifest.json").is_file())
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    if out.is_empty() {
+        println!("SKIPPED: no bundle under {}", dir.display());
+    }
+    out
+}
+
+/// A fresh, empty folder `<base>/<name>-<pid>-<n>`, unique per call (tests run in
+/// parallel). Use [`scratch!`], which takes the calling test's `CARGO_TARGET_TMPDIR`.
+pub fn scratch_in(base: &Path, name: &str) -> PathBuf {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let dir = base.join(format!("{name}-{}-{n}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// `scratch!("glb")`: a fresh folder `<package>-glb-…` under the calling test's
+/// `CARGO_TARGET_TMPDIR` (see [`scratch_in`]).
+#[macro_export]
+macro_rules! scratch {
+    ($name:expr) => {
+        $crate::scratch_in(
+            ::std::path::Path::new(env!("CARGO_TARGET_TMPDIR")),
+            &format!("{}-{}", env!("CARGO_PKG_NAME"), $name),
+        )
+    };
+}
+
+/// The external-tool policy: `true` when the caller should skip (with
+/// `MIEN_SKIP_EXTERNAL_TOOLS=1`); panics with the install instruction otherwise.
+pub fn missing_tool(what: &str) -> bool {
+    if std::env::var("MIEN_SKIP_EXTERNAL_TOOLS").as_deref() == Ok("1") {
+        eprintln!("SKIPPED: {what} is not installed (MIEN_SKIP_EXTERNAL_TOOLS=1)");
+        return true;
+    }
+    panic!(
+        "{what} is not installed: run `scripts/setup.sh --dev` (or set MIEN_SKIP_EXTERNAL_TOOLS=1 to skip this test)"
+    );
+}
+
+/// Whether `cmd arg` runs and exits successfully.
+pub fn tool_works(cmd: &str, arg: &str) -> bool {
+    Command::new(cmd)
+        .arg(arg)
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// `None` when the Khronos validator is missing and skipping is allowed (see
+/// [`missing_tool`]); `Some(())` when it is installed.
+pub fn khronos_validator() -> Option<()> {
+    let installed =
+        repo_root().join("tools/gltf-validator/node_modules/gltf-validator/package.json");
+    if (!tool_works("node", "--version") || !installed.exists())
+        && missing_tool("node or the npm gltf-validator (tools/gltf-validator/node_modules)")
+    {
+        return None;
+    }
+    Some(())
+}
+
+/// Runs the Khronos validator on `glb` and returns its JSON report (messages printed),
+/// or `None` when the tool is missing and skipping is allowed. Panics when the
+/// validator's output is not JSON or it exits with a failure.
+pub fn khronos_report(glb: &Path) -> Option<serde_json::Value> {
+    khronos_validator()?;
+    let out = Command::new("node")
+        .arg(repo_root().join("tools/gltf-validator/validate.mjs"))
+        .arg(glb)
+        .output()
+        .expect("run node");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let report: serde_json::Value = serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("validator output is not JSON ({e}):\n{stdout}\n{stderr}"));
+    eprintln!("{}: {}", glb.display(), stderr.trim());
+    for m in report["issues"]["messages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+    {
+        eprintln!(
+            "  [severity {}] {} {} {}",
+            m["severity"], m["code"], m["pointer"], m["message"]
+        );
+    }
+    assert_eq!(
+        report["issues"]["numErrors"],
+        0,
+        "{}: validator errors:\n{stdout}",
+        glb.display()
+    );
+    assert!(
+        out.status.success(),
+        "{}: validate.mjs exited with {}",
+        glb.display(),
+        out.status
+    );
+    Some(report)
+}
+
+/// Imports `glb` into Blender headless through `scripts/blender_check_glb.py` with the
+/// expectation `expected` (written next to it as `<stem>.expected.json`); returns the
+/// check's report lines, or `None` when Blender is missing and skipping is allowed.
+/// Panics when Blender fails or the check does not pass.
+pub fn blender_check(glb: &Path, expected: &serde_json::Value) -> Option<String> {
+    if !tool_works("blender", "--version") && missing_tool("blender (Debian package `blender`)") {
+        return None;
+    }
+    let expected_path = glb.with_extension("expected.json");
+    std::fs::write(
+        &expected_path,
+        serde_json::to_vec_pretty(expected).expect("expectation JSON"),
+    )
+    .expect("write the expectation");
+    let out = Command::new("blender")
+        .args([
+            "-b",
+            "--factory-startup",
+            "--python-exit-code",
+            "1",
+            "--python",
+        ])
+        .arg(repo_root().join("scripts/blender_check_glb.py"))
+        .arg("--")
+        .arg(glb)
+        .arg(&expected_path)
+        .output()
+        .expect("run blender");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: String = text
+        .lines()
+        .filter(|l| {
+            l.starts_with("check:") || l.starts_with("RESULT") || l.starts_with("blender_check_glb")
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    eprintln!("{report}");
+    assert!(
+        out.status.success(),
+        "blender exited with {}:\n{text}",
+        out.status
+    );
+    assert!(
+        report.contains("RESULT: PASS"),
+        "Blender check failed:\n{report}"
+    );
+    Some(report)
+}

@@ -11,7 +11,7 @@ use mien_mesh::TriangleMesh;
 /// Exports with `write_glb` into a fresh folder and checks the error and that no file
 /// (final or temporary) appeared.
 fn refused(export: &GltfExport<'_>, options: &GltfOptions) -> GltfError {
-    let dir = common::scratch("bad");
+    let dir = mien_tests::scratch!("bad");
     let path = dir.join("face.glb");
     let err = write_glb(&path, export, options).expect_err("must be refused");
     assert_eq!(

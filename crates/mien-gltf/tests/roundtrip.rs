@@ -342,7 +342,7 @@ fn glb_layout_is_aligned_and_padded() {
 
 #[test]
 fn write_glb_writes_the_file_and_a_refused_export_leaves_it_alone() {
-    let dir = common::scratch("write");
+    let dir = mien_tests::scratch!("write");
     let path = dir.join("face.glb");
     let mesh = common::face(5);
     write_glb(

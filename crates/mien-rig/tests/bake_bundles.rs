@@ -3,8 +3,6 @@
 //! clean for the Khronos validator, reads back with the same deltas, and Blender sees the
 //! shape keys by name.
 
-mod common;
-
 use std::path::Path;
 
 use glam::Vec3;
@@ -59,7 +57,7 @@ fn expected_names(bundle: &Bundle) -> Vec<String> {
 
 #[test]
 fn targets_are_the_presets_and_base_plus_target_is_the_model() {
-    for dir in common::bundles() {
+    for dir in mien_tests::bundles() {
         let (mut bundle, codes, rig) = bake(&dir, &BakeOptions::default());
         let id = bundle.manifest().id.clone();
         let names: Vec<String> = rig.targets.iter().map(|t| t.name.clone()).collect();
@@ -134,7 +132,7 @@ fn targets_are_the_presets_and_base_plus_target_is_the_model() {
 
 #[test]
 fn intensity_scales_the_preset_code() {
-    for dir in common::bundles() {
+    for dir in mien_tests::bundles() {
         let (mut bundle, _, rig) = bake(
             &dir,
             &BakeOptions {
@@ -153,14 +151,14 @@ fn intensity_scales_the_preset_code() {
 
 #[test]
 fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
-    for dir in common::bundles() {
+    for dir in mien_tests::bundles() {
         let options = BakeOptions {
             animation: Some(AnimationOptions::default()),
             ..Default::default()
         };
         let (bundle, _, rig) = bake(&dir, &options);
         let id = bundle.manifest().id.clone();
-        let out = common::scratch("glb").join(format!("{id}.glb"));
+        let out = mien_tests::scratch!("glb").join(format!("{id}.glb"));
         write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
 
         // Independent reader: names, counts and deltas (metres on disk).
@@ -199,7 +197,7 @@ fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
         let err = max_distance(&got, &rig.target_positions(k).unwrap());
         assert!(err <= 1e-4, "{id}: target {k} read back off by {err} mm");
 
-        let Some(report) = common::khronos_report(&out) else {
+        let Some(report) = mien_tests::khronos_report(&out) else {
             return;
         };
         assert_eq!(report["issues"]["numErrors"], 0, "{id}: {report}");
@@ -212,21 +210,21 @@ fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
 
 #[test]
 fn blender_imports_the_shape_keys_by_name() {
-    for dir in common::bundles() {
+    for dir in mien_tests::bundles() {
         let options = BakeOptions {
             animation: Some(AnimationOptions::default()),
             ..Default::default()
         };
         let (bundle, _, rig) = bake(&dir, &options);
         let id = bundle.manifest().id.clone();
-        let out = common::scratch("blender").join(format!("{id}.glb"));
+        let out = mien_tests::scratch!("blender").join(format!("{id}.glb"));
         write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
         let expected = serde_json::json!({
             "vertex_count": bundle.vertex_count(),
             "target_names": rig.targets.iter().map(|t| t.name.as_str()).collect::<Vec<_>>(),
             "animated_targets": rig.targets.len(),
         });
-        let Some(report) = common::blender_check(&out, &expected) else {
+        let Some(report) = mien_tests::blender_check(&out, &expected) else {
             return;
         };
         assert!(
@@ -238,7 +236,7 @@ fn blender_imports_the_shape_keys_by_name() {
 
 #[test]
 fn obj_export_writes_the_base_and_one_file_per_target() {
-    let Some(dir) = common::bundles().into_iter().next() else {
+    let Some(dir) = mien_tests::bundles().into_iter().next() else {
         return;
     };
     let (bundle, _, rig) = bake(
@@ -248,7 +246,7 @@ fn obj_export_writes_the_base_and_one_file_per_target() {
             ..Default::default()
         },
     );
-    let out = common::scratch("obj").join("face.obj");
+    let out = mien_tests::scratch!("obj").join("face.obj");
     let written = write_rig_obj(
         &rig,
         &out,
@@ -270,7 +268,7 @@ fn obj_export_writes_the_base_and_one_file_per_target() {
 
 #[test]
 fn bad_requests_are_refused_with_a_clear_message() {
-    let Some(dir) = common::bundles().into_iter().next() else {
+    let Some(dir) = mien_tests::bundles().into_iter().next() else {
         return;
     };
     let mut bundle = Bundle::open(&dir).unwrap();

@@ -1,9 +1,7 @@
-//! Shared fixtures: a synthetic face (a UV-mapped ellipsoid cap on a grid), local
-//! blendshapes, a small PNG normal map, and the external-tool policy.
+//! Shared fixtures of the mien-gltf tests and bench: a synthetic face (a UV-mapped
+//! ellipsoid cap on a grid), local and global blendshapes, a small PNG normal map and a
+//! weight animation. (Scratch folders and the external tools are `mien_tests`'.)
 #![allow(dead_code)]
-
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use glam::{Vec2, Vec3, Vec4};
 use mien_gltf::{MorphTarget, NormalMap, WeightAnimation};
@@ -123,37 +121,4 @@ pub fn animation(targets: usize) -> WeightAnimation {
         times_s,
         weights,
     }
-}
-
-/// The repository root (two levels above this crate).
-pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .canonicalize()
-        .expect("repo root")
-}
-
-/// A fresh scratch folder under the target directory, unique per call (tests run in
-/// parallel).
-pub fn scratch(name: &str) -> PathBuf {
-    static NEXT: AtomicUsize = AtomicUsize::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("mien-gltf-{name}-{}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
-
-/// The external-tool policy: a missing tool fails the test (it must be installed by
-/// `scripts/setup.sh --dev`) unless `MIEN_SKIP_EXTERNAL_TOOLS=1`, where the test skips.
-/// Returns `true` when the caller should skip.
-pub fn missing_tool(what: &str) -> bool {
-    if std::env::var("MIEN_SKIP_EXTERNAL_TOOLS").as_deref() == Ok("1") {
-        eprintln!("SKIPPED: {what} is not installed (MIEN_SKIP_EXTERNAL_TOOLS=1)");
-        return true;
-    }
-    panic!(
-        "{what} is not installed: run `scripts/setup.sh --dev` (or set MIEN_SKIP_EXTERNAL_TOOLS=1 to skip this test)"
-    );
 }
