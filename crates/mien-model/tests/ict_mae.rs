@@ -54,14 +54,7 @@ fn rust_and_python_give_the_same_vertices() {
                 common::floats(&case["expression"]),
             ])
             .unwrap();
-        b.decoder_mut()
-            .unwrap()
-            .decode_into(&codes, &mut ort_x)
-            .unwrap();
-        b.native_mut()
-            .unwrap()
-            .decode_into(&codes, &mut nat_x)
-            .unwrap();
+        common::decode_both(&mut b, &codes, &mut ort_x, &mut nat_x);
         worst_pair = worst_pair.max(common::max_abs_diff(&ort_x, &nat_x));
         let (mut e_ort, mut e_nat) = (0.0f64, 0.0f64);
         for (k, &v) in indices.iter().enumerate() {

@@ -46,14 +46,7 @@ fn ort_decoder_equals_native_decoder_and_numpy() {
         let codes = space
             .codes(vec![floats(&case["identity"]), floats(&case["expression"])])
             .unwrap();
-        b.decoder_mut()
-            .unwrap()
-            .decode_into(&codes, &mut ort_out)
-            .unwrap();
-        b.native_mut()
-            .unwrap()
-            .decode_into(&codes, &mut native_out)
-            .unwrap();
+        common::decode_both(&mut b, &codes, &mut ort_out, &mut native_out);
         let expected = floats(&case["vertices"]);
         worst_ort_native = worst_ort_native.max(max_abs_diff(&ort_out, &native_out));
         worst_numpy = worst_numpy
@@ -67,14 +60,7 @@ fn ort_decoder_equals_native_decoder_and_numpy() {
             sigma_scale: 2.0,
             ..Default::default()
         });
-        b.decoder_mut()
-            .unwrap()
-            .decode_into(&codes, &mut ort_out)
-            .unwrap();
-        b.native_mut()
-            .unwrap()
-            .decode_into(&codes, &mut native_out)
-            .unwrap();
+        common::decode_both(&mut b, &codes, &mut ort_out, &mut native_out);
         worst_ort_native = worst_ort_native.max(max_abs_diff(&ort_out, &native_out));
     }
     println!(

@@ -9,12 +9,38 @@ mod common;
 
 use common::*;
 use image::RgbaImage;
+use mien_mesh::TriangleMesh;
 use mien_render::{
     MeshSlot, NormalMapStatus, Renderer, RendererOptions, ScalarRange, SceneStyle, colormap,
 };
 
 fn renderer(ctx: &mien_render::GpuContext) -> Renderer {
     Renderer::new(&ctx.device, &RendererOptions::default()).expect("renderer")
+}
+
+/// A renderer with `mesh` in the primary slot.
+fn renderer_with(ctx: &mien_render::GpuContext, mesh: &TriangleMesh) -> Renderer {
+    let mut r = renderer(ctx);
+    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(mesh))
+        .expect("mesh");
+    r
+}
+
+/// `r`'s scene with the default options, the camera framing `mesh` at `yaw_deg`.
+fn shot(
+    ctx: &mien_render::GpuContext,
+    r: &mut Renderer,
+    mesh: &TriangleMesh,
+    yaw_deg: f32,
+    style: &SceneStyle,
+) -> RgbaImage {
+    render_image(
+        ctx,
+        r,
+        &RendererOptions::default(),
+        &camera_for(mesh, yaw_deg),
+        style,
+    )
 }
 
 fn count(img: &RgbaImage, pred: impl Fn(&image::Rgba<u8>) -> bool) -> usize {
@@ -57,16 +83,7 @@ fn assert_framed(img: &RgbaImage, style: &SceneStyle) {
 
 fn lit_sphere(ctx: &mien_render::GpuContext, style: &SceneStyle) -> RgbaImage {
     let mesh = uv_sphere(80.0, 64, 32);
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
-    render_image(
-        ctx,
-        &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 0.0),
-        style,
-    )
+    shot(ctx, &mut renderer_with(ctx, &mesh), &mesh, 0.0, style)
 }
 
 #[test]
@@ -94,16 +111,8 @@ fn lit_face_golden() {
     let Some(ctx) = gpu() else { return };
     let mesh = face_cap(96);
     let style = SceneStyle::default();
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
-    let img = render_image(
-        ctx,
-        &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 25.0),
-        &style,
-    );
+    let mut r = renderer_with(ctx, &mesh);
+    let img = shot(ctx, &mut r, &mesh, 25.0, &style);
     assert_framed(&img, &style);
     let bg = background_bytes(&style);
     let lit = mean_luma(&img, bg, 0, 0, SIZE, SIZE);
@@ -116,23 +125,9 @@ fn face_from_behind_is_shaded_not_black() {
     let Some(ctx) = gpu() else { return };
     let mesh = face_cap(96);
     let style = SceneStyle::default();
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
-    let front = render_image(
-        ctx,
-        &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 0.0),
-        &style,
-    );
-    let back = render_image(
-        ctx,
-        &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 180.0),
-        &style,
-    );
+    let mut r = renderer_with(ctx, &mesh);
+    let front = shot(ctx, &mut r, &mesh, 0.0, &style);
+    let back = shot(ctx, &mut r, &mesh, 180.0, &style);
     assert_framed(&back, &style);
     let bg = background_bytes(&style);
     let (lf, lb) = (
@@ -156,9 +151,7 @@ fn wireframe_golden() {
         wireframe: true,
         ..SceneStyle::default()
     };
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
+    let mut r = renderer_with(ctx, &mesh);
     let cam = camera_for(&mesh, 20.0);
     let plain = render_image(ctx, &mut r, &RendererOptions::default(), &cam, &plain_style);
     let wire = render_image(ctx, &mut r, &RendererOptions::default(), &cam, &wire_style);
@@ -184,9 +177,7 @@ fn heatmap_golden() {
     let res = 96;
     let mesh = face_cap(res);
     let style = SceneStyle::default();
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
+    let mut r = renderer_with(ctx, &mesh);
     let scalars = face_cap_scalars(res);
     let range = ScalarRange {
         min: -4.0,
@@ -195,13 +186,7 @@ fn heatmap_golden() {
     };
     r.set_scalars(&ctx.queue, MeshSlot::Primary, Some((&scalars, range)))
         .expect("scalars");
-    let img = render_image(
-        ctx,
-        &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 0.0),
-        &style,
-    );
+    let img = shot(ctx, &mut r, &mesh, 0.0, &style);
     assert_framed(&img, &style);
     // Both ends of the colour map appear (the nose clamps to 1, the eye sockets to 0);
     // shading only scales brightness, so match the colour direction and a bright enough
@@ -225,11 +210,11 @@ fn heatmap_golden() {
         );
     }
     // Switching scalars off in the style restores the plain look.
-    let plain = render_image(
+    let plain = shot(
         ctx,
         &mut r,
-        &RendererOptions::default(),
-        &camera_for(&mesh, 0.0),
+        &mesh,
+        0.0,
         &SceneStyle {
             show_scalars: false,
             ..SceneStyle::default()
@@ -305,9 +290,7 @@ fn normal_map_golden() {
     let Some(ctx) = gpu() else { return };
     let mesh = uv_sphere(80.0, 64, 32);
     let style = SceneStyle::default();
-    let mut r = renderer(ctx);
-    r.set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
-        .expect("mesh");
+    let mut r = renderer_with(ctx, &mesh);
     let cam = camera_for(&mesh, 0.0);
     let opts = RendererOptions::default();
     let plain = render_image(ctx, &mut r, &opts, &cam, &style);

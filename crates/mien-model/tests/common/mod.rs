@@ -85,3 +85,21 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f32::max)
 }
+
+/// Decodes `codes` with the bundle's ONNX decoder into `ort` and its native decoder into
+/// `native` (both `[3 n]`, mm).
+pub fn decode_both(
+    b: &mut mien_model::Bundle,
+    codes: &mien_model::Codes,
+    ort: &mut [f32],
+    native: &mut [f32],
+) {
+    b.decoder_mut()
+        .expect("ONNX decoder")
+        .decode_into(codes, ort)
+        .expect("ONNX decode");
+    b.native_mut()
+        .expect("native decoder")
+        .decode_into(codes, native)
+        .expect("native decode");
+}
