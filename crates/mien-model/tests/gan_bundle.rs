@@ -214,13 +214,8 @@ fn ict_gan_matches_pytorch() {
                 err = err.max((x[3 * v + c] as f64 - want).abs());
             }
         }
-        let sum: f64 = x.iter().map(|&v| v as f64).sum();
+        let (sum, weighted) = common::checksums(&x);
         let abs_sum: f64 = x.iter().map(|&v| (v as f64).abs()).sum();
-        let weighted: f64 = x
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| v as f64 * (k + 1) as f64 / (3 * n) as f64)
-            .sum();
         let d_sum = (sum - case["checksum_sum"].as_f64().unwrap()).abs();
         let d_abs = (abs_sum - case["checksum_abs_sum"].as_f64().unwrap()).abs();
         let d_w = (weighted - case["checksum_weighted"].as_f64().unwrap()).abs();

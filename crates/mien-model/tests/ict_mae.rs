@@ -66,12 +66,7 @@ fn rust_and_python_give_the_same_vertices() {
             }
         }
         // Whole-mesh checksums (float64 sums of float32 values vs float64 reference).
-        let sum: f64 = ort_x.iter().map(|&x| x as f64).sum();
-        let weighted: f64 = ort_x
-            .iter()
-            .enumerate()
-            .map(|(k, &x)| x as f64 * (k + 1) as f64 / (3 * n) as f64)
-            .sum();
+        let (sum, weighted) = common::checksums(&ort_x);
         let d_sum = (sum - case["checksum_sum"].as_f64().unwrap()).abs();
         let d_w = (weighted - case["checksum_weighted"].as_f64().unwrap()).abs();
         println!(
@@ -119,10 +114,7 @@ fn ict_mae_presets_and_encoder_run() {
     }
     let mut x = vec![0.0f32; 3 * n];
     b.decode_into(&codes, &mut x).unwrap();
-    let positions: Vec<glam::Vec3> = x
-        .chunks_exact(3)
-        .map(|p| glam::Vec3::new(p[0], p[1], p[2]))
-        .collect();
+    let positions = common::points(&x);
     let mut hm = vec![0.0f32; spec.pixel_count()];
     render_heightmap(&positions, &b.template().triangles, &spec, &mut hm).unwrap();
     let covered = hm.iter().filter(|&&v| v > 0.0).count() as f64 / hm.len() as f64;

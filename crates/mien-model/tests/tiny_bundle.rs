@@ -125,10 +125,7 @@ fn decode_render_encode_round_trip_runs() {
     let mut x = vec![0.0f32; 150];
     let codes = b.mean_codes();
     b.decode_into(&codes, &mut x).unwrap();
-    let positions: Vec<glam::Vec3> = x
-        .chunks_exact(3)
-        .map(|p| glam::Vec3::new(p[0], p[1], p[2]))
-        .collect();
+    let positions = common::points(&x);
     let mut hm = vec![0.0f32; spec.pixel_count()];
     render_heightmap(&positions, &b.template().triangles, &spec, &mut hm).unwrap();
     assert!(hm.iter().any(|&v| v > 0.0));

@@ -3,7 +3,7 @@
 //! clean for the Khronos validator, reads back with the same deltas, and Blender sees the
 //! shape keys by name.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 use mien_model::{Bundle, Codes, RandomOptions};
@@ -21,6 +21,20 @@ fn bake(dir: &Path, options: &BakeOptions) -> (Bundle, Codes, BakedRig) {
     });
     let rig = bake_rig(&mut bundle, &codes, options).unwrap();
     (bundle, codes, rig)
+}
+
+/// The default bake with an animation, written as `<scratch>/<id>.glb`: the bundle, the
+/// rig, the bundle id and the GLB path.
+fn animated_glb(dir: &Path, tag: &str) -> (Bundle, BakedRig, String, PathBuf) {
+    let options = BakeOptions {
+        animation: Some(AnimationOptions::default()),
+        ..Default::default()
+    };
+    let (bundle, _, rig) = bake(dir, &options);
+    let id = bundle.manifest().id.clone();
+    let out = mien_tests::scratch!(tag).join(format!("{id}.glb"));
+    write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
+    (bundle, rig, id, out)
 }
 
 fn decode(bundle: &mut Bundle, codes: &Codes) -> Vec<Vec3> {
@@ -152,14 +166,7 @@ fn intensity_scales_the_preset_code() {
 #[test]
 fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
     for dir in mien_tests::bundles() {
-        let options = BakeOptions {
-            animation: Some(AnimationOptions::default()),
-            ..Default::default()
-        };
-        let (bundle, _, rig) = bake(&dir, &options);
-        let id = bundle.manifest().id.clone();
-        let out = mien_tests::scratch!("glb").join(format!("{id}.glb"));
-        write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
+        let (bundle, rig, id, out) = animated_glb(&dir, "glb");
 
         // Independent reader: names, counts and deltas (metres on disk).
         let (doc, buffers, _) = gltf::import(&out).unwrap();
@@ -211,14 +218,7 @@ fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
 #[test]
 fn blender_imports_the_shape_keys_by_name() {
     for dir in mien_tests::bundles() {
-        let options = BakeOptions {
-            animation: Some(AnimationOptions::default()),
-            ..Default::default()
-        };
-        let (bundle, _, rig) = bake(&dir, &options);
-        let id = bundle.manifest().id.clone();
-        let out = mien_tests::scratch!("blender").join(format!("{id}.glb"));
-        write_rig_glb(&rig, &out, &RigGlbOptions::default()).unwrap();
+        let (bundle, rig, id, out) = animated_glb(&dir, "blender");
         let expected = serde_json::json!({
             "vertex_count": bundle.vertex_count(),
             "target_names": rig.targets.iter().map(|t| t.name.as_str()).collect::<Vec<_>>(),

@@ -1,4 +1,5 @@
-//! Loading and saving meshes: OBJ, PLY (ASCII and binary) and glTF/GLB, with unit handling.
+//! Loading meshes (OBJ, PLY ASCII and binary, glTF/GLB) and saving them (OBJ, PLY),
+//! with unit handling.
 //!
 //! Objective: turn a file (or bytes) into a validated [`TriangleMesh`] in millimetres,
 //! telling the caller which unit was assumed and why, so the UI can show it and let the

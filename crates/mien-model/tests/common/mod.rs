@@ -103,3 +103,22 @@ pub fn decode_both(
         .decode_into(codes, native)
         .expect("native decode");
 }
+
+/// `[3 n]` xyz-interleaved coordinates as points.
+pub fn points(x: &[f32]) -> Vec<glam::Vec3> {
+    x.chunks_exact(3)
+        .map(|p| glam::Vec3::new(p[0], p[1], p[2]))
+        .collect()
+}
+
+/// The whole-mesh checksums of the reference fixtures, float64 sums of the float32
+/// values: `(Σ x[k], Σ x[k] · (k + 1) / len)`.
+pub fn checksums(x: &[f32]) -> (f64, f64) {
+    let sum: f64 = x.iter().map(|&v| v as f64).sum();
+    let weighted: f64 = x
+        .iter()
+        .enumerate()
+        .map(|(k, &v)| v as f64 * (k + 1) as f64 / x.len() as f64)
+        .sum();
+    (sum, weighted)
+}
