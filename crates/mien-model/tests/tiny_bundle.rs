@@ -46,14 +46,7 @@ fn ort_decoder_equals_native_decoder_and_numpy() {
         let codes = space
             .codes(vec![floats(&case["identity"]), floats(&case["expression"])])
             .unwrap();
-        b.decoder_mut()
-            .unwrap()
-            .decode_into(&codes, &mut ort_out)
-            .unwrap();
-        b.native_mut()
-            .unwrap()
-            .decode_into(&codes, &mut native_out)
-            .unwrap();
+        common::decode_both(&mut b, &codes, &mut ort_out, &mut native_out);
         let expected = floats(&case["vertices"]);
         worst_ort_native = worst_ort_native.max(max_abs_diff(&ort_out, &native_out));
         worst_numpy = worst_numpy
@@ -67,14 +60,7 @@ fn ort_decoder_equals_native_decoder_and_numpy() {
             sigma_scale: 2.0,
             ..Default::default()
         });
-        b.decoder_mut()
-            .unwrap()
-            .decode_into(&codes, &mut ort_out)
-            .unwrap();
-        b.native_mut()
-            .unwrap()
-            .decode_into(&codes, &mut native_out)
-            .unwrap();
+        common::decode_both(&mut b, &codes, &mut ort_out, &mut native_out);
         worst_ort_native = worst_ort_native.max(max_abs_diff(&ort_out, &native_out));
     }
     println!(
@@ -139,10 +125,7 @@ fn decode_render_encode_round_trip_runs() {
     let mut x = vec![0.0f32; 150];
     let codes = b.mean_codes();
     b.decode_into(&codes, &mut x).unwrap();
-    let positions: Vec<glam::Vec3> = x
-        .chunks_exact(3)
-        .map(|p| glam::Vec3::new(p[0], p[1], p[2]))
-        .collect();
+    let positions = common::points(&x);
     let mut hm = vec![0.0f32; spec.pixel_count()];
     render_heightmap(&positions, &b.template().triangles, &spec, &mut hm).unwrap();
     assert!(hm.iter().any(|&v| v > 0.0));
