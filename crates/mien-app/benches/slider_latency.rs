@@ -34,7 +34,7 @@ use std::time::{Duration, Instant};
 use egui_wgpu::wgpu;
 use glam::Vec3;
 use mien_app::model::{ModelEvent, ModelOptions, ModelWorker};
-use mien_app::preview::PreviewOptions;
+use mien_app::ui::preview::PreviewOptions;
 use mien_model::Codes;
 use mien_render::{
     GpuContext, MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, SceneStyle,
@@ -68,18 +68,13 @@ fn ms(d: Duration) -> f64 {
 }
 
 fn bundles() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models");
-    let dir = dir.canonicalize().unwrap_or(dir);
-    let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map(|it| {
-            it.filter_map(Result::ok)
-                .map(|e| e.path())
-                .filter(|p| p.join("manifest.json").is_file())
-                .collect()
-        })
-        .unwrap_or_default();
-    out.sort();
-    out
+    let Some(dir) = mien_app::model::bundles::models_dir() else {
+        return Vec::new();
+    };
+    mien_app::model::bundles::list_bundles(&dir)
+        .into_iter()
+        .map(|b| b.dir)
+        .collect()
 }
 
 fn size() -> (u32, u32) {

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context as _, anyhow, bail};
 
-use crate::document::UnitSetting;
+use crate::editor::document::UnitSetting;
 
 /// The usage text printed by `--help`.
 pub const USAGE: &str = "\

@@ -1,43 +1,22 @@
 //! `mien-app`: the mien desktop editor (eframe/egui), binary `mien`.
 //!
-//! Owns the window, the panels and menus, the 3D viewport widget (which embeds
-//! `mien-render` through an egui-wgpu native texture), edit commands with undo/redo,
-//! background loading of mesh files, the status bar and the command-line flags.
-//! Geometry lives in `mien-mesh`, GPU drawing in `mien-render`; this crate only wires
-//! them to the UI.
+//! Three layers, each depending only on the ones before it:
 //!
-//! Modules: [`app`] (eframe application, frame loop, `--screenshot` mode; menus, the
-//! central views and file handling in its sub-modules), [`panels`] (the Model and Faces
-//! side-panel sections), [`viewport`] (3D widget), [`document`] (loaded meshes and their
-//! units), [`commands`] (the `Command` enum, undo/redo), [`faces`] (face slots, locks,
-//! layouts), [`transfer`] (expression transfer, replace/add), [`interpolation`]
-//! (`(1 − t) a + t b`), [`model`] (default bundle, model worker), [`model_host`] (app
-//! side of the worker: bundle switching, decoded faces, difference heatmap),
-//! [`bundles`] (bundles of `assets/models/`), [`session`] (`*.mien.json` session files),
-//! [`autosave`] (autosave and restore), [`export`] (GLB rig / OBJ export via
-//! `mien-rig`), [`dialogs`] (file dialogs), [`loader`] (mesh worker threads),
-//! [`mesh_io`] (bridge to `mien-mesh`), [`status`] (status bar), [`cli`] (argument
-//! parsing), [`runtime`] (start-up hooks).
+//! - [`editor`]: the editor core, free of egui and the GPU: the document, face slots and
+//!   their codes, edit commands with undo/redo, expression transfer, interpolation,
+//!   session files, autosave, background mesh loading and exports;
+//! - [`model`]: the learned model as the editor uses it, free of egui: finding bundles,
+//!   the model worker thread, and the host that keeps the decoded faces;
+//! - [`ui`]: the eframe application: window, menus, side panel, central views, panels,
+//!   the 3D viewport widget (which embeds `mien-render` through an egui-wgpu native
+//!   texture), dialogs and the status bar.
+//!
+//! [`cli`] parses the command line and runs the headless subcommands; [`runtime`] holds
+//! the start-up steps. Geometry lives in `mien-mesh`, GPU drawing in `mien-render`, the
+//! models in `mien-model`, rigs in `mien-rig`.
 
-pub mod app;
-pub mod autosave;
-pub mod bundles;
 pub mod cli;
-pub mod commands;
-pub mod dialogs;
-pub mod document;
-pub mod export;
-pub mod faces;
-pub mod frame_log;
-pub mod interpolation;
-pub mod loader;
-pub mod mesh_io;
+pub mod editor;
 pub mod model;
-pub mod model_host;
-pub mod panels;
-pub mod preview;
 pub mod runtime;
-pub mod session;
-pub mod status;
-pub mod transfer;
-pub mod viewport;
+pub mod ui;

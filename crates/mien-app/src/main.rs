@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use mien_app::app::{self, AppOptions};
+use mien_app::ui::{self as app, AppOptions};
 use mien_app::cli::{self, CliAction};
 use mien_app::runtime;
 

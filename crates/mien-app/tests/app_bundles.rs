@@ -2,9 +2,12 @@
 //! listed with its id and factors, a broken manifest is listed with its problem (not
 //! offered), and a session's model is found by id.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use mien_app::bundles::{find_bundle, list_bundles, listing};
+use mien_app::model::bundles::{
+    MODELS_DIR_VAR, find_bundle, list_bundles, listing, models_dir, models_dir_candidates,
+    resolve_bundle,
+};
 use mien_app::model::find_default_bundle;
 
 fn scratch() -> PathBuf {
@@ -60,5 +63,53 @@ fn the_models_folder_is_listed_with_ids_factors_and_problems() {
     );
     assert_eq!(find_bundle("ict-mae", None, Some(&dir)), None);
     assert_eq!(find_bundle("no-such", Some(&shipped), None), None);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The one search for `assets/models`: upward from the current directory (cargo runs
+/// tests in the crate folder), from the executable, and last the source tree; a bundle
+/// argument is resolved against it; `$MIEN_MODELS_DIR` overrides it.
+#[test]
+fn the_bundles_are_found_by_one_search() {
+    let candidates = models_dir_candidates();
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models");
+    assert_eq!(
+        candidates.last(),
+        Some(&source),
+        "the source tree comes last"
+    );
+    let cwd_models = std::env::current_dir().expect("cwd").join("assets/models");
+    assert_eq!(
+        candidates.first(),
+        Some(&cwd_models),
+        "the current directory first"
+    );
+
+    let shipped = find_default_bundle().expect("assets/models/ict-mae");
+    let models = models_dir().expect("assets/models");
+    assert_eq!(shipped.parent(), Some(models.as_path()));
+    assert_eq!(resolve_bundle(Path::new("ict-mae")), shipped);
+    // Not found, or a path: returned as is (opening it names it in the error).
+    assert_eq!(resolve_bundle(Path::new("no-such")), Path::new("no-such"));
+    assert_eq!(
+        resolve_bundle(Path::new("some/where/ict-mae")),
+        Path::new("some/where/ict-mae")
+    );
+
+    let dir = std::env::temp_dir().join(format!("mien-models-dir-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("other")).expect("scratch");
+    std::fs::copy(
+        shipped.join("manifest.json"),
+        dir.join("other/manifest.json"),
+    )
+    .expect("copy");
+    // SAFETY: no other test of this binary reads or writes MIEN_MODELS_DIR's value in a
+    // way that changes its outcome (the default bundle is still found further up).
+    unsafe { std::env::set_var(MODELS_DIR_VAR, &dir) };
+    let overridden = models_dir();
+    let resolved = resolve_bundle(Path::new("other"));
+    unsafe { std::env::remove_var(MODELS_DIR_VAR) };
+    assert_eq!(overridden, Some(dir.clone()));
+    assert_eq!(resolved, dir.join("other"));
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -8,11 +8,13 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use mien_app::commands::{Command, Editor, Effect};
-use mien_app::faces::FACE_COUNT;
-use mien_app::interpolation::Endpoints;
+use mien_app::editor::commands::{Command, Editor, Effect};
+use mien_app::editor::faces::FACE_COUNT;
+use mien_app::editor::interpolation::Endpoints;
+use mien_app::editor::transfer::{
+    AddReference, TransferMode, TransferOptions, default_transfer_factors,
+};
 use mien_app::model::{ModelInfo, find_default_bundle};
-use mien_app::transfer::{AddReference, TransferMode, TransferOptions, default_transfer_factors};
 use mien_model::{CodeSpace, Codes, FactorPrior, Manifest, Preset};
 
 /// The ict-mae model as the editor sees it (manifest only).
@@ -471,7 +473,7 @@ fn switching_to_another_model_drops_its_code_steps_from_the_history() {
 
 #[test]
 fn interpolation_end_points_are_taken_again_when_a_face_was_edited_meanwhile() {
-    use mien_app::panels::faces_panel::FacesPanelState;
+    use mien_app::ui::panels::faces_panel::FacesPanelState;
     let mut editor = editor_with(ict_mae());
     make_distinct(&mut editor, 0, 1, "happiness", 1.0);
     make_distinct(&mut editor, 1, 2, "sadness", 1.0);

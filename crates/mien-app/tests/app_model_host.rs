@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use mien_app::commands::{Command, Editor, Effect};
-use mien_app::export::{ExportKind, ExportRequest, run_export};
+use mien_app::editor::commands::{Command, Editor, Effect};
+use mien_app::editor::export::{ExportKind, ExportRequest, run_export};
+use mien_app::model::host::{AfterOpen, HostEvent, ModelHost};
 use mien_app::model::{ModelOptions, find_default_bundle};
-use mien_app::model_host::{AfterOpen, HostEvent, ModelHost};
 
 const TIMEOUT: Duration = Duration::from_secs(120);
 

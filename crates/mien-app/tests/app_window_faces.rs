@@ -8,19 +8,21 @@
 //! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
 //! Screenshots are kept in `target/tmp/app_window_*/`.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Duration;
 
 mod common;
-use common::{color_distance, start_xvfb, wait_with_timeout, xvfb_or_skip};
+use common::{
+    Run, color_distance, run_to_end, screenshot_command, start_xvfb, wait_with_timeout,
+    xvfb_or_skip,
+};
 
 /// Window size passed with `--size` (logical pixels; the test forces scale factor 1).
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 680;
 /// Default side-panel width of the app, in points (the viewport starts right of it).
-const SIDE_PANEL: u32 = mien_app::app::SIDE_PANEL_WIDTH as u32;
+const SIDE_PANEL: u32 = mien_app::ui::SIDE_PANEL_WIDTH as u32;
 
 /// A scratch directory for one test (kept under target/tmp so the screenshots can be
 /// looked at).
@@ -30,14 +32,8 @@ fn test_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// What a run of the binary produced.
-struct Run {
-    status: std::process::ExitStatus,
-    stdout: String,
-    stderr: String,
-}
-
-/// Runs `mien ARGS… --screenshot PNG --size WxH` on the given X display.
+/// Runs `mien ARGS… --screenshot PNG --size WxH` on the given X display, with its
+/// state (autosave) in `state_dir`.
 fn run_mien_args(
     display: &str,
     args: &[&std::ffi::OsStr],
@@ -45,50 +41,11 @@ fn run_mien_args(
     state_dir: &Path,
     timeout: Duration,
 ) -> Run {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
+    let mut command = screenshot_command(display, args, png, (WIDTH, HEIGHT));
+    command
         .env("XDG_STATE_HOME", state_dir)
-        .env_remove("MIEN_AUTOSAVE")
-        .args(args)
-        .arg("--screenshot")
-        .arg(png)
-        .arg("--size")
-        .arg(format!("{WIDTH}x{HEIGHT}"))
-        .env("DISPLAY", display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("WINIT_X11_SCALE_FACTOR", "1")
-        .env("WGPU_BACKEND", "vulkan")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start mien");
-    // Drain the pipes on threads so a chatty child cannot block.
-    let mut out = child.stdout.take().expect("stdout");
-    let mut err = child.stderr.take().expect("stderr");
-    let out_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = out.read_to_string(&mut s);
-        s
-    });
-    let err_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let status = wait_with_timeout(&mut child, timeout);
-    let stdout = out_thread.join().unwrap_or_default();
-    let stderr = err_thread.join().unwrap_or_default();
-    let status = status.unwrap_or_else(|| {
-        panic!(
-            "mien did not exit within {} s\nstdout:\n{stdout}\nstderr:\n{stderr}",
-            timeout.as_secs()
-        )
-    });
-    Run {
-        status,
-        stdout,
-        stderr,
-    }
+        .env_remove("MIEN_AUTOSAVE");
+    run_to_end(command, timeout)
 }
 
 /// Writes a session: face A at the prior mean, face B with `preset`, heatmap on.
@@ -107,18 +64,19 @@ fn write_session(path: &Path, preset: &str, model_id: Option<&str>) {
         backend: "none".into(),
         vertex_count: m.template.vertex_count,
     });
-    let mut editor = mien_app::commands::Editor::default();
+    let mut editor = mien_app::editor::commands::Editor::default();
     editor.set_model(std::sync::Arc::clone(&info), info.space.prior_mean(), 1);
-    editor.apply(mien_app::commands::Command::ApplyPreset {
+    editor.apply(mien_app::editor::commands::Command::ApplyPreset {
         face: 1,
         preset: preset.into(),
         intensity: 1.0,
         merge: None,
     });
-    editor.apply(mien_app::commands::Command::SetShowDifference(true));
+    editor.apply(mien_app::editor::commands::Command::SetShowDifference(true));
     assert!(editor.errors.is_empty(), "{:?}", editor.errors);
-    let session = mien_app::session::SessionFile::from_editor(&editor, None).expect("session");
-    mien_app::session::write_session(path, &session).expect("write session");
+    let session =
+        mien_app::editor::session::SessionFile::from_editor(&editor, None).expect("session");
+    mien_app::editor::session::write_session(path, &session).expect("write session");
 }
 
 /// Fraction of pixels in the square of half-size `r` around `(cx, cy)` that are coloured
@@ -155,17 +113,21 @@ fn lit_fraction(img: &image::RgbaImage, cx: u32, cy: u32, r: u32, bg: &image::Rg
     lit as f32 / total as f32
 }
 
-#[test]
-fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
-    let Some(xvfb) = xvfb_or_skip("session_with_two_faces_and_the_heatmap_draws_both_faces") else {
-        return;
-    };
-    let dir = test_dir("faces");
-    let session = dir.join("faces.mien.json");
-    write_session(&session, "surprise", None);
-    let png = dir.join("two_faces_heatmap.png");
+/// Runs `mien SESSION --screenshot` for a session written by [`write_session`] (face B
+/// with `preset`, for model `model_id` or the default one) and returns the screenshot,
+/// its path and where the two side-by-side panes are.
+fn session_screenshot(
+    xvfb: &Path,
+    name: &str,
+    preset: &str,
+    model_id: Option<&str>,
+) -> (image::RgbaImage, PathBuf, Panes) {
+    let dir = test_dir(name);
+    let session = dir.join(format!("{name}.mien.json"));
+    write_session(&session, preset, model_id);
+    let png = dir.join(format!("{name}.png"));
     let _ = std::fs::remove_file(&png);
-    let server = start_xvfb(&xvfb);
+    let server = start_xvfb(xvfb);
     let run = run_mien_args(
         &server.display,
         &[session.as_os_str()],
@@ -184,19 +146,69 @@ fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
     let img = image::open(&png)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", png.display()))
         .to_rgba8();
+    let panes = Panes::of(&img);
+    (img, png, panes)
+}
+
+/// Where the side-by-side panes are in a screenshot (physical pixels).
+#[derive(Clone, Copy)]
+struct Panes {
+    scale: f32,
+    /// Left edge of the views (right of the side panel).
+    side: u32,
+    /// Width of one pane.
+    half: u32,
+    /// Vertical centre of the views.
+    cy: u32,
+    /// A background pixel (between the faces, near the top of pane A).
+    bg: image::Rgba<u8>,
+}
+
+impl Panes {
+    fn of(img: &image::RgbaImage) -> Self {
+        let (w, h) = img.dimensions();
+        let scale = w as f32 / WIDTH as f32;
+        let side = (SIDE_PANEL as f32 * scale) as u32;
+        let top = (40.0 * scale) as u32;
+        let bottom = h - (40.0 * scale) as u32;
+        let half = (w - side) / 2;
+        let bg = *img.get_pixel(
+            side + half - (4.0 * scale) as u32,
+            top + (60.0 * scale) as u32,
+        );
+        Self {
+            scale,
+            side,
+            half,
+            cy: (top + bottom) / 2,
+            bg,
+        }
+    }
+
+    /// Horizontal centres of panes A and B.
+    fn centres(&self) -> [u32; 2] {
+        [
+            self.side + self.half / 2,
+            self.side + self.half + self.half / 2,
+        ]
+    }
+}
+
+#[test]
+fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
+    let Some(xvfb) = xvfb_or_skip("session_with_two_faces_and_the_heatmap_draws_both_faces") else {
+        return;
+    };
+    let (img, png, panes) = session_screenshot(&xvfb, "two_faces_heatmap", "surprise", None);
     let (w, h) = img.dimensions();
-    let scale = w as f32 / WIDTH as f32;
-    let side = (SIDE_PANEL as f32 * scale) as u32;
-    let top = (40.0 * scale) as u32;
-    let bottom = h - (40.0 * scale) as u32;
-    let half = (w - side) / 2;
-    let cy = (top + bottom) / 2;
-    let centres = [side + half / 2, side + half + half / 2];
-    let bg = *img.get_pixel(
-        side + half - (4.0 * scale) as u32,
-        top + (60.0 * scale) as u32,
-    );
-    for (i, cx) in centres.into_iter().enumerate() {
+    let Panes {
+        scale,
+        side,
+        half,
+        cy,
+        bg,
+    } = panes;
+    for (i, cx) in panes.centres().into_iter().enumerate() {
         let lit = lit_fraction(&img, cx, cy, 20, &bg);
         assert!(
             lit > 0.9,
@@ -212,10 +224,10 @@ fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
             png.display()
         );
     }
-    // The legend's colour bar (bottom right, above the toolbar): dark purple on the left,
-    // yellow on the right. The view ends above the 26-point status bar.
+    // The legend's colour bar (bottom right): dark purple on the left, yellow on the
+    // right. The view ends above the 26-point status bar.
     let view_bottom = h as f32 - 26.0 * scale;
-    let bar_top = view_bottom - (64.0 + 62.0 - 26.0) * scale;
+    let bar_top = view_bottom - (14.0 + 62.0 - 26.0) * scale;
     let bar_y = (bar_top + 6.0 * scale) as u32;
     let bar_x0 = w - ((14.0 + 224.0 - 12.0 - 3.0) * scale) as u32;
     let bar_x1 = w - ((14.0 + 12.0 + 3.0) * scale) as u32;
@@ -226,6 +238,32 @@ fn session_with_two_faces_and_the_heatmap_draws_both_faces() {
         "legend bar runs purple → yellow: {left:?} … {right:?}; {}",
         png.display()
     );
+    // Nothing covers either view's axis gizmo (bottom left of each view, 34 points in
+    // from the corner): its red x and green y arrows are visible in both.
+    let gizmo_y = (view_bottom - 34.0 * scale) as u32;
+    for (i, left_edge) in [side, side + half].into_iter().enumerate() {
+        let gizmo_x = left_edge + (34.0 * scale) as u32;
+        let r = (30.0 * scale) as u32;
+        let near = |target: [u8; 3]| {
+            let mut n = 0;
+            for y in gizmo_y - r..=gizmo_y + r {
+                for x in gizmo_x - r..=gizmo_x + r {
+                    let t = image::Rgba([target[0], target[1], target[2], 255]);
+                    if color_distance(img.get_pixel(x, y), &t) < 70 {
+                        n += 1;
+                    }
+                }
+            }
+            n
+        };
+        let (red, green) = (near([230, 90, 80]), near([120, 200, 90]));
+        assert!(
+            red >= 8 && green >= 8,
+            "the axis gizmo of pane {i} at ({gizmo_x}, {gizmo_y}) is hidden: {red} red and \
+             {green} green arrow pixels; {}",
+            png.display()
+        );
+    }
 }
 
 /// A session for a model that is not installed: the error is shown in the window, the
@@ -235,39 +273,11 @@ fn a_session_of_a_missing_model_keeps_the_default_face() {
     let Some(xvfb) = xvfb_or_skip("a_session_of_a_missing_model_keeps_the_default_face") else {
         return;
     };
-    let dir = test_dir("missing_model");
-    let session = dir.join("other.mien.json");
-    write_session(&session, "happiness", Some("no-such-model"));
-    let png = dir.join("missing_model.png");
-    let _ = std::fs::remove_file(&png);
-    let server = start_xvfb(&xvfb);
-    let run = run_mien_args(
-        &server.display,
-        &[session.as_os_str()],
-        &png,
-        &dir.join("state"),
-        Duration::from_secs(180),
-    );
-    drop(server);
-    assert!(
-        run.status.success(),
-        "mien --screenshot failed with {}\nstderr:\n{}",
-        run.status,
-        run.stderr
-    );
     // The default model's two faces are shown (the session was refused).
-    let img = image::open(&png).expect("screenshot").to_rgba8();
-    let (w, h) = img.dimensions();
-    let scale = w as f32 / WIDTH as f32;
-    let side = (SIDE_PANEL as f32 * scale) as u32;
-    let top = (40.0 * scale) as u32;
-    let half = (w - side) / 2;
-    let cy = (top + h - (40.0 * scale) as u32) / 2;
-    let bg = *img.get_pixel(
-        side + half - (4.0 * scale) as u32,
-        top + (60.0 * scale) as u32,
-    );
-    for cx in [side + half / 2, side + half + half / 2] {
+    let (img, png, panes) =
+        session_screenshot(&xvfb, "missing_model", "happiness", Some("no-such-model"));
+    let (cy, bg) = (panes.cy, panes.bg);
+    for cx in panes.centres() {
         let lit = lit_fraction(&img, cx, cy, 20, &bg);
         assert!(lit > 0.9, "a face at {cx}: {lit:.2} lit; {}", png.display());
         let coloured = coloured_fraction(&img, cx, cy, 30);
@@ -294,17 +304,8 @@ fn an_autosave_left_by_a_crash_is_offered_for_restore() {
     let png = dir.join("restore_offer.png");
     let _ = std::fs::remove_file(&png);
     let server = start_xvfb(&xvfb);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
-        .arg("--screenshot")
-        .arg(&png)
-        .arg("--size")
-        .arg(format!("{WIDTH}x{HEIGHT}"))
+    let mut child = screenshot_command(&server.display, &[], &png, (WIDTH, HEIGHT))
         .env("MIEN_AUTOSAVE", &autosave)
-        .env("DISPLAY", &server.display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("WINIT_X11_SCALE_FACTOR", "1")
-        .env("WGPU_BACKEND", "vulkan")
-        .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use mien_app::cli::{CliAction, CliOptions, WindowSize, parse_args};
-use mien_app::commands::{Command, Editor, Effect};
-use mien_app::document::{Document, MeshSource, Slot, Unit, UnitSetting};
-use mien_app::loader::{LoadOutcome, LoadRequest, run_request};
-use mien_app::status::{FrameTimer, format_count, format_size_mm};
+use mien_app::editor::commands::{Command, Editor, Effect};
+use mien_app::editor::document::{Document, LengthUnit, MeshSource, Slot, UnitSetting};
+use mien_app::editor::loader::{LoadOutcome, LoadRequest, run_request};
+use mien_app::ui::status::{FrameTimer, format_count, format_size_mm};
 
 // ------------------------------------------------------------------------------------
 // Helpers
@@ -139,8 +139,8 @@ fn open_file_loads_and_can_be_undone() {
     let entry = editor.document.primary.clone().expect("loaded");
     assert_eq!(entry.path(), Some(path.as_path()));
     assert_eq!(entry.mesh.triangle_count(), 4);
-    assert_eq!(entry.units.applied, Unit::Centimeters);
-    assert_eq!(entry.units.detected, Some(Unit::Centimeters));
+    assert_eq!(entry.units.applied, LengthUnit::Centimetre);
+    assert_eq!(entry.units.detected, Some(LengthUnit::Centimetre));
     assert_eq!(entry.units.describe(), "detected: cm → converted to mm");
     let size = entry.bounds.expect("bounds").size();
     assert!((size.x - 200.0).abs() < 1e-3, "20 cm = 200 mm, got {size}");
@@ -179,8 +179,10 @@ fn set_units_rescales_and_undo_restores() {
     assert!((width(&editor) - 200.0).abs() < 1e-3);
 
     // Override: millimetres → 20 mm wide.
-    let effects = editor.apply(Command::SetUnits(UnitSetting::Fixed(Unit::Millimeters)));
-    assert_eq!(editor.units, UnitSetting::Fixed(Unit::Millimeters));
+    let effects = editor.apply(Command::SetUnits(UnitSetting::Fixed(
+        LengthUnit::Millimetre,
+    )));
+    assert_eq!(editor.units, UnitSetting::Fixed(LengthUnit::Millimetre));
     assert_eq!(load_requests(&effects).len(), 1);
     run_effects(&mut editor, effects);
     assert!((width(&editor) - 20.0).abs() < 1e-4, "{}", width(&editor));
@@ -190,7 +192,7 @@ fn set_units_rescales_and_undo_restores() {
         .as_ref()
         .map(|e| e.units)
         .expect("units");
-    assert_eq!(units.applied, Unit::Millimeters);
+    assert_eq!(units.applied, LengthUnit::Millimetre);
     assert!(
         units.describe().starts_with("override: mm"),
         "{}",
@@ -198,7 +200,7 @@ fn set_units_rescales_and_undo_restores() {
     );
 
     // Metres → 20 m.
-    let effects = editor.apply(Command::SetUnits(UnitSetting::Fixed(Unit::Meters)));
+    let effects = editor.apply(Command::SetUnits(UnitSetting::Fixed(LengthUnit::Metre)));
     run_effects(&mut editor, effects);
     assert!((width(&editor) - 20_000.0).abs() < 1e-1);
 
@@ -212,7 +214,7 @@ fn set_units_rescales_and_undo_restores() {
     assert!((width(&editor) - 200.0).abs() < 1e-3);
 
     // Loading with a fixed unit from the start.
-    let mut fixed = Editor::new(Document::default(), UnitSetting::Fixed(Unit::Meters));
+    let mut fixed = Editor::new(Document::default(), UnitSetting::Fixed(LengthUnit::Metre));
     let dir2 = scratch_dir("units-fixed");
     let p2 = dir2.join("m.obj");
     write_obj(&p2, 1.0);
@@ -356,7 +358,7 @@ fn cli_all_flags() {
         "1280x800",
     ]);
     assert_eq!(o.path, Some(PathBuf::from("scan.ply")));
-    assert_eq!(o.units, UnitSetting::Fixed(Unit::Centimeters));
+    assert_eq!(o.units, UnitSetting::Fixed(LengthUnit::Centimetre));
     assert_eq!(o.screenshot, Some(PathBuf::from("out/shot.png")));
     assert_eq!(
         o.size,
@@ -367,7 +369,7 @@ fn cli_all_flags() {
     );
 
     let o = run_options(&["--units=MM", "--size=640X480", "face.obj"]);
-    assert_eq!(o.units, UnitSetting::Fixed(Unit::Millimeters));
+    assert_eq!(o.units, UnitSetting::Fixed(LengthUnit::Millimetre));
     assert_eq!(o.path, Some(PathBuf::from("face.obj")));
     assert_eq!(
         o.size,
@@ -378,7 +380,7 @@ fn cli_all_flags() {
     );
     assert_eq!(
         run_options(&["--units", "m"]).units,
-        UnitSetting::Fixed(Unit::Meters)
+        UnitSetting::Fixed(LengthUnit::Metre)
     );
     assert_eq!(run_options(&["--units", "auto"]).units, UnitSetting::Auto);
     assert_eq!(
@@ -441,7 +443,7 @@ fn unit_setting_parse_and_labels() {
     }
     assert_eq!(
         UnitSetting::parse("Centimetres"),
-        Some(UnitSetting::Fixed(Unit::Centimeters))
+        Some(UnitSetting::Fixed(LengthUnit::Centimetre))
     );
     assert_eq!(UnitSetting::parse("ft"), None);
 }
@@ -457,15 +459,20 @@ fn set_units_while_loading_reloads_with_new_units() {
         slot: Slot::Primary,
     });
     // Change the unit before the load finishes: the file is requested again.
-    let again = editor.apply(Command::SetUnits(UnitSetting::Fixed(Unit::Millimeters)));
+    let again = editor.apply(Command::SetUnits(UnitSetting::Fixed(
+        LengthUnit::Millimetre,
+    )));
     let requests = load_requests(&again);
     assert_eq!(requests.len(), 1);
-    assert_eq!(requests[0].units, UnitSetting::Fixed(Unit::Millimeters));
+    assert_eq!(
+        requests[0].units,
+        UnitSetting::Fixed(LengthUnit::Millimetre)
+    );
     run_effects(&mut editor, open); // stale: dropped
     run_effects(&mut editor, again);
     let entry = editor.document.primary.as_ref().expect("loaded");
     assert_eq!(entry.path(), Some(path.as_path()));
-    assert_eq!(entry.units.applied, Unit::Millimeters);
+    assert_eq!(entry.units.applied, LengthUnit::Millimetre);
     // Opening the file is one history step, the unit change another.
     assert!(editor.can_undo());
     let _ = std::fs::remove_dir_all(dir);

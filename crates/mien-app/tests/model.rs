@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use mien_app::commands::{Command, Editor, Effect};
+use mien_app::editor::commands::{Command, Editor, Effect};
 use mien_app::model::{ModelEvent, ModelInfo, ModelOptions, ModelWorker, find_default_bundle};
 use mien_model::{CodeSpace, FactorPrior};
 

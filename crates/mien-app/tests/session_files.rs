@@ -6,11 +6,13 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use mien_app::autosave::{Autosave, AutosaveOptions, previous_path, take_recovered};
-use mien_app::commands::{Command, Editor};
-use mien_app::faces::{FaceLayout, FacesState};
+use mien_app::editor::autosave::{Autosave, AutosaveOptions, previous_path, take_recovered};
+use mien_app::editor::commands::{Command, Editor};
+use mien_app::editor::faces::{FaceLayout, FacesState};
+use mien_app::editor::session::{
+    SessionError, SessionFile, is_session_path, restore_into, write_session,
+};
 use mien_app::model::ModelInfo;
-use mien_app::session::{SessionError, SessionFile, is_session_path, restore_into, write_session};
 use mien_model::{CodeFileErrorKind, CodeSpace, FactorPrior};
 use mien_render::OrbitCamera;
 

@@ -14,7 +14,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{start_xvfb, wait_with_timeout, which, xvfb_or_skip};
+use common::{mien_on_display, start_xvfb, tool_or_skip, wait_with_timeout, xvfb_or_skip};
 
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 680;
@@ -56,13 +56,10 @@ fn dragging_a_slider_previews_then_settles_to_full_quality() {
     let Some(xvfb) = xvfb_or_skip("dragging_a_slider_previews_then_settles_to_full_quality") else {
         return;
     };
-    if which("xdotool").is_none() {
-        let require = std::env::var("MIEN_REQUIRE_XVFB").is_ok_and(|v| v == "1");
-        assert!(
-            !require,
-            "MIEN_REQUIRE_XVFB=1 but xdotool is not installed (scripts/setup.sh --dev installs it)"
-        );
-        eprintln!("SKIPPED: xdotool not found (install it with scripts/setup.sh --dev)");
+    if !tool_or_skip(
+        "xdotool",
+        "dragging_a_slider_previews_then_settles_to_full_quality",
+    ) {
         return;
     }
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("window_drag_preview");
@@ -71,16 +68,11 @@ fn dragging_a_slider_previews_then_settles_to_full_quality() {
     let log = dir.join("frames.jsonl");
     let server = start_xvfb(&xvfb);
     let display = server.display.clone();
-    let app = App(Command::new(env!("CARGO_BIN_EXE_mien"))
+    let app = App(mien_on_display(&display)
         .args(["--size", &format!("{WIDTH}x{HEIGHT}")])
-        .env("DISPLAY", &display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("WINIT_X11_SCALE_FACTOR", "1")
-        .env("WGPU_BACKEND", "vulkan")
         .env("MIEN_FRAME_LOG", &log)
         .env("MIEN_AUTOSAVE", dir.join("autosave.mien.json"))
         .env("XDG_STATE_HOME", dir.join("state"))
-        .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(dir.join("mien.log")).expect("log file"))
         .spawn()

@@ -5,19 +5,17 @@
 //!
 //! Skips with a message when `Xvfb` is not installed, unless `MIEN_REQUIRE_XVFB=1`.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::{color_distance, start_xvfb, wait_with_timeout, xvfb_or_skip};
+use common::{Run, color_distance, run_to_end, screenshot_command, start_xvfb, xvfb_or_skip};
 
 /// Window size passed with `--size` (logical pixels; the test forces scale factor 1).
 const WIDTH: u32 = 1000;
 const HEIGHT: u32 = 680;
 /// Default side-panel width of the app, in points (the viewport starts right of it).
-const SIDE_PANEL: u32 = 310;
+const SIDE_PANEL: u32 = mien_app::ui::SIDE_PANEL_WIDTH as u32;
 
 /// A face-like OBJ in centimetres (so unit detection converts it).
 fn write_face_obj(path: &Path) {
@@ -43,13 +41,6 @@ fn test_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// What a run of the binary produced.
-struct Run {
-    status: std::process::ExitStatus,
-    stdout: String,
-    stderr: String,
-}
-
 /// Runs `mien MESH --screenshot PNG --size WxH` on the given X display.
 fn run_mien(display: &str, mesh: &Path, png: &Path, timeout: Duration) -> Run {
     run_mien_args(display, &[mesh.as_os_str()], png, timeout)
@@ -57,48 +48,10 @@ fn run_mien(display: &str, mesh: &Path, png: &Path, timeout: Duration) -> Run {
 
 /// Runs `mien ARGS… --screenshot PNG --size WxH` on the given X display.
 fn run_mien_args(display: &str, args: &[&std::ffi::OsStr], png: &Path, timeout: Duration) -> Run {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mien"))
-        .args(args)
-        .arg("--screenshot")
-        .arg(png)
-        .arg("--size")
-        .arg(format!("{WIDTH}x{HEIGHT}"))
-        .env("DISPLAY", display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("WINIT_X11_SCALE_FACTOR", "1")
-        .env("WGPU_BACKEND", "vulkan")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start mien");
-    // Drain the pipes on threads so a chatty child cannot block.
-    let mut out = child.stdout.take().expect("stdout");
-    let mut err = child.stderr.take().expect("stderr");
-    let out_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = out.read_to_string(&mut s);
-        s
-    });
-    let err_thread = std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = err.read_to_string(&mut s);
-        s
-    });
-    let status = wait_with_timeout(&mut child, timeout);
-    let stdout = out_thread.join().unwrap_or_default();
-    let stderr = err_thread.join().unwrap_or_default();
-    let status = status.unwrap_or_else(|| {
-        panic!(
-            "mien did not exit within {} s\nstdout:\n{stdout}\nstderr:\n{stderr}",
-            timeout.as_secs()
-        )
-    });
-    Run {
-        status,
-        stdout,
-        stderr,
-    }
+    run_to_end(
+        screenshot_command(display, args, png, (WIDTH, HEIGHT)),
+        timeout,
+    )
 }
 
 /// Runs the binary and checks the screenshot shows a lit mesh in the viewport.

@@ -3,7 +3,7 @@
 //! `MIEN_REQUIRE_XVFB=1`.
 #![allow(dead_code)] // each test binary uses a different subset
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read as _};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -106,4 +106,92 @@ pub fn xvfb_or_skip(test: &str) -> Option<PathBuf> {
         );
     }
     found
+}
+
+/// `mien` with the environment of a window on the X display `display`: X11 only (no
+/// Wayland), scale factor 1, Vulkan (lavapipe under Xvfb).
+pub fn mien_on_display(display: &str) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_mien"));
+    command
+        .env("DISPLAY", display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("WINIT_X11_SCALE_FACTOR", "1")
+        .env("WGPU_BACKEND", "vulkan")
+        .stdin(Stdio::null());
+    command
+}
+
+/// `mien ARGS… --screenshot PNG --size WxH` on the X display `display`.
+pub fn screenshot_command(
+    display: &str,
+    args: &[&std::ffi::OsStr],
+    png: &Path,
+    (width, height): (u32, u32),
+) -> Command {
+    let mut command = mien_on_display(display);
+    command
+        .args(args)
+        .arg("--screenshot")
+        .arg(png)
+        .arg("--size")
+        .arg(format!("{width}x{height}"));
+    command
+}
+
+/// What a run of the binary produced.
+pub struct Run {
+    pub status: std::process::ExitStatus,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+/// Runs `command` to its end with its output captured (drained on threads so a chatty
+/// child cannot block); panics with the output when it has not exited after `timeout`.
+pub fn run_to_end(mut command: Command, timeout: Duration) -> Run {
+    let mut child = command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start mien");
+    let mut out = child.stdout.take().expect("stdout");
+    let mut err = child.stderr.take().expect("stderr");
+    let out_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s);
+        s
+    });
+    let err_thread = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = err.read_to_string(&mut s);
+        s
+    });
+    let status = wait_with_timeout(&mut child, timeout);
+    let stdout = out_thread.join().unwrap_or_default();
+    let stderr = err_thread.join().unwrap_or_default();
+    let status = status.unwrap_or_else(|| {
+        panic!(
+            "mien did not exit within {} s\nstdout:\n{stdout}\nstderr:\n{stderr}",
+            timeout.as_secs()
+        )
+    });
+    Run {
+        status,
+        stdout,
+        stderr,
+    }
+}
+
+/// Whether the helper program `program` (e.g. `xdotool`) is installed; prints a skip
+/// message when not (a failure instead when `MIEN_REQUIRE_XVFB=1`).
+pub fn tool_or_skip(program: &str, test: &str) -> bool {
+    if which(program).is_some() {
+        return true;
+    }
+    let require = std::env::var("MIEN_REQUIRE_XVFB").is_ok_and(|v| v == "1");
+    assert!(
+        !require,
+        "MIEN_REQUIRE_XVFB=1 but {program} is not installed (scripts/setup.sh --dev installs it)"
+    );
+    eprintln!("SKIPPED {test}: {program} not found (install it with scripts/setup.sh --dev)");
+    false
 }

@@ -4,42 +4,13 @@
 use std::path::Path;
 
 use anyhow::Context as _;
-use mien_mesh::{LengthUnit, LoadOptions, MeshFormat, TriangleMesh, UnitChoice, UnitSource};
+use mien_mesh::{LengthUnit, LoadOptions, MeshFormat, TriangleMesh, UnitSource};
 
-use crate::document::{MeshEntry, MeshSource, Unit, UnitInfo, UnitSetting};
-use crate::loader::display_name;
+use crate::editor::document::{MeshEntry, MeshSource, UnitInfo, UnitSetting};
+use crate::editor::loader::display_name;
 
 /// Grid resolution of the default face (`(r + 1)²` vertices).
 const DEFAULT_FACE_RESOLUTION: u32 = 160;
-
-impl From<LengthUnit> for Unit {
-    fn from(u: LengthUnit) -> Self {
-        match u {
-            LengthUnit::Metre => Unit::Meters,
-            LengthUnit::Centimetre => Unit::Centimeters,
-            LengthUnit::Millimetre => Unit::Millimeters,
-        }
-    }
-}
-
-impl From<Unit> for LengthUnit {
-    fn from(u: Unit) -> Self {
-        match u {
-            Unit::Meters => LengthUnit::Metre,
-            Unit::Centimeters => LengthUnit::Centimetre,
-            Unit::Millimeters => LengthUnit::Millimetre,
-        }
-    }
-}
-
-impl From<UnitSetting> for UnitChoice {
-    fn from(s: UnitSetting) -> Self {
-        match s {
-            UnitSetting::Auto => UnitChoice::Auto,
-            UnitSetting::Fixed(u) => UnitChoice::Fixed(u.into()),
-        }
-    }
-}
 
 /// The name and mesh of the built-in default face (procedural, no external data).
 pub fn default_face() -> (&'static str, TriangleMesh) {
@@ -53,7 +24,7 @@ pub fn default_face() -> (&'static str, TriangleMesh) {
 /// and, where UVs exist, tangents are computed here, off the UI thread).
 pub fn load_file(path: &Path, units: UnitSetting) -> anyhow::Result<MeshEntry> {
     let options = LoadOptions {
-        units: units.into(),
+        units: units.choice(),
         ..LoadOptions::default()
     };
     let loaded = mien_mesh::load_mesh(path, &options)?;
@@ -61,12 +32,12 @@ pub fn load_file(path: &Path, units: UnitSetting) -> anyhow::Result<MeshEntry> {
     let declared = matches!(loaded.format, MeshFormat::Glb | MeshFormat::Gltf);
     // What "Auto" resolves to for this file: the format's declared unit (glTF: metres)
     // or the size heuristic.
-    let auto_unit: Unit = if declared {
-        LengthUnit::Metre.into()
+    let auto_unit = if declared {
+        LengthUnit::Metre
     } else {
-        loaded.detected_units.into()
+        loaded.detected_units
     };
-    let applied: Unit = loaded.source_units.into();
+    let applied = loaded.source_units;
     let units_info = UnitInfo {
         setting: units,
         detected: Some(auto_unit),

@@ -7,9 +7,9 @@
 use egui::{Color32, RichText};
 
 use super::{PanelOutput, PanelRequest, hint, warn_color};
-use crate::bundles::BundleListing;
-use crate::commands::{Command, Editor};
-use crate::faces::{ModelState, face_label};
+use crate::editor::commands::{Command, Editor};
+use crate::editor::faces::{ModelState, face_label};
+use crate::model::bundles::BundleListing;
 
 /// Widget state of the Model panel (not part of the document).
 #[derive(Debug, Clone, PartialEq)]
@@ -167,7 +167,8 @@ fn bundle_picker(ui: &mut egui::Ui, input: &ModelPanelInput<'_>, out: &mut Panel
                     .on_hover_text(info.dir.display().to_string());
                 ui.end_row();
                 ui.label(RichText::new("Decoder").weak());
-                ui.add(egui::Label::new(format!("{} ({})", info.backend, info.kind)).truncate());
+                // Wrapped, never cut off: "ONNX Runtime (multilinear_autoencoder)".
+                ui.add(egui::Label::new(format!("{} ({})", info.backend, info.kind)).wrap());
                 ui.end_row();
             });
     }
@@ -351,26 +352,38 @@ fn slider_row(
         );
         let z_before = (value - mean) / std;
         let mut z = z_before;
+        let display = SliderDisplay::new(z, sigma);
         // Index label, value box and reset button take about 120 points; the slider gets
         // the rest, so the row never widens the panel.
         ui.spacing_mut().slider_width = (ui.available_width() - 130.0).max(40.0);
-        // Values outside the range (presets, random samples) stay as they are until the
-        // user moves the slider.
-        let response = ui.add(
-            egui::Slider::new(&mut z, -sigma..=sigma)
-                .clamping(egui::SliderClamping::Edits)
-                .suffix(" σ")
-                .fixed_decimals(2),
-        );
+        // Values outside ±σ (presets, random samples) widen the slider's range so the
+        // thumb shows where they are, and the value turns the warning colour; they stay
+        // as they are until the user moves the slider.
+        let response = ui
+            .scope(|ui| {
+                if display.beyond {
+                    ui.visuals_mut().override_text_color = Some(warn_color());
+                }
+                ui.add(
+                    egui::Slider::new(&mut z, display.range.clone())
+                        .clamping(egui::SliderClamping::Edits)
+                        .suffix(" σ")
+                        .fixed_decimals(2),
+                )
+            })
+            .inner;
         if k == 0 {
             let r = response.rect;
-            out.first_sliders.push(crate::panels::SliderPlace {
+            out.first_sliders.push(crate::ui::panels::SliderPlace {
                 face,
                 factor: name.to_owned(),
                 rect: [r.left(), r.top(), r.right(), r.bottom()],
             });
         }
-        let response = response.on_hover_text(format!("{name} {k}: {value:.4}"));
+        let response = response.on_hover_text(match display.note(sigma) {
+            Some(note) => format!("{name} {k}: {value:.4} ({note})"),
+            None => format!("{name} {k}: {value:.4}"),
+        });
         if response.changed() && z != z_before {
             let mut c = codes.clone();
             match c.set_component(name, k, mean + z * std) {
@@ -404,6 +417,48 @@ fn slider_row(
             }
         }
     });
+    if let Some(note) = SliderDisplay::new((value - mean) / std, sigma).note(sigma) {
+        ui.label(
+            RichText::new(format!("    ↑ {note}"))
+                .small()
+                .color(warn_color()),
+        );
+    }
+}
+
+/// How a code slider shows a value `z` (in prior standard deviations) given its
+/// nominal range ±`sigma`: a value beyond the range widens the range to the next whole
+/// σ that holds it (so the thumb is where the value is, never pinned at the end) and is
+/// flagged, so the panel can say so.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SliderDisplay {
+    /// The range the slider spans.
+    pub range: std::ops::RangeInclusive<f32>,
+    /// The value lies beyond ±`sigma`.
+    pub beyond: bool,
+    /// The value, in σ.
+    pub z: f32,
+}
+
+impl SliderDisplay {
+    pub fn new(z: f32, sigma: f32) -> Self {
+        let sigma = sigma.abs();
+        let beyond = z.is_finite() && z.abs() > sigma;
+        let half = if beyond { z.abs().ceil() } else { sigma };
+        Self {
+            range: -half..=half,
+            beyond,
+            z,
+        }
+    }
+
+    /// "−12.42σ: beyond ±3σ of the prior" for a value beyond the range, else `None`.
+    pub fn note(&self, sigma: f32) -> Option<String> {
+        self.beyond.then(|| {
+            let z = format!("{:.2}", self.z).replace('-', "−");
+            format!("{z}σ: beyond ±{sigma}σ of the prior")
+        })
+    }
 }
 
 fn presets(
@@ -504,5 +559,47 @@ fn presets(
                 .small()
                 .color(warn_color()),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SliderDisplay;
+
+    #[test]
+    fn a_value_inside_the_range_keeps_the_range() {
+        let d = SliderDisplay::new(1.5, 3.0);
+        assert_eq!(d.range, -3.0..=3.0);
+        assert!(!d.beyond);
+        assert_eq!(d.note(3.0), None);
+        assert!(
+            !SliderDisplay::new(-3.0, 3.0).beyond,
+            "the end itself is in range"
+        );
+    }
+
+    #[test]
+    fn a_value_beyond_the_range_widens_it_and_is_flagged() {
+        // The happiness preset's expression 0 of ict-mae.
+        let d = SliderDisplay::new(-12.42, 3.0);
+        assert!(d.beyond);
+        assert_eq!(d.range, -13.0..=13.0);
+        assert!(
+            d.range.contains(&-12.42),
+            "the thumb is at the value, not pinned"
+        );
+        assert_eq!(
+            d.note(3.0).as_deref(),
+            Some("−12.42σ: beyond ±3σ of the prior")
+        );
+        let up = SliderDisplay::new(3.2, 3.0);
+        assert_eq!(up.range, -4.0..=4.0);
+        assert!(up.beyond);
+    }
+
+    #[test]
+    fn a_non_finite_value_is_not_called_beyond() {
+        assert!(!SliderDisplay::new(f32::NAN, 3.0).beyond);
+        assert_eq!(SliderDisplay::new(f32::NAN, 3.0).range, -3.0..=3.0);
     }
 }

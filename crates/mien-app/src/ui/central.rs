@@ -6,11 +6,11 @@
 use egui::{Color32, CornerRadius, Rect, RichText, Stroke, Vec2};
 
 use super::MienApp;
-use crate::commands::{Command, ViewSettings};
-use crate::faces::{FaceLayout, face_label};
-use crate::model_host::ModelHost;
-use crate::panels::{accent, badge_frame};
-use crate::viewport::{
+use crate::editor::commands::{Command, ViewSettings};
+use crate::editor::faces::{FaceLayout, face_label};
+use crate::model::host::ModelHost;
+use crate::ui::panels::{accent, badge_frame};
+use crate::ui::viewport::{
     Scene, SlotPositions, SlotScalars, SlotScene, Viewport, ViewportOptions, ViewportReport,
 };
 
@@ -18,9 +18,8 @@ use crate::viewport::{
 pub const LEGEND_SIZE: Vec2 = Vec2::new(200.0, 12.0);
 /// Size of the legend box (title, bar, range labels), in points.
 pub const LEGEND_BOX: Vec2 = Vec2::new(224.0, 62.0);
-/// Gap between the legend box and the right and bottom edges of the view, in points
-/// (it sits above the viewport toolbar).
-pub const LEGEND_OFFSET: Vec2 = Vec2::new(14.0, 64.0);
+/// Gap between the legend box and the right and bottom edges of the view, in points.
+pub const LEGEND_OFFSET: Vec2 = Vec2::new(14.0, 14.0);
 
 /// What one pane shows.
 struct Pane<'a> {
@@ -32,7 +31,7 @@ struct Pane<'a> {
 
 /// The scene content of face slot `face`.
 fn face_scene<'a>(
-    editor: &'a crate::commands::Editor,
+    editor: &'a crate::editor::commands::Editor,
     host: &'a ModelHost,
     face: usize,
     heat: bool,
@@ -72,8 +71,8 @@ impl MienApp {
         if model_mode && layout == FaceLayout::Overlay {
             self.host.update_overlay(1);
         }
-        if let Some(camera) = self.pending_camera.take() {
-            for v in [&mut self.viewport, &mut self.viewport_b]
+        if let Some(camera) = self.views.pending_camera.take() {
+            for v in [&mut self.views.viewport, &mut self.views.viewport_b]
                 .into_iter()
                 .flatten()
             {
@@ -81,7 +80,7 @@ impl MienApp {
             }
         }
 
-        match (self.viewport.is_some(), frame.wgpu_render_state()) {
+        match (self.views.viewport.is_some(), frame.wgpu_render_state()) {
             (true, Some(rs)) => {
                 // Build the panes.
                 let editor = &self.editor;
@@ -149,16 +148,16 @@ impl MienApp {
                         }),
                     }
                 }
-                if panes.len() > 1 && self.viewport_b.is_none() {
+                if panes.len() > 1 && self.views.viewport_b.is_none() {
                     match Viewport::new(rs, &ViewportOptions::default()) {
                         Ok(mut v) => {
-                            if let Some(a) = &self.viewport {
+                            if let Some(a) = &self.views.viewport {
                                 v.set_camera(*a.camera());
                                 if a.frame_all_pending() {
                                     v.request_frame_all();
                                 }
                             }
-                            self.viewport_b = Some(v);
+                            self.views.viewport_b = Some(v);
                         }
                         Err(e) => log::error!("second viewport: {e:#}"),
                     }
@@ -171,13 +170,15 @@ impl MienApp {
                 let mut shown = [None, None];
                 for (i, pane) in panes.iter().enumerate() {
                     let viewport = if i == 0 {
-                        self.viewport.as_mut()
+                        self.views.viewport.as_mut()
                     } else {
                         // Shares the camera of the first view.
-                        if let (Some(a), Some(b)) = (&self.viewport, &mut self.viewport_b) {
+                        if let (Some(a), Some(b)) =
+                            (&self.views.viewport, &mut self.views.viewport_b)
+                        {
                             b.set_camera(*a.camera());
                         }
-                        self.viewport_b.as_mut()
+                        self.views.viewport_b.as_mut()
                     };
                     let Some(viewport) = viewport else { continue };
                     let before = *viewport.camera();
@@ -191,7 +192,8 @@ impl MienApp {
                     let moved = *viewport.camera() != before;
                     if i == 1
                         && moved
-                        && let (Some(a), Some(b)) = (&mut self.viewport, &self.viewport_b)
+                        && let (Some(a), Some(b)) =
+                            (&mut self.views.viewport, &self.views.viewport_b)
                     {
                         a.set_camera(*b.camera());
                     }
@@ -200,12 +202,12 @@ impl MienApp {
                 let pane_info: Vec<(Rect, Option<usize>)> =
                     panes.iter().map(|p| (p.rect, p.face)).collect();
                 drop(panes);
-                self.shown = shown;
+                self.views.shown = shown;
                 for (face, report) in reports {
                     match report {
                         Ok(r) => {
                             if r.updated {
-                                self.last_content_update = self.frames;
+                                self.views.last_content_update = self.clock.frames;
                             }
                             if r.clicked
                                 && let Some(face) = face
@@ -234,16 +236,12 @@ impl MienApp {
                     ui.label(
                         RichText::new(format!(
                             "The 3D viewport is not available:\n{}",
-                            self.viewport_error.as_deref().unwrap_or("no GPU")
+                            self.views.viewport_error.as_deref().unwrap_or("no GPU")
                         ))
                         .color(Color32::from_rgb(230, 120, 100)),
                     );
                 });
             }
-        }
-
-        if self.viewport.is_some() {
-            self.viewport_toolbar(&ctx, rect);
         }
 
         // Loading indicator over the viewport.
@@ -332,7 +330,7 @@ impl MienApp {
             return;
         };
         let (max_mm, mean_mm) = (d.range.max, d.mean_mm);
-        let texture = self.legend.get_or_insert_with(|| {
+        let texture = self.views.legend.get_or_insert_with(|| {
             let img = mien_render::legend_image(256, 1);
             let color = egui::ColorImage::from_rgba_unmultiplied([256, 1], img.as_raw());
             ui.ctx()

@@ -1,51 +1,63 @@
-//! The eframe application: window setup, the frame loop, commands and their effects,
-//! shortcuts, drag-and-drop and the `--screenshot` mode. Menus and side-panel sections
-//! live in [`menus`], the viewports and face layouts in [`central`], sessions, bundles,
-//! dialogs and exports in [`documents`]; the Model and Faces panels in
-//! [`crate::panels`].
+//! The eframe application ([`MienApp`]): window setup, the frame loop, commands and
+//! their effects, shortcuts and drag-and-drop. Its parts: the menu bar ([`menus`]), the
+//! side panel ([`side_panel`], with the Model and Faces sections in [`panels`]), the
+//! central views ([`central`], their toolbar in [`toolbar`], the 3D widget in
+//! [`viewport`] and its preview scheduling in [`preview`]), error toasts and offers
+//! ([`notices`]), files, sessions, bundles and exports ([`documents`], native dialogs in
+//! [`dialogs`]), the status bar ([`status`]), the theme ([`theme`]) and the test and
+//! benchmark hooks ([`hooks`]: `--screenshot`, the frame log of [`frame_log`]).
 //!
 //! UI code never mutates the document directly: it sends [`Command`]s to the
 //! [`Editor`] and runs the [`Effect`]s that come back (background loads, decodes).
 
 mod central;
+pub mod dialogs;
 mod documents;
+pub mod frame_log;
+mod hooks;
 mod menus;
+mod notices;
+pub mod panels;
+pub mod preview;
+mod side_panel;
+pub mod status;
+mod theme;
+mod toolbar;
+pub mod viewport;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow, bail};
 use eframe::wgpu;
-use egui::{Color32, Key, KeyboardShortcut, Modifiers, Stroke, Vec2};
+use egui::{Color32, Key, KeyboardShortcut, Modifiers, Vec2};
 
-use crate::autosave::{Autosave, AutosaveOptions, Recovered};
-use crate::bundles::BundleListing;
 use crate::cli::{CliOptions, PresetArg};
-use crate::commands::{Command, Editor, Effect};
-use crate::dialogs::PendingDialog;
-use crate::document::{Document, Slot};
-use crate::export::ExportJob;
-use crate::loader::Loader;
+use crate::editor::autosave::{Autosave, AutosaveOptions, Recovered};
+use crate::editor::commands::{Command, Editor, Effect};
+use crate::editor::document::{Document, Slot};
+use crate::editor::export::ExportJob;
+use crate::editor::loader::Loader;
 use crate::model::ModelOptions;
-use crate::model_host::{AfterOpen, HostEvent, ModelHost};
-use crate::panels::PanelOutput;
-use crate::panels::faces_panel::FacesPanelState;
-use crate::panels::model_panel::ModelPanelState;
+use crate::model::bundles::BundleListing;
+use crate::model::host::{AfterOpen, HostEvent, ModelHost};
 use crate::runtime::RuntimeInfo;
-use crate::status::{self, FrameTimer, StatusInfo};
-use crate::viewport::{Viewport, ViewportOptions};
+use crate::ui::dialogs::PendingDialog;
+use crate::ui::panels::PanelOutput;
+use crate::ui::panels::faces_panel::FacesPanelState;
+use crate::ui::panels::model_panel::ModelPanelState;
+use crate::ui::status::{FrameTimer, StatusInfo};
+use crate::ui::viewport::{Viewport, ViewportOptions};
 
-pub use crate::dialogs::MESH_EXTENSIONS;
-
-/// How long `--screenshot` waits for the mesh to load and draw.
-pub const SCREENSHOT_TIMEOUT: Duration = Duration::from_secs(60);
+pub use crate::ui::dialogs::MESH_EXTENSIONS;
+use hooks::{
+    SCREENSHOT_SETTLE_FRAMES, ScreenshotJob, TestHooks, finish_screenshot, start_watchdog,
+};
+pub use hooks::{SCREENSHOT_TIMEOUT, save_color_image};
 
 /// Frames ignored by the frame-time display (pipeline creation, first uploads).
 const WARMUP_FRAMES: u64 = 3;
-
-/// Frames drawn with the final mesh before the screenshot is taken.
-const SCREENSHOT_SETTLE_FRAMES: u32 = 3;
 
 /// Options of one run of the app (built from the command line).
 #[derive(Debug, Clone, Default)]
@@ -137,35 +149,6 @@ fn wgpu_configuration() -> egui_wgpu::WgpuConfiguration {
     config
 }
 
-/// Kills the process if the screenshot mode hangs (e.g. no adapter ever appears).
-fn start_watchdog(after: Duration) {
-    let spawned = std::thread::Builder::new()
-        .name("mien-watchdog".to_owned())
-        .spawn(move || {
-            std::thread::sleep(after);
-            eprintln!(
-                "mien: error: --screenshot timed out after {} s (the window never finished drawing)",
-                after.as_secs()
-            );
-            std::process::exit(3);
-        });
-    if let Err(e) = spawned {
-        log::warn!("could not start the screenshot watchdog: {e}");
-    }
-}
-
-/// State of the `--screenshot` run.
-struct ScreenshotJob {
-    out: PathBuf,
-    started: Instant,
-    /// Set once the screenshot has been requested from the backend.
-    requested: bool,
-    /// Filled by the backend's callback.
-    image: Arc<Mutex<Option<Arc<egui::ColorImage>>>>,
-    outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>>,
-    done: bool,
-}
-
 /// Camera shortcuts shared by the menu, the side panel, the toolbar and the keys.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum CameraAction {
@@ -178,6 +161,19 @@ enum CameraAction {
 pub struct MienApp {
     editor: Editor,
     loader: Loader,
+    /// The model worker(s) and decoded faces.
+    host: ModelHost,
+    autosave: Autosave,
+    export: Option<ExportJob>,
+    views: Views,
+    files: Files,
+    panels: Panels,
+    clock: FrameClock,
+    hooks: TestHooks,
+}
+
+/// The viewports and what they show.
+struct Views {
     /// The main viewport (face A, or the mesh file).
     viewport: Option<Viewport>,
     /// The second viewport of the side-by-side layout (face B), made on first use.
@@ -185,43 +181,6 @@ pub struct MienApp {
     /// Why the viewport could not be created (no wgpu backend).
     viewport_error: Option<String>,
     adapter_label: Option<String>,
-    frame_timer: FrameTimer,
-    /// Typed path for the fallback "open by path" field.
-    path_text: String,
-    path_field_focus: bool,
-    dialog: Option<PendingDialog>,
-    /// Set when a dialog returned at once without a file: no dialog is available.
-    dialog_unavailable: bool,
-    /// What the path field does (the purpose of the dialog that was not available).
-    path_purpose: crate::dialogs::DialogPurpose,
-    screenshot: Option<ScreenshotJob>,
-    /// Last title sent to the window (sent again only when it changes).
-    window_title: String,
-    /// Frames drawn so far.
-    frames: u64,
-    /// When the previous frame started (to spot stalls).
-    last_frame: Option<Instant>,
-    /// `MIEN_FRAME_LOG`: per-frame timings for the window benchmark.
-    frame_log: Option<crate::frame_log::FrameLog>,
-    /// Where the Model panel put the first slider of each factor (for the frame log).
-    first_sliders: Vec<crate::panels::SliderPlace>,
-    /// The model worker(s) and decoded faces.
-    host: ModelHost,
-    /// Why the model could not be opened.
-    model_error: Option<String>,
-    /// `--preset`, applied once the model opens.
-    start_preset: Option<PresetArg>,
-    model_panel: ModelPanelState,
-    faces_panel: FacesPanelState,
-    /// Bundles found in the models folder (for the picker).
-    bundles: Vec<BundleListing>,
-    /// The session file last saved or opened (Ctrl+S writes there).
-    session_path: Option<PathBuf>,
-    autosave: Autosave,
-    /// An autosave of a run that did not exit cleanly, offered for restore.
-    recovered: Option<Recovered>,
-    /// A session of another model, waiting for the user to agree to switch.
-    switch_offer: Option<documents::SwitchOffer>,
     /// Camera to apply once the viewport exists / the pending model opened.
     pending_camera: Option<mien_render::OrbitCamera>,
     /// Camera of a session whose model is still opening.
@@ -232,7 +191,47 @@ pub struct MienApp {
     shown: [Option<u64>; 2],
     /// The colour bar of the heatmap legend.
     legend: Option<egui::TextureHandle>,
-    export: Option<ExportJob>,
+}
+
+/// Files, dialogs and the offers about them.
+struct Files {
+    /// Typed path for the fallback "open by path" field.
+    path_text: String,
+    path_field_focus: bool,
+    dialog: Option<PendingDialog>,
+    /// Set when a dialog returned at once without a file: no dialog is available.
+    dialog_unavailable: bool,
+    /// What the path field does (the purpose of the dialog that was not available).
+    path_purpose: crate::ui::dialogs::DialogPurpose,
+    /// Bundles found in the models folder (for the picker).
+    bundles: Vec<BundleListing>,
+    /// The session file last saved or opened (Ctrl+S writes there).
+    session_path: Option<PathBuf>,
+    /// An autosave of a run that did not exit cleanly, offered for restore.
+    recovered: Option<Recovered>,
+    /// A session of another model, waiting for the user to agree to switch.
+    switch_offer: Option<documents::SwitchOffer>,
+}
+
+/// State of the side-panel sections about the model.
+struct Panels {
+    model_panel: ModelPanelState,
+    faces_panel: FacesPanelState,
+    /// Why the model could not be opened.
+    model_error: Option<String>,
+    /// `--preset`, applied once the model opens.
+    start_preset: Option<PresetArg>,
+}
+
+/// Frame counting and timing.
+struct FrameClock {
+    frame_timer: FrameTimer,
+    /// Frames drawn so far.
+    frames: u64,
+    /// When the previous frame started (to spot stalls).
+    last_frame: Option<Instant>,
+    /// Last title sent to the window (sent again only when it changes).
+    window_title: String,
 }
 
 impl MienApp {
@@ -241,7 +240,7 @@ impl MienApp {
         options: AppOptions,
         outcome: Arc<Mutex<Option<anyhow::Result<PathBuf>>>>,
     ) -> anyhow::Result<Self> {
-        apply_theme(&cc.egui_ctx);
+        theme::apply_theme(&cc.egui_ctx);
 
         let (viewport, viewport_error, adapter_label) = match cc.wgpu_render_state.as_ref() {
             Some(rs) => {
@@ -269,76 +268,86 @@ impl MienApp {
         // names one (tests).
         let autosave_options = AutosaveOptions {
             path: if screenshot_mode {
-                std::env::var_os(crate::autosave::AUTOSAVE_VAR)
+                std::env::var_os(crate::editor::autosave::AUTOSAVE_VAR)
                     .filter(|v| !v.is_empty())
                     .map(PathBuf::from)
             } else {
-                crate::autosave::default_autosave_path()
+                crate::editor::autosave::default_autosave_path()
             },
         };
         let repaint_ctx = cc.egui_ctx.clone();
         let mut app = Self {
             editor: Editor::new(Document::with_default_face(), options.cli.units),
             loader: Loader::default(),
-            viewport,
-            viewport_b: None,
-            viewport_error,
-            adapter_label,
-            frame_timer: FrameTimer::default(),
-            path_text: String::new(),
-            path_field_focus: false,
-            dialog: None,
-            dialog_unavailable: false,
-            path_purpose: crate::dialogs::DialogPurpose::Open(Slot::Primary),
-            window_title: "mien".to_owned(),
-            frames: 0,
-            last_frame: None,
-            frame_log: crate::frame_log::FrameLog::from_env(),
-            first_sliders: Vec::new(),
             host: ModelHost::new(options.model.clone(), move || repaint_ctx.request_repaint()),
-            model_error: None,
-            start_preset: options.cli.preset.clone(),
-            model_panel: ModelPanelState::default(),
-            faces_panel: FacesPanelState::default(),
-            bundles: Vec::new(),
-            session_path: None,
             autosave: Autosave::disabled(),
-            recovered: None,
-            switch_offer: None,
-            pending_camera: None,
-            camera_after_open: None,
-            last_content_update: 0,
-            shown: [None, None],
-            legend: None,
             export: None,
-            screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
-                out,
-                started: Instant::now(),
-                requested: false,
-                image: Arc::new(Mutex::new(None)),
-                outcome,
-                done: false,
-            }),
+            views: Views {
+                viewport,
+                viewport_b: None,
+                viewport_error,
+                adapter_label,
+                pending_camera: None,
+                camera_after_open: None,
+                last_content_update: 0,
+                shown: [None, None],
+                legend: None,
+            },
+            files: Files {
+                path_text: String::new(),
+                path_field_focus: false,
+                dialog: None,
+                dialog_unavailable: false,
+                path_purpose: crate::ui::dialogs::DialogPurpose::Open(Slot::Primary),
+                bundles: Vec::new(),
+                session_path: None,
+                recovered: None,
+                switch_offer: None,
+            },
+            panels: Panels {
+                model_panel: ModelPanelState::default(),
+                faces_panel: FacesPanelState::default(),
+                model_error: None,
+                start_preset: options.cli.preset.clone(),
+            },
+            clock: FrameClock {
+                frame_timer: FrameTimer::default(),
+                frames: 0,
+                last_frame: None,
+                window_title: "mien".to_owned(),
+            },
+            hooks: TestHooks {
+                screenshot: options.cli.screenshot.map(|out| ScreenshotJob {
+                    out,
+                    started: Instant::now(),
+                    requested: false,
+                    image: Arc::new(Mutex::new(None)),
+                    outcome,
+                    done: false,
+                }),
+                frame_log: crate::ui::frame_log::FrameLog::from_env(),
+                first_sliders: Vec::new(),
+            },
         };
         for message in &options.runtime.errors {
             app.editor.report_error(&anyhow!("{message}"));
         }
         app.refresh_bundles();
         if let Some(path) = &autosave_options.path {
-            match crate::autosave::take_recovered(path) {
-                Ok(found) => app.recovered = found,
+            match crate::editor::autosave::take_recovered(path) {
+                Ok(found) => app.files.recovered = found,
                 Err(e) => app.editor.report_error(&e),
             }
         }
         app.autosave = Autosave::new(&autosave_options);
         match options.cli.path {
-            Some(path) if crate::session::is_session_path(&path) => {
+            Some(path) if crate::editor::session::is_session_path(&path) => {
                 if !app.open_session_path(&cc.egui_ctx, &path) && !app.host_busy() {
                     app.open_default_model();
                 }
             }
             Some(path) => {
-                app.path_text = path.display().to_string();
+                app.files.path_text = path.display().to_string();
                 app.command(
                     &cc.egui_ctx,
                     Command::OpenFile {
@@ -363,16 +372,17 @@ impl MienApp {
     fn open_default_model(&mut self) {
         let Some(dir) = crate::model::find_default_bundle() else {
             let message = format!(
-                "The default model {} was not found next to the executable, above it, or \
-                 in the current directory; showing the procedural face",
+                "The default model {} was not found (in $MIEN_MODELS_DIR, above the current \
+                 directory, above the executable, or in the source tree); showing the \
+                 procedural face",
                 crate::model::DEFAULT_BUNDLE
             );
-            self.model_error = Some(message.clone());
+            self.panels.model_error = Some(message.clone());
             self.editor.report_error(&anyhow!(message));
             return;
         };
         if let Err(e) = self.host.open(&dir, AfterOpen::Nothing) {
-            self.model_error = Some(format!("{e:#}"));
+            self.panels.model_error = Some(format!("{e:#}"));
             self.editor.report_error(&e);
         }
     }
@@ -387,12 +397,12 @@ impl MienApp {
                     restored,
                 } => {
                     log::info!("model {} opened ({})", info.id, info.backend);
-                    self.model_error = None;
+                    self.panels.model_error = None;
                     self.run_effects(ctx, effects);
-                    if let Some(camera) = self.camera_after_open.take() {
-                        self.pending_camera = Some(camera);
+                    if let Some(camera) = self.views.camera_after_open.take() {
+                        self.views.pending_camera = Some(camera);
                     }
-                    if let Some(arg) = self.start_preset.take() {
+                    if let Some(arg) = self.panels.start_preset.take() {
                         self.apply_start_preset(ctx, &arg);
                     }
                     if restored {
@@ -404,8 +414,8 @@ impl MienApp {
                 }
                 HostEvent::OpenFailed { dir, error } => {
                     log::error!("{error:#}");
-                    self.camera_after_open = None;
-                    let name = crate::loader::display_name(&dir);
+                    self.views.camera_after_open = None;
+                    let name = crate::editor::loader::display_name(&dir);
                     let default = crate::model::find_default_bundle();
                     if self.editor.model.is_none()
                         && default.as_ref().is_some_and(|d| *d != dir)
@@ -417,7 +427,7 @@ impl MienApp {
                         )));
                         self.open_default_model();
                     } else if self.editor.model.is_none() {
-                        self.model_error = Some(format!("{error:#}"));
+                        self.panels.model_error = Some(format!("{error:#}"));
                         self.editor.report_error(&error.context(format!(
                             "The model {name} could not be opened; showing the procedural face"
                         )));
@@ -450,7 +460,7 @@ impl MienApp {
             )
             .context("Could not apply --preset");
             log::error!("{e:#}");
-            if let Some(job) = &mut self.screenshot
+            if let Some(job) = &mut self.hooks.screenshot
                 && !job.done
             {
                 finish_screenshot(ctx, job, Err(anyhow!("{e:#}")));
@@ -458,8 +468,8 @@ impl MienApp {
             self.editor.report_error(&e);
             return;
         }
-        self.model_panel.last_preset = Some(arg.name.clone());
-        self.model_panel.intensity = arg.intensity;
+        self.panels.model_panel.last_preset = Some(arg.name.clone());
+        self.panels.model_panel.intensity = arg.intensity;
         let face = model.active;
         self.command(
             ctx,
@@ -474,9 +484,10 @@ impl MienApp {
 
     /// Whether every requested model evaluation is on screen (for `--screenshot`).
     fn model_settled(&self) -> bool {
-        self.start_preset.is_none()
+        self.panels.start_preset.is_none()
             && self.host.settled()
-            && self.frames >= self.last_content_update + u64::from(SCREENSHOT_SETTLE_FRAMES)
+            && self.clock.frames
+                >= self.views.last_content_update + u64::from(SCREENSHOT_SETTLE_FRAMES)
     }
 
     /// Applies a command and runs its effects.
@@ -501,7 +512,7 @@ impl MienApp {
             self.editor.end_merge();
         }
         if !out.first_sliders.is_empty() {
-            self.first_sliders = out.first_sliders;
+            self.hooks.first_sliders = out.first_sliders;
         }
     }
 
@@ -514,7 +525,7 @@ impl MienApp {
                 }
                 Effect::MeshChanged(slot) => {
                     if slot == Slot::Primary {
-                        for v in [&mut self.viewport, &mut self.viewport_b]
+                        for v in [&mut self.views.viewport, &mut self.views.viewport_b]
                             .into_iter()
                             .flatten()
                         {
@@ -533,7 +544,7 @@ impl MienApp {
 
     /// Camera moves (not edits: they are not recorded for undo).
     fn camera_action(&mut self, action: CameraAction) {
-        for v in [&mut self.viewport, &mut self.viewport_b]
+        for v in [&mut self.views.viewport, &mut self.views.viewport_b]
             .into_iter()
             .flatten()
         {
@@ -583,7 +594,7 @@ impl MienApp {
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
         if ctx.input_mut(|i| i.consume_shortcut(&open)) {
-            self.open_dialog(crate::dialogs::DialogPurpose::Open(Slot::Primary));
+            self.open_dialog(crate::ui::dialogs::DialogPurpose::Open(Slot::Primary));
         }
         let (do_save_as, do_save) = ctx.input_mut(|i| {
             let a = i.consume_shortcut(&save_as);
@@ -644,7 +655,8 @@ impl MienApp {
             self.run_effects(ctx, effects);
             // In screenshot mode a load the editor reports as failed fails the run.
             if self.editor.errors.len() > errors_before
-                && let (Some(report), Some(job)) = (self.editor.errors.last(), &mut self.screenshot)
+                && let (Some(report), Some(job)) =
+                    (self.editor.errors.last(), &mut self.hooks.screenshot)
                 && !job.done
             {
                 finish_screenshot(ctx, job, Err(anyhow!(report.message())));
@@ -678,154 +690,34 @@ impl MienApp {
 
     /// Writes the autosave when the editor changed; reports write errors once.
     fn autosave(&mut self) {
-        let camera = self.viewport.as_ref().map(|v| *v.camera());
+        let camera = self.views.viewport.as_ref().map(|v| *v.camera());
         self.autosave.update(&self.editor, camera.as_ref());
         for message in self.autosave.poll_errors() {
             self.editor.report_error(&anyhow!(message));
         }
-    }
-
-    // ---------------------------------------------------------------------------------
-    // Screenshot mode
-
-    fn drive_screenshot(&mut self, ctx: &egui::Context) {
-        let model_settled = self.model_settled();
-        let drawn = |v: &Option<Viewport>, id: Option<u64>| match (v, id) {
-            (_, None) => true,
-            (Some(v), Some(id)) => v.frames_drawn_with(id) >= SCREENSHOT_SETTLE_FRAMES,
-            (None, Some(_)) => false,
-        };
-        let views_drawn = self.shown[0].is_some()
-            && drawn(&self.viewport, self.shown[0])
-            && drawn(&self.viewport_b, self.shown[1]);
-        let loading = self.editor.is_loading();
-        let Some(job) = &mut self.screenshot else {
-            return;
-        };
-        if job.done {
-            return;
-        }
-        ctx.request_repaint();
-
-        if job.started.elapsed() > SCREENSHOT_TIMEOUT {
-            let secs = SCREENSHOT_TIMEOUT.as_secs();
-            finish_screenshot(
-                ctx,
-                job,
-                Err(anyhow!(
-                    "timed out after {secs} s waiting for the mesh to load and draw"
-                )),
-            );
-            return;
-        }
-
-        // Image arrived?
-        let image = job.image.lock().ok().and_then(|mut g| g.take());
-        if let Some(image) = image {
-            let result = save_color_image(&image, &job.out).map(|()| job.out.clone());
-            finish_screenshot(ctx, job, result);
-            return;
-        }
-
-        if job.requested {
-            return;
-        }
-        if !loading && model_settled && views_drawn {
-            let slot = job.image.clone();
-            let repaint_ctx = ctx.clone();
-            ctx.request_screenshot(move |image| {
-                if let Ok(mut guard) = slot.lock() {
-                    *guard = Some(image);
-                }
-                repaint_ctx.request_repaint();
-            });
-            job.requested = true;
-        }
-    }
-}
-
-fn finish_screenshot(
-    ctx: &egui::Context,
-    job: &mut ScreenshotJob,
-    result: anyhow::Result<PathBuf>,
-) {
-    job.done = true;
-    if let Ok(mut guard) = job.outcome.lock() {
-        *guard = Some(result);
-    }
-    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-}
-
-/// Writes an egui screenshot as PNG.
-pub fn save_color_image(image: &egui::ColorImage, path: &Path) -> anyhow::Result<()> {
-    let [w, h] = image.size;
-    let mut bytes = Vec::with_capacity(w * h * 4);
-    for c in &image.pixels {
-        bytes.extend_from_slice(&c.to_srgba_unmultiplied());
-    }
-    let buffer = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
-        .ok_or_else(|| anyhow!("screenshot has inconsistent size {w}×{h}"))?;
-    if let Some(parent) = path.parent()
-        && !parent.as_os_str().is_empty()
-    {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("could not create {}", parent.display()))?;
-    }
-    buffer
-        .save_with_format(path, image::ImageFormat::Png)
-        .with_context(|| format!("could not write the screenshot {}", path.display()))
-}
-
-impl MienApp {
-    /// Appends this frame (started at `started`) to the `MIEN_FRAME_LOG` log, if any.
-    fn log_frame(&mut self, ctx: &egui::Context, started: Instant, cpu_s: Option<f32>) {
-        let Some(log) = &mut self.frame_log else {
-            return;
-        };
-        let (shown, quality) = match &self.viewport {
-            Some(v) => (
-                v.positions_generation(Slot::Primary),
-                match v.shown_quality() {
-                    crate::preview::FrameQuality::Full => "full",
-                    crate::preview::FrameQuality::Preview => "preview",
-                },
-            ),
-            None => (0, "full"),
-        };
-        let record = crate::frame_log::FrameRecord {
-            frame: self.frames,
-            t_ms: log.ms_since_open(started),
-            requested: self.host.latest_request(0),
-            shown,
-            quality,
-            pointer_down: ctx.input(|i| i.pointer.any_down()),
-            cpu_ms: cpu_s.map(|s| s * 1e3),
-            sliders: &self.first_sliders,
-        };
-        log.record(&record);
     }
 }
 
 impl eframe::App for MienApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
-        self.frames += 1;
+        self.clock.frames += 1;
         let now = Instant::now();
-        if let Some(last) = self.last_frame.replace(now) {
+        if let Some(last) = self.clock.last_frame.replace(now) {
             let gap = now - last;
             if gap > Duration::from_millis(250) && self.loader.is_busy() {
                 log::debug!(
                     "{} ms between frames while loading (frame {})",
                     gap.as_millis(),
-                    self.frames
+                    self.clock.frames
                 );
             }
         }
         // The first frames build pipelines and upload meshes: not representative.
-        if self.frames > WARMUP_FRAMES
+        if self.clock.frames > WARMUP_FRAMES
             && let Some(cpu) = frame.info().cpu_usage
         {
-            self.frame_timer.add_sample(cpu * 1000.0);
+            self.clock.frame_timer.add_sample(cpu * 1000.0);
         }
         self.poll_loader(&ctx);
         self.poll_model(&ctx);
@@ -842,7 +734,7 @@ impl eframe::App for MienApp {
             )
             .show(ui, |ui| self.menu_bar(ui));
 
-        if self.recovered.is_some() {
+        if self.files.recovered.is_some() {
             egui::Panel::top("restore_bar")
                 .frame(
                     egui::Frame::side_top_panel(&ctx.global_style())
@@ -852,7 +744,7 @@ impl eframe::App for MienApp {
                 .show(ui, |ui| self.restore_bar(ui));
         }
 
-        if self.switch_offer.is_some() {
+        if self.files.switch_offer.is_some() {
             egui::Panel::top("switch_bar")
                 .frame(
                     egui::Frame::side_top_panel(&ctx.global_style())
@@ -877,8 +769,8 @@ impl eframe::App for MienApp {
                         mesh: self.editor.document.primary.as_deref(),
                         busy,
                         notice: self.editor.notice.as_deref(),
-                        frame_ms: self.frame_timer.smoothed_ms(),
-                        adapter: self.adapter_label.as_deref(),
+                        frame_ms: self.clock.frame_timer.smoothed_ms(),
+                        adapter: self.views.adapter_label.as_deref(),
                     },
                 );
             });
@@ -892,6 +784,19 @@ impl eframe::App for MienApp {
                     .inner_margin(egui::Margin::symmetric(10, 6)),
             )
             .show(ui, |ui| self.side_panel(ui));
+
+        // The toolbar gets a row of its own above the views (after the side panel, so
+        // it spans the views only): it hides nothing of them.
+        if self.views.viewport.is_some() {
+            egui::Panel::top("viewport_toolbar")
+                .frame(
+                    egui::Frame::side_top_panel(&ctx.global_style())
+                        .fill(Color32::from_rgb(24, 26, 30))
+                        .inner_margin(egui::Margin::symmetric(8, 2)),
+                )
+                .exact_size(toolbar::TOOLBAR_HEIGHT)
+                .show(ui, |ui| self.viewport_toolbar(ui));
+        }
 
         egui::CentralPanel::no_frame().show(ui, |ui| self.central_panel(ui, frame));
 
@@ -912,28 +817,3 @@ impl eframe::App for MienApp {
 
 /// Default width of the side panel, in points.
 pub const SIDE_PANEL_WIDTH: f32 = 310.0;
-
-/// Dark theme with a blue accent; the monospace font (Hack) backs up the proportional
-/// one for symbols it lacks (arrows, box drawing, warning sign).
-fn apply_theme(ctx: &egui::Context) {
-    let mut fonts = egui::FontDefinitions::default();
-    if let Some(family) = fonts.families.get_mut(&egui::FontFamily::Proportional) {
-        let at = family.len().min(1);
-        family.insert(at, "Hack".to_owned());
-    }
-    ctx.set_fonts(fonts);
-    ctx.set_theme(egui::Theme::Dark);
-    ctx.style_mut_of(egui::Theme::Dark, |style| {
-        let v = &mut style.visuals;
-        v.panel_fill = Color32::from_rgb(30, 32, 36);
-        v.window_fill = Color32::from_rgb(34, 36, 41);
-        v.extreme_bg_color = Color32::from_rgb(20, 21, 24);
-        v.faint_bg_color = Color32::from_rgb(36, 38, 43);
-        v.selection.bg_fill = crate::panels::accent().gamma_multiply(0.6);
-        v.selection.stroke = Stroke::new(1.0, crate::panels::accent());
-        v.hyperlink_color = crate::panels::accent();
-        v.widgets.noninteractive.bg_stroke = Stroke::new(1.0, Color32::from_gray(52));
-        style.spacing.item_spacing = Vec2::new(8.0, 5.0);
-        style.spacing.button_padding = Vec2::new(8.0, 3.0);
-    });
-}

@@ -10,10 +10,11 @@ use glam::Vec3;
 use mien_model::Codes;
 use mien_render::ScalarRange;
 
-use crate::commands::{Command, Editor, Effect};
-use crate::document::MeshSource;
-use crate::faces::{FACE_COUNT, FacesState, ModelState};
-use crate::model::{ModelEvent, ModelInfo, ModelOptions, ModelWorker};
+use crate::editor::commands::{Command, Editor, Effect};
+use crate::editor::document::MeshSource;
+use crate::editor::faces::ModelInfo;
+use crate::editor::faces::{FACE_COUNT, FacesState, ModelState};
+use crate::model::worker::{ModelEvent, ModelOptions, ModelWorker};
 
 /// The newest decoded positions of one face slot.
 #[derive(Debug, Clone)]
@@ -328,7 +329,7 @@ impl ModelHost {
         editor: &mut Editor,
         pending: Pending,
         info: Arc<ModelInfo>,
-        entry: crate::document::MeshEntry,
+        entry: crate::editor::document::MeshEntry,
         codes: Codes,
     ) -> HostEvent {
         let entry = Arc::new(entry);
@@ -351,7 +352,7 @@ impl ModelHost {
         let mut effects = Vec::new();
         if replace {
             editor.document.primary = Some(entry);
-            effects.push(Effect::MeshChanged(crate::document::Slot::Primary));
+            effects.push(Effect::MeshChanged(crate::editor::document::Slot::Primary));
         }
         effects.extend(editor.decode_all_faces());
         let restored = matches!(pending.after, AfterOpen::Restore { .. });

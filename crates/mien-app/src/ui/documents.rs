@@ -7,22 +7,22 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, anyhow};
 
 use super::MienApp;
-use crate::commands::Command;
-use crate::dialogs::{DialogPurpose, DialogResult, PendingDialog};
-use crate::document::Slot;
-use crate::export::{ExportJob, ExportRequest, with_extension};
-use crate::faces::FACE_COUNT;
-use crate::model_host::AfterOpen;
-use crate::panels::PanelRequest;
-use crate::session::{
+use crate::editor::commands::Command;
+use crate::editor::document::Slot;
+use crate::editor::export::{ExportJob, ExportRequest, with_extension};
+use crate::editor::faces::FACE_COUNT;
+use crate::editor::session::{
     SessionError, SessionFile, apply_view, is_session_path, restore_into, write_session,
 };
+use crate::model::host::AfterOpen;
+use crate::ui::dialogs::{DialogPurpose, DialogResult, PendingDialog};
+use crate::ui::panels::PanelRequest;
 
 impl MienApp {
     /// Re-reads the list of bundles of the models folder.
     pub(super) fn refresh_bundles(&mut self) {
-        self.bundles = crate::bundles::models_dir()
-            .map(|d| crate::bundles::list_bundles(&d))
+        self.files.bundles = crate::model::bundles::models_dir()
+            .map(|d| crate::model::bundles::list_bundles(&d))
             .unwrap_or_default();
     }
 
@@ -51,7 +51,7 @@ impl MienApp {
     /// Opens a path typed by the user or dropped on the window: a session
     /// (`*.mien.json`), a bundle folder, or a mesh.
     pub(super) fn open_path(&mut self, ctx: &egui::Context, path: PathBuf, slot: Slot) {
-        self.path_text = path.display().to_string();
+        self.files.path_text = path.display().to_string();
         if is_session_path(&path) {
             self.open_session_path(ctx, &path);
         } else if path.is_dir() {
@@ -64,12 +64,12 @@ impl MienApp {
     /// Reads a session file and applies it. Returns whether it was applied (or its model
     /// is opening to apply it).
     pub(super) fn open_session_path(&mut self, ctx: &egui::Context, path: &Path) -> bool {
-        let name = crate::loader::display_name(path);
+        let name = crate::editor::loader::display_name(path);
         match SessionFile::read(path) {
             Ok(file) => {
                 let ok = self.apply_session_file(ctx, file, &format!("open session {name}"));
                 if ok {
-                    self.session_path = Some(path.to_path_buf());
+                    self.files.session_path = Some(path.to_path_buf());
                 }
                 ok
             }
@@ -115,17 +115,19 @@ impl MienApp {
             let (valid, effects) = restore_into(&mut self.editor, file, label)?;
             self.run_effects(ctx, effects);
             if let Some(camera) = valid.camera {
-                self.pending_camera = Some(camera);
+                self.views.pending_camera = Some(camera);
             }
             self.editor.notice = Some(format!("{label}: done"));
             return Ok(());
         }
         // Another model (or none yet): find its bundle, check the codes against its
         // manifest, and open it; the faces go in once it has opened.
-        let models_dir = crate::bundles::models_dir();
-        let Some(dir) =
-            crate::bundles::find_bundle(&file.model, file.bundle.as_deref(), models_dir.as_deref())
-        else {
+        let models_dir = crate::model::bundles::models_dir();
+        let Some(dir) = crate::model::bundles::find_bundle(
+            &file.model,
+            file.bundle.as_deref(),
+            models_dir.as_deref(),
+        ) else {
             let e = match &self.editor.model {
                 Some(m) => SessionError::OtherModel {
                     session_model: file.model.clone(),
@@ -141,7 +143,7 @@ impl MienApp {
                 file.model
             )));
         };
-        let manifest = crate::bundles::read_manifest(&dir)?;
+        let manifest = crate::model::bundles::read_manifest(&dir)?;
         let space = mien_model::CodeSpace::from_manifest(&manifest)
             .with_context(|| format!("{}: invalid factors", dir.display()))?;
         let valid = file.validate_space(&space, FACE_COUNT)?;
@@ -158,7 +160,7 @@ impl MienApp {
                     "The session is for model {}, the open model is {}",
                     file.model, m.info.id
                 ));
-                self.switch_offer = Some(offer);
+                self.files.switch_offer = Some(offer);
                 Ok(())
             }
             None => self.open_model_for_session(offer),
@@ -168,7 +170,7 @@ impl MienApp {
     /// Opens the session's model; its faces go in once it has opened.
     pub(super) fn open_model_for_session(&mut self, offer: SwitchOffer) -> anyhow::Result<()> {
         apply_view(&mut self.editor, &offer.valid);
-        self.camera_after_open = offer.valid.camera;
+        self.views.camera_after_open = offer.valid.camera;
         self.host.open(
             &offer.dir,
             AfterOpen::Restore {
@@ -182,7 +184,7 @@ impl MienApp {
 
     /// Asks whether to switch to the model of a session (the current faces would go).
     pub(super) fn switch_bar(&mut self, ui: &mut egui::Ui) {
-        let Some(offer) = &self.switch_offer else {
+        let Some(offer) = &self.files.switch_offer else {
             return;
         };
         let open_model = self
@@ -209,7 +211,7 @@ impl MienApp {
         });
         match choice {
             Some(true) => {
-                if let Some(offer) = self.switch_offer.take()
+                if let Some(offer) = self.files.switch_offer.take()
                     && let Err(e) = self.open_model_for_session(offer)
                 {
                     self.editor.report_error(
@@ -218,7 +220,7 @@ impl MienApp {
                 }
             }
             Some(false) => {
-                self.switch_offer = None;
+                self.files.switch_offer = None;
                 self.editor.notice = Some("Session not opened; the current work is kept".into());
             }
             None => {}
@@ -228,7 +230,7 @@ impl MienApp {
     /// Ctrl+S: saves to the session file last used, or asks for one.
     pub(super) fn save_session(&mut self, ctx: &egui::Context) {
         let _ = ctx;
-        match self.session_path.clone() {
+        match self.files.session_path.clone() {
             Some(path) => self.save_session_to(&path),
             None => self.save_session_as(),
         }
@@ -244,7 +246,7 @@ impl MienApp {
     }
 
     pub(super) fn save_session_to(&mut self, path: &Path) {
-        let camera = self.viewport.as_ref().map(|v| *v.camera());
+        let camera = self.views.viewport.as_ref().map(|v| *v.camera());
         let Some(session) = SessionFile::from_editor(&self.editor, camera.as_ref()) else {
             self.editor
                 .report_error(&anyhow!("No model is open: there is no session to save"));
@@ -254,7 +256,7 @@ impl MienApp {
         match write_session(&path, &session) {
             Ok(()) => {
                 self.editor.notice = Some(format!("Saved session {}", path.display()));
-                self.session_path = Some(path);
+                self.files.session_path = Some(path);
             }
             Err(e) => self
                 .editor
@@ -264,51 +266,54 @@ impl MienApp {
 
     /// Starts a dialog (one at a time).
     pub(super) fn open_dialog(&mut self, purpose: DialogPurpose) {
-        if self.dialog.is_some() {
+        if self.files.dialog.is_some() {
             return;
         }
         let suggested = match purpose {
             DialogPurpose::SaveSession => Some(
-                self.session_path
+                self.files
+                    .session_path
                     .clone()
                     .unwrap_or_else(|| PathBuf::from("face.mien.json")),
             ),
             DialogPurpose::Export(kind) => {
                 Some(PathBuf::from(format!("mien_face.{}", kind.extension())))
             }
-            DialogPurpose::OpenBundle => crate::bundles::models_dir(),
+            DialogPurpose::OpenBundle => crate::model::bundles::models_dir(),
             DialogPurpose::Open(_) => None,
         };
         match PendingDialog::spawn(purpose, suggested) {
-            Ok(d) => self.dialog = Some(d),
+            Ok(d) => self.files.dialog = Some(d),
             Err(e) => {
                 log::warn!("{e:#}");
-                self.dialog_unavailable = true;
-                self.path_purpose = purpose;
-                self.path_field_focus = true;
+                self.files.dialog_unavailable = true;
+                self.files.path_purpose = purpose;
+                self.files.path_field_focus = true;
             }
         }
     }
 
     pub(super) fn poll_dialog(&mut self, ctx: &egui::Context) {
-        let Some(dialog) = &self.dialog else { return };
+        let Some(dialog) = &self.files.dialog else {
+            return;
+        };
         let Some(result) = dialog.poll() else {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
             return;
         };
         let purpose = dialog.purpose;
-        self.dialog = None;
+        self.files.dialog = None;
         match result {
             DialogResult::Picked(path) => {
-                self.dialog_unavailable = false;
+                self.files.dialog_unavailable = false;
                 self.use_path(ctx, purpose, path);
             }
             DialogResult::Cancelled => {}
 
             DialogResult::Unavailable => {
-                self.dialog_unavailable = true;
-                self.path_purpose = purpose;
-                self.path_field_focus = true;
+                self.files.dialog_unavailable = true;
+                self.files.path_purpose = purpose;
+                self.files.path_field_focus = true;
             }
         }
     }
@@ -330,7 +335,7 @@ impl MienApp {
         &mut self,
         ctx: &egui::Context,
         path: PathBuf,
-        kind: crate::export::ExportKind,
+        kind: crate::editor::export::ExportKind,
     ) {
         let Some(model) = &self.editor.model else {
             self.editor
@@ -372,16 +377,16 @@ impl MienApp {
     }
 
     pub(super) fn update_title(&mut self, ctx: &egui::Context) {
-        let title = match (&self.session_path, &self.editor.document.primary) {
+        let title = match (&self.files.session_path, &self.editor.document.primary) {
             (Some(s), _) if self.editor.primary_is_model() => {
-                format!("{} — mien", crate::loader::display_name(s))
+                format!("{} — mien", crate::editor::loader::display_name(s))
             }
             (_, Some(e)) if e.path().is_some() => format!("{} — mien", e.name),
             _ => "mien".to_owned(),
         };
-        if title != self.window_title {
+        if title != self.clock.window_title {
             ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
-            self.window_title = title;
+            self.clock.window_title = title;
         }
     }
 }
@@ -391,7 +396,7 @@ impl MienApp {
 pub(super) struct SwitchOffer {
     pub dir: PathBuf,
     pub model: String,
-    pub valid: crate::session::ValidSession,
+    pub valid: crate::editor::session::ValidSession,
     pub label: String,
 }
 
@@ -405,5 +410,5 @@ pub fn session_file_name(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "session".to_owned());
     let stem = name.strip_suffix(".json").unwrap_or(&name);
-    path.with_file_name(format!("{stem}{}", crate::session::SESSION_SUFFIX))
+    path.with_file_name(format!("{stem}{}", crate::editor::session::SESSION_SUFFIX))
 }

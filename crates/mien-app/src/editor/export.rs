@@ -72,7 +72,7 @@ impl ExportSummary {
         let first = self
             .paths
             .first()
-            .map(|p| crate::loader::display_name(p))
+            .map(|p| crate::editor::loader::display_name(p))
             .unwrap_or_default();
         format!(
             "Exported {first} ({} morph targets) in {:.1} s",
@@ -139,7 +139,10 @@ impl ExportJob {
         request: ExportRequest,
         repaint: impl Fn() + Send + 'static,
     ) -> anyhow::Result<Self> {
-        let label = format!("Exporting {}", crate::loader::display_name(&request.path));
+        let label = format!(
+            "Exporting {}",
+            crate::editor::loader::display_name(&request.path)
+        );
         let (tx, rx) = channel();
         std::thread::Builder::new()
             .name("mien-export".to_owned())

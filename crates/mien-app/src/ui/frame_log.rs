@@ -10,7 +10,7 @@
 //! - `t_ms`: when the frame started, ms since the log was opened (monotonic clock);
 //! - `requested`: newest decode generation requested for face A (0: none yet);
 //! - `shown`: generation of the face-A positions the main viewport drew this frame;
-//! - `quality`: `"full"` or `"preview"` ([`crate::preview`]);
+//! - `quality`: `"full"` or `"preview"` ([`crate::ui::preview`]);
 //! - `pointer_down`: a pointer button was held;
 //! - `cpu_ms`: CPU time of the previous frame's update as eframe measured it;
 //! - `sliders`: where the Model panel last laid out the component-0 slider of each
@@ -43,7 +43,7 @@ pub struct FrameRecord<'a> {
     pub pointer_down: bool,
     /// CPU time of the previous frame's app update as eframe measured it (ms), if any.
     pub cpu_ms: Option<f32>,
-    pub sliders: &'a [crate::panels::SliderPlace],
+    pub sliders: &'a [crate::ui::panels::SliderPlace],
 }
 
 /// An open frame log.

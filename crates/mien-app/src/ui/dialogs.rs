@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 
-use crate::document::Slot;
-use crate::export::ExportKind;
+use crate::editor::document::Slot;
+use crate::editor::export::ExportKind;
 
 /// File extensions the mesh loaders understand.
 pub const MESH_EXTENSIONS: [&str; 4] = ["obj", "ply", "glb", "gltf"];

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use egui::{Color32, CornerRadius, RichText, Stroke};
 
-use crate::commands::Command;
+use crate::editor::commands::Command;
 
 /// Something a panel asks the app to do (besides editing).
 #[derive(Debug, Clone, PartialEq)]
@@ -30,7 +30,7 @@ pub struct PanelOutput {
     pub end_merge: bool,
     pub errors: Vec<anyhow::Error>,
     /// Where the first slider (component 0) of each shown factor was laid out, for the
-    /// window benchmark's frame log ([`crate::frame_log`]).
+    /// window benchmark's frame log ([`crate::ui::frame_log`]).
     pub first_sliders: Vec<SliderPlace>,
 }
 

@@ -7,11 +7,13 @@ use egui::RichText;
 use mien_model::Codes;
 
 use super::{PanelOutput, hint, warn_color};
-use crate::commands::{Command, Editor};
-use crate::faces::{FaceLayout, ModelState, face_label};
-use crate::interpolation::{Endpoint, Endpoints, T_RANGE};
-use crate::model_host::Difference;
-use crate::transfer::{AddReference, TransferMode, TransferOptions, default_transfer_factors};
+use crate::editor::commands::{Command, Editor};
+use crate::editor::faces::{FaceLayout, ModelState, face_label};
+use crate::editor::interpolation::{Endpoint, Endpoints, T_RANGE};
+use crate::editor::transfer::{
+    AddReference, TransferMode, TransferOptions, default_transfer_factors,
+};
+use crate::model::host::Difference;
 
 /// Widget state of the Faces panel.
 #[derive(Debug, Clone, PartialEq)]
@@ -384,7 +386,7 @@ fn interpolation_ui(
         state.capture(model);
     }
     if moved && let Some(endpoints) = &state.captured {
-        match crate::interpolation::interpolate_unlocked(
+        match crate::editor::interpolation::interpolate_unlocked(
             endpoints,
             model.active_codes(),
             &model.active_face().locked,

@@ -1,5 +1,4 @@
-//! The learned face model: finding the default bundle, and the model worker thread that
-//! owns the [`Bundle`] and turns latent codes into vertex positions off the UI thread.
+//! The model worker thread: it owns the [`Bundle`] and turns latent codes into vertex positions off the UI thread.
 //!
 //! The UI sends the latest codes with [`ModelWorker::request`]; the worker always
 //! evaluates only the newest request (older ones still queued are dropped), decodes into
@@ -13,12 +12,10 @@ use std::time::Duration;
 
 use anyhow::{Context as _, anyhow, bail};
 use glam::Vec3;
-use mien_model::{Bundle, BundleOptions, CodeSpace, Codes, Preset};
+use mien_model::{Bundle, BundleOptions, Codes};
 
-use crate::document::{MeshEntry, MeshSource, Unit, UnitInfo, UnitSetting};
-
-/// Folder of the default bundle, relative to the repository root.
-pub const DEFAULT_BUNDLE: &str = "assets/models/ict-mae";
+use crate::editor::document::{MeshEntry, MeshSource, UnitInfo};
+use crate::editor::faces::ModelInfo;
 
 /// Options of the model worker.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,62 +34,6 @@ impl Default for ModelOptions {
             slider_sigma: 3.0,
         }
     }
-}
-
-/// Environment variable naming another bundle folder to open instead of the default.
-pub const MODEL_DIR_VAR: &str = "MIEN_DEFAULT_MODEL";
-
-/// Finds the default bundle: `$MIEN_DEFAULT_MODEL` if set (returned as is, so a wrong
-/// folder gives a clear error when opened); else next to the executable, walking up
-/// from it, from `CARGO_MANIFEST_DIR` and from the current directory (the first folder
-/// holding `assets/models/ict-mae/manifest.json`).
-pub fn find_default_bundle() -> Option<PathBuf> {
-    if let Some(dir) = std::env::var_os(MODEL_DIR_VAR).filter(|d| !d.is_empty()) {
-        return Some(PathBuf::from(dir));
-    }
-    let exe_dir = std::env::current_exe()
-        .ok()
-        .and_then(|e| e.parent().map(Path::to_path_buf));
-    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR")
-        .map(PathBuf::from)
-        .or_else(|| Some(PathBuf::from(env!("CARGO_MANIFEST_DIR"))));
-    let current_dir = std::env::current_dir().ok();
-    default_bundle_candidates(&[exe_dir, manifest_dir, current_dir])
-        .into_iter()
-        .find(|dir| dir.join("manifest.json").is_file())
-}
-
-/// Every folder [`find_default_bundle`] looks at, in order.
-pub fn default_bundle_candidates(roots: &[Option<PathBuf>]) -> Vec<PathBuf> {
-    let mut out: Vec<PathBuf> = Vec::new();
-    for root in roots.iter().flatten() {
-        for dir in root.ancestors() {
-            let candidate = dir.join(DEFAULT_BUNDLE);
-            if !out.contains(&candidate) {
-                out.push(candidate);
-            }
-        }
-    }
-    out
-}
-
-/// What the UI needs to know about an open model.
-#[derive(Debug, Clone)]
-pub struct ModelInfo {
-    /// Model id (manifest `id`); sessions and code files name the model by it.
-    pub id: String,
-    /// Manifest `display_name` (or the id).
-    pub display_name: String,
-    /// Manifest `kind` ("multilinear_autoencoder", "gan", …).
-    pub kind: String,
-    /// Bundle folder name.
-    pub name: String,
-    pub dir: PathBuf,
-    pub space: Arc<CodeSpace>,
-    pub presets: Vec<Preset>,
-    /// Which decoder evaluates the model ("ONNX Runtime" or "native multilinear").
-    pub backend: String,
-    pub vertex_count: usize,
 }
 
 /// A message from the worker.
@@ -351,13 +292,7 @@ fn open(dir: &Path, options: &ModelOptions) -> anyhow::Result<Opened> {
         name,
         MeshSource::Model(dir.to_path_buf()),
         mesh,
-        UnitInfo {
-            setting: UnitSetting::Auto,
-            detected: Some(Unit::Millimeters),
-            declared_by: None,
-            builtin: true,
-            applied: Unit::Millimeters,
-        },
+        UnitInfo::builtin(),
     );
     Ok((bundle, info, entry, codes, buffer))
 }

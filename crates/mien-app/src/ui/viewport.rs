@@ -8,7 +8,7 @@
 //!
 //! While the user drags (a slider, the camera) the viewport draws into a second,
 //! single-sample target at a fraction of the resolution and shows that one; once the
-//! interaction has settled it draws the full-quality frame ([`crate::preview`]).
+//! interaction has settled it draws the full-quality frame ([`crate::ui::preview`]).
 //!
 //! Navigation: left drag orbits, right or middle drag (or shift + left drag) pans, the
 //! wheel or a pinch zooms, double-click frames the mesh.
@@ -24,9 +24,9 @@ use mien_render::{
     MeshSlot, OrbitCamera, RenderTarget, Renderer, RendererOptions, ScalarRange, SceneStyle,
 };
 
-use crate::commands::ViewSettings;
-use crate::document::{Document, MeshEntry, Slot};
-use crate::preview::{FrameQuality, PreviewOptions, PreviewScheduler};
+use crate::editor::commands::ViewSettings;
+use crate::editor::document::{Document, MeshEntry, Slot};
+use crate::ui::preview::{FrameQuality, PreviewOptions, PreviewScheduler};
 
 /// Decoded positions (and normals) to show in a slot instead of the entry's own, with
 /// the model generation they came from (re-sent only when it changes).
@@ -640,8 +640,8 @@ impl Viewport {
     /// A small orientation gizmo (x red, y green, z blue) in the bottom-left corner.
     fn paint_axis_gizmo(&self, painter: &egui::Painter, rect: Rect) {
         let view = self.camera.view_from_world();
-        let origin = rect.left_bottom() + Vec2::new(34.0, -34.0);
-        let len = 22.0;
+        let origin = axis_gizmo_rect(rect).center();
+        let len = AXIS_GIZMO_LENGTH;
         let axes = [
             (glam::Vec3::X, Color32::from_rgb(230, 90, 80), "x"),
             (glam::Vec3::Y, Color32::from_rgb(120, 200, 90), "y"),
@@ -669,4 +669,16 @@ impl Viewport {
             );
         }
     }
+}
+
+/// Length of the axis gizmo's arrows, in points.
+const AXIS_GIZMO_LENGTH: f32 = 22.0;
+
+/// Where the axis gizmo (its disc and labels) sits in a view of rect `view`: the
+/// bottom-left corner. Other overlays keep out of it.
+pub fn axis_gizmo_rect(view: Rect) -> Rect {
+    let origin = view.left_bottom() + Vec2::new(34.0, -34.0);
+    // The disc is 8 points wider than the arrows; the labels sit at 1.3 × their length.
+    let radius = (AXIS_GIZMO_LENGTH + 8.0).max(AXIS_GIZMO_LENGTH * 1.3 + 6.0);
+    Rect::from_center_size(origin, Vec2::splat(2.0 * radius))
 }

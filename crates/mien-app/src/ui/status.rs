@@ -6,7 +6,7 @@ use std::time::Duration;
 use egui::{Color32, RichText};
 use glam::Vec3;
 
-use crate::document::MeshEntry;
+use crate::editor::document::MeshEntry;
 
 /// `1234567` → `"1,234,567"`.
 pub fn format_count(n: usize) -> String {

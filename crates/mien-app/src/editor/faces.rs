@@ -4,15 +4,35 @@
 //! Nothing here knows the factor names of a particular model: factors are addressed by
 //! the names the manifest gives them (`identity`, `expression`, `viseme`, `noise`, …).
 //! Locked factors are left untouched by randomize, presets, transfer and interpolation
-//! (see [`crate::transfer`] and [`crate::interpolation`]).
+//! (see [`crate::editor::transfer`] and [`crate::editor::interpolation`]).
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
-use mien_model::{Codes, RandomOptions};
+use std::path::PathBuf;
 
-use crate::document::{MeshEntry, next_entry_id};
-use crate::model::ModelInfo;
+use mien_model::{CodeSpace, Codes, Preset, RandomOptions};
+
+use crate::editor::document::{MeshEntry, next_entry_id};
+
+/// What the UI needs to know about an open model.
+#[derive(Debug, Clone)]
+pub struct ModelInfo {
+    /// Model id (manifest `id`); sessions and code files name the model by it.
+    pub id: String,
+    /// Manifest `display_name` (or the id).
+    pub display_name: String,
+    /// Manifest `kind` ("multilinear_autoencoder", "gan", …).
+    pub kind: String,
+    /// Bundle folder name.
+    pub name: String,
+    pub dir: PathBuf,
+    pub space: Arc<CodeSpace>,
+    pub presets: Vec<Preset>,
+    /// Which decoder evaluates the model ("ONNX Runtime" or "native multilinear").
+    pub backend: String,
+    pub vertex_count: usize,
+}
 
 /// Number of face slots the editor shows.
 pub const FACE_COUNT: usize = 2;
@@ -90,7 +110,7 @@ pub struct StoredCode {
 }
 
 /// The codes, locks and layout of all slots and the stored codes: what a session file
-/// stores and what [`crate::commands::Command::RestoreFaces`] puts back.
+/// stores and what [`crate::editor::commands::Command::RestoreFaces`] puts back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FacesState {
     pub codes: Vec<Codes>,

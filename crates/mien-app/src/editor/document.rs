@@ -8,65 +8,40 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use mien_mesh::{Aabb, TriangleMesh};
+pub use mien_mesh::LengthUnit;
+use mien_mesh::{Aabb, TriangleMesh, UnitChoice};
 
-/// A length unit a mesh file can be in. Meshes in memory are always millimetres.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Unit {
-    Meters,
-    Centimeters,
-    Millimeters,
-}
-
-impl Unit {
-    pub const ALL: [Unit; 3] = [Unit::Meters, Unit::Centimeters, Unit::Millimeters];
-
-    /// Millimetres per one of this unit.
-    pub fn mm_per_unit(self) -> f32 {
-        match self {
-            Unit::Meters => 1000.0,
-            Unit::Centimeters => 10.0,
-            Unit::Millimeters => 1.0,
-        }
-    }
-
-    /// Short symbol: "m", "cm", "mm".
-    pub fn symbol(self) -> &'static str {
-        match self {
-            Unit::Meters => "m",
-            Unit::Centimeters => "cm",
-            Unit::Millimeters => "mm",
-        }
-    }
-}
-
-/// How the length unit of a file is chosen: detected automatically or forced.
+/// How the length unit of a file is chosen: detected automatically or forced. The
+/// editor's own setting (parsed from the command line, listed in the units menu in this
+/// order); [`UnitSetting::choice`] gives `mien-mesh`'s [`UnitChoice`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum UnitSetting {
     #[default]
     Auto,
-    Fixed(Unit),
+    Fixed(LengthUnit),
 }
 
 impl UnitSetting {
     /// All choices, in the order the UI lists them.
     pub const ALL: [UnitSetting; 4] = [
         UnitSetting::Auto,
-        UnitSetting::Fixed(Unit::Meters),
-        UnitSetting::Fixed(Unit::Centimeters),
-        UnitSetting::Fixed(Unit::Millimeters),
+        UnitSetting::Fixed(LengthUnit::Metre),
+        UnitSetting::Fixed(LengthUnit::Centimetre),
+        UnitSetting::Fixed(LengthUnit::Millimetre),
     ];
 
     /// Parses "auto", "m", "cm" or "mm" (case-insensitive; long names accepted too).
     pub fn parse(s: &str) -> Option<Self> {
         match s.trim().to_ascii_lowercase().as_str() {
             "auto" => Some(UnitSetting::Auto),
-            "m" | "meter" | "meters" | "metre" | "metres" => Some(UnitSetting::Fixed(Unit::Meters)),
+            "m" | "meter" | "meters" | "metre" | "metres" => {
+                Some(UnitSetting::Fixed(LengthUnit::Metre))
+            }
             "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => {
-                Some(UnitSetting::Fixed(Unit::Centimeters))
+                Some(UnitSetting::Fixed(LengthUnit::Centimetre))
             }
             "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => {
-                Some(UnitSetting::Fixed(Unit::Millimeters))
+                Some(UnitSetting::Fixed(LengthUnit::Millimetre))
             }
             _ => None,
         }
@@ -80,8 +55,16 @@ impl UnitSetting {
         }
     }
 
+    /// The setting as `mien-mesh` takes it when loading.
+    pub fn choice(self) -> UnitChoice {
+        match self {
+            UnitSetting::Auto => UnitChoice::Auto,
+            UnitSetting::Fixed(u) => UnitChoice::Fixed(u),
+        }
+    }
+
     /// The unit this setting resolves to, given what detection found.
-    pub fn resolve(self, detected: Option<Unit>) -> Option<Unit> {
+    pub fn resolve(self, detected: Option<LengthUnit>) -> Option<LengthUnit> {
         match self {
             UnitSetting::Auto => detected,
             UnitSetting::Fixed(u) => Some(u),
@@ -96,17 +79,28 @@ pub struct UnitInfo {
     pub setting: UnitSetting,
     /// What "Auto" resolves to for this file: the unit declared by the format, or else
     /// the one the size heuristic detected (`None` when not known).
-    pub detected: Option<Unit>,
+    pub detected: Option<LengthUnit>,
     /// The format that declares the unit (glTF is metres by specification), if any.
     pub declared_by: Option<&'static str>,
     /// Generated in memory in millimetres (no file, nothing to detect).
     pub builtin: bool,
     /// The unit the file was interpreted in; positions were multiplied by its
-    /// [`Unit::mm_per_unit`] to get millimetres.
-    pub applied: Unit,
+    /// [`LengthUnit::mm_per_unit`] to get millimetres.
+    pub applied: LengthUnit,
 }
 
 impl UnitInfo {
+    /// A mesh generated in memory in millimetres (the default face, a model's face).
+    pub fn builtin() -> Self {
+        Self {
+            setting: UnitSetting::Auto,
+            detected: Some(LengthUnit::Millimetre),
+            declared_by: None,
+            builtin: true,
+            applied: LengthUnit::Millimetre,
+        }
+    }
+
     /// One-line human description, e.g. "detected: cm → converted to mm".
     pub fn describe(&self) -> String {
         if self.builtin {
@@ -116,8 +110,8 @@ impl UnitInfo {
             Some(format) => format!("{format} declares"),
             None => "detected:".to_owned(),
         };
-        let to_mm = |u: Unit| {
-            if u == Unit::Millimeters {
+        let to_mm = |u: LengthUnit| {
+            if u == LengthUnit::Millimetre {
                 "(no conversion)".to_owned()
             } else {
                 "→ converted to mm".to_owned()
@@ -221,7 +215,7 @@ impl MeshEntry {
 
     /// A copy with positions rescaled so the file is interpreted in `to` instead of the
     /// currently applied unit. Gets a new id.
-    pub fn rescaled(&self, setting: UnitSetting, to: Unit) -> Self {
+    pub fn rescaled(&self, setting: UnitSetting, to: LengthUnit) -> Self {
         let factor = to.mm_per_unit() / self.units.applied.mm_per_unit();
         let mut mesh = (*self.mesh).clone();
         if factor != 1.0 {
@@ -280,17 +274,11 @@ impl Document {
 
 /// The mesh shown when mien starts without a file.
 pub fn default_face_entry() -> MeshEntry {
-    let (name, mesh) = crate::mesh_io::default_face();
+    let (name, mesh) = crate::editor::mesh_io::default_face();
     MeshEntry::new(
         name.to_owned(),
         MeshSource::Builtin(name),
         mesh,
-        UnitInfo {
-            setting: UnitSetting::Auto,
-            detected: Some(Unit::Millimeters),
-            declared_by: None,
-            builtin: true,
-            applied: Unit::Millimeters,
-        },
+        UnitInfo::builtin(),
     )
 }

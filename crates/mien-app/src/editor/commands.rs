@@ -1,0 +1,491 @@
+//! Edits as commands: every change to the document or the view settings goes through
+//! [`Editor::apply`], which records the inverse so it can be undone and redone.
+//!
+//! The editor is free of GPU and UI types; work that takes time (reading files) is
+//! returned as an [`Effect`] for the app to run in the background, and its result comes
+//! back through [`Editor::finish_load`]. What each command does is in [`apply`], one
+//! function per command; this module holds the commands, the history and the errors.
+//!
+//! Must not depend on egui or the GPU.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+mod apply;
+
+use mien_model::Codes;
+
+use crate::editor::document::{Document, MeshEntry, Slot, UnitSetting};
+pub use crate::editor::faces::ModelState;
+use crate::editor::faces::{FaceLayout, FacesState, ModelInfo, face_label};
+use crate::editor::interpolation::Endpoints;
+use crate::editor::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
+use crate::editor::transfer::TransferOptions;
+
+/// An edit or request.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// Read a mesh file into a slot (in the background; the replacement is recorded
+    /// when it arrives).
+    OpenFile {
+        path: PathBuf,
+        slot: Slot,
+    },
+    /// Change the length-unit interpretation; rescales the loaded meshes.
+    SetUnits(UnitSetting),
+    SetWireframe(bool),
+    ToggleWireframe,
+    SetShowOverlay(bool),
+    ToggleOverlay,
+    /// Put a mesh into a slot (or empty it).
+    ReplaceMesh {
+        slot: Slot,
+        entry: Option<Arc<MeshEntry>>,
+    },
+    /// Set the latent codes of the active face slot. Successive commands with the same
+    /// `merge` key (one slider drag) form one undo step.
+    SetCodes {
+        codes: Codes,
+        label: String,
+        merge: Option<String>,
+    },
+    /// Set the latent codes of face slot `face` (merging as [`Command::SetCodes`]).
+    SetFaceCodes {
+        face: usize,
+        codes: Codes,
+        label: String,
+        merge: Option<String>,
+    },
+    /// Lock or unlock a factor of a face: locked factors are untouched by randomize,
+    /// presets, transfer and interpolation.
+    SetLock {
+        face: usize,
+        factor: String,
+        locked: bool,
+    },
+    /// Choose the face slot the Model panel edits (saved in sessions, not an undo step).
+    SetActiveFace(usize),
+    /// How the face slots are shown.
+    SetLayout(FaceLayout),
+    /// Colour the faces by their per-vertex distance (mm).
+    SetShowDifference(bool),
+    /// Transfer factors (expression, viseme, …) from one face to another.
+    Transfer {
+        from: usize,
+        to: usize,
+        options: TransferOptions,
+    },
+    /// Sample the unlocked factors of a face (or only `factor`) from the prior.
+    Randomize {
+        face: usize,
+        factor: Option<String>,
+        seed: u64,
+    },
+    /// Apply a named preset of the model at an intensity (0 = prior mean, 1 = preset).
+    ApplyPreset {
+        face: usize,
+        preset: String,
+        intensity: f32,
+        merge: Option<String>,
+    },
+    /// `code = (1 − t) a + t b` into a face (unlocked factors only).
+    Interpolate {
+        face: usize,
+        endpoints: Box<Endpoints>,
+        t: f32,
+        merge: Option<String>,
+    },
+    /// Keep `codes` as a stored interpolation end point named `name`.
+    StoreCode {
+        name: String,
+        codes: Codes,
+    },
+    /// Put back the codes, locks and active slot of every face and the stored codes (a
+    /// session).
+    RestoreFaces {
+        state: Box<FacesState>,
+        label: String,
+    },
+}
+
+impl Command {
+    /// Short description for the undo/redo menu.
+    pub fn describe(&self) -> String {
+        match self {
+            Command::OpenFile { path, .. } => format!("open {}", display_name(path)),
+            Command::SetUnits(u) => format!("units {}", u.label()),
+            Command::SetWireframe(on) => format!("wireframe {}", on_off(*on)),
+            Command::ToggleWireframe => "toggle wireframe".to_owned(),
+            Command::SetShowOverlay(on) => format!("overlay {}", on_off(*on)),
+            Command::ToggleOverlay => "toggle overlay".to_owned(),
+            Command::ReplaceMesh { slot, entry } => match entry {
+                Some(e) => format!("load {} as {}", e.name, slot.label()),
+                None => format!("close {}", slot.label()),
+            },
+            Command::SetCodes { label, .. }
+            | Command::SetFaceCodes { label, .. }
+            | Command::RestoreFaces { label, .. } => label.clone(),
+            Command::StoreCode { name, .. } => format!("store code {name:?}"),
+            Command::SetLock {
+                face,
+                factor,
+                locked,
+            } => format!(
+                "{} {factor} of face {}",
+                if *locked { "lock" } else { "unlock" },
+                face_label(*face)
+            ),
+            Command::SetActiveFace(face) => format!("edit face {}", face_label(*face)),
+            Command::SetLayout(layout) => format!("layout {}", layout.label()),
+            Command::SetShowDifference(on) => format!("difference heatmap {}", on_off(*on)),
+            Command::Transfer { from, to, options } => format!(
+                "{} {} {} → {}",
+                options.mode.label().to_lowercase(),
+                options.factors.join(" + "),
+                face_label(*from),
+                face_label(*to)
+            ),
+            Command::Randomize { face, factor, .. } => format!(
+                "randomize {} of face {}",
+                factor.as_deref().unwrap_or("unlocked factors"),
+                face_label(*face)
+            ),
+            Command::ApplyPreset {
+                preset, intensity, ..
+            } => format!("{preset} {:.0} %", intensity * 100.0),
+            Command::Interpolate { face, t, .. } => {
+                format!("interpolate face {} (t = {t:.2})", face_label(*face))
+            }
+        }
+    }
+}
+
+impl Command {
+    /// Whether the command refers to the codes of the open model (such steps are dropped
+    /// from the history when another model is opened).
+    pub fn touches_model(&self) -> bool {
+        matches!(
+            self,
+            Command::SetCodes { .. }
+                | Command::SetFaceCodes { .. }
+                | Command::SetLock { .. }
+                | Command::Transfer { .. }
+                | Command::Randomize { .. }
+                | Command::ApplyPreset { .. }
+                | Command::Interpolate { .. }
+                | Command::StoreCode { .. }
+                | Command::RestoreFaces { .. }
+        )
+    }
+}
+
+fn on_off(on: bool) -> &'static str {
+    if on { "on" } else { "off" }
+}
+
+/// View settings that are part of the editing state (undoable).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSettings {
+    pub wireframe: bool,
+    pub show_overlay: bool,
+    pub overlay_opacity: f32,
+    /// How the model's face slots are shown.
+    pub layout: FaceLayout,
+    /// Colour the faces by their per-vertex distance.
+    pub show_difference: bool,
+}
+
+impl Default for ViewSettings {
+    fn default() -> Self {
+        Self {
+            wireframe: false,
+            show_overlay: true,
+            overlay_opacity: 0.5,
+            layout: FaceLayout::SideBySide,
+            show_difference: false,
+        }
+    }
+}
+
+/// Work the app must do after applying a command.
+#[derive(Debug, Clone)]
+pub enum Effect {
+    /// Run this request in the background and feed the outcome to
+    /// [`Editor::finish_load`].
+    StartLoad(LoadRequest),
+    /// The mesh in this slot changed (new entry or emptied).
+    MeshChanged(Slot),
+    /// The codes of a face slot changed: evaluate them in the background.
+    DecodeFace { face: usize, codes: Codes },
+}
+
+/// An error to show to the user.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorReport {
+    pub id: u64,
+    /// The outermost context, e.g. "Could not open scan.ply".
+    pub title: String,
+    /// The full chain, outermost first.
+    pub chain: Vec<String>,
+}
+
+impl ErrorReport {
+    /// The chain on one line: "Could not open scan.ply: PLY parse error: ...".
+    pub fn message(&self) -> String {
+        self.chain.join(": ")
+    }
+}
+
+/// The editing state: document, view settings, history and pending background work.
+#[derive(Debug, Default)]
+pub struct Editor {
+    pub document: Document,
+    pub view: ViewSettings,
+    /// Unit setting used for new loads, shown in the units combo box.
+    pub units: UnitSetting,
+    /// Errors not yet dismissed, oldest first.
+    pub errors: Vec<ErrorReport>,
+    /// The open model, if any.
+    pub model: Option<ModelState>,
+    /// Bumped by every change of the editing state (history steps, undo/redo, active
+    /// slot, a new model): autosave writes when it moves.
+    pub revision: u64,
+    /// The latest informational message (shown in the status bar).
+    pub notice: Option<String>,
+    /// Merge key of the last recorded step (see [`Command::SetCodes`]).
+    last_merge: Option<String>,
+    undo: Vec<Command>,
+    redo: Vec<Command>,
+    pending: HashMap<u64, PendingJob>,
+    next_job_id: u64,
+    next_error_id: u64,
+}
+
+#[derive(Debug, Clone)]
+struct PendingJob {
+    slot: Slot,
+    kind: JobKind,
+    /// Whether the replacement is a new history step (open file) or the consequence
+    /// of a command already recorded (set units).
+    record: bool,
+}
+
+impl Editor {
+    pub fn new(document: Document, units: UnitSetting) -> Self {
+        Self {
+            document,
+            units,
+            ..Default::default()
+        }
+    }
+
+    /// Applies a command as a new history step (clears the redo stack when it changes
+    /// something).
+    pub fn apply(&mut self, command: Command) -> Vec<Effect> {
+        let merge = match &command {
+            Command::SetCodes { merge, .. }
+            | Command::SetFaceCodes { merge, .. }
+            | Command::ApplyPreset { merge, .. }
+            | Command::Interpolate { merge, .. } => merge.clone(),
+            _ => None,
+        };
+        if let Command::SetActiveFace(face) = command {
+            self.set_active_face(face);
+            return Vec::new();
+        }
+        let (effects, inverse) = self.apply_inner(command);
+        if let Some(inverse) = inverse {
+            self.revision += 1;
+            let merged = merge.is_some() && merge == self.last_merge && !self.undo.is_empty();
+            // A continued drag keeps the inverse recorded at its start.
+            if !merged {
+                self.undo.push(inverse);
+            }
+            self.redo.clear();
+            self.last_merge = merge;
+        }
+        effects
+    }
+
+    /// Ends the current merge (a slider drag finished): the next change is a new step.
+    pub fn end_merge(&mut self) {
+        self.last_merge = None;
+    }
+
+    /// Installs an opened model (not an undoable step): every face slot starts at
+    /// `codes`; slot 0 is shown by `entry` (slot 0's mesh id).
+    pub fn set_model(&mut self, info: Arc<ModelInfo>, codes: Codes, entry_id: u64) {
+        let mut entry = crate::editor::document::default_face_entry();
+        entry.id = entry_id;
+        self.install_model(ModelState::new(info, codes, Arc::new(entry)));
+    }
+
+    /// Installs a model with its face slots. When another model was open, the history is
+    /// cleared (its steps refer to the other model's codes).
+    pub fn install_model(&mut self, model: ModelState) {
+        let replaces_other = self
+            .model
+            .as_ref()
+            .is_some_and(|m| m.info.space != model.info.space || m.info.dir != model.info.dir);
+        if replaces_other {
+            self.undo.retain(|c| !c.touches_model());
+            self.redo.retain(|c| !c.touches_model());
+        }
+        self.last_merge = None;
+        self.model = Some(model);
+        self.revision += 1;
+    }
+
+    /// Whether the primary slot shows the model.
+    pub fn primary_is_model(&self) -> bool {
+        match (&self.model, &self.document.primary) {
+            (Some(m), Some(e)) => m.entry_id() == e.id,
+            _ => false,
+        }
+    }
+
+    /// Makes `face` the slot the Model panel edits (not an undo step).
+    pub fn set_active_face(&mut self, face: usize) {
+        if let Some(m) = &mut self.model
+            && face < m.faces.len()
+            && m.active != face
+        {
+            m.active = face;
+            self.last_merge = None;
+            self.revision += 1;
+        }
+    }
+
+    /// Decode requests for every face slot (after the model entry was shown again).
+    pub fn decode_all_faces(&self) -> Vec<Effect> {
+        self.model
+            .iter()
+            .flat_map(|m| {
+                m.faces
+                    .iter()
+                    .enumerate()
+                    .map(|(face, f)| Effect::DecodeFace {
+                        face,
+                        codes: f.codes.clone(),
+                    })
+            })
+            .collect()
+    }
+
+    /// Undoes the last step; no-op when there is none.
+    pub fn undo(&mut self) -> Vec<Effect> {
+        self.last_merge = None;
+        let Some(command) = self.undo.pop() else {
+            return Vec::new();
+        };
+        let (effects, inverse) = self.apply_inner(command);
+        if let Some(inverse) = inverse {
+            self.revision += 1;
+            self.redo.push(inverse);
+        }
+        effects
+    }
+
+    /// Redoes the last undone step; no-op when there is none.
+    pub fn redo(&mut self) -> Vec<Effect> {
+        self.last_merge = None;
+        let Some(command) = self.redo.pop() else {
+            return Vec::new();
+        };
+        let (effects, inverse) = self.apply_inner(command);
+        if let Some(inverse) = inverse {
+            self.revision += 1;
+            self.undo.push(inverse);
+        }
+        effects
+    }
+
+    /// What undo would do next (the inverse command), for menus.
+    pub fn undo_label(&self) -> Option<String> {
+        self.undo.last().map(Command::describe)
+    }
+
+    pub fn redo_label(&self) -> Option<String> {
+        self.redo.last().map(Command::describe)
+    }
+
+    pub fn can_undo(&self) -> bool {
+        !self.undo.is_empty()
+    }
+
+    pub fn can_redo(&self) -> bool {
+        !self.redo.is_empty()
+    }
+
+    /// Whether background work for the document is still running.
+    pub fn is_loading(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    /// Takes the result of a background request. On success the mesh replaces the slot's
+    /// content; on failure an error is reported and the previous mesh stays. Results of
+    /// superseded requests are ignored.
+    pub fn finish_load(&mut self, outcome: LoadOutcome) -> Vec<Effect> {
+        let Some(job) = self.pending.remove(&outcome.request.job_id) else {
+            log::debug!("dropping stale result of job {}", outcome.request.job_id);
+            return Vec::new();
+        };
+        match outcome.result {
+            Ok(entry) => {
+                for w in &entry.warnings {
+                    log::warn!("{}: {w}", entry.name);
+                }
+                let command = Command::ReplaceMesh {
+                    slot: job.slot,
+                    entry: Some(Arc::new(entry)),
+                };
+                if job.record {
+                    self.apply(command)
+                } else {
+                    self.apply_inner(command).0
+                }
+            }
+            Err(error) => {
+                log::error!("{error:#}");
+                self.report_error(&error);
+                // A failed rescale leaves the mesh as it was: show its setting again.
+                if !job.record
+                    && job.slot == Slot::Primary
+                    && let Some(entry) = &self.document.primary
+                {
+                    self.units = entry.units.setting;
+                }
+                Vec::new()
+            }
+        }
+    }
+
+    /// Adds an error to the list shown in the UI.
+    pub fn report_error(&mut self, error: &anyhow::Error) {
+        self.next_error_id += 1;
+        // Drop causes whose text the previous message already contains (errors that
+        // print their source and also return it from `source()`).
+        let mut chain: Vec<String> = Vec::new();
+        for cause in error.chain() {
+            let text = cause.to_string();
+            if chain.last().is_some_and(|prev| prev.contains(&text)) {
+                continue;
+            }
+            chain.push(text);
+        }
+        self.errors.push(ErrorReport {
+            id: self.next_error_id,
+            title: chain.first().cloned().unwrap_or_default(),
+            chain,
+        });
+        // Keep the list bounded.
+        if self.errors.len() > 8 {
+            self.errors.remove(0);
+        }
+    }
+
+    pub fn dismiss_error(&mut self, id: u64) {
+        self.errors.retain(|e| e.id != id);
+    }
+}
