@@ -168,6 +168,20 @@ fn transfer_replace_gives_the_target_the_source_expression_and_undo_restores_it(
     assert_eq!(codes(&editor, 1), b);
 }
 
+/// Transfer "add" of the expression from face A to face B.
+fn add_expression_a_to_b(weight: f32, reference: AddReference) -> Command {
+    Command::Transfer {
+        from: 0,
+        to: 1,
+        options: TransferOptions {
+            factors: vec!["expression".into()],
+            mode: TransferMode::Add,
+            weight,
+            reference,
+        },
+    }
+}
+
 #[test]
 fn transfer_add_adds_the_source_offset_from_its_reference() {
     let info = ict_mae();
@@ -177,16 +191,7 @@ fn transfer_add_adds_the_source_offset_from_its_reference() {
     let a = codes(&editor, 0);
     let b = codes(&editor, 1);
     let mean = info.space.factors()[1].mean.clone();
-    editor.apply(Command::Transfer {
-        from: 0,
-        to: 1,
-        options: TransferOptions {
-            factors: vec!["expression".into()],
-            mode: TransferMode::Add,
-            weight: 0.5,
-            reference: AddReference::PriorMean,
-        },
-    });
+    editor.apply(add_expression_a_to_b(0.5, AddReference::PriorMean));
     let got = codes(&editor, 1);
     let ae = a.factor("expression").expect("a");
     let be = b.factor("expression").expect("b");
@@ -204,16 +209,7 @@ fn transfer_add_adds_the_source_offset_from_its_reference() {
         intensity: 1.0,
         merge: None,
     });
-    editor.apply(Command::Transfer {
-        from: 0,
-        to: 1,
-        options: TransferOptions {
-            factors: vec!["expression".into()],
-            mode: TransferMode::Add,
-            weight: 1.0,
-            reference: AddReference::NeutralPreset,
-        },
-    });
+    editor.apply(add_expression_a_to_b(1.0, AddReference::NeutralPreset));
     let same = codes(&editor, 1);
     for (x, y) in same
         .factor("expression")

@@ -2,7 +2,7 @@
 //! slider of the Model panel moves face A through the model worker, the viewport shows
 //! the interactive preview while the pointer is held, and once the drag has settled it
 //! shows the last face at full quality. Read from the app's `MIEN_FRAME_LOG` frame log
-//! (`src/frame_log.rs`); nothing here is timed, only the sequence of frames is checked.
+//! (`src/ui/frame_log.rs`); nothing here is timed, only the sequence of frames is checked.
 //! Then Ctrl+Q quits: the process exits with status 0 and removes its autosave (a clean
 //! exit leaves nothing to restore).
 //!

@@ -120,32 +120,11 @@ impl MienApp {
             });
             ui.menu_button("View", |ui| {
                 let has_viewport = self.views.viewport.is_some();
-                if ui
-                    .add_enabled(
-                        has_viewport,
-                        egui::Button::new("Frame all").shortcut_text("F"),
-                    )
-                    .clicked()
-                {
-                    self.camera_action(CameraAction::FrameAll);
-                }
-                if ui
-                    .add_enabled(
-                        has_viewport,
-                        egui::Button::new("Front view").shortcut_text("1"),
-                    )
-                    .clicked()
-                {
-                    self.camera_action(CameraAction::Front);
-                }
-                if ui
-                    .add_enabled(
-                        has_viewport,
-                        egui::Button::new("Side view").shortcut_text("3"),
-                    )
-                    .clicked()
-                {
-                    self.camera_action(CameraAction::Side);
+                for action in CameraAction::ALL {
+                    let button = egui::Button::new(action.menu_label()).shortcut_text(action.key());
+                    if ui.add_enabled(has_viewport, button).clicked() {
+                        self.camera_action(action);
+                    }
                 }
                 ui.separator();
                 let mut wire = self.editor.view.wireframe;

@@ -1,5 +1,6 @@
 //! The eframe application ([`MienApp`]): window setup, the frame loop, commands and
-//! their effects, shortcuts and drag-and-drop. Its parts: the menu bar ([`menus`]), the
+//! their effects. Its parts: shortcuts and dropped files ([`input`]), the model host's
+//! events ([`model_events`]), the menu bar ([`menus`]), the
 //! side panel ([`side_panel`], with the Model and Faces sections in [`panels`]), the
 //! central views ([`central`], their toolbar in [`toolbar`], the 3D widget in
 //! [`viewport`] and its preview scheduling in [`preview`]), error toasts and offers
@@ -15,7 +16,9 @@ pub mod dialogs;
 mod documents;
 pub mod frame_log;
 mod hooks;
+mod input;
 mod menus;
+mod model_events;
 mod notices;
 pub mod panels;
 pub mod preview;
@@ -31,7 +34,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow, bail};
 use eframe::wgpu;
-use egui::{Color32, Key, KeyboardShortcut, Modifiers, Vec2};
+use egui::{Color32, Vec2};
 
 use crate::cli::{CliOptions, PresetArg};
 use crate::editor::autosave::{Autosave, AutosaveOptions, Recovered};
@@ -41,7 +44,7 @@ use crate::editor::export::ExportJob;
 use crate::editor::loader::Loader;
 use crate::model::ModelOptions;
 use crate::model::bundles::BundleListing;
-use crate::model::host::{AfterOpen, HostEvent, ModelHost};
+use crate::model::host::ModelHost;
 use crate::runtime::RuntimeInfo;
 use crate::ui::dialogs::PendingDialog;
 use crate::ui::panels::PanelOutput;
@@ -51,10 +54,8 @@ use crate::ui::status::{FrameTimer, StatusInfo};
 use crate::ui::viewport::{Viewport, ViewportOptions};
 
 pub use crate::ui::dialogs::MESH_EXTENSIONS;
-use hooks::{
-    SCREENSHOT_SETTLE_FRAMES, ScreenshotJob, TestHooks, finish_screenshot, start_watchdog,
-};
 pub use hooks::{SCREENSHOT_TIMEOUT, save_color_image};
+use hooks::{ScreenshotJob, TestHooks, finish_screenshot, start_watchdog};
 
 /// Frames ignored by the frame-time display (pipeline creation, first uploads).
 const WARMUP_FRAMES: u64 = 3;
@@ -155,6 +156,41 @@ enum CameraAction {
     FrameAll,
     Front,
     Side,
+}
+
+impl CameraAction {
+    const ALL: [CameraAction; 3] = [
+        CameraAction::FrameAll,
+        CameraAction::Front,
+        CameraAction::Side,
+    ];
+
+    /// The label in the View menu.
+    fn menu_label(self) -> &'static str {
+        match self {
+            CameraAction::FrameAll => "Frame all",
+            CameraAction::Front => "Front view",
+            CameraAction::Side => "Side view",
+        }
+    }
+
+    /// The short label of a button.
+    fn button_label(self) -> &'static str {
+        match self {
+            CameraAction::FrameAll => "Frame",
+            CameraAction::Front => "Front",
+            CameraAction::Side => "Side",
+        }
+    }
+
+    /// The key that does it.
+    fn key(self) -> &'static str {
+        match self {
+            CameraAction::FrameAll => "F",
+            CameraAction::Front => "1",
+            CameraAction::Side => "3",
+        }
+    }
 }
 
 /// The mien editor.
@@ -362,134 +398,6 @@ impl MienApp {
         Ok(app)
     }
 
-    /// Whether a model is open or opening.
-    fn host_busy(&self) -> bool {
-        self.host.has_model() || self.host.opening().is_some()
-    }
-
-    /// Starts opening the default bundle; on failure the procedural face stays and the
-    /// error is shown.
-    fn open_default_model(&mut self) {
-        let Some(dir) = crate::model::find_default_bundle() else {
-            let message = format!(
-                "The default model {} was not found (in $MIEN_MODELS_DIR, above the current \
-                 directory, above the executable, or in the source tree); showing the \
-                 procedural face",
-                crate::model::DEFAULT_BUNDLE
-            );
-            self.panels.model_error = Some(message.clone());
-            self.editor.report_error(&anyhow!(message));
-            return;
-        };
-        if let Err(e) = self.host.open(&dir, AfterOpen::Nothing) {
-            self.panels.model_error = Some(format!("{e:#}"));
-            self.editor.report_error(&e);
-        }
-    }
-
-    /// Takes what the model workers sent since the last frame.
-    fn poll_model(&mut self, ctx: &egui::Context) {
-        for event in self.host.poll(&mut self.editor) {
-            match event {
-                HostEvent::Opened {
-                    info,
-                    effects,
-                    restored,
-                } => {
-                    log::info!("model {} opened ({})", info.id, info.backend);
-                    self.panels.model_error = None;
-                    self.run_effects(ctx, effects);
-                    if let Some(camera) = self.views.camera_after_open.take() {
-                        self.views.pending_camera = Some(camera);
-                    }
-                    if let Some(arg) = self.panels.start_preset.take() {
-                        self.apply_start_preset(ctx, &arg);
-                    }
-                    if restored {
-                        self.editor.notice = Some(format!("Session restored ({})", info.id));
-                    } else if !self.editor.can_undo() {
-                        self.autosave.mark_saved(&self.editor);
-                    }
-                    self.refresh_bundles();
-                }
-                HostEvent::OpenFailed { dir, error } => {
-                    log::error!("{error:#}");
-                    self.views.camera_after_open = None;
-                    let name = crate::editor::loader::display_name(&dir);
-                    let default = crate::model::find_default_bundle();
-                    if self.editor.model.is_none()
-                        && default.as_ref().is_some_and(|d| *d != dir)
-                        && self.host.opening().is_none()
-                    {
-                        // A session's model failed at start: show the default model.
-                        self.editor.report_error(&error.context(format!(
-                            "The model {name} could not be opened; opening the default model"
-                        )));
-                        self.open_default_model();
-                    } else if self.editor.model.is_none() {
-                        self.panels.model_error = Some(format!("{error:#}"));
-                        self.editor.report_error(&error.context(format!(
-                            "The model {name} could not be opened; showing the procedural face"
-                        )));
-                    } else {
-                        self.editor.report_error(&error.context(format!(
-                            "Could not open the model {name}; the current model and faces are kept"
-                        )));
-                    }
-                }
-                HostEvent::DecodeFailed { face, error } => {
-                    log::error!("model evaluation of face {face} failed: {error:#}");
-                    self.editor
-                        .report_error(&error.context("Could not evaluate the model"));
-                }
-            }
-        }
-    }
-
-    /// Applies `--preset` (an undoable step like the panel's presets).
-    fn apply_start_preset(&mut self, ctx: &egui::Context, arg: &PresetArg) {
-        let Some(model) = &self.editor.model else {
-            return;
-        };
-        let known: Vec<&str> = model.info.presets.iter().map(|p| p.name.as_str()).collect();
-        if !known.contains(&arg.name.as_str()) {
-            let e = anyhow!(
-                "unknown preset {:?}; the model has: {}",
-                arg.name,
-                known.join(", ")
-            )
-            .context("Could not apply --preset");
-            log::error!("{e:#}");
-            if let Some(job) = &mut self.hooks.screenshot
-                && !job.done
-            {
-                finish_screenshot(ctx, job, Err(anyhow!("{e:#}")));
-            }
-            self.editor.report_error(&e);
-            return;
-        }
-        self.panels.model_panel.last_preset = Some(arg.name.clone());
-        self.panels.model_panel.intensity = arg.intensity;
-        let face = model.active;
-        self.command(
-            ctx,
-            Command::ApplyPreset {
-                face,
-                preset: arg.name.clone(),
-                intensity: arg.intensity,
-                merge: None,
-            },
-        );
-    }
-
-    /// Whether every requested model evaluation is on screen (for `--screenshot`).
-    fn model_settled(&self) -> bool {
-        self.panels.start_preset.is_none()
-            && self.host.settled()
-            && self.clock.frames
-                >= self.views.last_content_update + u64::from(SCREENSHOT_SETTLE_FRAMES)
-    }
-
     /// Applies a command and runs its effects.
     fn command(&mut self, ctx: &egui::Context, command: Command) {
         let effects = self.editor.apply(command);
@@ -564,88 +472,6 @@ impl MienApp {
     fn redo(&mut self, ctx: &egui::Context) {
         let effects = self.editor.redo();
         self.run_effects(ctx, effects);
-    }
-
-    fn handle_dropped_files(&mut self, ctx: &egui::Context) {
-        let dropped: Vec<PathBuf> = ctx.input(|i| {
-            i.raw
-                .dropped_files
-                .iter()
-                .map(|f| f.path().to_path_buf())
-                .collect()
-        });
-        // First file → mesh (or session), a second one → overlay.
-        for (i, path) in dropped.into_iter().take(2).enumerate() {
-            let slot = if i == 0 { Slot::Primary } else { Slot::Overlay };
-            self.open_path(ctx, path, slot);
-        }
-    }
-
-    fn handle_shortcuts(&mut self, ctx: &egui::Context) {
-        let open = KeyboardShortcut::new(Modifiers::COMMAND, Key::O);
-        let save_as = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::S);
-        let save = KeyboardShortcut::new(Modifiers::COMMAND, Key::S);
-        let undo = KeyboardShortcut::new(Modifiers::COMMAND, Key::Z);
-        let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
-        let redo_y = KeyboardShortcut::new(Modifiers::COMMAND, Key::Y);
-        let quit = KeyboardShortcut::new(Modifiers::COMMAND, Key::Q);
-        if ctx.input_mut(|i| i.consume_shortcut(&quit)) {
-            // The same clean exit as File › Quit and the window's close button.
-            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-        }
-        if ctx.input_mut(|i| i.consume_shortcut(&open)) {
-            self.open_dialog(crate::ui::dialogs::DialogPurpose::Open(Slot::Primary));
-        }
-        let (do_save_as, do_save) = ctx.input_mut(|i| {
-            let a = i.consume_shortcut(&save_as);
-            let s = i.consume_shortcut(&save);
-            (a, s)
-        });
-        if do_save_as {
-            self.save_session_as();
-        } else if do_save {
-            self.save_session(ctx);
-        }
-        // The rest only when no text field has the keyboard (it has its own undo).
-        if ctx.egui_wants_keyboard_input() {
-            return;
-        }
-        let (do_redo, do_undo) = ctx.input_mut(|i| {
-            let r = i.consume_shortcut(&redo) || i.consume_shortcut(&redo_y);
-            let u = i.consume_shortcut(&undo);
-            (r, u)
-        });
-        if do_redo {
-            self.redo(ctx);
-        } else if do_undo {
-            self.undo(ctx);
-        }
-
-        let (f, one, three, w, o) = ctx.input(|i| {
-            let plain = i.modifiers.is_none();
-            (
-                plain && i.key_pressed(Key::F),
-                plain && i.key_pressed(Key::Num1),
-                plain && i.key_pressed(Key::Num3),
-                plain && i.key_pressed(Key::W),
-                plain && i.key_pressed(Key::O),
-            )
-        });
-        if f {
-            self.camera_action(CameraAction::FrameAll);
-        }
-        if one {
-            self.camera_action(CameraAction::Front);
-        }
-        if three {
-            self.camera_action(CameraAction::Side);
-        }
-        if w {
-            self.command(ctx, Command::ToggleWireframe);
-        }
-        if o && self.editor.document.overlay.is_some() {
-            self.command(ctx, Command::ToggleOverlay);
-        }
     }
 
     fn poll_loader(&mut self, ctx: &egui::Context) {
@@ -728,38 +554,35 @@ impl eframe::App for MienApp {
         self.update_title(&ctx);
 
         egui::Panel::top("menu_bar")
-            .frame(
-                egui::Frame::side_top_panel(&ctx.global_style())
-                    .inner_margin(egui::Margin::symmetric(8, 4)),
-            )
+            .frame(bar_frame(&ctx, None, (8, 4)))
             .show(ui, |ui| self.menu_bar(ui));
 
         if self.files.recovered.is_some() {
             egui::Panel::top("restore_bar")
-                .frame(
-                    egui::Frame::side_top_panel(&ctx.global_style())
-                        .fill(Color32::from_rgb(40, 44, 30))
-                        .inner_margin(egui::Margin::symmetric(10, 6)),
-                )
+                .frame(bar_frame(
+                    &ctx,
+                    Some(Color32::from_rgb(40, 44, 30)),
+                    (10, 6),
+                ))
                 .show(ui, |ui| self.restore_bar(ui));
         }
 
         if self.files.switch_offer.is_some() {
             egui::Panel::top("switch_bar")
-                .frame(
-                    egui::Frame::side_top_panel(&ctx.global_style())
-                        .fill(Color32::from_rgb(44, 38, 28))
-                        .inner_margin(egui::Margin::symmetric(10, 6)),
-                )
+                .frame(bar_frame(
+                    &ctx,
+                    Some(Color32::from_rgb(44, 38, 28)),
+                    (10, 6),
+                ))
                 .show(ui, |ui| self.switch_bar(ui));
         }
 
         egui::Panel::bottom("status_bar")
-            .frame(
-                egui::Frame::side_top_panel(&ctx.global_style())
-                    .fill(Color32::from_rgb(22, 24, 28))
-                    .inner_margin(egui::Margin::symmetric(10, 4)),
-            )
+            .frame(bar_frame(
+                &ctx,
+                Some(Color32::from_rgb(22, 24, 28)),
+                (10, 4),
+            ))
             .exact_size(26.0)
             .show(ui, |ui| {
                 let busy = self.busy_label();
@@ -779,21 +602,14 @@ impl eframe::App for MienApp {
             .default_size(SIDE_PANEL_WIDTH)
             .min_size(220.0)
             .max_size(520.0)
-            .frame(
-                egui::Frame::side_top_panel(&ctx.global_style())
-                    .inner_margin(egui::Margin::symmetric(10, 6)),
-            )
+            .frame(bar_frame(&ctx, None, (10, 6)))
             .show(ui, |ui| self.side_panel(ui));
 
         // The toolbar gets a row of its own above the views (after the side panel, so
         // it spans the views only): it hides nothing of them.
         if self.views.viewport.is_some() {
             egui::Panel::top("viewport_toolbar")
-                .frame(
-                    egui::Frame::side_top_panel(&ctx.global_style())
-                        .fill(Color32::from_rgb(24, 26, 30))
-                        .inner_margin(egui::Margin::symmetric(8, 2)),
-                )
+                .frame(bar_frame(&ctx, Some(Color32::from_rgb(24, 26, 30)), (8, 2)))
                 .exact_size(toolbar::TOOLBAR_HEIGHT)
                 .show(ui, |ui| self.viewport_toolbar(ui));
         }
@@ -812,6 +628,17 @@ impl eframe::App for MienApp {
 
     fn clear_color(&self, _visuals: &egui::Visuals) -> [f32; 4] {
         Color32::from_rgb(18, 19, 22).to_normalized_gamma_f32()
+    }
+}
+
+/// The frame of a panel or bar: the theme's panel frame, with `fill` if given, and the
+/// inner margins `(x, y)`.
+fn bar_frame(ctx: &egui::Context, fill: Option<Color32>, (x, y): (i8, i8)) -> egui::Frame {
+    let frame = egui::Frame::side_top_panel(&ctx.global_style())
+        .inner_margin(egui::Margin::symmetric(x, y));
+    match fill {
+        Some(fill) => frame.fill(fill),
+        None => frame,
     }
 }
 

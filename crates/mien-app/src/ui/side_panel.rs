@@ -216,26 +216,19 @@ impl MienApp {
     fn view_section(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
         ui.horizontal(|ui| {
             let enabled = self.views.viewport.is_some();
-            if ui
-                .add_enabled(enabled, egui::Button::new("Frame all"))
-                .on_hover_text("F")
-                .clicked()
-            {
-                self.camera_action(CameraAction::FrameAll);
-            }
-            if ui
-                .add_enabled(enabled, egui::Button::new("Front"))
-                .on_hover_text("1")
-                .clicked()
-            {
-                self.camera_action(CameraAction::Front);
-            }
-            if ui
-                .add_enabled(enabled, egui::Button::new("Side"))
-                .on_hover_text("3")
-                .clicked()
-            {
-                self.camera_action(CameraAction::Side);
+            for action in CameraAction::ALL {
+                // "Frame all", "Front", "Side".
+                let label = match action {
+                    CameraAction::FrameAll => action.menu_label(),
+                    _ => action.button_label(),
+                };
+                if ui
+                    .add_enabled(enabled, egui::Button::new(label))
+                    .on_hover_text(action.key())
+                    .clicked()
+                {
+                    self.camera_action(action);
+                }
             }
         });
         let mut wire = self.editor.view.wireframe;

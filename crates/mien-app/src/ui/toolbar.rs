@@ -14,14 +14,15 @@ impl MienApp {
         let ctx = ui.ctx().clone();
         ui.horizontal_centered(|ui| {
             ui.spacing_mut().item_spacing.x = 4.0;
-            if ui.button("Frame").on_hover_text("Frame all (F)").clicked() {
-                self.camera_action(CameraAction::FrameAll);
-            }
-            if ui.button("Front").on_hover_text("Front view (1)").clicked() {
-                self.camera_action(CameraAction::Front);
-            }
-            if ui.button("Side").on_hover_text("Side view (3)").clicked() {
-                self.camera_action(CameraAction::Side);
+            for action in CameraAction::ALL {
+                let hover = format!("{} ({})", action.menu_label(), action.key());
+                if ui
+                    .button(action.button_label())
+                    .on_hover_text(hover)
+                    .clicked()
+                {
+                    self.camera_action(action);
+                }
             }
             ui.separator();
             let wire = self.editor.view.wireframe;
