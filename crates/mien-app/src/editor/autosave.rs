@@ -7,6 +7,8 @@
 //! texts are dropped), through a temporary file and a rename. A clean exit removes the
 //! file; at start an existing file is moved to `autosave.previous.mien.json` and offered
 //! for restore (so that new edits do not overwrite what is being offered).
+//!
+//! Must not depend on egui or the GPU.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, Sender, channel};

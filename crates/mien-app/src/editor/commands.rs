@@ -3,7 +3,7 @@
 //!
 //! The editor is free of GPU and UI types; work that takes time (reading files) is
 //! returned as an [`Effect`] for the app to run in the background, and its result comes
-//! back through [`Editor::finish_load`]. What each command does is in [`apply`], one
+//! back through [`Editor::finish_load`]. What each command does is in `apply`, one
 //! function per command; this module holds the commands, the history and the errors.
 //!
 //! Must not depend on egui or the GPU.

@@ -2,6 +2,8 @@
 //! or OBJ, through `mien-rig`, on a background thread. The export opens its own copy of
 //! the bundle (the model worker keeps serving the sliders meanwhile); progress and the
 //! result are shown in the status bar.
+//!
+//! Must not depend on egui or the GPU; the UI shows its progress.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, TryRecvError, channel};

@@ -5,6 +5,8 @@
 //! the names the manifest gives them (`identity`, `expression`, `viseme`, `noise`, …).
 //! Locked factors are left untouched by randomize, presets, transfer and interpolation
 //! (see [`crate::editor::transfer`] and [`crate::editor::interpolation`]).
+//!
+//! Must not depend on egui, the GPU or the model worker.
 
 use std::collections::BTreeSet;
 use std::sync::Arc;

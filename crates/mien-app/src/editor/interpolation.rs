@@ -5,6 +5,8 @@
 //! The end points are captured once (when the user picks them), so moving `t` while
 //! writing into one of the two faces does not move the end points with it. Locked
 //! factors of the face written to keep their current values.
+//!
+//! Pure code arithmetic: must not depend on egui, the GPU or the editor's state.
 
 use std::collections::BTreeSet;
 

@@ -1,5 +1,7 @@
 //! The app's bridge to `mien-mesh`: reading files into [`MeshEntry`]s (with the unit
 //! bookkeeping the UI shows) and the default face. Runs on loader threads.
+//!
+//! Must not depend on egui or the GPU.
 
 use std::path::Path;
 

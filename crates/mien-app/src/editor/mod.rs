@@ -5,9 +5,9 @@
 //! ([`autosave`]), background mesh loading ([`loader`], [`mesh_io`]) and rig/OBJ exports
 //! ([`export`]).
 //!
-//! Must not depend on egui, eframe, wgpu, [`crate::ui`] or [`crate::model`]'s worker:
-//! tests drive it without a window (`grep -rwE 'egui|eframe|wgpu|ui' src/editor`
-//! finds only this paragraph).
+//! Must not depend on egui, eframe, wgpu, [`crate::ui`], [`crate::model`] or
+//! [`crate::cli`]: tests drive it without a window or a model worker
+//! (`grep -rwE 'egui|eframe|wgpu|ui' src/editor` finds only this paragraph).
 
 pub mod autosave;
 pub mod commands;

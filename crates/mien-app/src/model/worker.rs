@@ -4,6 +4,8 @@
 //! evaluates only the newest request (older ones still queued are dropped), decodes into
 //! a buffer it reuses, recomputes normals and sends the positions back as a
 //! [`ModelEvent::Decoded`]. Positions are millimetres in template vertex order.
+//!
+//! Must not depend on egui or the editor's commands.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

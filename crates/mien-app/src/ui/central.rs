@@ -2,6 +2,8 @@
 //! with a shared camera, B overlaid on A, or the active face only), the face labels
 //! (click a view to edit its face), the difference heatmap's legend, the loading badge,
 //! the drop hint and the error toasts.
+//!
+//! Changes the editor only through commands (clicking a view selects its face).
 
 use egui::{Color32, CornerRadius, Rect, RichText, Stroke, Vec2};
 

@@ -1,5 +1,7 @@
 //! Native file dialogs, each on its own thread so the UI keeps drawing: open a mesh or
 //! session, pick a bundle folder, save a session, choose an export file.
+//!
+//! Must not touch the editor: results go back to the app.
 
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, TryRecvError, channel};

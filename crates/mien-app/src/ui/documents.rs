@@ -1,6 +1,8 @@
 //! Files of the app: opening meshes and sessions (by dialog, typed path, drop or the
 //! command line), saving sessions, switching model bundles, and exports. A file that
 //! cannot be used gives a clear message and the current work is kept.
+//!
+//! Changes the editor only through commands and session restores.
 
 use std::path::{Path, PathBuf};
 

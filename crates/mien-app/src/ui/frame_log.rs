@@ -21,6 +21,8 @@
 //! has been painted and presented, i.e. when frame j + 1 starts: latency ≈
 //! `t_{j+1} − t_k`. The frame time is `t_{k+1} − t_k`. Without the variable nothing is
 //! written and the log costs nothing.
+//!
+//! Must not change what the app does; a write error is logged, never fatal.
 
 use std::fs::File;
 use std::io::{LineWriter, Write as _};

@@ -2,6 +2,8 @@
 //! (wait until everything requested is drawn, save the window as PNG, exit; a watchdog
 //! ends a run that hangs) and the `MIEN_FRAME_LOG` per-frame log
 //! ([`crate::ui::frame_log`]). Nothing here changes what the user sees.
+//!
+//! Must not change what the app does for a user.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

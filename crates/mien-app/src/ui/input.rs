@@ -1,5 +1,7 @@
 //! Keyboard shortcuts (open, save, undo/redo, quit, camera views, wireframe, overlay)
 //! and files dropped on the window.
+//!
+//! Changes the editor only through commands.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,6 @@
 //! The menu bar (File, Edit, View, Help).
+//!
+//! Changes the editor only through commands.
 
 use super::{CameraAction, MienApp};
 use crate::editor::commands::Command;

@@ -1,12 +1,15 @@
 //! The eframe application ([`MienApp`]): window setup, the frame loop, commands and
-//! their effects. Its parts: shortcuts and dropped files ([`input`]), the model host's
-//! events ([`model_events`]), the menu bar ([`menus`]), the
-//! side panel ([`side_panel`], with the Model and Faces sections in [`panels`]), the
-//! central views ([`central`], their toolbar in [`toolbar`], the 3D widget in
-//! [`viewport`] and its preview scheduling in [`preview`]), error toasts and offers
-//! ([`notices`]), files, sessions, bundles and exports ([`documents`], native dialogs in
-//! [`dialogs`]), the status bar ([`status`]), the theme ([`theme`]) and the test and
-//! benchmark hooks ([`hooks`]: `--screenshot`, the frame log of [`frame_log`]).
+//! their effects. Its parts: shortcuts and dropped files (`input`), the model host's
+//! events (`model_events`), the menu bar (`menus`), the side panel (`side_panel`,
+//! with the Model and Faces sections in [`panels`]), the central views (`central`,
+//! their toolbar row in `toolbar`, the 3D widget in [`viewport`] and its preview
+//! scheduling in [`preview`]), error toasts and offers (`notices`), files, sessions,
+//! bundles and exports (`documents`, native dialogs in [`dialogs`]), the status bar
+//! ([`status`]), the theme (`theme`) and the test and benchmark hooks (`hooks`:
+//! `--screenshot`, the frame log of [`frame_log`]).
+//!
+//! The only layer that uses egui and eframe; it reads [`crate::editor`] and
+//! [`crate::model`] and changes them only through commands.
 //!
 //! UI code never mutates the document directly: it sends [`Command`]s to the
 //! [`Editor`] and runs the [`Effect`]s that come back (background loads, decodes).

@@ -1,5 +1,7 @@
 //! Messages over the views and above the panels: the error toasts and the bar that
 //! offers to restore an autosave.
+//!
+//! Changes the editor only through commands (and dismissing its errors).
 
 use egui::{Color32, CornerRadius, RichText, Stroke, Vec2};
 

@@ -12,6 +12,8 @@
 //! quality unless a preview window is still open.
 //!
 //! This module only decides; the viewport owns the targets and draws.
+//!
+//! Must not depend on egui or the GPU: plain timing logic, benchmarked headless.
 
 use std::time::{Duration, Instant};
 

@@ -1,5 +1,7 @@
 //! The status bar: mesh statistics, unit, frame time and GPU adapter, plus the number
 //! formatting it uses.
+//!
+//! Must not change the editor: it only shows.
 
 use std::time::Duration;
 

@@ -1,4 +1,6 @@
 //! The look of the window: dark theme, blue accent, fonts.
+//!
+//! Must not depend on the editor.
 
 use egui::{Color32, Stroke, Vec2};
 

@@ -1,6 +1,8 @@
 //! The viewport toolbar (Frame, Front, Side, Wireframe, Overlay): a row of its own
 //! above the views, so that it hides nothing of them (the axis gizmos, the divider of
 //! the side-by-side layout, the face labels).
+//!
+//! Changes the editor only through commands.
 
 use super::{CameraAction, MienApp};
 use crate::editor::commands::Command;

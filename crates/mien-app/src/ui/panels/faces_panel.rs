@@ -2,6 +2,8 @@
 //! the per-vertex difference heatmap, expression/viseme transfer between the slots
 //! (replace or add, thesis §5.4.7) and interpolation/extrapolation between two captured
 //! codes (Fig. 5.8).
+//!
+//! Reads the editor and returns commands; must not mutate it.
 
 use egui::RichText;
 use mien_model::Codes;

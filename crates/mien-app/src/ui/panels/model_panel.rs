@@ -3,6 +3,8 @@
 //! every dimension (±3σ of the prior, reset per slider), reset / randomize / lock per
 //! factor, and the presets grouped as the manifest groups them (emotion, viseme, arkit,
 //! identity, …) with an intensity. Generic over the manifest's factor list.
+//!
+//! Reads the editor and returns commands; must not mutate it.
 
 use egui::{Color32, RichText};
 
