@@ -2,9 +2,10 @@
 //!
 //! Three layers, each depending only on the ones before it:
 //!
-//! - [`editor`]: the editor core, free of egui and the GPU: the document, face slots and
-//!   their codes, edit commands with undo/redo, expression transfer, interpolation,
-//!   session files, autosave, background mesh loading and exports;
+//! - [`editor`]: the editor core, the `mien-editor` crate (no egui, eframe or wgpu in
+//!   its dependencies): the document, face slots and their codes, edit commands with
+//!   undo/redo, expression transfer, interpolation, session files, autosave,
+//!   background mesh loading and exports;
 //! - [`model`]: the learned model as the editor uses it, free of egui: finding bundles,
 //!   the model worker thread, and the host that keeps the decoded faces;
 //! - [`ui`]: the eframe application: window, menus, side panel, central views, panels,
@@ -16,7 +17,7 @@
 //! models in `mien-model`, rigs in `mien-rig`.
 
 pub mod cli;
-pub mod editor;
+pub use mien_editor as editor;
 pub mod model;
 pub mod runtime;
 pub mod ui;

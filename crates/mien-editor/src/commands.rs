@@ -16,12 +16,12 @@ mod apply;
 
 use mien_model::Codes;
 
-use crate::editor::document::{Document, MeshEntry, Slot, UnitSetting};
-pub use crate::editor::faces::ModelState;
-use crate::editor::faces::{FaceLayout, FacesState, ModelInfo, face_label};
-use crate::editor::interpolation::Endpoints;
-use crate::editor::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
-use crate::editor::transfer::TransferOptions;
+use crate::document::{Document, MeshEntry, Slot, UnitSetting};
+pub use crate::faces::ModelState;
+use crate::faces::{FaceLayout, FacesState, ModelInfo, face_label};
+use crate::interpolation::Endpoints;
+use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
+use crate::transfer::TransferOptions;
 
 /// An edit or request.
 #[derive(Debug, Clone)]
@@ -316,7 +316,7 @@ impl Editor {
     /// Installs an opened model (not an undoable step): every face slot starts at
     /// `codes`; slot 0 is shown by `entry` (slot 0's mesh id).
     pub fn set_model(&mut self, info: Arc<ModelInfo>, codes: Codes, entry_id: u64) {
-        let mut entry = crate::editor::document::default_face_entry();
+        let mut entry = crate::document::default_face_entry();
         entry.id = entry_id;
         self.install_model(ModelState::new(info, codes, Arc::new(entry)));
     }

@@ -6,13 +6,13 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use mien_app::editor::autosave::{Autosave, AutosaveOptions, previous_path, take_recovered};
-use mien_app::editor::commands::{Command, Editor};
-use mien_app::editor::faces::{FaceLayout, FacesState};
-use mien_app::editor::session::{
+use mien_editor::autosave::{Autosave, AutosaveOptions, previous_path, take_recovered};
+use mien_editor::commands::{Command, Editor};
+use mien_editor::faces::ModelInfo;
+use mien_editor::faces::{FaceLayout, FacesState};
+use mien_editor::session::{
     SessionError, SessionFile, is_session_path, restore_into, write_session,
 };
-use mien_app::model::ModelInfo;
 use mien_model::{CodeFileErrorKind, CodeSpace, FactorPrior};
 use mien_render::OrbitCamera;
 

@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::Context as _;
 use mien_mesh::{LengthUnit, LoadOptions, MeshFormat, TriangleMesh, UnitSource};
 
-use crate::editor::document::{MeshEntry, MeshSource, UnitInfo, UnitSetting};
-use crate::editor::loader::display_name;
+use crate::document::{MeshEntry, MeshSource, UnitInfo, UnitSetting};
+use crate::loader::display_name;
 
 /// Grid resolution of the default face (`(r + 1)²` vertices).
 const DEFAULT_FACE_RESOLUTION: u32 = 160;

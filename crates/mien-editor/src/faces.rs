@@ -4,7 +4,7 @@
 //! Nothing here knows the factor names of a particular model: factors are addressed by
 //! the names the manifest gives them (`identity`, `expression`, `viseme`, `noise`, …).
 //! Locked factors are left untouched by randomize, presets, transfer and interpolation
-//! (see [`crate::editor::transfer`] and [`crate::editor::interpolation`]).
+//! (see [`crate::transfer`] and [`crate::interpolation`]).
 //!
 //! Must not depend on egui, the GPU or the model worker.
 
@@ -15,7 +15,7 @@ use std::path::PathBuf;
 
 use mien_model::{CodeSpace, Codes, Preset, RandomOptions};
 
-use crate::editor::document::{MeshEntry, next_entry_id};
+use crate::document::{MeshEntry, next_entry_id};
 
 /// What the UI needs to know about an open model.
 #[derive(Debug, Clone)]
@@ -112,7 +112,7 @@ pub struct StoredCode {
 }
 
 /// The codes, locks and layout of all slots and the stored codes: what a session file
-/// stores and what [`crate::editor::commands::Command::RestoreFaces`] puts back.
+/// stores and what [`crate::commands::Command::RestoreFaces`] puts back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FacesState {
     pub codes: Vec<Codes>,

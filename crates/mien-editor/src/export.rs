@@ -74,7 +74,7 @@ impl ExportSummary {
         let first = self
             .paths
             .first()
-            .map(|p| crate::editor::loader::display_name(p))
+            .map(|p| crate::loader::display_name(p))
             .unwrap_or_default();
         format!(
             "Exported {first} ({} morph targets) in {:.1} s",
@@ -143,7 +143,7 @@ impl ExportJob {
     ) -> anyhow::Result<Self> {
         let label = format!(
             "Exporting {}",
-            crate::editor::loader::display_name(&request.path)
+            crate::loader::display_name(&request.path)
         );
         let (tx, rx) = channel();
         std::thread::Builder::new()

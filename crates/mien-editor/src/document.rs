@@ -274,7 +274,7 @@ impl Document {
 
 /// The mesh shown when mien starts without a file.
 pub fn default_face_entry() -> MeshEntry {
-    let (name, mesh) = crate::editor::mesh_io::default_face();
+    let (name, mesh) = crate::mesh_io::default_face();
     MeshEntry::new(
         name.to_owned(),
         MeshSource::Builtin(name),

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context as _, anyhow};
 
-use crate::editor::document::{MeshEntry, Slot, UnitSetting};
+use crate::document::{MeshEntry, Slot, UnitSetting};
 
 /// What a job has to produce.
 #[derive(Debug, Clone)]
@@ -80,14 +80,14 @@ pub fn run_request(request: &LoadRequest) -> anyhow::Result<MeshEntry> {
 
 fn run_request_inner(request: &LoadRequest) -> anyhow::Result<MeshEntry> {
     match &request.kind {
-        JobKind::OpenFile { path } => crate::editor::mesh_io::load_file(path, request.units)
+        JobKind::OpenFile { path } => crate::mesh_io::load_file(path, request.units)
             .with_context(|| format!("Could not open {}", display_name(path))),
         JobKind::Rescale { entry } => {
             match request.units.resolve(entry.units.detected) {
                 Some(unit) => Ok(entry.rescaled(request.units, unit)),
                 // Detection result unknown: ask the loader again.
                 None => match entry.path() {
-                    Some(path) => crate::editor::mesh_io::load_file(path, request.units)
+                    Some(path) => crate::mesh_io::load_file(path, request.units)
                         .with_context(|| format!("Could not reload {}", display_name(path))),
                     None => Err(anyhow!(
                         "{} has no detected unit and no file to reload",

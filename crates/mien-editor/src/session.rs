@@ -1,7 +1,7 @@
 //! Session files (`*.mien.json`): the model id, the codes and locks of every face slot,
 //! the active slot, the camera and the face layout, so that work can be saved and
 //! reopened (File › Save session, Ctrl+S; File › Open, Ctrl+O; `mien x.mien.json`), and
-//! the autosave format ([`crate::editor::autosave`]).
+//! the autosave format ([`crate::autosave`]).
 //!
 //! ```json
 //! { "format": "mien-session", "format_version": 1,
@@ -27,9 +27,9 @@ use mien_model::{CodeFile, CodeFileError, CodeSpace};
 use mien_render::OrbitCamera;
 use serde::{Deserialize, Serialize};
 
-use crate::editor::commands::{Command, Editor, Effect};
-use crate::editor::faces::ModelInfo;
-use crate::editor::faces::{FaceLayout, FacesState, StoredCode, face_label};
+use crate::commands::{Command, Editor, Effect};
+use crate::faces::ModelInfo;
+use crate::faces::{FaceLayout, FacesState, StoredCode, face_label};
 
 /// `format` of a session file.
 pub const SESSION_FORMAT: &str = "mien-session";

@@ -16,8 +16,8 @@ use std::thread::JoinHandle;
 
 use anyhow::Context as _;
 
-use crate::editor::commands::Editor;
-use crate::editor::session::{SessionFile, write_text_atomically};
+use crate::commands::Editor;
+use crate::session::{SessionFile, write_text_atomically};
 
 /// Environment variable naming the autosave file.
 pub const AUTOSAVE_VAR: &str = "MIEN_AUTOSAVE";

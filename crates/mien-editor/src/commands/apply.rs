@@ -10,11 +10,11 @@ use std::sync::Arc;
 use mien_model::{Codes, RandomOptions};
 
 use super::{Command, Editor, Effect, PendingJob};
-use crate::editor::document::{MeshEntry, Slot, UnitSetting};
-use crate::editor::faces::{FaceLayout, FacesState, StoredCode, face_label, randomize_unlocked};
-use crate::editor::interpolation::{Endpoints, interpolate_unlocked};
-use crate::editor::loader::{JobKind, LoadRequest};
-use crate::editor::transfer::{TransferOptions, transfer};
+use crate::document::{MeshEntry, Slot, UnitSetting};
+use crate::faces::{FaceLayout, FacesState, StoredCode, face_label, randomize_unlocked};
+use crate::interpolation::{Endpoints, interpolate_unlocked};
+use crate::loader::{JobKind, LoadRequest};
+use crate::transfer::{TransferOptions, transfer};
 
 /// Effects of a command and its inverse.
 pub(super) type Applied = (Vec<Effect>, Option<Command>);
@@ -460,19 +460,19 @@ impl Editor {
         )
     }
 
-    fn model_ref(&self) -> anyhow::Result<&crate::editor::faces::ModelState> {
+    fn model_ref(&self) -> anyhow::Result<&crate::faces::ModelState> {
         self.model
             .as_ref()
             .ok_or_else(|| anyhow::anyhow!("no model is open"))
     }
 
-    fn face_ref(&self, face: usize) -> anyhow::Result<&crate::editor::faces::Face> {
+    fn face_ref(&self, face: usize) -> anyhow::Result<&crate::faces::Face> {
         self.model_ref()?
             .face(face)
             .ok_or_else(|| anyhow::anyhow!("there is no face slot {face}"))
     }
 
-    fn face_mut(&mut self, face: usize) -> anyhow::Result<&mut crate::editor::faces::Face> {
+    fn face_mut(&mut self, face: usize) -> anyhow::Result<&mut crate::faces::Face> {
         self.model
             .as_mut()
             .ok_or_else(|| anyhow::anyhow!("no model is open"))?

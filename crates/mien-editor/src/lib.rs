@@ -1,0 +1,22 @@
+//! `mien-editor`: the editor core of mien, everything the editor does that is not
+//! drawing. The document and its meshes ([`document`]), the face slots and the open
+//! model ([`faces`]), edits as commands with undo/redo ([`commands`]), expression
+//! transfer ([`transfer`]), interpolation ([`interpolation`]), session files
+//! ([`session`]), autosave ([`autosave`]), background mesh loading ([`loader`],
+//! [`mesh_io`]) and rig/OBJ exports ([`export`]).
+//!
+//! Must not depend on egui, eframe or the app (`mien-app`'s window, model worker or
+//! command line): its Cargo.toml has no egui, eframe or wgpu, so the compiler enforces
+//! it, and tests drive it without a window or a model worker. `mien-app` re-exports it
+//! as `mien_app::editor`.
+
+pub mod autosave;
+pub mod commands;
+pub mod document;
+pub mod export;
+pub mod faces;
+pub mod interpolation;
+pub mod loader;
+pub mod mesh_io;
+pub mod session;
+pub mod transfer;
