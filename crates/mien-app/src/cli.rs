@@ -29,7 +29,7 @@ use anyhow::{Context as _, anyhow, bail};
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{CommandFactory as _, Parser, Subcommand};
 
-use crate::document::UnitSetting;
+use crate::editor::document::UnitSetting;
 
 /// A mistake in what the user typed that is only found once the bundle is open (a
 /// preset or group name it does not have). The binary exits 2 for it, as for every
@@ -720,7 +720,7 @@ pub fn check_start_preset(options: &CliOptions) -> Result<(), UsageError> {
     let Some(dir) = crate::model::find_default_bundle() else {
         return Ok(());
     };
-    let Ok(manifest) = crate::bundles::read_manifest(&dir) else {
+    let Ok(manifest) = crate::model::bundles::read_manifest(&dir) else {
         return Ok(());
     };
     check_preset_names(&manifest, std::slice::from_ref(preset))
@@ -750,28 +750,7 @@ fn check_preset_names(
     Ok(())
 }
 
-/// Finds the bundle folder for `arg`: the folder itself, or, for a bare name that is not
-/// a folder, the bundle of that model id in the models folder
-/// ([`crate::bundles::find_bundle`]: `assets/models/` next to the default bundle, found
-/// from the executable, the source tree or the current directory). A folder of that name
-/// whose manifest cannot be read is returned too (opening it then names the broken file);
-/// a name found nowhere is returned as is (opening it says the folder does not exist).
-pub fn resolve_bundle(arg: &Path) -> PathBuf {
-    if arg.is_dir() || arg.components().count() != 1 {
-        return arg.to_path_buf();
-    }
-    let Some(id) = arg.to_str() else {
-        return arg.to_path_buf();
-    };
-    let models_dir = crate::bundles::models_dir();
-    crate::bundles::find_bundle(id, None, models_dir.as_deref())
-        .or_else(|| {
-            models_dir
-                .map(|m| m.join(arg))
-                .filter(|d| d.join("manifest.json").is_file())
-        })
-        .unwrap_or_else(|| arg.to_path_buf())
-}
+pub use crate::model::bundles::resolve_bundle;
 
 /// Opens the bundle for listing only (no ONNX Runtime; every file still checked).
 fn open_for_listing(dir: &Path) -> anyhow::Result<mien_model::Bundle> {

@@ -8,11 +8,13 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use mien_app::commands::{Command, Editor, Effect};
-use mien_app::faces::FACE_COUNT;
-use mien_app::interpolation::Endpoints;
+use mien_app::editor::commands::{Command, Editor, Effect};
+use mien_app::editor::faces::FACE_COUNT;
+use mien_app::editor::interpolation::Endpoints;
+use mien_app::editor::transfer::{
+    AddReference, TransferMode, TransferOptions, default_transfer_factors,
+};
 use mien_app::model::{ModelInfo, find_default_bundle};
-use mien_app::transfer::{AddReference, TransferMode, TransferOptions, default_transfer_factors};
 use mien_model::{CodeSpace, Codes, FactorPrior, Manifest, Preset};
 
 /// The ict-mae model as the editor sees it (manifest only).
@@ -166,6 +168,20 @@ fn transfer_replace_gives_the_target_the_source_expression_and_undo_restores_it(
     assert_eq!(codes(&editor, 1), b);
 }
 
+/// Transfer "add" of the expression from face A to face B.
+fn add_expression_a_to_b(weight: f32, reference: AddReference) -> Command {
+    Command::Transfer {
+        from: 0,
+        to: 1,
+        options: TransferOptions {
+            factors: vec!["expression".into()],
+            mode: TransferMode::Add,
+            weight,
+            reference,
+        },
+    }
+}
+
 #[test]
 fn transfer_add_adds_the_source_offset_from_its_reference() {
     let info = ict_mae();
@@ -175,16 +191,7 @@ fn transfer_add_adds_the_source_offset_from_its_reference() {
     let a = codes(&editor, 0);
     let b = codes(&editor, 1);
     let mean = info.space.factors()[1].mean.clone();
-    editor.apply(Command::Transfer {
-        from: 0,
-        to: 1,
-        options: TransferOptions {
-            factors: vec!["expression".into()],
-            mode: TransferMode::Add,
-            weight: 0.5,
-            reference: AddReference::PriorMean,
-        },
-    });
+    editor.apply(add_expression_a_to_b(0.5, AddReference::PriorMean));
     let got = codes(&editor, 1);
     let ae = a.factor("expression").expect("a");
     let be = b.factor("expression").expect("b");
@@ -202,16 +209,7 @@ fn transfer_add_adds_the_source_offset_from_its_reference() {
         intensity: 1.0,
         merge: None,
     });
-    editor.apply(Command::Transfer {
-        from: 0,
-        to: 1,
-        options: TransferOptions {
-            factors: vec!["expression".into()],
-            mode: TransferMode::Add,
-            weight: 1.0,
-            reference: AddReference::NeutralPreset,
-        },
-    });
+    editor.apply(add_expression_a_to_b(1.0, AddReference::NeutralPreset));
     let same = codes(&editor, 1);
     for (x, y) in same
         .factor("expression")
@@ -471,7 +469,7 @@ fn switching_to_another_model_drops_its_code_steps_from_the_history() {
 
 #[test]
 fn interpolation_end_points_are_taken_again_when_a_face_was_edited_meanwhile() {
-    use mien_app::panels::faces_panel::FacesPanelState;
+    use mien_app::ui::panels::faces_panel::FacesPanelState;
     let mut editor = editor_with(ict_mae());
     make_distinct(&mut editor, 0, 1, "happiness", 1.0);
     make_distinct(&mut editor, 1, 2, "sadness", 1.0);
