@@ -2,7 +2,7 @@
 """End-to-end slider benchmark of the real mien window (Xvfb + lavapipe + xdotool).
 
 Starts a virtual X server, opens the editor on a bundle with ``MIEN_FRAME_LOG`` set
-(crates/mien-app/src/frame_log.rs), waits for the model face, then drags the component-0
+(crates/mien-app/src/ui/frame_log.rs), waits for the model face, then drags the component-0
 slider of the ``expression`` factor (else the first factor) with the X pointer — press,
 ``--moves`` pointer moves at ``--rate`` Hz across the slider, release — and reads the
 per-frame log back. Everything the user waits for is inside the figures: egui input,

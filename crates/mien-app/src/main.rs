@@ -7,9 +7,9 @@
 
 use std::process::ExitCode;
 
-use mien_app::ui::{self as app, AppOptions};
 use mien_app::cli::{self, CliAction};
 use mien_app::runtime;
+use mien_app::ui::{self as app, AppOptions};
 
 fn main() -> ExitCode {
     // Before any thread starts (it may set environment variables).

@@ -141,10 +141,7 @@ impl ExportJob {
         request: ExportRequest,
         repaint: impl Fn() + Send + 'static,
     ) -> anyhow::Result<Self> {
-        let label = format!(
-            "Exporting {}",
-            crate::loader::display_name(&request.path)
-        );
+        let label = format!("Exporting {}", crate::loader::display_name(&request.path));
         let (tx, rx) = channel();
         std::thread::Builder::new()
             .name("mien-export".to_owned())

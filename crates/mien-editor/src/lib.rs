@@ -6,8 +6,9 @@
 //! [`mesh_io`]) and rig/OBJ exports ([`export`]).
 //!
 //! Must not depend on egui, eframe or the app (`mien-app`'s window, model worker or
-//! command line): its Cargo.toml has no egui, eframe or wgpu, so the compiler enforces
-//! it, and tests drive it without a window or a model worker. `mien-app` re-exports it
+//! command line): its Cargo.toml has no egui or eframe, so the compiler enforces it, and
+//! it uses `mien-render` only for the orbit camera a session stores (no GPU work); tests
+//! drive it without a window or a model worker. `mien-app` re-exports it
 //! as `mien_app::editor`.
 
 pub mod autosave;
