@@ -1,6 +1,10 @@
-"""Evaluation of generative face models, thesis §5.4.3-5.4.5 (``python -m mien_training.gan.evaluate``).
+"""Evaluation of the face models: one implementation per metric.
 
-One metric per module, all through the :class:`face_models.FaceModel` interface:
+The MAE's (thesis §3.4.3, ``python -m mien_training.mae.evaluate``): ``generalization``,
+``specificity`` (one nearest-training-face search, ``TrainingIndex``, for every model),
+``priors`` (medoid priors), ``transfer`` (expression transfer). The generative comparison of
+thesis §5.4.3-5.4.5 (``python -m mien_training.gan.evaluate``), through the
+:class:`face_models.FaceModel` interface:
 ``face_models`` (GAN / MAE bundle / additive linear adapters, normalized <-> raw codes),
 ``render`` (normal-direction renders), ``embedding`` (triplet-loss identity / expression nets,
 thresholds), ``decoupling_embedding``, ``decoupling_ground_truth``, ``diversity``,

@@ -1,7 +1,7 @@
 """Corpus access shared by the evaluation metrics.
 
 Loads the cached synthetic corpus (``mien_training.corpus``; 8530 samples, 9409 vertices, mm,
-evaluation region = first 6706 vertices) exactly as ``evaluate_mae.py`` does, and exposes the
+evaluation region = first 6706 vertices) exactly as ``mae.evaluate`` does, and exposes the
 fields the metrics need as plain arrays. ``key`` identifies the corpus (its cache folder name,
 e.g. ``corpus-6540368db0e23309``) and keys every cached evaluation artefact.
 """
