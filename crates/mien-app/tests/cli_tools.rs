@@ -8,25 +8,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// Every bundle folder under `assets/models/`.
-fn bundles() -> Vec<PathBuf> {
-    let mut out: Vec<PathBuf> = std::fs::read_dir(repo_root().join("assets/models"))
-        .map(|it| {
-            it.filter_map(Result::ok)
-                .map(|e| e.path())
-                .filter(|p| p.join("manifest.json").is_file())
-                .collect()
-        })
-        .unwrap_or_default();
-    out.sort();
-    out
-}
+use mien_tests::{bundles, repo_root};
 
 fn ict_mae() -> Option<PathBuf> {
     let dir = repo_root().join("assets/models/ict-mae");
@@ -39,13 +22,7 @@ fn ict_mae() -> Option<PathBuf> {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    static NEXT: AtomicUsize = AtomicUsize::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("mien-cli-{name}-{}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
+    mien_tests::scratch!(format!("cli-{name}"))
 }
 
 fn mien(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
@@ -207,34 +184,6 @@ fn random_codes_then_generate_obj_ply_glb() {
     }
 }
 
-fn validator_ok(glb: &Path) -> Option<String> {
-    let root = repo_root();
-    let installed = root.join("tools/gltf-validator/node_modules/gltf-validator/package.json");
-    let node = Command::new("node")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !node || !installed.exists() {
-        if std::env::var("MIEN_SKIP_EXTERNAL_TOOLS").as_deref() == Ok("1") {
-            println!("SKIPPED: the Khronos validator is not installed");
-            return None;
-        }
-        panic!("node or tools/gltf-validator is not installed: run scripts/setup.sh --dev");
-    }
-    let out = Command::new("node")
-        .arg(root.join("tools/gltf-validator/validate.mjs"))
-        .arg(glb)
-        .output()
-        .expect("run node");
-    let (stdout, stderr) = text(&out);
-    assert!(
-        out.status.success(),
-        "validator found errors:\n{stdout}\n{stderr}"
-    );
-    assert!(stdout.contains("\"numErrors\": 0"), "{stdout}");
-    Some(stdout)
-}
-
 /// The names in `mesh.extras.targetNames` of a GLB's JSON chunk.
 fn target_names(glb: &Path) -> Vec<String> {
     let bytes = std::fs::read(glb).unwrap();
@@ -259,9 +208,9 @@ fn bake_writes_a_validator_clean_glb_and_an_obj_rig() {
         println!("{stdout}");
         assert!(stdout.contains("baked "), "{stdout}");
         assert!(stdout.contains("with a weight animation"), "{stdout}");
-        if let Some(report) = validator_ok(&glb) {
-            assert!(report.contains("\"hasMorphTargets\": true"), "{report}");
-            assert!(report.contains("\"animationCount\": 1"), "{report}");
+        if let Some(report) = mien_tests::khronos_report(&glb) {
+            assert_eq!(report["info"]["hasMorphTargets"], true, "{report}");
+            assert_eq!(report["info"]["animationCount"], 1, "{report}");
         }
         let targets = target_names(&glb).len();
         assert!(targets > 0);
@@ -305,6 +254,19 @@ fn code_file(dir: &Path, edit: impl FnOnce(&mut String)) -> PathBuf {
     path
 }
 
+/// A code file sampled from `dir`'s prior whose `identity[2]` is the JSON text `value`.
+fn code_file_with_identity_2(dir: &Path, value: &str) -> PathBuf {
+    code_file(dir, |t| {
+        let at = t.find("\"identity\": [").unwrap() + "\"identity\": [".len();
+        let mut i = at;
+        for _ in 0..2 {
+            i += t[i..].find(',').unwrap() + 1;
+        }
+        let end = i + t[i..].find(',').unwrap();
+        t.replace_range(i..end, &format!(" {value}"));
+    })
+}
+
 #[test]
 fn a_code_of_the_wrong_length_is_refused_clearly() {
     let Some(dir) = ict_mae() else { return };
@@ -314,6 +276,16 @@ fn a_code_of_the_wrong_length_is_refused_clearly() {
         let end = at + t[at..].find(',').unwrap() + 1;
         t.replace_range(at..end, "");
     });
+    generate_and_bake_refuse(
+        &dir,
+        &codes,
+        &["factor \"expression\" has 19 values, expected 20"],
+    );
+}
+
+/// `generate` and `bake` with the code file `codes` both exit 1 with a message naming
+/// the file and holding every one of `needles`, and write no output file.
+fn generate_and_bake_refuse(dir: &Path, codes: &Path, needles: &[&str]) {
     for cmd in ["generate", "bake"] {
         let out_file = codes.with_file_name(if cmd == "bake" { "r.glb" } else { "f.obj" });
         let stderr = fails(
@@ -321,10 +293,9 @@ fn a_code_of_the_wrong_length_is_refused_clearly() {
             1,
         );
         assert!(stderr.contains("codes.json"), "{stderr}");
-        assert!(
-            stderr.contains("factor \"expression\" has 19 values, expected 20"),
-            "{stderr}"
-        );
+        for needle in needles {
+            assert!(stderr.contains(needle), "{cmd}: no {needle:?} in {stderr}");
+        }
         assert!(!out_file.exists(), "{cmd} wrote a file despite the error");
     }
 }
@@ -333,16 +304,7 @@ fn a_code_of_the_wrong_length_is_refused_clearly() {
 fn nan_in_a_code_file_is_refused_clearly() {
     let Some(dir) = ict_mae() else { return };
     for word in ["NaN", "null", "Infinity"] {
-        let codes = code_file(&dir, |t| {
-            let at = t.find("\"identity\": [").unwrap() + "\"identity\": [".len();
-            // Replace the 3rd value (index 2).
-            let mut i = at;
-            for _ in 0..2 {
-                i += t[i..].find(',').unwrap() + 1;
-            }
-            let end = i + t[i..].find(',').unwrap();
-            t.replace_range(i..end, &format!(" {word}"));
-        });
+        let codes = code_file_with_identity_2(&dir, word);
         let out_file = codes.with_file_name("f.obj");
         let stderr = fails(
             &mien(&[&"generate", &dir, &"--codes", &codes, &"--out", &out_file]),
@@ -601,30 +563,12 @@ fn an_unknown_window_preset_exits_2_before_any_window() {
 fn a_code_of_1e30_is_refused_with_file_factor_and_index() {
     let Some(dir) = ict_mae() else { return };
     for value in ["1e30", "-3.0e38", "1e7"] {
-        let codes = code_file(&dir, |t| {
-            let at = t.find("\"identity\": [").unwrap() + "\"identity\": [".len();
-            // Replace the 3rd value (index 2).
-            let mut i = at;
-            for _ in 0..2 {
-                i += t[i..].find(',').unwrap() + 1;
-            }
-            let end = i + t[i..].find(',').unwrap();
-            t.replace_range(i..end, &format!(" {value}"));
-        });
-        for cmd in ["generate", "bake"] {
-            let out_file = codes.with_file_name(if cmd == "bake" { "r.glb" } else { "f.obj" });
-            let stderr = fails(
-                &mien(&[&cmd, &dir, &"--codes", &codes, &"--out", &out_file]),
-                1,
-            );
-            assert!(stderr.contains("codes.json"), "{stderr}");
-            assert!(stderr.contains("identity[2] = "), "{value}: {stderr}");
-            assert!(
-                stderr.contains("standard deviations from the prior mean"),
-                "{stderr}"
-            );
-            assert!(!out_file.exists(), "{cmd} wrote a file despite the error");
-        }
+        let codes = code_file_with_identity_2(&dir, value);
+        generate_and_bake_refuse(
+            &dir,
+            &codes,
+            &["identity[2] = ", "standard deviations from the prior mean"],
+        );
     }
 }
 

@@ -3,12 +3,10 @@
 //! example reads the code file an earlier one wrote), and must exit 0 and write its
 //! `--out` file. Catches a README left behind by a changed flag or subcommand.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use mien_tests::repo_root;
 
 /// The `mien ...` lines of the README's fenced `sh` blocks, comments stripped.
 fn readme_examples(readme: &str) -> Vec<Vec<String>> {
