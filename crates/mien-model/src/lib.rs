@@ -36,5 +36,5 @@ pub use decoder::Decoder;
 pub use encoder::Encoder;
 pub use error::ModelError;
 pub use manifest::Manifest;
-pub use native_multilinear::{NativeMultilinear, NativeOptions};
+pub use native_multilinear::{BasisValues, NativeMultilinear, NativeOptions, NativeParts};
 pub use runtime::{OptimizationLevel, SessionOptions, init_onnx_runtime};

@@ -77,6 +77,21 @@ pub struct FactorSpec {
     #[serde(default)]
     pub description: String,
     pub prior: Prior,
+    /// Optional names of the `dim` components, in order (non-empty, unique), e.g. the
+    /// ARKit blendshape names of an expression factor whose code is the ARKit weights.
+    /// The editor labels the sliders with them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub component_names: Option<Vec<String>>,
+}
+
+impl FactorSpec {
+    /// The name of component `index`, when the manifest names the components.
+    pub fn component_name(&self, index: usize) -> Option<&str> {
+        self.component_names
+            .as_ref()?
+            .get(index)
+            .map(String::as_str)
+    }
 }
 
 /// Diagonal Gaussian prior of a factor: `dim` means and `dim` standard deviations (> 0).
@@ -139,13 +154,29 @@ pub struct HeightmapParams {
     pub z_far_mm: f64,
 }
 
-/// `native`: tensors for `x = mean + U (C ×2 w_id ×3 w_exp)`.
+/// `native`: tensors for `x = mean + U (C ×2 w_id ×3 w_exp)`, or with
+/// [`NativeSpec::constant_terms`] `x = mean + U (C ×2 [1, w_id] ×3 [1, w_exp])`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NativeSpec {
     /// Only `"multilinear"` in v1.
     pub kind: String,
     pub file: String,
+    /// Index 0 of both code modes of the core is a constant 1 prepended to the code
+    /// (default false): `core` is `[rank, 1 + dim_0, 1 + dim_1]`, so the model holds an
+    /// additive one (`C[:, 0, 0]` mean offset, `C[:, 1 + i, 0]` first-factor basis,
+    /// `C[:, 0, 1 + j]` second-factor basis, `C[:, 1 + i, 1 + j]` interactions).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub constant_terms: bool,
     pub tensors: NativeTensors,
+}
+
+impl NativeSpec {
+    /// `[dim_0, dim_1]` of the core's code modes for factor dims `dims`: `dims`, or
+    /// `dims + 1` each with [`NativeSpec::constant_terms`].
+    pub fn core_code_dims(&self, dims: [usize; 2]) -> [usize; 2] {
+        let c = usize::from(self.constant_terms);
+        [dims[0] + c, dims[1] + c]
+    }
 }
 
 /// The three tensors of the native multilinear decoder inside `native.file`.
@@ -155,16 +186,69 @@ pub struct NativeTensors {
     pub mean: TensorLocation,
     /// `[3 n, rank]`, row-major.
     pub basis: TensorLocation,
-    /// `[rank, dim_0, dim_1]`, row-major.
+    /// `[rank, dim_0, dim_1]` (`[rank, 1 + dim_0, 1 + dim_1]` with constant terms),
+    /// row-major.
     pub core: TensorLocation,
 }
 
-/// Where a little-endian float32 row-major tensor lies in a file.
+/// Where a little-endian row-major tensor lies in a file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TensorLocation {
     /// Byte offset from the start of the file.
     pub offset: u64,
     pub shape: Vec<u64>,
+    /// Element type: `"float32"` (when absent) or `"float16"` (IEEE 754 binary16);
+    /// see [`TensorLocation::element_type`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dtype: Option<String>,
+}
+
+/// Element type of a native tensor, little-endian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TensorDtype {
+    Float32,
+    /// IEEE 754 binary16, widened to float32 exactly when read.
+    Float16,
+}
+
+impl TensorDtype {
+    /// The manifest spellings, for messages.
+    pub const NAMES: [&'static str; 2] = ["float32", "float16"];
+
+    /// `"float32"` or `"float16"`.
+    pub fn parse(name: &str) -> Option<TensorDtype> {
+        match name {
+            "float32" => Some(TensorDtype::Float32),
+            "float16" => Some(TensorDtype::Float16),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            TensorDtype::Float32 => "float32",
+            TensorDtype::Float16 => "float16",
+        }
+    }
+
+    /// Bytes per element.
+    pub fn size(self) -> u64 {
+        match self {
+            TensorDtype::Float32 => 4,
+            TensorDtype::Float16 => 2,
+        }
+    }
+}
+
+impl TensorLocation {
+    /// The element type; `None` for a `dtype` this build does not know (validation
+    /// refuses such a manifest).
+    pub fn element_type(&self) -> Option<TensorDtype> {
+        match &self.dtype {
+            None => Some(TensorDtype::Float32),
+            Some(name) => TensorDtype::parse(name),
+        }
+    }
 }
 
 impl Manifest {

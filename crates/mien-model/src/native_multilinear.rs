@@ -4,24 +4,32 @@
 //! Shapes (n = vertex count, r = rank, I / J = dims of the first / second factor):
 //! - `mean`: `[3 n]`, xyz interleaved, mm;
 //! - `basis` U: `[3 n, r]`, row-major;
-//! - `core` C: `[r, I, J]`, row-major;
+//! - `core` C: `[r, I, J]`, row-major; with constant terms (`native.constant_terms`)
+//!   `[r, 1 + I, 1 + J]`, index 0 of each code mode being a constant 1 prepended to the
+//!   code: `x = mean + U (C ×2 [1, w_id] ×3 [1, w_exp])`, which holds an additive model
+//!   (`C[:, 0, 0]` a mean offset, `C[:, 1 + i, 0]` the identity basis, `C[:, 0, 1 + j]`
+//!   the expression units, `C[:, 1 + i, 1 + j]` the interactions);
 //! - codes: `w_id` `[I]`, `w_exp` `[J]` (the two factors in manifest order);
 //! - output: `[3 n]` vertex positions, mm, template order.
 //!
-//! Evaluation is two steps: `t[k] = Σ_j w_exp[j] Σ_i w_id[i] C[k, i, j]` (r·I·J
-//! multiply-adds as contiguous axpys over j, scratch of r + J floats), then the
-//! matrix-vector product `x = mean + U t`, streaming U once, four rows at a time (3n·r
-//! multiply-adds: this is the cost, bounded by memory bandwidth: U is 29 MB for the ICT
-//! model). The product uses AVX2 + FMA when the CPU has them (detected at run time) and a
-//! portable kernel otherwise. No allocation after construction.
+//! Evaluation is two steps: the codes are copied into scratch vectors of the core's
+//! mode sizes (after the constant 1 when there are constant terms), then
+//! `t[k] = Σ_j a_exp[j] Σ_i a_id[i] C[k, i, j]` (r·I·J multiply-adds as contiguous axpys
+//! over j, scratch of r + J floats), then the matrix-vector product `x = mean + U t`,
+//! streaming U once, four rows at a time (3n·r multiply-adds: this is the cost, bounded
+//! by memory bandwidth: U is 29 MB for the ICT model). The product uses AVX2 + FMA when
+//! the CPU has them (detected at run time) and a portable kernel otherwise. No
+//! allocation after construction.
 //!
 //! Compact basis ([`NativeOptions::compact_basis`], on by default): when every value of U
-//! is exactly a float16 (the exporter rounds the weights to fp16) and the CPU has F16C,
-//! U is kept as float16 bit patterns and widened in registers. The values, the order of
-//! operations and so the results are the same as with the float32 basis, bit for bit;
-//! memory and bytes read per decode are halved. The scalar conversions (the exactness
-//! check at construction, the widening of the few tail values the vector loop leaves)
-//! are the `half` crate's.
+//! is exactly a float16 (the exporter rounds the weights to fp16, or stores U as float16,
+//! `dtype: "float16"`) and the CPU has F16C, U is kept as float16 bit patterns and
+//! widened in registers. The values, the order of operations and so the results are the
+//! same as with the float32 basis, bit for bit; memory and bytes read per decode are
+//! halved. A float16 basis read from the file is used as it is (no round trip through
+//! float32); without F16C (or with the option off) it is widened to float32, exactly.
+//! The scalar conversions (the exactness check at construction, the widening of the few
+//! tail values the vector loop leaves) are the `half` crate's.
 //!
 //! It is the reference that the ONNX decoder is checked against, and a fallback for
 //! bundles whose decoder is multilinear when ONNX Runtime is unavailable.
@@ -30,7 +38,7 @@ use std::path::Path;
 
 use crate::ModelError;
 use crate::codes::Codes;
-use crate::manifest::{Manifest, NativeSpec, TensorLocation};
+use crate::manifest::{Manifest, NativeSpec, TensorDtype, TensorLocation};
 
 /// Options of [`NativeMultilinear::new_with`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,18 +62,57 @@ enum Basis {
     F16(Vec<u16>),
 }
 
-/// The tensors of a multilinear decoder and a scratch vector.
+/// The values of U given to [`NativeMultilinear::from_parts`]: float32, or float16 (as
+/// stored with `dtype: "float16"`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum BasisValues {
+    F32(Vec<f32>),
+    F16(Vec<half::f16>),
+}
+
+impl BasisValues {
+    fn len(&self) -> usize {
+        match self {
+            BasisValues::F32(v) => v.len(),
+            BasisValues::F16(v) => v.len(),
+        }
+    }
+}
+
+/// Everything that defines a native multilinear decoder (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NativeParts {
+    /// `[3 n]`, mm.
+    pub mean: Vec<f32>,
+    /// U, `[3 n, rank]` row-major.
+    pub basis: BasisValues,
+    /// C, `[rank, I, J]` row-major, or `[rank, 1 + I, 1 + J]` with `constant_terms`.
+    pub core: Vec<f32>,
+    pub rank: usize,
+    /// `[I, J]`: the dims of the two factors (the codes), in manifest order.
+    pub dims: [usize; 2],
+    /// Index 0 of each code mode of the core is a constant 1 before the code.
+    pub constant_terms: bool,
+}
+
+/// The tensors of a multilinear decoder and its scratch vectors.
 #[derive(Debug, Clone)]
 pub struct NativeMultilinear {
     vertex_count: usize,
     rank: usize,
     dims: [usize; 2],
+    constant_terms: bool,
     mean: Vec<f32>,
     basis: Basis,
     core: Vec<f32>,
+    /// The first code as the core's mode 2 sees it: `[1, w_id]` with constant terms
+    /// (the 1 written at construction), else `w_id`.
+    mode_id: Vec<f32>,
+    /// The second code as mode 3 sees it: `[1, w_exp]` or `w_exp`.
+    mode_exp: Vec<f32>,
     /// `t`, `[rank]`.
     scratch: Vec<f32>,
-    /// `Σ_i w_id[i] C[k, i, :]`, `[J]`.
+    /// `Σ_i a_id[i] C[k, i, :]`, one value per entry of `mode_exp`.
     scratch_exp: Vec<f32>,
 }
 
@@ -92,6 +139,30 @@ impl NativeMultilinear {
         dims: [usize; 2],
         options: &NativeOptions,
     ) -> Result<Self, ModelError> {
+        Self::from_parts(
+            NativeParts {
+                mean,
+                basis: BasisValues::F32(basis),
+                core,
+                rank,
+                dims,
+                constant_terms: false,
+            },
+            options,
+        )
+    }
+
+    /// Builds a decoder from [`NativeParts`] (any basis storage, constant terms or not);
+    /// checks shapes and finiteness.
+    pub fn from_parts(parts: NativeParts, options: &NativeOptions) -> Result<Self, ModelError> {
+        let NativeParts {
+            mean,
+            basis,
+            core,
+            rank,
+            dims,
+            constant_terms,
+        } = parts;
         let three_n = mean.len();
         if three_n == 0 || !three_n.is_multiple_of(3) {
             return Err(ModelError::Length {
@@ -107,43 +178,75 @@ impl NativeMultilinear {
                 got: basis.len(),
             });
         }
-        let core_len = rank * dims[0] * dims[1];
-        if core.len() != core_len || core_len == 0 {
+        let c = usize::from(constant_terms);
+        let modes = [dims[0] + c, dims[1] + c];
+        let core_len = rank * modes[0] * modes[1];
+        if core.len() != core_len || core_len == 0 || dims.contains(&0) {
             return Err(ModelError::Length {
-                what: "native core [rank, I, J]".into(),
+                what: if constant_terms {
+                    "native core [rank, 1 + I, 1 + J] (constant terms)".into()
+                } else {
+                    "native core [rank, I, J]".into()
+                },
                 expected: core_len,
                 got: core.len(),
             });
         }
-        for (what, v) in [("mean", &mean), ("basis", &basis), ("core", &core)] {
+        let not_finite = |what: &str, k: usize, v: f32| {
+            ModelError::Unsupported(format!("native {what} value {k} is not finite ({v})"))
+        };
+        for (what, v) in [("mean", &mean), ("core", &core)] {
             if let Some(k) = v.iter().position(|x| !x.is_finite()) {
-                return Err(ModelError::Unsupported(format!(
-                    "native {what} value {k} is not finite ({})",
-                    v[k]
-                )));
+                return Err(not_finite(what, k, v[k]));
             }
         }
-        let compact = if options.compact_basis && f16_kernel_available() {
-            basis
-                .iter()
-                .map(|&v| f32_to_f16_exact(v))
-                .collect::<Option<Vec<u16>>>()
-        } else {
-            None
+        let compact = options.compact_basis && f16_kernel_available();
+        let basis = match basis {
+            BasisValues::F32(u) => {
+                if let Some(k) = u.iter().position(|x| !x.is_finite()) {
+                    return Err(not_finite("basis", k, u[k]));
+                }
+                let exact = if compact {
+                    u.iter()
+                        .map(|&v| f32_to_f16_exact(v))
+                        .collect::<Option<Vec<u16>>>()
+                } else {
+                    None
+                };
+                match exact {
+                    Some(h) => Basis::F16(h),
+                    None => Basis::F32(u),
+                }
+            }
+            BasisValues::F16(u) => {
+                if let Some(k) = u.iter().position(|x| !x.is_finite()) {
+                    return Err(not_finite("basis", k, u[k].to_f32()));
+                }
+                if compact {
+                    Basis::F16(u.into_iter().map(half::f16::to_bits).collect())
+                } else {
+                    Basis::F32(u.into_iter().map(half::f16::to_f32).collect())
+                }
+            }
         };
-        let basis = match compact {
-            Some(h) => Basis::F16(h),
-            None => Basis::F32(basis),
-        };
+        let mut mode_id = vec![0.0; modes[0]];
+        let mut mode_exp = vec![0.0; modes[1]];
+        if constant_terms {
+            mode_id[0] = 1.0;
+            mode_exp[0] = 1.0;
+        }
         Ok(NativeMultilinear {
             vertex_count: three_n / 3,
             rank,
             dims,
+            constant_terms,
             mean,
             basis,
             core,
+            mode_id,
+            mode_exp,
             scratch: vec![0.0; rank],
-            scratch_exp: vec![0.0; dims[1]],
+            scratch_exp: vec![0.0; modes[1]],
         })
     }
 
@@ -158,45 +261,94 @@ impl NativeMultilinear {
             path: path.clone(),
             source,
         })?;
-        let read = |name: &str, loc: &TensorLocation| -> Result<Vec<f32>, ModelError> {
-            let count: u64 = loc.shape.iter().product();
-            let end = count.checked_mul(4).and_then(|b| b.checked_add(loc.offset));
-            match end {
-                Some(end) if end <= bytes.len() as u64 => {}
-                _ => {
+        let manifest_path = dir.join("manifest.json");
+        // The bytes of one tensor, after checking its type and extent.
+        let slice =
+            |name: &str, loc: &TensorLocation| -> Result<(TensorDtype, &[u8]), ModelError> {
+                let Some(dtype) = loc.element_type() else {
                     return Err(ModelError::invalid(
-                        dir.join("manifest.json"),
+                        &manifest_path,
+                        format!("native.tensors.{name}.dtype"),
+                        format!("{:?} is not a native tensor type", loc.dtype),
+                    ));
+                };
+                let count = loc.shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+                let end = count
+                    .and_then(|c| c.checked_mul(dtype.size()))
+                    .and_then(|b| b.checked_add(loc.offset));
+                match (count, end) {
+                    (Some(count), Some(end)) if end <= bytes.len() as u64 => {
+                        let start = loc.offset as usize;
+                        Ok((
+                            dtype,
+                            &bytes[start..start + (count * dtype.size()) as usize],
+                        ))
+                    }
+                    _ => Err(ModelError::invalid(
+                        &manifest_path,
                         format!("native.tensors.{name}"),
                         format!(
-                            "offset {} + {count} float32 lies outside {} ({} bytes)",
+                            "offset {} + {} {} values of shape {:?} lies outside {} ({} bytes)",
                             loc.offset,
+                            count.map_or_else(|| "too many".to_string(), |c| c.to_string()),
+                            dtype.name(),
+                            loc.shape,
                             path.display(),
                             bytes.len()
                         ),
-                    ));
+                    )),
                 }
+            };
+        let refuse_non_finite = |name: &str, k: usize, v: f32| {
+            ModelError::invalid(
+                &path,
+                format!("native.tensors.{name}[{k}]"),
+                format!("is {v}; tensors must be finite"),
+            )
+        };
+        // A tensor as float32 (float16 widened exactly), all finite.
+        let read_f32 = |name: &str, loc: &TensorLocation| -> Result<Vec<f32>, ModelError> {
+            let (dtype, raw) = slice(name, loc)?;
+            let data: Vec<f32> = match dtype {
+                TensorDtype::Float32 => raw
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect(),
+                TensorDtype::Float16 => raw
+                    .chunks_exact(2)
+                    .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+                    .collect(),
+            };
+            match data.iter().position(|x| !x.is_finite()) {
+                Some(k) => Err(refuse_non_finite(name, k, data[k])),
+                None => Ok(data),
             }
-            let start = loc.offset as usize;
-            let data: Vec<f32> = bytes[start..start + 4 * count as usize]
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
-            if let Some(k) = data.iter().position(|x| !x.is_finite()) {
-                return Err(ModelError::invalid(
-                    &path,
-                    format!("native.tensors.{name}[{k}]"),
-                    format!("is {}; tensors must be finite", data[k]),
-                ));
-            }
-            Ok(data)
         };
         let t = &native.tensors;
-        let mean = read("mean", &t.mean)?;
-        let basis = read("basis", &t.basis)?;
-        let core = read("core", &t.core)?;
-        let rank = t.basis.shape[1] as usize;
-        let dims = [manifest.factors[0].dim, manifest.factors[1].dim];
-        NativeMultilinear::new(mean, basis, core, rank, dims)
+        let mean = read_f32("mean", &t.mean)?;
+        let basis = match slice("basis", &t.basis)? {
+            (TensorDtype::Float16, raw) => {
+                let h: Vec<half::f16> = raw
+                    .chunks_exact(2)
+                    .map(|b| half::f16::from_le_bytes([b[0], b[1]]))
+                    .collect();
+                if let Some(k) = h.iter().position(|x| !x.is_finite()) {
+                    return Err(refuse_non_finite("basis", k, h[k].to_f32()));
+                }
+                BasisValues::F16(h)
+            }
+            (TensorDtype::Float32, _) => BasisValues::F32(read_f32("basis", &t.basis)?),
+        };
+        let core = read_f32("core", &t.core)?;
+        let parts = NativeParts {
+            mean,
+            basis,
+            core,
+            rank: t.basis.shape[1] as usize,
+            dims: [manifest.factors[0].dim, manifest.factors[1].dim],
+            constant_terms: native.constant_terms,
+        };
+        NativeMultilinear::from_parts(parts, &NativeOptions::default())
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -208,6 +360,10 @@ impl NativeMultilinear {
     /// Dims of the two factors, in manifest order.
     pub fn dims(&self) -> [usize; 2] {
         self.dims
+    }
+    /// Whether the core has constant terms (`[rank, 1 + I, 1 + J]`, see the module docs).
+    pub fn constant_terms(&self) -> bool {
+        self.constant_terms
     }
     /// Whether U is stored as exact float16 (see the module docs).
     pub fn has_compact_basis(&self) -> bool {
@@ -249,17 +405,22 @@ impl NativeMultilinear {
                 got: out.len(),
             });
         }
-        // t = C ×2 w_id ×3 w_exp
+        // a_id = [1, w_id] or w_id, a_exp likewise (the 1s were written at construction).
+        let c = usize::from(self.constant_terms);
+        self.mode_id[c..].copy_from_slice(w_id);
+        self.mode_exp[c..].copy_from_slice(w_exp);
+        let (mi, mj) = (self.mode_id.len(), self.mode_exp.len());
+        // t = C ×2 a_id ×3 a_exp
         let v = &mut self.scratch_exp;
         for (k, t) in self.scratch.iter_mut().enumerate() {
             v.fill(0.0);
-            let slab = &self.core[k * di * dj..(k + 1) * di * dj];
-            for (row, &wi) in slab.chunks_exact(dj).zip(w_id) {
+            let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
+            for (row, &wi) in slab.chunks_exact(mj).zip(&self.mode_id) {
                 for (acc, &c) in v.iter_mut().zip(row) {
                     *acc += wi * c;
                 }
             }
-            *t = dot(v, w_exp);
+            *t = dot(v, &self.mode_exp);
         }
         // x = mean + U t
         out.copy_from_slice(&self.mean);
@@ -558,6 +719,166 @@ mod tests {
         inexact[5] = 0.1;
         let c = NativeMultilinear::new(mean, inexact, core, rank, dims).unwrap();
         assert!(!c.has_compact_basis());
+    }
+
+    /// An additive model `x = mean + o + B w_id + E w_exp (+ interactions)` through the
+    /// core with constant terms, with U = I (rank 3n) so that `t` is the displacement.
+    fn additive(interaction: f32, options: &NativeOptions) -> (NativeMultilinear, Vec<f32>) {
+        let (n3, di, dj) = (6, 2, 3);
+        let (mi, mj) = (1 + di, 1 + dj);
+        let mean: Vec<f32> = (0..n3).map(|k| 10.0 * k as f32).collect();
+        let mut basis = vec![0.0f32; n3 * n3];
+        for k in 0..n3 {
+            basis[k * n3 + k] = 1.0;
+        }
+        let mut core = vec![0.0f32; n3 * mi * mj];
+        for k in 0..n3 {
+            let at = |i: usize, j: usize| k * mi * mj + i * mj + j;
+            core[at(0, 0)] = 0.5 * k as f32; // mean offset o
+            for i in 0..di {
+                core[at(1 + i, 0)] = (1 + i + k) as f32; // identity basis B
+            }
+            for j in 0..dj {
+                core[at(0, 1 + j)] = -((j + 2 * k) as f32) / 4.0; // expression units E
+            }
+            core[at(1, 1)] = interaction; // w_id[0] · w_exp[0]
+        }
+        let parts = NativeParts {
+            mean: mean.clone(),
+            basis: BasisValues::F32(basis),
+            core,
+            rank: n3,
+            dims: [di, dj],
+            constant_terms: true,
+        };
+        (NativeMultilinear::from_parts(parts, options).unwrap(), mean)
+    }
+
+    #[test]
+    fn constant_terms_give_the_additive_model() {
+        let off = NativeOptions {
+            compact_basis: false,
+        };
+        for options in [NativeOptions::default(), off] {
+            let (mut m, mean) = additive(0.0, &options);
+            assert!(m.constant_terms());
+            assert_eq!((m.dims(), m.rank(), m.vertex_count()), ([2, 3], 6, 2));
+            let (w, v) = ([2.0f32, -1.0], [1.0f32, 0.5, -2.0]);
+            let mut x = vec![0.0; 6];
+            m.decode_slices(&w, &v, &mut x).unwrap();
+            for k in 0..6 {
+                let o = 0.5 * k as f32;
+                let b: f32 = (0..2).map(|i| (1 + i + k) as f32 * w[i]).sum();
+                let e: f32 = (0..3).map(|j| -((j + 2 * k) as f32) / 4.0 * v[j]).sum();
+                assert_eq!(x[k], mean[k] + o + b + e, "component {k}");
+            }
+            // Zero codes give mean + offset; the codes are not modified by a decode.
+            m.decode_slices(&[0.0; 2], &[0.0; 3], &mut x).unwrap();
+            let want: Vec<f32> = (0..6).map(|k| mean[k] + 0.5 * k as f32).collect();
+            assert_eq!(x, want);
+            // Only the identity moves: x − x(0, 0) = B w, linear in w.
+            let mut x2 = vec![0.0; 6];
+            m.decode_slices(&w, &[0.0; 3], &mut x).unwrap();
+            m.decode_slices(&[4.0, -2.0], &[0.0; 3], &mut x2).unwrap();
+            for k in 0..6 {
+                assert_eq!(x2[k] - want[k], 2.0 * (x[k] - want[k]));
+            }
+        }
+        // An interaction term adds w_id[0] · w_exp[0] · g to every coordinate.
+        let (mut plain, _) = additive(0.0, &NativeOptions::default());
+        let (mut with, _) = additive(0.25, &NativeOptions::default());
+        let (mut a, mut b) = (vec![0.0; 6], vec![0.0; 6]);
+        plain
+            .decode_slices(&[2.0, 1.0], &[3.0, 0.0, 1.0], &mut a)
+            .unwrap();
+        with.decode_slices(&[2.0, 1.0], &[3.0, 0.0, 1.0], &mut b)
+            .unwrap();
+        for k in 0..6 {
+            assert_eq!(b[k] - a[k], 2.0 * 3.0 * 0.25, "component {k}");
+        }
+    }
+
+    #[test]
+    fn a_core_without_room_for_the_constant_terms_is_refused() {
+        let parts = NativeParts {
+            mean: vec![0.0; 3],
+            basis: BasisValues::F32(vec![1.0; 3 * 2]),
+            core: vec![0.0; 2 * 4 * 3], // [2, 4, 3]: right without constant terms
+            rank: 2,
+            dims: [4, 3],
+            constant_terms: true,
+        };
+        let e = NativeMultilinear::from_parts(parts.clone(), &NativeOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "native core [rank, 1 + I, 1 + J] (constant terms): expected 40 values, got 24"
+        );
+        let plain = NativeParts {
+            constant_terms: false,
+            ..parts
+        };
+        assert!(NativeMultilinear::from_parts(plain, &NativeOptions::default()).is_ok());
+    }
+
+    #[test]
+    fn a_float16_basis_decodes_as_its_float32_widening() {
+        let (n3, rank, dims) = (3 * 11, 9, [3, 2]);
+        let val = |k: usize| ((k * 7919 % 2001) as f32 - 1000.0) / 700.0;
+        let mean: Vec<f32> = (0..n3).map(|k| val(k) * 30.0).collect();
+        let h: Vec<half::f16> = (0..n3 * rank)
+            .map(|k| half::f16::from_f32(val(k)))
+            .collect();
+        let widened: Vec<f32> = h.iter().map(|x| x.to_f32()).collect();
+        let core: Vec<f32> = (0..rank * 6).map(|k| val(k + 3)).collect();
+        let off = NativeOptions {
+            compact_basis: false,
+        };
+        let (w, v) = ([0.3, -1.2, 2.0], [0.7, 0.1]);
+        let mut want = vec![0.0; n3];
+        NativeMultilinear::new_with(
+            mean.clone(),
+            widened.clone(),
+            core.clone(),
+            rank,
+            dims,
+            &off,
+        )
+        .unwrap()
+        .decode_slices(&w, &v, &mut want)
+        .unwrap();
+        for options in [NativeOptions::default(), off] {
+            let parts = NativeParts {
+                mean: mean.clone(),
+                basis: BasisValues::F16(h.clone()),
+                core: core.clone(),
+                rank,
+                dims,
+                constant_terms: false,
+            };
+            let mut m = NativeMultilinear::from_parts(parts, &options).unwrap();
+            assert_eq!(
+                m.has_compact_basis(),
+                options.compact_basis && f16_kernel_available()
+            );
+            let mut x = vec![0.0; n3];
+            m.decode_slices(&w, &v, &mut x).unwrap();
+            assert_eq!(x, want, "{options:?}");
+        }
+        // A float16 infinity is refused.
+        let mut bad = h;
+        bad[4] = half::f16::INFINITY;
+        let parts = NativeParts {
+            mean,
+            basis: BasisValues::F16(bad),
+            core,
+            rank,
+            dims,
+            constant_terms: false,
+        };
+        let e = NativeMultilinear::from_parts(parts, &NativeOptions::default()).unwrap_err();
+        assert_eq!(e.to_string(), "native basis value 4 is not finite (inf)");
     }
 
     #[test]

@@ -2,14 +2,15 @@
 //!
 //! Each check returns the first broken rule as a [`ModelError`] naming the file and the
 //! manifest field (`factors[1].prior.std[3]`, `graphs.decoder.inputs[0].shape`). Shapes
-//! are `i64` lists, `-1` meaning dynamic; all tensors are float32; lengths are in mm.
+//! are `i64` lists, `-1` meaning dynamic; graph tensors are float32, native tensors
+//! float32 or float16; lengths are in mm.
 
 use std::path::Path;
 
 use ort::value::{Outlet, TensorElementType, ValueType};
 
 use crate::ModelError;
-use crate::manifest::{GraphSpec, Manifest, TensorSpec};
+use crate::manifest::{FactorSpec, GraphSpec, Manifest, TensorDtype, TensorLocation, TensorSpec};
 
 /// Manifest-only rules (no file access): format, units, factors, presets, graph
 /// declarations, landmarks, heightmap and native shapes.
@@ -84,6 +85,9 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
                 &format!("{field}.prior.std[{k}]"),
                 format!("is {}; standard deviations must be > 0", f.prior.std[k]),
             ));
+        }
+        if let Some(names) = &f.component_names {
+            component_names(f, names, &field, path)?;
         }
     }
     for (i, p) in m.presets.iter().enumerate() {
@@ -172,6 +176,51 @@ pub(crate) fn manifest(m: &Manifest, path: &Path) -> Result<(), ModelError> {
     }
     if let Some(native) = &m.native {
         native_declaration(m, native, path)?;
+    }
+    Ok(())
+}
+
+/// `factors[i].component_names`: exactly `dim` non-empty, unique names.
+fn component_names(
+    f: &FactorSpec,
+    names: &[String],
+    field: &str,
+    path: &Path,
+) -> Result<(), ModelError> {
+    let field = format!("{field}.component_names");
+    if names.len() != f.dim {
+        return Err(ModelError::invalid(
+            path,
+            field,
+            format!(
+                "has {} names, but factor {:?} has dim {}",
+                names.len(),
+                f.name,
+                f.dim
+            ),
+        ));
+    }
+    for (k, name) in names.iter().enumerate() {
+        if name.trim().is_empty() {
+            return Err(ModelError::invalid(
+                path,
+                format!("{field}[{k}]"),
+                format!(
+                    "is {name:?}; factor {:?} has an empty component name",
+                    f.name
+                ),
+            ));
+        }
+        if let Some(first) = names[..k].iter().position(|n| n == name) {
+            return Err(ModelError::invalid(
+                path,
+                format!("{field}[{k}]"),
+                format!(
+                    "{name:?} is also component {first}; factor {:?} names each component once",
+                    f.name
+                ),
+            ));
+        }
     }
     Ok(())
 }
@@ -331,6 +380,9 @@ fn native_declaration(
         ));
     }
     let t = &native.tensors;
+    for (name, loc) in [("mean", &t.mean), ("basis", &t.basis), ("core", &t.core)] {
+        tensor_dtype(name, loc, path)?;
+    }
     let three_n = 3 * m.template.vertex_count as u64;
     if t.mean.shape != [three_n] {
         return Err(ModelError::invalid(
@@ -353,18 +405,44 @@ fn native_declaration(
         ));
     }
     let rank = t.basis.shape[1];
-    let (d0, d1) = (m.factors[0].dim as u64, m.factors[1].dim as u64);
+    let [d0, d1] = native.core_code_dims([m.factors[0].dim, m.factors[1].dim]);
+    let (d0, d1) = (d0 as u64, d1 as u64);
     if t.core.shape != [rank, d0, d1] {
+        let (a, b) = (&m.factors[0].name, &m.factors[1].name);
+        let modes = if native.constant_terms {
+            format!("rank, 1 + {a} dim, 1 + {b} dim: native.constant_terms is true")
+        } else {
+            format!("rank, {a} dim, {b} dim")
+        };
         return Err(ModelError::invalid(
             path,
             "native.tensors.core.shape",
             format!(
-                "is {:?}, expected [{rank}, {d0}, {d1}] (rank, {} dim, {} dim)",
-                t.core.shape, m.factors[0].name, m.factors[1].name
+                "is {:?}, expected [{rank}, {d0}, {d1}] ({modes})",
+                t.core.shape
             ),
         ));
     }
     Ok(())
+}
+
+/// `native.tensors.<name>.dtype`: absent, `"float32"` or `"float16"`.
+fn tensor_dtype(name: &str, loc: &TensorLocation, path: &Path) -> Result<(), ModelError> {
+    match (&loc.dtype, loc.element_type()) {
+        (Some(dtype), None) => Err(ModelError::invalid(
+            path,
+            format!("native.tensors.{name}.dtype"),
+            format!(
+                "is {dtype:?}; native tensors are {} (absent means \"float32\")",
+                TensorDtype::NAMES
+                    .iter()
+                    .map(|n| format!("{n:?}"))
+                    .collect::<Vec<_>>()
+                    .join(" or ")
+            ),
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Compares the real inputs or outputs of an ONNX graph with the manifest declaration.

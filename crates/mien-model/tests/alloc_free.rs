@@ -111,6 +111,36 @@ fn native_decode_at_ict_size_does_not_allocate() {
 }
 
 #[test]
+fn native_decode_with_constant_terms_and_a_float16_basis_does_not_allocate() {
+    // The ict-linear layout: core [r, 1 + I, 1 + J], U stored as float16.
+    let (three_n, rank, di, dj) = (3 * 1000, 96, 65, 53);
+    let det = |k: usize| ((k.wrapping_mul(2654435761) % 1000) as f32 / 1024.0) - 0.5;
+    let parts = mien_model::NativeParts {
+        mean: (0..three_n).map(det).collect(),
+        basis: mien_model::BasisValues::F16(
+            (0..three_n * rank)
+                .map(|k| half::f16::from_f32(det(k + 7)))
+                .collect(),
+        ),
+        core: (0..rank * (1 + di) * (1 + dj))
+            .map(|k| det(k + 13))
+            .collect(),
+        rank,
+        dims: [di, dj],
+        constant_terms: true,
+    };
+    let mut m = mien_model::NativeMultilinear::from_parts(parts, &Default::default()).unwrap();
+    let (w_id, w_exp) = (vec![0.1f32; di], vec![-0.2f32; dj]);
+    let mut x = vec![0.0f32; three_n];
+    m.decode_slices(&w_id, &w_exp, &mut x).unwrap();
+    let n = allocations(|| m.decode_slices(&w_id, &w_exp, &mut x).unwrap());
+    assert_eq!(
+        n, 0,
+        "native decode with constant terms allocated {n} times"
+    );
+}
+
+#[test]
 fn ort_decode_and_encode_allocate_only_ort_bookkeeping() {
     let mut b = mien_model::Bundle::open(common::tiny_bundle()).unwrap();
     let codes = b.mean_codes();
