@@ -29,6 +29,7 @@ fn ict_mae() -> Arc<ModelInfo> {
         name: m.id.clone(),
         dir,
         space: CodeSpace::from_manifest(&m).expect("space"),
+        component_names: ModelInfo::component_names_of(&m),
         presets: m.presets.clone(),
         backend: "none".into(),
         vertex_count: m.template.vertex_count,
@@ -63,6 +64,7 @@ fn gan_like() -> Arc<ModelInfo> {
         name: "ict-gan".into(),
         dir: PathBuf::from("/nowhere/ict-gan"),
         space,
+        component_names: Vec::new(),
         presets: vec![
             preset("neutral", "emotion", "expression", vec![-0.1; 4]),
             preset(

@@ -60,6 +60,7 @@ fn write_session(path: &Path, preset: &str, model_id: Option<&str>) {
         name: m.id.clone(),
         dir: dir.clone(),
         space: mien_model::CodeSpace::from_manifest(&m).expect("space"),
+        component_names: mien_app::model::ModelInfo::component_names_of(&m),
         presets: m.presets.clone(),
         backend: "none".into(),
         vertex_count: m.template.vertex_count,

@@ -30,6 +30,7 @@ fn small_model() -> Arc<ModelInfo> {
         name: "test".into(),
         dir: PathBuf::from("/nowhere"),
         space,
+        component_names: Vec::new(),
         presets: Vec::new(),
         backend: "none".into(),
         vertex_count: 0,

@@ -30,10 +30,34 @@ pub struct ModelInfo {
     pub name: String,
     pub dir: PathBuf,
     pub space: Arc<CodeSpace>,
+    /// Manifest `component_names` of each factor of `space`, in order (`None` where the
+    /// factor has none); may be empty when no factor has names.
+    pub component_names: Vec<Option<Vec<String>>>,
     pub presets: Vec<Preset>,
     /// Which decoder evaluates the model ("ONNX Runtime" or "native multilinear").
     pub backend: String,
     pub vertex_count: usize,
+}
+
+impl ModelInfo {
+    /// `component_names` of a manifest's factors, in order, as [`ModelInfo`] holds them.
+    pub fn component_names_of(manifest: &mien_model::Manifest) -> Vec<Option<Vec<String>>> {
+        manifest
+            .factors
+            .iter()
+            .map(|f| f.component_names.clone())
+            .collect()
+    }
+
+    /// The manifest's name of component `index` of factor `factor` (an index into
+    /// `space.factors()`), if it names them.
+    pub fn component_name(&self, factor: usize, index: usize) -> Option<&str> {
+        self.component_names
+            .get(factor)?
+            .as_ref()?
+            .get(index)
+            .map(String::as_str)
+    }
 }
 
 /// Number of face slots the editor shows.
@@ -233,4 +257,41 @@ pub fn randomize_unlocked(
         changed.push(name.clone());
     }
     Ok(changed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn component_names_come_from_the_manifest_per_factor() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../mien-model/tests/fixtures/tiny-bundle/manifest.json"
+        );
+        let text = std::fs::read_to_string(path).expect("tiny manifest");
+        let mut m = mien_model::Manifest::parse(&text).expect("parses");
+        m.factors[1].component_names = Some(vec!["a".into(), "b".into(), "c".into()]);
+        let info = ModelInfo {
+            id: m.id.clone(),
+            display_name: m.display_name.clone(),
+            kind: m.kind.clone(),
+            name: m.id.clone(),
+            dir: PathBuf::from("/nowhere"),
+            space: CodeSpace::from_manifest(&m).expect("space"),
+            component_names: ModelInfo::component_names_of(&m),
+            presets: Vec::new(),
+            backend: "none".into(),
+            vertex_count: m.template.vertex_count,
+        };
+        assert_eq!(info.component_name(1, 2), Some("c"));
+        assert_eq!(info.component_name(1, 3), None, "beyond the factor");
+        assert_eq!(info.component_name(0, 0), None, "identity has no names");
+        assert_eq!(info.component_name(2, 0), None, "no such factor");
+        let unnamed = ModelInfo {
+            component_names: Vec::new(),
+            ..info
+        };
+        assert_eq!(unnamed.component_name(1, 2), None);
+    }
 }

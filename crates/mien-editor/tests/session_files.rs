@@ -50,6 +50,7 @@ fn model(id: &str, expression_dim: usize) -> Arc<ModelInfo> {
         name: id.into(),
         dir: PathBuf::from(format!("/nowhere/{id}")),
         space,
+        component_names: Vec::new(),
         presets: Vec::new(),
         backend: "none".into(),
         vertex_count: 0,

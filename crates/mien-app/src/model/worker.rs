@@ -282,6 +282,7 @@ fn open(dir: &Path, options: &ModelOptions) -> anyhow::Result<Opened> {
         name: name.clone(),
         dir: dir.to_path_buf(),
         space: Arc::clone(bundle.code_space()),
+        component_names: ModelInfo::component_names_of(manifest),
         presets: bundle.presets().to_vec(),
         backend: if use_ort {
             "ONNX Runtime".to_owned()

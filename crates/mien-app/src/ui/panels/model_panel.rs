@@ -1,6 +1,7 @@
 //! The Model panel: bundle picker (the bundles of `assets/models/` or any bundle
 //! folder), the face slot being edited, per factor a collapsible group with a slider for
-//! every dimension (±3σ of the prior, reset per slider), reset / randomize / lock per
+//! every dimension (labelled with the manifest's `component_names` when the factor has
+//! them, else numbered; ±3σ of the prior, reset per slider), reset / randomize / lock per
 //! factor, and the presets grouped as the manifest groups them (emotion, viseme, arkit,
 //! identity, …) with an intensity. Generic over the manifest's factor list.
 //!
@@ -314,7 +315,21 @@ fn factor_groups(
                             .zip(factor.mean.iter().zip(&factor.std))
                             .enumerate()
                         {
-                            slider_row(ui, name, k, value, (m, s), sigma, face_index, codes, out);
+                            let component = Component {
+                                factor: name,
+                                index: k,
+                                name: model.info.component_name(fi, k),
+                            };
+                            slider_row(
+                                ui,
+                                &component,
+                                value,
+                                (m, s),
+                                sigma,
+                                face_index,
+                                codes,
+                                out,
+                            );
                         }
                     });
                 };
@@ -334,12 +349,45 @@ fn factor_groups(
     }
 }
 
+/// One component of a factor, as a slider row names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Component<'a> {
+    /// The factor's name.
+    pub factor: &'a str,
+    /// The component's index in the factor.
+    pub index: usize,
+    /// The manifest's `component_names` entry, if the factor has them.
+    pub name: Option<&'a str>,
+}
+
+impl Component<'_> {
+    /// The row's label: the component's name, or its index.
+    pub fn label(&self) -> String {
+        match self.name {
+            Some(n) => n.to_owned(),
+            None => self.index.to_string(),
+        }
+    }
+
+    /// How tooltips and undo entries call it: "expression 3 (jawOpen)", "identity 3".
+    pub fn title(&self) -> String {
+        match self.name {
+            Some(n) => format!("{} {} ({n})", self.factor, self.index),
+            None => format!("{} {}", self.factor, self.index),
+        }
+    }
+
+    /// Width of the label column, points: names need room, indices do not.
+    fn label_width(&self) -> f32 {
+        if self.name.is_some() { 104.0 } else { 22.0 }
+    }
+}
+
 /// One slider (in σ units of the prior) with its reset button.
 #[allow(clippy::too_many_arguments)]
 fn slider_row(
     ui: &mut egui::Ui,
-    name: &str,
-    k: usize,
+    component: &Component<'_>,
     value: f32,
     (mean, std): (f32, f32),
     sigma: f32,
@@ -347,17 +395,27 @@ fn slider_row(
     codes: &mien_model::Codes,
     out: &mut PanelOutput,
 ) {
+    let (name, k) = (component.factor, component.index);
+    let title = component.title();
     ui.horizontal(|ui| {
+        let label_width = component.label_width();
+        let text = RichText::new(component.label()).weak();
+        let text = if component.name.is_some() {
+            text.small()
+        } else {
+            text.monospace()
+        };
         ui.add_sized(
-            [22.0, ui.spacing().interact_size.y],
-            egui::Label::new(RichText::new(format!("{k}")).monospace().weak()),
-        );
+            [label_width, ui.spacing().interact_size.y],
+            egui::Label::new(text).truncate(),
+        )
+        .on_hover_text(&title);
         let z_before = (value - mean) / std;
         let mut z = z_before;
         let display = SliderDisplay::new(z, sigma);
-        // Index label, value box and reset button take about 120 points; the slider gets
-        // the rest, so the row never widens the panel.
-        ui.spacing_mut().slider_width = (ui.available_width() - 130.0).max(40.0);
+        // Label, value box and reset button take about 108 points plus the label's
+        // width; the slider gets the rest, so the row never widens the panel.
+        ui.spacing_mut().slider_width = (ui.available_width() - 108.0 - label_width).max(40.0);
         // Values outside ±σ (presets, random samples) widen the slider's range so the
         // thumb shows where they are, and the value turns the warning colour; they stay
         // as they are until the user moves the slider.
@@ -383,8 +441,8 @@ fn slider_row(
             });
         }
         let response = response.on_hover_text(match display.note(sigma) {
-            Some(note) => format!("{name} {k}: {value:.4} ({note})"),
-            None => format!("{name} {k}: {value:.4}"),
+            Some(note) => format!("{title}: {value:.4} ({note})"),
+            None => format!("{title}: {value:.4}"),
         });
         if response.changed() && z != z_before {
             let mut c = codes.clone();
@@ -392,7 +450,7 @@ fn slider_row(
                 Ok(()) => out.commands.push(Command::SetFaceCodes {
                     face,
                     codes: c,
-                    label: format!("{name} {k} of face {}", face_label(face)),
+                    label: format!("{title} of face {}", face_label(face)),
                     merge: Some(format!("{face}/{name}/{k}")),
                 }),
                 Err(e) => out.errors.push(e.into()),
@@ -412,7 +470,7 @@ fn slider_row(
                 Ok(()) => out.commands.push(Command::SetFaceCodes {
                     face,
                     codes: c,
-                    label: format!("reset {name} {k} of face {}", face_label(face)),
+                    label: format!("reset {title} of face {}", face_label(face)),
                     merge: None,
                 }),
                 Err(e) => out.errors.push(e.into()),
@@ -566,7 +624,25 @@ fn presets(
 
 #[cfg(test)]
 mod tests {
-    use super::SliderDisplay;
+    use super::{Component, SliderDisplay};
+
+    #[test]
+    fn sliders_are_labelled_with_the_component_names_when_there_are_any() {
+        let named = Component {
+            factor: "expression",
+            index: 17,
+            name: Some("jawOpen"),
+        };
+        assert_eq!(named.label(), "jawOpen");
+        assert_eq!(named.title(), "expression 17 (jawOpen)");
+        let numbered = Component {
+            name: None,
+            ..named
+        };
+        assert_eq!(numbered.label(), "17");
+        assert_eq!(numbered.title(), "expression 17");
+        assert!(named.label_width() > numbered.label_width());
+    }
 
     #[test]
     fn a_value_inside_the_range_keeps_the_range() {
