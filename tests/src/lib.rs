@@ -5,7 +5,8 @@
 //! folders, and the external tools with the project's policy (a missing tool fails the
 //! test with the install instruction, unless `MIEN_SKIP_EXTERNAL_TOOLS=1`, where the test
 //! skips): the Khronos glTF validator (`tools/gltf-validator/validate.mjs`) and Blender's
-//! glTF importer (`scripts/blender_check_glb.py`).
+//! glTF importer (`scripts/blender_check_glb.py`, followed by this crate's
+//! `scripts/blender_shape_key_displacements.py`, which measures every shape key).
 //!
 //! Must not depend on any mien crate (only on `serde_json`), so that every crate can take
 //! it as a dev-dependency without a cycle; the cross-crate tests in `tests/tests/` take
@@ -140,9 +141,11 @@ pub fn khronos_report(glb: &Path) -> Option<serde_json::Value> {
 }
 
 /// Imports `glb` into Blender headless through `scripts/blender_check_glb.py` with the
-/// expectation `expected` (written next to it as `<stem>.expected.json`); returns the
-/// check's report lines, or `None` when Blender is missing and skipping is allowed.
-/// Panics when Blender fails or the check does not pass.
+/// expectation `expected` (written next to it as `<stem>.expected.json`), then measures
+/// every imported shape key (`tests/scripts/blender_shape_key_displacements.py`); returns
+/// the report lines (the check's, then one `displacement:` line per shape key, read with
+/// [`shape_key_displacements`]), or `None` when Blender is missing and skipping is
+/// allowed. Panics when Blender fails or the check does not pass.
 pub fn blender_check(glb: &Path, expected: &serde_json::Value) -> Option<String> {
     if !tool_works("blender", "--version") && missing_tool("blender (Debian package `blender`)") {
         return None;
@@ -162,6 +165,8 @@ pub fn blender_check(glb: &Path, expected: &serde_json::Value) -> Option<String>
             "--python",
         ])
         .arg(repo_root().join("scripts/blender_check_glb.py"))
+        .arg("--python")
+        .arg(repo_root().join("tests/scripts/blender_shape_key_displacements.py"))
         .arg("--")
         .arg(glb)
         .arg(&expected_path)
@@ -175,7 +180,10 @@ pub fn blender_check(glb: &Path, expected: &serde_json::Value) -> Option<String>
     let report: String = text
         .lines()
         .filter(|l| {
-            l.starts_with("check:") || l.starts_with("RESULT") || l.starts_with("blender_check_glb")
+            l.starts_with("check:")
+                || l.starts_with("RESULT")
+                || l.starts_with("blender_check_glb")
+                || l.starts_with("displacement:")
         })
         .collect::<Vec<_>>()
         .join("\n");
@@ -189,5 +197,89 @@ pub fn blender_check(glb: &Path, expected: &serde_json::Value) -> Option<String>
         report.contains("RESULT: PASS"),
         "Blender check failed:\n{report}"
     );
+    assert!(
+        report.contains("displacement: keys "),
+        "the shape-key measurement did not run:\n{text}"
+    );
     Some(report)
+}
+
+/// One imported shape key as Blender sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShapeKeyDisplacement {
+    /// The key's name in Blender (the importer may have renamed it, see
+    /// `scripts/blender_check_glb.py`).
+    pub name: String,
+    /// Largest distance of a vertex from its place in the basis, metres.
+    pub max_m: f64,
+}
+
+/// The shape keys of a [`blender_check`] report, in order (the GLB's morph target order;
+/// the "Basis" key not included). Panics on a malformed `displacement:` line or when the
+/// count line disagrees with the lines.
+pub fn shape_key_displacements(report: &str) -> Vec<ShapeKeyDisplacement> {
+    let mut keys = Vec::new();
+    let mut count = None;
+    for line in report.lines() {
+        let Some(rest) = line.strip_prefix("displacement: ") else {
+            continue;
+        };
+        if let Some(n) = rest.strip_prefix("keys ") {
+            count = Some(
+                n.trim()
+                    .parse::<usize>()
+                    .expect("displacement: keys <count>"),
+            );
+            continue;
+        }
+        let mut parts = rest.splitn(3, ' ');
+        let (Some(index), Some(max), Some(name)) = (parts.next(), parts.next(), parts.next())
+        else {
+            panic!("malformed line {line:?}");
+        };
+        assert_eq!(
+            index.parse::<usize>().ok(),
+            Some(keys.len()),
+            "shape keys out of order: {line:?}"
+        );
+        let max_m: f64 = max
+            .parse()
+            .unwrap_or_else(|e| panic!("{line:?}: displacement {max:?}: {e}"));
+        keys.push(ShapeKeyDisplacement {
+            name: name.to_owned(),
+            max_m,
+        });
+    }
+    assert_eq!(
+        count,
+        Some(keys.len()),
+        "displacement lines and their count disagree:\n{report}"
+    );
+    keys
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shape_key_displacements_are_read_in_order_with_spaces_in_names() {
+        let report = "check: import ok\nRESULT: PASS\n\
+            displacement: 0 1.250000000e-02 jawOpen\n\
+            displacement: 1 0.000000000e+00 Basis.001\n\
+            displacement: 2 3.5e-03 a name with spaces\n\
+            displacement: keys 3";
+        let keys = shape_key_displacements(report);
+        assert_eq!(keys.len(), 3);
+        assert_eq!(keys[0].name, "jawOpen");
+        assert_eq!(keys[0].max_m, 0.0125);
+        assert_eq!(keys[2].name, "a name with spaces");
+        assert_eq!(keys[2].max_m, 0.0035);
+    }
+
+    #[test]
+    #[should_panic(expected = "disagree")]
+    fn a_missing_shape_key_line_is_noticed() {
+        shape_key_displacements("displacement: 0 1e-3 a\ndisplacement: keys 2");
+    }
 }

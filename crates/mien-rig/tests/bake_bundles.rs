@@ -1,7 +1,7 @@
 //! Baking the shipped bundles (every folder under `assets/models/`, ONNX Runtime
 //! decoder): targets are the presets, base + target reproduces the model, the GLB is
 //! clean for the Khronos validator, reads back with the same deltas, and Blender sees the
-//! shape keys by name.
+//! shape keys by name, each moving the face as far as its target does.
 
 use std::path::{Path, PathBuf};
 
@@ -215,6 +215,11 @@ fn the_glb_is_clean_for_the_khronos_validator_and_reads_back() {
     }
 }
 
+/// Each shape key's largest vertex displacement in Blender must be at least this
+/// fraction of its target's in the baked rig (and at most its inverse): the importer
+/// keeps the deltas, not only the names.
+const BLENDER_DISPLACEMENT_RATIO: f64 = 0.9;
+
 #[test]
 fn blender_imports_the_shape_keys_by_name() {
     for dir in mien_tests::bundles() {
@@ -231,7 +236,81 @@ fn blender_imports_the_shape_keys_by_name() {
             report.contains("RESULT: PASS"),
             "{id}: Blender check failed:\n{report}"
         );
+        let keys = mien_tests::shape_key_displacements(&report);
+        assert_eq!(keys.len(), rig.targets.len(), "{id}:\n{report}");
+        let too_small = displacement_mismatches(&rig, &keys);
+        println!(
+            "{id}: {} shape keys, Blender's largest displacement / the rig's within \
+             {BLENDER_DISPLACEMENT_RATIO}..{:.3}",
+            keys.len(),
+            1.0 / BLENDER_DISPLACEMENT_RATIO
+        );
+        assert!(
+            too_small.is_empty(),
+            "{id}: shape keys whose largest displacement in Blender is not within \
+             {BLENDER_DISPLACEMENT_RATIO}..{:.3} of the rig's (Blender mm vs rig mm):\n{}",
+            1.0 / BLENDER_DISPLACEMENT_RATIO,
+            too_small.join("\n")
+        );
     }
+}
+
+/// `"name: Blender x mm, rig y mm (ratio r)"` for every shape key whose largest
+/// displacement is outside [`BLENDER_DISPLACEMENT_RATIO`]`..1/`that of its target.
+fn displacement_mismatches(
+    rig: &BakedRig,
+    keys: &[mien_tests::ShapeKeyDisplacement],
+) -> Vec<String> {
+    rig.targets
+        .iter()
+        .zip(keys)
+        .filter_map(|(t, k)| {
+            let (blender_mm, rig_mm) = (k.max_m * 1000.0, f64::from(t.max_delta_mm));
+            let ratio = blender_mm / rig_mm;
+            let ok = if rig_mm == 0.0 {
+                blender_mm == 0.0
+            } else {
+                (BLENDER_DISPLACEMENT_RATIO..=1.0 / BLENDER_DISPLACEMENT_RATIO).contains(&ratio)
+            };
+            (!ok).then(|| {
+                format!(
+                    "  {} (Blender {:?}): Blender {blender_mm:.3} mm, rig {rig_mm:.3} mm \
+                     (ratio {ratio:.3})",
+                    t.name, k.name
+                )
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn the_displacement_comparison_names_every_offending_key() {
+    let Some(dir) = mien_tests::bundles().into_iter().next() else {
+        return;
+    };
+    let (_, _, rig) = bake(
+        &dir,
+        &BakeOptions {
+            groups: vec!["emotion".into()],
+            ..Default::default()
+        },
+    );
+    let mut keys: Vec<mien_tests::ShapeKeyDisplacement> = rig
+        .targets
+        .iter()
+        .map(|t| mien_tests::ShapeKeyDisplacement {
+            name: t.name.clone(),
+            max_m: f64::from(t.max_delta_mm) / 1000.0,
+        })
+        .collect();
+    assert!(displacement_mismatches(&rig, &keys).is_empty());
+    keys[0].max_m *= 0.5; // an importer that lost half the delta
+    let last = keys.len() - 1;
+    keys[last].max_m = 0.0; // or all of it
+    let bad = displacement_mismatches(&rig, &keys);
+    assert_eq!(bad.len(), 2, "{bad:?}");
+    assert!(bad[0].contains(&rig.targets[0].name) && bad[0].contains("ratio 0.500"));
+    assert!(bad[1].contains(&rig.targets[last].name) && bad[1].contains("ratio 0.000"));
 }
 
 #[test]
