@@ -77,13 +77,17 @@ def test_encoder_onnx_matches_pytorch(tmp_path):
 
 # ------------------------------ the committed bundle ------------------------------------
 needs_bundle = pytest.mark.skipif(not (BUNDLE / "manifest.json").is_file(), reason=f"no bundle at {BUNDLE}")
+KINDS = {"ict-mae": "multilinear_autoencoder", "ict-linear": "linear"}
 
 
-@needs_bundle
-def test_bundle_manifest_consistent_with_onnx_and_native():
-    man = json.loads((BUNDLE / "manifest.json").read_text())
+@pytest.mark.parametrize("bundle_id", list(KINDS))
+def test_bundle_manifest_consistent_with_onnx_and_native(bundle_id):
+    from mien_training.bundles.native import read_native
+
+    bundle = TRAINING.parent / "assets" / "models" / bundle_id
+    man = json.loads((bundle / "manifest.json").read_text())
     assert man["format"] == "mien-bundle" and man["format_version"] == 1 and man["units"] == "mm"
-    assert man["id"] == BUNDLE.name and man["kind"] == "multilinear_autoencoder"
+    assert man["id"] == bundle.name and man["kind"] == KINDS[bundle_id]
     dims = {}
     for f in man["factors"]:
         mu, sd = np.asarray(f["prior"]["mean"]), np.asarray(f["prior"]["std"])
@@ -99,7 +103,7 @@ def test_bundle_manifest_consistent_with_onnx_and_native():
     assert {"neutral", "anger", "disgust", "fear", "happiness", "sadness", "surprise"} <= names
     n = man["template"]["vertex_count"]
     for gname, g in man["graphs"].items():
-        io = graph_io(BUNDLE / g["file"])
+        io = graph_io(bundle / g["file"])
         want_in = [(e["name"], "float", e["shape"]) for e in g["inputs"]]
         want_out = [(e["name"], "float", e["shape"]) for e in g["outputs"]]
         assert io["inputs"] == want_in, gname
@@ -107,11 +111,21 @@ def test_bundle_manifest_consistent_with_onnx_and_native():
     dec = man["graphs"]["decoder"]
     assert [(e["name"], e["shape"]) for e in dec["inputs"]] == [(k, [-1, d]) for k, d in dims.items()]
     assert dec["outputs"][0]["shape"] == [-1, n, 3]
-    assert [e["name"] for e in man["graphs"]["encoder"]["outputs"]] == list(dims)
-    hm = man["heightmap"]
-    assert man["graphs"]["encoder"]["inputs"][0]["shape"] == [-1, 1, hm["resolution"], hm["resolution"]]
+    if "encoder" in man["graphs"]:
+        assert [e["name"] for e in man["graphs"]["encoder"]["outputs"]] == list(dims)
+        hm = man["heightmap"]
+        assert man["graphs"]["encoder"]["inputs"][0]["shape"] == [-1, 1, hm["resolution"], hm["resolution"]]
+    # the expression code is the ARKit weights: named, and an ARKit preset is its unit at weight 1
+    exp = man["factors"][1]
+    assert len(exp["component_names"]) == exp["dim"] == 53
+    for p in man["presets"]:
+        if p["group"] == "arkit":
+            j = exp["component_names"].index(p["name"])
+            assert p["code"][j] == 1.0 and sum(p["code"]) == (2.0 if p["name"] == "mouthClose" else 1.0)
+    assert np.all(np.asarray(next(p for p in man["presets"] if p["name"] == "neutral")["code"]) == 0)
+    assert np.all(np.asarray(exp["prior"]["mean"]) == 0)
     # template
-    obj = (BUNDLE / man["template"]["mesh"]).read_text().splitlines()
+    obj = (bundle / man["template"]["mesh"]).read_text().splitlines()
     nv = sum(1 for ln in obj if ln.startswith("v "))
     nvt = sum(1 for ln in obj if ln.startswith("vt "))
     nf = sum(1 for ln in obj if ln.startswith("f "))
@@ -120,38 +134,31 @@ def test_bundle_manifest_consistent_with_onnx_and_native():
     assert 0 < man["template"]["evaluation_region"]["vertex_count"] <= n
     # native tensors
     nat = man["native"]
-    size = (BUNDLE / nat["file"]).stat().st_size
+    assert nat["constant_terms"] is True
     t = nat["tensors"]
     r = t["basis"]["shape"][1]
     assert t["mean"]["shape"] == [3 * n] and t["basis"]["shape"] == [3 * n, r]
-    assert t["core"]["shape"] == [r, dims["identity"], dims["expression"]]
-    for v in t.values():
-        assert v["offset"] + 4 * int(np.prod(v["shape"])) <= size
-    for f in BUNDLE.iterdir():
+    assert t["core"]["shape"] == [r, 1 + dims["identity"], 1 + dims["expression"]]
+    tensors = read_native(bundle)
+    assert tensors.basis.shape == (3 * n, r) and np.all(np.isfinite(tensors.basis))
+    for f in bundle.iterdir():
         assert f.stat().st_size < 32 * 1024 * 1024, f.name
-    assert (BUNDLE / "MODEL_CARD.md").is_file()
-
-
-def _native(man):
-    raw = np.fromfile(BUNDLE / man["native"]["file"], dtype="<f4")
-    out = {}
-    for k, v in man["native"]["tensors"].items():
-        o = v["offset"] // 4
-        out[k] = raw[o:o + int(np.prod(v["shape"]))].reshape(v["shape"]).astype(np.float64)
-    return out
+    assert (bundle / "MODEL_CARD.md").is_file()
 
 
 @needs_bundle
 @pytest.mark.skipif(not FIXTURE.is_file(), reason="no mae_reference.json fixture")
 def test_reference_fixture_matches_native_and_onnx():
-    man = json.loads((BUNDLE / "manifest.json").read_text())
+    from mien_training.bundles.native import read_native
+
     ref = json.loads(FIXTURE.read_text())
-    nat = _native(man)
+    nat = read_native(BUNDLE)
     idx = np.asarray(ref["vertex_indices"])
     s = ort_session(BUNDLE / "decoder.onnx")
     for case in ref["cases"]:
         wi, we = np.asarray(case["identity"]), np.asarray(case["expression"])
-        x = (nat["mean"] + nat["basis"] @ np.einsum("rie,i,e->r", nat["core"], wi, we)).reshape(-1, 3)
+        ai, ae = (np.r_[1.0, wi], np.r_[1.0, we]) if nat.constant_terms else (wi, we)
+        x = (nat.mean + nat.basis @ np.einsum("rie,i,e->r", nat.core, ai, ae)).reshape(-1, 3)
         np.testing.assert_allclose(x[idx], np.asarray(case["vertices"]), atol=1e-4)
         assert abs(x.sum() - case["checksum_sum"]) < 1e-3 * x.size ** 0.5
         y = s.run(None, {"identity": wi[None].astype(np.float32), "expression": we[None].astype(np.float32)})[0][0]

@@ -146,7 +146,7 @@ def test_checkpoint_save_resume_round_trip(tmp_path):
     opt.step()
     bank = LatentBank(labels={"identity": torch.tensor([0, 1, -1])}, dims={"identity": 3})
     bank.codes["identity"] = torch.randn(3, 3)
-    cfg = TrainConfig(run_dir=tmp_path, d_id=3, d_exp=2, rank=8)
+    cfg = TrainConfig(run_dir=tmp_path, d_id=3, rank=8)
     p = tmp_path / "last.pt"
     save_checkpoint(p, model=model, opt=opt, stage="finetune", step=17, cfg=cfg, bank=bank, history=[{"a": 1}],
                     rng_state=None, stage_elapsed=12.5)
@@ -170,7 +170,7 @@ def test_checkpoint_save_resume_round_trip(tmp_path):
 def test_train_interrupt_and_resume_on_small_corpus(tmp_path, ict_path):
     """End-to-end: stage 1 + 2 on the tiny corpus, interrupted by a time limit and resumed."""
     from mien_training.mae.train import TrainConfig, load_trained, train
-    cfg = TrainConfig(run_dir=tmp_path / "run", d_id=3, d_exp=6, rank=16, width=4, pool_copies=2, batch_size=4,
+    cfg = TrainConfig(run_dir=tmp_path / "run", d_id=3, rank=80, width=4, pool_copies=2, batch_size=4,
                       pretrain_steps=6, finetune_steps=4, log_every=2, small=True, checkpoint_every_s=0.0)
     train(cfg, max_seconds=0.0)                      # stops right after setup, checkpoint written
     st = load_checkpoint(cfg.run_dir / "last.pt")

@@ -66,7 +66,7 @@ def test_presets_that_are_the_units_have_cosine_and_ratio_one():
     assert r.reference.startswith("neutral preset")
 
 
-def test_a_half_preset_and_half_intensity_give_ratio_one_half():
+def test_a_half_preset_gives_ratio_one_half_and_half_intensity_half_the_amplitude():
     data = _data()
     half = pf.measure_bundle(_linear_bundle(data, scale={"mouthSmile_L": 0.5, "browDown_L": 0.5}), data)
     by = {p.name: p for p in half.presets}
@@ -75,7 +75,10 @@ def test_a_half_preset_and_half_intensity_give_ratio_one_half():
     assert by["browDown_L"].cosine == pytest.approx(1.0, abs=1e-5)
     assert by["jawOpen"].amplitude_ratio == pytest.approx(1.0, abs=1e-5)
     t = pf.measure_bundle(_linear_bundle(data, prior_mean=-0.7), data, t=0.5)
-    assert all(p.amplitude_ratio == pytest.approx(0.5, abs=1e-5) for p in t.presets if p.group == "arkit")
+    # at intensity t the data counterpart is t x the unit: a linear bundle keeps ratio 1 and its amplitude halves
+    assert all(p.amplitude_ratio == pytest.approx(1.0, abs=1e-5) for p in t.presets if p.group == "arkit")
+    full = {p.name: p for p in pf.measure_bundle(_linear_bundle(data, prior_mean=-0.7), data).presets}
+    assert all(p.amplitude_mm == pytest.approx(0.5 * full[p.name].amplitude_mm, rel=1e-5) for p in t.presets)
 
 
 def test_a_wrong_preset_lowers_the_cosine_and_sliders_reach_three_sigma():
@@ -93,22 +96,60 @@ def test_a_wrong_preset_lowers_the_cosine_and_sliders_reach_three_sigma():
     assert ref.jaw_open_mm == pytest.approx(np.linalg.norm(data.units[0, :50], axis=-1).max())
 
 
-def test_shipped_ict_mae_figures_are_finite_and_happiness_lifts_the_corners(ict_path, small_config, tmp_path):
-    if not (BUNDLES / "ict-mae" / "decoder.onnx").is_file():
-        pytest.skip("assets/models/ict-mae/decoder.onnx not found")
-    data = pf.load_unit_data()
-    bundle = pf.load_bundle(BUNDLES / "ict-mae")
-    ark = {p.name for p in bundle.presets if p.group == "arkit"}
-    assert ark == set(data.names), "ict-mae's ARKit presets are not the corpus' ICT unit names"
-    check = pf.units_check(data, ict_path, bundle=BUNDLES / "ict-mae", template=data.template)
-    assert check["names_match_ict"] and check["max_residual_mm"] < 1e-3 and abs(check["max_norm_ratio"] - 1) < 1e-5
-    r = pf.measure_bundle(bundle, data)
+@pytest.fixture(scope="module")
+def unit_data(ict_path, small_config):
+    return pf.load_unit_data()
+
+
+def _shipped(name: str) -> Path:
+    path = BUNDLES / name
+    if not (path / "decoder.onnx").is_file():
+        pytest.fail(f"{path}/decoder.onnx is missing: the bundle ships with the repository")
+    return path
+
+
+@pytest.mark.parametrize("name", ["ict-mae", "ict-linear"])
+def test_shipped_arkit_bundles_meet_the_preset_goals(name, unit_data, ict_path):
+    """Issue 24's goals, on the shipped bundle: every preset at the prior-mean identity within cosine /
+    amplitude bounds of its ICT data, happiness lifts the corners, 100 prior identities and the small corpus'
+    held-out identities keep every preset within 1.25x its unit and its still vertices still, and the fit to
+    held-out plain-ICT faces is within 0.36 mm."""
+    path = _shipped(name)
+    bundle = pf.load_bundle(path)
+    assert {p.name for p in bundle.presets if p.group == "arkit"} == set(unit_data.names)
+    check = pf.units_check(unit_data, ict_path, bundle=path, template=unit_data.template)
+    assert check["names_match_ict"] and check["max_residual_mm"] < 1e-3
+    r = pf.measure(path, unit_data, prior_count=100)
+    assert r.summary["compared_presets"] == 73          # 6 emotions + 14 visemes + 53 units
+    bad = [(p.name, round(p.cosine, 3), round(p.amplitude_ratio, 3)) for p in r.presets if p.cosine is not None
+           and not (p.cosine >= pf.COSINE_MIN and pf.RATIO_RANGE[0] <= p.amplitude_ratio <= pf.RATIO_RANGE[1])]
+    assert not bad, f"{name}: presets outside cosine >= {pf.COSINE_MIN}, ratio {pf.RATIO_RANGE}: {bad}"
+    assert r.corner_lift.model_mm >= pf.CORNER_LIFT_MIN_MM, r.corner_lift
+    prior = next(s for s in r.sweeps if s.population == "prior" and s.reference == "own")
+    assert prior.identities == 100 and prior.presets == 73 and prior.ict_fit_residual_max_mm < 0.5
+    assert prior.worst_ratio_max <= pf.PRIOR_RATIO_MAX, prior.worst
+    assert prior.still_motion_max_mm < pf.STILL_MOTION_MAX_MM, prior
+    assert r.fit is not None and r.fit["median_mm"] <= pf.FIT_MAX_MM, r.fit
+    # every expression slider at +3 sigma reaches its unit at weight 1 (the training data's largest weight)
+    named = [s for s in r.sliders if s.data_amplitude_mm]
+    assert len(named) == 53
+    assert min(s.amplitude_mm / s.data_amplitude_mm for s in named) > 0.9
+
+
+def test_the_learned_model_fits_held_out_faces_no_worse_than_the_additive_one(unit_data):
+    mae = pf.held_out_fit(pf.load_bundle(_shipped("ict-mae")), unit_data)
+    lin = pf.held_out_fit(pf.load_bundle(_shipped("ict-linear")), unit_data)
+    assert mae["median_mm"] <= lin["median_mm"], (mae, lin)
+
+
+def test_shipped_gan_figures_are_finite_and_the_cli_writes_the_report(unit_data, tmp_path):
+    path = _shipped("ict-gan")
+    r = pf.measure(path, unit_data, prior_count=3)
     vals = [p.amplitude_mm for p in r.presets] + [s.amplitude_mm for s in r.sliders]
-    vals += [p.cosine for p in r.presets if p.cosine is not None] + [p.amplitude_ratio for p in r.presets if p.cosine is not None]
-    assert len(vals) > 100 and np.all(np.isfinite(vals))
-    assert all(-1.0 <= p.cosine <= 1.0 for p in r.presets if p.cosine is not None)
-    assert r.corner_lift is not None and r.corner_lift.model_mm > 0 and r.corner_lift.data_mm > 0
-    assert len(r.sliders) == 20
+    vals += [p.cosine for p in r.presets if p.cosine is not None]
+    assert len(vals) > 20 and np.all(np.isfinite(vals))
+    assert r.corner_lift is not None and r.corner_lift.model_mm > 0
+    assert r.fit is None                                 # no native multilinear tensors
     out = tmp_path / "pf.md"
-    assert pf.main(["--bundle", str(BUNDLES / "ict-mae"), "--out", str(out)]) == 0
+    assert pf.main(["--small", "--prior-identities", "2", "--bundle", str(path), "--out", str(out)]) == 0
     assert "| happiness |" in out.read_text() and out.with_suffix(".json").is_file()

@@ -91,40 +91,42 @@ class PriorFaceModel:
 
 
 class MultilinearFaceModel(PriorFaceModel):
-    """x = mean + U (C x2 w_id x3 w_exp); mean (3n,), basis U (3n, r), core C (r, d_id, d_exp)."""
+    """x = mean + U (C x2 w_id x3 w_exp); mean (3n,), basis U (3n, r), core C (r, d_id, d_exp), or with
+    ``constant_terms`` C (r, 1 + d_id, 1 + d_exp) over [1, w] in each mode."""
 
     def __init__(self, *, name: str, mean: np.ndarray, basis: np.ndarray, core: np.ndarray,
-                 prior_mean: dict[str, np.ndarray], prior_std: dict[str, np.ndarray]) -> None:
+                 prior_mean: dict[str, np.ndarray], prior_std: dict[str, np.ndarray],
+                 constant_terms: bool = False) -> None:
         super().__init__(name=name, prior_mean=prior_mean, prior_std=prior_std)
         self.mean = torch.from_numpy(np.array(mean, np.float32)).reshape(-1, 3)       # (n, 3)
         r = basis.shape[1]
         self.basis = torch.from_numpy(np.array(basis, np.float32)).reshape(-1, 3, r)  # (n, 3, r)
-        self.core = torch.from_numpy(np.array(core, np.float32))                       # (r, d_id, d_exp)
+        self.core = torch.from_numpy(np.array(core, np.float32))
+        self.constant_terms = bool(constant_terms)
 
     def decode(self, codes, *, vertices=None):
         wi, we = codes["identity"].float(), codes["expression"].float()
+        if self.constant_terms:
+            wi = torch.cat([torch.ones_like(wi[:, :1]), wi], 1)
+            we = torch.cat([torch.ones_like(we[:, :1]), we], 1)
         y = torch.einsum("rij,bi,bj->br", self.core, wi, we)                           # (B, r)
         m, u = (self.mean, self.basis) if vertices is None else (self.mean[vertices], self.basis[vertices])
         return m[None] + torch.einsum("vcr,br->bvc", u, y)
 
 
 def load_mae_bundle(bundle: Path = REPO_ROOT / "assets" / "models" / "ict-mae", *, name: str = "MAE") -> MultilinearFaceModel:
-    """The MAE from a mien bundle's native tensors (little-endian float32, row-major)."""
+    """The MAE from a mien bundle's native tensors (``bundles.native``)."""
+    from ..bundles.native import read_native
+
     man = json.loads((bundle / "manifest.json").read_text())
-    nat = man["native"]
+    nat = man.get("native") or {}
     if nat.get("kind") != "multilinear":
         raise ValueError(f"{bundle}: native kind {nat.get('kind')!r} is not multilinear")
-    raw = (bundle / nat["file"]).read_bytes()
-
-    def tensor(key: str) -> np.ndarray:
-        t = nat["tensors"][key]
-        count = int(np.prod(t["shape"]))
-        return np.frombuffer(raw, dtype="<f4", count=count, offset=int(t["offset"])).reshape(t["shape"])
-
+    t = read_native(bundle)
     pm = {f["name"]: np.asarray(f["prior"]["mean"], np.float64) for f in man["factors"]}
     ps = {f["name"]: np.asarray(f["prior"]["std"], np.float64) for f in man["factors"]}
-    return MultilinearFaceModel(name=name, mean=tensor("mean"), basis=tensor("basis"), core=tensor("core"),
-                                prior_mean=pm, prior_std=ps)
+    return MultilinearFaceModel(name=name, mean=t.mean, basis=t.basis, core=t.core, prior_mean=pm, prior_std=ps,
+                                constant_terms=t.constant_terms)
 
 
 class LinearFaceModel(PriorFaceModel):

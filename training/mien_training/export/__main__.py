@@ -2,8 +2,9 @@
 
     python -m mien_training.export --run training/runs/mae [--out assets/models/ict-mae]
 
-Run ``python -m mien_training.mae.evaluate --run ...`` first: the priors (``mae_priors.npz``)
-and the metrics of the model card come from it. The exported weights are rounded to fp16
+Run ``python -m mien_training.mae.evaluate --run ...`` first: the metrics of the model card come
+from it. Presets are exact codes (``export.presets``: the expression code is the ARKit weights);
+the identity prior is the training identities' codes, the expression prior ``export.presets``. The exported weights are rounded to fp16
 (decoder.onnx / encoder.onnx store fp16 initializers + Cast; multilinear.bin stores the same
 rounded values as float32), and the fp16-vs-fp32 vertex error is measured and reported.
 Checks: ONNX Runtime vs PyTorch (max abs error, mm), file sizes < 32 MiB; writes the Rust
@@ -28,61 +29,14 @@ from ..config import HeightmapSpec
 from ..heightmap import render_heightmap
 from ..mae.corpus_adapter import load_mae_data
 from ..mae.evaluate import trained_summary
-from ..mae.fitting import MultilinearFitter
 from ..mae.train import load_trained
 from .bundle import BundleContent, write_bundle
+from ..corpus.presets import arkit_presets, expression_prior
+from .presets import generic_identity_code
 from .onnx_export import ort_session, round_weights_fp16
 
 REPO = TRAINING_ROOT.parent
 FIXTURE = TRAINING_ROOT / "tests" / "fixtures" / "mae_reference.json"
-
-
-def _recipes():
-    from mien_training.corpus import EMOTION_RECIPES, EMOTIONS, VISEME_NAMES, VISEME_RECIPES
-    from mien_training.corpus.expressions import arkit_unit_weights, recipe_weights
-    return EMOTIONS, EMOTION_RECIPES, VISEME_NAMES, VISEME_RECIPES, arkit_unit_weights, recipe_weights
-
-
-def preset_meshes(data) -> list[tuple[str, str, np.ndarray, str]]:
-    """(name, group, vertices (n, 3) mm, description) of the mean (generic ICT) identity."""
-    emotions, emo_rec, vis_names, vis_rec, arkit_unit_weights, recipe_weights = _recipes()
-    names = list(data.arkit_names)
-    units = np.asarray(data.arkit_units, np.float64)            # (53, n, 3)
-    base = np.asarray(data.template_vertices, np.float64)       # generic neutral, model frame
-
-    def mesh(w):
-        return base + np.einsum("k,kvc->vc", np.asarray(w, np.float64), units, optimize=True)
-
-    out = []
-    for e in emotions:
-        w = np.zeros(len(names)) if e == "neutral" else recipe_weights(emo_rec[e], names)
-        desc = "neutral expression" if e == "neutral" else f"{e} at full intensity (EMFACS recipe of the corpus)"
-        out.append((e, "emotion", mesh(w), desc))
-    for v in vis_names:
-        if v in ("sil",):
-            continue
-        out.append((f"viseme_{v}" if not v.startswith("viseme") else v, "viseme",
-                    mesh(recipe_weights(vis_rec[v], names)), f"viseme {v} (corpus recipe)"))
-    aw = arkit_unit_weights(names, intensity=1.0)
-    for j, nm in enumerate(names):
-        out.append((nm, "arkit", mesh(aw[j]), f"ARKit unit {nm} at weight 1 (ICT blendshape)"))
-    return out
-
-
-def fit_presets(model, data, meshes, *, prior: dict, region: int | None = None):
-    """Encoder codes of the clean heightmaps as start, then ALS with one shared identity code
-    and a weak Tikhonov prior; returns (identity code, expression codes (P, d_exp))."""
-    dt = model.decoder.numpy_tensors()
-    fitter = MultilinearFitter(dt["mean"], dt["basis"], dt["core"], region_vertices=region)
-    x = np.stack([m for _, _, m, _ in meshes]).reshape(len(meshes), -1)
-    spec = HeightmapSpec.from_manifest(model.heightmap_spec)
-    hm = np.stack([render_heightmap(m, data.triangles, spec=spec) for _, _, m, _ in meshes])
-    with torch.no_grad():
-        a, b = model.encoder(torch.from_numpy(hm).unsqueeze(1))
-    wi, we = fitter.fit(x, w_id0=a.double(), w_exp0=b.double(), iters=15, reg=1.0, prior=prior,
-                        shared_identity=np.zeros(len(meshes), np.int64))
-    err = fitter.residual_error(x, wi, we)
-    return wi[0].numpy(), we.numpy(), err.numpy(), (a.numpy(), b.numpy())
 
 
 def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, spec: dict, sizes: dict,
@@ -99,9 +53,12 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
     lines = [
         "# ICT multilinear autoencoder (ict-mae)",
         "",
-        "A multilinear face model x = mean + U (C x2 w_id x3 w_exp) (identity 65, expression 20, vertex-mode rank "
-        f"{cfg['rank']}) learned by a multilinear autoencoder (Fernandez-Abrevaya 2020, ch. 3; Fernandez Abrevaya et al.,"
-        " 'Multilinear autoencoder for 3D face model learning', WACV 2018), plus its heightmap encoder.",
+        "A multilinear face model with constant terms, x = mean + U (C x2 [1, w_id] x3 [1, w_exp]) (identity "
+        f"{cfg['d_id']}, expression 53 = the ARKit unit weights, vertex-mode rank {cfg['rank']}), after the multilinear"
+        " autoencoder of Fernandez-Abrevaya 2020, ch. 3 (Fernandez Abrevaya et al., 'Multilinear autoencoder for 3D face"
+        " model learning', WACV 2018), plus its heightmap encoder. The constant terms make it contain the additive model"
+        " (identity basis + 53 units) and add identity x unit interactions; w_exp = 0 is each identity's neutral and every"
+        " preset is an exact code (an ARKit preset is its unit at weight 1).",
         "",
         "## Training data",
         "",
@@ -121,21 +78,29 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         "",
         "## Training",
         "",
-        f"- decoder initialised by HOSVD of the complete 100 x 25 tensor of the training identities (codes scaled to unit"
-        f" mean square); encoder: ResNet-18 layout (2 BasicBlocks x 4 stages), width {cfg['width']} (channels"
+        f"- decoder in closed form (`mae.unit_tensor`, no gradient steps): identity mode = PCA of the"
+        f" {len(np.unique(data.identity[data.split == 'train']))} training identities' neutrals ({cfg['d_id']} dims, unit-variance"
+        " codes); expression mode = the 53 units unreduced, each unit's transferred shape regressed on the identity code"
+        f" (ridge {cfg.get('interaction_ridge', 0.1)}); vertex mode = the additive part exactly plus the leading interaction"
+        " directions; encoder: ResNet-18 layout (2 BasicBlocks x 4 stages), width {cfg['width']} (channels"
         f" {cfg['width']}-{8 * cfg['width']}, 256-d pooled feature), 3 FC layers, input heightmap {spec['resolution']}^2"
         f" average-pooled x{cfg['input_pool']} (CPU budget);",
         f"- stage 1: {trained['pretrain_steps'] + trained.get('warm_start_pretrain_steps', 0)} steps, batch {cfg['batch_size']}, encoder only, generative loss (eq. 3.5) +"
-        f" {cfg['code_weight']} x standardised-code MSE to the HOSVD codes of tensor samples; {cfg['optimizer']}"
+        f" {cfg['code_weight']} x standardised-code MSE to every training sample's exact codes (identity code, ARKit"
+        f" weights); {cfg['optimizer']}"
         f" lr {cfg['lr_pretrain']} (cosine);",
-        f"- stage 2: {trained['finetune_steps']} steps, encoder + decoder on all training samples, L_G + {cfg['latent_lambda']}"
-        f" L_L (eq. 3.7-3.10, identity and expression labels, memory bank of all training codes); {cfg['optimizer']}"
-        f" lr {cfg['lr_finetune']} (decoder x{cfg['lr_decoder_scale']});",
+        f"- stage 2: {trained['finetune_steps']} steps, encoder only (the decoder stays the closed form), L_G +"
+        f" {cfg['latent_lambda']} L_L (eq. 3.7-3.10, identity and expression labels, memory bank of all training codes);"
+        f" {cfg['optimizer']} lr {cfg['lr_finetune']};",
         f"- encoder inputs: a fixed pool of {cfg['pool_copies']} heightmaps per training sample (1 clean, the rest"
         " augmented by `mien_training.augment` defaults: rotation U(-10, 10) deg about one of yaw/pitch/roll, scale"
         " U(0.95, 1.05), neck / shoulder / hair-like clutter geometry, Gaussian depth noise (0.3 mm), holes); heightmap"
         f" window: centre {spec['center_mm']} mm, extent {spec['extent_mm']} mm, z {spec['z_far_mm']}..{spec['z_near_mm']} mm;",
-        "- CPU only (2 cores shared with other jobs), bf16 autocast; a few epochs only (the thesis: 100 + 200 epochs on a GPU).",
+        f"- CPU only (2 cores shared with other jobs), bf16 autocast; wall-clock budgets {trained.get('pretrain_s')} s +"
+        f" {trained.get('finetune_s')} s (about {(trained['pretrain_steps'] + trained['finetune_steps']) * cfg['batch_size'] / 7000:.0f}"
+        " epochs of the training samples); the closed-form decoder takes about 2 minutes.",
+        "- priors: identity N(mean, std) of the training identities' codes; expression mean 0 (neutral), std = each"
+        " unit's largest training weight / 3, so a slider's +-3 sigma spans the training data's range.",
         "",
         "## Measured metrics (training/reports/mae.md)",
         "",
@@ -159,15 +124,15 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         " training distribution; the encoder is a coarse initialiser (see the encoder-only error), use iterative fitting.",
         "- Identity space is bounded by the 100 ICT identity modes, expressions by the 53 ICT blendshapes;"
         " no eyes/teeth/mouth interior (face area only).",
-        "- Short CPU training (a few epochs instead of the thesis' 100 + 200), reduced encoder width and input resolution:"
-        " the encoder-only error is large and the decoder moved little from its HOSVD initialisation.",
-        "- On this synthetic corpus the additive linear model at the same dimensions generalizes and transfers expressions"
-        " better than any multilinear model (the ICT expressions are additive blendshapes; the identity dependence added"
-        " by deformation transfer is small); the MAE improves on HOSVD/HOOI, which is the comparison the thesis makes.",
+        "- Reduced encoder width and input resolution (CPU budget): the encoder-only error is large; it is an initialiser"
+        " for iterative fitting.",
+        "- The interactions are first order in the identity code (a linear regression of deformation transfer); the"
+        " expression effect is linear in the ARKit weights, like ICT itself (no correctives beyond mouthClose).",
         "- ONNX encoder: BatchNorm is folded into the convolutions before the fp16 rounding, so it differs from the PyTorch"
         " encoder by ~1e-3 in code units (0.02 mm decoded); the decoder graph, multilinear.bin and the reference fixture"
         " agree to float32 rounding.",
-        "- Presets are codes fitted on the generic ICT identity; on other identities they are transferred expressions.",
+        "- Presets are exact codes; on other identities they are that identity's modelled units (see"
+        " training/reports/preset_fidelity.md for how far they move the face against each identity's own units).",
     ]
     return "\n".join(lines) + "\n"
 
@@ -187,10 +152,12 @@ def main(argv: list[str] | None = None) -> None:
     model.heightmap_spec = st["heightmap"]
     data = load_mae_data(small=cfg.get("small", False))
     region = int(data.eval_vertices)
-    pz = a.run / "mae_priors.npz"
-    if not pz.exists():
-        raise SystemExit(f"{pz} missing: run python -m mien_training.mae.evaluate --run {a.run} first")
-    pr = {k: v for k, v in np.load(pz).items()}
+    if not st.get("constant_terms", False):
+        raise SystemExit(f"{a.run}: not a unit-tensor MAE run (no constant terms); retrain with mien_training.mae.train")
+    codes = np.asarray(st["identity_codes"], np.float64)
+    e_mean, e_std = expression_prior(data.expression_weights[data.split == "train"])
+    pr = {"identity_mean": codes.mean(0), "identity_std": codes.std(0), "expression_mean": e_mean,
+          "expression_std": e_std}
     checks = {}
     # fp16 vs fp32
     rng = np.random.default_rng(0)
@@ -210,16 +177,11 @@ def main(argv: list[str] | None = None) -> None:
         d32 = model32.decoder(*a32).double()
         d16 = model.decoder(*a16).double()
     checks["fp16_vs_fp32_encoder_max_mm"] = float(torch.linalg.norm(d32 - d16, dim=-1).max())
-    # presets
-    meshes = preset_meshes(data)
-    prior = {"identity_mean": pr["identity_mean"], "identity_std": pr["identity_std"],
-             "expression_mean": pr["expression_mean"], "expression_std": pr["expression_std"]}
-    id_code, exp_codes, err, _ = fit_presets(model, data, meshes, prior=prior)
-    checks["preset_fit_median_mm"] = float(np.median(err))
-    presets = [{"name": nm, "group": g, "factor": "expression", "code": exp_codes[k], "description": desc}
-               for k, (nm, g, _, desc) in enumerate(meshes)]
-    presets.append({"name": "ict_generic", "group": "identity", "factor": "identity", "code": id_code,
-                    "description": "the generic (mean) ICT identity, fitted jointly over the expression presets"})
+    # presets: exact codes (the expression code is the ARKit weights)
+    presets = arkit_presets(data.arkit_names)
+    presets.append({"name": "ict_generic", "group": "identity", "factor": "identity",
+                    "code": generic_identity_code(model.decoder, data.template_vertices),
+                    "description": "the generic (mean) ICT identity: least-squares code of the ICT neutral"})
     metrics = json.loads(a.metrics.read_text()) if a.metrics.exists() else None
     content = BundleContent(
         bundle_id=a.out.name, display_name="ICT multilinear autoencoder",
@@ -227,7 +189,13 @@ def main(argv: list[str] | None = None) -> None:
         landmarks=data.landmarks, eval_region_vertices=region,
         priors={"identity": (pr["identity_mean"], pr["identity_std"]),
                 "expression": (pr["expression_mean"], pr["expression_std"])},
-        presets=presets, heightmap=spec.to_manifest(), model_card="")
+        presets=presets, heightmap=spec.to_manifest(), model_card="",
+        component_names={"expression": list(data.arkit_names)},
+        factor_descriptions={
+            "identity": "identity code: PCA of the training identities' neutral faces (unit variance), the identity mode"
+                        " of the multilinear model",
+            "expression": "expression code = the 53 ARKit (ICT) unit weights, 0 = neutral; mode 3 of the multilinear"
+                          " model with constant terms"})
     write_bundle(a.out, decoder=model.decoder, encoder=model.encoder, content=content)
     # ONNX Runtime vs PyTorch
     sd = ort_session(a.out / "decoder.onnx")
@@ -269,14 +237,16 @@ def write_fixture(path: Path, model, pr: dict, presets: list, bundle: Path) -> N
     for name, wi, we in cases:
         wi = np.asarray(wi, np.float32).astype(np.float64)
         we = np.asarray(we, np.float32).astype(np.float64)
-        x = (mean + basis @ np.einsum("rie,i,e->r", core, wi, we, optimize=True)).reshape(n, 3)
+        ai, ae = (np.r_[1.0, wi], np.r_[1.0, we]) if dec.constant_terms else (wi, we)
+        x = (mean + basis @ np.einsum("rie,i,e->r", core, ai, ae, optimize=True)).reshape(n, 3)
         out_cases.append({"name": name, "identity": [float(v) for v in wi], "expression": [float(v) for v in we],
                           "vertices": [[float(c) for c in x[i]] for i in idx],
                           "checksum_sum": float(x.sum()), "checksum_abs_sum": float(np.abs(x).sum()),
                           "checksum_weighted": float((x * np.arange(1, 3 * n + 1).reshape(n, 3) / (3 * n)).sum())})
     files = {f: hashlib.sha256((bundle / f).read_bytes()).hexdigest() for f in ("decoder.onnx", "multilinear.bin")}
     doc = {
-        "description": "MAE decoder reference: x = mean + U (C x2 identity x3 expression) evaluated in float64 from the"
+        "description": "MAE decoder reference: x = mean + U (C x2 [1, identity] x3 [1, expression]) (constant terms)"
+                       " evaluated in float64 from the"
                        " bundle's fp16-rounded weights (identical to multilinear.bin); vertices in mm at vertex_indices."
                        " checksum_weighted = sum_k x_flat[k] * (k + 1) / (3 n). Rust and Python must agree < 1e-3 mm.",
         "bundle": "assets/models/ict-mae", "vertex_count": int(n), "tolerance_mm": 1e-3,

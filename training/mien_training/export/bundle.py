@@ -30,8 +30,10 @@ class BundleContent:
     eval_region_vertices: int
     priors: dict[str, tuple[np.ndarray, np.ndarray]]   # factor -> (mean, std)
     presets: list[dict]                 # {name, group, factor, code, description}
-    heightmap: dict                     # manifest "heightmap" object
+    heightmap: dict | None              # manifest "heightmap" object (None: no encoder)
     model_card: str
+    kind: str = "multilinear_autoencoder"
+    component_names: dict[str, list[str]] = field(default_factory=dict)   # factor -> one name per dimension
     factor_descriptions: dict[str, str] = field(default_factory=lambda: {
         "identity": "identity code of the multilinear model (mode 2), learned by the multilinear autoencoder",
         "expression": "expression code of the multilinear model (mode 3), learned by the multilinear autoencoder",
@@ -46,14 +48,20 @@ def write_obj(path: Path, positions: np.ndarray, triangles: np.ndarray, uvs: np.
     path.write_text("\n".join(lines) + "\n")
 
 
-def write_multilinear_bin(path: Path, dec: MultilinearDecoder) -> dict:
+def write_multilinear_bin(path: Path, dec: MultilinearDecoder, *, basis_fp16: bool = True) -> dict:
+    """mean, basis, core as little-endian row-major tensors; the basis as float16 when its
+    values are exactly float16 (the exporter rounds the weights), else float32."""
     t = dec.numpy_tensors()
     off = 0
     tensors = {}
     with open(path, "wb") as f:
         for name in ("mean", "basis", "core"):
             a = np.ascontiguousarray(t[name], dtype="<f4")
-            tensors[name] = {"offset": off, "shape": list(a.shape)}
+            entry = {"offset": off, "shape": list(a.shape)}
+            if name == "basis" and basis_fp16 and np.array_equal(a.astype("<f2").astype("<f4"), a):
+                a = np.ascontiguousarray(a.astype("<f2"))
+                entry["dtype"] = "float16"
+            tensors[name] = entry
             f.write(a.tobytes(order="C"))
             off += a.nbytes
     return tensors
@@ -91,8 +99,14 @@ def write_bundle(out: Path, *, decoder: MultilinearDecoder, encoder: HeightmapEn
         sd = np.asarray(sd, np.float64)
         if mu.shape != (dim,) or sd.shape != (dim,) or not np.all(np.isfinite(mu)) or not np.all(sd > 0):
             raise ValueError(f"bad prior for {name}")
-        factors.append({"name": name, "dim": dim, "description": content.factor_descriptions[name],
-                        "prior": {"mean": [float(x) for x in mu], "std": [float(x) for x in sd]}})
+        f = {"name": name, "dim": dim, "description": content.factor_descriptions[name],
+             "prior": {"mean": [float(x) for x in mu], "std": [float(x) for x in sd]}}
+        if name in content.component_names:
+            cn = [str(c) for c in content.component_names[name]]
+            if len(cn) != dim or len(set(cn)) != dim:
+                raise ValueError(f"component_names of {name}: need {dim} unique names")
+            f["component_names"] = cn
+        factors.append(f)
     dims = {f["name"]: f["dim"] for f in factors}
     presets = []
     for p in content.presets:
@@ -106,7 +120,7 @@ def write_bundle(out: Path, *, decoder: MultilinearDecoder, encoder: HeightmapEn
         "format_version": 1,
         "id": content.bundle_id,
         "display_name": content.display_name,
-        "kind": "multilinear_autoencoder",
+        "kind": content.kind,
         "units": "mm",
         "model_card": "MODEL_CARD.md",
         "template": {
@@ -119,9 +133,12 @@ def write_bundle(out: Path, *, decoder: MultilinearDecoder, encoder: HeightmapEn
         "factors": factors,
         "presets": presets,
         "graphs": graphs,
-        "heightmap": content.heightmap,
         "native": {"kind": "multilinear", "file": "multilinear.bin", "tensors": tensors},
     }
+    if content.heightmap is not None:
+        manifest["heightmap"] = content.heightmap
+    if decoder.constant_terms:
+        manifest["native"]["constant_terms"] = True
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     (out / "MODEL_CARD.md").write_text(content.model_card)
     for f in out.iterdir():

@@ -32,13 +32,17 @@ class _DecoderGraph(nn.Module):
         super().__init__()
         self.n = dec.n_vertices
         self.r = dec.rank
-        self.d_exp = dec.d_exp
+        self.d_exp = dec.core.shape[2]
+        self.constant_terms = dec.constant_terms
         self.register_buffer("mean", dec.mean.detach().clone().reshape(1, -1))
         # core as (d_id, r * d_exp) and basis transposed (r, 3n): two plain MatMuls
-        self.register_buffer("core_id", dec.core.detach().permute(1, 0, 2).reshape(dec.d_id, -1).clone())
+        self.register_buffer("core_id", dec.core.detach().permute(1, 0, 2).reshape(dec.core.shape[1], -1).clone())
         self.register_buffer("basis_t", dec.basis.detach().t().contiguous().clone())
 
     def forward(self, identity: torch.Tensor, expression: torch.Tensor) -> torch.Tensor:
+        if self.constant_terms:  # [1, w] in each mode (multilinear_decoder)
+            identity = torch.cat([torch.ones_like(identity[:, :1]), identity], dim=1)
+            expression = torch.cat([torch.ones_like(expression[:, :1]), expression], dim=1)
         t = torch.matmul(identity, self.core_id).reshape(-1, self.r, self.d_exp)
         lat = torch.matmul(t, expression.unsqueeze(-1)).squeeze(-1)
         x = self.mean + torch.matmul(lat, self.basis_t)

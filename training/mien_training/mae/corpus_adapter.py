@@ -45,6 +45,8 @@ class MaeData:
     heightmap_spec: HeightmapSpec    # the corpus' heightmap window (heightmap.DEFAULT_HEIGHTMAP_SPEC)
     emotion_class: np.ndarray        # (N,) 0..6 emotion of the sample at any intensity, -1 if none
     intensity: np.ndarray            # (N,) emotion intensity in (0, 1] (0 for neutral / none)
+    expression_weights: np.ndarray   # (N, 53) the ARKit weights of each sample (its exact expression code)
+    corpus: object                   # the ``corpus.Corpus`` itself (rigs: ``corpus.rigs.identity_rigs``)
 
     def render_pool(self, idx, *, copies: int, spec: HeightmapSpec, seed: int, log=None) -> np.ndarray:
         """(len(idx), copies, R, R) uint16 heightmaps: copy 0 clean, the others augmented."""
@@ -73,4 +75,5 @@ def load_mae_data(*, small: bool = False) -> MaeData:
         tensor_expression=np.where((lab >= 0) & (lab < n_t), lab, -1), identity_label=np.asarray(c.identity_id, np.int64),
         heightmap_spec=DEFAULT_HEIGHTMAP_SPEC, emotion_class=emo,
         intensity=np.asarray(c.intensity).astype(np.float64) / 4.0,
+        expression_weights=np.asarray(c.expression_weights, np.float32), corpus=c,
     )

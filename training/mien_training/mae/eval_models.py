@@ -28,19 +28,26 @@ from .fitting import MultilinearFitter
 class MultilinearEval:
     kind = "multilinear"
 
-    def __init__(self, name: str, mean: np.ndarray, basis: np.ndarray, core: np.ndarray, *, region_vertices: int):
+    def __init__(self, name: str, mean: np.ndarray, basis: np.ndarray, core: np.ndarray, *, region_vertices: int,
+                 constant_terms: bool = False):
         self.name = name
         self.mean = np.asarray(mean, np.float64)
         self.basis = np.asarray(basis, np.float64)
         self.core = np.asarray(core, np.float64)
-        self.d_id, self.d_exp = self.core.shape[1:]
-        self.fitter = MultilinearFitter(self.mean, self.basis, self.core, region_vertices=region_vertices)
+        self.constant_terms = bool(constant_terms)
+        self.fitter = MultilinearFitter(self.mean, self.basis, self.core, region_vertices=region_vertices,
+                                        constant_terms=constant_terms)
+        self.d_id, self.d_exp = self.fitter.d_id, self.fitter.d_exp
         self.region = region_vertices
+
+    def _aug(self, w) -> np.ndarray:
+        w = np.asarray(w, np.float64)
+        return np.concatenate([np.ones((len(w), 1)), w], 1) if self.constant_terms else w
 
     def decode(self, w_id, w_exp, *, vertex_count: int | None = None) -> np.ndarray:
         """(B, n, 3) mm, or the first ``vertex_count`` vertices only."""
         rows = slice(None) if vertex_count is None else slice(0, 3 * vertex_count)
-        m = np.einsum("rie,ni,ne->nr", self.core, np.asarray(w_id, np.float64), np.asarray(w_exp, np.float64), optimize=True)
+        m = np.einsum("rie,ni,ne->nr", self.core, self._aug(w_id), self._aug(w_exp), optimize=True)
         return (self.mean[rows] + m @ self.basis[rows].T).reshape(len(m), -1, 3)
 
     def decode_region(self, w_id, w_exp) -> np.ndarray:

@@ -71,6 +71,18 @@ def linear_model(data, train_idx: np.ndarray, *, d_id: int, d_exp: int, region: 
     return LinearEval("Linear (additive)", mean, a_id, a_exp, region_vertices=region)
 
 
+BASELINE_DIMS = (65, 20)
+
+
+def additive_starts(model, x_flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ALS start codes of a constant-term model: its additive sub-model's least-squares codes."""
+    out_a, out_b = [], []
+    for s in range(0, len(x_flat), 1024):
+        a, b = model.fitter.additive_start(x_flat[s:s + 1024])
+        out_a.append(a.numpy()); out_b.append(b.numpy())
+    return np.concatenate(out_a), np.concatenate(out_b)
+
+
 def fit_training_codes(model, x_flat: np.ndarray, init, *, iters: int = 10, starts=None):
     out_a, out_b = [], []
     for s in range(0, len(x_flat), 1024):
@@ -107,7 +119,10 @@ def main(argv: list[str] | None = None) -> None:
     round_weights_fp16(model)                      # evaluate exactly the exported (fp16-weight) model
     data = load_mae_data(small=cfg.get("small", False))
     region = int(data.eval_vertices)
-    d_id, d_exp, rank = cfg["d_id"], cfg["d_exp"], cfg["rank"]
+    d_id, d_exp, rank = model.decoder.d_id, model.decoder.d_exp, cfg["rank"]
+    # HOSVD / HOOI decompose the 25-expression emotion tensor: at most 25 expression dims;
+    # they keep the thesis' Table 3.3 dimensions as the reference baselines
+    b_id, b_exp = BASELINE_DIMS
     train_idx = np.nonzero(data.split == "train")[0]
     test_idx = np.nonzero(data.split == "test")[0]
     log(f"eval: source={data.source} train={len(train_idx)} test={len(test_idx)} region={region}")
@@ -116,12 +131,13 @@ def main(argv: list[str] | None = None) -> None:
 
     # ---- models ----
     dt = model.decoder.numpy_tensors()
-    mae = MultilinearEval("MAE (ours)", dt["mean"], dt["basis"], dt["core"], region_vertices=region)
-    init = hosvd_init(data.tensor, d_id=d_id, d_exp=d_exp, rank=rank, unit_codes=True)
+    mae = MultilinearEval("MAE (ours)", dt["mean"], dt["basis"], dt["core"], region_vertices=region,
+                          constant_terms=model.decoder.constant_terms)
+    init = hosvd_init(data.tensor, d_id=b_id, d_exp=b_exp, rank=rank, unit_codes=True)
     hos = MultilinearEval("HOSVD", init.mean, init.basis, init.core, region_vertices=region)
     t0 = time.time()
     # a fixed number of sweeps from the HOSVD (tol 0), codes scaled like the HOSVD's
-    ho = HosvdInit.from_tucker(fit_hooi(data.tensor, rank_id=d_id, rank_exp=d_exp, rank_vertex=init.basis.shape[1],
+    ho = HosvdInit.from_tucker(fit_hooi(data.tensor, rank_id=b_id, rank_exp=b_exp, rank_vertex=init.basis.shape[1],
                                         max_iter=a.hooi_iters, tol=0.0), unit_codes=True)
     hoo_exp = ho.exp_factor
     hoo = MultilinearEval("HOOI", ho.mean, ho.basis, ho.core, region_vertices=region)
@@ -150,12 +166,9 @@ def main(argv: list[str] | None = None) -> None:
     priors, train_codes = {}, {}
     # ALS start for the multilinear models: w_exp = the neutral expression's code (the mean
     # code is degenerate for a mean-subtracted multilinear model: x(w_id, 0) = mean for all w_id)
-    mae.neutral_exp = init.exp_factor[0]
+    mae.neutral_exp = np.zeros(d_exp)          # constant terms: w_exp = 0 is the neutral
     hos.neutral_exp = init.exp_factor[0]
     hoo.neutral_exp = hoo_exp[0]
-    if enc_train is not None:
-        neut = data.expression[train_idx] == 0
-        mae.neutral_exp = enc_train[1][neut].mean(0)
     # multi-start ALS: the neutral + 6 apex-emotion codes of each model as expression starts
     start_labels = np.array([e for e in range(data.tensor.shape[1]) if e == 0 or e % 4 == 0])
     hos.starts = init.exp_factor[start_labels]
@@ -164,10 +177,8 @@ def main(argv: list[str] | None = None) -> None:
         t0 = time.time()
         if m.kind == "linear":
             c = m.fit(x_train)
-        elif m is mae and enc_train is not None:
-            c = fit_training_codes(m, x_train, (enc_train[0], enc_train[1]))
         elif m is mae:
-            c = fit_training_codes(m, x_train, (np.zeros((len(train_idx), m.d_id)), np.tile(m.neutral_exp, (len(train_idx), 1))))
+            c = fit_training_codes(m, x_train, additive_starts(m, x_train))
         else:
             c = fit_training_codes(m, x_train, None, starts=m.starts)
         if m is mae:
@@ -190,7 +201,13 @@ def main(argv: list[str] | None = None) -> None:
         if m.kind == "linear":
             c = m.fit(x_test)
         elif m is mae:
-            c = m.fit(x_test, w_id0=enc_clean[0], w_exp0=enc_clean[1], iters=20)
+            # from the codes of the additive model its core contains: ALS can only improve on that model
+            w0 = additive_starts(m, x_test)
+            c = m.fit(x_test, w_id0=w0[0], w_exp0=w0[1], iters=20)
+            # and from the encoder's codes (the thesis' protocol)
+            c2 = m.fit(x_test, w_id0=enc_clean[0], w_exp0=enc_clean[1], iters=20)
+            err2 = np.linalg.norm(m.decode_region(*c2) - x_test.reshape(len(test_idx), -1, 3)[:, :region], axis=-1)
+            results[m.name]["generalization_encoder_start_median_mm"] = float(np.median(err2))
         else:
             c = m.fit(x_test, w_id0=None, w_exp0=None, iters=20, starts_exp=m.starts)
         pred = m.decode_region(*c)
@@ -246,16 +263,14 @@ def main(argv: list[str] | None = None) -> None:
     # ---- expression transfer ----
     x_apex = np.asarray(data.vertices[apex], np.float32).reshape(len(apex), -1)
     groups = data.identity[apex]
-    pos_in_test = {int(i): k for k, i in enumerate(test_idx)}
     for m in models:
         t0 = time.time()
         pr = priors[m.name]
         if m.kind == "linear":
             wi, we = m.fit(x_apex, reg=a.reg, prior=pr, shared_identity=groups)
         elif m is mae:
-            rows = [pos_in_test[int(i)] for i in apex]
-            wi, we = m.fit(x_apex, w_id0=enc_clean[0][rows], w_exp0=enc_clean[1][rows], iters=20, reg=a.reg, prior=pr,
-                           shared_identity=groups)
+            w0 = additive_starts(m, x_apex)
+            wi, we = m.fit(x_apex, w_id0=w0[0], w_exp0=w0[1], iters=20, reg=a.reg, prior=pr, shared_identity=groups)
         else:
             wi, we = m.fit(x_apex, w_id0=None, w_exp0=None, iters=20, reg=a.reg, prior=pr, shared_identity=groups,
                            starts_exp=m.starts)
@@ -280,7 +295,7 @@ def main(argv: list[str] | None = None) -> None:
             "n_test_identities": int(len(np.unique(data.identity[test_idx]))), "region_vertices": region,
             "classifier_heldout_accuracy": clf_acc, "classifier_train_renders": int(len(cls_train)),
             "classifier_test_renders": int(len(apex)), "reg": a.reg, "hooi_iters": a.hooi_iters,
-            "dims": [d_id, d_exp], "rank": rank, "seconds": round(time.time() - t_all),
+            "dims": [d_id, d_exp], "baseline_dims": list(BASELINE_DIMS), "rank": rank, "seconds": round(time.time() - t_all),
             "train_config": cfg, "history_tail": st.get("history", [])[-6:], "trained": trained_summary(st)}
     write_report(a.report, results, meta)
     (a.report.with_suffix(".json")).write_text(json.dumps({"results": results, "meta": meta}, indent=2, default=float))
@@ -319,16 +334,16 @@ def observations(results: dict) -> list[str]:
         d = mae[key] - hos[key]
         better = d < 0 if lower_better else d > 0
         return f"{'better' if better else 'worse'} than HOSVD by {abs(d):.3f}{unit}"
-    out.append(f"- MAE vs its HOSVD initialisation: generalization {cmp('generalization_median_mm', ' mm')},"
+    out.append(f"- MAE vs HOSVD of the emotion tensor: generalization {cmp('generalization_median_mm', ' mm')},"
                f" specificity {cmp('specificity_mm', ' mm')}, expression transfer"
                f" {cmp('expression_transfer_pct', ' points', lower_better=False)}.")
     best = min(results, key=lambda k: results[k]["generalization_median_mm"])
-    out.append(f"- Best generalization: {best}. The corpus' expressions are ICT blendshapes (additive) made identity-"
-               "dependent by deformation transfer; at 65 + 20 dimensions an additive model fits that data better than"
-               " a 65 x 20 multilinear one, whose expression effect is scaled by the identity code.")
-    out.append("- The MAE was trained for only a few epochs on a shared CPU (see below): its decoder moved little from the HOSVD"
-               " initialisation, and the encoder alone is a coarse regressor (the thesis reports 3.17 mm encoder-only vs"
-               " 1.01 mm with iterative fitting on real scans).")
+    out.append(f"- Best generalization: {best}. The corpus' expressions are ICT blendshapes made identity-dependent by"
+               " deformation transfer; the MAE's decoder is the closed form over the complete identity x ARKit-unit tensor"
+               " with constant terms (`mae.unit_tensor`), so it contains the additive model and adds the identity x unit"
+               " interactions.")
+    out.append("- The encoder alone is a coarse regressor (the thesis reports 3.17 mm encoder-only vs 1.01 mm with"
+               " iterative fitting on real scans); fitting is what the generalization column measures.")
     return out
 
 
@@ -343,8 +358,10 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         "below was measured in that run. Corpus: "
         f"{meta['source']}; {meta['n_train']} training samples, {meta['n_test']} test samples of "
         f"{meta['n_test_identities']} held-out test identities; evaluation region: vertices 0..{meta['region_vertices'] - 1}"
-        " (narrow face). All models have identity/expression dimensions "
-        f"{meta['dims'][0]}/{meta['dims'][1]} (thesis Table 3.3); the multilinear ones a vertex-mode rank of {meta['rank']}.",
+        " (narrow face). The MAE and the additive model have identity/expression dimensions "
+        f"{meta['dims'][0]}/{meta['dims'][1]} (the ICT identity space; the 53 ARKit units), HOSVD/HOOI"
+        f" {meta.get('baseline_dims', [65, 20])[0]}/{meta.get('baseline_dims', [65, 20])[1]} (thesis Table 3.3; their"
+        f" expression mode is the 25-expression emotion tensor); the multilinear ones a vertex-mode rank of {meta['rank']}.",
         "",
         "| model | generalization, median (mm) | specificity (mm) | expression transfer (% correct) | encoder only, augmented (median / mean mm) |",
         "|---|---|---|---|---|",
@@ -362,7 +379,8 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         f"{mae.get('expression_transfer_n', 0)} transferred faces per model.",
         "",
         "MAE details: generalization with iterative fitting started like the baselines (multi-start) instead of by the encoder: "
-        f"{mae.get('generalization_mean_init_median_mm', float('nan')):.3f} mm; encoder only on clean heightmaps: "
+        f"{mae.get('generalization_mean_init_median_mm', float('nan')):.3f} mm; started from the encoder's codes (the thesis'"
+        f" protocol): {mae.get('generalization_encoder_start_median_mm', float('nan')):.3f} mm; encoder only on clean heightmaps: "
         f"{mae.get('encoder_clean_median_mm', float('nan')):.2f} mm median / {mae.get('encoder_clean_mean_mm', float('nan')):.2f} mm mean.",
         "",
         "## Reading the table",
@@ -374,8 +392,9 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         "- Data: a synthetic corpus built from the ICT Face Model (not BU-3DFE/Bosphorus scans); registrations are exact, so no border"
         " vertices are excluded beyond restricting errors to the narrow-face evaluation region.",
         "- Generalization: median per-vertex Euclidean error over all samples of the test identities after 20 alternating least-squares"
-        " iterations (fix one factor, solve the other, Vlasic et al. 2005), unregularised; MAE initialised with its encoder on clean"
-        " heightmaps. Baselines (and the MAE 'without encoder' variant) start from each of the 7 codes of the neutral and the six"
+        " iterations (fix one factor, solve the other, Vlasic et al. 2005), unregularised; the MAE started from the least-squares"
+        " codes of the additive model its core contains (so its fit is never worse than that model's; the encoder start is"
+        " reported above). Baselines (and the MAE 'without encoder' variant) start from each of the 7 codes of the neutral and the six"
         " apex emotions (3 probe iterations, best kept): the thesis' 'average weights' start is degenerate for a mean-subtracted"
         " multilinear model (a zero-mean expression code decodes every identity to the mean face) and bilinear ALS from a single"
         " poor start stalls for many iterations. The additive linear model is fitted by one joint least-squares solve.",
@@ -398,7 +417,9 @@ def write_report(path: Path, results: dict, meta: dict) -> None:
         f" encoder width {tc['width']}, input average-pooled x{tc['input_pool']}.",
         "- Optimizer: Adam (cosine schedule over a wall-clock budget per stage) instead of the thesis' AdaDelta; with a few"
         " hundred steps we did not have the budget to compare the two. Stage 1 adds a standardised-code MSE"
-        f" (weight {tc['code_weight']}) towards the HOSVD codes of the labelled tensor samples to the generative loss.",
+        f" (weight {tc['code_weight']}) towards every training sample's exact codes (its identity's code, its ARKit"
+        " weights) to the generative loss. The decoder is the closed form and stays fixed in both stages"
+        f" (finetune_decoder = {tc.get('finetune_decoder', True)}).",
         f"- Encoder inputs: a fixed pool of {tc['pool_copies']} heightmaps per training sample (clean + augmented with"
         " `mien_training.augment` defaults), rendered once and cached, instead of per-epoch augmentation.",
         "- Latent loss: eq. 3.7 over the whole training set through a bank of the latest code of every training sample"

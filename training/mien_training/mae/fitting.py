@@ -3,7 +3,9 @@
 Multilinear model: x = mean + U (C x2 w_id x3 w_exp). Restricted to a vertex subset S,
 with U_S = Q R (thin QR), ||x_S - mean_S - U_S m||^2 = ||Q^T (x_S - mean_S) - R m||^2 + const,
 so alternating least squares (Vlasic et al. 2005: fix one factor, solve the other) runs in
-the r-dimensional space with the effective core R C. Optional Tikhonov prior (thesis eq.
+the r-dimensional space with the effective core R C. With ``constant_terms`` the core is
+(r, 1 + d_id, 1 + d_exp) over [1, w] in each mode (``multilinear_decoder``): each step is then
+an affine least-squares problem (the constant column moves to the right-hand side). Optional Tikhonov prior (thesis eq.
 3.11): sum_k ((w(k) - mean(k)) / std(k))^2 times ``reg`` for each factor. torch float64.
 
 Used by the MAE evaluation table (``eval_models``) and the bundle's presets (``export``);
@@ -25,7 +27,7 @@ def region_rows(n_region_vertices: int | None, n_vertices: int) -> np.ndarray:
 
 class MultilinearFitter:
     def __init__(self, mean: np.ndarray, basis: np.ndarray, core: np.ndarray, *, region_vertices: int | None = None,
-                 dtype=torch.float64) -> None:
+                 dtype=torch.float64, constant_terms: bool = False) -> None:
         n3, r = basis.shape
         rows = region_rows(region_vertices, n3 // 3)
         u = torch.as_tensor(basis[rows], dtype=dtype)
@@ -35,6 +37,20 @@ class MultilinearFitter:
         self.core = torch.einsum("rs,sie->rie", rr, torch.as_tensor(core, dtype=dtype))  # R C
         self.rows = rows
         self.dtype = dtype
+        self.constant_terms = bool(constant_terms)
+        c = 1 if constant_terms else 0
+        self.d_id, self.d_exp = self.core.shape[1] - c, self.core.shape[2] - c
+
+    def _aug(self, w: torch.Tensor) -> torch.Tensor:
+        if not self.constant_terms:
+            return w
+        return torch.cat([torch.ones_like(w[:, :1]), w], dim=1)
+
+    def _split(self, a: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N, r, 1 + d) design -> ((N, r, d), y - constant column) with constant terms."""
+        if not self.constant_terms:
+            return a, y
+        return a[:, :, 1:], y - a[:, :, 0]
         # residual of the target outside span(U_S) is constant; kept for error computation only
 
     def project(self, x_flat: torch.Tensor) -> torch.Tensor:
@@ -48,7 +64,6 @@ class MultilinearFitter:
         y = self.project(x_flat)  # (N, r)
         w_id = torch.as_tensor(w_id0, dtype=self.dtype).clone()
         w_exp = torch.as_tensor(w_exp0, dtype=self.dtype).clone()
-        d_id, d_exp = self.core.shape[1], self.core.shape[2]
         if prior is not None:
             mi = torch.as_tensor(prior["identity_mean"], dtype=self.dtype)
             si = torch.as_tensor(prior["identity_std"], dtype=self.dtype)
@@ -56,14 +71,33 @@ class MultilinearFitter:
             se = torch.as_tensor(prior["expression_std"], dtype=self.dtype)
         for _ in range(iters):
             # identity step: y ~ A_id w_id, A_id = C x3 w_exp : (N, r, d_id)
-            a = torch.einsum("rie,ne->nri", self.core, w_exp)
+            a, ya = self._split(torch.einsum("rie,ne->nri", self.core, self._aug(w_exp)), y)
             if shared_identity is None:
-                w_id = _solve(a, y, reg, None if prior is None else (mi, si))
+                w_id = _solve(a, ya, reg, None if prior is None else (mi, si))
             else:
-                w_id = _solve_shared(a, y, reg, None if prior is None else (mi, si), shared_identity)
-            b = torch.einsum("rie,ni->nre", self.core, w_id)
-            w_exp = _solve(b, y, reg, None if prior is None else (me, se))
+                w_id = _solve_shared(a, ya, reg, None if prior is None else (mi, si), shared_identity)
+            b, yb = self._split(torch.einsum("rie,ni->nre", self.core, self._aug(w_id)), y)
+            w_exp = _solve(b, yb, reg, None if prior is None else (me, se))
         return w_id, w_exp
+
+    def additive_start(self, x_flat, *, reg: float = 0.0, prior: dict | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Codes of the additive model a constant-term core contains (its C[:, 1:, 0] and
+        C[:, 0, 1:] slices, interactions dropped), by one joint least-squares solve: a start
+        from which ALS can only lower the error, so the fit is never worse than that model's."""
+        if not self.constant_terms:
+            raise ValueError("additive_start needs a model with constant terms")
+        y = self.project(x_flat) - self.core[:, 0, 0]
+        a = torch.cat([self.core[:, 1:, 0], self.core[:, 0, 1:]], dim=1)          # (r, d_id + d_exp)
+        ata = a.T @ a
+        aty = y @ a
+        d = a.shape[1]
+        if prior is not None and reg > 0:
+            mu = torch.as_tensor(np.concatenate([prior["identity_mean"], prior["expression_mean"]]), dtype=self.dtype)
+            sd = torch.as_tensor(np.concatenate([prior["identity_std"], prior["expression_std"]]), dtype=self.dtype)
+            p = reg / sd**2
+            ata, aty = ata + torch.diag(p), aty + p * mu
+        w = torch.linalg.solve(ata + 1e-9 * torch.eye(d, dtype=self.dtype), aty.T).T
+        return w[:, : self.d_id], w[:, self.d_id:]
 
     def fit_multistart(self, x_flat, *, starts_exp: np.ndarray, w_id0=None, probe_iters: int = 3, iters: int = 20,
                        reg: float = 0.0, prior: dict | None = None, shared_identity=None):
@@ -71,7 +105,7 @@ class MultilinearFitter:
         lowest residual after ``probe_iters`` iterations, then continues for ``iters``.
         (ALS for a bilinear model is slow to leave a poor start; this avoids that swamp.)"""
         n = len(x_flat)
-        d_id = self.core.shape[1]
+        d_id = self.d_id
         best = None
         for k in range(len(starts_exp)):
             a, b = self.fit(x_flat, w_id0=np.zeros((n, d_id)) if w_id0 is None else w_id0,
@@ -98,8 +132,8 @@ class MultilinearFitter:
     def residual_error(self, x_flat, w_id, w_exp) -> torch.Tensor:
         """Per-vertex Euclidean error (N, n_S) over the region, full space (mm)."""
         xs = torch.as_tensor(x_flat, dtype=self.dtype)[:, self.rows]
-        m = torch.einsum("rie,ni,ne->nr", self.core, torch.as_tensor(w_id, dtype=self.dtype),
-                         torch.as_tensor(w_exp, dtype=self.dtype))
+        m = torch.einsum("rie,ni,ne->nr", self.core, self._aug(torch.as_tensor(w_id, dtype=self.dtype)),
+                         self._aug(torch.as_tensor(w_exp, dtype=self.dtype)))
         pred = self.mean + m @ self.q.T
         return torch.linalg.norm((pred - xs).reshape(xs.shape[0], -1, 3), dim=-1)
 

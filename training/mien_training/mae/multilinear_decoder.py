@@ -1,5 +1,11 @@
 """Multilinear decoder x = mean + U (C x2 w_id x3 w_exp)  (thesis eq. 3.1/3.4).
 
+With ``constant_terms`` the codes are extended by a constant 1 in each mode,
+x = mean + U (C x2 [1, w_id] x3 [1, w_exp]), C of shape (r, 1 + d_id, 1 + d_exp): the core then
+holds an offset (C[:, 0, 0]), an identity basis (C[:, 1:, 0]), expression units (C[:, 0, 1:]) and
+their interactions, so the model contains the additive one and w_exp = 0 is each identity's
+neutral (``mae.unit_tensor``).
+
 The core tensor M of eq. 3.1 is stored factored as U (3n x r, the vertex mode compressed
 to rank r) times a small core C (r x d_id x d_exp): M_(1) = U C_(1). Both U and C are
 learnable parameters; they are initialised from a HOSVD of the complete
@@ -74,15 +80,23 @@ def hosvd_init(tensor: np.ndarray, *, d_id: int, d_exp: int, rank: int, unit_cod
 class MultilinearDecoder(nn.Module):
     """codes (w_id (B, d_id), w_exp (B, d_exp)) -> vertices (B, n, 3) in mm."""
 
-    def __init__(self, *, n_vertices: int, d_id: int, d_exp: int, rank: int) -> None:
+    def __init__(self, *, n_vertices: int, d_id: int, d_exp: int, rank: int, constant_terms: bool = False) -> None:
         super().__init__()
         self.n_vertices = n_vertices
         self.d_id = d_id
         self.d_exp = d_exp
         self.rank = rank
+        self.constant_terms = bool(constant_terms)
+        c = 1 if constant_terms else 0
         self.register_buffer("mean", torch.zeros(3 * n_vertices))
         self.basis = nn.Parameter(torch.zeros(3 * n_vertices, rank))
-        self.core = nn.Parameter(torch.zeros(rank, d_id, d_exp))
+        self.core = nn.Parameter(torch.zeros(rank, d_id + c, d_exp + c))
+
+    def augment(self, w: torch.Tensor) -> torch.Tensor:
+        """(B, d) -> (B, 1 + d) with a leading 1 when the model has constant terms, else w."""
+        if not self.constant_terms:
+            return w
+        return torch.cat([torch.ones_like(w[:, :1]), w], dim=1)
 
     @classmethod
     def from_hosvd(cls, init: HosvdInit) -> "MultilinearDecoder":
@@ -100,8 +114,10 @@ class MultilinearDecoder(nn.Module):
 
     def latent(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:
         """C x2 w_id x3 w_exp: (B, r)."""
-        t = torch.matmul(w_id, self.core.permute(1, 0, 2).reshape(self.d_id, -1))  # (B, r*d_exp)
-        t = t.reshape(-1, self.rank, self.d_exp)
+        w_id, w_exp = self.augment(w_id), self.augment(w_exp)
+        di, de = self.core.shape[1], self.core.shape[2]
+        t = torch.matmul(w_id, self.core.permute(1, 0, 2).reshape(di, -1))  # (B, r*de)
+        t = t.reshape(-1, self.rank, de)
         return torch.bmm(t, w_exp.unsqueeze(-1)).squeeze(-1)
 
     def forward_flat(self, w_id: torch.Tensor, w_exp: torch.Tensor) -> torch.Tensor:

@@ -2,15 +2,18 @@
 
     python -m mien_training.mae.train --run training/runs/mae [--resume] [--pretrain-steps N] ...
 
-Stage 0 (data): build the corpus, initialise the decoder by HOSVD of the complete
-  identity x expression tensor of the training identities (vertex mode compressed to
-  ``rank``), and render a fixed pool of ``pool_copies`` heightmaps per training sample
-  (copy 0 clean, the others augmented), cached in the run folder.
+Stage 0 (data): build the corpus and the rigs of the training identities (``corpus.rigs``),
+  the decoder in closed form over the complete identity x ARKit-unit tensor
+  (``mae.unit_tensor``: constant terms, identity ``d_id``, expression = the 53 ARKit
+  weights, vertex rank ``rank``), and render a fixed pool of ``pool_copies`` heightmaps per
+  training sample (copy 0 clean, the others augmented), cached in the run folder. Every
+  training sample then has exact target codes: its identity's code and its ARKit weights.
 Stage 1 (pretrain): encoder only, decoder fixed; generative loss (eq. 3.5) on the pool,
-  plus ``code_weight`` x MSE of standardised codes towards the HOSVD codes of the
-  labelled tensor samples.
-Stage 2 (finetune): encoder + decoder on all training samples (labelled or not),
-  L_G + lambda L_L (eq. 3.7-3.10) with a bank of the codes of the whole training set.
+  plus ``code_weight`` x MSE of standardised codes towards the target codes.
+Stage 2 (finetune): L_G + lambda L_L (eq. 3.7-3.10) with a bank of the codes of the whole
+  training set; the decoder stays fixed unless ``finetune_decoder`` (the closed form is the
+  least-squares optimum over the tensor, and a moved decoder loses the exact ARKit meaning of
+  the expression code).
 Checkpoints every ``checkpoint_every_s`` seconds and at the end of each stage; ``--resume``
 continues from ``<run>/last.pt``.
 """
@@ -18,6 +21,7 @@ continues from ``<run>/last.pt``.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import math
@@ -35,21 +39,24 @@ from .autoencoder import MultilinearAutoencoder
 from .corpus_adapter import MaeData, load_mae_data
 from .encoder import HeightmapEncoder
 from .losses import LatentBank, generative_loss, latent_loss
-from .multilinear_decoder import MultilinearDecoder, hosvd_init
+from ..corpus.rigs import identity_rigs
+from .multilinear_decoder import MultilinearDecoder
+from .unit_tensor import UnitTensorModel, fit_unit_tensor
 
 
 @dataclass(frozen=True, kw_only=True)
 class TrainConfig:
     run_dir: Path = TRAINING_ROOT / "runs" / "mae"
-    d_id: int = 65
-    d_exp: int = 20
+    d_id: int = 100                   # ICT identities span 100 dimensions
     rank: int = 256
+    interaction_ridge: float = 0.1    # mae.unit_tensor
+    finetune_decoder: bool = False
     width: int = 32
     input_pool: int = 2
     pool_copies: int = 2
     batch_size: int = 64
     pretrain_steps: int = 3000
-    finetune_steps: int = 1500
+    finetune_steps: int = 1000
     # optional wall-clock budgets per stage (s): a stage ends at its step count or its budget,
     # whichever comes first, and the lr schedule follows max(step fraction, time fraction)
     pretrain_seconds: float | None = None
@@ -103,23 +110,15 @@ class Prepared:
     val_idx: np.ndarray
     pool: np.ndarray                # (n_train, copies, R, R) uint16
     val_pool: np.ndarray            # (n_val, 2, R, R) uint16: clean + augmented
-    init_codes_id: np.ndarray       # (n_train, d_id) HOSVD codes (NaN where not a tensor sample)
-    init_codes_exp: np.ndarray
-    hosvd: object
+    init_codes_id: np.ndarray       # (n_train, d_id) target identity codes
+    init_codes_exp: np.ndarray      # (n_train, 53) target expression codes = the ARKit weights
+    unit_model: UnitTensorModel
 
 
-def _tensor_codes(data: MaeData, init, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    row_of = {int(i): r for r, i in enumerate(data.tensor_identities)}
-    n_exp = data.tensor.shape[1]
-    cid = np.full((len(idx), init.id_factor.shape[1]), np.nan, np.float32)
-    cex = np.full((len(idx), init.exp_factor.shape[1]), np.nan, np.float32)
-    for k, i in enumerate(idx):
-        r = row_of.get(int(data.identity[i]))
-        e = int(data.tensor_expression[i]) if data.tensor_expression is not None else -1
-        if r is not None and 0 <= e < n_exp:
-            cid[k] = init.id_factor[r]
-            cex[k] = init.exp_factor[e]
-    return cid, cex
+def _target_codes(data: MaeData, um: UnitTensorModel, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    row_of = {int(i): r for r, i in enumerate(um.identity_ids)}
+    rows = np.array([row_of[int(data.identity[i])] for i in idx])
+    return um.identity_codes[rows].astype(np.float32), np.asarray(data.expression_weights[idx], np.float32)
 
 
 _POOL_DATA = None
@@ -159,9 +158,10 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
     log(f"corpus: source={data.source} N={len(data.split)} train={len(train_idx)} val={len(val_idx)} "
         f"tensor={tuple(data.tensor.shape)}")
     t0 = time.time()
-    init = hosvd_init(data.tensor, d_id=cfg.d_id, d_exp=cfg.d_exp, rank=cfg.rank, unit_codes=True)
-    log(f"HOSVD {cfg.d_id}x{cfg.d_exp} rank {init.basis.shape[1]}: {time.time() - t0:.1f}s")
-    cid, cex = _tensor_codes(data, init, train_idx)
+    um = unit_tensor_model(data, d_id=cfg.d_id, rank=cfg.rank, interaction_ridge=cfg.interaction_ridge)
+    log(f"unit tensor {cfg.d_id}x{um.decoder.d_exp} rank {um.decoder.rank} (energy kept {um.vertex_energy_kept:.6f}):"
+        f" {time.time() - t0:.1f}s")
+    cid, cex = _target_codes(data, um, train_idx)
     if cache.exists():
         z = np.load(cache)
         pool, val_pool = z["pool"], z["val_pool"]
@@ -176,14 +176,20 @@ def prepare(cfg: TrainConfig, log: Logger) -> Prepared:
         np.savez(cache, pool=pool, val_pool=val_pool)
         log(f"heightmap pool {pool.shape} rendered in {time.time() - t0:.0f}s")
     return Prepared(data=data, spec=spec, train_idx=train_idx, val_idx=val_idx, pool=pool, val_pool=val_pool,
-                    init_codes_id=cid, init_codes_exp=cex, hosvd=init)
+                    init_codes_id=cid, init_codes_exp=cex, unit_model=um)
+
+
+def unit_tensor_model(data: MaeData, *, d_id: int, rank: int, interaction_ridge: float) -> UnitTensorModel:
+    """The closed-form decoder of the training identities' rigs (``mae.unit_tensor``)."""
+    ids = np.unique(data.identity[data.split == "train"])
+    rigs = identity_rigs(data.corpus, ids)
+    return fit_unit_tensor(rigs, d_id=d_id, rank=rank, interaction_ridge=interaction_ridge)
 
 
 def build_model(cfg: TrainConfig, prep: Prepared) -> MultilinearAutoencoder:
-    dec = MultilinearDecoder.from_hosvd(prep.hosvd)
-    enc = HeightmapEncoder(d_id=cfg.d_id, d_exp=cfg.d_exp, width=cfg.width, input_pool=cfg.input_pool)
-    m = np.isfinite(prep.init_codes_id[:, 0])
-    codes = np.concatenate([prep.init_codes_id[m], prep.init_codes_exp[m]], 1)
+    dec = copy.deepcopy(prep.unit_model.decoder)
+    enc = HeightmapEncoder(d_id=dec.d_id, d_exp=dec.d_exp, width=cfg.width, input_pool=cfg.input_pool)
+    codes = np.concatenate([prep.init_codes_id, prep.init_codes_exp], 1)
     enc.set_code_stats(torch.as_tensor(codes.mean(0)), torch.as_tensor(codes.std(0)))
     return MultilinearAutoencoder(enc, dec)
 
@@ -193,7 +199,7 @@ def make_optimizer(cfg: TrainConfig, model: MultilinearAutoencoder, stage: str) 
         groups = [{"params": list(model.encoder.parameters()), "lr": cfg.lr_pretrain}]
     else:
         groups = [{"params": list(model.encoder.parameters()), "lr": cfg.lr_finetune},
-                  {"params": list(model.decoder.parameters()),
+                  {"params": list(model.decoder.parameters()) if cfg.finetune_decoder else [],
                    "lr": cfg.lr_finetune * (cfg.lr_decoder_scale if cfg.optimizer == "adam" else 1.0)}]
     if cfg.optimizer == "adadelta":
         return torch.optim.Adadelta(groups)
@@ -300,6 +306,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
     data = prep.data
     has_code = np.isfinite(prep.init_codes_id[:, 0])
     cstd = model.encoder.code_std.clone()
+    d_id = model.decoder.d_id
     cid_t = torch.from_numpy(np.nan_to_num(prep.init_codes_id))
     cex_t = torch.from_numpy(np.nan_to_num(prep.init_codes_exp))
     timed_out = False
@@ -351,8 +358,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             rows, a, b, lg = forward_batch(model, prep, rng, cfg)
             hc = torch.from_numpy(has_code[rows])
             if cfg.code_weight > 0 and bool(hc.any()):
-                za = (a[hc] - cid_t[rows][hc]) / cstd[: cfg.d_id]
-                zb = (b[hc] - cex_t[rows][hc]) / cstd[cfg.d_id:]
+                za = (a[hc] - cid_t[rows][hc]) / cstd[:d_id]
+                zb = (b[hc] - cex_t[rows][hc]) / cstd[d_id:]
                 lc = torch.cat([za, zb], 1).pow(2).mean()
             else:
                 lc = lg * 0
@@ -373,13 +380,13 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
 
     # ---------------- stage 2: finetune encoder + decoder, L_G + lambda L_L ----------------
     if stage == "finetune" and not timed_out:
-        model.decoder.requires_grad_(True)
+        model.decoder.requires_grad_(cfg.finetune_decoder)
         opt = make_optimizer(cfg, model, "finetune")
         if state is not None and state["stage"] == "finetune" and state["opt"] is not None:
             opt.load_state_dict(state["opt"])
         labels = {"identity": torch.as_tensor(data.identity_label[prep.train_idx]),
                   "expression": torch.as_tensor(data.expression[prep.train_idx])}
-        bank = LatentBank(labels=labels, dims={"identity": cfg.d_id, "expression": cfg.d_exp})
+        bank = LatentBank(labels=labels, dims={"identity": model.decoder.d_id, "expression": model.decoder.d_exp})
         if bank_codes is not None:
             bank.codes = bank_codes
         else:
@@ -418,7 +425,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
                         history=history, rng_state=None, stage_elapsed=elapsed0 + time.time() - t_stage)
     if stage == "done":
         torch.save({"model": model.state_dict(), "config": config_dict(cfg), "history": history,
-                    "heightmap": prep.spec.to_manifest()},
+                    "heightmap": prep.spec.to_manifest(), "constant_terms": model.decoder.constant_terms,
+                    "identity_codes": prep.unit_model.identity_codes,
+                    "identity_ids": prep.unit_model.identity_ids},
                    cfg.run_dir / "final.pt")
         log("saved final.pt")
     return ckpt_path
@@ -468,8 +477,9 @@ def load_trained(run_dir: Path, *, checkpoint: str = "final.pt") -> tuple[Multil
     cfg = st["config"]
     sd = st["model"]
     n3, rank = sd["decoder.basis"].shape
-    _, d_id, d_exp = sd["decoder.core"].shape
-    dec = MultilinearDecoder(n_vertices=n3 // 3, d_id=d_id, d_exp=d_exp, rank=rank)
+    c = 1 if st.get("constant_terms", False) else 0
+    _, d_id, d_exp = (k - c for k in sd["decoder.core"].shape)
+    dec = MultilinearDecoder(n_vertices=n3 // 3, d_id=d_id, d_exp=d_exp, rank=rank, constant_terms=bool(c))
     enc = HeightmapEncoder(d_id=d_id, d_exp=d_exp, width=cfg["width"], input_pool=cfg["input_pool"])
     m = MultilinearAutoencoder(enc, dec)
     m.load_state_dict(sd)
