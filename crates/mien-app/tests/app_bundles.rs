@@ -23,15 +23,21 @@ fn the_models_folder_is_listed_with_ids_factors_and_problems() {
     let l = listing(&shipped);
     assert_eq!(l.id, "ict-mae");
     assert!(l.problem.is_none(), "{:?}", l.problem);
+    let text = std::fs::read_to_string(shipped.join("manifest.json")).expect("manifest");
+    let m = mien_model::Manifest::parse(&text).expect("manifest parses");
+    let dims: Vec<(String, usize)> = m.factors.iter().map(|f| (f.name.clone(), f.dim)).collect();
+    assert_eq!(l.factors, dims);
     assert_eq!(
-        l.factors,
-        vec![("identity".to_owned(), 65), ("expression".to_owned(), 20)]
+        l.factors
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>(),
+        ["identity", "expression"]
     );
 
     let dir = scratch();
     // A copy of the manifest under another folder name and id, a broken one, and a
     // folder without a manifest.
-    let text = std::fs::read_to_string(shipped.join("manifest.json")).expect("manifest");
     let renamed = text.replacen("\"id\": \"ict-mae\"", "\"id\": \"other-model\"", 1);
     assert_ne!(renamed, text, "the manifest has an id field");
     std::fs::create_dir_all(dir.join("b-other")).expect("dir");

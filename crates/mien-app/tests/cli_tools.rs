@@ -21,6 +21,13 @@ fn ict_mae() -> Option<PathBuf> {
     }
 }
 
+/// `(name, dim)` of every factor of the bundle in `dir`, from its manifest.
+fn factor_dims(dir: &Path) -> Vec<(String, usize)> {
+    let text = std::fs::read_to_string(dir.join("manifest.json")).unwrap();
+    let m = mien_model::Manifest::parse(&text).unwrap();
+    m.factors.iter().map(|f| (f.name.clone(), f.dim)).collect()
+}
+
 fn scratch(name: &str) -> PathBuf {
     mien_tests::scratch!(format!("cli-{name}"))
 }
@@ -88,8 +95,10 @@ fn list_shows_factors_and_presets_by_group() {
     let stdout = ok(&mien(&[&"list", &dir]));
     println!("{stdout}");
     assert!(stdout.contains("model ict-mae"), "{stdout}");
-    assert!(stdout.contains("identity     dim   65"), "{stdout}");
-    assert!(stdout.contains("expression   dim   20"), "{stdout}");
+    for (name, dim) in factor_dims(&dir) {
+        let line = format!("{name:<12} dim {dim:>4}");
+        assert!(stdout.contains(&line), "no {line:?} in {stdout}");
+    }
     for group in ["emotion (7", "viseme (14", "arkit ("] {
         assert!(stdout.contains(group), "{group}: {stdout}");
     }
@@ -276,10 +285,17 @@ fn a_code_of_the_wrong_length_is_refused_clearly() {
         let end = at + t[at..].find(',').unwrap() + 1;
         t.replace_range(at..end, "");
     });
+    let (_, dim) = factor_dims(&dir)
+        .into_iter()
+        .find(|(name, _)| name == "expression")
+        .expect("ict-mae has an expression factor");
     generate_and_bake_refuse(
         &dir,
         &codes,
-        &["factor \"expression\" has 19 values, expected 20"],
+        &[&format!(
+            "factor \"expression\" has {} values, expected {dim}",
+            dim - 1
+        )],
     );
 }
 

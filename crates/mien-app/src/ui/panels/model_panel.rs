@@ -1,7 +1,7 @@
 //! The Model panel: bundle picker (the bundles of `assets/models/` or any bundle
 //! folder), the face slot being edited, per factor a collapsible group with a slider for
-//! every dimension (labelled with the manifest's `component_names` when the factor has
-//! them, else numbered; ±3σ of the prior, reset per slider), reset / randomize / lock per
+//! every dimension (numbered, and named above the slider when the manifest gives the
+//! factor `component_names`; ±3σ of the prior, reset per slider), reset / randomize / lock per
 //! factor, and the presets grouped as the manifest groups them (emotion, viseme, arkit,
 //! identity, …) with an intensity. Generic over the manifest's factor list.
 //!
@@ -260,7 +260,16 @@ fn factor_groups(
         );
         egui::CollapsingHeader::new(RichText::new(title).strong())
             .id_salt(("model_factor", &model.info.id, fi))
-            .default_open(factor.dim() <= 30)
+            // Long factors start closed, except those with named components (ARKit
+            // weights): they are the ones edited slider by slider.
+            .default_open(
+                factor.dim() <= 30
+                    || model
+                        .info
+                        .component_names
+                        .get(fi)
+                        .is_some_and(Option::is_some),
+            )
             .show(ui, |ui| {
                 ui.horizontal(|ui| {
                     let mut lock = locked;
@@ -361,7 +370,7 @@ pub struct Component<'a> {
 }
 
 impl Component<'_> {
-    /// The row's label: the component's name, or its index.
+    /// What labels the slider: the component's name, or its index.
     pub fn label(&self) -> String {
         match self.name {
             Some(n) => n.to_owned(),
@@ -375,11 +384,6 @@ impl Component<'_> {
             Some(n) => format!("{} {} ({n})", self.factor, self.index),
             None => format!("{} {}", self.factor, self.index),
         }
-    }
-
-    /// Width of the label column, points: names need room, indices do not.
-    fn label_width(&self) -> f32 {
-        if self.name.is_some() { 104.0 } else { 22.0 }
     }
 }
 
@@ -397,25 +401,28 @@ fn slider_row(
 ) {
     let (name, k) = (component.factor, component.index);
     let title = component.title();
+    const INDEX_WIDTH: f32 = 22.0;
+    if component.name.is_some() {
+        // A named component gets its name on a line of its own above the slider, so
+        // that names of any length leave the slider its full width.
+        ui.horizontal(|ui| {
+            ui.add_space(INDEX_WIDTH + ui.spacing().item_spacing.x);
+            ui.add(egui::Label::new(RichText::new(component.label()).small()).truncate())
+                .on_hover_text(&title);
+        });
+    }
     ui.horizontal(|ui| {
-        let label_width = component.label_width();
-        let text = RichText::new(component.label()).weak();
-        let text = if component.name.is_some() {
-            text.small()
-        } else {
-            text.monospace()
-        };
         ui.add_sized(
-            [label_width, ui.spacing().interact_size.y],
-            egui::Label::new(text).truncate(),
+            [INDEX_WIDTH, ui.spacing().interact_size.y],
+            egui::Label::new(RichText::new(format!("{k}")).monospace().weak()),
         )
         .on_hover_text(&title);
         let z_before = (value - mean) / std;
         let mut z = z_before;
         let display = SliderDisplay::new(z, sigma);
-        // Label, value box and reset button take about 108 points plus the label's
-        // width; the slider gets the rest, so the row never widens the panel.
-        ui.spacing_mut().slider_width = (ui.available_width() - 108.0 - label_width).max(40.0);
+        // Index label, value box and reset button take about 120 points; the slider gets
+        // the rest, so the row never widens the panel.
+        ui.spacing_mut().slider_width = (ui.available_width() - 130.0).max(40.0);
         // Values outside ±σ (presets, random samples) widen the slider's range so the
         // thumb shows where they are, and the value turns the warning colour; they stay
         // as they are until the user moves the slider.
@@ -641,7 +648,6 @@ mod tests {
         };
         assert_eq!(numbered.label(), "17");
         assert_eq!(numbered.title(), "expression 17");
-        assert!(named.label_width() > numbered.label_width());
     }
 
     #[test]
