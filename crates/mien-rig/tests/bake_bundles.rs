@@ -544,17 +544,11 @@ fn assert_arkit_targets_match(dirs: &[PathBuf]) {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// ict-mae is checked by its own test below.
-const ARKIT_OWN_TEST: &[&str] = &["ict-mae"];
-
 #[test]
 fn arkit_targets_match_the_ict_rig() {
     let dirs: Vec<PathBuf> = mien_tests::bundles()
         .into_iter()
-        .filter(|d| {
-            let name = d.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-            name != ICT_RIG && !ARKIT_OWN_TEST.contains(&name)
-        })
+        .filter(|d| d.file_name().and_then(|n| n.to_str()) != Some(ICT_RIG))
         .collect();
     assert_arkit_targets_match(&dirs);
 }
@@ -571,7 +565,7 @@ fn the_ict_rig_compared_with_itself_matches_and_a_wrong_field_does_not() {
     let t = &rig.targets[0].position_deltas;
     let c = compare_fields(t, t, region);
     assert!((c.cosine - 1.0).abs() < 1e-9 && c.largest_mm.0 == c.largest_mm.1);
-    // A tenth of the displacement (today's ict-mae): the ratio catches it.
+    // A tenth of the displacement (the first ict-mae was about that): the ratio catches it.
     let small: Vec<Vec3> = t.iter().map(|d| *d * 0.1).collect();
     let c = compare_fields(&small, t, region);
     assert!((c.cosine - 1.0).abs() < 1e-9);
@@ -581,17 +575,4 @@ fn the_ict_rig_compared_with_itself_matches_and_a_wrong_field_does_not() {
         let c = compare_fields(&a.position_deltas, &b.position_deltas, region);
         assert!(c.cosine < ARKIT_MIN_COSINE, "cosine {}", c.cosine);
     }
-}
-
-// Today's ict-mae is far off (ratios 0.02..0.30, cosines from 0.18: its ARKit presets
-// barely move the face); a retrained ict-mae is on its way. Un-ignore when it lands.
-#[test]
-#[ignore = "ict-mae's ARKit targets are ~0.1x the ICT rig's until the retrained ict-mae ships"]
-fn arkit_targets_of_ict_mae_match_the_ict_rig() {
-    let dir = mien_tests::repo_root().join("assets/models/ict-mae");
-    if !dir.join("manifest.json").is_file() {
-        println!("SKIPPED: no {}", dir.display());
-        return;
-    }
-    assert_arkit_targets_match(&[dir]);
 }
