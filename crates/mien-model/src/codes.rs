@@ -1,6 +1,6 @@
 //! Latent codes and the operations the editor performs on them.
 //!
-//! A model has latent factors (`identity` 65, `expression` 20 for ICT models), each with
+//! A model has latent factors (`identity` 100, `expression` 53 for ict-mae), each with
 //! a diagonal Gaussian prior (`mean`, `std`, `dim` values each). A [`CodeSpace`] describes
 //! them; a [`Codes`] holds one `Vec<f32>` per factor, in the manifest's factor order, and
 //! a handle on its space. Codes are dimensionless. Every constructor and operation keeps
@@ -35,8 +35,9 @@ use crate::manifest::{Manifest, PresetSpec};
 /// file is refused (a value such as `1e30` would put vertices at `1e30` mm).
 ///
 /// Far above anything the editor or the shipped bundles produce in normal use: the
-/// largest preset is 43.1σ (ict-mae's `mouthLeft`, expression component 0), 86.1σ at
-/// intensity 2 and 431σ at the command line's largest intensity, 10. The editor can
+/// largest preset of the shipped bundles is 3.9σ (ict-gan's `identity_5`), that of the
+/// first ict-mae was 43.1σ (`mouthLeft`, expression component 0), 86.1σ at intensity 2
+/// and 431σ at the command line's largest intensity, 10. The editor can
 /// compound edits (a preset at 1.5 plus a transfer added at weight 2 is already 194σ,
 /// an interpolation extrapolated to t = 2 as much), so the bound is loose on purpose: it
 /// refuses corrupt or absurd values, not unusual faces.
