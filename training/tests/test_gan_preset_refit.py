@@ -137,8 +137,10 @@ def test_write_changes_only_the_refit_codes_and_the_fixture_follows(tiny, tmp_pa
     for p, q in zip(before["presets"], after["presets"]):
         if p["name"] in new:
             assert q["code"] == [float(x) for x in np.asarray(new[p["name"]], np.float32)] != p["code"]
+            assert "gan.preset_refit" in q["description"]
+            p.pop("description"), q.pop("description")
         p.pop("code"), q.pop("code")
-    assert before == after             # everything but the refit presets' codes is as it was
+    assert before == after             # everything but the refit presets' codes and descriptions is as it was
     # reading back, the bundle decodes with the new codes (the same bytes as a re-export would write)
     assert [p["code"] for p in load_bundle_generator(bundle).presets if p["name"] == "anger"][0] == \
         [float(x) for x in np.asarray(new["anger"], np.float32)]

@@ -82,7 +82,7 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         f" {len(np.unique(data.identity[data.split == 'train']))} training identities' neutrals ({cfg['d_id']} dims, unit-variance"
         " codes); expression mode = the 53 units unreduced, each unit's transferred shape regressed on the identity code"
         f" (ridge {cfg.get('interaction_ridge', 0.1)}); vertex mode = the additive part exactly plus the leading interaction"
-        " directions; encoder: ResNet-18 layout (2 BasicBlocks x 4 stages), width {cfg['width']} (channels"
+        f" directions; encoder: ResNet-18 layout (2 BasicBlocks x 4 stages), width {cfg['width']} (channels"
         f" {cfg['width']}-{8 * cfg['width']}, 256-d pooled feature), 3 FC layers, input heightmap {spec['resolution']}^2"
         f" average-pooled x{cfg['input_pool']} (CPU budget);",
         f"- stage 1: {trained['pretrain_steps'] + trained.get('warm_start_pretrain_steps', 0)} steps, batch {cfg['batch_size']}, encoder only, generative loss (eq. 3.5) +"
@@ -96,9 +96,10 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         " augmented by `mien_training.augment` defaults: rotation U(-10, 10) deg about one of yaw/pitch/roll, scale"
         " U(0.95, 1.05), neck / shoulder / hair-like clutter geometry, Gaussian depth noise (0.3 mm), holes); heightmap"
         f" window: centre {spec['center_mm']} mm, extent {spec['extent_mm']} mm, z {spec['z_far_mm']}..{spec['z_near_mm']} mm;",
-        f"- CPU only (2 cores shared with other jobs), bf16 autocast; wall-clock budgets {trained.get('pretrain_s')} s +"
-        f" {trained.get('finetune_s')} s (about {(trained['pretrain_steps'] + trained['finetune_steps']) * cfg['batch_size'] / 7000:.0f}"
-        " epochs of the training samples); the closed-form decoder takes about 2 minutes.",
+        f"- CPU only (2 cores shared with other jobs), bf16 autocast; {trained['pretrain_steps']} + {trained['finetune_steps']}"
+        f" steps (about {(trained['pretrain_steps'] + trained['finetune_steps']) * cfg['batch_size'] / 7000:.0f} epochs of the"
+        f" training samples) in {trained.get('train_minutes', float('nan')):.0f} minutes after the heightmap pool; the"
+        " closed-form decoder takes about 2 minutes.",
         "- priors: identity N(mean, std) of the training identities' codes; expression mean 0 (neutral), std = each"
         " unit's largest training weight / 3, so a slider's +-3 sigma spans the training data's range.",
         "",
@@ -121,7 +122,7 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         "## Limitations",
         "",
         "- Trained and evaluated on synthetic ICT faces only: real scans (noise, hair, different alignment) are outside the"
-        " training distribution; the encoder is a coarse initialiser (see the encoder-only error), use iterative fitting.",
+        " training distribution.",
         "- Identity space is bounded by the 100 ICT identity modes, expressions by the 53 ICT blendshapes;"
         " no eyes/teeth/mouth interior (face area only).",
         "- Reduced encoder width and input resolution (CPU budget): the encoder-only error is large; it is an initialiser"

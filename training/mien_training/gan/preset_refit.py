@@ -283,7 +283,7 @@ def manifest_text(manifest: Mapping) -> str:
 
 def write_preset_codes(bundle: Path, codes: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
     """Replace the ``code`` of the presets named in ``codes`` in ``bundle/manifest.json`` (float32 values,
-    as the exporter stores them); nothing else changes. Returns the former codes. ``ValueError`` for a
+    as the exporter stores them) and say so in their ``description``; nothing else changes. Returns the former codes. ``ValueError`` for a
     manifest not in the exporter's layout, an unknown preset, or a code of the wrong shape / not finite."""
     path = Path(bundle) / "manifest.json"
     text = path.read_text()
@@ -302,6 +302,10 @@ def write_preset_codes(bundle: Path, codes: Mapping[str, np.ndarray]) -> dict[st
             raise ValueError(f"preset {name}: code of shape {c.shape} (or not finite) for factor {p['factor']}")
         old[name] = p["code"]
         p["code"] = [float(x) for x in c]
+        label = name.removeprefix("viseme_")
+        p["description"] = (f"{'viseme' if p['factor'] == 'viseme' else 'emotion'} {label}: code fitted to the corpus recipe"
+                            " on the ICT shapes by gan.preset_refit (from the training label code)"
+                            + ("; intensity t scales it" if p["factor"] != "viseme" else ""))
     path.write_text(manifest_text(man))
     return old
 

@@ -307,9 +307,12 @@ def main(argv: list[str] | None = None) -> None:
 def trained_summary(st: dict) -> dict:
     """Steps actually trained per stage (history), including a warm-start run's pretraining."""
     out = {"pretrain_steps": 0, "finetune_steps": 0, "pretrain_s": 0.0, "finetune_s": 0.0, "warm_start_pretrain_steps": 0}
+    t_last = 0.0
     for h in st.get("history", []):
         if h.get("stage") in ("pretrain", "finetune"):
             out[f"{h['stage']}_steps"] = max(out[f"{h['stage']}_steps"], int(h["step"]))
+            t_last = max(t_last, float(h.get("t", 0.0)))
+    out["train_minutes"] = t_last / 60.0
     cfg = st["config"]
     out["pretrain_s"] = cfg.get("pretrain_seconds")
     out["finetune_s"] = cfg.get("finetune_seconds")
