@@ -39,6 +39,21 @@ REPO = TRAINING_ROOT.parent
 FIXTURE = TRAINING_ROOT / "tests" / "fixtures" / "mae_reference.json"
 
 
+def decoupling_lines(path: Path = TRAINING_ROOT / "reports" / "decoupling_seed0.json") -> list[str]:
+    """The MAE row of the chapter-5 comparison (``gan.evaluate``) when its report is at hand."""
+    if not path.exists():
+        return []
+    m = json.loads(path.read_text())["results"].get("MAE")
+    if m is None:
+        return []
+    dec, sp = m["decoupling"], m["specificity"]
+    sp_mm = sp["mean_mm"] if isinstance(sp, dict) else sp
+    return [f"Chapter-5 comparison (`training/reports/{path.stem}.md`, `gan.evaluate`, the bundle's own prior):"
+            f" identity decoupling {dec['identity']['percent_same']:.1f}%, expression decoupling"
+            f" {dec['expression']['percent_same']:.1f}%, specificity {sp_mm:.2f} mm (random expressions drawn from the"
+            " broad ARKit-weight prior are far from the corpus' sparse mixtures).", ""]
+
+
 def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, spec: dict, sizes: dict,
                trained: dict) -> str:
     cs = data.settings.get("corpus_config", {})
@@ -111,6 +126,7 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         "",
         f"Expression classifier accuracy on ground-truth test samples: {100 * meta.get('classifier_heldout_accuracy', float('nan')):.1f}%.",
         "",
+        *decoupling_lines(),
         "## Export checks",
         "",
         f"- fp16 weights vs fp32 (decoder, 512 codes from the prior): max vertex error {export_checks['fp16_vs_fp32_decoder_max_mm']:.4f} mm;"
@@ -132,6 +148,9 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         "- ONNX encoder: BatchNorm is folded into the convolutions before the fp16 rounding, so it differs from the PyTorch"
         " encoder by ~1e-3 in code units (0.02 mm decoded); the decoder graph, multilinear.bin and the reference fixture"
         " agree to float32 rounding.",
+        "- The expression prior is N(0, (largest weight / 3)^2) per ARKit unit, both signs: *Randomize* on the expression"
+        " factor gives a random signed mix of all 53 units, not a plausible expression (lock the factor, or use the"
+        " presets and sliders).",
         "- Presets are exact codes; on other identities they are that identity's modelled units (see"
         " training/reports/preset_fidelity.md for how far they move the face against each identity's own units).",
     ]

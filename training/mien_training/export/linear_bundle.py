@@ -80,6 +80,8 @@ def model_card(*, d_id: int, n_ids: int, checks: dict, sizes: dict) -> str:
         "- The expressions do not depend on the identity (plain blendshapes): on faces far from the generic ICT face they"
         " are the generic deltas; ict-mae models that dependence.",
         "- Face area only: no eyes, teeth or mouth interior; identities bounded by the 100 ICT identity modes.",
+        "- The expression prior is N(0, (largest weight / 3)^2) per unit, both signs: *Randomize* on the expression factor"
+        " gives a random signed mix of all 53 units, not a plausible expression.",
     ]) + "\n"
 
 
