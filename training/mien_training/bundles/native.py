@@ -37,6 +37,8 @@ def read_native(bundle: Path) -> NativeTensors | None:
     out = {}
     for name in ("mean", "basis", "core"):
         loc = nat["tensors"][name]
+        if loc.get("dtype", "float32") not in _DTYPES:
+            raise ValueError(f"{bundle}: native tensor {name} has dtype {loc['dtype']!r} (float32 or float16)")
         dt = np.dtype(_DTYPES[loc.get("dtype", "float32")])
         count = int(np.prod(loc["shape"]))
         end = loc["offset"] + count * dt.itemsize

@@ -49,6 +49,18 @@ class IdentityRigs:
         return (self.neutral[k].astype(np.float64).reshape(1, -1) + w @ u).reshape(len(w), -1, 3)
 
 
+def _transfer_of(corpus: "Corpus"):
+    """(ICT model, transfer setup, neutral (D, 3) -> unit deltas (53, D, 3)) with the corpus' own settings."""
+    cfg = corpus.config
+    ict = load_ict(path=cfg.ict_path, cache_dir=cfg.cache_dir)
+    setup = make_transfer_setup(ict, pin_motion_mm=cfg.transfer.pin_motion_mm)
+    if cfg.transfer.method == "deformation_transfer":
+        return ict, setup, lambda p: transfer_rig(setup, p, solver=IdentitySolver(setup, p))
+    if cfg.transfer.method == "additive":
+        return ict, setup, lambda p: setup.generic_deltas
+    raise ValueError(f"unknown transfer method {cfg.transfer.method!r}")
+
+
 def _neutral_rows(corpus: "Corpus") -> np.ndarray:
     """Sample index of each identity's neutral (label 0), (K_all,)."""
     rows = np.full(len(corpus.identity_codes), -1, np.int64)
@@ -60,11 +72,7 @@ def _neutral_rows(corpus: "Corpus") -> np.ndarray:
 def identity_rigs(corpus: "Corpus", identity_ids, *, progress=None) -> IdentityRigs:
     """The rigs of ``identity_ids`` (corpus identity ids), rebuilt with the corpus' own ICT
     data and transfer settings."""
-    cfg = corpus.config
-    ict = load_ict(path=cfg.ict_path, cache_dir=cfg.cache_dir)
-    if cfg.transfer.method not in ("deformation_transfer", "additive"):
-        raise ValueError(f"unknown transfer method {cfg.transfer.method!r}")
-    setup = make_transfer_setup(ict, pin_motion_mm=cfg.transfer.pin_motion_mm)
+    ict, setup, transfer = _transfer_of(corpus)
     n = corpus.template.vertex_count
     ids = np.asarray(identity_ids, np.int64)
     rows = _neutral_rows(corpus)
@@ -74,10 +82,7 @@ def identity_rigs(corpus: "Corpus", identity_ids, *, progress=None) -> IdentityR
         if rows[i] < 0:
             raise ValueError(f"identity {i} has no neutral sample in the corpus")
         p = identity_neutral(ict, corpus.identity_codes[i], vertex_count=setup.domain_vertex_count)
-        if cfg.transfer.method == "deformation_transfer":
-            rig = transfer_rig(setup, p, solver=IdentitySolver(setup, p))[:, :n]
-        else:
-            rig = setup.generic_deltas[:, :n]
+        rig = transfer(p)[:, :n]
         r = np.asarray(corpus.rigid_rotation[rows[i]], np.float64)
         t = np.asarray(corpus.rigid_translation[rows[i]], np.float64)
         neutral[k] = p[:n] @ r.T + t
@@ -107,9 +112,7 @@ def rigs_for_neutrals(corpus: "Corpus", neutrals: np.ndarray, *, iters: int = 4)
     distance between the face and its ICT reconstruction."""
     from .align import kabsch
 
-    cfg = corpus.config
-    ict = load_ict(path=cfg.ict_path, cache_dir=cfg.cache_dir)
-    setup = make_transfer_setup(ict, pin_motion_mm=cfg.transfer.pin_motion_mm)
+    ict, setup, transfer = _transfer_of(corpus)
     n = corpus.template.vertex_count
     modes = np.asarray(ict.identity_modes[:, :n], np.float64).reshape(len(ict.identity_modes), -1).T   # (3n, 100)
     pinv = np.linalg.pinv(modes)
@@ -126,10 +129,7 @@ def rigs_for_neutrals(corpus: "Corpus", neutrals: np.ndarray, *, iters: int = 4)
             p = base + (modes @ a).reshape(n, 3)
             r, t = kabsch(p, xk)
         full = identity_neutral(ict, a, vertex_count=setup.domain_vertex_count)
-        if cfg.transfer.method == "deformation_transfer":
-            rig = transfer_rig(setup, full, solver=IdentitySolver(setup, full))[:, :n]
-        else:
-            rig = setup.generic_deltas[:, :n]
+        rig = transfer(full)[:, :n]
         neutral[k] = full[:n] @ r.T + t
         units[k] = rig @ r.T
         resid[k] = float(np.linalg.norm(neutral[k] - xk, axis=1).max())

@@ -114,7 +114,7 @@ def model_card(*, data, cfg: dict, metrics: dict | None, export_checks: dict, sp
         f"- CPU only (2 cores shared with other jobs), bf16 autocast; {trained['pretrain_steps']} + {trained['finetune_steps']}"
         f" steps (about {(trained['pretrain_steps'] + trained['finetune_steps']) * cfg['batch_size'] / 7000:.0f} epochs of the"
         f" training samples) in {trained.get('train_minutes', float('nan')):.0f} minutes after the heightmap pool; the"
-        " closed-form decoder takes about 2 minutes.",
+        " rigs and the closed-form decoder take about a minute (`mae.train`'s log).",
         "- priors: identity N(mean, std) of the training identities' codes; expression mean 0 (neutral), std = each"
         " unit's largest training weight / 3, so a slider's +-3 sigma spans the training data's range.",
         "",

@@ -152,13 +152,6 @@ def main(argv: list[str] | None = None) -> None:
     log(f"test heightmaps {time.time() - t0:.0f}s")
     enc_clean = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 0)]
     enc_aug = [x.numpy().astype(np.float64) for x in encode_pool(model, test_pool, 1)]
-    train_pool_cache = a.run / "data_cache.npz"
-    if train_pool_cache.exists():
-        tp = np.load(train_pool_cache)["pool"]
-        enc_train = [x.numpy().astype(np.float64) for x in encode_pool(model, tp, 0)]
-        del tp
-    else:
-        enc_train = None
 
     # ---- training codes and priors ----
     ident_lab = data.identity_label[train_idx]

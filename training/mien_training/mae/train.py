@@ -304,11 +304,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
     t_start = time.time()
     rng = np.random.default_rng(cfg.seed + 1000 + step + (0 if stage == "pretrain" else 10**6))
     data = prep.data
-    has_code = np.isfinite(prep.init_codes_id[:, 0])
     cstd = model.encoder.code_std.clone()
     d_id = model.decoder.d_id
-    cid_t = torch.from_numpy(np.nan_to_num(prep.init_codes_id))
-    cex_t = torch.from_numpy(np.nan_to_num(prep.init_codes_exp))
+    cid_t = torch.from_numpy(prep.init_codes_id)
+    cex_t = torch.from_numpy(prep.init_codes_exp)
     timed_out = False
 
     def progress(steps: int, seconds: float | None, elapsed0: float, t_stage: float) -> float | None:
@@ -356,10 +355,9 @@ def train(cfg: TrainConfig, *, resume: bool = False, max_seconds: float | None =
             for g in opt.param_groups:
                 g["lr"] = cfg.lr_pretrain * lr_factor(step, cfg.pretrain_steps, prog)
             rows, a, b, lg = forward_batch(model, prep, rng, cfg)
-            hc = torch.from_numpy(has_code[rows])
-            if cfg.code_weight > 0 and bool(hc.any()):
-                za = (a[hc] - cid_t[rows][hc]) / cstd[:d_id]
-                zb = (b[hc] - cex_t[rows][hc]) / cstd[d_id:]
+            if cfg.code_weight > 0:                 # every sample has exact target codes
+                za = (a - cid_t[rows]) / cstd[:d_id]
+                zb = (b - cex_t[rows]) / cstd[d_id:]
                 lc = torch.cat([za, zb], 1).pow(2).mean()
             else:
                 lc = lg * 0
