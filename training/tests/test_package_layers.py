@@ -1,5 +1,6 @@
 """The package's import graph: no cycles (imports inside functions counted too), and bundle reading below
-evaluation below export (corpus <- models <- bundles <- evaluation <- export / reports / CLIs)."""
+evaluation below export (corpus <- models <- bundles <- evaluation <- export / reports / CLIs); the scan
+simulator (``scans``, data for the registration benchmark) below evaluation and the models."""
 
 from __future__ import annotations
 
@@ -81,7 +82,9 @@ def test_the_package_has_no_import_cycles():
 def test_bundle_reading_and_evaluation_do_not_import_the_layers_above_them():
     graph = import_graph()
     above = {"bundles": ("mien_training.evaluation", "mien_training.export", "mien_training.gan.evaluate"),
-             "evaluation": ("mien_training.export", "mien_training.gan.evaluate")}
+             "evaluation": ("mien_training.export", "mien_training.gan.evaluate"),
+             "scans": ("mien_training.evaluation", "mien_training.export", "mien_training.gan", "mien_training.mae",
+                       "mien_training.bundles")}
     for layer, forbidden in above.items():
         for mod, deps in graph.items():
             if mod == f"mien_training.{layer}" or mod.startswith(f"mien_training.{layer}."):
