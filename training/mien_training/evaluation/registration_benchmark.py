@@ -229,10 +229,11 @@ def _frame_records(run: CliRun, inputs: list[Path]) -> list[dict]:
                 verts = None
         q = rec.get("quality") if isinstance(rec.get("quality"), dict) else {}
         secs = rec.get("seconds")
-        status = rec.get("status")
+        status = q.get("status", rec.get("status"))       # docs/registration-format.md: quality.status
         status = str(status) if status is not None else ("unreported" if verts is not None else "missing")
-        frames.append({"name": path.stem, "vertices": verts, "status": status,
-                       "quality": q, "seconds": float(secs) if isinstance(secs, (int, float)) else None})
+        frames.append({"name": path.stem, "vertices": verts, "status": status, "failure": q.get("failure"),
+                       "unit": rec.get("source_unit"), "quality": q,
+                       "seconds": float(secs) if isinstance(secs, (int, float)) else None})
     return frames
 
 
@@ -282,6 +283,9 @@ def _evaluate_item(item: _Item, run: CliRun, *, landmarks: np.ndarray, region: i
         "message": run.message if run.returncode != 0 else "", "failed": int(sum(failed)),
         "interpolated": int(sum(s == "interpolated" for s in status)),
         "unreported_status": int(sum(s == "unreported" for s in status)),
+        "wrong_unit": int(sum(f["unit"] is not None and f["unit"] != str(item.truth["unit"]) for f in frames)),
+        "failures": sorted({str(f["failure"]) for f in frames if f["failure"]}),
+        "stage_seconds": (run.result or {}).get("times") if isinstance((run.result or {}).get("times"), dict) else {},
         "lost": bool(run.returncode != 0 or all(failed)),
         "_err": cat(err), "_lm68": cat(lm68), "_lm11": cat(lm11), "_sd": cat(sd),
         "median_vertex_error_mm": summarize(cat(err))["median"],
@@ -319,9 +323,28 @@ def _aggregate(rows: list[dict], floor: np.ndarray | None = None) -> dict:
         "landmarks68_mm": summarize(lm68), "stable_landmarks_mm": summarize(lm11),
         "jitter_mm": float(np.mean(jit)) if jit else float("nan"),
         "jitter_sequences": len(jit),
+        "wrong_unit_frames": sum(r.get("wrong_unit", 0) for r in rows),
+        "stage_seconds_per_frame": _stage_times(rows),
         "seconds_per_frame_cli": float(np.median(cli)) if cli else float("nan"),
         "seconds_per_frame_wall": wall / frames if frames else float("nan"),
     }
+
+
+def _stage_times(rows: list[dict]) -> dict:
+    """Per-stage wall time (registration.json ``times``) summed over the calls, per frame; a call shared by
+    several items (the static scans) is counted once."""
+    seen, tot, frames = set(), {}, 0
+    for r in rows:
+        key = r.get("_call")
+        st = r.get("stage_seconds") or {}
+        if key in seen:
+            continue
+        seen.add(key)
+        frames += r.get("_call_frames", r["frames"])
+        for k, v in st.items():
+            if isinstance(v, (int, float)):
+                tot[k] = tot.get(k, 0.0) + float(v)
+    return {k: v / frames for k, v in tot.items()} if frames else {}
 
 
 def _bad_inputs(config: BenchmarkConfig, folder: Path, manifest: dict, *, landmarks, region, scans, n_template,
@@ -365,7 +388,9 @@ def _bad_inputs(config: BenchmarkConfig, folder: Path, manifest: dict, *, landma
                 else:
                     med = ev["median_vertex_error_mm"]
                     correct = bool(run.returncode == 0 and np.isfinite(med) and med <= CORRECT_MM)
-                    detail = f"median error {med:.2f} mm" if np.isfinite(med) else "no registration"
+                    units = sorted({str(r["unit"]) for r in recs if r["unit"]})
+                    detail = (f"median error {med:.2f} mm" if np.isfinite(med) else "no registration") + \
+                        (f"; unit read as {', '.join(units)}" if units else "")
                     verdict = (run.returncode in (1, 2) and bool(run.message)) or correct
             else:
                 flagged = run.returncode in (1, 2) and bool(run.message)
@@ -389,7 +414,13 @@ def run_benchmark(config: BenchmarkConfig, *, log=print) -> dict:
     items = _load_items(folder, manifest)
     n_template = int(items[0].truth["vertices_mm"].shape[1])
     scans = _ScanCache()
-    floors = {it.name: _truth_floor(it, region=region, scans=scans) for it in items}
+    floor_file = folder / f"truth_scan_distance_{region}.npz"      # the set's own figure: computed once
+    if floor_file.is_file():
+        with np.load(floor_file) as z:
+            floors = {k: z[k] for k in z.files}
+    else:
+        floors = {it.name: _truth_floor(it, region=region, scans=scans) for it in items}
+        np.savez_compressed(floor_file, **floors)
     per_method: dict[str, dict] = {}
     per_item: dict[str, list[dict]] = {}
     for method in config.methods:
@@ -410,8 +441,10 @@ def run_benchmark(config: BenchmarkConfig, *, log=print) -> dict:
             share = run.seconds / max(1, sum(len(g.inputs) for g in group))
             for it in group:
                 one = replace(run, seconds=share * len(it.inputs))
-                rows.append(_evaluate_item(it, one, landmarks=landmarks, region=region, scans=scans,
-                                           n_template=n_template))
+                row = _evaluate_item(it, one, landmarks=landmarks, region=region, scans=scans, n_template=n_template)
+                row["_call"] = str(run.out_dir)
+                row["_call_frames"] = sum(len(g.inputs) for g in group)
+                rows.append(row)
             log(f"  {method}: {', '.join(g.name for g in group)}: exit {run.returncode} in {run.seconds:.1f} s"
                 + (f" ({run.message[:120]})" if run.returncode else ""))
         floor_all = np.concatenate([floors[r["name"]] for r in rows])
@@ -548,6 +581,10 @@ def _markdown(d: dict) -> str:
         f"{mark('median_vertex_error')} | ≤ {g['median_scan_distance_mm']:.2f}{mark('median_scan_distance')} | | "
         f"mean ≤ {g['stable_landmarks_mean_mm']:.1f}{mark('stable_landmarks')} | < static's{mark('jitter_below_static')} | "
         f"≤ {g['seconds_per_frame']:.3f}{mark('seconds_per_frame')} |", "",
+        "Stage times of the full method per frame (registration.json `times`): "
+        + (", ".join(f"{k} {v * 1000:.0f} ms" for k, v in d["methods"].get("full", {}).get("all", {})
+                     .get("stage_seconds_per_frame", {}).items()) or "not reported") + ". Frames whose unit was "
+        "read wrong (full): " + str(d["methods"].get("full", {}).get("all", {}).get("wrong_unit_frames", "–")) + ".", "",
         "## Static scans and sequences separately", "",
         "| method | part | frames | failed | vertex error median | scan distance median | 11 landmarks mean | jitter |",
         "|---|---|---|---|---|---|---|---|",
