@@ -91,7 +91,7 @@ FAKE_CLI = textwrap.dedent('''\
     if a[:1] != ["register"]:
         sys.exit(2)
     if "--help" in a:
-        print("mien register INPUT... --out DIR [--method M]"); sys.exit(0)
+        print("Usage: mien register INPUT... --out DIR [--method M]"); sys.exit(0)
     a = a[1:]
     out = Path(a[a.index("--out") + 1])
     method = a[a.index("--method") + 1] if "--method" in a else "full"

@@ -129,7 +129,8 @@ def run_register(mien: Path, inputs: list[Path], out_dir: Path, *, bundle: str, 
 
 
 def probe_cli(mien: Path, *, timeout_s: float = 60.0) -> tuple[bool, str]:
-    """(usable, why): whether ``mien register --help`` answers with a register usage text."""
+    """(usable, why): whether ``mien register --help`` answers with the register subcommand's usage
+    (``Usage: mien register ...``), not the top-level help of a binary without it."""
     if not Path(mien).is_file():
         return False, f"no binary at {mien}"
     try:
@@ -138,7 +139,7 @@ def probe_cli(mien: Path, *, timeout_s: float = 60.0) -> tuple[bool, str]:
     except (OSError, subprocess.TimeoutExpired) as e:
         return False, f"{mien} register --help failed: {e}"
     text = (p.stdout + p.stderr).strip()
-    if p.returncode != 0 or "--out" not in text or "under construction" in text.lower():
+    if p.returncode != 0 or "usage: mien register" not in text.lower() or "under construction" in text.lower():
         return False, f"`mien register` is not usable yet (exit {p.returncode}): {text.splitlines()[0] if text else ''}"
     return True, ""
 
