@@ -365,6 +365,39 @@ impl NativeMultilinear {
     pub fn constant_terms(&self) -> bool {
         self.constant_terms
     }
+    /// The mean `[3 n]`, mm.
+    pub fn mean(&self) -> &[f32] {
+        &self.mean
+    }
+    /// The core `C`, `[rank, I, J]` row-major, or `[rank, 1 + I, 1 + J]` with constant terms.
+    pub fn core(&self) -> &[f32] {
+        &self.core
+    }
+    /// Rows `rows` of U (`[3 n, rank]`) widened to float32, row-major `[rows.len(), rank]`.
+    /// Row `3 v + c` is coordinate `c` of vertex `v`. Out-of-range rows are an error.
+    pub fn basis_rows_f32(&self, rows: &[usize]) -> Result<Vec<f32>, ModelError> {
+        let r = self.rank;
+        let three_n = 3 * self.vertex_count;
+        if let Some(&bad) = rows.iter().find(|&&row| row >= three_n) {
+            return Err(ModelError::Length {
+                what: format!("basis row {bad} (3 · vertex_count rows)"),
+                expected: three_n,
+                got: bad + 1,
+            });
+        }
+        let mut out = Vec::with_capacity(rows.len() * r);
+        for &row in rows {
+            match &self.basis {
+                Basis::F32(u) => out.extend_from_slice(&u[row * r..(row + 1) * r]),
+                Basis::F16(u) => out.extend(
+                    u[row * r..(row + 1) * r]
+                        .iter()
+                        .map(|&b| half::f16::from_bits(b).to_f32()),
+                ),
+            }
+        }
+        Ok(out)
+    }
     /// Whether U is stored as exact float16 (see the module docs).
     pub fn has_compact_basis(&self) -> bool {
         matches!(self.basis, Basis::F16(_))

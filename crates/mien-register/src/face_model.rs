@@ -1,0 +1,346 @@
+//! The multilinear model as registration needs it: decoding, and the least-squares
+//! projections of a mesh onto the expression code (identity fixed) and onto the identity
+//! code (expression codes fixed), eq. 4.1/4.3–4.5.
+//!
+//! Model: `x = x̄ + U (C ×2 a_id ×3 a_exp)`, `x` the `3 n` coordinates (mm, model frame:
+//! +y up, +z out of the face), U `[3 n, r]`, C `[r, 1 + I, 1 + J]` with constant terms
+//! (`a_id = [1, w_id]`, `a_exp = [1, w_exp]`) or `[r, I, J]` without (`a = w`).
+//!
+//! Projections are point-to-plane over the fit region S (the bundle's evaluation region,
+//! the narrow face): a target gives each vertex `j` of the current mesh a unit normal
+//! `n_j` and a target point `p_j`, and the codes minimise `Σ_j w_j (n_jᵀ (x_j − p_j))²`.
+//! Only the normal component is penalised, so vertices may slide along the surface to
+//! where the model puts them (a point-to-point target would freeze the tangential error
+//! of the initialisation). With `a_j = n_jᵀ U_j` (`1 × r`) and `c_j = n_jᵀ (p_j − x̄_j)`
+//! the objective is `zᵀ H z − 2 zᵀ q + const`, `H = Σ w a aᵀ`, `q = Σ w a c`
+//! ([`ProjectionSystem`]), so every solve is `r`-dimensional whatever the number of
+//! vertices. Codes carry a ridge towards the prior mean, in prior σ units (mm² per σ²).
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use glam::Vec3;
+use mien_mesh::heightmap::HeightmapSpec;
+use mien_mesh::vertex_normals;
+use mien_model::Bundle;
+
+use crate::RegisterError;
+
+/// A bundle's model prepared for registration.
+#[derive(Debug, Clone)]
+pub struct FaceModel {
+    pub bundle_id: String,
+    pub vertex_count: usize,
+    pub triangles: Vec<[u32; 3]>,
+    /// Vertices `0..region_count` are the fit region (the narrow face).
+    pub region_count: usize,
+    /// The 68 landmark vertices (Multi-PIE order).
+    pub landmarks: Vec<usize>,
+    /// Encoder input window.
+    pub heightmap: HeightmapSpec,
+    /// `[I, J]` code dims (identity, expression).
+    pub dims: [usize; 2],
+    pub id_mean: Vec<f64>,
+    pub id_std: Vec<f64>,
+    pub exp_mean: Vec<f64>,
+    pub exp_std: Vec<f64>,
+    /// The prior-mean face (identity mean, expression mean), model frame, mm.
+    pub mean_face: Vec<Vec3>,
+    rank: usize,
+    constant: usize,
+    mean: Vec<f64>,
+    /// U `[3 n, r]`, row-major (a vertex's three rows are contiguous).
+    basis: Vec<f64>,
+    /// C, `[r, mi, mj]` row-major.
+    core: Vec<f64>,
+}
+
+/// The normal equations of a point-to-plane projection: `zᵀ H z − 2 zᵀ q`.
+#[derive(Debug, Clone)]
+pub struct ProjectionSystem {
+    /// `H = Σ_j w_j a_j a_jᵀ`, `r × r`.
+    pub h: Mat<f64>,
+    /// `q = Σ_j w_j a_j c_j`, `[r]`.
+    pub q: Vec<f64>,
+}
+
+fn bundle_err(bundle: &Bundle, reason: impl Into<String>) -> RegisterError {
+    RegisterError::Bundle {
+        bundle: bundle.manifest().id.clone(),
+        reason: reason.into(),
+    }
+}
+
+impl FaceModel {
+    /// Reads the native multilinear tensors, template, landmarks and priors of `bundle`.
+    pub fn new(bundle: &Bundle) -> Result<FaceModel, RegisterError> {
+        let m = bundle.manifest();
+        let native = bundle
+            .native()
+            .ok_or_else(|| bundle_err(bundle, "it has no native multilinear tensors"))?;
+        let heightmap = bundle
+            .heightmap_spec()
+            .ok_or_else(|| bundle_err(bundle, "it declares no heightmap (encoder input)"))?;
+        if m.factors.len() != 2 {
+            return Err(bundle_err(
+                bundle,
+                "it needs exactly two factors (identity, expression)",
+            ));
+        }
+        let n = native.vertex_count();
+        let landmarks: Vec<usize> = m.template.landmarks.iter().map(|&l| l as usize).collect();
+        if landmarks.len() != 68 || landmarks.iter().any(|&l| l >= n) {
+            return Err(bundle_err(bundle, "it needs 68 template landmarks"));
+        }
+        let region_count = m
+            .template
+            .evaluation_region
+            .as_ref()
+            .map_or(n, |r| r.vertex_count.min(n));
+        let rank = native.rank();
+        let dims = native.dims();
+        let constant = usize::from(native.constant_terms());
+        let rows: Vec<usize> = (0..3 * n).collect();
+        let u = native.basis_rows_f32(&rows)?;
+        let basis: Vec<f64> = u.iter().map(|&v| f64::from(v)).collect();
+        let mean: Vec<f64> = native.mean().iter().map(|&v| f64::from(v)).collect();
+        let core: Vec<f64> = native.core().iter().map(|&v| f64::from(v)).collect();
+        let prior = |k: usize| -> (Vec<f64>, Vec<f64>) {
+            let p = &m.factors[k].prior;
+            (
+                p.mean.iter().map(|&v| f64::from(v)).collect(),
+                p.std.iter().map(|&v| f64::from(v).max(1e-6)).collect(),
+            )
+        };
+        let (id_mean, id_std) = prior(0);
+        let (exp_mean, exp_std) = prior(1);
+        let mut model = FaceModel {
+            bundle_id: m.id.clone(),
+            vertex_count: n,
+            triangles: bundle.template().triangles.clone(),
+            region_count,
+            landmarks,
+            heightmap,
+            dims,
+            id_mean,
+            id_std,
+            exp_mean,
+            exp_std,
+            mean_face: Vec::new(),
+            rank,
+            constant,
+            mean,
+            basis,
+            core,
+        };
+        let (w, b) = (model.id_mean.clone(), model.exp_mean.clone());
+        model.mean_face = model.decode(&w, &b);
+        Ok(model)
+    }
+
+    pub fn rank(&self) -> usize {
+        self.rank
+    }
+
+    fn modes(&self) -> (usize, usize) {
+        (self.dims[0] + self.constant, self.dims[1] + self.constant)
+    }
+
+    fn mode_vector(&self, code: &[f64]) -> Vec<f64> {
+        let mut a = Vec::with_capacity(code.len() + self.constant);
+        if self.constant == 1 {
+            a.push(1.0);
+        }
+        a.extend_from_slice(code);
+        a
+    }
+
+    /// `z = C ×2 a_id ×3 a_exp`, `[r]`.
+    pub fn latent(&self, w_id: &[f64], w_exp: &[f64]) -> Vec<f64> {
+        let (mi, mj) = self.modes();
+        let (ai, aj) = (self.mode_vector(w_id), self.mode_vector(w_exp));
+        (0..self.rank)
+            .map(|k| {
+                let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
+                slab.chunks_exact(mj)
+                    .zip(&ai)
+                    .map(|(row, &wi)| wi * row.iter().zip(&aj).map(|(c, b)| c * b).sum::<f64>())
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// The mesh of latent `z`, model frame, mm.
+    pub fn decode_latent(&self, z: &[f64]) -> Vec<Vec3> {
+        let r = self.rank;
+        let coordinate = |i: usize| {
+            let row = &self.basis[i * r..(i + 1) * r];
+            (self.mean[i] + row.iter().zip(z).map(|(u, z)| u * z).sum::<f64>()) as f32
+        };
+        (0..self.vertex_count)
+            .map(|v| {
+                Vec3::new(
+                    coordinate(3 * v),
+                    coordinate(3 * v + 1),
+                    coordinate(3 * v + 2),
+                )
+            })
+            .collect()
+    }
+
+    /// The mesh of the codes, model frame, mm.
+    pub fn decode(&self, w_id: &[f64], w_exp: &[f64]) -> Vec<Vec3> {
+        self.decode_latent(&self.latent(w_id, w_exp))
+    }
+
+    /// Unit vertex normals of a mesh in template topology.
+    pub fn normals(&self, positions: &[Vec3]) -> Result<Vec<Vec3>, RegisterError> {
+        Ok(vertex_normals(positions, &self.triangles)?)
+    }
+
+    /// The point-to-plane system of targets `p_j = x_j + δ_j n_j` (mm, model frame) for
+    /// the current mesh `x` with unit normals `n`, offsets `δ` and weights `w` (0 skips a
+    /// vertex) given for `vertices` (`offsets[i]`, `weights[i]` belong to `vertices[i]`).
+    pub fn point_to_plane_system(
+        &self,
+        x: &[Vec3],
+        normals: &[Vec3],
+        vertices: &[usize],
+        offsets: &[f32],
+        weights: &[f32],
+    ) -> ProjectionSystem {
+        let r = self.rank;
+        let rows: Vec<(usize, f32, f32)> = vertices
+            .iter()
+            .zip(offsets)
+            .zip(weights)
+            .filter(|((_, o), w)| **w > 0.0 && o.is_finite())
+            .map(|((&j, &o), &w)| (j, o, w))
+            .collect();
+        let mut a = Mat::<f64>::zeros(rows.len(), r);
+        let mut c = vec![0.0; rows.len()];
+        for (i, &(j, offset, weight)) in rows.iter().enumerate() {
+            let n = normals[j].as_dvec3();
+            let sw = f64::from(weight).sqrt();
+            let p = x[j].as_dvec3() + n * f64::from(offset);
+            let xbar =
+                glam::DVec3::new(self.mean[3 * j], self.mean[3 * j + 1], self.mean[3 * j + 2]);
+            c[i] = sw * n.dot(p - xbar);
+            let rows = &self.basis[3 * j * r..(3 * j + 3) * r];
+            let (ux, rest) = rows.split_at(r);
+            let (uy, uz) = rest.split_at(r);
+            for k in 0..r {
+                a[(i, k)] = sw * (n.x * ux[k] + n.y * uy[k] + n.z * uz[k]);
+            }
+        }
+        let h = a.transpose() * &a;
+        let qc = a.transpose() * faer::ColRef::from_slice(&c);
+        ProjectionSystem {
+            h,
+            q: (0..r).map(|k| qc[k]).collect(),
+        }
+    }
+
+    /// The expression code minimising `zᵀ H z − 2 zᵀ q + λ |(b − μ)/σ|²` with
+    /// `z = z(w_id, b)` for a [`ProjectionSystem`].
+    pub fn solve_expression(
+        &self,
+        w_id: &[f64],
+        system: &ProjectionSystem,
+        ridge: f64,
+    ) -> Result<Vec<f64>, RegisterError> {
+        let q = &system.q;
+        let gram = &system.h;
+        let (mi, mj) = self.modes();
+        let ai = self.mode_vector(w_id);
+        // M = C ×2 a_id, [r, mj]; column 0 is the constant part with constant terms.
+        let m = Mat::from_fn(self.rank, mj, |k, j| {
+            let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
+            (0..mi).map(|i| ai[i] * slab[i * mj + j]).sum::<f64>()
+        });
+        let c = self.constant;
+        let mp = m.as_ref().subcols(c, self.dims[1]);
+        let gm = gram * mp;
+        let mut lhs = mp.transpose() * &gm;
+        let qc = faer::ColRef::from_slice(q);
+        let mut rhs_vec = mp.transpose() * qc;
+        if c == 1 {
+            let m0 = m.as_ref().col(0);
+            let gm0 = gram * m0;
+            let corr = mp.transpose() * gm0;
+            for j in 0..self.dims[1] {
+                rhs_vec[j] -= corr[j];
+            }
+        }
+        for j in 0..self.dims[1] {
+            let l = ridge / (self.exp_std[j] * self.exp_std[j]);
+            lhs[(j, j)] += l;
+            rhs_vec[j] += l * self.exp_mean[j];
+        }
+        let rhs: Vec<f64> = (0..self.dims[1]).map(|j| rhs_vec[j]).collect();
+        solve_spd(&lhs, &rhs)
+    }
+
+    /// The identity code minimising `Σ_t ω_t (zᵀ H_t z − 2 zᵀ q_t) + λ |(w − μ)/σ|²` with
+    /// `z = z(w, b_t)` over frames `(b_t, system_t, ω_t)`.
+    pub fn solve_identity(
+        &self,
+        frames: &[(&[f64], &ProjectionSystem, f64)],
+        ridge: f64,
+    ) -> Result<Vec<f64>, RegisterError> {
+        let (mi, mj) = self.modes();
+        let di = self.dims[0];
+        let c = self.constant;
+        let mut lhs = Mat::<f64>::zeros(di, di);
+        let mut rhs = vec![0.0; di];
+        for &(b, system, weight) in frames {
+            if weight <= 0.0 {
+                continue;
+            }
+            let (q, gram) = (system.q.as_slice(), &system.h);
+            let aj = self.mode_vector(b);
+            // N = C ×3 a_exp, [r, mi].
+            let nmat = Mat::from_fn(self.rank, mi, |k, i| {
+                let row = &self.core[k * mi * mj + i * mj..k * mi * mj + (i + 1) * mj];
+                row.iter().zip(&aj).map(|(x, y)| x * y).sum::<f64>()
+            });
+            let np = nmat.as_ref().subcols(c, di);
+            let gn = gram * np;
+            let a = np.transpose() * &gn;
+            let mut r = np.transpose() * faer::ColRef::from_slice(q);
+            if c == 1 {
+                let corr = np.transpose() * (gram * nmat.as_ref().col(0));
+                for i in 0..di {
+                    r[i] -= corr[i];
+                }
+            }
+            for i in 0..di {
+                rhs[i] += weight * r[i];
+                for j in 0..di {
+                    lhs[(i, j)] += weight * a[(i, j)];
+                }
+            }
+        }
+        for i in 0..di {
+            let l = ridge / (self.id_std[i] * self.id_std[i]);
+            lhs[(i, i)] += l;
+            rhs[i] += l * self.id_mean[i];
+        }
+        solve_spd(&lhs, &rhs)
+    }
+}
+
+/// Solves a small SPD system by Cholesky.
+fn solve_spd(lhs: &Mat<f64>, rhs: &[f64]) -> Result<Vec<f64>, RegisterError> {
+    let llt = lhs.llt(Side::Lower).map_err(|e| {
+        RegisterError::Invalid(format!("projection system not positive definite: {e:?}"))
+    })?;
+    let b = Mat::from_fn(rhs.len(), 1, |i, _| rhs[i]);
+    let x = llt.solve(&b);
+    let out: Vec<f64> = (0..rhs.len()).map(|i| x[(i, 0)]).collect();
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(RegisterError::Invalid(
+            "projection gave non-finite codes".into(),
+        ));
+    }
+    Ok(out)
+}
