@@ -18,7 +18,8 @@ without the final refinement), and writes ONE report, measured in that run, to
 * failed and interpolated frames, lost sequences; time per frame (the CLI's own per-frame seconds, and the
   wall time of the whole command divided by its frames);
 * the bad inputs (no face, metres without ``--units``, empty, truncated, a frame with half the face
-  missing): exit status, first line of stderr, whether the result is flagged, and a verdict.
+  missing): exit status, the message (the first line of stderr that says "error", else its first line),
+  whether the result is flagged, and a verdict.
 
 Everything is in the scan's frame converted to mm: the CLI writes ``OUT/<stem>.ply`` (9409 vertices in
 template order) and the ground truth (``vertices_mm``) is in the same frame. The issue's goals are printed
@@ -93,6 +94,7 @@ class CliRun:
     out_dir: Path
     result: dict | None = None
     stderr_tail: str = ""
+    stderr_lines: tuple[str, ...] = ()
 
 
 def run_register(mien: Path, inputs: list[Path], out_dir: Path, *, bundle: str, method: str | None = "full",
@@ -115,8 +117,8 @@ def run_register(mien: Path, inputs: list[Path], out_dir: Path, *, bundle: str, 
         err = f"timed out after {timeout_s:.0f} s\n" + err
     secs = time.perf_counter() - t0
     lines = [ln.strip() for ln in err.replace("\r", "\n").splitlines() if ln.strip()]
-    # the first line that is not a progress bar
-    msg = next((ln for ln in lines if not ln.startswith(("[", "#")) and "%" not in ln[:8]), lines[0] if lines else "")
+    # the message: the first line that says "error" (the progress bar's lines come before it), else the first
+    msg = next((ln for ln in lines if "error" in ln.lower()), lines[0] if lines else "")
     result = None
     rj = out_dir / "registration.json"
     if rj.is_file():
@@ -125,7 +127,7 @@ def run_register(mien: Path, inputs: list[Path], out_dir: Path, *, bundle: str, 
         except (ValueError, OSError):
             result = None
     return CliRun(args=args, returncode=rc, message=msg[:300], seconds=secs, out_dir=out_dir, result=result,
-                  stderr_tail="\n".join(lines[-5:])[:1000])
+                  stderr_tail="\n".join(lines[-5:])[:1000], stderr_lines=tuple(lines[-2000:]))
 
 
 def probe_cli(mien: Path, *, timeout_s: float = 60.0) -> tuple[bool, str]:
@@ -281,11 +283,12 @@ def _evaluate_item(item: _Item, run: CliRun, *, landmarks: np.ndarray, region: i
     cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0))
     return {
         "name": item.name, "kind": item.kind, "frames": len(frames), "exit": run.returncode,
-        "message": run.message if run.returncode != 0 else "", "failed": int(sum(failed)),
+        "message": run.message if (run.returncode != 0 and any(failed)) else "", "failed": int(sum(failed)),
         "interpolated": int(sum(s == "interpolated" for s in status)),
         "unreported_status": int(sum(s == "unreported" for s in status)),
         "wrong_unit": int(sum(f["unit"] is not None and f["unit"] != str(item.truth["unit"]) for f in frames)),
-        "failures": sorted({str(f["failure"]) for f in frames if f["failure"]}),
+        "failures": sorted({str(f["failure"]) for f in frames if f["failure"]}
+                           | {_why(run, f["name"]) for f, bad in zip(frames, failed) if bad} - {""}),
         "stage_seconds": (run.result or {}).get("times") if isinstance((run.result or {}).get("times"), dict) else {},
         "lost": bool(run.returncode != 0 or all(failed)),
         "_err": cat(err), "_lm68": cat(lm68), "_lm11": cat(lm11), "_sd": cat(sd),
@@ -295,6 +298,17 @@ def _evaluate_item(item: _Item, run: CliRun, *, landmarks: np.ndarray, region: i
         "jitter_mm": jit, "cli_seconds": secs, "wall_seconds": run.seconds,
         "reported_median_scan_distance_mm": [f["quality"].get("median_scan_distance_mm") for f in frames],
     }
+
+
+def _why(run: CliRun, stem: str) -> str:
+    """The CLI's reason for a failed frame: the first stderr line naming it with "failed" or "error" (from
+    where its reason starts), else ""."""
+    for ln in run.stderr_lines:
+        low = ln.lower()
+        if stem in ln and ("failed" in low or "error" in low or "unusable" in low):
+            k = max(low.rfind("failed:"), low.rfind("unusable:"))
+            return ln[k:].split(":", 1)[1].strip()[:200] if k >= 0 else ln[:200]
+    return ""
 
 
 def _truth_floor(item: _Item, *, region: int, scans: _ScanCache) -> np.ndarray:
@@ -363,7 +377,8 @@ def _bad_inputs(config: BenchmarkConfig, folder: Path, manifest: dict, *, landma
                                extra=config.extra_args + extra, timeout_s=config.timeout_s)
             crashed = run.returncode is None or run.returncode not in (0, 1, 2)
             written = sorted(p.name for p in out_dir.glob("*.ply")) if out_dir.is_dir() else []
-            row = {"case": label, "kind": it["case"], "exit": run.returncode, "message": run.message,
+            row = {"case": label, "kind": it["case"], "exit": run.returncode,
+                   "message": run.message.replace(str(folder) + "/", "").replace(str(TRAINING_ROOT.parent) + "/", ""),
                    "seconds": round(run.seconds, 2), "meshes_written": len(written), "crashed": crashed}
             flagged, correct, detail = False, None, ""
             if "truth" in it:
@@ -410,6 +425,18 @@ def run_benchmark(config: BenchmarkConfig, *, log=print) -> dict:
     ok, why = probe_cli(config.mien)
     if not ok:
         raise RuntimeError(why)
+    original = config.mien
+    load_start = os.getloadavg()
+    binary_sha = _sha256(config.mien)
+    # run a copy: the checkout's binary may be rebuilt while the benchmark runs, and one report is one binary
+    snap = Path(config.root) / "bin" / f"mien-{binary_sha[:12]}"
+    if not snap.is_file():
+        snap.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(config.mien, snap.with_suffix(".tmp"))
+        snap.with_suffix(".tmp").replace(snap)
+    config = replace(config, mien=snap)
+    binary_shown = shown_path(config.mien)
+    shown_original = os.path.relpath(original, TRAINING_ROOT)
     folder, manifest = ensure_set(config, log=log)
     landmarks, region = _bundle_info(config)
     items = _load_items(folder, manifest)
@@ -460,16 +487,29 @@ def run_benchmark(config: BenchmarkConfig, *, log=print) -> dict:
     bad = _bad_inputs(config, folder, manifest, landmarks=landmarks, region=region, scans=scans,
                       n_template=n_template, log=log)
     data = {
-        "command": _command(config), "binary": shown_path(config.mien), "bundle": config.bundle,
+        "command": _command(replace(config, mien=Path(shown_original))), "binary": binary_shown,
+        "binary_sha256": binary_sha, "bundle": config.bundle,
         "set": {"key": manifest["key"], "folder": shown_path(folder), "small": config.small,
                 "config": manifest["config"], "items": manifest["items"]},
         "region_vertices": region, "goals": GOALS, "methods": per_method, "items": per_item, "bad_inputs": bad,
         "goal_check": _goal_check(per_method, bad), "seconds": round(time.time() - t0, 1),
+        "load_average": {"start": [round(x, 2) for x in load_start], "end": [round(x, 2) for x in os.getloadavg()],
+                         "cpus": os.cpu_count()},
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "cli_version": _cli_version(config.mien),
     }
     write_markdown_and_json(Path(config.out), markdown=_markdown(data), data=_jsonable(data))
     return data
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _cli_version(mien: Path) -> str:
@@ -514,7 +554,7 @@ def _jsonable(x):
 
 
 def _command(config: BenchmarkConfig) -> str:
-    parts = ["python -m mien_training.evaluation.registration_benchmark", f"--mien {shown_path(config.mien)}"]
+    parts = ["python -m mien_training.evaluation.registration_benchmark", f"--mien {config.mien}"]
     if config.small:
         parts.append("--small")
     if config.bundle != "ict-mae":
@@ -538,9 +578,13 @@ def _markdown(d: dict) -> str:
     counts = [it.get("vertex_count", it.get("vertex_count_median", 0)) for it in good] or [0]
     lines = [
         "# Registration benchmark (`mien register` on simulated scans)", "",
-        f"Written by `{d['command']}` on {d['date']} ({d['seconds']:.0f} s), binary `{d['binary']}`"
+        f"Written by `{d['command']}` on {d['date']} ({d['seconds']:.0f} s), binary `{d['binary']}` (a copy "
+        f"of the one named, sha256 {d['binary_sha256'][:12]})"
         + (f" ({d['cli_version']})" if d["cli_version"] else "") + f", bundle `{d['bundle']}`. "
-        "Every figure below was measured in that one run.", "",
+        "Every figure below was measured in that one run."
+        + (f" Load average (1 min) {d['load_average']['start'][0]:.1f} at the start and "
+           f"{d['load_average']['end'][0]:.1f} at the end on {d['load_average']['cpus']} CPUs (times are wall "
+           "times on a shared machine)." if d.get("load_average") else ""), "",
         f"**Data**: the simulator `mien_training.scans` (set `{s['key']}`, seed {cfg['seed']}): "
         f"{cfg['n_static']} static scans and {cfg['n_sequences']} sequences of {cfg['n_frames']} frames "
         f"({', '.join(f'{x} fps' for x in cfg['fps'][:cfg['n_sequences']])}; trajectories "
@@ -556,7 +600,7 @@ def _markdown(d: dict) -> str:
         f"**Metrics** (mm, scan frame): per-vertex error over the narrow face area ({d['region_vertices']} vertices, "
         "pooled over all vertices of all frames); scan distance = exact distance from the registered narrow-face "
         "vertices to the scan surface (median; *truth floor*: the same for the ground truth, set by the noise and "
-        "the holes); landmarks: 68 Multi-PIE and the 11 stable ones (eye corners, nose root / tip / base / wings, "
+        "the holes: a registration below it follows the scan's noise); landmarks: 68 Multi-PIE and the 11 stable ones (eye corners, nose root / tip / base / wings, "
         "mouth corners), per-landmark error, median and mean; jitter: mean |e(t+1) − 2e(t) + e(t−1)| over vertices "
         "and frames of the sequences; time per frame: the CLI's own per-frame seconds (median) and the wall time "
         "of its calls per frame (process start and bundle loading included).", "",
@@ -598,20 +642,34 @@ def _markdown(d: dict) -> str:
                              f"{_f(a['scan_distance_mm']['median'], 3)} | {_f(a['stable_landmarks_mm']['mean'])} | "
                              f"{_f(a['jitter_mm'], 3)} |")
     lines += ["", "## Per item (full method)", "",
-              "| item | kind | frames | exit | failed | interp. | vertex error median | scan distance median | "
-              "11 landmarks mean | jitter | s/frame CLI |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| item | kind | frame, unit | pose / expression | clutter | frames | exit | failed | interp. | vertex error "
+              "median | scan distance median | 11 landmarks mean | jitter | s/frame CLI |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    meta = {it["name"]: it for it in s["items"]}
     for r in d["items"].get("full", []):
         cli = r["cli_seconds"]
-        lines.append(f"| {r['name']} | {r['kind']} | {r['frames']} | {r['exit']} | {r['failed']} | {r['interpolated']} | "
+        it = meta.get(r["name"], {})
+        st = it.get("settings", {})
+        clutter = ", ".join(k for k in ("shoulders", "collar", "occluder", "hair_strands") if st.get(k))
+        clutter = (f"hair {st['hair']}" + (", " if clutter else "") + clutter) if st.get("hair", "none") != "none" else clutter
+        pose = (f"{'/'.join(f'{a:.0f}' for a in it['angles_deg'])}°, {it.get('expression', '')}" if "angles_deg" in it
+                else f"{it.get('fps', '')} fps {it.get('trajectory', '')}")
+        why = "; ".join(r.get("failures") or []) or (r.get("message") or "")
+        why = why.split(": registration failed: ")[-1]
+        fail = f" ({why[:160].replace('|', '/')})" if r["failed"] and why else ""
+        lines.append(f"| {r['name']} | {r['kind']} | {it.get('frame', '')}, {it.get('unit', '')} | {pose} | "
+                     f"{clutter or '–'} | {r['frames']} | {r['exit']} | {r['failed']}{fail} | {r['interpolated']} | "
                      f"{_f(r['median_vertex_error_mm'])} | {_f(r['median_scan_distance_mm'], 3)} | "
                      f"{_f(r['stable_landmarks_mean_mm'])} | {_f(r['jitter_mm'], 3)} | "
                      f"{_f(float(np.median(cli)) if cli else float('nan'), 3)} |")
     lines += ["", "## Bad inputs (full method)", "",
               "A case passes when it ends in a clear message (exit 1 or 2, no mesh written) or in a flagged / "
               f"correct result (median narrow-face error ≤ {CORRECT_MM:.0f} mm), and never in a crash.", "",
-              "| case | exit | first line of stderr | flagged | result | verdict |", "|---|---|---|---|---|---|"]
+              "| case | exit | message (first stderr line with \"error\", else the first) | flagged | result | verdict |", "|---|---|---|---|---|---|"]
     for b in d["bad_inputs"]:
         msg = (b["message"] or "").replace("|", "\\|")
+        if b["exit"] == 0 and not any(w in msg.lower() for w in ("error", "warn", "interpolat", "fail")):
+            msg = "– (exit 0: progress output only)"
         lines.append(f"| {b['case']} | {b['exit']} | {msg} | {'yes' if b['flagged'] else 'no'} | {b['detail']} | "
                      f"{b['verdict']} |")
     lines.append("")
@@ -630,7 +688,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="report .md (default reports/registration.md; "
                     "with --small runs/scan_bench/registration_small.md)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per mien register call")
+    ap.add_argument("--markdown-from", type=Path, default=None, metavar="REPORT.json",
+                    help="only re-render REPORT.md from its REPORT.json (no measurement)")
     a = ap.parse_args(argv)
+    if a.markdown_from:
+        a.markdown_from.with_suffix(".md").write_text(_markdown(json.loads(a.markdown_from.read_text())))
+        return 0
     out = a.out or (DEFAULT_ROOT / "registration_small.md" if a.small else DEFAULT_OUT)
     cfg = BenchmarkConfig(mien=a.mien.resolve(), bundle=a.bundle, small=a.small, seed=a.seed,
                           methods=tuple(m for m in a.methods.split(",") if m), root=a.root, out=out, timeout_s=a.timeout)
