@@ -16,7 +16,9 @@
 //! - indices: `u16` when every index fits below the primitive-restart value 65535,
 //!   else `u32`.
 //!
-//! Morph targets, the material and the animation come from their own modules.
+//! The node carries [`crate::GltfExport::node_pose`] as its rotation and translation
+//! (mm → metres), the mesh [`crate::GltfExport::default_weights`] as `weights`. Morph
+//! targets, the material and the animation come from their own modules.
 
 use glam::{Vec2, Vec3, Vec4};
 use gltf_json as json;
@@ -159,12 +161,25 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
             mode: Checked::Valid(Mode::Triangles),
             targets,
         }],
-        weights: has_targets.then(|| vec![0.0; export.morph_targets.len()]),
+        weights: has_targets.then(|| {
+            export
+                .default_weights
+                .clone()
+                .unwrap_or_else(|| vec![0.0; export.morph_targets.len()])
+        }),
     });
 
+    let pose = export.node_pose.map(|p| {
+        (
+            json::scene::UnitQuaternion(p.rotation.normalize().to_array()),
+            (p.translation_mm * MM_TO_M).to_array(),
+        )
+    });
     let node = root.push(json::Node {
         mesh: Some(json_mesh),
         name: Some(export.name.clone()),
+        rotation: pose.map(|p| p.0),
+        translation: pose.map(|p| p.1),
         ..Default::default()
     });
     let scene = root.push(json::Scene {
@@ -175,9 +190,7 @@ pub(crate) fn build(export: &GltfExport<'_>, options: &GltfOptions) -> Result<Do
     });
     root.scene = Some(scene);
 
-    if let Some(anim) = &export.animation {
-        animation::push_weight_animation(&mut root, &mut bin, anim, node);
-    }
+    animation::push_animations(&mut root, &mut bin, export, node);
 
     let bin = bin.data;
     if bin.len() > u32::MAX as usize {

@@ -8,7 +8,7 @@
 //! UVs: inputs use the OBJ convention (origin bottom-left, v up); glTF's origin is
 //! top-left, so the exporter writes `v' = 1 − v`.
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use mien_mesh::TriangleMesh;
 
 /// Millimetres to metres.
@@ -33,6 +33,13 @@ pub struct GltfExport<'a> {
     pub base_color: [f32; 4],
     /// Keyframed blendshape weights.
     pub animation: Option<WeightAnimation>,
+    /// The morph weights shown without animation (`mesh.weights`; default all zero).
+    pub default_weights: Option<Vec<f32>>,
+    /// Static rotation and translation of the face's node (default: identity).
+    pub node_pose: Option<NodePose>,
+    /// Keyframed rotation and translation of the face's node. With a weight animation
+    /// too, both are channels of one glTF animation (named like the weight animation).
+    pub node_animation: Option<NodeAnimation>,
 }
 
 impl<'a> GltfExport<'a> {
@@ -45,6 +52,9 @@ impl<'a> GltfExport<'a> {
             normal_map: None,
             base_color: DEFAULT_BASE_COLOR,
             animation: None,
+            default_weights: None,
+            node_pose: None,
+            node_animation: None,
         }
     }
 }
@@ -84,6 +94,26 @@ pub struct WeightAnimation {
     pub times_s: Vec<f32>,
     /// One entry per key, each with one weight per morph target (in target order).
     pub weights: Vec<Vec<f32>>,
+}
+
+/// A rigid pose of the face's node: `p ↦ rotation · p + translation` (glTF node TRS,
+/// scale 1). The translation is in mm like every input; the exporter writes metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NodePose {
+    /// A unit quaternion (re-normalised on export).
+    pub rotation: Quat,
+    pub translation_mm: Vec3,
+}
+
+/// Keyframes of the node's pose: LINEAR translation, spherical-linear rotation (glTF
+/// `LINEAR` on `rotation`). Consecutive quaternions are written in the same hemisphere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeAnimation {
+    pub name: String,
+    /// Key times in seconds, non-negative and strictly increasing.
+    pub times_s: Vec<f32>,
+    /// One pose per key.
+    pub poses: Vec<NodePose>,
 }
 
 /// How morph-target deltas are stored.

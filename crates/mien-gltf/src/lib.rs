@@ -2,7 +2,8 @@
 //!
 //! Owns turning a face — the neutral [`TriangleMesh`](mien_mesh::TriangleMesh) of the
 //! current identity, its blendshapes as absolute morph targets, a normal map, a base
-//! colour and an optional keyframed animation of the blendshape weights — into a GLB
+//! colour, an optional keyframed animation of the blendshape weights and of the node's
+//! rotation and translation (a registered scan sequence's head motion) — into a GLB
 //! file that Blender, three.js and the Khronos validator accept. (OBJ, which has no
 //! blendshapes, is written by `mien_mesh::io::obj`, the project's one OBJ writer; glTF
 //! *reading* is `mien_mesh::io::glb`, next to the other readers of `mien_mesh::load_mesh`.)
@@ -56,8 +57,8 @@ use std::path::Path;
 
 pub use error::GltfError;
 pub use input::{
-    DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NormalMap,
-    WeightAnimation,
+    DEFAULT_BASE_COLOR, GltfExport, GltfOptions, MM_TO_M, MorphStorage, MorphTarget, NodeAnimation,
+    NodePose, NormalMap, WeightAnimation,
 };
 pub use validate::validate;
 

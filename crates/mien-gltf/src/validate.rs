@@ -4,8 +4,9 @@
 //! array (positions, UVs, normals, tangents, colours, target positions, animation times
 //! and weights, material factors), structural mesh errors (indices out of range,
 //! attribute lengths), a morph target with the wrong vertex count, empty or duplicate
-//! target names, a normal map that is not a PNG or has no UVs to map it, and animations
-//! whose keys do not match the targets.
+//! target names, a normal map that is not a PNG or has no UVs to map it, animations
+//! whose keys do not match the targets, default weights of the wrong length, and node
+//! poses that are not finite or have a zero quaternion.
 
 use std::collections::HashMap;
 
@@ -125,6 +126,90 @@ pub fn validate(export: &GltfExport<'_>, options: &GltfOptions) -> Result<(), Gl
                     index: j,
                 });
             }
+        }
+    }
+    if let Some(weights) = &export.default_weights {
+        if weights.len() != export.morph_targets.len() {
+            return Err(GltfError::Animation {
+                name: "default weights".into(),
+                reason: format!(
+                    "{} default weights for {} morph targets",
+                    weights.len(),
+                    export.morph_targets.len()
+                ),
+            });
+        }
+        non_finite("default weight", weights, f32::is_finite)?;
+    }
+    if let Some(pose) = &export.node_pose {
+        check_pose(pose, "node pose", 0)?;
+    }
+    if let Some(anim) = &export.node_animation {
+        let fail = |reason: String| {
+            Err(GltfError::Animation {
+                name: anim.name.clone(),
+                reason,
+            })
+        };
+        if anim.times_s.is_empty() {
+            return fail("it has no keys".into());
+        }
+        if anim.times_s.len() != anim.poses.len() {
+            return fail(format!(
+                "{} key times but {} poses",
+                anim.times_s.len(),
+                anim.poses.len()
+            ));
+        }
+        check_times(&anim.name, &anim.times_s)?;
+        for (k, pose) in anim.poses.iter().enumerate() {
+            check_pose(pose, &format!("animation \"{}\" pose", anim.name), k)?;
+        }
+    }
+    Ok(())
+}
+
+/// A pose's numbers are finite and its quaternion is not zero.
+fn check_pose(pose: &crate::NodePose, what: &str, index: usize) -> Result<(), GltfError> {
+    if !pose.rotation.is_finite() || !pose.translation_mm.is_finite() {
+        return Err(GltfError::NonFinite {
+            what: what.to_owned(),
+            index,
+        });
+    }
+    if pose.rotation.length() < 1e-6 {
+        return Err(GltfError::Animation {
+            name: what.to_owned(),
+            reason: format!("key {index} has a zero rotation quaternion"),
+        });
+    }
+    Ok(())
+}
+
+/// Key times are finite, non-negative and strictly increasing.
+fn check_times(name: &str, times: &[f32]) -> Result<(), GltfError> {
+    let fail = |reason: String| {
+        Err(GltfError::Animation {
+            name: name.to_owned(),
+            reason,
+        })
+    };
+    for (k, &t) in times.iter().enumerate() {
+        if !t.is_finite() {
+            return Err(GltfError::NonFinite {
+                what: format!("animation \"{name}\" key time"),
+                index: k,
+            });
+        }
+        if t < 0.0 {
+            return fail(format!("key {k} has a negative time {t} s"));
+        }
+        if k > 0 && t <= times[k - 1] {
+            return fail(format!(
+                "key {k} at {t} s is not after key {} at {} s",
+                k - 1,
+                times[k - 1]
+            ));
         }
     }
     Ok(())
