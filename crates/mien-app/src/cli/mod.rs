@@ -10,6 +10,9 @@
 //! - `mien bake BUNDLE [--codes FILE] [--groups G,...] [--intensity T] [--animation]
 //!   --out RIG.glb|RIG.obj` (a blendshape rig through `mien-rig`);
 //! - `mien random-codes BUNDLE [--seed N] [--sigma S] --out CODES.json` (docs/code-file.md);
+//! - `mien register INPUT... --out DIR [--bundle B] [--units U] [--sequence] [--method M]
+//!   [--glb FILE] [--fps N] [--batch]` (scan registration through `mien-register`,
+//!   docs/registration-format.md);
 //! - `mien help [SUBCOMMAND]`, `mien SUBCOMMAND --help`, `mien --version`.
 //!
 //! `BUNDLE` is a bundle folder, or the id of a bundle under `assets/models/`
@@ -31,7 +34,10 @@ use clap::{CommandFactory as _, Parser, Subcommand};
 
 use crate::editor::document::UnitSetting;
 
+mod register;
 mod tools;
+
+pub use register::RegisterCommand;
 
 /// A mistake in what the user typed that is only found once the bundle is open (a
 /// preset or group name it does not have). The binary exits 2 for it, as for every
@@ -59,6 +65,8 @@ Examples:
     mien random-codes ict-mae --seed 7 --out face.json
     mien generate ict-mae --codes face.json --preset happiness:0.8 --out face.obj
     mien bake ict-mae --codes face.json --out rig.glb
+    mien register scan.ply --out registered/       fit the face model to a raw scan
+    mien register frames/ --out seq/ --glb seq.glb register a folder of frames as a sequence
 
 Environment:
     MIEN_DEFAULT_MODEL    model bundle folder to open instead of assets/models/ict-mae
@@ -203,6 +211,76 @@ enum Tool {
         #[arg(long, value_name = "FILE", allow_hyphen_values = true)]
         out: PathBuf,
     },
+
+    /// Register raw 3D scans or scan sequences into the face model (PLY per frame, result file)
+    #[command(
+        args_override_self = true,
+        override_usage = "mien register <INPUT>... --out DIR [--bundle BUNDLE] [--units UNIT] \
+            [--sequence] [--method METHOD] [--glb FILE.glb] [--fps N] [--batch]",
+        long_about = "Fits the model's template to raw scans (thesis ch. 4): finds the face in \
+            any orientation, initialises with the model's encoder, fits pose, identity and \
+            expression and refines the surface. INPUT is a scan file (.ply, .obj, .glb, .gltf), \
+            several scan files (each registered on its own, or one sequence with --sequence), \
+            or a folder of frames (a sequence, frames in file-name order). Writes one binary \
+            PLY per frame (template topology, in the scan's own frame, millimetres, named \
+            like the input), registration.json and its sidecar registration.bin \
+            (docs/registration-format.md), and with --glb the sequence as morph targets and \
+            animations. Unreadable frames of a sequence are interpolated from their \
+            neighbours; an unreadable single scan is an error."
+    )]
+    Register {
+        /// Scan file(s), or a folder of frames (with --batch: a folder of such folders)
+        #[arg(value_name = "INPUT", required = true, num_args = 1..)]
+        inputs: Vec<PathBuf>,
+        /// Output folder (created; with --batch one subfolder per sequence)
+        #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
+        out: PathBuf,
+        #[arg(long, value_name = "BUNDLE", help = BUNDLE_HELP, default_value = "ict-mae",
+              allow_hyphen_values = true)]
+        bundle: PathBuf,
+        /// Length unit of the scan files: auto (detected from their size, reported), m, cm or mm
+        #[arg(long, value_name = "UNIT", value_parser = parse_units, allow_hyphen_values = true,
+              default_value = "auto")]
+        units: UnitSetting,
+        /// Register several scan files as one sequence, in the order given
+        #[arg(long)]
+        sequence: bool,
+        /// full (temporal model and final refinement), static (every frame on its own),
+        /// encoder (encoder and rigid alignment only) or no-refine (no final refinement)
+        #[arg(long, value_name = "METHOD", value_parser = parse_method, default_value = "full",
+              allow_hyphen_values = true)]
+        method: mien_register::Method,
+        /// Also write the registration as a GLB: the sequence as DCT morph targets with a
+        /// weight and head-motion animation (a single scan: its static mesh)
+        #[arg(long, value_name = "FILE.glb", allow_hyphen_values = true)]
+        glb: Option<PathBuf>,
+        /// Frames per second of the GLB animation
+        #[arg(long, value_name = "N", default_value = "30", value_parser = parse_fps,
+              allow_hyphen_values = true)]
+        fps: f32,
+        /// INPUT is a folder of sequence folders: each is written to DIR/<folder>/, folders
+        /// already done (complete registration.json) are skipped
+        #[arg(long)]
+        batch: bool,
+    },
+}
+
+fn parse_method(s: &str) -> Result<mien_register::Method, String> {
+    mien_register::Method::from_name(s.trim())
+        .ok_or_else(|| format!("unknown method {s:?}; expected full, static, encoder or no-refine"))
+}
+
+fn parse_fps(s: &str) -> Result<f32, String> {
+    let fps: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if !(fps.is_finite() && fps > 0.0 && fps <= 1000.0) {
+        return Err(format!(
+            "must be a number of frames per second in (0, 1000], got {s}"
+        ));
+    }
+    Ok(fps)
 }
 
 /// `--groups G1,G2`: at least one name.
@@ -542,6 +620,8 @@ fn usage_message(e: &clap::Error, tool: Option<&str>) -> String {
         ErrorKind::MissingRequiredArgument => {
             if arg.contains("<BUNDLE>") {
                 format!("missing the model bundle (a folder, or an id such as ict-mae); {see}")
+            } else if arg.contains("--out") && tool == Some("register") {
+                format!("missing --out DIR (the output folder); {see}")
             } else if arg.contains("--out") {
                 let formats = match tool {
                     Some("generate") => ".obj, .ply or .glb",
@@ -645,6 +725,7 @@ pub enum ToolCommand {
         sigma: f32,
         out: PathBuf,
     },
+    Register(RegisterCommand),
 }
 
 /// Output formats of `generate` and `bake`, from the extension of `--out`.
@@ -708,6 +789,41 @@ fn tool_command(tool: Tool) -> anyhow::Result<ToolCommand> {
             sigma,
             out: output_file(out, &["json"], "random-codes")?,
         },
+        Tool::Register {
+            inputs,
+            out,
+            bundle,
+            units,
+            sequence,
+            method,
+            glb,
+            fps,
+            batch,
+        } => {
+            if batch && sequence {
+                bail!(
+                    "--batch and --sequence exclude each other: every folder of a batch is a sequence (see `mien help register`)"
+                );
+            }
+            if batch && glb.is_some() {
+                bail!(
+                    "--glb writes one registration; it cannot be used with --batch (see `mien help register`)"
+                );
+            }
+            ToolCommand::Register(RegisterCommand {
+                inputs,
+                out,
+                bundle,
+                units: units.choice(),
+                sequence,
+                method,
+                glb: glb
+                    .map(|g| output_file(g, &["glb"], "register"))
+                    .transpose()?,
+                fps,
+                batch,
+            })
+        }
     })
 }
 

@@ -1,5 +1,5 @@
 //! Running the headless subcommands of [`super::ToolCommand`]: `list`, `generate`,
-//! `bake` and `random-codes`, each writing its file and a one-line report to `out`.
+//! `bake` and `random-codes` (`register` is in [`super::register`]), each writing its file and a one-line report to `out`.
 //! Bundles are opened without ONNX Runtime where nothing is decoded (`list`), else with
 //! it when it loads and the native decoder otherwise.
 //!
@@ -96,6 +96,7 @@ pub fn run_tool(command: &ToolCommand, out: &mut dyn std::io::Write) -> anyhow::
                 out,
             )
         }
+        ToolCommand::Register(cmd) => super::register::run(cmd, out),
         ToolCommand::RandomCodes {
             bundle,
             seed,
