@@ -544,11 +544,11 @@ pub fn read_result(json_path: &Path) -> Result<LoadedRegistration, ResultFileErr
         Ok(out)
     };
     let displacement_dct = match &file.temporal {
-        Some(tm) => Some(read_rows(
+        Some(tm) if tm.displacement_d_t > 0 => Some(read_rows(
             &tm.displacement_dct,
             "temporal.displacement_dct",
         )?),
-        None => None,
+        _ => None,
     };
     let displacements = match &file.displacements {
         Some(a) => Some(read_rows(a, "displacements")?),
@@ -772,7 +772,12 @@ fn validate(file: &ResultFile, path: &Path) -> Result<(), ResultFileError> {
             ));
         }
     }
-    let needs_sidecar = file.temporal.is_some() || file.displacements.is_some();
+    // A temporal model without the final refinement has d'_t = 0: nothing in the sidecar.
+    let needs_sidecar = file
+        .temporal
+        .as_ref()
+        .is_some_and(|tm| tm.displacement_d_t > 0)
+        || file.displacements.is_some();
     if needs_sidecar != file.sidecar.is_some() {
         return Err(invalid(if needs_sidecar {
             "the file refers to sidecar arrays but names no sidecar".into()
@@ -930,6 +935,24 @@ mod tests {
         assert!(!dir.join(RESULT_BIN).exists());
         let loaded = read_result(&path).expect("read");
         assert_eq!(loaded.displacement_at(0).unwrap(), vec![0.0; N]);
+    }
+
+    #[test]
+    fn a_temporal_model_without_refinement_needs_no_sidecar() {
+        let dir = scratch("result-no-refine");
+        let mut reg = registration(3, true);
+        for f in &mut reg.frames {
+            f.displacement = vec![0.0; N];
+        }
+        if let Some(tm) = reg.temporal.as_mut() {
+            tm.displacement_dct.clear();
+        }
+        let path = write_result(&dir, &reg).expect("write");
+        assert!(!dir.join(RESULT_BIN).exists());
+        let loaded = read_result(&path).expect("read");
+        for t in 0..3 {
+            assert_eq!(loaded.displacement_at(t).unwrap(), vec![0.0; N]);
+        }
     }
 
     #[test]
