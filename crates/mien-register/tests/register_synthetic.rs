@@ -136,7 +136,11 @@ fn a_sequence_with_a_damaged_frame_interpolates_it() {
         .temporal
         .as_ref()
         .expect("a sequence has a temporal model");
-    assert_eq!(temporal.expression_dct.len(), 2);
+    let k = RegisterOptions::default().temporal_k;
+    assert_eq!(
+        temporal.expression_dct.len(),
+        mien_register::dct_basis::temporal_dims(6, k)
+    );
     for t in [0, 2, 5] {
         let e = median_error(
             &out.frames[t].vertices,
