@@ -223,7 +223,7 @@ impl Registrar {
         if f == 1
             && let Some(reason) = &states[0].failure
         {
-            return Err(single_failure(&states[0], reason, frames, &self.localize));
+            return Err(single_failure(&states[0], reason));
         }
 
         // 2. Encoder initialisation and rigid alignment, per frame.
@@ -248,7 +248,7 @@ impl Registrar {
             let failed = states.len();
             if f == 1 {
                 let reason = states[0].failure.clone().unwrap_or_default();
-                return Err(single_failure(&states[0], &reason, frames, &self.localize));
+                return Err(single_failure(&states[0], &reason));
             }
             return Err(RegisterError::SequenceLost { failed });
         }
@@ -833,31 +833,11 @@ fn validate(o: &RegisterOptions) -> Result<(), RegisterError> {
     Ok(())
 }
 
-/// The error of a single scan that failed.
-fn single_failure(
-    s: &FrameState,
-    reason: &str,
-    frames: &[FrameInput],
-    options: &LocalizeOptions,
-) -> RegisterError {
-    match frames.first() {
-        Some(FrameInput::Unusable { name, reason }) => RegisterError::UnusableScan {
-            what: name.clone(),
-            reason: reason.clone(),
-        },
-        _ => {
-            if reason.starts_with("no face found") {
-                RegisterError::UnusableScan {
-                    what: s.name.clone(),
-                    reason: reason.to_string(),
-                }
-            } else {
-                let _ = options;
-                RegisterError::UnusableScan {
-                    what: s.name.clone(),
-                    reason: reason.to_string(),
-                }
-            }
-        }
+/// The error of a single scan that failed (an unreadable file's reason, or why no face
+/// was found or aligned in it).
+fn single_failure(s: &FrameState, reason: &str) -> RegisterError {
+    RegisterError::UnusableScan {
+        what: s.name.clone(),
+        reason: reason.to_string(),
     }
 }
