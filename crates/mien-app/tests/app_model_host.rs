@@ -245,6 +245,7 @@ fn export_writes_a_glb_rig_and_an_obj_or_a_clear_error() {
         codes: codes.clone(),
         onnx_runtime: false,
         bake: mien_rig::BakeOptions::default(),
+        detail: None,
     };
     let glb = tmp.join("face.glb");
     let summary = run_export(&request(ExportKind::Glb, glb.clone(), dir.clone())).expect("glb");

@@ -16,11 +16,13 @@ mod apply;
 
 use mien_model::Codes;
 
+use crate::detail_layer::DetailLayer;
 use crate::document::{Document, MeshEntry, Slot, UnitSetting};
 pub use crate::faces::ModelState;
 use crate::faces::{FaceLayout, FacesState, ModelInfo, face_label};
 use crate::interpolation::Endpoints;
 use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
+use crate::registration::RegistrationView;
 use crate::transfer::TransferOptions;
 
 /// An edit or request.
@@ -101,6 +103,24 @@ pub enum Command {
         name: String,
         codes: Codes,
     },
+    /// Set or remove the detail layer of face slot `face`.
+    SetFaceDetail {
+        face: usize,
+        detail: Option<Arc<DetailLayer>>,
+    },
+    /// Show a registration (or none) in the Register tool.
+    SetRegistration(Option<Arc<RegistrationView>>),
+    /// The frame of the registration on the timeline (not an undo step).
+    SetRegistrationFrame(usize),
+    /// Draw the registration over its scan instead of the document's meshes.
+    SetShowRegistration(bool),
+    /// Colour the registration by its distance to the scan.
+    SetRegistrationHeatmap(bool),
+    /// Several commands as one undo step (undone in reverse order).
+    Batch {
+        label: String,
+        commands: Vec<Command>,
+    },
     /// Put back the codes, locks and active slot of every face and the stored codes (a
     /// session).
     RestoreFaces {
@@ -127,6 +147,21 @@ impl Command {
             | Command::SetFaceCodes { label, .. }
             | Command::RestoreFaces { label, .. } => label.clone(),
             Command::StoreCode { name, .. } => format!("store code {name:?}"),
+            Command::SetFaceDetail { face, detail } => match detail {
+                Some(d) => format!("detail {} on face {}", d.name, face_label(*face)),
+                None => format!("remove the detail of face {}", face_label(*face)),
+            },
+            Command::SetRegistration(r) => match r {
+                Some(r) => format!(
+                    "registration of {}",
+                    r.frames.first().map_or("scan", |f| f.name.as_str())
+                ),
+                None => "close the registration".to_owned(),
+            },
+            Command::SetRegistrationFrame(t) => format!("registration frame {}", t + 1),
+            Command::SetShowRegistration(on) => format!("registration view {}", on_off(*on)),
+            Command::SetRegistrationHeatmap(on) => format!("scan-distance heatmap {}", on_off(*on)),
+            Command::Batch { label, .. } => label.clone(),
             Command::SetLock {
                 face,
                 factor,
@@ -176,7 +211,8 @@ impl Command {
                 | Command::Interpolate { .. }
                 | Command::StoreCode { .. }
                 | Command::RestoreFaces { .. }
-        )
+                | Command::SetFaceDetail { .. }
+        ) || matches!(self, Command::Batch { commands, .. } if commands.iter().any(Command::touches_model))
     }
 }
 
@@ -194,6 +230,10 @@ pub struct ViewSettings {
     pub layout: FaceLayout,
     /// Colour the faces by their per-vertex distance.
     pub show_difference: bool,
+    /// Draw the registration (when there is one) over its scan.
+    pub show_registration: bool,
+    /// Colour the registration by its distance to the scan.
+    pub registration_heatmap: bool,
 }
 
 impl Default for ViewSettings {
@@ -204,6 +244,8 @@ impl Default for ViewSettings {
             overlay_opacity: 0.5,
             layout: FaceLayout::SideBySide,
             show_difference: false,
+            show_registration: true,
+            registration_heatmap: true,
         }
     }
 }
@@ -248,6 +290,10 @@ pub struct Editor {
     pub errors: Vec<ErrorReport>,
     /// The open model, if any.
     pub model: Option<ModelState>,
+    /// The registration of the Register tool, if any.
+    pub registration: Option<Arc<RegistrationView>>,
+    /// Its frame on the timeline.
+    pub registration_frame: usize,
     /// Bumped by every change of the editing state (history steps, undo/redo, active
     /// slot, a new model): autosave writes when it moves.
     pub revision: u64,
@@ -292,6 +338,10 @@ impl Editor {
         };
         if let Command::SetActiveFace(face) = command {
             self.set_active_face(face);
+            return Vec::new();
+        }
+        if let Command::SetRegistrationFrame(t) = command {
+            self.set_registration_frame(t);
             return Vec::new();
         }
         let (effects, inverse) = self.apply_inner(command);
@@ -355,6 +405,77 @@ impl Editor {
             self.last_merge = None;
             self.revision += 1;
         }
+    }
+
+    /// Moves the registration's timeline to frame `t` (clamped; not an undo step).
+    pub fn set_registration_frame(&mut self, t: usize) {
+        let Some(r) = &self.registration else {
+            return;
+        };
+        let t = t.min(r.frames.len().saturating_sub(1));
+        if t != self.registration_frame {
+            self.registration_frame = t;
+            self.revision += 1;
+        }
+    }
+
+    /// The command of "Use as face X": the registration's identity (and, with
+    /// `with_expression`, the expression) of the timeline's frame into face slot `face`,
+    /// its refinement as the face's detail layer, and the model faces back in the
+    /// viewport; one undo step.
+    pub fn use_registration(&self, face: usize, with_expression: bool) -> anyhow::Result<Command> {
+        let registration = self
+            .registration
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("there is no registration"))?;
+        let model = self
+            .model
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("no model is open"))?;
+        if model.info.id != registration.bundle_id {
+            anyhow::bail!(
+                "the registration is in model {:?}, the open model is {:?}: open {} first",
+                registration.bundle_id,
+                model.info.id,
+                registration.bundle_id
+            );
+        }
+        let slot = model
+            .face(face)
+            .ok_or_else(|| anyhow::anyhow!("there is no face slot {face}"))?;
+        let t = self.registration_frame;
+        let codes =
+            registration.codes_of_frame(&model.info.space, t, with_expression, &slot.codes)?;
+        let detail = Arc::new(registration.detail_of_frame(t)?);
+        let label = format!(
+            "use registration frame {} as face {}",
+            t + 1,
+            face_label(face)
+        );
+        let mut commands = vec![
+            Command::SetFaceCodes {
+                face,
+                codes,
+                label: label.clone(),
+                merge: None,
+            },
+            Command::SetFaceDetail {
+                face,
+                detail: Some(detail),
+            },
+        ];
+        if !self.primary_is_model() {
+            commands.push(Command::ReplaceMesh {
+                slot: Slot::Primary,
+                entry: Some(Arc::clone(&model.faces[0].entry)),
+            });
+        }
+        Ok(Command::Batch { label, commands })
+    }
+
+    /// Whether the viewport shows the registration over its scan.
+    pub fn showing_registration(&self) -> bool {
+        self.registration.is_some() && self.view.show_registration && !self.primary_is_model()
     }
 
     /// Decode requests for every face slot (after the model entry was shown again).

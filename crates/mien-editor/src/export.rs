@@ -57,6 +57,8 @@ pub struct ExportRequest {
     /// Evaluate with ONNX Runtime (else the native decoder, where the bundle has one).
     pub onnx_runtime: bool,
     pub bake: BakeOptions,
+    /// The face's detail layer, put on the base and every target.
+    pub detail: Option<std::sync::Arc<crate::detail_layer::DetailLayer>>,
 }
 
 /// What an export wrote.
@@ -107,8 +109,12 @@ pub fn run_export(request: &ExportRequest) -> anyhow::Result<ExportSummary> {
             request.bundle_dir.display()
         )
     })?;
-    let rig = mien_rig::bake_rig(&mut bundle, &request.codes, &request.bake)
+    let mut rig = mien_rig::bake_rig(&mut bundle, &request.codes, &request.bake)
         .context("could not bake the blendshape rig")?;
+    if let Some(detail) = &request.detail {
+        mien_rig::add_detail_layer(&mut rig, detail.displacement_mm())
+            .with_context(|| format!("could not add the detail layer {}", detail.name))?;
+    }
     let paths = match request.kind {
         ExportKind::Glb => {
             mien_rig::write_rig_glb(&rig, &request.path, &RigGlbOptions::default())?;

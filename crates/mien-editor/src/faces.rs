@@ -15,6 +15,7 @@ use std::path::PathBuf;
 
 use mien_model::{CodeSpace, Codes, Preset, RandomOptions};
 
+use crate::detail_layer::DetailLayer;
 use crate::document::{MeshEntry, next_entry_id};
 
 /// What the UI needs to know about an open model.
@@ -120,6 +121,9 @@ pub struct Face {
     pub locked: BTreeSet<String>,
     /// The template mesh entry that shows this face (positions are updated in place).
     pub entry: Arc<MeshEntry>,
+    /// Scan detail added along the normals after every decode (a registered scan's
+    /// refinement), if any.
+    pub detail: Option<Arc<DetailLayer>>,
 }
 
 impl Face {
@@ -143,6 +147,8 @@ pub struct FacesState {
     pub locked: Vec<BTreeSet<String>>,
     pub active: usize,
     pub stored: Vec<StoredCode>,
+    /// The detail layer of each slot.
+    pub details: Vec<Option<Arc<DetailLayer>>>,
 }
 
 /// The open learned model and its face slots.
@@ -164,6 +170,7 @@ impl ModelState {
             .map(|i| Face {
                 codes: codes.clone(),
                 locked: BTreeSet::new(),
+                detail: None,
                 entry: if i == 0 {
                     Arc::clone(&entry)
                 } else {
@@ -217,6 +224,7 @@ impl ModelState {
             locked: self.faces.iter().map(|f| f.locked.clone()).collect(),
             active: self.active,
             stored: self.stored.clone(),
+            details: self.faces.iter().map(|f| f.detail.clone()).collect(),
         }
     }
 }

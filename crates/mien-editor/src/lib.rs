@@ -13,11 +13,14 @@
 
 pub mod autosave;
 pub mod commands;
+pub mod detail_layer;
 pub mod document;
 pub mod export;
 pub mod faces;
 pub mod interpolation;
 pub mod loader;
 pub mod mesh_io;
+pub mod registration;
+pub mod registration_job;
 pub mod session;
 pub mod transfer;

@@ -22,12 +22,14 @@
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use mien_model::{CodeFile, CodeFileError, CodeSpace};
 use mien_render::OrbitCamera;
 use serde::{Deserialize, Serialize};
 
 use crate::commands::{Command, Editor, Effect};
+use crate::detail_layer::DetailLayer;
 use crate::faces::ModelInfo;
 use crate::faces::{FaceLayout, FacesState, StoredCode, face_label};
 
@@ -158,6 +160,33 @@ pub struct FaceFile {
     pub codes: CodeFile,
     #[serde(default)]
     pub locked: Vec<String>,
+    /// The face's detail layer (a registered scan's refinement), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<DetailFile>,
+}
+
+/// A detail layer as stored: one displacement per template vertex along the face's
+/// normals, mm, + outwards.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetailFile {
+    pub name: String,
+    pub displacement_mm: Vec<f32>,
+}
+
+/// The registration a session shows: its output folder and the scans it was made from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegistrationFile {
+    /// The folder with `registration.json` and the frames' PLYs.
+    pub folder: PathBuf,
+    /// The scans, one per frame (shown under the registration).
+    #[serde(default)]
+    pub scans: Vec<PathBuf>,
+    /// How their units were chosen ("auto", "mm", "cm", "m").
+    #[serde(default)]
+    pub units: Option<String>,
+    /// The frame on the timeline.
+    #[serde(default)]
+    pub frame: usize,
 }
 
 /// A stored interpolation end point of a session.
@@ -188,6 +217,9 @@ pub struct SessionFile {
     pub camera: Option<CameraFile>,
     #[serde(default)]
     pub view: Option<ViewFile>,
+    /// The registration shown with the session, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub registration: Option<RegistrationFile>,
     /// When it was written (seconds since the Unix epoch), informational.
     #[serde(default)]
     pub saved_at: Option<u64>,
@@ -201,6 +233,8 @@ pub struct ValidSession {
     pub layout: Option<FaceLayout>,
     pub show_difference: Option<bool>,
     pub wireframe: Option<bool>,
+    /// The registration to show again (read in the background by the app).
+    pub registration: Option<RegistrationFile>,
 }
 
 impl SessionFile {
@@ -220,6 +254,10 @@ impl SessionFile {
                 .map(|f| FaceFile {
                     codes: CodeFile::from_codes(id, &f.codes),
                     locked: f.locked.iter().cloned().collect(),
+                    detail: f.detail.as_ref().map(|d| DetailFile {
+                        name: d.name.clone(),
+                        displacement_mm: d.displacement_mm().to_vec(),
+                    }),
                 })
                 .collect(),
             stored: model
@@ -235,6 +273,14 @@ impl SessionFile {
                 layout: editor.view.layout.key().to_owned(),
                 show_difference: editor.view.show_difference,
                 wireframe: editor.view.wireframe,
+            }),
+            registration: editor.registration.as_ref().and_then(|r| {
+                Some(RegistrationFile {
+                    folder: r.folder.clone()?,
+                    scans: r.scan_paths.clone(),
+                    units: Some(r.units.label().to_ascii_lowercase()),
+                    frame: editor.registration_frame,
+                })
             }),
             saved_at: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -322,6 +368,7 @@ impl SessionFile {
         }
         let mut codes = Vec::with_capacity(face_count);
         let mut locked = Vec::with_capacity(face_count);
+        let mut details = Vec::with_capacity(face_count);
         for (i, face) in self.faces.iter().enumerate() {
             let label = face_label(i);
             if face.codes.model != self.model {
@@ -349,6 +396,15 @@ impl SessionFile {
                 set.insert(name.clone());
             }
             locked.push(set);
+            let detail = match &face.detail {
+                Some(d) => Some(Arc::new(
+                    DetailLayer::new(d.name.clone(), d.displacement_mm.clone()).map_err(|e| {
+                        SessionError::Faces(format!("face {label}: detail layer: {e}"))
+                    })?,
+                )),
+                None => None,
+            };
+            details.push(detail);
         }
         let mut stored = Vec::with_capacity(self.stored.len());
         for entry in &self.stored {
@@ -373,6 +429,7 @@ impl SessionFile {
         while codes.len() < face_count {
             codes.push(space.prior_mean());
             locked.push(BTreeSet::new());
+            details.push(None);
         }
         let view = self.view.as_ref();
         Ok(ValidSession {
@@ -381,11 +438,13 @@ impl SessionFile {
                 locked,
                 active: self.active_face,
                 stored,
+                details,
             },
             camera: self.camera.as_ref().and_then(CameraFile::to_camera),
             layout: view.and_then(|v| FaceLayout::from_key(&v.layout)),
             show_difference: view.map(|v| v.show_difference),
             wireframe: view.map(|v| v.wireframe),
+            registration: self.registration.clone(),
         })
     }
 }

@@ -25,6 +25,7 @@ pub mod localize;
 pub mod normal_refinement;
 pub mod nose_tip;
 pub mod options;
+pub mod output_folder;
 pub mod pipeline;
 pub mod progress;
 pub mod registration;
@@ -35,6 +36,9 @@ pub mod spatiotemporal_fit;
 
 pub use error::RegisterError;
 pub use options::{Method, RefinementOptions, RegisterOptions};
+pub use output_folder::{
+    OutputFolder, OutputFolderError, frame_file_name, read_output_folder, write_output_folder,
+};
 pub use pipeline::Registrar;
 pub use progress::{Progress, ProgressEvent, Stage, silent};
 pub use registration::{

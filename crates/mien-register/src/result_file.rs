@@ -140,6 +140,10 @@ pub struct FrameRecord {
     pub identity: Option<Vec<f32>>,
     /// The frame's expression code `b(t)`.
     pub expression: Vec<f32>,
+    /// The scan file the frame was registered from (absolute when it could be made
+    /// so), for tools that show the registration over it; absent when not recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<PathBuf>,
     pub quality: QualityRecord,
     /// Wall time of the frame's own stages, s.
     pub seconds: f64,
@@ -377,6 +381,7 @@ pub fn to_result_file(registration: &Registration) -> (ResultFile, Vec<u8>) {
             scan_from_model: PoseRecord::from_transform(&f.scan_from_model),
             identity: (f.identity != registration.identity).then(|| f.identity.clone()),
             expression: f.expression.clone(),
+            source: None,
             quality: QualityRecord::from_quality(&f.quality),
             seconds: f.seconds,
         })
@@ -439,7 +444,19 @@ fn check_finite_bin(bin: &[u8], path: &Path) -> Result<(), ResultFileError> {
 /// `dir/registration.json`, each atomically; returns the JSON's path. The result is
 /// validated as the reader would first, so an unreadable file is never written.
 pub fn write_result(dir: &Path, registration: &Registration) -> Result<PathBuf, ResultFileError> {
-    let (file, bin) = to_result_file(registration);
+    write_result_with_sources(dir, registration, &[])
+}
+
+/// [`write_result`], recording `sources[t]` as frame `t`'s scan file (`source`).
+pub fn write_result_with_sources(
+    dir: &Path,
+    registration: &Registration,
+    sources: &[PathBuf],
+) -> Result<PathBuf, ResultFileError> {
+    let (mut file, bin) = to_result_file(registration);
+    for (record, source) in file.frames.iter_mut().zip(sources) {
+        record.source = Some(std::path::absolute(source).unwrap_or_else(|_| source.clone()));
+    }
     let json_path = dir.join(RESULT_JSON);
     validate(&file, &json_path)?;
     check_arrays(&file, &bin, &dir.join(RESULT_BIN))?;

@@ -19,16 +19,21 @@
 //! [`write_rig_obj`] writes the base and, optionally, one OBJ per target, through
 //! `mien-mesh`'s OBJ writer.
 //!
+//! [`add_detail_layer`] puts a face's detail layer (a registered scan's refinement, as
+//! scalar displacements along the normals) on the base and every target.
+//!
 //! Units: millimetres, +y up, +z out of the face (glTF export converts to metres).
 //! Depends on `mien-model`, `mien-mesh` and `mien-gltf`; knows nothing of egui or wgpu.
 
 mod animation;
 mod bake;
+mod detail_layer;
 mod error;
 mod export;
 
 pub use animation::{AnimationOptions, preset_animation};
 pub use bake::{BakeOptions, BakedRig, BakedTarget, NeutralChoice, bake_rig, selected_presets};
+pub use detail_layer::add_detail_layer;
 pub use error::RigError;
 pub use export::{RigGlbOptions, RigObjOptions, rig_export, write_rig_glb, write_rig_obj};
 

@@ -34,7 +34,7 @@ use clap::{CommandFactory as _, Parser, Subcommand};
 
 use crate::editor::document::UnitSetting;
 
-mod register;
+pub(crate) mod register;
 mod tools;
 
 pub use register::RegisterCommand;

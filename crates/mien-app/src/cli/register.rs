@@ -24,8 +24,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use mien_mesh::{LengthUnit, PlyEncoding, PlyWriteOptions, UnitChoice, UnitSource};
-use mien_register::result_file::{self, RESULT_JSON};
+use mien_mesh::{LengthUnit, UnitChoice, UnitSource};
+use mien_register::result_file;
 use mien_register::sequence_glb::{self, SequenceGlbOptions};
 use mien_register::{
     FrameInput, FrameStatus, Method, Progress, ProgressEvent, RegisterOptions, Registrar,
@@ -77,7 +77,7 @@ struct Outcome {
     error: Option<String>,
 }
 
-fn is_scan_file(path: &Path) -> bool {
+pub fn is_scan_file(path: &Path) -> bool {
     path.is_file()
         && path
             .extension()
@@ -86,7 +86,7 @@ fn is_scan_file(path: &Path) -> bool {
 }
 
 /// The scan files of `dir`, in file-name order.
-fn frames_of(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn frames_of(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot read the folder {}", dir.display()))?
         .filter_map(Result::ok)
@@ -409,9 +409,10 @@ fn median(mut v: Vec<f32>) -> Option<f32> {
     Some(v[v.len() / 2])
 }
 
-/// Writes the outputs of `reg` into `out`: the PLYs, the GLB, then the result file.
+/// Writes the outputs of `reg` into `out`: the GLB, then the PLYs and the result file
+/// (`mien_register::write_output_folder`, the folder the editor opens too).
 fn write_outputs(
-    job_frames: &[PathBuf],
+    sources: &[PathBuf],
     out: &Path,
     glb: Option<&Path>,
     fps: f32,
@@ -419,20 +420,6 @@ fn write_outputs(
 ) -> anyhow::Result<Option<sequence_glb::SequenceGlbReport>> {
     // The result file is checked first: a result that cannot be written writes nothing.
     result_file::check_result(reg).context("the registration result is invalid")?;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the output folder {}", out.display()))?;
-    let ply = PlyWriteOptions {
-        encoding: PlyEncoding::BinaryLittleEndian,
-        units: LengthUnit::Millimetre,
-    };
-    for (i, path) in job_frames.iter().enumerate() {
-        let mesh = reg
-            .frame_mesh(i)
-            .with_context(|| format!("frame {i} has no valid mesh"))?;
-        let target = out.join(format!("{}.ply", stem(path)));
-        mien_mesh::save_ply(&target, &mesh, &ply)
-            .with_context(|| format!("cannot write {}", target.display()))?;
-    }
     let report = match glb {
         Some(path) => Some({
             if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -451,8 +438,8 @@ fn write_outputs(
         }),
         None => None,
     };
-    result_file::write_result(out, reg)
-        .with_context(|| format!("cannot write {}", out.join(RESULT_JSON).display()))?;
+    mien_register::write_output_folder(out, reg, sources)
+        .with_context(|| format!("cannot write the registration into {}", out.display()))?;
     Ok(report)
 }
 
@@ -674,14 +661,14 @@ pub fn run(cmd: &RegisterCommand, out: &mut dyn std::io::Write) -> anyhow::Resul
     } else {
         // Independent scans: each registered on its own, written together.
         let mut parts = Vec::new();
-        let mut frames = Vec::new();
+        let mut sources = Vec::new();
         let mut errors = Vec::new();
         for (i, job) in pending.iter().enumerate() {
             let t0 = Instant::now();
             match run_job(job, take(i), &registrar, cmd, 0, &sink, &notes) {
                 Ok(reg) => {
                     outcomes.push(outcome_of(&job.label, &reg, t0.elapsed().as_secs_f64()));
-                    frames.extend(job.frames.iter().cloned());
+                    sources.extend(job.frames.iter().cloned());
                     parts.push(reg);
                 }
                 Err(e) => {
@@ -691,7 +678,7 @@ pub fn run(cmd: &RegisterCommand, out: &mut dyn std::io::Write) -> anyhow::Resul
             }
         }
         if let Some(all) = combine(parts) {
-            write_outputs(&frames, &cmd.out, None, cmd.fps, &all)?;
+            write_outputs(&sources, &cmd.out, None, cmd.fps, &all)?;
         }
         if !errors.is_empty() {
             for line in notes.into_inner().unwrap_or_default() {

@@ -11,6 +11,7 @@ use mien_model::Codes;
 use mien_render::ScalarRange;
 
 use crate::editor::commands::{Command, Editor, Effect};
+use crate::editor::detail_layer::DetailLayer;
 use crate::editor::document::MeshSource;
 use crate::editor::faces::ModelInfo;
 use crate::editor::faces::{FACE_COUNT, FacesState, ModelState};
@@ -163,8 +164,18 @@ impl ModelHost {
 
     /// Asks for face `face` to be decoded.
     pub fn request(&mut self, face: usize, codes: Codes) -> anyhow::Result<()> {
+        self.request_with_detail(face, codes, None)
+    }
+
+    /// Asks for face `face` to be decoded with its detail layer.
+    pub fn request_with_detail(
+        &mut self,
+        face: usize,
+        codes: Codes,
+        detail: Option<Arc<DetailLayer>>,
+    ) -> anyhow::Result<()> {
         match &mut self.worker {
-            Some(w) => w.request_face(face, codes).map(|_| ()),
+            Some(w) => w.request_face_with_detail(face, codes, detail).map(|_| ()),
             None => Err(anyhow::anyhow!(
                 "the model is not running; the face was kept"
             )),

@@ -16,6 +16,7 @@ use anyhow::{Context as _, anyhow, bail};
 use glam::Vec3;
 use mien_model::{Bundle, BundleOptions, Codes};
 
+use crate::editor::detail_layer::DetailLayer;
 use crate::editor::document::{MeshEntry, MeshSource, UnitInfo};
 use crate::editor::faces::ModelInfo;
 
@@ -68,6 +69,8 @@ struct DecodeRequest {
     face: usize,
     generation: u64,
     codes: Codes,
+    /// Added along the normals after decoding (the face's detail layer).
+    detail: Option<Arc<DetailLayer>>,
 }
 
 /// Handle on the model worker thread; dropping it stops the thread.
@@ -129,6 +132,16 @@ impl ModelWorker {
     /// Asks for `codes` of face slot `face` to be evaluated; the newest request of each
     /// slot wins. Returns the request's generation (unique over all slots).
     pub fn request_face(&mut self, face: usize, codes: Codes) -> anyhow::Result<u64> {
+        self.request_face_with_detail(face, codes, None)
+    }
+
+    /// [`Self::request_face`] with the face's detail layer added along the decoded normals.
+    pub fn request_face_with_detail(
+        &mut self,
+        face: usize,
+        codes: Codes,
+        detail: Option<Arc<DetailLayer>>,
+    ) -> anyhow::Result<u64> {
         self.next_generation += 1;
         let generation = self.next_generation;
         self.requests
@@ -136,6 +149,7 @@ impl ModelWorker {
                 face,
                 generation,
                 codes,
+                detail,
             })
             .map_err(|_| anyhow!("the model worker has stopped"))?;
         if self.latest_per_face.len() <= face {
@@ -225,20 +239,21 @@ fn worker_main(dir: &Path, options: &ModelOptions, channels: &WorkerChannels, re
             let generation = request.generation;
             let face = request.face;
             let spare = recycle.try_iter().last().unwrap_or_default();
-            let event =
-                match decode_with(&mut bundle, &request.codes, &mut buffer, &triangles, spare) {
-                    Ok((positions, normals)) => ModelEvent::Decoded {
-                        face,
-                        generation,
-                        positions,
-                        normals,
-                    },
-                    Err(error) => ModelEvent::DecodeFailed {
-                        face,
-                        generation,
-                        error,
-                    },
-                };
+            let decoded = decode_with(&mut bundle, &request.codes, &mut buffer, &triangles, spare)
+                .and_then(|pn| with_detail(pn, request.detail.as_deref(), &triangles));
+            let event = match decoded {
+                Ok((positions, normals)) => ModelEvent::Decoded {
+                    face,
+                    generation,
+                    positions,
+                    normals,
+                },
+                Err(error) => ModelEvent::DecodeFailed {
+                    face,
+                    generation,
+                    error,
+                },
+            };
             if !send(event) {
                 return;
             }
@@ -298,6 +313,22 @@ fn open(dir: &Path, options: &ModelOptions) -> anyhow::Result<Opened> {
         UnitInfo::builtin(),
     );
     Ok((bundle, info, entry, codes, buffer))
+}
+
+/// Adds `detail` along the decoded normals and recomputes them (no-op without detail).
+fn with_detail(
+    (mut positions, mut normals): (Vec<Vec3>, Vec<Vec3>),
+    detail: Option<&DetailLayer>,
+    triangles: &[[u32; 3]],
+) -> anyhow::Result<(Vec<Vec3>, Vec<Vec3>)> {
+    if let Some(detail) = detail {
+        detail
+            .apply(&mut positions, &normals, 1.0)
+            .with_context(|| format!("the detail layer {} does not fit the model", detail.name))?;
+        mien_mesh::compute_vertex_normals(&positions, triangles, &mut normals)
+            .context("could not compute normals of the detailed face")?;
+    }
+    Ok((positions, normals))
 }
 
 /// Decodes `codes` into `buffer` and returns positions and recomputed normals.

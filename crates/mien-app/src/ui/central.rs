@@ -10,6 +10,7 @@ use egui::{Color32, CornerRadius, Rect, RichText, Stroke, Vec2};
 use super::MienApp;
 use crate::editor::commands::{Command, ViewSettings};
 use crate::editor::faces::{FaceLayout, face_label};
+use crate::editor::registration::SCAN_DISTANCE_RANGE_MM;
 use crate::model::host::ModelHost;
 use crate::ui::panels::{accent, badge_frame};
 use crate::ui::viewport::{
@@ -95,7 +96,8 @@ impl MienApp {
                 if !model_mode {
                     panes.push(Pane {
                         rect,
-                        scene: Scene::of_document(&editor.document),
+                        scene: registration_scene(editor, &self.views.registration_range)
+                            .unwrap_or_else(|| Scene::of_document(&editor.document)),
                         face: None,
                     });
                 } else {
@@ -228,8 +230,27 @@ impl MienApp {
                 }
                 if model_mode {
                     self.face_labels(ui, &pane_info, layout);
-                    if heat {
-                        self.legend(ui, rect);
+                    if heat && let Some(d) = self.host.current_difference() {
+                        let (max, mean) = (d.range.max, d.mean_mm);
+                        self.legend(
+                            ui,
+                            rect,
+                            &format!("A ↔ B difference (mm), mean {mean:.2}"),
+                            max,
+                        );
+                    }
+                } else if self.editor.showing_registration() {
+                    self.registration_label(ui, rect);
+                    if self.editor.view.registration_heatmap
+                        && let Some(r) = &self.editor.registration
+                        && let Some(f) = r.frame(self.editor.registration_frame)
+                        && !f.scan_distance_mm.is_empty()
+                    {
+                        let title = match f.median_scan_distance_mm {
+                            Some(m) => format!("scan distance (mm), median {m:.2}"),
+                            None => "scan distance (mm)".to_owned(),
+                        };
+                        self.legend(ui, rect, &title, SCAN_DISTANCE_RANGE_MM);
                     }
                 }
             }
@@ -326,12 +347,38 @@ impl MienApp {
         }
     }
 
-    /// The heatmap's colour bar with its range, bottom right of the view.
-    fn legend(&mut self, ui: &egui::Ui, rect: Rect) {
-        let Some(d) = self.host.current_difference() else {
+    /// "Registration · frame 7 / 40 · …" over the registration view.
+    fn registration_label(&self, ui: &egui::Ui, rect: Rect) {
+        let Some(r) = &self.editor.registration else {
             return;
         };
-        let (max_mm, mean_mm) = (d.range.max, d.mean_mm);
+        let t = self.editor.registration_frame;
+        let Some(f) = r.frame(t) else { return };
+        let status = match f.status {
+            mien_register::FrameStatus::Ok => "registered".to_owned(),
+            mien_register::FrameStatus::Interpolated => "interpolated (its scan failed)".to_owned(),
+        };
+        let text = format!(
+            "Registration · {} · frame {} / {} · {status}{}",
+            f.name,
+            t + 1,
+            r.frames.len(),
+            if f.scan.is_some() {
+                " · scan translucent"
+            } else {
+                ""
+            }
+        );
+        let painter = ui.painter();
+        let pos = rect.left_top() + Vec2::new(12.0, 12.0);
+        let galley = painter.layout_no_wrap(text, egui::FontId::proportional(15.0), Color32::WHITE);
+        let bg = Rect::from_min_size(pos, galley.size()).expand2(Vec2::new(8.0, 4.0));
+        painter.rect_filled(bg, CornerRadius::same(5), Color32::from_black_alpha(170));
+        painter.galley(pos, galley, Color32::WHITE);
+    }
+
+    /// The heatmap's colour bar from 0 to `max_mm`, with `title`, bottom right of the view.
+    fn legend(&mut self, ui: &egui::Ui, rect: Rect, title: &str, max_mm: f32) {
         let texture = self.views.legend.get_or_insert_with(|| {
             let img = mien_render::legend_image(256, 1);
             let color = egui::ColorImage::from_rgba_unmultiplied([256, 1], img.as_raw());
@@ -341,7 +388,6 @@ impl MienApp {
         let painter = ui.painter();
         let bg = Rect::from_min_size(rect.right_bottom() - LEGEND_BOX - LEGEND_OFFSET, LEGEND_BOX);
         painter.rect_filled(bg, CornerRadius::same(6), Color32::from_black_alpha(190));
-        let title = format!("A ↔ B difference (mm), mean {mean_mm:.2}");
         painter.text(
             bg.left_top() + Vec2::new(12.0, 8.0),
             egui::Align2::LEFT_TOP,
@@ -372,6 +418,44 @@ impl MienApp {
             Color32::from_gray(210),
         );
     }
+}
+
+/// The registration's frame over its scan, when the editor shows it: the registered
+/// face (template topology, heatmap of its scan distance) with the scan as the overlay.
+fn registration_scene<'a>(
+    editor: &'a crate::editor::commands::Editor,
+    range: &'a mien_render::ScalarRange,
+) -> Option<Scene<'a>> {
+    if !editor.showing_registration() {
+        return None;
+    }
+    let r = editor.registration.as_ref()?;
+    let t = editor
+        .registration_frame
+        .min(r.frames.len().checked_sub(1)?);
+    let f = r.frame(t)?;
+    // Unique per (registration, frame): the viewport re-sends only on a change.
+    let version = r.id.wrapping_mul(1_000_003).wrapping_add(t as u64 + 1);
+    Some(Scene {
+        primary: SlotScene {
+            entry: Some(&r.entry),
+            positions: Some(SlotPositions {
+                generation: version,
+                positions: &f.positions,
+                normals: &f.normals,
+            }),
+            scalars: (editor.view.registration_heatmap && !f.scan_distance_mm.is_empty())
+                .then_some(SlotScalars {
+                    version,
+                    values: &f.scan_distance_mm,
+                    range,
+                }),
+        },
+        overlay: SlotScene {
+            entry: f.scan.as_ref(),
+            ..SlotScene::default()
+        },
+    })
 }
 
 /// The view settings of pane `i` (the document overlay only shows in the first).

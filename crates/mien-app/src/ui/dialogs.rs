@@ -26,6 +26,11 @@ pub enum DialogPurpose {
     SaveSession,
     /// Choose the export file.
     Export(ExportKind),
+    /// Pick a folder to register: the frames of a scan sequence, or a registration's
+    /// output folder to show.
+    OpenScanFolder,
+    /// Choose where to write the registered sequence as GLB.
+    ExportSequenceGlb,
 }
 
 /// What a finished dialog returned.
@@ -88,6 +93,13 @@ impl PendingDialog {
                     DialogPurpose::Export(kind) => dialog
                         .set_title(kind.dialog_title())
                         .add_filter(kind.filter_name(), &[kind.extension()])
+                        .save_file(),
+                    DialogPurpose::OpenScanFolder => dialog
+                        .set_title("Open a folder of scan frames or a registration")
+                        .pick_folder(),
+                    DialogPurpose::ExportSequenceGlb => dialog
+                        .set_title("Export the registered sequence (GLB)")
+                        .add_filter("glTF binary (.glb)", &["glb"])
                         .save_file(),
                 };
                 let _ = tx.send(picked);

@@ -28,10 +28,18 @@ impl MienApp {
             .unwrap_or_default();
     }
 
-    pub(super) fn panel_request(&mut self, request: PanelRequest) {
+    pub(super) fn panel_request(&mut self, ctx: &egui::Context, request: PanelRequest) {
         match request {
             PanelRequest::OpenBundle(dir) => self.open_bundle(&dir),
             PanelRequest::PickBundleFolder => self.open_dialog(DialogPurpose::OpenBundle),
+            PanelRequest::StartRegistration(scans) => self.start_registration(ctx, scans),
+            PanelRequest::CancelRegistration => {
+                if let Some(job) = &self.register.job {
+                    job.cancel();
+                }
+            }
+            PanelRequest::PickScanFolder => self.open_dialog(DialogPurpose::OpenScanFolder),
+            PanelRequest::ExportSequenceGlb => self.open_dialog(DialogPurpose::ExportSequenceGlb),
         }
     }
 
@@ -50,14 +58,20 @@ impl MienApp {
         }
     }
 
-    /// Opens a path typed by the user or dropped on the window: a session
-    /// (`*.mien.json`), a bundle folder, or a mesh.
+    /// Opens a path typed by the user, dropped on the window or given on the command
+    /// line: a session (`*.mien.json`), a folder (a bundle, a registration, or scan
+    /// frames: [`Self::open_folder`]), a `registration.json`, or a mesh.
     pub(super) fn open_path(&mut self, ctx: &egui::Context, path: PathBuf, slot: Slot) {
         self.files.path_text = path.display().to_string();
+        let result_file = path
+            .file_name()
+            .is_some_and(|n| n == mien_register::result_file::RESULT_JSON);
         if is_session_path(&path) {
             self.open_session_path(ctx, &path);
+        } else if result_file && let Some(dir) = path.parent().map(Path::to_path_buf) {
+            self.open_folder(ctx, &dir);
         } else if path.is_dir() {
-            self.open_bundle(&path);
+            self.open_folder(ctx, &path);
         } else {
             self.command(ctx, Command::OpenFile { path, slot });
         }
@@ -116,6 +130,9 @@ impl MienApp {
         {
             let (valid, effects) = restore_into(&mut self.editor, file, label)?;
             self.run_effects(ctx, effects);
+            if let Some(r) = &valid.registration {
+                self.read_registration(ctx, r.clone());
+            }
             if let Some(camera) = valid.camera {
                 self.views.pending_camera = Some(camera);
             }
@@ -173,6 +190,9 @@ impl MienApp {
     pub(super) fn open_model_for_session(&mut self, offer: SwitchOffer) -> anyhow::Result<()> {
         apply_view(&mut self.editor, &offer.valid);
         self.views.camera_after_open = offer.valid.camera;
+        self.register
+            .pending_read
+            .clone_from(&offer.valid.registration);
         self.host.open(
             &offer.dir,
             AfterOpen::Restore {
@@ -282,7 +302,8 @@ impl MienApp {
                 Some(PathBuf::from(format!("mien_face.{}", kind.extension())))
             }
             DialogPurpose::OpenBundle => crate::model::bundles::models_dir(),
-            DialogPurpose::Open(_) => None,
+            DialogPurpose::Open(_) | DialogPurpose::OpenScanFolder => None,
+            DialogPurpose::ExportSequenceGlb => Some(PathBuf::from("registration.glb")),
         };
         match PendingDialog::spawn(purpose, suggested) {
             Ok(d) => self.files.dialog = Some(d),
@@ -329,6 +350,11 @@ impl MienApp {
             DialogPurpose::Export(kind) => {
                 self.start_export(ctx, with_extension(&path, kind), kind)
             }
+            DialogPurpose::OpenScanFolder => self.open_folder(ctx, &path),
+            DialogPurpose::ExportSequenceGlb => self.export_sequence_glb(with_extension(
+                &path,
+                crate::editor::export::ExportKind::Glb,
+            )),
         }
     }
 
@@ -351,6 +377,7 @@ impl MienApp {
             codes: model.active_codes().clone(),
             onnx_runtime: self.host.options().onnx_runtime,
             bake: mien_rig::BakeOptions::default(),
+            detail: model.active_face().detail.clone(),
         };
         let repaint = ctx.clone();
         match ExportJob::spawn(request, move || repaint.request_repaint()) {

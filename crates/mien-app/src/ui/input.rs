@@ -89,7 +89,7 @@ impl MienApp {
         if w {
             self.command(ctx, Command::ToggleWireframe);
         }
-        if o && self.editor.document.overlay.is_some() {
+        if o && (self.editor.document.overlay.is_some() || self.editor.showing_registration()) {
             self.command(ctx, Command::ToggleOverlay);
         }
     }

@@ -25,6 +25,7 @@ mod model_events;
 mod notices;
 pub mod panels;
 pub mod preview;
+mod registration;
 mod side_panel;
 pub mod status;
 mod theme;
@@ -204,6 +205,8 @@ pub struct MienApp {
     host: ModelHost,
     autosave: Autosave,
     export: Option<ExportJob>,
+    /// The Register tool: its job, the opened sequence, playback.
+    register: registration::RegisterTool,
     views: Views,
     files: Files,
     panels: Panels,
@@ -230,6 +233,8 @@ struct Views {
     shown: [Option<u64>; 2],
     /// The colour bar of the heatmap legend.
     legend: Option<egui::TextureHandle>,
+    /// Colour range of the registration's scan-distance heatmap.
+    registration_range: mien_render::ScalarRange,
 }
 
 /// Files, dialogs and the offers about them.
@@ -321,6 +326,7 @@ impl MienApp {
             host: ModelHost::new(options.model.clone(), move || repaint_ctx.request_repaint()),
             autosave: Autosave::disabled(),
             export: None,
+            register: registration::RegisterTool::default(),
             views: Views {
                 viewport,
                 viewport_b: None,
@@ -331,6 +337,11 @@ impl MienApp {
                 last_content_update: 0,
                 shown: [None, None],
                 legend: None,
+                registration_range: mien_render::ScalarRange {
+                    min: 0.0,
+                    max: crate::editor::registration::SCAN_DISTANCE_RANGE_MM,
+                    label: "scan distance (mm)".to_owned(),
+                },
             },
             files: Files {
                 path_text: String::new(),
@@ -385,16 +396,7 @@ impl MienApp {
                     app.open_default_model();
                 }
             }
-            Some(path) => {
-                app.files.path_text = path.display().to_string();
-                app.command(
-                    &cc.egui_ctx,
-                    Command::OpenFile {
-                        path,
-                        slot: Slot::Primary,
-                    },
-                );
-            }
+            Some(path) => app.open_path(&cc.egui_ctx, path, Slot::Primary),
             None => app.open_default_model(),
         }
         app.autosave.mark_saved(&app.editor);
@@ -417,7 +419,7 @@ impl MienApp {
             self.command(ctx, command);
         }
         for request in out.requests {
-            self.panel_request(request);
+            self.panel_request(ctx, request);
         }
         if out.end_merge {
             self.editor.end_merge();
@@ -445,7 +447,13 @@ impl MienApp {
                     }
                 }
                 Effect::DecodeFace { face, codes } => {
-                    if let Err(e) = self.host.request(face, codes) {
+                    let detail = self
+                        .editor
+                        .model
+                        .as_ref()
+                        .and_then(|m| m.face(face))
+                        .and_then(|f| f.detail.clone());
+                    if let Err(e) = self.host.request_with_detail(face, codes, detail) {
                         self.editor.report_error(&e);
                     }
                 }
@@ -498,6 +506,9 @@ impl MienApp {
     }
 
     fn busy_label(&self) -> Option<String> {
+        if let Some(label) = self.registration_busy_label() {
+            return Some(label);
+        }
         if let Some(job) = &self.export {
             return Some(format!(
                 "{}… {:.0} s",
@@ -552,6 +563,7 @@ impl eframe::App for MienApp {
         self.poll_model(&ctx);
         self.poll_dialog(&ctx);
         self.poll_export();
+        self.poll_registration(&ctx);
         self.handle_dropped_files(&ctx);
         self.handle_shortcuts(&ctx);
         self.update_title(&ctx);

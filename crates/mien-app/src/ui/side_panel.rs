@@ -52,6 +52,30 @@ impl MienApp {
                     self.panel_output(&ctx, out);
                 });
             }
+            section(ui, "Register", |ui| {
+                let mut out = PanelOutput::default();
+                let progress = self.register.job.as_ref().map(|j| {
+                    crate::ui::panels::register_panel::JobView {
+                        label: &j.label,
+                        progress: j.progress(),
+                        cancelling: j.is_cancelling(),
+                        elapsed_s: j.started.elapsed().as_secs_f32(),
+                    }
+                });
+                let input = crate::ui::panels::register_panel::RegisterPanelInput {
+                    editor: &self.editor,
+                    source: self.registration_source(),
+                    job: progress,
+                    busy: self.registration_busy_label().is_some(),
+                };
+                crate::ui::panels::register_panel::register_panel(
+                    ui,
+                    &input,
+                    &mut self.register.panel,
+                    &mut out,
+                );
+                self.panel_output(&ctx, out);
+            });
             section(ui, "View", |ui| self.view_section(ui, &ctx));
             section(ui, "Mesh info", |ui| {
                 match self.editor.document.primary.clone() {
@@ -108,7 +132,8 @@ impl MienApp {
                 DialogPurpose::Open(_) => "to open",
                 DialogPurpose::OpenBundle => "of a bundle folder",
                 DialogPurpose::SaveSession => "to save the session to",
-                DialogPurpose::Export(_) => "to export to",
+                DialogPurpose::Export(_) | DialogPurpose::ExportSequenceGlb => "to export to",
+                DialogPurpose::OpenScanFolder => "of a folder of scan frames",
             };
             ui.horizontal(|ui| {
                 ui.label(
@@ -147,6 +172,8 @@ impl MienApp {
                     DialogPurpose::SaveSession => ("Save", "/path/to/face.mien.json"),
                     DialogPurpose::Export(ExportKind::Glb) => ("Export", "/path/to/face.glb"),
                     DialogPurpose::Export(ExportKind::Obj) => ("Export", "/path/to/face.obj"),
+                    DialogPurpose::OpenScanFolder => ("Open", "/path/to/scan/frames/"),
+                    DialogPurpose::ExportSequenceGlb => ("Export", "/path/to/registration.glb"),
                 };
                 let clicked = ui
                     .add_enabled(can_open, egui::Button::new(button))

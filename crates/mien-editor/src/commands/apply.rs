@@ -77,6 +77,27 @@ impl Editor {
             } => self.apply_interpolate(face, &endpoints, t, merge),
             Command::StoreCode { name, codes } => self.apply_store_code(name, codes),
             Command::RestoreFaces { state, label } => self.apply_restore_faces(&state, label),
+            Command::SetFaceDetail { face, detail } => self.apply_set_face_detail(face, detail),
+            Command::SetRegistration(r) => self.apply_set_registration(r),
+            Command::SetRegistrationFrame(t) => {
+                self.set_registration_frame(t);
+                unchanged()
+            }
+            Command::SetShowRegistration(on) => {
+                if self.view.show_registration == on {
+                    return unchanged();
+                }
+                self.view.show_registration = on;
+                (Vec::new(), Some(Command::SetShowRegistration(!on)))
+            }
+            Command::SetRegistrationHeatmap(on) => {
+                if self.view.registration_heatmap == on {
+                    return unchanged();
+                }
+                self.view.registration_heatmap = on;
+                (Vec::new(), Some(Command::SetRegistrationHeatmap(!on)))
+            }
+            Command::Batch { label, commands } => self.apply_batch(label, commands),
         }
     }
 
@@ -374,8 +395,15 @@ impl Editor {
             self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
             return unchanged();
         };
+        let n = model.info.vertex_count;
         let fits = state.codes.len() == model.faces.len()
             && state.locked.len() == model.faces.len()
+            && state.details.len() == model.faces.len()
+            && state
+                .details
+                .iter()
+                .flatten()
+                .all(|d| d.check_fits(n).is_ok())
             && state.active < model.faces.len()
             && state.codes.iter().all(|c| c.space() == model.codes_space())
             && state
@@ -392,14 +420,15 @@ impl Editor {
             return unchanged();
         }
         let mut effects = Vec::new();
-        for (i, (face, (codes, locked))) in model
+        for (i, (face, ((codes, locked), detail))) in model
             .faces
             .iter_mut()
-            .zip(state.codes.iter().zip(&state.locked))
+            .zip(state.codes.iter().zip(&state.locked).zip(&state.details))
             .enumerate()
         {
-            if face.codes != *codes {
+            if face.codes != *codes || face.detail != *detail {
                 face.codes = codes.clone();
+                face.detail.clone_from(detail);
                 effects.push(Effect::DecodeFace {
                     face: i,
                     codes: codes.clone(),
@@ -414,6 +443,87 @@ impl Editor {
             Some(Command::RestoreFaces {
                 state: Box::new(previous),
                 label,
+            }),
+        )
+    }
+
+    /// [`Command::SetFaceDetail`]: refused when the layer does not fit the model.
+    fn apply_set_face_detail(
+        &mut self,
+        face: usize,
+        detail: Option<Arc<crate::detail_layer::DetailLayer>>,
+    ) -> Applied {
+        let label = format!("set the detail of face {}", face_label(face));
+        let Some(model) = &mut self.model else {
+            self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+            return unchanged();
+        };
+        if let Some(d) = &detail
+            && let Err(e) = d.check_fits(model.info.vertex_count)
+        {
+            self.report_error(&anyhow::Error::new(e).context(format!("Could not {label}")));
+            return unchanged();
+        }
+        let Some(slot) = model.faces.get_mut(face) else {
+            let e = anyhow::anyhow!("there is no face slot {face}");
+            self.report_error(&e.context(format!("Could not {label}")));
+            return unchanged();
+        };
+        if slot.detail == detail {
+            return unchanged();
+        }
+        let previous = std::mem::replace(&mut slot.detail, detail);
+        (
+            vec![Effect::DecodeFace {
+                face,
+                codes: slot.codes.clone(),
+            }],
+            Some(Command::SetFaceDetail {
+                face,
+                detail: previous,
+            }),
+        )
+    }
+
+    /// [`Command::SetRegistration`]: the timeline starts at the first frame.
+    fn apply_set_registration(
+        &mut self,
+        registration: Option<Arc<crate::registration::RegistrationView>>,
+    ) -> Applied {
+        let same = match (&self.registration, &registration) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if same {
+            return unchanged();
+        }
+        let previous = std::mem::replace(&mut self.registration, registration);
+        self.registration_frame = 0;
+        (
+            vec![Effect::MeshChanged(Slot::Primary)],
+            Some(Command::SetRegistration(previous)),
+        )
+    }
+
+    /// [`Command::Batch`]: each command in order; the inverse undoes them in reverse.
+    fn apply_batch(&mut self, label: String, commands: Vec<Command>) -> Applied {
+        let mut effects = Vec::new();
+        let mut inverses = Vec::new();
+        for command in commands {
+            let (e, inverse) = self.apply_inner(command);
+            effects.extend(e);
+            inverses.extend(inverse);
+        }
+        if inverses.is_empty() {
+            return unchanged();
+        }
+        inverses.reverse();
+        (
+            effects,
+            Some(Command::Batch {
+                label,
+                commands: inverses,
             }),
         )
     }

@@ -5,6 +5,7 @@
 
 pub mod faces_panel;
 pub mod model_panel;
+pub mod register_panel;
 
 use std::path::PathBuf;
 
@@ -19,6 +20,14 @@ pub enum PanelRequest {
     OpenBundle(PathBuf),
     /// Show a folder dialog to pick a bundle.
     PickBundleFolder,
+    /// Register these scans (one, or a sequence's frames) in the background.
+    StartRegistration(Vec<PathBuf>),
+    /// Stop the running registration.
+    CancelRegistration,
+    /// Show a folder dialog for a folder of scan frames or a registration.
+    PickScanFolder,
+    /// Show a save dialog for the registered sequence's GLB.
+    ExportSequenceGlb,
 }
 
 /// What a panel produced this frame.
