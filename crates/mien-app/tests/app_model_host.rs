@@ -274,3 +274,77 @@ fn export_writes_a_glb_rig_and_an_obj_or_a_clear_error() {
     assert!(!out.exists());
     let _ = std::fs::remove_dir_all(tmp);
 }
+
+/// Runs decode effects with each face's detail layer, as the app does.
+fn run_with_details(host: &mut ModelHost, editor: &Editor, effects: Vec<Effect>) {
+    for e in effects {
+        if let Effect::DecodeFace { face, codes } = e {
+            let detail = editor
+                .model
+                .as_ref()
+                .and_then(|m| m.face(face))
+                .and_then(|f| f.detail.clone());
+            host.request_with_detail(face, codes, detail)
+                .expect("request");
+        }
+    }
+}
+
+/// Face A minus face B, projected on B's normals, against the detail layer: max error, mm.
+fn detail_error(host: &ModelHost, displacement: &[f32]) -> f32 {
+    let (a, b) = (host.frame(0).expect("A"), host.frame(1).expect("B"));
+    a.positions
+        .iter()
+        .zip(&b.positions)
+        .zip(&b.normals)
+        .zip(displacement)
+        .map(|(((pa, pb), n), d)| ((*pa - *pb) - *n * *d).length())
+        .fold(0.0f32, f32::max)
+}
+
+#[test]
+fn a_detail_layer_rides_on_every_expression_edit() {
+    let (mut host, mut editor, _) = open_ict_mae();
+    let n = editor.model.as_ref().expect("m").info.vertex_count;
+    // A smooth bump pattern of up to 0.8 mm, like a registration's refinement.
+    let displacement: Vec<f32> = (0..n).map(|i| 0.8 * ((i as f32) * 0.01).sin()).collect();
+    let layer =
+        mien_app::editor::detail_layer::DetailLayer::new("test".into(), displacement.clone())
+            .expect("layer");
+    let effects = editor.apply(Command::SetFaceDetail {
+        face: 0,
+        detail: Some(std::sync::Arc::new(layer)),
+    });
+    run_with_details(&mut host, &editor, effects);
+    poll_until(&mut host, &mut editor, |h, _, _| h.settled());
+    let err = detail_error(&host, &displacement);
+    assert!(
+        err < 0.05,
+        "A = B + detail along the normals: off by {err} mm"
+    );
+
+    // Both faces surprised: the detail follows the new shape.
+    for face in [0, 1] {
+        let effects = editor.apply(Command::ApplyPreset {
+            face,
+            preset: "surprise".into(),
+            intensity: 1.0,
+            merge: None,
+        });
+        run_with_details(&mut host, &editor, effects);
+    }
+    poll_until(&mut host, &mut editor, |h, _, _| h.settled());
+    let err = detail_error(&host, &displacement);
+    assert!(err < 0.05, "after the preset: off by {err} mm");
+
+    // Undo the two presets and the layer: A equals B again.
+    for _ in 0..3 {
+        let effects = editor.undo();
+        run_with_details(&mut host, &editor, effects);
+    }
+    assert!(editor.model.as_ref().expect("m").faces[0].detail.is_none());
+    poll_until(&mut host, &mut editor, |h, _, _| h.settled());
+    let zero = vec![0.0; n];
+    let err = detail_error(&host, &zero);
+    assert!(err < 1e-4, "no detail: A = B, off by {err} mm");
+}

@@ -6,6 +6,9 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::time::Duration;
+
+mod common;
 
 use glam::{DQuat, DVec3, Vec3};
 use mien_mesh::{LengthUnit, PlyEncoding, PlyWriteOptions, RigidTransform, TriangleMesh};
@@ -314,11 +317,72 @@ fn a_scan_in_centimetres_is_registered_in_its_own_frame() {
     assert_eq!(result.file.frame_count, 1);
     assert_eq!(result.file.frames[0].source_unit, "cm");
     assert!(result.file.frames[0].unit_detected);
+    let source = std::path::absolute(&scan_path).unwrap();
+    assert_eq!(
+        result.file.frames[0].source.as_deref(),
+        Some(source.as_path())
+    );
     assert!(glb.is_file());
+    registration_view_shows_the_heatmap(&dir, &out);
     if mien_tests::khronos_report(&glb).is_some() {
         let expected = serde_json::json!({"vertex_count": 9409, "target_names": []});
         mien_tests::blender_check(&glb, &expected);
     }
+}
+
+/// The editor opens the output folder (`mien OUT`): the registration drawn over the scan
+/// the result file records, coloured by its distance to it (viridis: dark purple near 0,
+/// yellow at 2 mm and beyond).
+fn registration_view_shows_the_heatmap(dir: &Path, out: &Path) {
+    let Some(xvfb) = common::xvfb_or_skip("registration view") else {
+        return;
+    };
+    let server = common::start_xvfb(&xvfb);
+    let png = dir.join("registration_view.png");
+    let (w, h) = (1000, 680);
+    let mut command = common::screenshot_command(&server.display, &[out.as_os_str()], &png, (w, h));
+    ort_env(&mut command);
+    let run = common::run_to_end(command, Duration::from_secs(180));
+    assert!(
+        run.status.success(),
+        "mien OUT --screenshot failed:\n{}\n{}",
+        run.stdout,
+        run.stderr
+    );
+    let img = image::open(&png).expect("screenshot").to_rgba8();
+    let side = mien_app::ui::SIDE_PANEL_WIDTH as u32 * img.width() / w;
+    let (mut purple, mut yellow, mut viewport) = (0u32, 0u32, 0u32);
+    for (x, y, p) in img.enumerate_pixels() {
+        if x < side + 10 || y < 80 || y + 60 > img.height() {
+            continue;
+        }
+        viewport += 1;
+        let (r, g, b) = (i32::from(p[0]), i32::from(p[1]), i32::from(p[2]));
+        // The low end of the map (near the scan), seen through the translucent scan.
+        if b > g + 30 && r > g && b > 70 {
+            purple += 1;
+        }
+        if r > 150 && g > 150 && b < 90 {
+            yellow += 1;
+        }
+    }
+    let (purple, yellow) = (
+        purple as f32 / viewport as f32,
+        yellow as f32 / viewport as f32,
+    );
+    eprintln!(
+        "registration view: {:.1} % near-scan purple, {:.1} % far yellow",
+        100.0 * purple,
+        100.0 * yellow
+    );
+    assert!(
+        purple > 0.03,
+        "the face should be coloured near 0 mm: {purple}"
+    );
+    assert!(
+        purple > yellow,
+        "most of the face lies on its scan: {purple} vs {yellow}"
+    );
 }
 
 /// Writes a 3-frame sequence (one frame damaged) into `dir`; returns the truths.

@@ -1,5 +1,7 @@
 //! A registration as the editor shows it: per frame, the registered face in template
-//! topology over its scan (both in the scan's frame, mm), the per-vertex distance to the
+//! topology over its scan (mm, both moved into the face frame of the first good frame,
+//! so the face stands upright and looks along +z whatever the scanner's axes; a
+//! sequence keeps its head motion relative to that frame), the per-vertex distance to the
 //! scan (the heatmap), the frame's codes and its refinement detail; built from a
 //! finished [`mien_register::Registration`] or read back from an output folder
 //! (`registration.json` + one PLY per frame, as `mien register` writes it).
@@ -11,7 +13,7 @@ use std::sync::Arc;
 
 use anyhow::{Context as _, anyhow, bail};
 use glam::Vec3;
-use mien_mesh::TriangleMesh;
+use mien_mesh::{RigidTransform, TriangleMesh};
 use mien_model::{CodeSpace, Codes};
 use mien_register::{FrameStatus, Method, Registration, Scan, StageTimes};
 
@@ -30,7 +32,7 @@ pub const SCAN_DISTANCE_RANGE_MM: f32 = 2.0;
 pub struct RegisteredFrame {
     /// The input's file name.
     pub name: String,
-    /// The registered face, template order, scan frame, mm.
+    /// The registered face, template order, display frame ([`RegistrationView::display_from_scan`]), mm.
     pub positions: Vec<Vec3>,
     pub normals: Vec<Vec3>,
     /// Per-vertex distance to the scan surface, mm, capped at [`SCAN_DISTANCE_CAP_MM`];
@@ -44,8 +46,8 @@ pub struct RegisteredFrame {
     pub expression: Vec<f32>,
     /// Final-refinement displacement along the model normals, mm (+ outwards).
     pub displacement_mm: Vec<f32>,
-    /// The scan, for display (absent for an unreadable frame or a folder read without
-    /// its scans).
+    /// The scan in the display frame (absent for an unreadable frame or a folder read
+    /// without its scans).
     pub scan: Option<Arc<MeshEntry>>,
     pub seconds: f64,
 }
@@ -59,6 +61,9 @@ pub struct RegistrationView {
     pub method: Method,
     /// The template-topology mesh the registered frames are drawn with (frame 0).
     pub entry: Arc<MeshEntry>,
+    /// Maps the scans' frame (mm) to the display frame: the model frame of the first good
+    /// frame (+y up, +z out of the face).
+    pub display_from_scan: RigidTransform,
     pub frames: Vec<RegisteredFrame>,
     /// The scans, in frame order (what a session stores to show them again).
     pub scan_paths: Vec<PathBuf>,
@@ -84,12 +89,20 @@ impl RegistrationView {
         if reg.frames.is_empty() {
             bail!("the registration has no frames");
         }
+        let reference = reg
+            .frames
+            .iter()
+            .find(|f| f.quality.status == FrameStatus::Ok)
+            .unwrap_or(&reg.frames[0]);
+        let display_from_scan = reference.scan_from_model.inverse();
         let mut frames = Vec::with_capacity(reg.frames.len());
         for (t, f) in reg.frames.iter().enumerate() {
             let scan = scans.get(t).copied().flatten();
+            let mut positions = f.vertices.clone();
+            display_from_scan.apply_in_place(&mut positions);
             let mut frame = RegisteredFrame {
                 name: f.name.clone(),
-                positions: f.vertices.clone(),
+                positions,
                 normals: Vec::new(),
                 scan_distance_mm: Vec::new(),
                 median_scan_distance_mm: Some(f.quality.median_scan_distance_mm)
@@ -100,12 +113,13 @@ impl RegistrationView {
                 identity: f.identity.clone(),
                 expression: f.expression.clone(),
                 displacement_mm: f.displacement.clone(),
-                scan: scan.map(|s| Arc::new(scan_entry(s))),
+                scan: scan.map(|s| Arc::new(scan_entry(s, &display_from_scan))),
                 seconds: f.seconds,
             };
             frame.normals = normals_of(&frame.positions, &reg.triangles)?;
             if let Some(s) = scan {
-                frame.scan_distance_mm = scan_distances(&frame.positions, s);
+                // Distances in the scan's own frame (a rigid move keeps them).
+                frame.scan_distance_mm = scan_distances(&f.vertices, s);
             }
             frames.push(frame);
         }
@@ -114,6 +128,7 @@ impl RegistrationView {
             bundle_id: reg.bundle_id.clone(),
             method: reg.method,
             entry: Arc::new(template_entry(&frames[0], &reg.triangles, &reg.bundle_id)),
+            display_from_scan,
             frames,
             scan_paths,
             units,
@@ -253,10 +268,16 @@ pub fn scan_distances(positions: &[Vec3], scan: &Scan) -> Vec<f32> {
         .collect()
 }
 
-/// The scan as a document mesh entry (mm, scanner frame).
-fn scan_entry(scan: &Scan) -> MeshEntry {
+/// The scan as a document mesh entry (mm), moved by `display_from_scan`.
+fn scan_entry(scan: &Scan, display_from_scan: &RigidTransform) -> MeshEntry {
     let mut mesh = scan.mesh.clone();
-    mesh.normals = Some(scan.normals.clone());
+    display_from_scan.apply_in_place(&mut mesh.positions);
+    mesh.normals = Some(
+        scan.normals
+            .iter()
+            .map(|n| display_from_scan.apply_to_direction(*n))
+            .collect(),
+    );
     let mut entry = MeshEntry::new(
         scan.name.clone(),
         MeshSource::Builtin("registered scan"),

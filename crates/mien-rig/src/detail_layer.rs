@@ -82,3 +82,113 @@ pub fn add_detail_layer(rig: &mut BakedRig, displacement_mm: &[f32]) -> Result<(
     rig.base.normals = Some(base_normals);
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use mien_mesh::TriangleMesh;
+    use mien_model::{CodeSpace, FactorPrior};
+
+    use super::*;
+    use crate::bake::BakedTarget;
+
+    /// A 5 × 5 grid in the z = 0 plane, a target that lifts it by 2 mm and one that tilts it.
+    fn rig() -> BakedRig {
+        let mut positions = Vec::new();
+        for i in 0..5 {
+            for j in 0..5 {
+                positions.push(Vec3::new(i as f32 * 10.0, j as f32 * 10.0, 0.0));
+            }
+        }
+        let mut triangles = Vec::new();
+        for i in 0..4u32 {
+            for j in 0..4u32 {
+                let a = i * 5 + j;
+                triangles.push([a, a + 5, a + 1]);
+                triangles.push([a + 1, a + 5, a + 6]);
+            }
+        }
+        let space = CodeSpace::new(vec![FactorPrior {
+            name: "identity".into(),
+            mean: vec![0.0],
+            std: vec![1.0],
+        }])
+        .unwrap();
+        let lift: Vec<Vec3> = positions.iter().map(|_| Vec3::new(0.0, 0.0, 2.0)).collect();
+        let tilt: Vec<Vec3> = positions
+            .iter()
+            .map(|p| Vec3::new(0.0, 0.0, 0.5 * p.x))
+            .collect();
+        let target = |name: &str, deltas: Vec<Vec3>| BakedTarget {
+            name: name.into(),
+            group: "test".into(),
+            factor: "identity".into(),
+            normal_deltas: vec![Vec3::ZERO; deltas.len()],
+            max_delta_mm: 0.0,
+            position_deltas: deltas,
+        };
+        BakedRig {
+            model: "grid".into(),
+            base: TriangleMesh {
+                positions,
+                triangles,
+                ..TriangleMesh::default()
+            },
+            base_codes: space.prior_mean(),
+            neutrals: Vec::new(),
+            targets: vec![target("lift", lift), target("tilt", tilt)],
+            max_delta_mm: 0.0,
+            animation: None,
+            warnings: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn every_shape_is_displaced_along_its_own_normals() {
+        let mut rig = rig();
+        let tilted = rig.target_positions(1).unwrap();
+        add_detail_layer(&mut rig, &vec![1.5; 25]).unwrap();
+        // The base plane faces +z: it moves up by 1.5 mm.
+        for p in &rig.base.positions {
+            assert!((p.z - 1.5).abs() < 1e-5, "{p}");
+        }
+        // A lift keeps its delta.
+        for d in &rig.targets[0].position_deltas {
+            assert!((*d - Vec3::new(0.0, 0.0, 2.0)).length() < 1e-5, "{d}");
+        }
+        // The tilted plane (slope 0.5) moves along its own normal.
+        let n = Vec3::new(-0.5, 0.0, 1.0).normalize();
+        for ((b, d), t) in rig
+            .base
+            .positions
+            .iter()
+            .zip(&rig.targets[1].position_deltas)
+            .zip(&tilted)
+        {
+            let expected = *t + n * 1.5;
+            assert!(
+                (*b + *d - expected).length() < 1e-4,
+                "{} vs {expected}",
+                *b + *d
+            );
+        }
+        assert!(rig.max_delta_mm > 19.0, "{}", rig.max_delta_mm);
+        assert!(rig.base.normals.is_some());
+    }
+
+    #[test]
+    fn a_layer_of_the_wrong_length_or_with_nan_is_refused() {
+        let mut rig = rig();
+        let before = rig.base.positions.clone();
+        assert!(matches!(
+            add_detail_layer(&mut rig, &[0.0; 3]),
+            Err(RigError::Options(_))
+        ));
+        let mut bad = vec![0.0; 25];
+        bad[4] = f32::NAN;
+        assert!(matches!(
+            add_detail_layer(&mut rig, &bad),
+            Err(RigError::NonFiniteOutput { vertex: 4, .. })
+        ));
+        assert_eq!(rig.base.positions, before, "the rig is unchanged");
+    }
+}

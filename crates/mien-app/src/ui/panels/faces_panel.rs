@@ -164,10 +164,45 @@ pub fn faces_panel(
             ),
         );
     }
+    detail_layers(ui, model, out);
     ui.add_space(4.0);
     transfer_ui(ui, model, state, out);
     ui.add_space(4.0);
     interpolation_ui(ui, model, state, out);
+}
+
+/// The faces' detail layers (a registered scan's refinement) with a Remove button each.
+fn detail_layers(
+    ui: &mut egui::Ui,
+    model: &crate::editor::faces::ModelState,
+    out: &mut PanelOutput,
+) {
+    for (face, f) in model.faces.iter().enumerate() {
+        let Some(d) = &f.detail else { continue };
+        ui.horizontal(|ui| {
+            ui.label(
+                RichText::new(format!(
+                    "Face {} detail: {} (±{:.1} mm)",
+                    face_label(face),
+                    d.name,
+                    d.max_abs_mm()
+                ))
+                .small(),
+            )
+            .on_hover_text(
+                "Scan detail along the normals, kept through every expression edit and \
+                 exported with the rig",
+            );
+            if ui
+                .small_button("Remove")
+                .on_hover_text("Remove the detail layer (undoable)")
+                .clicked()
+            {
+                out.commands
+                    .push(Command::SetFaceDetail { face, detail: None });
+            }
+        });
+    }
 }
 
 fn face_combo(ui: &mut egui::Ui, id: &str, value: &mut usize, count: usize) {
