@@ -293,7 +293,7 @@ pub fn run_registration(
 }
 
 /// Opens the bundle with ONNX Runtime (its encoder needs it) and prepares it.
-fn open_registrar(dir: &std::path::Path) -> anyhow::Result<Registrar> {
+pub fn open_registrar(dir: &std::path::Path) -> anyhow::Result<Registrar> {
     mien_model::init_onnx_runtime()
         .context("registration needs ONNX Runtime for the model's encoder")?;
     let bundle = mien_model::Bundle::open(dir)

@@ -163,8 +163,8 @@ fn register_use_as_face_undo_and_session() {
     // The registered face lies on the truth (over the whole head, the back and neck
     // included: the pipeline's own accuracy is tested in mien-register), and its
     // expression opens the jaw.
-    let mut errors: Vec<f32> = f
-        .positions
+    let in_scan_frame = &view.source.frames[0].vertices;
+    let mut errors: Vec<f32> = in_scan_frame
         .iter()
         .zip(&truth)
         .map(|(a, b)| a.distance(*b))
@@ -173,6 +173,12 @@ fn register_use_as_face_undo_and_session() {
     let median_error = errors[errors.len() / 2];
     assert!(median_error < 2.5, "median vertex error {median_error} mm");
     let jaw = f.expression[jaw_index];
+    // The view shows it in the face frame: upright, looking along +z.
+    for (shown, scanned) in f.positions.iter().zip(in_scan_frame).step_by(97) {
+        assert!((view.display_from_scan.apply(*scanned) - *shown).length() < 1e-3);
+    }
+    let up: Vec3 = f.normals.iter().copied().sum::<Vec3>().normalize();
+    assert!(up.z > 0.5, "the face looks along +z in the view: mean normal {up}");
     assert!((jaw - 0.5).abs() < 0.25, "jawOpen {jaw}, truth 0.5");
 
     // Use as face B: one undo step with codes, detail and the model faces in view.

@@ -146,7 +146,7 @@ mod tests {
     fn every_shape_is_displaced_along_its_own_normals() {
         let mut rig = rig();
         let tilted = rig.target_positions(1).unwrap();
-        add_detail_layer(&mut rig, &vec![1.5; 25]).unwrap();
+        add_detail_layer(&mut rig, &[1.5; 25]).unwrap();
         // The base plane faces +z: it moves up by 1.5 mm.
         for p in &rig.base.positions {
             assert!((p.z - 1.5).abs() < 1e-5, "{p}");

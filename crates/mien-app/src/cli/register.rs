@@ -605,7 +605,7 @@ pub fn run(cmd: &RegisterCommand, out: &mut dyn std::io::Write) -> anyhow::Resul
         return Ok(());
     }
 
-    let registrar = open_registrar(&bundle_dir)?;
+    let registrar = crate::editor::registration_job::open_registrar(&bundle_dir)?;
     let mut glb_lines = Vec::new();
     if cmd.batch {
         let parallel = batch_parallelism().min(pending.len());
@@ -715,16 +715,6 @@ pub fn run(cmd: &RegisterCommand, out: &mut dyn std::io::Write) -> anyhow::Resul
     }
     writeln!(out, "wrote {}", cmd.out.display())?;
     Ok(())
-}
-
-/// Opens the bundle with ONNX Runtime (the encoder needs it) and prepares it.
-fn open_registrar(dir: &Path) -> anyhow::Result<Registrar> {
-    mien_model::init_onnx_runtime()
-        .context("registration needs ONNX Runtime for the model's encoder")?;
-    let bundle = mien_model::Bundle::open(dir)
-        .with_context(|| format!("could not open the model bundle {}", dir.display()))?;
-    Registrar::new(bundle)
-        .with_context(|| format!("the model bundle {} cannot register scans", dir.display()))
 }
 
 fn print_summary(

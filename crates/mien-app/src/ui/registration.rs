@@ -33,7 +33,7 @@ pub struct ScanSequence {
 /// Background work of the Register tool other than the registration itself.
 enum TaskResult {
     /// A registration read back from its folder, and the timeline frame to show.
-    Read(anyhow::Result<RegistrationView>, usize),
+    Read(anyhow::Result<Box<RegistrationView>>, usize),
     /// The sequence GLB was written (or not).
     Glb(anyhow::Result<String>),
 }
@@ -237,7 +237,7 @@ impl MienApp {
                 let label = task.label.clone();
                 self.register.task = None;
                 match result {
-                    TaskResult::Read(Ok(view), frame) => self.show_registration(ctx, view, frame),
+                    TaskResult::Read(Ok(view), frame) => self.show_registration(ctx, *view, frame),
                     TaskResult::Read(Err(e), _) => self
                         .editor
                         .report_error(&e.context(format!("Could not {label}"))),
@@ -289,30 +289,15 @@ impl MienApp {
             "open the registration {}",
             crate::editor::loader::display_name(&file.folder)
         );
-        let (tx, rx) = channel();
         let repaint = ctx.clone();
-        let spawned = std::thread::Builder::new()
-            .name("mien-read-registration".to_owned())
-            .spawn(move || {
-                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    RegistrationView::read_folder(&file.folder, &file.scans, units)
-                }))
-                .unwrap_or_else(|_| Err(anyhow!("internal error while reading")));
-                let _ = tx.send(TaskResult::Read(result, file.frame));
-                repaint.request_repaint();
-            });
-        match spawned {
-            Ok(_) => {
-                self.register.task = Some(Task {
-                    label,
-                    started: Instant::now(),
-                    rx,
-                })
-            }
-            Err(e) => self
-                .editor
-                .report_error(&anyhow!(e).context(format!("Could not {label}"))),
-        }
+        self.spawn_task(label, "mien-read-registration", move || {
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                RegistrationView::read_folder(&file.folder, &file.scans, units).map(Box::new)
+            }))
+            .unwrap_or_else(|_| Err(anyhow!("internal error while reading")));
+            repaint.request_repaint();
+            TaskResult::Read(result, file.frame)
+        });
     }
 
     /// Writes the registration as a GLB (morph targets + weight animation + head motion).
@@ -324,29 +309,41 @@ impl MienApp {
         };
         let fps = self.register.panel.fps;
         let label = format!("export {}", crate::editor::loader::display_name(&path));
+        self.spawn_task(label, "mien-sequence-glb", move || {
+            let result = mien_register::write_sequence_glb(
+                &path,
+                &view.source,
+                &mien_register::SequenceGlbOptions {
+                    fps,
+                    ..Default::default()
+                },
+            )
+            .with_context(|| format!("could not write {}", path.display()))
+            .map(|report| {
+                format!(
+                    "Exported {} ({} frames, {} morph targets; largest difference to the registered frames {:.2} mm)",
+                    crate::editor::loader::display_name(&path),
+                    view.frames.len(),
+                    report.morph_targets,
+                    report.error.max_mm
+                )
+            });
+            TaskResult::Glb(result)
+        });
+    }
+
+    /// Runs `work` on a thread named `thread` as the tool's background task.
+    fn spawn_task(
+        &mut self,
+        label: String,
+        thread: &str,
+        work: impl FnOnce() -> TaskResult + Send + 'static,
+    ) {
         let (tx, rx) = channel();
         let spawned = std::thread::Builder::new()
-            .name("mien-sequence-glb".to_owned())
+            .name(thread.to_owned())
             .spawn(move || {
-                let result = mien_register::write_sequence_glb(
-                    &path,
-                    &view.source,
-                    &mien_register::SequenceGlbOptions {
-                        fps,
-                        ..Default::default()
-                    },
-                )
-                .with_context(|| format!("could not write {}", path.display()))
-                .map(|report| {
-                    format!(
-                        "Exported {} ({} frames, {} morph targets; largest difference to the registered frames {:.2} mm)",
-                        crate::editor::loader::display_name(&path),
-                        view.frames.len(),
-                        report.morph_targets,
-                        report.error.max_mm
-                    )
-                });
-                let _ = tx.send(TaskResult::Glb(result));
+                let _ = tx.send(work());
             });
         match spawned {
             Ok(_) => {
