@@ -323,29 +323,31 @@ fn a_scan_in_centimetres_is_registered_in_its_own_frame() {
         Some(source.as_path())
     );
     assert!(glb.is_file());
-    registration_view_shows_the_heatmap(&dir, &out);
+    // The editor opens the output folder (`mien OUT`) and shows it over the scan the
+    // result file records.
+    registration_view_shows_the_heatmap(&dir, &[out.as_os_str()], "folder");
     if mien_tests::khronos_report(&glb).is_some() {
         let expected = serde_json::json!({"vertex_count": 9409, "target_names": []});
         mien_tests::blender_check(&glb, &expected);
     }
 }
 
-/// The editor opens the output folder (`mien OUT`): the registration drawn over the scan
-/// the result file records, coloured by its distance to it (viridis: dark purple near 0,
-/// yellow at 2 mm and beyond).
-fn registration_view_shows_the_heatmap(dir: &Path, out: &Path) {
+/// `mien ARGS --screenshot` shows a registration over its scan, coloured by the distance
+/// to it (viridis: dark purple near 0, yellow at 2 mm and beyond).
+fn registration_view_shows_the_heatmap(dir: &Path, args: &[&std::ffi::OsStr], what: &str) {
     let Some(xvfb) = common::xvfb_or_skip("registration view") else {
         return;
     };
     let server = common::start_xvfb(&xvfb);
-    let png = dir.join("registration_view.png");
+    let png = dir.join(format!("registration_view_{what}.png"));
     let (w, h) = (1000, 680);
-    let mut command = common::screenshot_command(&server.display, &[out.as_os_str()], &png, (w, h));
+    let mut command = common::screenshot_command(&server.display, args, &png, (w, h));
+    command.env("MIEN_REGISTRATIONS_DIR", dir.join("editor-registrations"));
     ort_env(&mut command);
     let run = common::run_to_end(command, Duration::from_secs(180));
     assert!(
         run.status.success(),
-        "mien OUT --screenshot failed:\n{}\n{}",
+        "mien {what} --screenshot failed:\n{}\n{}",
         run.stdout,
         run.stderr
     );
@@ -371,7 +373,7 @@ fn registration_view_shows_the_heatmap(dir: &Path, out: &Path) {
         yellow as f32 / viewport as f32,
     );
     eprintln!(
-        "registration view: {:.1} % near-scan purple, {:.1} % far yellow",
+        "registration view ({what}): {:.1} % near-scan purple, {:.1} % far yellow",
         100.0 * purple,
         100.0 * yellow
     );
@@ -383,6 +385,30 @@ fn registration_view_shows_the_heatmap(dir: &Path, out: &Path) {
         purple > yellow,
         "most of the face lies on its scan: {purple} vs {yellow}"
     );
+}
+
+#[test]
+fn the_window_registers_a_scan_with_register() {
+    if ict_mae().is_none() {
+        return;
+    }
+    let dir = scratch("window-register");
+    let scan_path = dir.join("person_02.ply");
+    write_scan(&face(4, 6, 0.4), &scan_from_model(0.3), &scan_path);
+    // `mien SCAN --register`: the editor's Register tool runs and shows its result.
+    registration_view_shows_the_heatmap(
+        &dir,
+        &[scan_path.as_os_str(), std::ffi::OsStr::new("--register")],
+        "register",
+    );
+    let written: Vec<PathBuf> = std::fs::read_dir(dir.join("editor-registrations"))
+        .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    if common::which("Xvfb").is_some() {
+        assert_eq!(written.len(), 1, "one output folder: {written:?}");
+        assert!(mien_register::result_file::is_complete(&written[0]));
+        assert!(written[0].join("person_02.ply").is_file());
+    }
 }
 
 /// Writes a 3-frame sequence (one frame damaged) into `dir`; returns the truths.

@@ -178,7 +178,10 @@ fn register_use_as_face_undo_and_session() {
         assert!((view.display_from_scan.apply(*scanned) - *shown).length() < 1e-3);
     }
     let up: Vec3 = f.normals.iter().copied().sum::<Vec3>().normalize();
-    assert!(up.z > 0.5, "the face looks along +z in the view: mean normal {up}");
+    assert!(
+        up.z > 0.5,
+        "the face looks along +z in the view: mean normal {up}"
+    );
     assert!((jaw - 0.5).abs() < 0.25, "jawOpen {jaw}, truth 0.5");
 
     // Use as face B: one undo step with codes, detail and the model faces in view.

@@ -1,7 +1,7 @@
 //! Command line of the `mien` binary: the window flags, and the headless subcommands,
 //! parsed with `clap` (derive).
 //!
-//! `mien [PATH] [--units auto|m|cm|mm] [--preset NAME[:INTENSITY]] [--screenshot OUT.png] [--size WxH]`
+//! `mien [PATH] [--units auto|m|cm|mm] [--preset NAME[:INTENSITY]] [--register] [--screenshot OUT.png] [--size WxH]`
 //! opens the editor. A first argument naming a subcommand runs it without a window
 //! ([`ToolCommand`], run by [`run_tool`]):
 //!
@@ -84,7 +84,7 @@ Exit status: 0 success, 1 failure, 2 usage error.";
     long_about = "mien — editor for learned 3D face models.\n\n\
         Without a subcommand, opens the editor window on PATH (or on the default face \
         model). The subcommands work without a window.",
-    override_usage = "mien [PATH] [--units UNIT] [--preset NAME[:T]] [--screenshot OUT.png] [--size WxH]\n       \
+    override_usage = "mien [PATH] [--units UNIT] [--preset NAME[:T]] [--register] [--screenshot OUT.png] [--size WxH]\n       \
         mien <SUBCOMMAND> [ARGS]   (`mien help <SUBCOMMAND>` for its options)",
     after_help = AFTER_HELP,
     args_conflicts_with_subcommands = true,
@@ -107,6 +107,11 @@ struct Cli {
     /// happiness:0.8 (`mien list ict-mae` lists the presets)
     #[arg(long, value_name = "NAME[:T]", allow_hyphen_values = true)]
     preset: Option<PresetArg>,
+
+    /// Register PATH (a scan, or a folder of scan frames) into the model once it is open,
+    /// as the Register tool's button does
+    #[arg(long, requires = "path")]
+    register: bool,
 
     /// Open the window, wait for the mesh to draw, save the window as PNG and exit
     #[arg(long, value_name = "OUT.png", allow_hyphen_values = true)]
@@ -383,6 +388,8 @@ pub struct CliOptions {
     pub size: Option<WindowSize>,
     /// A model preset to apply once the default model is open.
     pub preset: Option<PresetArg>,
+    /// Register `path` once it is open (`--register`).
+    pub register: bool,
 }
 
 /// `--preset NAME[:INTENSITY]`.
@@ -508,6 +515,7 @@ where
                 screenshot: cli.screenshot,
                 size: cli.size,
                 preset: cli.preset,
+                register: cli.register,
             }))
         }
     }

@@ -396,7 +396,10 @@ impl MienApp {
                     app.open_default_model();
                 }
             }
-            Some(path) => app.open_path(&cc.egui_ctx, path, Slot::Primary),
+            Some(path) => {
+                app.register.register_when_loaded = options.cli.register;
+                app.open_path(&cc.egui_ctx, path, Slot::Primary);
+            }
             None => app.open_default_model(),
         }
         app.autosave.mark_saved(&app.editor);

@@ -56,6 +56,8 @@ pub struct RegisterTool {
     pub panel: RegisterPanelState,
     /// A session's registration to read once the UI runs (its model is opening).
     pub pending_read: Option<RegistrationFile>,
+    /// `--register`: register the opened scan or sequence as soon as it is shown.
+    pub register_when_loaded: bool,
 }
 
 /// Where the editor writes registrations: `$MIEN_REGISTRATIONS_DIR`, else `registrations/`
@@ -184,6 +186,15 @@ impl MienApp {
 
     /// Takes the result of a finished registration or task; keeps the playback going.
     pub(super) fn poll_registration(&mut self, ctx: &egui::Context) {
+        if self.register.register_when_loaded && !self.editor.is_loading() {
+            self.register.register_when_loaded = false;
+            match self.registration_source() {
+                Some(scans) => self.start_registration(ctx, scans),
+                None => self.editor.report_error(&anyhow!(
+                    "--register: there is no scan file to register (the file did not open)"
+                )),
+            }
+        }
         if self.register.task.is_none()
             && let Some(file) = self.register.pending_read.take()
         {
