@@ -16,8 +16,9 @@
 //! ([`ProjectionSystem`]), so every solve is `r`-dimensional whatever the number of
 //! vertices. Codes carry a ridge towards the prior mean, in prior σ units (mm² per σ²).
 
+use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Accum, ColRef, Mat, MatRef, Par, Side};
 use glam::Vec3;
 use mien_mesh::heightmap::HeightmapSpec;
 use mien_mesh::vertex_normals;
@@ -48,8 +49,9 @@ pub struct FaceModel {
     rank: usize,
     constant: usize,
     mean: Vec<f64>,
-    /// U `[3 n, r]`, row-major (a vertex's three rows are contiguous).
-    basis: Vec<f64>,
+    /// U `[3 n, r]`, row-major (a vertex's three rows are contiguous); f32 as stored in
+    /// the bundle, which halves the memory every decode streams through.
+    basis: Vec<f32>,
     /// C, `[r, mi, mj]` row-major.
     core: Vec<f64>,
 }
@@ -100,8 +102,7 @@ impl FaceModel {
         let dims = native.dims();
         let constant = usize::from(native.constant_terms());
         let rows: Vec<usize> = (0..3 * n).collect();
-        let u = native.basis_rows_f32(&rows)?;
-        let basis: Vec<f64> = u.iter().map(|&v| f64::from(v)).collect();
+        let basis = native.basis_rows_f32(&rows)?;
         let mean: Vec<f64> = native.mean().iter().map(|&v| f64::from(v)).collect();
         let core: Vec<f64> = native.core().iter().map(|&v| f64::from(v)).collect();
         let prior = |k: usize| -> (Vec<f64>, Vec<f64>) {
@@ -169,13 +170,22 @@ impl FaceModel {
             .collect()
     }
 
-    /// The mesh of latent `z`, model frame, mm.
+    /// The mesh of latent `z`, model frame, mm: one f32 matrix–vector product `U z`
+    /// (SIMD, about 1e-4 mm from the f64 sum) plus the mean.
     pub fn decode_latent(&self, z: &[f64]) -> Vec<Vec3> {
-        let r = self.rank;
-        let coordinate = |i: usize| {
-            let row = &self.basis[i * r..(i + 1) * r];
-            (self.mean[i] + row.iter().zip(z).map(|(u, z)| u * z).sum::<f64>()) as f32
-        };
+        let (rows, r) = (3 * self.vertex_count, self.rank);
+        let zf: Vec<f32> = z.iter().map(|&v| v as f32).collect();
+        let u = MatRef::from_row_major_slice(&self.basis, rows, r);
+        let mut y = Mat::<f32>::zeros(rows, 1);
+        matmul(
+            y.as_mut(),
+            Accum::Replace,
+            u,
+            ColRef::from_slice(&zf).as_mat(),
+            1.0,
+            Par::Seq,
+        );
+        let coordinate = |i: usize| (self.mean[i] + f64::from(y[(i, 0)])) as f32;
         (0..self.vertex_count)
             .map(|v| {
                 Vec3::new(
@@ -216,27 +226,48 @@ impl FaceModel {
             .filter(|((_, o), w)| **w > 0.0 && o.is_finite())
             .map(|((&j, &o), &w)| (j, o, w))
             .collect();
-        let mut a = Mat::<f64>::zeros(rows.len(), r);
-        let mut c = vec![0.0; rows.len()];
+        // A (one row per kept vertex) and H = AᵀA in f32: the rows are O(1) and H only
+        // feeds ridge-regularised solves, so f32 rounding is far below the scan noise.
+        let mut a_rows = vec![0.0_f32; rows.len() * r];
+        let mut c = vec![0.0_f32; rows.len()];
         for (i, &(j, offset, weight)) in rows.iter().enumerate() {
             let n = normals[j].as_dvec3();
             let sw = f64::from(weight).sqrt();
             let p = x[j].as_dvec3() + n * f64::from(offset);
             let xbar =
                 glam::DVec3::new(self.mean[3 * j], self.mean[3 * j + 1], self.mean[3 * j + 2]);
-            c[i] = sw * n.dot(p - xbar);
+            c[i] = (sw * n.dot(p - xbar)) as f32;
             let rows = &self.basis[3 * j * r..(3 * j + 3) * r];
             let (ux, rest) = rows.split_at(r);
             let (uy, uz) = rest.split_at(r);
-            for k in 0..r {
-                a[(i, k)] = sw * (n.x * ux[k] + n.y * uy[k] + n.z * uz[k]);
+            let (nx, ny, nz) = ((sw * n.x) as f32, (sw * n.y) as f32, (sw * n.z) as f32);
+            let row = &mut a_rows[i * r..(i + 1) * r];
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = nx * ux[k] + ny * uy[k] + nz * uz[k];
             }
         }
-        let h = a.transpose() * &a;
-        let qc = a.transpose() * faer::ColRef::from_slice(&c);
+        let a = MatRef::from_row_major_slice(&a_rows, rows.len(), r);
+        let mut h = Mat::<f32>::zeros(r, r);
+        matmul(
+            h.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            a,
+            1.0,
+            Par::Seq,
+        );
+        let mut qc = Mat::<f32>::zeros(r, 1);
+        matmul(
+            qc.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            ColRef::from_slice(&c).as_mat(),
+            1.0,
+            Par::Seq,
+        );
         ProjectionSystem {
-            h,
-            q: (0..r).map(|k| qc[k]).collect(),
+            h: Mat::from_fn(r, r, |i, k| f64::from(h[(i, k)])),
+            q: (0..r).map(|k| f64::from(qc[(k, 0)])).collect(),
         }
     }
 
