@@ -65,6 +65,48 @@ pub struct ProjectionSystem {
     pub q: Vec<f64>,
 }
 
+/// The weighted rows of a point-to-plane least-squares problem `Σ_j (√w_j (a_j z − c_j))²`.
+#[derive(Debug, Clone)]
+pub struct PlaneRows {
+    pub(crate) rank: usize,
+    /// The mesh vertex of each row.
+    pub vertices: Vec<usize>,
+    /// `√w_j` of each row.
+    pub sqrt_w: Vec<f32>,
+    /// `√w_j a_j`, `[rows, r]` row-major.
+    pub a: Vec<f32>,
+    /// `√w_j c_j`, `[rows]`.
+    pub c: Vec<f32>,
+}
+
+impl PlaneRows {
+    /// The rows as a `[rows, r]` matrix.
+    pub fn matrix(&self) -> MatRef<'_, f32> {
+        MatRef::from_row_major_slice(&self.a, self.vertices.len(), self.rank)
+    }
+
+    /// The normal equations `H = AᵀA`, `q = Aᵀc` (f32 products, f64 result).
+    pub fn system(&self) -> ProjectionSystem {
+        let r = self.rank;
+        let a = self.matrix();
+        let mut h = Mat::<f32>::zeros(r, r);
+        matmul(h.as_mut(), Accum::Replace, a.transpose(), a, 1.0, Par::Seq);
+        let mut q = Mat::<f32>::zeros(r, 1);
+        matmul(
+            q.as_mut(),
+            Accum::Replace,
+            a.transpose(),
+            ColRef::from_slice(&self.c).as_mat(),
+            1.0,
+            Par::Seq,
+        );
+        ProjectionSystem {
+            h: Mat::from_fn(r, r, |i, k| f64::from(h[(i, k)])),
+            q: (0..r).map(|k| f64::from(q[(k, 0)])).collect(),
+        }
+    }
+}
+
 fn bundle_err(bundle: &Bundle, reason: impl Into<String>) -> RegisterError {
     RegisterError::Bundle {
         bundle: bundle.manifest().id.clone(),
@@ -218,56 +260,57 @@ impl FaceModel {
         offsets: &[f32],
         weights: &[f32],
     ) -> ProjectionSystem {
+        self.point_to_plane_rows(x, normals, vertices, offsets, weights)
+            .system()
+    }
+
+    /// The rows `√w_j a_j` and `√w_j c_j` of the point-to-plane least squares (see
+    /// [`FaceModel::point_to_plane_system`]); vertices with zero weight or a non-finite
+    /// offset are left out.
+    pub fn point_to_plane_rows(
+        &self,
+        x: &[Vec3],
+        normals: &[Vec3],
+        vertices: &[usize],
+        offsets: &[f32],
+        weights: &[f32],
+    ) -> PlaneRows {
         let r = self.rank;
-        let rows: Vec<(usize, f32, f32)> = vertices
+        let kept: Vec<(usize, f32, f32)> = vertices
             .iter()
             .zip(offsets)
             .zip(weights)
             .filter(|((_, o), w)| **w > 0.0 && o.is_finite())
             .map(|((&j, &o), &w)| (j, o, w))
             .collect();
-        // A (one row per kept vertex) and H = AᵀA in f32: the rows are O(1) and H only
-        // feeds ridge-regularised solves, so f32 rounding is far below the scan noise.
-        let mut a_rows = vec![0.0_f32; rows.len() * r];
-        let mut c = vec![0.0_f32; rows.len()];
-        for (i, &(j, offset, weight)) in rows.iter().enumerate() {
+        // f32 rows: they are O(1) and only feed ridge-regularised solves, so f32 rounding
+        // is far below the scan noise, and the Gram product runs twice as wide.
+        let mut a = vec![0.0_f32; kept.len() * r];
+        let mut c = vec![0.0_f32; kept.len()];
+        let mut sqrt_w = vec![0.0_f32; kept.len()];
+        for (i, &(j, offset, weight)) in kept.iter().enumerate() {
             let n = normals[j].as_dvec3();
             let sw = f64::from(weight).sqrt();
             let p = x[j].as_dvec3() + n * f64::from(offset);
             let xbar =
                 glam::DVec3::new(self.mean[3 * j], self.mean[3 * j + 1], self.mean[3 * j + 2]);
             c[i] = (sw * n.dot(p - xbar)) as f32;
-            let rows = &self.basis[3 * j * r..(3 * j + 3) * r];
-            let (ux, rest) = rows.split_at(r);
+            sqrt_w[i] = sw as f32;
+            let u = &self.basis[3 * j * r..(3 * j + 3) * r];
+            let (ux, rest) = u.split_at(r);
             let (uy, uz) = rest.split_at(r);
             let (nx, ny, nz) = ((sw * n.x) as f32, (sw * n.y) as f32, (sw * n.z) as f32);
-            let row = &mut a_rows[i * r..(i + 1) * r];
+            let row = &mut a[i * r..(i + 1) * r];
             for (k, v) in row.iter_mut().enumerate() {
                 *v = nx * ux[k] + ny * uy[k] + nz * uz[k];
             }
         }
-        let a = MatRef::from_row_major_slice(&a_rows, rows.len(), r);
-        let mut h = Mat::<f32>::zeros(r, r);
-        matmul(
-            h.as_mut(),
-            Accum::Replace,
-            a.transpose(),
+        PlaneRows {
+            rank: r,
+            vertices: kept.iter().map(|k| k.0).collect(),
+            sqrt_w,
             a,
-            1.0,
-            Par::Seq,
-        );
-        let mut qc = Mat::<f32>::zeros(r, 1);
-        matmul(
-            qc.as_mut(),
-            Accum::Replace,
-            a.transpose(),
-            ColRef::from_slice(&c).as_mat(),
-            1.0,
-            Par::Seq,
-        );
-        ProjectionSystem {
-            h: Mat::from_fn(r, r, |i, k| f64::from(h[(i, k)])),
-            q: (0..r).map(|k| f64::from(qc[(k, 0)])).collect(),
+            c,
         }
     }
 

@@ -26,6 +26,7 @@ pub mod normal_refinement;
 pub mod nose_tip;
 pub mod options;
 pub mod pipeline;
+pub mod pose_update;
 pub mod progress;
 pub mod registration;
 pub mod result_file;

@@ -37,6 +37,7 @@ use crate::face_model::FaceModel;
 use crate::failure::{self, FailureOptions};
 use crate::localize::{self, FaceCore, LocalizeOptions};
 use crate::normal_refinement::NormalRefinement;
+use crate::pose_update::{self, PoseBlock};
 use crate::progress::{Progress, Stage};
 use crate::registration::{
     FrameQuality, FrameResult, FrameStatus, Registration, StageTimes, TemporalCodes,
@@ -62,8 +63,6 @@ pub struct Registrar {
 const ICP_POINTS: usize = 2500;
 /// Rigid alignment after the encoder: ICP radius (mm) and iterations.
 const INIT_ICP: (f32, u32) = (10.0, 20);
-/// Rigid updates inside the iterations.
-const FIT_ICP: (f32, u32) = (5.0, 6);
 /// Every this many fit-region vertices enter the projection.
 const PROJECTION_STRIDE: usize = 3;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
@@ -79,8 +78,8 @@ struct FrameState {
     scan: Option<Scan>,
     failure: Option<String>,
     pose: RigidTransform,
-    crop_points: Vec<Vec3>,
-    crop_normals: Vec<Vec3>,
+    /// The pose step of the current iteration's projection, when it updates the pose.
+    pose_block: Option<PoseBlock>,
     encoded: Option<(Vec<f64>, Vec<f64>)>,
     identity: Vec<f64>,
     expression: Vec<f64>,
@@ -312,8 +311,7 @@ impl Registrar {
             scan,
             failure,
             pose: RigidTransform::default(),
-            crop_points: Vec::new(),
-            crop_normals: Vec::new(),
+            pose_block: None,
             encoded: None,
             identity: self.model.id_mean.clone(),
             expression: self.model.exp_mean.clone(),
@@ -387,8 +385,6 @@ impl Registrar {
             return Ok(());
         }
         s.pose = pose;
-        s.crop_points = points;
-        s.crop_normals = normals;
         s.identity = id.clone();
         s.expression = exp.clone();
         s.encoded = Some((id, exp));
@@ -435,20 +431,6 @@ impl Registrar {
             return Ok(());
         };
         let x = self.model.decode(identity, &s.expression);
-        if update_pose && !s.crop_points.is_empty() {
-            let (pose, rmse, _) = encoder_init::align_to_model(
-                &s.crop_points,
-                &s.crop_normals,
-                &self.model,
-                &x,
-                &s.pose,
-                FIT_ICP.0,
-                FIT_ICP.1,
-            )?;
-            if rmse.is_finite() {
-                s.pose = pose;
-            }
-        }
         let n = self.model.normals(&x)?;
         let r = &options.refinement;
         // The first iterations, far from the solution, accept farther scan points.
@@ -468,18 +450,38 @@ impl Registrar {
             r.max_normal_angle_deg,
             &mut c,
         );
-        let system = self.model.point_to_plane_system(
-            &x,
-            &n,
-            &self.projection_vertices,
-            &c.residual,
-            &c.weight,
-        );
+        let rows =
+            self.model
+                .point_to_plane_rows(&x, &n, &self.projection_vertices, &c.residual, &c.weight);
+        // Pose iterations solve the rigid pose jointly with the codes (pose_update).
+        let posed = if update_pose {
+            pose_update::posed_system(&rows, &x, &n)
+        } else {
+            None
+        };
+        let system = match posed {
+            Some((system, block)) => {
+                s.pose_block = Some(block);
+                system
+            }
+            None => {
+                s.pose_block = None;
+                rows.system()
+            }
+        };
         s.target = FrameTarget {
             system: Some(system),
             weight: 1.0,
         };
         Ok(())
+    }
+
+    /// Applies the pose step of the last projection (if any) for the frame's new codes.
+    fn update_pose(&self, s: &mut FrameState) {
+        if let Some(block) = s.pose_block.take() {
+            let z = self.model.latent(&s.identity, &s.expression);
+            s.pose = block.apply(&s.pose, &z);
+        }
     }
 
     /// The geometric refinement of eq. 4.8 on the frame's current model mesh: returns the
@@ -545,6 +547,7 @@ impl Registrar {
                     s.expression = b[0].clone();
                     s.identity =
                         project_identity(&self.model, &b, &targets, options.identity_ridge)?;
+                    self.update_pose(s);
                 }
                 s.times.fit = start.elapsed().as_secs_f64();
                 let start = Instant::now();
@@ -621,9 +624,6 @@ impl Registrar {
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
-            if it < POSE_ITERATIONS {
-                smooth_poses(states, &basis, &weights)?;
-            }
             let targets: Vec<FrameTarget> = states
                 .iter()
                 .map(|s| FrameTarget {
@@ -644,6 +644,10 @@ impl Registrar {
             for (s, bt) in states.iter_mut().zip(b) {
                 s.expression = bt;
                 s.identity = identity.clone();
+                self.update_pose(s);
+            }
+            if it < POSE_ITERATIONS {
+                smooth_poses(states, &basis, &weights)?;
             }
             progress.emit(
                 0.35 + 0.45 * (it + 1) as f32 / iterations as f32,
