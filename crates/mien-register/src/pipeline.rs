@@ -67,8 +67,10 @@ const INIT_ICP: (f32, u32) = (10.0, 20);
 const PROJECTION_STRIDE: usize = 3;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
 const COARSE_RADIUS_FACTOR: f32 = 2.0;
-/// Fit iterations that also update the rigid pose.
-const POSE_ITERATIONS: u32 = 3;
+/// Fit iterations with the coarse correspondence radius.
+const COARSE_ITERATIONS: u32 = 3;
+/// Fit iterations that also update the rigid pose (jointly with the codes).
+const POSE_ITERATIONS: u32 = 8;
 /// An initial alignment worse than this RMSE (mm) means ICP diverged.
 const MAX_INIT_RMSE_MM: f64 = 4.0;
 
@@ -425,6 +427,7 @@ impl Registrar {
         s: &mut FrameState,
         identity: &[f64],
         options: &RegisterOptions,
+        coarse: bool,
         update_pose: bool,
     ) -> Result<(), RegisterError> {
         let Some(scan) = s.scan.as_ref() else {
@@ -434,7 +437,7 @@ impl Registrar {
         let n = self.model.normals(&x)?;
         let r = &options.refinement;
         // The first iterations, far from the solution, accept farther scan points.
-        let radius = if update_pose {
+        let radius = if coarse {
             COARSE_RADIUS_FACTOR * r.max_distance_mm
         } else {
             r.max_distance_mm
@@ -534,7 +537,7 @@ impl Registrar {
                     NormalRefinement::new(&self.model.mean_face, &self.model.triangles)?;
                 for it in 0..options.iterations {
                     let id = s.identity.clone();
-                    self.fit_step(s, &id, options, it < POSE_ITERATIONS)?;
+                    self.fit_step(s, &id, options, it < COARSE_ITERATIONS, it < POSE_ITERATIONS)?;
                     let targets = [s.target.clone()];
                     let b = project_expressions(
                         &self.model,
@@ -620,7 +623,7 @@ impl Registrar {
                     return Ok(());
                 }
                 let start = Instant::now();
-                self.fit_step(s, &id, options, it < POSE_ITERATIONS)?;
+                self.fit_step(s, &id, options, it < COARSE_ITERATIONS, it < POSE_ITERATIONS)?;
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
