@@ -199,17 +199,43 @@ impl FaceModel {
 
     /// `z = C ×2 a_id ×3 a_exp`, `[r]`.
     pub fn latent(&self, w_id: &[f64], w_exp: &[f64]) -> Vec<f64> {
-        let (mi, mj) = self.modes();
-        let (ai, aj) = (self.mode_vector(w_id), self.mode_vector(w_exp));
-        (0..self.rank)
-            .map(|k| {
-                let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
-                slab.chunks_exact(mj)
-                    .zip(&ai)
-                    .map(|(row, &wi)| wi * row.iter().zip(&aj).map(|(c, b)| c * b).sum::<f64>())
-                    .sum()
-            })
+        let mi = self.modes().0;
+        let ai = self.mode_vector(w_id);
+        let n = self.core_times_expression(&self.mode_vector(w_exp));
+        n.chunks_exact(mi)
+            .map(|row| row.iter().zip(&ai).map(|(a, b)| a * b).sum())
             .collect()
+    }
+
+    /// `N = C ×3 a_exp`, `[r, mi]` row-major (one SIMD matrix–vector product).
+    fn core_times_expression(&self, aj: &[f64]) -> Vec<f64> {
+        let (mi, mj) = self.modes();
+        let c = MatRef::from_row_major_slice(&self.core, self.rank * mi, mj);
+        let mut n = Mat::<f64>::zeros(self.rank * mi, 1);
+        matmul(
+            n.as_mut(),
+            Accum::Replace,
+            c,
+            ColRef::from_slice(aj).as_mat(),
+            1.0,
+            Par::Seq,
+        );
+        (0..self.rank * mi).map(|i| n[(i, 0)]).collect()
+    }
+
+    /// `M = C ×2 a_id`, `[r, mj]` row-major (contiguous axpys over each core slab).
+    fn core_times_identity(&self, ai: &[f64]) -> Vec<f64> {
+        let (mi, mj) = self.modes();
+        let mut m = vec![0.0; self.rank * mj];
+        for (k, out) in m.chunks_exact_mut(mj).enumerate() {
+            let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
+            for (row, &a) in slab.chunks_exact(mj).zip(ai) {
+                for (o, c) in out.iter_mut().zip(row) {
+                    *o += a * c;
+                }
+            }
+        }
+        m
     }
 
     /// The mesh of latent `z`, model frame, mm: one f32 matrix–vector product `U z`
@@ -324,13 +350,11 @@ impl FaceModel {
     ) -> Result<Vec<f64>, RegisterError> {
         let q = &system.q;
         let gram = &system.h;
-        let (mi, mj) = self.modes();
+        let mj = self.modes().1;
         let ai = self.mode_vector(w_id);
         // M = C ×2 a_id, [r, mj]; column 0 is the constant part with constant terms.
-        let m = Mat::from_fn(self.rank, mj, |k, j| {
-            let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
-            (0..mi).map(|i| ai[i] * slab[i * mj + j]).sum::<f64>()
-        });
+        let m_rows = self.core_times_identity(&ai);
+        let m = MatRef::from_row_major_slice(&m_rows, self.rank, mj);
         let c = self.constant;
         let mp = m.as_ref().subcols(c, self.dims[1]);
         let gm = gram * mp;
@@ -361,7 +385,7 @@ impl FaceModel {
         frames: &[(&[f64], &ProjectionSystem, f64)],
         ridge: f64,
     ) -> Result<Vec<f64>, RegisterError> {
-        let (mi, mj) = self.modes();
+        let mi = self.modes().0;
         let di = self.dims[0];
         let c = self.constant;
         let mut lhs = Mat::<f64>::zeros(di, di);
@@ -373,10 +397,8 @@ impl FaceModel {
             let (q, gram) = (system.q.as_slice(), &system.h);
             let aj = self.mode_vector(b);
             // N = C ×3 a_exp, [r, mi].
-            let nmat = Mat::from_fn(self.rank, mi, |k, i| {
-                let row = &self.core[k * mi * mj + i * mj..k * mi * mj + (i + 1) * mj];
-                row.iter().zip(&aj).map(|(x, y)| x * y).sum::<f64>()
-            });
+            let n_rows = self.core_times_expression(&aj);
+            let nmat = MatRef::from_row_major_slice(&n_rows, self.rank, mi);
             let np = nmat.as_ref().subcols(c, di);
             let gn = gram * np;
             let a = np.transpose() * &gn;

@@ -52,6 +52,8 @@ pub struct Registrar {
     model: FaceModel,
     /// Fit-region vertices entering the projection (every `PROJECTION_STRIDE`-th).
     projection_vertices: Vec<usize>,
+    /// All fit-region vertices (the quality measures use only these).
+    region_vertices: Vec<usize>,
     core: FaceCore,
     space: Arc<CodeSpace>,
     encoder: Mutex<Encoder>,
@@ -163,6 +165,7 @@ impl Registrar {
         let projection_vertices = (0..model.region_count).step_by(PROJECTION_STRIDE).collect();
         Ok(Registrar {
             projection_vertices,
+            region_vertices: (0..model.region_count).collect(),
             model,
             core,
             space,
@@ -394,11 +397,12 @@ impl Registrar {
         let n = self.model.normals(&x)?;
         let mut c = Correspondences::default();
         let r = &options.refinement;
-        correspondences::find(
+        correspondences::find_for(
             scan,
             &s.pose,
             &x,
             &n,
+            &self.region_vertices,
             r.max_distance_mm,
             r.max_normal_angle_deg,
             &mut c,
@@ -716,11 +720,12 @@ impl Registrar {
                 let nn = self.model.normals(&model_vertices)?;
                 let mut c = Correspondences::default();
                 let r = &options.refinement;
-                correspondences::find(
+                correspondences::find_for(
                     scan,
                     &s.pose,
                     &model_vertices,
                     &nn,
+                    &self.region_vertices,
                     r.max_distance_mm,
                     r.max_normal_angle_deg,
                     &mut c,
