@@ -114,7 +114,7 @@ pub fn align_to_model(
         max_iterations: iterations,
         max_distance_mm,
         max_normal_angle_deg: Some(45.0),
-        convergence_tolerance_mm: 1e-3,
+        convergence_tolerance_mm: 1e-2,
         allow_scale: false,
         point_to_point_iterations: 0,
         min_inliers: 50,

@@ -62,9 +62,9 @@ pub struct Registrar {
 }
 
 /// Scan points used by the rigid alignments.
-const ICP_POINTS: usize = 2500;
+const ICP_POINTS: usize = 1200;
 /// Rigid alignment after the encoder: ICP radius (mm) and iterations.
-const INIT_ICP: (f32, u32) = (10.0, 20);
+const INIT_ICP: (f32, u32) = (10.0, 12);
 /// Every this many fit-region vertices enter the projection.
 const PROJECTION_STRIDE: usize = 3;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
