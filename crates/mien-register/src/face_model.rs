@@ -385,34 +385,56 @@ impl FaceModel {
         frames: &[(&[f64], &ProjectionSystem, f64)],
         ridge: f64,
     ) -> Result<Vec<f64>, RegisterError> {
+        let terms: Vec<(IdentityTerms, f64)> = frames
+            .iter()
+            .filter(|f| f.2 > 0.0)
+            .map(|&(b, system, weight)| (self.identity_terms(b, system), weight))
+            .collect();
+        self.solve_identity_terms(&terms, ridge)
+    }
+
+    /// One frame's normal equations in the identity code, `(Nᵀ H N, Nᵀ (q − H n₀))` with
+    /// `N = C ×3 a_exp` (`n₀` its constant column); frames' terms are independent.
+    pub fn identity_terms(&self, b: &[f64], system: &ProjectionSystem) -> IdentityTerms {
         let mi = self.modes().0;
         let di = self.dims[0];
         let c = self.constant;
+        let (q, gram) = (system.q.as_slice(), &system.h);
+        let aj = self.mode_vector(b);
+        // N = C ×3 a_exp, [r, mi].
+        let n_rows = self.core_times_expression(&aj);
+        let nmat = MatRef::from_row_major_slice(&n_rows, self.rank, mi);
+        let np = nmat.subcols(c, di);
+        let gn = gram * np;
+        let lhs = np.transpose() * &gn;
+        let r = np.transpose() * faer::ColRef::from_slice(q);
+        let mut rhs: Vec<f64> = (0..di).map(|i| r[i]).collect();
+        if c == 1 {
+            let corr = np.transpose() * (gram * nmat.col(0));
+            for (i, v) in rhs.iter_mut().enumerate() {
+                *v -= corr[i];
+            }
+        }
+        IdentityTerms { lhs, rhs }
+    }
+
+    /// The identity code from weighted per-frame [`IdentityTerms`] plus the ridge.
+    pub fn solve_identity_terms(
+        &self,
+        terms: &[(IdentityTerms, f64)],
+        ridge: f64,
+    ) -> Result<Vec<f64>, RegisterError> {
+        let di = self.dims[0];
         let mut lhs = Mat::<f64>::zeros(di, di);
         let mut rhs = vec![0.0; di];
-        for &(b, system, weight) in frames {
-            if weight <= 0.0 {
+        for (t, weight) in terms {
+            if *weight <= 0.0 {
                 continue;
             }
-            let (q, gram) = (system.q.as_slice(), &system.h);
-            let aj = self.mode_vector(b);
-            // N = C ×3 a_exp, [r, mi].
-            let n_rows = self.core_times_expression(&aj);
-            let nmat = MatRef::from_row_major_slice(&n_rows, self.rank, mi);
-            let np = nmat.as_ref().subcols(c, di);
-            let gn = gram * np;
-            let a = np.transpose() * &gn;
-            let mut r = np.transpose() * faer::ColRef::from_slice(q);
-            if c == 1 {
-                let corr = np.transpose() * (gram * nmat.as_ref().col(0));
-                for i in 0..di {
-                    r[i] -= corr[i];
-                }
-            }
             for i in 0..di {
-                rhs[i] += weight * r[i];
+                rhs[i] += weight * t.rhs[i];
                 for j in 0..di {
-                    lhs[(i, j)] += weight * a[(i, j)];
+                    lhs[(i, j)] += weight * t.lhs[(i, j)];
                 }
             }
         }
@@ -423,6 +445,15 @@ impl FaceModel {
         }
         solve_spd(&lhs, &rhs)
     }
+}
+
+/// One frame's share of the identity normal equations ([`FaceModel::identity_terms`]).
+#[derive(Debug, Clone)]
+pub struct IdentityTerms {
+    /// `[I, I]`.
+    pub lhs: Mat<f64>,
+    /// `[I]`.
+    pub rhs: Vec<f64>,
 }
 
 /// Solves a small SPD system by Cholesky.

@@ -152,13 +152,14 @@ fn icp_refine(
     start: &RigidTransform,
     max_distance_mm: f32,
     iterations: u32,
+    tolerance_mm: f64,
     workspace: &mut IcpWorkspace,
 ) -> Option<RigidTransform> {
     let options = IcpOptions {
         max_iterations: iterations,
         max_distance_mm,
         max_normal_angle_deg: Some(60.0),
-        convergence_tolerance_mm: 1e-3,
+        convergence_tolerance_mm: tolerance_mm,
         allow_scale: false,
         point_to_point_iterations: 2,
         min_inliers: 24,
@@ -237,7 +238,7 @@ fn search(
     // (matched fraction, refined pose, start)
     let mut tried: Vec<(f32, RigidTransform, RigidTransform)> = Vec::new();
     let mut attempt = |start: RigidTransform, tried: &mut Vec<_>| {
-        if let Some(pose) = icp_refine(scan, core, &start, 25.0, 12, &mut workspace) {
+        if let Some(pose) = icp_refine(scan, core, &start, 25.0, 12, 1e-3, &mut workspace) {
             tried.push((match_fraction(scan, core, &pose, options), pose, start));
         }
     };
@@ -279,7 +280,7 @@ fn search(
         return (0.0, RigidTransform::default());
     };
     let mut best = (best_fraction, best_pose);
-    if let Some(pose) = icp_refine(scan, core, &best.1, 8.0, 30, &mut workspace) {
+    if let Some(pose) = icp_refine(scan, core, &best.1, 8.0, 30, 1e-3, &mut workspace) {
         let m = match_fraction(scan, core, &pose, options);
         if m >= best.0 {
             best = (m, pose);
@@ -356,7 +357,9 @@ pub fn track(
     options: &LocalizeOptions,
 ) -> Option<FacePose> {
     let mut workspace = IcpWorkspace::with_capacity(core.points.len());
-    let pose = icp_refine(scan, core, previous, 12.0, 30, &mut workspace)?;
+    // Tracking starts a few mm off; the fit refines the pose jointly, so 0.01 mm is
+    // converged enough here.
+    let pose = icp_refine(scan, core, previous, 12.0, 30, 1e-2, &mut workspace)?;
     let m = match_fraction(scan, core, &pose, options);
     (m >= options.track_match_fraction).then_some(FacePose {
         scan_from_model: pose,

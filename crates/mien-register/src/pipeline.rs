@@ -33,7 +33,7 @@ use mien_model::{Bundle, CodeSpace, Encoder};
 use crate::correspondences::{self, Correspondences};
 use crate::dct_basis::{DctBasis, temporal_dims};
 use crate::encoder_init::{self, Crop};
-use crate::face_model::FaceModel;
+use crate::face_model::{FaceModel, IdentityTerms};
 use crate::failure::{self, FailureOptions};
 use crate::localize::{self, FaceCore, LocalizeOptions};
 use crate::normal_refinement::NormalRefinement;
@@ -43,7 +43,9 @@ use crate::registration::{
     FrameQuality, FrameResult, FrameStatus, Registration, StageTimes, TemporalCodes,
 };
 use crate::scan::{FrameInput, Scan};
-use crate::spatiotemporal_fit::{FrameTarget, project_expressions, project_identity};
+use crate::spatiotemporal_fit::{
+    FrameTarget, project_expressions, project_identity, smooth_expressions,
+};
 use crate::{Method, RegisterError, RegisterOptions};
 
 /// A bundle prepared for registration; reusable across scans and sequences, shareable
@@ -84,6 +86,10 @@ struct FrameState {
     pose: RigidTransform,
     /// The pose step of the current iteration's projection, when it updates the pose.
     pose_block: Option<PoseBlock>,
+    /// This iteration's least-squares expression code, before the temporal projection.
+    fitted_expression: Option<Vec<f64>>,
+    /// This iteration's share of the identity normal equations.
+    identity_terms: Option<IdentityTerms>,
     encoded: Option<(Vec<f64>, Vec<f64>)>,
     identity: Vec<f64>,
     expression: Vec<f64>,
@@ -317,6 +323,8 @@ impl Registrar {
             failure,
             pose: RigidTransform::default(),
             pose_block: None,
+            fitted_expression: None,
+            identity_terms: None,
             encoded: None,
             identity: self.model.id_mean.clone(),
             expression: self.model.exp_mean.clone(),
@@ -622,37 +630,55 @@ impl Registrar {
         for it in 0..iterations {
             progress.check()?;
             let id = identity.clone();
+            // Per frame, in parallel: correspondences, projection system, expression code.
             parallel(states, threads, |_, s| {
+                s.fitted_expression = None;
                 if !s.good() {
                     return Ok(());
                 }
                 let start = Instant::now();
                 self.fit_step(s, &id, options, it < COARSE_ITERATIONS, it < POSE_ITERATIONS)?;
+                if let Some(system) = &s.target.system {
+                    s.fitted_expression =
+                        Some(self.model.solve_expression(&id, system, options.expression_ridge)?);
+                }
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
-            let targets: Vec<FrameTarget> = states
-                .iter()
-                .map(|s| FrameTarget {
-                    system: s.target.system.clone(),
-                    weight: if s.good() { 1.0 } else { 0.0 },
-                })
+            let per_frame: Vec<Option<Vec<f64>>> = states
+                .iter_mut()
+                .map(|s| s.fitted_expression.take())
                 .collect();
-            let trajectory = project_expressions(
-                &self.model,
-                &identity,
-                &targets,
-                &basis,
-                options.expression_ridge,
-            )?;
-            let (b, c) = (trajectory.codes, trajectory.coefficients);
-            identity = project_identity(&self.model, &b, &targets, options.identity_ridge)?;
-            coefficients = c;
-            for (s, bt) in states.iter_mut().zip(b) {
+            let trajectory = smooth_expressions(&self.model, &per_frame, &weights, &basis)?;
+            coefficients = trajectory.coefficients;
+            for (s, bt) in states.iter_mut().zip(trajectory.codes) {
                 s.expression = bt;
-                s.identity = identity.clone();
-                self.update_pose(s);
             }
+            // Each frame's share of the identity normal equations, in parallel.
+            parallel(states, threads, |_, s| {
+                let start = Instant::now();
+                s.identity_terms = match (s.good(), &s.target.system) {
+                    (true, Some(system)) => Some(self.model.identity_terms(&s.expression, system)),
+                    _ => None,
+                };
+                s.times.fit += start.elapsed().as_secs_f64();
+                Ok::<(), RegisterError>(())
+            })?;
+            let terms: Vec<(IdentityTerms, f64)> = states
+                .iter_mut()
+                .filter_map(|s| s.identity_terms.take().map(|t| (t, 1.0)))
+                .collect();
+            identity = self
+                .model
+                .solve_identity_terms(&terms, options.identity_ridge)?;
+            let id = identity.clone();
+            parallel(states, threads, |_, s| {
+                let start = Instant::now();
+                s.identity.clone_from(&id);
+                self.update_pose(s);
+                s.times.fit += start.elapsed().as_secs_f64();
+                Ok::<(), RegisterError>(())
+            })?;
             if it < POSE_ITERATIONS {
                 smooth_poses(states, &basis, &weights)?;
             }

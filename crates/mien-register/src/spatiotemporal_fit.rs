@@ -39,22 +39,39 @@ pub fn project_expressions(
     basis: &DctBasis,
     ridge: f64,
 ) -> Result<ExpressionTrajectory, RegisterError> {
-    let dims = model.dims[1];
-    let mut per_frame: Vec<Vec<f32>> = Vec::with_capacity(targets.len());
+    let mut per_frame: Vec<Option<Vec<f64>>> = Vec::with_capacity(targets.len());
     let mut weights = Vec::with_capacity(targets.len());
     for t in targets {
         if let (true, Some(system)) = (t.weight > 0.0, &t.system) {
-            let b = model.solve_expression(identity, system, ridge)?;
-            per_frame.push(b.iter().map(|&v| v as f32).collect());
+            per_frame.push(Some(model.solve_expression(identity, system, ridge)?));
         } else {
-            per_frame.push(vec![f32::NAN; dims]);
+            per_frame.push(None);
         }
         weights.push(t.weight);
     }
-    let coefficients = basis.fit(&per_frame, Some(&weights))?;
-    let mut out = Vec::with_capacity(targets.len());
+    smooth_expressions(model, &per_frame, &weights, basis)
+}
+
+/// The DCT projection of per-frame least-squares expression codes (`None`, or weight 0:
+/// a failed frame, which gets the temporal model's codes).
+pub fn smooth_expressions(
+    model: &FaceModel,
+    per_frame: &[Option<Vec<f64>>],
+    weights: &[f64],
+    basis: &DctBasis,
+) -> Result<ExpressionTrajectory, RegisterError> {
+    let dims = model.dims[1];
+    let samples: Vec<Vec<f32>> = per_frame
+        .iter()
+        .map(|b| match b {
+            Some(b) => b.iter().map(|&v| v as f32).collect(),
+            None => vec![f32::NAN; dims],
+        })
+        .collect();
+    let coefficients = basis.fit(&samples, Some(weights))?;
+    let mut out = Vec::with_capacity(per_frame.len());
     let mut buf = vec![0.0_f32; dims];
-    for t in 0..targets.len() {
+    for t in 0..per_frame.len() {
         basis.evaluate(&coefficients, t, &mut buf)?;
         out.push(buf.iter().map(|&v| f64::from(v)).collect());
     }
