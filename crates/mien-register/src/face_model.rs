@@ -340,6 +340,48 @@ impl FaceModel {
         }
     }
 
+    /// `(Kᵀ H K, Kᵀ (q − H k₀))` of a system for the code-to-latent map `K`: the columns
+    /// `constant..` of `full` (`[r, cols]` row-major), `k₀` its constant column 0 (only
+    /// with constant terms). Sequential contiguous products: these run per frame inside
+    /// the frame-parallel fit.
+    fn reduced_system(
+        &self,
+        full: &[f64],
+        cols: usize,
+        system: &ProjectionSystem,
+    ) -> (Mat<f64>, Vec<f64>) {
+        let r = self.rank;
+        let c = self.constant;
+        let k = Mat::from_fn(r, cols, |i, j| full[i * cols + j]);
+        let mut g = Mat::<f64>::zeros(r, cols);
+        matmul(
+            g.as_mut(),
+            Accum::Replace,
+            system.h.as_ref(),
+            k.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let mut p = Mat::<f64>::zeros(cols, cols);
+        matmul(
+            p.as_mut(),
+            Accum::Replace,
+            k.transpose(),
+            g.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let d = cols - c;
+        let lhs = Mat::from_fn(d, d, |i, j| p[(c + i, c + j)]);
+        let rhs = (0..d)
+            .map(|j| {
+                let kq: f64 = (0..r).map(|i| k[(i, c + j)] * system.q[i]).sum();
+                if c == 1 { kq - p[(c + j, 0)] } else { kq }
+            })
+            .collect();
+        (lhs, rhs)
+    }
+
     /// The expression code minimising `zᵀ H z − 2 zᵀ q + λ |(b − μ)/σ|²` with
     /// `z = z(w_id, b)` for a [`ProjectionSystem`].
     pub fn solve_expression(
@@ -348,34 +390,30 @@ impl FaceModel {
         system: &ProjectionSystem,
         ridge: f64,
     ) -> Result<Vec<f64>, RegisterError> {
-        let q = &system.q;
-        let gram = &system.h;
+        self.solve_expression_mapped(&self.identity_map(w_id), system, ridge)
+    }
+
+    /// `M = C ×2 a_id`, `[r, 1 + J]` (or `[r, J]`) row-major: the expression-to-latent map
+    /// of an identity, shared by every frame's [`FaceModel::solve_expression_mapped`].
+    pub fn identity_map(&self, w_id: &[f64]) -> Vec<f64> {
+        self.core_times_identity(&self.mode_vector(w_id))
+    }
+
+    /// [`FaceModel::solve_expression`] with the identity's [`FaceModel::identity_map`].
+    pub fn solve_expression_mapped(
+        &self,
+        m_rows: &[f64],
+        system: &ProjectionSystem,
+        ridge: f64,
+    ) -> Result<Vec<f64>, RegisterError> {
         let mj = self.modes().1;
-        let ai = self.mode_vector(w_id);
-        // M = C ×2 a_id, [r, mj]; column 0 is the constant part with constant terms.
-        let m_rows = self.core_times_identity(&ai);
-        let m = MatRef::from_row_major_slice(&m_rows, self.rank, mj);
-        let c = self.constant;
-        let mp = m.as_ref().subcols(c, self.dims[1]);
-        let gm = gram * mp;
-        let mut lhs = mp.transpose() * &gm;
-        let qc = faer::ColRef::from_slice(q);
-        let mut rhs_vec = mp.transpose() * qc;
-        if c == 1 {
-            let m0 = m.as_ref().col(0);
-            let gm0 = gram * m0;
-            let corr = mp.transpose() * gm0;
-            for j in 0..self.dims[1] {
-                rhs_vec[j] -= corr[j];
-            }
-        }
+        let (mut lhs, mut rhs_vec) = self.reduced_system(m_rows, mj, system);
         for j in 0..self.dims[1] {
             let l = ridge / (self.exp_std[j] * self.exp_std[j]);
             lhs[(j, j)] += l;
             rhs_vec[j] += l * self.exp_mean[j];
         }
-        let rhs: Vec<f64> = (0..self.dims[1]).map(|j| rhs_vec[j]).collect();
-        solve_spd(&lhs, &rhs)
+        solve_spd(&lhs, &rhs_vec)
     }
 
     /// The identity code minimising `Σ_t ω_t (zᵀ H_t z − 2 zᵀ q_t) + λ |(w − μ)/σ|²` with
@@ -397,24 +435,9 @@ impl FaceModel {
     /// `N = C ×3 a_exp` (`n₀` its constant column); frames' terms are independent.
     pub fn identity_terms(&self, b: &[f64], system: &ProjectionSystem) -> IdentityTerms {
         let mi = self.modes().0;
-        let di = self.dims[0];
-        let c = self.constant;
-        let (q, gram) = (system.q.as_slice(), &system.h);
-        let aj = self.mode_vector(b);
         // N = C ×3 a_exp, [r, mi].
-        let n_rows = self.core_times_expression(&aj);
-        let nmat = MatRef::from_row_major_slice(&n_rows, self.rank, mi);
-        let np = nmat.subcols(c, di);
-        let gn = gram * np;
-        let lhs = np.transpose() * &gn;
-        let r = np.transpose() * faer::ColRef::from_slice(q);
-        let mut rhs: Vec<f64> = (0..di).map(|i| r[i]).collect();
-        if c == 1 {
-            let corr = np.transpose() * (gram * nmat.col(0));
-            for (i, v) in rhs.iter_mut().enumerate() {
-                *v -= corr[i];
-            }
-        }
+        let n_rows = self.core_times_expression(&self.mode_vector(b));
+        let (lhs, rhs) = self.reduced_system(&n_rows, mi, system);
         IdentityTerms { lhs, rhs }
     }
 

@@ -89,7 +89,8 @@ pub struct RegisterOptions {
     pub crop_radius_mm: f32,
     /// Ridge weight of the identity code in the projection (mm² per unit σ²).
     pub identity_ridge: f64,
-    /// Ridge weight of the expression code in the projection (mm² per prior σ²).
+    /// Ridge weight of the expression code in the projection (mm² per prior σ²; 20 was
+    /// the most accurate of 2.5, 5, 10 and 20 on the registration benchmark).
     pub expression_ridge: f64,
     /// Worker threads for sequences (0: all cores).
     pub threads: usize,
@@ -106,7 +107,7 @@ impl Default for RegisterOptions {
             refinement: RefinementOptions::default(),
             crop_radius_mm: 100.0,
             identity_ridge: 20.0,
-            expression_ridge: 5.0,
+            expression_ridge: 20.0,
             threads: 0,
         }
     }

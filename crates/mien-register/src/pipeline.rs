@@ -14,15 +14,20 @@
 //!    re-estimates the identity from all frames. Where the thesis alternates the eq. 4.8
 //!    refinement with a point-to-point projection, we project the correspondences
 //!    point-to-plane directly: the point-to-point target freezes the tangential error of
-//!    the initialisation. The first iterations also update each frame's rigid pose;
+//!    the initialisation. Every iteration also takes a joint Gauss–Newton step on each
+//!    frame's rigid pose ([`crate::pose_update`]: the pose is eliminated from the frame's
+//!    system by a Schur complement, the codes are solved with it free, and the pose step
+//!    follows from them), and the poses are smoothed on the temporal basis;
 //! 4. the final refinement: eq. 4.8 with the final α on every frame, its displacements
 //!    projected onto a second DCT basis of `d'_t` components;
 //! 5. per-frame meshes `pose(x(w, b_t) + δ_t n_t)` in each scan's frame, with quality.
 //!
 //! A single scan is the same pipeline with F = 1. [`Method::Static`] and
 //! [`Method::EncoderOnly`] register every frame on its own. Frames run on
-//! `options.threads` worker threads where they are independent.
+//! `options.threads` worker threads where they are independent (in the fit: the
+//! per-frame systems, expression solves and identity terms).
 
+use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -68,9 +73,11 @@ const ICP_POINTS: usize = 1200;
 /// Rigid alignment after the encoder: ICP radius (mm) and iterations.
 const INIT_ICP: (f32, u32) = (10.0, 12);
 /// Every this many fit-region vertices enter the projection.
-const PROJECTION_STRIDE: usize = 3;
+const PROJECTION_STRIDE: usize = 4;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
 const COARSE_RADIUS_FACTOR: f32 = 2.0;
+/// Expression/identity alternations per correspondence search.
+const PROJECTION_ROUNDS: usize = 3;
 /// Fit iterations with the coarse correspondence radius.
 const COARSE_ITERATIONS: u32 = 3;
 /// Fit iterations that also update the rigid pose (jointly with the codes).
@@ -79,9 +86,10 @@ const POSE_ITERATIONS: u32 = 8;
 const MAX_INIT_RMSE_MM: f64 = 4.0;
 
 /// The state of one frame through the pipeline.
-struct FrameState {
+struct FrameState<'a> {
     name: String,
-    scan: Option<Scan>,
+    /// The input scan, borrowed; owned only when localisation had to flip its winding.
+    scan: Option<Cow<'a, Scan>>,
     failure: Option<String>,
     pose: RigidTransform,
     /// The pose step of the current iteration's projection, when it updates the pose.
@@ -99,7 +107,7 @@ struct FrameState {
     times: StageTimes,
 }
 
-impl FrameState {
+impl FrameState<'_> {
     fn good(&self) -> bool {
         self.failure.is_none() && self.scan.is_some()
     }
@@ -204,7 +212,8 @@ impl Registrar {
         } else {
             options.threads
         };
-        let mut states: Vec<FrameState> = frames.iter().map(|f| self.initial_state(f)).collect();
+        let mut states: Vec<FrameState<'_>> =
+            frames.iter().map(|f| self.initial_state(f)).collect();
         let f = states.len();
         let mut times = StageTimes::default();
 
@@ -281,7 +290,7 @@ impl Registrar {
 
         // 4. Output meshes in the scans' frames and their quality.
         let mut results: Vec<Option<FrameResult>> = (0..f).map(|_| None).collect();
-        let mut pairs: Vec<(&mut FrameState, &mut Option<FrameResult>)> =
+        let mut pairs: Vec<(&mut FrameState<'_>, &mut Option<FrameResult>)> =
             states.iter_mut().zip(results.iter_mut()).collect();
         parallel(&mut pairs, threads, |_, (s, out)| {
             let start = Instant::now();
@@ -312,9 +321,9 @@ impl Registrar {
         })
     }
 
-    fn initial_state(&self, input: &FrameInput) -> FrameState {
+    fn initial_state<'a>(&self, input: &'a FrameInput) -> FrameState<'a> {
         let (scan, failure) = match input {
-            FrameInput::Scan(s) => (Some((**s).clone()), None),
+            FrameInput::Scan(s) => (Some(Cow::Borrowed(&**s)), None),
             FrameInput::Unusable { reason, .. } => (None, Some(reason.clone())),
         };
         FrameState {
@@ -352,7 +361,7 @@ impl Registrar {
             Ok((pose, flipped)) => {
                 s.pose = pose.scan_from_model;
                 if let Some(f) = flipped {
-                    s.scan = Some(f);
+                    s.scan = Some(Cow::Owned(f));
                 }
             }
             Err(e) => s.failure = Some(e.to_string()),
@@ -401,7 +410,8 @@ impl Registrar {
         s.identity = id.clone();
         s.expression = exp.clone();
         s.encoded = Some((id, exp));
-        // Coverage of the encoder's face, for the half-face test.
+        // Coverage of the encoder's face, for the half-face test: the matched fraction of
+        // the projection vertices (an even third of the region).
         let n = self.model.normals(&x)?;
         let mut c = Correspondences::default();
         let r = &options.refinement;
@@ -410,12 +420,12 @@ impl Registrar {
             &s.pose,
             &x,
             &n,
-            &self.region_vertices,
+            &self.projection_vertices,
             r.max_distance_mm,
             r.max_normal_angle_deg,
             &mut c,
         );
-        s.coverage = correspondences::quality(&c, self.model.region_count).1;
+        s.coverage = correspondences::quality(&c, self.projection_vertices.len()).1;
         Ok(())
     }
 
@@ -465,9 +475,13 @@ impl Registrar {
             r.max_normal_angle_deg,
             &mut c,
         );
-        let rows =
-            self.model
-                .point_to_plane_rows(&x, &n, &self.projection_vertices, &c.residual, &c.weight);
+        let rows = self.model.point_to_plane_rows(
+            &x,
+            &n,
+            &self.projection_vertices,
+            &c.residual,
+            &c.weight,
+        );
         // Pose iterations solve the rigid pose jointly with the codes (pose_update).
         let posed = if update_pose {
             pose_update::posed_system(&rows, &x, &n)
@@ -549,19 +563,28 @@ impl Registrar {
                     NormalRefinement::new(&self.model.mean_face, &self.model.triangles)?;
                 for it in 0..options.iterations {
                     let id = s.identity.clone();
-                    self.fit_step(s, &id, options, it < COARSE_ITERATIONS, it < POSE_ITERATIONS)?;
-                    let targets = [s.target.clone()];
-                    let b = project_expressions(
-                        &self.model,
+                    self.fit_step(
+                        s,
                         &id,
-                        &targets,
-                        &single,
-                        options.expression_ridge,
-                    )?
-                    .codes;
-                    s.expression = b[0].clone();
-                    s.identity =
-                        project_identity(&self.model, &b, &targets, options.identity_ridge)?;
+                        options,
+                        it < COARSE_ITERATIONS,
+                        it < POSE_ITERATIONS,
+                    )?;
+                    let targets = [s.target.clone()];
+                    // Alternations on the fixed system, as in the sequence fit.
+                    for _ in 0..PROJECTION_ROUNDS {
+                        let b = project_expressions(
+                            &self.model,
+                            &s.identity,
+                            &targets,
+                            &single,
+                            options.expression_ridge,
+                        )?
+                        .codes;
+                        s.expression = b[0].clone();
+                        s.identity =
+                            project_identity(&self.model, &b, &targets, options.identity_ridge)?;
+                    }
                     self.update_pose(s);
                 }
                 s.times.fit = start.elapsed().as_secs_f64();
@@ -630,47 +653,28 @@ impl Registrar {
         for it in 0..iterations {
             progress.check()?;
             let id = identity.clone();
-            // Per frame, in parallel: correspondences, projection system, expression code.
+            // Per frame, in parallel: correspondences and the projection system.
             parallel(states, threads, |_, s| {
-                s.fitted_expression = None;
                 if !s.good() {
                     return Ok(());
                 }
                 let start = Instant::now();
-                self.fit_step(s, &id, options, it < COARSE_ITERATIONS, it < POSE_ITERATIONS)?;
-                if let Some(system) = &s.target.system {
-                    s.fitted_expression =
-                        Some(self.model.solve_expression(&id, system, options.expression_ridge)?);
-                }
+                self.fit_step(
+                    s,
+                    &id,
+                    options,
+                    it < COARSE_ITERATIONS,
+                    it < POSE_ITERATIONS,
+                )?;
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
-            let per_frame: Vec<Option<Vec<f64>>> = states
-                .iter_mut()
-                .map(|s| s.fitted_expression.take())
-                .collect();
-            let trajectory = smooth_expressions(&self.model, &per_frame, &weights, &basis)?;
-            coefficients = trajectory.coefficients;
-            for (s, bt) in states.iter_mut().zip(trajectory.codes) {
-                s.expression = bt;
+            // Alternate expression and identity on the fixed systems: the bilinear model
+            // converges slowly when each correspondence search gets only one alternation.
+            for _ in 0..PROJECTION_ROUNDS {
+                coefficients =
+                    self.project_round(states, &mut identity, &basis, &weights, options, threads)?;
             }
-            // Each frame's share of the identity normal equations, in parallel.
-            parallel(states, threads, |_, s| {
-                let start = Instant::now();
-                s.identity_terms = match (s.good(), &s.target.system) {
-                    (true, Some(system)) => Some(self.model.identity_terms(&s.expression, system)),
-                    _ => None,
-                };
-                s.times.fit += start.elapsed().as_secs_f64();
-                Ok::<(), RegisterError>(())
-            })?;
-            let terms: Vec<(IdentityTerms, f64)> = states
-                .iter_mut()
-                .filter_map(|s| s.identity_terms.take().map(|t| (t, 1.0)))
-                .collect();
-            identity = self
-                .model
-                .solve_identity_terms(&terms, options.identity_ridge)?;
             let id = identity.clone();
             parallel(states, threads, |_, s| {
                 let start = Instant::now();
@@ -721,6 +725,60 @@ impl Registrar {
             expression_dct: coefficients,
             displacement_dct,
         })
+    }
+
+    /// One alternation on the frames' current systems: per-frame expression solves (in
+    /// parallel) projected on the temporal basis, then the identity from every frame's
+    /// normal-equation terms (in parallel). Returns the expression DCT coefficients.
+    fn project_round(
+        &self,
+        states: &mut [FrameState<'_>],
+        identity: &mut Vec<f64>,
+        basis: &DctBasis,
+        weights: &[f64],
+        options: &RegisterOptions,
+        threads: usize,
+    ) -> Result<Vec<Vec<f32>>, RegisterError> {
+        // The identity's expression-to-latent map is the same for every frame.
+        let map = self.model.identity_map(identity);
+        parallel(states, threads, |_, s| {
+            let start = Instant::now();
+            s.fitted_expression = match (s.good(), &s.target.system) {
+                (true, Some(system)) => Some(self.model.solve_expression_mapped(
+                    &map,
+                    system,
+                    options.expression_ridge,
+                )?),
+                _ => None,
+            };
+            s.times.fit += start.elapsed().as_secs_f64();
+            Ok::<(), RegisterError>(())
+        })?;
+        let per_frame: Vec<Option<Vec<f64>>> = states
+            .iter_mut()
+            .map(|s| s.fitted_expression.take())
+            .collect();
+        let trajectory = smooth_expressions(&self.model, &per_frame, weights, basis)?;
+        for (s, bt) in states.iter_mut().zip(trajectory.codes) {
+            s.expression = bt;
+        }
+        parallel(states, threads, |_, s| {
+            let start = Instant::now();
+            s.identity_terms = match (s.good(), &s.target.system) {
+                (true, Some(system)) => Some(self.model.identity_terms(&s.expression, system)),
+                _ => None,
+            };
+            s.times.fit += start.elapsed().as_secs_f64();
+            Ok::<(), RegisterError>(())
+        })?;
+        let terms: Vec<(IdentityTerms, f64)> = states
+            .iter_mut()
+            .filter_map(|s| s.identity_terms.take().map(|t| (t, 1.0)))
+            .collect();
+        *identity = self
+            .model
+            .solve_identity_terms(&terms, options.identity_ridge)?;
+        Ok(trajectory.coefficients)
     }
 
     fn output_frame(

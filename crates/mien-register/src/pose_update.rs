@@ -86,7 +86,15 @@ pub fn posed_system(
         Par::Seq,
     );
     let e = Mat::from_fn(r, 6, |k, l| f64::from(e32[(k, l)]));
-    let e_dinv = &e * &dinv;
+    let mut e_dinv = Mat::<f64>::zeros(r, 6);
+    matmul(
+        e_dinv.as_mut(),
+        Accum::Replace,
+        e.as_ref(),
+        dinv.as_ref(),
+        1.0,
+        Par::Seq,
+    );
     let mut dinv_g = [0.0; 6];
     for (k, v) in dinv_g.iter_mut().enumerate() {
         *v = (0..6).map(|l| dinv[(k, l)] * g[l]).sum();
