@@ -53,7 +53,7 @@ pub struct FaceModel {
     /// the bundle, which halves the memory every decode streams through.
     basis: Vec<f32>,
     /// C, `[r, mi, mj]` row-major.
-    core: Vec<f64>,
+    core: Vec<f32>,
 }
 
 /// The normal equations of a point-to-plane projection: `zᵀ H z − 2 zᵀ q`.
@@ -146,7 +146,7 @@ impl FaceModel {
         let rows: Vec<usize> = (0..3 * n).collect();
         let basis = native.basis_rows_f32(&rows)?;
         let mean: Vec<f64> = native.mean().iter().map(|&v| f64::from(v)).collect();
-        let core: Vec<f64> = native.core().iter().map(|&v| f64::from(v)).collect();
+        let core: Vec<f32> = native.core().to_vec();
         let prior = |k: usize| -> (Vec<f64>, Vec<f64>) {
             let p = &m.factors[k].prior;
             (
@@ -207,35 +207,38 @@ impl FaceModel {
             .collect()
     }
 
-    /// `N = C ×3 a_exp`, `[r, mi]` row-major (one SIMD matrix–vector product).
+    /// `N = C ×3 a_exp`, `[r, mi]` row-major (one SIMD f32 matrix–vector product over
+    /// the f32 core: the core is streamed once per frame and round).
     fn core_times_expression(&self, aj: &[f64]) -> Vec<f64> {
         let (mi, mj) = self.modes();
         let c = MatRef::from_row_major_slice(&self.core, self.rank * mi, mj);
-        let mut n = Mat::<f64>::zeros(self.rank * mi, 1);
+        let aj: Vec<f32> = aj.iter().map(|&v| v as f32).collect();
+        let mut n = Mat::<f32>::zeros(self.rank * mi, 1);
         matmul(
             n.as_mut(),
             Accum::Replace,
             c,
-            ColRef::from_slice(aj).as_mat(),
+            ColRef::from_slice(&aj).as_mat(),
             1.0,
             Par::Seq,
         );
-        (0..self.rank * mi).map(|i| n[(i, 0)]).collect()
+        (0..self.rank * mi).map(|i| f64::from(n[(i, 0)])).collect()
     }
 
     /// `M = C ×2 a_id`, `[r, mj]` row-major (contiguous axpys over each core slab).
     fn core_times_identity(&self, ai: &[f64]) -> Vec<f64> {
         let (mi, mj) = self.modes();
-        let mut m = vec![0.0; self.rank * mj];
+        let mut m = vec![0.0_f32; self.rank * mj];
         for (k, out) in m.chunks_exact_mut(mj).enumerate() {
             let slab = &self.core[k * mi * mj..(k + 1) * mi * mj];
             for (row, &a) in slab.chunks_exact(mj).zip(ai) {
+                let a = a as f32;
                 for (o, c) in out.iter_mut().zip(row) {
                     *o += a * c;
                 }
             }
         }
-        m
+        m.into_iter().map(f64::from).collect()
     }
 
     /// The mesh of latent `z`, model frame, mm: one f32 matrix–vector product `U z`
@@ -352,17 +355,19 @@ impl FaceModel {
     ) -> (Mat<f64>, Vec<f64>) {
         let r = self.rank;
         let c = self.constant;
-        let k = Mat::from_fn(r, cols, |i, j| full[i * cols + j]);
-        let mut g = Mat::<f64>::zeros(r, cols);
+        // f32 products (H is an f32 Gram matrix already), f64 results.
+        let k = Mat::from_fn(r, cols, |i, j| full[i * cols + j] as f32);
+        let h = Mat::from_fn(r, r, |i, j| system.h[(i, j)] as f32);
+        let mut g = Mat::<f32>::zeros(r, cols);
         matmul(
             g.as_mut(),
             Accum::Replace,
-            system.h.as_ref(),
+            h.as_ref(),
             k.as_ref(),
             1.0,
             Par::Seq,
         );
-        let mut p = Mat::<f64>::zeros(cols, cols);
+        let mut p = Mat::<f32>::zeros(cols, cols);
         matmul(
             p.as_mut(),
             Accum::Replace,
@@ -372,11 +377,11 @@ impl FaceModel {
             Par::Seq,
         );
         let d = cols - c;
-        let lhs = Mat::from_fn(d, d, |i, j| p[(c + i, c + j)]);
+        let lhs = Mat::from_fn(d, d, |i, j| f64::from(p[(c + i, c + j)]));
         let rhs = (0..d)
             .map(|j| {
-                let kq: f64 = (0..r).map(|i| k[(i, c + j)] * system.q[i]).sum();
-                if c == 1 { kq - p[(c + j, 0)] } else { kq }
+                let kq: f64 = (0..r).map(|i| full[i * cols + c + j] * system.q[i]).sum();
+                if c == 1 { kq - f64::from(p[(c + j, 0)]) } else { kq }
             })
             .collect();
         (lhs, rhs)
