@@ -381,7 +381,11 @@ impl FaceModel {
         let rhs = (0..d)
             .map(|j| {
                 let kq: f64 = (0..r).map(|i| full[i * cols + c + j] * system.q[i]).sum();
-                if c == 1 { kq - f64::from(p[(c + j, 0)]) } else { kq }
+                if c == 1 {
+                    kq - f64::from(p[(c + j, 0)])
+                } else {
+                    kq
+                }
             })
             .collect();
         (lhs, rhs)

@@ -76,8 +76,9 @@ pub struct RegisterOptions {
     /// Units of the scan files: detected from the bounding box, or fixed.
     pub units: UnitChoice,
     pub method: Method,
-    /// Alternations of refinement and projection (thesis 5; our point-to-plane projection
-    /// keeps improving up to about 10).
+    /// Correspondence searches of the fit, each followed by a few expression/identity
+    /// alternations and a pose step (thesis 5; 6 here: on the registration benchmark
+    /// 8 gains 0.02 mm median error for a third more fit time).
     pub iterations: u32,
     /// Temporal basis size `d_t = ceil(F / k)`. The thesis uses k = 5 for its 25 fps
     /// emotion sequences; speech at 25–60 fps moves faster, and k = 2 keeps it.
@@ -101,7 +102,7 @@ impl Default for RegisterOptions {
         RegisterOptions {
             units: UnitChoice::Auto,
             method: Method::Full,
-            iterations: 8,
+            iterations: 6,
             temporal_k: 2,
             displacement_dims: 5,
             refinement: RefinementOptions::default(),

@@ -77,11 +77,9 @@ const PROJECTION_STRIDE: usize = 4;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
 const COARSE_RADIUS_FACTOR: f32 = 2.0;
 /// Expression/identity alternations per correspondence search.
-const PROJECTION_ROUNDS: usize = 3;
+const PROJECTION_ROUNDS: usize = 4;
 /// Fit iterations with the coarse correspondence radius.
 const COARSE_ITERATIONS: u32 = 3;
-/// Fit iterations that also update the rigid pose (jointly with the codes).
-const POSE_ITERATIONS: u32 = 8;
 /// An initial alignment worse than this RMSE (mm) means ICP diverged.
 const MAX_INIT_RMSE_MM: f64 = 4.0;
 
@@ -442,15 +440,14 @@ impl Registrar {
         }
     }
 
-    /// One fitting step for one frame: optional rigid update, point-to-plane
-    /// correspondences of the projection vertices, their projection system.
+    /// One fitting step for one frame: point-to-plane correspondences of the projection
+    /// vertices and their pose-marginalised projection system (the pose step is kept).
     fn fit_step(
         &self,
         s: &mut FrameState,
         identity: &[f64],
         options: &RegisterOptions,
         coarse: bool,
-        update_pose: bool,
     ) -> Result<(), RegisterError> {
         let Some(scan) = s.scan.as_ref() else {
             return Ok(());
@@ -482,13 +479,8 @@ impl Registrar {
             &c.residual,
             &c.weight,
         );
-        // Pose iterations solve the rigid pose jointly with the codes (pose_update).
-        let posed = if update_pose {
-            pose_update::posed_system(&rows, &x, &n)
-        } else {
-            None
-        };
-        let system = match posed {
+        // The rigid pose is solved jointly with the codes (pose_update).
+        let system = match pose_update::posed_system(&rows, &x, &n) {
             Some((system, block)) => {
                 s.pose_block = Some(block);
                 system
@@ -563,13 +555,7 @@ impl Registrar {
                     NormalRefinement::new(&self.model.mean_face, &self.model.triangles)?;
                 for it in 0..options.iterations {
                     let id = s.identity.clone();
-                    self.fit_step(
-                        s,
-                        &id,
-                        options,
-                        it < COARSE_ITERATIONS,
-                        it < POSE_ITERATIONS,
-                    )?;
+                    self.fit_step(s, &id, options, it < COARSE_ITERATIONS)?;
                     let targets = [s.target.clone()];
                     // Alternations on the fixed system, as in the sequence fit.
                     for _ in 0..PROJECTION_ROUNDS {
@@ -659,13 +645,7 @@ impl Registrar {
                     return Ok(());
                 }
                 let start = Instant::now();
-                self.fit_step(
-                    s,
-                    &id,
-                    options,
-                    it < COARSE_ITERATIONS,
-                    it < POSE_ITERATIONS,
-                )?;
+                self.fit_step(s, &id, options, it < COARSE_ITERATIONS)?;
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
@@ -683,9 +663,7 @@ impl Registrar {
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
-            if it < POSE_ITERATIONS {
-                smooth_poses(states, &basis, &weights)?;
-            }
+            smooth_poses(states, &basis, &weights)?;
             progress.emit(
                 0.35 + 0.45 * (it + 1) as f32 / iterations as f32,
                 Stage::Fit,
