@@ -27,6 +27,7 @@ pub mod nose_tip;
 pub mod options;
 pub mod output_folder;
 pub mod pipeline;
+pub mod pose_update;
 pub mod progress;
 pub mod registration;
 pub mod result_file;

@@ -76,8 +76,9 @@ pub struct RegisterOptions {
     /// Units of the scan files: detected from the bounding box, or fixed.
     pub units: UnitChoice,
     pub method: Method,
-    /// Alternations of refinement and projection (thesis 5; our point-to-plane projection
-    /// keeps improving up to about 10).
+    /// Correspondence searches of the fit, each followed by a few expression/identity
+    /// alternations and a pose step (thesis 5; 6 here: on the registration benchmark
+    /// 8 gains 0.02 mm median error for a third more fit time).
     pub iterations: u32,
     /// Temporal basis size `d_t = ceil(F / k)`. The thesis uses k = 5 for its 25 fps
     /// emotion sequences; speech at 25–60 fps moves faster, and k = 2 keeps it.
@@ -89,7 +90,8 @@ pub struct RegisterOptions {
     pub crop_radius_mm: f32,
     /// Ridge weight of the identity code in the projection (mm² per unit σ²).
     pub identity_ridge: f64,
-    /// Ridge weight of the expression code in the projection (mm² per prior σ²).
+    /// Ridge weight of the expression code in the projection (mm² per prior σ²; 20 was
+    /// the most accurate of 2.5, 5, 10 and 20 on the registration benchmark).
     pub expression_ridge: f64,
     /// Worker threads for sequences (0: all cores).
     pub threads: usize,
@@ -100,13 +102,13 @@ impl Default for RegisterOptions {
         RegisterOptions {
             units: UnitChoice::Auto,
             method: Method::Full,
-            iterations: 8,
+            iterations: 6,
             temporal_k: 2,
             displacement_dims: 5,
             refinement: RefinementOptions::default(),
             crop_radius_mm: 100.0,
             identity_ridge: 20.0,
-            expression_ridge: 5.0,
+            expression_ridge: 20.0,
             threads: 0,
         }
     }

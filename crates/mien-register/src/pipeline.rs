@@ -14,15 +14,20 @@
 //!    re-estimates the identity from all frames. Where the thesis alternates the eq. 4.8
 //!    refinement with a point-to-point projection, we project the correspondences
 //!    point-to-plane directly: the point-to-point target freezes the tangential error of
-//!    the initialisation. The first iterations also update each frame's rigid pose;
+//!    the initialisation. Every iteration also takes a joint Gauss–Newton step on each
+//!    frame's rigid pose ([`crate::pose_update`]: the pose is eliminated from the frame's
+//!    system by a Schur complement, the codes are solved with it free, and the pose step
+//!    follows from them), and the poses are smoothed on the temporal basis;
 //! 4. the final refinement: eq. 4.8 with the final α on every frame, its displacements
 //!    projected onto a second DCT basis of `d'_t` components;
 //! 5. per-frame meshes `pose(x(w, b_t) + δ_t n_t)` in each scan's frame, with quality.
 //!
 //! A single scan is the same pipeline with F = 1. [`Method::Static`] and
 //! [`Method::EncoderOnly`] register every frame on its own. Frames run on
-//! `options.threads` worker threads where they are independent.
+//! `options.threads` worker threads where they are independent (in the fit: the
+//! per-frame systems, expression solves and identity terms).
 
+use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -33,16 +38,19 @@ use mien_model::{Bundle, CodeSpace, Encoder};
 use crate::correspondences::{self, Correspondences};
 use crate::dct_basis::{DctBasis, temporal_dims};
 use crate::encoder_init::{self, Crop};
-use crate::face_model::FaceModel;
+use crate::face_model::{FaceModel, IdentityTerms};
 use crate::failure::{self, FailureOptions};
 use crate::localize::{self, FaceCore, LocalizeOptions};
 use crate::normal_refinement::NormalRefinement;
+use crate::pose_update::{self, PoseBlock};
 use crate::progress::{Progress, Stage};
 use crate::registration::{
     FrameQuality, FrameResult, FrameStatus, Registration, StageTimes, TemporalCodes,
 };
 use crate::scan::{FrameInput, Scan};
-use crate::spatiotemporal_fit::{FrameTarget, project_expressions, project_identity};
+use crate::spatiotemporal_fit::{
+    FrameTarget, project_expressions, project_identity, smooth_expressions,
+};
 use crate::{Method, RegisterError, RegisterOptions};
 
 /// A bundle prepared for registration; reusable across scans and sequences, shareable
@@ -51,6 +59,8 @@ pub struct Registrar {
     model: FaceModel,
     /// Fit-region vertices entering the projection (every `PROJECTION_STRIDE`-th).
     projection_vertices: Vec<usize>,
+    /// All fit-region vertices (the quality measures use only these).
+    region_vertices: Vec<usize>,
     core: FaceCore,
     space: Arc<CodeSpace>,
     encoder: Mutex<Encoder>,
@@ -59,28 +69,33 @@ pub struct Registrar {
 }
 
 /// Scan points used by the rigid alignments.
-const ICP_POINTS: usize = 2500;
+const ICP_POINTS: usize = 1200;
 /// Rigid alignment after the encoder: ICP radius (mm) and iterations.
-const INIT_ICP: (f32, u32) = (10.0, 20);
-/// Rigid updates inside the iterations.
-const FIT_ICP: (f32, u32) = (5.0, 6);
+const INIT_ICP: (f32, u32) = (10.0, 12);
 /// Every this many fit-region vertices enter the projection.
-const PROJECTION_STRIDE: usize = 3;
+const PROJECTION_STRIDE: usize = 4;
 /// Correspondence radius of the first (pose-updating) iterations, × the refinement's.
 const COARSE_RADIUS_FACTOR: f32 = 2.0;
-/// Fit iterations that also update the rigid pose.
-const POSE_ITERATIONS: u32 = 3;
+/// Expression/identity alternations per correspondence search.
+const PROJECTION_ROUNDS: usize = 4;
+/// Fit iterations with the coarse correspondence radius.
+const COARSE_ITERATIONS: u32 = 3;
 /// An initial alignment worse than this RMSE (mm) means ICP diverged.
 const MAX_INIT_RMSE_MM: f64 = 4.0;
 
 /// The state of one frame through the pipeline.
-struct FrameState {
+struct FrameState<'a> {
     name: String,
-    scan: Option<Scan>,
+    /// The input scan, borrowed; owned only when localisation had to flip its winding.
+    scan: Option<Cow<'a, Scan>>,
     failure: Option<String>,
     pose: RigidTransform,
-    crop_points: Vec<Vec3>,
-    crop_normals: Vec<Vec3>,
+    /// The pose step of the current iteration's projection, when it updates the pose.
+    pose_block: Option<PoseBlock>,
+    /// This iteration's least-squares expression code, before the temporal projection.
+    fitted_expression: Option<Vec<f64>>,
+    /// This iteration's share of the identity normal equations.
+    identity_terms: Option<IdentityTerms>,
     encoded: Option<(Vec<f64>, Vec<f64>)>,
     identity: Vec<f64>,
     expression: Vec<f64>,
@@ -90,7 +105,7 @@ struct FrameState {
     times: StageTimes,
 }
 
-impl FrameState {
+impl FrameState<'_> {
     fn good(&self) -> bool {
         self.failure.is_none() && self.scan.is_some()
     }
@@ -162,6 +177,7 @@ impl Registrar {
         let projection_vertices = (0..model.region_count).step_by(PROJECTION_STRIDE).collect();
         Ok(Registrar {
             projection_vertices,
+            region_vertices: (0..model.region_count).collect(),
             model,
             core,
             space,
@@ -194,7 +210,8 @@ impl Registrar {
         } else {
             options.threads
         };
-        let mut states: Vec<FrameState> = frames.iter().map(|f| self.initial_state(f)).collect();
+        let mut states: Vec<FrameState<'_>> =
+            frames.iter().map(|f| self.initial_state(f)).collect();
         let f = states.len();
         let mut times = StageTimes::default();
 
@@ -271,7 +288,7 @@ impl Registrar {
 
         // 4. Output meshes in the scans' frames and their quality.
         let mut results: Vec<Option<FrameResult>> = (0..f).map(|_| None).collect();
-        let mut pairs: Vec<(&mut FrameState, &mut Option<FrameResult>)> =
+        let mut pairs: Vec<(&mut FrameState<'_>, &mut Option<FrameResult>)> =
             states.iter_mut().zip(results.iter_mut()).collect();
         parallel(&mut pairs, threads, |_, (s, out)| {
             let start = Instant::now();
@@ -302,9 +319,9 @@ impl Registrar {
         })
     }
 
-    fn initial_state(&self, input: &FrameInput) -> FrameState {
+    fn initial_state<'a>(&self, input: &'a FrameInput) -> FrameState<'a> {
         let (scan, failure) = match input {
-            FrameInput::Scan(s) => (Some((**s).clone()), None),
+            FrameInput::Scan(s) => (Some(Cow::Borrowed(&**s)), None),
             FrameInput::Unusable { reason, .. } => (None, Some(reason.clone())),
         };
         FrameState {
@@ -312,8 +329,9 @@ impl Registrar {
             scan,
             failure,
             pose: RigidTransform::default(),
-            crop_points: Vec::new(),
-            crop_normals: Vec::new(),
+            pose_block: None,
+            fitted_expression: None,
+            identity_terms: None,
             encoded: None,
             identity: self.model.id_mean.clone(),
             expression: self.model.exp_mean.clone(),
@@ -341,7 +359,7 @@ impl Registrar {
             Ok((pose, flipped)) => {
                 s.pose = pose.scan_from_model;
                 if let Some(f) = flipped {
-                    s.scan = Some(f);
+                    s.scan = Some(Cow::Owned(f));
                 }
             }
             Err(e) => s.failure = Some(e.to_string()),
@@ -387,25 +405,25 @@ impl Registrar {
             return Ok(());
         }
         s.pose = pose;
-        s.crop_points = points;
-        s.crop_normals = normals;
         s.identity = id.clone();
         s.expression = exp.clone();
         s.encoded = Some((id, exp));
-        // Coverage of the encoder's face, for the half-face test.
+        // Coverage of the encoder's face, for the half-face test: the matched fraction of
+        // the projection vertices (an even third of the region).
         let n = self.model.normals(&x)?;
         let mut c = Correspondences::default();
         let r = &options.refinement;
-        correspondences::find(
+        correspondences::find_for(
             scan,
             &s.pose,
             &x,
             &n,
+            &self.projection_vertices,
             r.max_distance_mm,
             r.max_normal_angle_deg,
             &mut c,
         );
-        s.coverage = correspondences::quality(&c, self.model.region_count).1;
+        s.coverage = correspondences::quality(&c, self.projection_vertices.len()).1;
         Ok(())
     }
 
@@ -422,37 +440,23 @@ impl Registrar {
         }
     }
 
-    /// One fitting step for one frame: optional rigid update, point-to-plane
-    /// correspondences of the projection vertices, their projection system.
+    /// One fitting step for one frame: point-to-plane correspondences of the projection
+    /// vertices and their pose-marginalised projection system (the pose step is kept).
     fn fit_step(
         &self,
         s: &mut FrameState,
         identity: &[f64],
         options: &RegisterOptions,
-        update_pose: bool,
+        coarse: bool,
     ) -> Result<(), RegisterError> {
         let Some(scan) = s.scan.as_ref() else {
             return Ok(());
         };
         let x = self.model.decode(identity, &s.expression);
-        if update_pose && !s.crop_points.is_empty() {
-            let (pose, rmse, _) = encoder_init::align_to_model(
-                &s.crop_points,
-                &s.crop_normals,
-                &self.model,
-                &x,
-                &s.pose,
-                FIT_ICP.0,
-                FIT_ICP.1,
-            )?;
-            if rmse.is_finite() {
-                s.pose = pose;
-            }
-        }
         let n = self.model.normals(&x)?;
         let r = &options.refinement;
         // The first iterations, far from the solution, accept farther scan points.
-        let radius = if update_pose {
+        let radius = if coarse {
             COARSE_RADIUS_FACTOR * r.max_distance_mm
         } else {
             r.max_distance_mm
@@ -468,18 +472,37 @@ impl Registrar {
             r.max_normal_angle_deg,
             &mut c,
         );
-        let system = self.model.point_to_plane_system(
+        let rows = self.model.point_to_plane_rows(
             &x,
             &n,
             &self.projection_vertices,
             &c.residual,
             &c.weight,
         );
+        // The rigid pose is solved jointly with the codes (pose_update).
+        let system = match pose_update::posed_system(&rows, &x, &n) {
+            Some((system, block)) => {
+                s.pose_block = Some(block);
+                system
+            }
+            None => {
+                s.pose_block = None;
+                rows.system()
+            }
+        };
         s.target = FrameTarget {
             system: Some(system),
             weight: 1.0,
         };
         Ok(())
+    }
+
+    /// Applies the pose step of the last projection (if any) for the frame's new codes.
+    fn update_pose(&self, s: &mut FrameState) {
+        if let Some(block) = s.pose_block.take() {
+            let z = self.model.latent(&s.identity, &s.expression);
+            s.pose = block.apply(&s.pose, &z);
+        }
     }
 
     /// The geometric refinement of eq. 4.8 on the frame's current model mesh: returns the
@@ -532,19 +555,23 @@ impl Registrar {
                     NormalRefinement::new(&self.model.mean_face, &self.model.triangles)?;
                 for it in 0..options.iterations {
                     let id = s.identity.clone();
-                    self.fit_step(s, &id, options, it < POSE_ITERATIONS)?;
+                    self.fit_step(s, &id, options, it < COARSE_ITERATIONS)?;
                     let targets = [s.target.clone()];
-                    let b = project_expressions(
-                        &self.model,
-                        &id,
-                        &targets,
-                        &single,
-                        options.expression_ridge,
-                    )?
-                    .codes;
-                    s.expression = b[0].clone();
-                    s.identity =
-                        project_identity(&self.model, &b, &targets, options.identity_ridge)?;
+                    // Alternations on the fixed system, as in the sequence fit.
+                    for _ in 0..PROJECTION_ROUNDS {
+                        let b = project_expressions(
+                            &self.model,
+                            &s.identity,
+                            &targets,
+                            &single,
+                            options.expression_ridge,
+                        )?
+                        .codes;
+                        s.expression = b[0].clone();
+                        s.identity =
+                            project_identity(&self.model, &b, &targets, options.identity_ridge)?;
+                    }
+                    self.update_pose(s);
                 }
                 s.times.fit = start.elapsed().as_secs_f64();
                 let start = Instant::now();
@@ -612,39 +639,31 @@ impl Registrar {
         for it in 0..iterations {
             progress.check()?;
             let id = identity.clone();
+            // Per frame, in parallel: correspondences and the projection system.
             parallel(states, threads, |_, s| {
                 if !s.good() {
                     return Ok(());
                 }
                 let start = Instant::now();
-                self.fit_step(s, &id, options, it < POSE_ITERATIONS)?;
+                self.fit_step(s, &id, options, it < COARSE_ITERATIONS)?;
                 s.times.fit += start.elapsed().as_secs_f64();
                 Ok::<(), RegisterError>(())
             })?;
-            if it < POSE_ITERATIONS {
-                smooth_poses(states, &basis, &weights)?;
+            // Alternate expression and identity on the fixed systems: the bilinear model
+            // converges slowly when each correspondence search gets only one alternation.
+            for _ in 0..PROJECTION_ROUNDS {
+                coefficients =
+                    self.project_round(states, &mut identity, &basis, &weights, options, threads)?;
             }
-            let targets: Vec<FrameTarget> = states
-                .iter()
-                .map(|s| FrameTarget {
-                    system: s.target.system.clone(),
-                    weight: if s.good() { 1.0 } else { 0.0 },
-                })
-                .collect();
-            let trajectory = project_expressions(
-                &self.model,
-                &identity,
-                &targets,
-                &basis,
-                options.expression_ridge,
-            )?;
-            let (b, c) = (trajectory.codes, trajectory.coefficients);
-            identity = project_identity(&self.model, &b, &targets, options.identity_ridge)?;
-            coefficients = c;
-            for (s, bt) in states.iter_mut().zip(b) {
-                s.expression = bt;
-                s.identity = identity.clone();
-            }
+            let id = identity.clone();
+            parallel(states, threads, |_, s| {
+                let start = Instant::now();
+                s.identity.clone_from(&id);
+                self.update_pose(s);
+                s.times.fit += start.elapsed().as_secs_f64();
+                Ok::<(), RegisterError>(())
+            })?;
+            smooth_poses(states, &basis, &weights)?;
             progress.emit(
                 0.35 + 0.45 * (it + 1) as f32 / iterations as f32,
                 Stage::Fit,
@@ -686,6 +705,60 @@ impl Registrar {
         })
     }
 
+    /// One alternation on the frames' current systems: per-frame expression solves (in
+    /// parallel) projected on the temporal basis, then the identity from every frame's
+    /// normal-equation terms (in parallel). Returns the expression DCT coefficients.
+    fn project_round(
+        &self,
+        states: &mut [FrameState<'_>],
+        identity: &mut Vec<f64>,
+        basis: &DctBasis,
+        weights: &[f64],
+        options: &RegisterOptions,
+        threads: usize,
+    ) -> Result<Vec<Vec<f32>>, RegisterError> {
+        // The identity's expression-to-latent map is the same for every frame.
+        let map = self.model.identity_map(identity);
+        parallel(states, threads, |_, s| {
+            let start = Instant::now();
+            s.fitted_expression = match (s.good(), &s.target.system) {
+                (true, Some(system)) => Some(self.model.solve_expression_mapped(
+                    &map,
+                    system,
+                    options.expression_ridge,
+                )?),
+                _ => None,
+            };
+            s.times.fit += start.elapsed().as_secs_f64();
+            Ok::<(), RegisterError>(())
+        })?;
+        let per_frame: Vec<Option<Vec<f64>>> = states
+            .iter_mut()
+            .map(|s| s.fitted_expression.take())
+            .collect();
+        let trajectory = smooth_expressions(&self.model, &per_frame, weights, basis)?;
+        for (s, bt) in states.iter_mut().zip(trajectory.codes) {
+            s.expression = bt;
+        }
+        parallel(states, threads, |_, s| {
+            let start = Instant::now();
+            s.identity_terms = match (s.good(), &s.target.system) {
+                (true, Some(system)) => Some(self.model.identity_terms(&s.expression, system)),
+                _ => None,
+            };
+            s.times.fit += start.elapsed().as_secs_f64();
+            Ok::<(), RegisterError>(())
+        })?;
+        let terms: Vec<(IdentityTerms, f64)> = states
+            .iter_mut()
+            .filter_map(|s| s.identity_terms.take().map(|t| (t, 1.0)))
+            .collect();
+        *identity = self
+            .model
+            .solve_identity_terms(&terms, options.identity_ridge)?;
+        Ok(trajectory.coefficients)
+    }
+
     fn output_frame(
         &self,
         s: &FrameState,
@@ -709,11 +782,12 @@ impl Registrar {
                 let nn = self.model.normals(&model_vertices)?;
                 let mut c = Correspondences::default();
                 let r = &options.refinement;
-                correspondences::find(
+                correspondences::find_for(
                     scan,
                     &s.pose,
                     &model_vertices,
                     &nn,
+                    &self.region_vertices,
                     r.max_distance_mm,
                     r.max_normal_angle_deg,
                     &mut c,
