@@ -154,7 +154,7 @@ impl Command {
             Command::SetRegistration(r) => match r {
                 Some(r) => format!(
                     "registration of {}",
-                    r.frames.first().map_or("scan", |f| f.name.as_str())
+                    r.result(0).map_or("scan", |f| f.name.as_str())
                 ),
                 None => "close the registration".to_owned(),
             },

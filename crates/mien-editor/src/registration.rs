@@ -15,7 +15,7 @@ use anyhow::{Context as _, anyhow, bail};
 use glam::Vec3;
 use mien_mesh::{RigidTransform, TriangleMesh};
 use mien_model::{CodeSpace, Codes};
-use mien_register::{FrameStatus, Method, Registration, Scan, StageTimes};
+use mien_register::{FrameResult, FrameStatus, Method, Registration, Scan, StageTimes};
 
 use crate::detail_layer::DetailLayer;
 use crate::document::{MeshEntry, MeshSource, UnitInfo, UnitSetting, next_entry_id};
@@ -27,29 +27,19 @@ pub const SCAN_DISTANCE_CAP_MM: f32 = 5.0;
 /// Top of the scan-distance heatmap's colour range, mm (fixed, so frames compare).
 pub const SCAN_DISTANCE_RANGE_MM: f32 = 2.0;
 
-/// One registered frame.
+/// What the view draws of one frame; its codes, quality and name are in
+/// [`RegistrationView::result`].
 #[derive(Debug, Clone)]
 pub struct RegisteredFrame {
-    /// The input's file name.
-    pub name: String,
     /// The registered face, template order, display frame ([`RegistrationView::display_from_scan`]), mm.
     pub positions: Vec<Vec3>,
     pub normals: Vec<Vec3>,
     /// Per-vertex distance to the scan surface, mm, capped at [`SCAN_DISTANCE_CAP_MM`];
     /// empty when the scan is not at hand.
     pub scan_distance_mm: Vec<f32>,
-    pub median_scan_distance_mm: Option<f32>,
-    pub matched_fraction: Option<f32>,
-    pub status: FrameStatus,
-    pub failure: Option<String>,
-    pub identity: Vec<f32>,
-    pub expression: Vec<f32>,
-    /// Final-refinement displacement along the model normals, mm (+ outwards).
-    pub displacement_mm: Vec<f32>,
     /// The scan in the display frame (absent for an unreadable frame or a folder read
     /// without its scans).
     pub scan: Option<Arc<MeshEntry>>,
-    pub seconds: f64,
 }
 
 /// A registration in the editor.
@@ -101,20 +91,10 @@ impl RegistrationView {
             let mut positions = f.vertices.clone();
             display_from_scan.apply_in_place(&mut positions);
             let mut frame = RegisteredFrame {
-                name: f.name.clone(),
                 positions,
                 normals: Vec::new(),
                 scan_distance_mm: Vec::new(),
-                median_scan_distance_mm: Some(f.quality.median_scan_distance_mm)
-                    .filter(|v| v.is_finite()),
-                matched_fraction: Some(f.quality.matched_fraction).filter(|v| v.is_finite()),
-                status: f.quality.status,
-                failure: f.quality.failure.clone(),
-                identity: f.identity.clone(),
-                expression: f.expression.clone(),
-                displacement_mm: f.displacement.clone(),
                 scan: scan.map(|s| Arc::new(scan_entry(s, &display_from_scan))),
-                seconds: f.seconds,
             };
             frame.normals = normals_of(&frame.positions, &reg.triangles)?;
             if let Some(s) = scan {
@@ -185,20 +165,23 @@ impl RegistrationView {
         self.frames.get(t)
     }
 
+    /// Frame `t` as registered: name, codes, displacements, quality, time.
+    pub fn result(&self, t: usize) -> Option<&FrameResult> {
+        self.source.frames.get(t)
+    }
+
     /// Number of frames recovered by interpolation.
     pub fn interpolated_count(&self) -> usize {
-        self.frames
-            .iter()
-            .filter(|f| f.status == FrameStatus::Interpolated)
-            .count()
+        self.source.interpolated_count()
     }
 
     /// Median over frames of the per-frame median scan distance, mm.
     pub fn median_scan_distance_mm(&self) -> Option<f32> {
         let mut v: Vec<f32> = self
+            .source
             .frames
             .iter()
-            .filter_map(|f| f.median_scan_distance_mm)
+            .filter_map(median_scan_distance_mm)
             .collect();
         if v.is_empty() {
             return None;
@@ -217,7 +200,7 @@ impl RegistrationView {
         base: &Codes,
     ) -> anyhow::Result<Codes> {
         let f = self
-            .frame(t)
+            .result(t)
             .ok_or_else(|| anyhow!("the registration has no frame {t}"))?;
         let mut codes = if Arc::ptr_eq(base.space(), space) || base.space() == space {
             base.clone()
@@ -238,14 +221,20 @@ impl RegistrationView {
     /// Frame `t`'s refinement displacements as a detail layer.
     pub fn detail_of_frame(&self, t: usize) -> anyhow::Result<DetailLayer> {
         let f = self
-            .frame(t)
+            .result(t)
             .ok_or_else(|| anyhow!("the registration has no frame {t}"))?;
         DetailLayer::new(
             format!("{} (frame {})", f.name, t + 1),
-            f.displacement_mm.clone(),
+            f.displacement.clone(),
         )
         .context("the registration's detail is invalid")
     }
+}
+
+/// A frame's median scan distance, mm, when it was measured (an interpolated frame
+/// without a usable scan has none).
+pub fn median_scan_distance_mm(frame: &FrameResult) -> Option<f32> {
+    Some(frame.quality.median_scan_distance_mm).filter(|v| v.is_finite())
 }
 
 /// Unit vertex normals of `positions` over `triangles`.

@@ -137,7 +137,8 @@ fn register_use_as_face_undo_and_session() {
     // The view: one good frame, close to its scan, with per-vertex distances.
     assert_eq!(view.frames.len(), 1);
     let f = view.frames[0].clone();
-    assert_eq!(f.status, FrameStatus::Ok);
+    let r = view.result(0).expect("frame 0").clone();
+    assert_eq!(r.quality.status, FrameStatus::Ok);
     assert_eq!(f.positions.len(), bundle.vertex_count());
     assert_eq!(f.scan_distance_mm.len(), bundle.vertex_count());
     let median = view.median_scan_distance_mm().expect("measured");
@@ -158,7 +159,7 @@ fn register_use_as_face_undo_and_session() {
         .map(|(a, b)| a.distance(*b))
         .fold(0.0f32, f32::max);
     assert!(max_diff < 1e-3, "read back differs by {max_diff} mm");
-    assert_eq!(back.frames[0].expression, f.expression);
+    assert_eq!(back.result(0).unwrap().expression, r.expression);
 
     // The registered face lies on the truth (over the whole head, the back and neck
     // included: the pipeline's own accuracy is tested in mien-register), and its
@@ -172,7 +173,7 @@ fn register_use_as_face_undo_and_session() {
     errors.sort_by(f32::total_cmp);
     let median_error = errors[errors.len() / 2];
     assert!(median_error < 2.5, "median vertex error {median_error} mm");
-    let jaw = f.expression[jaw_index];
+    let jaw = r.expression[jaw_index];
     // The view shows it in the face frame: upright, looking along +z.
     for (shown, scanned) in f.positions.iter().zip(in_scan_frame).step_by(97) {
         assert!((view.display_from_scan.apply(*scanned) - *shown).length() < 1e-3);
@@ -199,12 +200,12 @@ fn register_use_as_face_undo_and_session() {
     let face = &editor.model.as_ref().unwrap().faces[1];
     assert_eq!(
         face.codes.factor("identity").unwrap(),
-        &f.identity[..],
+        &r.identity[..],
         "the registered identity"
     );
     let detail = face.detail.clone().expect("detail layer");
     assert_eq!(detail.vertex_count(), bundle.vertex_count());
-    assert_eq!(detail.displacement_mm(), &f.displacement_mm[..]);
+    assert_eq!(detail.displacement_mm(), &r.displacement[..]);
     assert!(editor.model.as_ref().unwrap().faces[0].detail.is_none());
 
     // The session keeps the detail and the registration.
@@ -260,7 +261,10 @@ fn sequence_with_an_unreadable_frame_is_interpolated() {
     let view = run(frames, dir.join("out")).expect("registers");
     assert_eq!(view.frames.len(), 4);
     assert_eq!(view.interpolated_count(), 1);
-    assert_eq!(view.frames[2].status, FrameStatus::Interpolated);
+    assert_eq!(
+        view.result(2).unwrap().quality.status,
+        FrameStatus::Interpolated
+    );
     assert!(view.frames[2].scan.is_none());
     assert!(view.frames[2].scan_distance_mm.is_empty());
     let mut editor = Editor::new(Document::with_default_face(), UnitSetting::Auto);

@@ -246,7 +246,10 @@ impl MienApp {
                         && let Some(f) = r.frame(self.editor.registration_frame)
                         && !f.scan_distance_mm.is_empty()
                     {
-                        let title = match f.median_scan_distance_mm {
+                        let median = r
+                            .result(self.editor.registration_frame)
+                            .and_then(crate::editor::registration::median_scan_distance_mm);
+                        let title = match median {
                             Some(m) => format!("scan distance (mm), median {m:.2}"),
                             None => "scan distance (mm)".to_owned(),
                         };
@@ -353,14 +356,16 @@ impl MienApp {
             return;
         };
         let t = self.editor.registration_frame;
-        let Some(f) = r.frame(t) else { return };
-        let status = match f.status {
+        let (Some(f), Some(result)) = (r.frame(t), r.result(t)) else {
+            return;
+        };
+        let status = match result.quality.status {
             mien_register::FrameStatus::Ok => "registered".to_owned(),
             mien_register::FrameStatus::Interpolated => "interpolated (its scan failed)".to_owned(),
         };
         let text = format!(
             "Registration · {} · frame {} / {} · {status}{}",
-            f.name,
+            result.name,
             t + 1,
             r.frames.len(),
             if f.scan.is_some() {

@@ -72,7 +72,7 @@ impl MienApp {
         let views_drawn = self.views.shown[0].is_some()
             && drawn(&self.views.viewport, self.views.shown[0])
             && drawn(&self.views.viewport_b, self.views.shown[1]);
-        let loading = self.editor.is_loading() || self.registration_busy_label().is_some();
+        let loading = self.editor.is_loading() || self.registration_busy();
         let Some(job) = &mut self.hooks.screenshot else {
             return;
         };

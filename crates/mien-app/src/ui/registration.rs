@@ -389,6 +389,11 @@ impl MienApp {
         ctx.request_repaint_after(Duration::from_secs_f32(1.0 / fps));
     }
 
+    /// Whether the Register tool has background work running.
+    pub(super) fn registration_busy(&self) -> bool {
+        self.register.job.is_some() || self.register.task.is_some()
+    }
+
     /// The label of the Register tool's background work, for the busy badge.
     pub(super) fn registration_busy_label(&self) -> Option<String> {
         if let Some(job) = &self.register.job {

@@ -66,7 +66,7 @@ impl MienApp {
                     editor: &self.editor,
                     source: self.registration_source(),
                     job: progress,
-                    busy: self.registration_busy_label().is_some(),
+                    busy: self.registration_busy(),
                 };
                 crate::ui::panels::register_panel::register_panel(
                     ui,

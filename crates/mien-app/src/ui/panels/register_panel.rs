@@ -14,6 +14,7 @@ use mien_register::{FrameStatus, Method};
 
 use crate::editor::commands::{Command, Editor};
 use crate::editor::faces::face_label;
+use crate::editor::registration::median_scan_distance_mm;
 use crate::editor::registration_job::JobProgress;
 use crate::ui::panels::{PanelOutput, PanelRequest, hint, warn_color};
 
@@ -224,8 +225,10 @@ fn summary(ui: &mut egui::Ui, editor: &Editor) {
     let t = editor
         .registration_frame
         .min(reg.frames.len().saturating_sub(1));
-    let frame = &reg.frames[t];
-    let total: f64 = reg.frames.iter().map(|f| f.seconds).sum();
+    let Some(frame) = reg.result(t) else {
+        return;
+    };
+    let total: f64 = reg.source.frames.iter().map(|f| f.seconds).sum();
     egui::Grid::new("registration_summary")
         .num_columns(2)
         .spacing([10.0, 2.0])
@@ -250,12 +253,11 @@ fn summary(ui: &mut egui::Ui, editor: &Editor) {
             ui.label(format!("{:.2} s", total / reg.frames.len().max(1) as f64));
             ui.end_row();
             ui.label("This frame");
-            let status = match frame.status {
+            let status = match frame.quality.status {
                 FrameStatus::Ok => RichText::new(format!(
                     "{} · {}",
                     frame.name,
-                    frame
-                        .median_scan_distance_mm
+                    median_scan_distance_mm(frame)
                         .map_or("–".to_owned(), |d| format!("{d:.2} mm"))
                 )),
                 FrameStatus::Interpolated => {
@@ -263,7 +265,7 @@ fn summary(ui: &mut egui::Ui, editor: &Editor) {
                 }
             };
             ui.label(status)
-                .on_hover_text(frame.failure.clone().unwrap_or_default());
+                .on_hover_text(frame.quality.failure.clone().unwrap_or_default());
             ui.end_row();
         });
 }
@@ -363,10 +365,11 @@ fn timeline(
         );
         // Interpolated frames, so they can be found on the timeline.
         let bad: Vec<String> = reg
+            .source
             .frames
             .iter()
             .enumerate()
-            .filter(|(_, f)| f.status == FrameStatus::Interpolated)
+            .filter(|(_, f)| f.quality.status == FrameStatus::Interpolated)
             .map(|(i, _)| (i + 1).to_string())
             .collect();
         if !bad.is_empty() {
