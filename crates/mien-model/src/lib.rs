@@ -37,4 +37,4 @@ pub use encoder::Encoder;
 pub use error::ModelError;
 pub use manifest::Manifest;
 pub use native_multilinear::{BasisValues, NativeMultilinear, NativeOptions, NativeParts};
-pub use runtime::{OptimizationLevel, SessionOptions, init_onnx_runtime};
+pub use runtime::{OptimizationLevel, SessionOptions, init_onnx_runtime, open_session};

@@ -227,10 +227,12 @@ fn venv_library_paths(dir: &Path) -> Vec<PathBuf> {
     found
 }
 
-/// Opens one graph file as an ONNX Runtime session.
+/// Opens one graph file as an ONNX Runtime session (loading the library first, see
+/// [`init_onnx_runtime`]). Public so that other crates running their own graphs (e.g.
+/// mien-photo's face detector) share this library search and these options.
 ///
 /// A file that ONNX Runtime cannot parse gives [`ModelError::InvalidOnnx`] naming it.
-pub(crate) fn open_session(path: &Path, options: &SessionOptions) -> Result<Session, ModelError> {
+pub fn open_session(path: &Path, options: &SessionOptions) -> Result<Session, ModelError> {
     let runtime = runtime()?;
     let level = match options.optimization_level {
         OptimizationLevel::Disabled => GraphOptimizationLevel::Disable,
