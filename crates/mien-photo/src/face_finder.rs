@@ -1,0 +1,235 @@
+//! The entry point: photo → face box → 468 landmarks, with what happened on the way.
+//!
+//! Objective: one face of a photo, its landmarks in photo pixels, and enough context
+//! for the UI (how many faces, which was used, how long each stage took).
+//!
+//! Steps: decode ([`crate::image_input`]); build the resampling pyramid; detect all
+//! faces ([`crate::detect`]); take the largest detection (by box area) and its ROI,
+//! or, when the detector finds none, the whole photo as the ROI (a tight face crop,
+//! like the Yale B crops, is often too close for the short-range detector); landmarks
+//! with refinement ([`crate::landmarks`]). If the landmark model's face score stays
+//! under `min_face_score` the next detection is tried, and with none left the result
+//! is [`PhotoError::NoFace`].
+//!
+//! All coordinates are continuous pixels of the upright photo (EXIF orientation
+//! applied): x right, y down, pixel centres at +0.5.
+
+use std::path::Path;
+use std::time::Instant;
+
+use mien_model::SessionOptions;
+
+use crate::PhotoError;
+use crate::detect::{BoundingBox, Detection, DetectorOptions, FaceDetector};
+use crate::image_input::{InputOptions, PhotoImage, load_image};
+use crate::landmarks::{FaceLandmarks, LandmarkModel, LandmarkOptions, Roi};
+use crate::models::{ModelPaths, find_models};
+use crate::resample::Pyramid;
+
+/// Everything [`find_face`] can be told.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Options {
+    pub input: InputOptions,
+    pub detector: DetectorOptions,
+    pub landmarks: LandmarkOptions,
+    /// ONNX Runtime session options (mien-model's; one intra-op thread by default).
+    pub session: SessionOptions,
+    /// Where the two model files are; `None` searches ([`crate::models::find_models`]).
+    pub models: Option<ModelPaths>,
+}
+
+/// Where the landmark ROI came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RoiSource {
+    /// A face detection (the largest that the landmark model confirmed).
+    Detector,
+    /// The detector found no face; the whole photo was taken as the face.
+    WholeImage,
+}
+
+/// Milliseconds per stage.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimings {
+    /// Reading and decoding the file (0 when the caller decoded it).
+    pub decode_ms: f64,
+    /// Pyramid, letterbox, detector, decoding and NMS.
+    pub detect_ms: f64,
+    /// Crops and landmark model runs (with refinement, two runs per tried face).
+    pub landmarks_ms: f64,
+}
+
+/// The face found in a photo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoundFace {
+    /// The 468 landmarks, their face score and ROI.
+    pub landmarks: FaceLandmarks,
+    /// The detection box, or with [`RoiSource::WholeImage`] the landmarks' bounding box,
+    /// in photo pixels.
+    pub face_box: BoundingBox,
+    /// The detection used, if any.
+    pub detection: Option<Detection>,
+    pub source: RoiSource,
+    /// How many faces the detector found (0 with [`RoiSource::WholeImage`]).
+    pub faces_detected: usize,
+    /// A note for the user: several faces (which one was used), or the whole-image
+    /// fallback.
+    pub message: Option<String>,
+    /// Size of the upright photo, in pixels.
+    pub image_size: (u32, u32),
+    pub timings: StageTimings,
+}
+
+/// The two models, opened once and reused for many photos.
+#[derive(Debug)]
+pub struct FaceFinder {
+    detector: FaceDetector,
+    landmarks: LandmarkModel,
+}
+
+impl FaceFinder {
+    /// Opens both models (found as `options.models` says).
+    pub fn open(options: &Options) -> Result<FaceFinder, PhotoError> {
+        let paths = match &options.models {
+            Some(p) => p.clone(),
+            None => find_models()?,
+        };
+        Ok(FaceFinder {
+            detector: FaceDetector::open(&paths.detector, &options.session)?,
+            landmarks: LandmarkModel::open(&paths.landmarks, &options.session)?,
+        })
+    }
+
+    /// The face of a decoded photo (see the module documentation).
+    pub fn find(&mut self, photo: &PhotoImage, options: &Options) -> Result<FoundFace, PhotoError> {
+        let image = &photo.rgb;
+        let image_size = (image.width(), image.height());
+        let t0 = Instant::now();
+        let pyramid = Pyramid::new(image);
+        let detections = self.detector.detect(image, &pyramid, &options.detector)?;
+        let detect_ms = ms(t0);
+        let t1 = Instant::now();
+        let lm = &options.landmarks;
+        let mut tried: Vec<f32> = Vec::new();
+        for (i, d) in detections.iter().enumerate() {
+            let found = self
+                .landmarks
+                .run_refined(&pyramid, &Roi::from_detection(d, lm.roi_scale), lm)?;
+            if found.score >= lm.min_face_score {
+                let message = several_message(&detections, i);
+                return Ok(FoundFace {
+                    landmarks: found,
+                    face_box: d.bbox,
+                    detection: Some(d.clone()),
+                    source: RoiSource::Detector,
+                    faces_detected: detections.len(),
+                    message,
+                    image_size,
+                    timings: StageTimings {
+                        decode_ms: 0.0,
+                        detect_ms,
+                        landmarks_ms: ms(t1),
+                    },
+                });
+            }
+            tried.push(found.score);
+        }
+        if !detections.is_empty() {
+            return Err(PhotoError::NoFace {
+                detail: format!(
+                    "the detector found {} face(s), but the landmark model did not confirm \
+                     any (face scores {}; {} needed)",
+                    detections.len(),
+                    scores(&tried),
+                    lm.min_face_score
+                ),
+            });
+        }
+        let found = self.landmarks.run_refined(
+            &pyramid,
+            &Roi::whole_image(image_size.0, image_size.1),
+            lm,
+        )?;
+        if found.score < lm.min_face_score {
+            return Err(PhotoError::NoFace {
+                detail: format!(
+                    "the face detector found none, and the landmark model's face score on \
+                     the whole photo is {:.3} ({} needed). Use a photo with one face, seen \
+                     from the front, filling a good part of the picture",
+                    found.score, lm.min_face_score
+                ),
+            });
+        }
+        let face_box = bounding_box(&found);
+        Ok(FoundFace {
+            landmarks: found,
+            face_box,
+            detection: None,
+            source: RoiSource::WholeImage,
+            faces_detected: 0,
+            message: Some(
+                "the face detector found no face; the whole photo was taken as the face \
+                 (fine for a tight face crop)"
+                    .to_string(),
+            ),
+            image_size,
+            timings: StageTimings {
+                decode_ms: 0.0,
+                detect_ms,
+                landmarks_ms: ms(t1),
+            },
+        })
+    }
+}
+
+/// Reads the photo at `path` and finds its face: [`load_image`], [`FaceFinder::open`],
+/// [`FaceFinder::find`]. To process many photos, open a [`FaceFinder`] once instead.
+pub fn find_face(path: &Path, options: &Options) -> Result<FoundFace, PhotoError> {
+    let t0 = Instant::now();
+    let photo = load_image(path, &options.input)?;
+    let decode_ms = ms(t0);
+    let mut finder = FaceFinder::open(options)?;
+    let mut found = finder.find(&photo, options)?;
+    found.timings.decode_ms = decode_ms;
+    Ok(found)
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1000.0
+}
+
+fn scores(s: &[f32]) -> String {
+    s.iter()
+        .map(|v| format!("{v:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn several_message(detections: &[Detection], used: usize) -> Option<String> {
+    if detections.len() < 2 {
+        return None;
+    }
+    let d = &detections[used];
+    let which = if used == 0 {
+        "the largest".to_string()
+    } else {
+        format!("the largest confirmed by the landmark model (number {})", used + 1)
+    };
+    Some(format!(
+        "{} faces found; using {which}: {:.0} × {:.0} px at ({:.0}, {:.0})",
+        detections.len(),
+        d.bbox.width(),
+        d.bbox.height(),
+        d.bbox.min.x,
+        d.bbox.min.y
+    ))
+}
+
+fn bounding_box(l: &FaceLandmarks) -> BoundingBox {
+    let mut min = glam::Vec2::splat(f32::INFINITY);
+    let mut max = glam::Vec2::splat(f32::NEG_INFINITY);
+    for p in &l.points {
+        min = min.min(p.truncate());
+        max = max.max(p.truncate());
+    }
+    BoundingBox { min, max }
+}

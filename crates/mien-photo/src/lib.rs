@@ -1,0 +1,36 @@
+//! `mien-photo`: face photos in mien (issue 26, thesis ch. 6: face normals from one image).
+//!
+//! Owns the way from a photo file to a located face: decoding a user's image robustly
+//! with limits, EXIF orientation, grey/16-bit/alpha/CMYK handling and typed errors
+//! ([`image_input`]); resampling into model tensors ([`resample`]); BlazeFace short-range
+//! face detection with SSD anchors and weighted NMS ([`detect`]); the 468 MediaPipe
+//! face-mesh landmarks in a rotated ROI ([`landmarks`]); the entry point [`find_face`] /
+//! [`FaceFinder`] with per-stage timings ([`face_finder`]); and finding the converted
+//! MediaPipe models that `scripts/setup.sh` provisions in `third_party/mediapipe/`
+//! ([`models`]). Later: the landmark fit of the face model, the normal network, and the
+//! bake of normals onto the mesh.
+//!
+//! Must not depend on egui, eframe, wgpu or `mien-render`, nor on `mien-editor` or the
+//! app: it runs headless (tests, CLI, worker threads). Among mien crates it depends only
+//! on `mien-model`, for ONNX Runtime ([`mien_model::open_session`]).
+//!
+//! Units and frames: photo pixels, continuous coordinates of the upright image, x right,
+//! y down, origin at the top-left corner, pixel centres at +0.5. Landmark z is in the
+//! same pixel scale, negative towards the camera (MediaPipe's convention). Details and
+//! the models' provenance: `docs/photo-landmarks.md`.
+
+pub mod detect;
+mod error;
+pub mod face_finder;
+pub mod image_input;
+pub mod landmarks;
+pub mod models;
+mod onnx;
+pub mod resample;
+
+pub use detect::{BoundingBox, Detection, DetectorOptions, FaceDetector, Keypoint};
+pub use error::PhotoError;
+pub use face_finder::{FaceFinder, FoundFace, Options, RoiSource, StageTimings, find_face};
+pub use image_input::{InputOptions, PhotoImage, decode_image, load_image};
+pub use landmarks::{FaceLandmarks, LandmarkModel, LandmarkOptions, Roi};
+pub use models::{ModelPaths, find_models};

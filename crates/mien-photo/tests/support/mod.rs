@@ -1,0 +1,121 @@
+//! Shared helpers of mien-photo's integration tests: encoding test images, the Yale B
+//! crops (read from the shared data folder, never committed) and the model skip policy.
+#![allow(dead_code)]
+
+use std::io::Cursor;
+use std::path::PathBuf;
+
+use image::{DynamicImage, ImageFormat, RgbImage};
+use mien_photo::ModelPaths;
+
+/// `img` encoded in `format`.
+pub fn encode(img: &DynamicImage, format: ImageFormat) -> Vec<u8> {
+    let mut out = Cursor::new(Vec::new());
+    img.write_to(&mut out, format).expect("encode test image");
+    out.into_inner()
+}
+
+/// A smooth colour test pattern.
+pub fn pattern(w: u32, h: u32) -> RgbImage {
+    RgbImage::from_fn(w, h, |x, y| {
+        image::Rgb([(x * 255 / w.max(1)) as u8, (y * 255 / h.max(1)) as u8, 90])
+    })
+}
+
+/// The fixture folder of this crate.
+pub fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+/// The converted MediaPipe models, or `None` with a SKIPPED note (a panic with
+/// `MIEN_REQUIRE_MEDIAPIPE=1`, which `scripts/test.sh` sets: CI must run these tests).
+pub fn models_or_skip() -> Option<ModelPaths> {
+    match mien_photo::find_models() {
+        Ok(p) => Some(p),
+        Err(e) => {
+            if std::env::var("MIEN_REQUIRE_MEDIAPIPE").as_deref() == Ok("1") {
+                panic!("MIEN_REQUIRE_MEDIAPIPE=1 but the models are missing: {e}");
+            }
+            eprintln!("SKIPPED: {e}");
+            None
+        }
+    }
+}
+
+/// The Yale B cropped folder: `MIEN_YALEB_DIR`, else `<repo>/../shared/data/yaleb-cropped`.
+pub fn yaleb_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("MIEN_YALEB_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| mien_tests::repo_root().join("../shared/data/yaleb-cropped"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: no Yale B crops at {} (set MIEN_YALEB_DIR)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// A Yale B crop (binary PGM, P5, 8-bit) as RGB, or `None` with a SKIPPED note.
+pub fn yaleb(subject: &str, file: &str) -> Option<RgbImage> {
+    let path = yaleb_dir()?.join(subject).join(file);
+    let Ok(bytes) = std::fs::read(&path) else {
+        eprintln!("SKIPPED: cannot read {}", path.display());
+        return None;
+    };
+    Some(read_pgm(&bytes).unwrap_or_else(|| panic!("{} is not a binary PGM", path.display())))
+}
+
+/// The frontal, evenly lit crop of subject 01.
+pub fn yaleb01() -> Option<RgbImage> {
+    yaleb("yaleB01", "yaleB01_P00A+000E+00.pgm")
+}
+
+fn read_pgm(bytes: &[u8]) -> Option<RgbImage> {
+    // Header: "P5", width, height, maxval, each separated by whitespace (comments '#').
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 && i < bytes.len() {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i < bytes.len() && bytes[i] == b'#' {
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        fields.push(std::str::from_utf8(&bytes[start..i]).ok()?.to_string());
+    }
+    if fields.len() < 4 || fields[0] != "P5" || fields[3] != "255" {
+        return None;
+    }
+    let w: u32 = fields[1].parse().ok()?;
+    let h: u32 = fields[2].parse().ok()?;
+    let data = bytes.get(i + 1..i + 1 + (w * h) as usize)?;
+    Some(RgbImage::from_fn(w, h, |x, y| {
+        let v = data[(y * w + x) as usize];
+        image::Rgb([v, v, v])
+    }))
+}
+
+/// A `w × h` canvas of flat grey.
+pub fn canvas(w: u32, h: u32, grey: u8) -> RgbImage {
+    RgbImage::from_pixel(w, h, image::Rgb([grey, grey, grey]))
+}
+
+/// `src` scaled by `scale` (Catmull-Rom) and pasted with its top-left corner at (x, y).
+pub fn paste_scaled(dst: &mut RgbImage, src: &RgbImage, scale: f32, x: i64, y: i64) {
+    let w = ((src.width() as f32) * scale).round() as u32;
+    let h = ((src.height() as f32) * scale).round() as u32;
+    let scaled = image::imageops::resize(src, w, h, image::imageops::FilterType::CatmullRom);
+    image::imageops::replace(dst, &scaled, x, y);
+}
