@@ -222,7 +222,10 @@ pub fn decode(
 }
 
 /// Non-max suppression (step 4 of the module doc); output sorted by score, best first.
-pub fn non_max_suppression(mut detections: Vec<Detection>, options: &DetectorOptions) -> Vec<Detection> {
+pub fn non_max_suppression(
+    mut detections: Vec<Detection>,
+    options: &DetectorOptions,
+) -> Vec<Detection> {
     detections.sort_by(|a, b| b.score.total_cmp(&a.score));
     let mut out = Vec::new();
     while !detections.is_empty() {

@@ -111,9 +111,9 @@ impl FaceFinder {
         let lm = &options.landmarks;
         let mut tried: Vec<f32> = Vec::new();
         for (i, d) in detections.iter().enumerate() {
-            let found = self
-                .landmarks
-                .run_refined(&pyramid, &Roi::from_detection(d, lm.roi_scale), lm)?;
+            let found =
+                self.landmarks
+                    .run_refined(&pyramid, &Roi::from_detection(d, lm.roi_scale), lm)?;
             if found.score >= lm.min_face_score {
                 let message = several_message(&detections, i);
                 return Ok(FoundFace {
@@ -146,7 +146,7 @@ impl FaceFinder {
         }
         let found = self.landmarks.run_refined(
             &pyramid,
-            &Roi::whole_image(image_size.0, image_size.1),
+            &Roi::whole_image(image_size.0, image_size.1, lm.roi_scale),
             lm,
         )?;
         if found.score < lm.min_face_score {
@@ -212,7 +212,10 @@ fn several_message(detections: &[Detection], used: usize) -> Option<String> {
     let which = if used == 0 {
         "the largest".to_string()
     } else {
-        format!("the largest confirmed by the landmark model (number {})", used + 1)
+        format!(
+            "the largest confirmed by the landmark model (number {})",
+            used + 1
+        )
     };
     Some(format!(
         "{} faces found; using {which}: {:.0} × {:.0} px at ({:.0}, {:.0})",

@@ -10,9 +10,12 @@
 //! `atan2(dy, dx)` of the vector from the image-left eye keypoint to the image-right one
 //! (photo pixels, y down: positive rotation turns the square's x axis from the photo's
 //! +x towards +y, clockwise on screen), so the eyes come out level; side = the box's
-//! longer side × `roi_scale` (1.5). Without a detection, [`Roi::whole_image`]: centre
-//! of the photo, side = its longer side, no rotation (a tight face crop then fills the
-//! model's input like a detected face does).
+//! longer side × `roi_scale` (1.5). Without a detection, [`Roi::whole_image`]: the whole
+//! photo is taken as the face box (centre of the photo, no rotation, side = its longer
+//! side × `roi_scale`), which is right for a tight face crop such as the Yale B crops:
+//! the face then sits in the model's input as a detected face does. (A square of just
+//! the photo's side puts the face too large in the input; on a Yale B crop the mouth
+//! corners then land about 17 px too high, even after refinement.)
 //!
 //! **Crop**: the ROI is resampled into `[1, 192, 192, 3]`, RGB, HWC, values in **[0, 1]**
 //! (MediaPipe's `face_landmark_cpu.pbtxt`: `output_tensor_float_range {0, 1}`),
@@ -112,11 +115,12 @@ impl Roi {
         }
     }
 
-    /// The whole photo as the face: centred square of the longer side, no rotation.
-    pub fn whole_image(width: u32, height: u32) -> Roi {
+    /// The whole photo taken as the face box (a tight face crop): centred, no rotation,
+    /// side = the photo's longer side × `scale`, as for a detection box.
+    pub fn whole_image(width: u32, height: u32, scale: f32) -> Roi {
         Roi {
             centre: Vec2::new(width as f32, height as f32) * 0.5,
-            size: width.max(height) as f32,
+            size: width.max(height) as f32 * scale,
             rotation: 0.0,
         }
     }
@@ -277,7 +281,10 @@ impl LandmarkModel {
         if !options.refine || first.score < options.min_face_score {
             return Ok(first);
         }
-        let second = self.run(pyramid, &Roi::from_landmarks(&first.points, options.roi_scale))?;
+        let second = self.run(
+            pyramid,
+            &Roi::from_landmarks(&first.points, options.roi_scale),
+        )?;
         Ok(if second.score >= options.min_face_score {
             second
         } else {

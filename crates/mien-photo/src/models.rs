@@ -67,10 +67,15 @@ pub fn find_models() -> Result<ModelPaths, PhotoError> {
         .and_then(|e| e.parent().map(Path::to_path_buf));
     let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
     let current_dir = std::env::current_dir().ok();
-    let roots: Vec<PathBuf> = [exe_dir, manifest_dir, current_dir, Some(PathBuf::from(SOURCE_DIR))]
-        .into_iter()
-        .flatten()
-        .collect();
+    let roots: Vec<PathBuf> = [
+        exe_dir,
+        manifest_dir,
+        current_dir,
+        Some(PathBuf::from(SOURCE_DIR)),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     let candidates = candidate_dirs(&roots);
     for dir in &candidates {
         if let Ok(paths) = ModelPaths::in_dir(dir) {

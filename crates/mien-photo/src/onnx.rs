@@ -32,13 +32,13 @@ pub(crate) fn single_input(
         return Err(wrong(format!("input {:?} is not a tensor", input.name())));
     };
     let dims: &[i64] = dims;
-    let agree = dims.len() == shape.len()
-        && dims
-            .iter()
-            .zip(shape)
-            .all(|(&g, &want)| g < 0 || g == want);
+    let agree =
+        dims.len() == shape.len() && dims.iter().zip(shape).all(|(&g, &want)| g < 0 || g == want);
     if !agree {
-        return Err(wrong(format!("input {:?} has shape {dims:?}", input.name())));
+        return Err(wrong(format!(
+            "input {:?} has shape {dims:?}",
+            input.name()
+        )));
     }
     Ok(input.name().to_string())
 }

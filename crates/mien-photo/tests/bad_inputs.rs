@@ -20,7 +20,10 @@ fn a_text_file_is_not_an_image() {
     let err = load_image(&path, &InputOptions::default()).unwrap_err();
     assert!(matches!(err, PhotoError::NotAnImage { .. }), "{err:?}");
     let msg = err.to_string();
-    assert!(msg.contains("notes.png") && msg.contains("PNG or JPEG"), "{msg}");
+    assert!(
+        msg.contains("notes.png") && msg.contains("PNG or JPEG"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -42,22 +45,34 @@ fn a_missing_file_is_an_io_error() {
 
 #[test]
 fn truncated_png_is_corrupt() {
-    let png = encode(&DynamicImage::ImageRgb8(pattern(200, 150)), ImageFormat::Png);
+    let png = encode(
+        &DynamicImage::ImageRgb8(pattern(200, 150)),
+        ImageFormat::Png,
+    );
     for keep in [png.len() / 2, 40] {
         let err = decode(&png[..keep]).unwrap_err();
-        assert!(matches!(err, PhotoError::Corrupt { .. }), "{keep} bytes: {err:?}");
+        assert!(
+            matches!(err, PhotoError::Corrupt { .. }),
+            "{keep} bytes: {err:?}"
+        );
         assert!(err.to_string().contains("truncated or corrupt"), "{err}");
     }
 }
 
 #[test]
 fn truncated_jpeg_is_corrupt() {
-    let jpg = encode(&DynamicImage::ImageRgb8(pattern(200, 150)), ImageFormat::Jpeg);
+    let jpg = encode(
+        &DynamicImage::ImageRgb8(pattern(200, 150)),
+        ImageFormat::Jpeg,
+    );
     // Cut inside the header (the decoder cannot know the size) and inside the scan data.
     for keep in [30, jpg.len() / 2] {
         match decode(&jpg[..keep]) {
             Err(PhotoError::Corrupt { .. }) => {}
-            Err(other) => panic!("{keep} of {} bytes: expected Corrupt, got {other:?}", jpg.len()),
+            Err(other) => panic!(
+                "{keep} of {} bytes: expected Corrupt, got {other:?}",
+                jpg.len()
+            ),
             Ok(p) => panic!(
                 "{keep} of {} bytes: expected Corrupt, got a {}×{} image",
                 jpg.len(),
@@ -103,7 +118,10 @@ fn sixteen_bit_png_scales_to_eight_bits() {
     assert_eq!((photo.width(), photo.height()), (64, 48));
     let p = photo.rgb.get_pixel(60, 10);
     assert_eq!(p[0], 255);
-    assert_eq!(p[1], ((60u32 * 1000) as f32 / 65535.0 * 255.0).round() as u8);
+    assert_eq!(
+        p[1],
+        ((60u32 * 1000) as f32 / 65535.0 * 255.0).round() as u8
+    );
     assert_eq!(p[2], 0);
 }
 
@@ -153,8 +171,14 @@ fn cmyk_jpeg_decodes_to_rgb() {
     assert_eq!((photo.width(), photo.height()), (64, 48));
     let left = photo.rgb.get_pixel(8, 24).0;
     let right = photo.rgb.get_pixel(56, 24).0;
-    assert!(left[0] > 200 && left[1] < 60 && left[2] < 60, "left {left:?}");
-    assert!(right[2] > 200 && right[0] < 60 && right[1] < 60, "right {right:?}");
+    assert!(
+        left[0] > 200 && left[1] < 60 && left[2] < 60,
+        "left {left:?}"
+    );
+    assert!(
+        right[2] > 200 && right[0] < 60 && right[1] < 60,
+        "right {right:?}"
+    );
 }
 
 #[test]
@@ -177,11 +201,20 @@ fn exif_orientation_6_is_applied() {
 
 #[test]
 fn a_plain_jpeg_keeps_its_size_and_colour() {
-    let jpg = encode(&DynamicImage::ImageRgb8(pattern(120, 80)), ImageFormat::Jpeg);
+    let jpg = encode(
+        &DynamicImage::ImageRgb8(pattern(120, 80)),
+        ImageFormat::Jpeg,
+    );
     let photo = decode(&jpg).unwrap();
     assert_eq!(photo.format, "Jpeg");
     assert_eq!((photo.width(), photo.height()), (120, 80));
-    assert_eq!(photo.orientation, image::metadata::Orientation::NoTransforms);
+    assert_eq!(
+        photo.orientation,
+        image::metadata::Orientation::NoTransforms
+    );
     let p = photo.rgb.get_pixel(60, 40).0;
-    assert!((i32::from(p[0]) - 127).abs() < 8 && (i32::from(p[1]) - 127).abs() < 8, "{p:?}");
+    assert!(
+        (i32::from(p[0]) - 127).abs() < 8 && (i32::from(p[1]) - 127).abs() < 8,
+        "{p:?}"
+    );
 }

@@ -41,7 +41,11 @@ fn crc32(bytes: &[u8]) -> u32 {
     for &b in bytes {
         crc ^= u32::from(b);
         for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
         }
     }
     !crc
@@ -66,7 +70,9 @@ fn png_header_only(w: u32, h: u32, bit_depth: u8, color: u8) -> Vec<u8> {
     ihdr.extend_from_slice(&[bit_depth, color, 0, 0, 0]);
     chunk(&mut out, b"IHDR", &ihdr);
     // zlib: header 78 01, stored final block of 5 zero bytes, Adler-32 of them.
-    let body = [0x78, 0x01, 0x01, 0x05, 0x00, 0xFA, 0xFF, 0, 0, 0, 0, 0, 0x00, 0x05, 0x00, 0x01];
+    let body = [
+        0x78, 0x01, 0x01, 0x05, 0x00, 0xFA, 0xFF, 0, 0, 0, 0, 0, 0x00, 0x05, 0x00, 0x01,
+    ];
     chunk(&mut out, b"IDAT", &body);
     chunk(&mut out, b"IEND", &[]);
     out

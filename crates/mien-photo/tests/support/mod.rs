@@ -119,3 +119,61 @@ pub fn paste_scaled(dst: &mut RgbImage, src: &RgbImage, scale: f32, x: i64, y: i
     let scaled = image::imageops::resize(src, w, h, image::imageops::FilterType::CatmullRom);
     image::imageops::replace(dst, &scaled, x, y);
 }
+
+/// With `MIEN_PHOTO_OVERLAY_DIR` set, writes `<dir>/<name>.png`: the image scaled up 3×
+/// with every landmark as a red dot, the seven named ones in green, and the face box in
+/// yellow, to look at what the models found.
+pub fn save_overlay(img: &RgbImage, found: &mien_photo::FoundFace, name: &str) {
+    let Some(dir) = std::env::var_os("MIEN_PHOTO_OVERLAY_DIR") else {
+        return;
+    };
+    let k = 3u32;
+    let mut out = image::imageops::resize(
+        img,
+        img.width() * k,
+        img.height() * k,
+        image::imageops::FilterType::Nearest,
+    );
+    let mut dot = |p: glam::Vec2, c: [u8; 3], r: i64| {
+        let (cx, cy) = ((p.x * k as f32) as i64, (p.y * k as f32) as i64);
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let (x, y) = (cx + dx, cy + dy);
+                if x >= 0 && y >= 0 && (x as u32) < out.width() && (y as u32) < out.height() {
+                    out.put_pixel(x as u32, y as u32, image::Rgb(c));
+                }
+            }
+        }
+    };
+    let b = found.face_box;
+    for t in 0..200 {
+        let f = t as f32 / 199.0;
+        for p in [
+            glam::Vec2::new(b.min.x + f * b.width(), b.min.y),
+            glam::Vec2::new(b.min.x + f * b.width(), b.max.y),
+            glam::Vec2::new(b.min.x, b.min.y + f * b.height()),
+            glam::Vec2::new(b.max.x, b.min.y + f * b.height()),
+        ] {
+            dot(p, [255, 220, 0], 0);
+        }
+    }
+    for p in &found.landmarks.points {
+        dot(p.truncate(), [255, 0, 0], 1);
+    }
+    use mien_photo::landmarks::index as ix;
+    for i in [
+        ix::EYE_OUTER_IMAGE_LEFT,
+        ix::EYE_OUTER_IMAGE_RIGHT,
+        ix::NOSE_TIP,
+        ix::MOUTH_CORNER_IMAGE_LEFT,
+        ix::MOUTH_CORNER_IMAGE_RIGHT,
+        ix::CHIN,
+        ix::FOREHEAD,
+    ] {
+        dot(found.landmarks.points[i].truncate(), [0, 255, 0], 3);
+    }
+    let dir = PathBuf::from(dir);
+    let _ = std::fs::create_dir_all(&dir);
+    out.save(dir.join(format!("{name}.png")))
+        .expect("write overlay");
+}
