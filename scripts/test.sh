@@ -8,6 +8,7 @@ cd "$root"
 scripts/setup.sh --dev
 
 export MIEN_REQUIRE_XVFB=1          # the window test must run, not skip
+export MIEN_REQUIRE_MEDIAPIPE=1     # mien-photo's face-model tests too (setup.sh converts the models)
 export ORT_DYLIB_PATH="${ORT_DYLIB_PATH:-$root/third_party/onnxruntime/lib/libonnxruntime.so.1.31.1}"
 export RUST_BACKTRACE=1
 
