@@ -103,6 +103,15 @@ impl FaceFinder {
     pub fn find(&mut self, photo: &PhotoImage, options: &Options) -> Result<FoundFace, PhotoError> {
         let image = &photo.rgb;
         let image_size = (image.width(), image.height());
+        let min = options.input.min_side;
+        if image_size.0 < min || image_size.1 < min {
+            return Err(PhotoError::TooSmall {
+                what: "the photo".to_string(),
+                width: image_size.0,
+                height: image_size.1,
+                min,
+            });
+        }
         let t0 = Instant::now();
         let pyramid = Pyramid::new(image);
         let detections = self.detector.detect(image, &pyramid, &options.detector)?;

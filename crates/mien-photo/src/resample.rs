@@ -120,6 +120,7 @@ impl<'a> Pyramid<'a> {
                             out[i + c] = lo + rgb[c] * gain;
                         }
                     }
+                    // Outside with a constant border, or an empty photo.
                     None => {
                         let value = match border {
                             Border::Constant(value) => value,
@@ -136,6 +137,9 @@ impl<'a> Pyramid<'a> {
 /// Bilinear sample at continuous coordinates `p` (pixel centres at +0.5); `None` when `p`
 /// is outside the image and the border is constant.
 fn bilinear(img: &RgbImage, p: Vec2, border: Border) -> Option<[f32; 3]> {
+    if img.width() == 0 || img.height() == 0 {
+        return None;
+    }
     let (w, h) = (img.width() as f32, img.height() as f32);
     if matches!(border, Border::Constant(_)) && (p.x < 0.0 || p.y < 0.0 || p.x > w || p.y > h) {
         return None;
@@ -230,6 +234,20 @@ mod tests {
         for v in &out {
             assert!((v - 0.5).abs() < 0.02, "{v}");
         }
+    }
+
+    #[test]
+    fn an_empty_image_samples_the_border_value() {
+        let img = RgbImage::new(0, 0);
+        let pyr = Pyramid::new(&img);
+        let mut out = vec![9.0; 2 * 2 * 3];
+        let fp = Footprint {
+            origin: Vec2::ZERO,
+            axis_u: Vec2::X,
+            axis_v: Vec2::Y,
+        };
+        pyr.sample_into(&mut out, 2, &fp, Border::Replicate, (0.0, 1.0));
+        assert!(out.iter().all(|&v| v == 0.0));
     }
 
     #[test]

@@ -376,3 +376,34 @@ fn missing_models_are_a_typed_error() {
     let err = mien_photo::ModelPaths::in_dir(std::path::Path::new("/nonexistent")).unwrap_err();
     assert!(matches!(err, PhotoError::ModelMissing { .. }), "{err:?}");
 }
+
+#[test]
+fn a_tilted_face_gets_a_rotated_roi_and_the_same_landmarks() {
+    let Some(img) = yaleb01() else { return };
+    let mut upright = canvas(480, 480, 128);
+    paste_scaled(&mut upright, &img, 1.0, 156, 144);
+    let Some(level) = find(&upright) else { return };
+    let level = level.expect("upright face");
+    let angle = 20f32.to_radians();
+    let tilted = support::rotated(&upright, angle, 128);
+    let f = find(&tilted).expect("models").expect("tilted face");
+    report(&f, "tilted 20°");
+    support::save_overlay(&tilted, &f, "tilted");
+    assert_eq!(f.source, RoiSource::Detector);
+    let got = f.landmarks.roi.rotation.to_degrees();
+    assert!((got - 20.0).abs() < 3.0, "ROI rotation {got}°");
+    // Turn the upright landmarks by the same angle: they must match.
+    let centre = Vec2::splat(240.0);
+    let expected: Vec<Vec2> = points(&level)
+        .iter()
+        .map(|p| support::turn(*p, centre, angle))
+        .collect();
+    let (mean, named, max) = distances(&points(&f), &expected);
+    println!(
+        "tilted vs turned upright: mean {mean:.2} px, named max {named:.2} px, max {max:.2} px"
+    );
+    assert!(
+        mean < 3.0 && named < 4.0,
+        "mean {mean}, named {named}, max {max}"
+    );
+}

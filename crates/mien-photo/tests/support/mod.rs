@@ -177,3 +177,35 @@ pub fn save_overlay(img: &RgbImage, found: &mien_photo::FoundFace, name: &str) {
     out.save(dir.join(format!("{name}.png")))
         .expect("write overlay");
 }
+
+/// `p` turned by `angle` radians about `centre` (y down: positive is clockwise on screen).
+pub fn turn(p: glam::Vec2, centre: glam::Vec2, angle: f32) -> glam::Vec2 {
+    let (c, s) = (angle.cos(), angle.sin());
+    let d = p - centre;
+    centre + glam::Vec2::new(c * d.x - s * d.y, s * d.x + c * d.y)
+}
+
+/// `img` turned by `angle` about its centre (bilinear, `fill` outside): the pixel at `p`
+/// moves to `turn(p, centre, angle)`.
+pub fn rotated(img: &RgbImage, angle: f32, fill: u8) -> RgbImage {
+    let (w, h) = img.dimensions();
+    let centre = glam::Vec2::new(w as f32, h as f32) * 0.5;
+    RgbImage::from_fn(w, h, |x, y| {
+        let q = glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+        let p = turn(q, centre, -angle) - glam::Vec2::splat(0.5);
+        if p.x < 0.0 || p.y < 0.0 || p.x > (w - 1) as f32 || p.y > (h - 1) as f32 {
+            return image::Rgb([fill; 3]);
+        }
+        let (x0, y0) = (p.x.floor() as u32, p.y.floor() as u32);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (fx, fy) = (p.x - x0 as f32, p.y - y0 as f32);
+        let mut out = [0u8; 3];
+        for (c, o) in out.iter_mut().enumerate() {
+            let v = |x: u32, y: u32| f32::from(img.get_pixel(x, y)[c]);
+            let top = v(x0, y0) * (1.0 - fx) + v(x1, y0) * fx;
+            let bottom = v(x0, y1) * (1.0 - fx) + v(x1, y1) * fx;
+            *o = (top * (1.0 - fy) + bottom * fy).round() as u8;
+        }
+        image::Rgb(out)
+    })
+}
