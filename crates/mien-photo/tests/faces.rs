@@ -407,3 +407,18 @@ fn a_tilted_face_gets_a_rotated_roi_and_the_same_landmarks() {
         "mean {mean}, named {named}, max {max}"
     );
 }
+
+#[test]
+fn a_tiny_decoded_photo_is_refused_by_the_finder() {
+    let Some(found) = find(&canvas(20, 300, 128)) else {
+        return;
+    };
+    match found {
+        Err(PhotoError::TooSmall {
+            width, height, min, ..
+        }) => {
+            assert_eq!((width, height, min), (20, 300, 32))
+        }
+        other => panic!("expected TooSmall, got {other:?}"),
+    }
+}
