@@ -168,36 +168,48 @@ fn bilinear(img: &RgbImage, p: Vec2, border: Border) -> Option<[f32; 3]> {
 }
 
 /// Halves an image with a 2 × 2 box filter (rounded), odd last rows/columns replicated.
+/// Works on the raw rows: this runs over every pixel of a large photo.
 fn halve(img: &RgbImage) -> RgbImage {
-    let (w, h) = img.dimensions();
+    let (w, h) = (img.width() as usize, img.height() as usize);
     let (nw, nh) = (w.div_ceil(2), h.div_ceil(2));
-    let mut out = RgbImage::new(nw, nh);
-    for y in 0..nh {
+    let src = img.as_raw();
+    let mut out = vec![0u8; nw * nh * 3];
+    for (y, dst_row) in out.chunks_exact_mut(nw * 3).enumerate() {
         let ya = 2 * y;
         let yb = (2 * y + 1).min(h - 1);
-        for x in 0..nw {
-            let xa = 2 * x;
-            let xb = (2 * x + 1).min(w - 1);
-            let p = [
-                img.get_pixel(xa, ya),
-                img.get_pixel(xb, ya),
-                img.get_pixel(xa, yb),
-                img.get_pixel(xb, yb),
-            ];
-            let mut o = [0u8; 3];
-            for (c, oc) in o.iter_mut().enumerate() {
-                let s: u32 = p.iter().map(|q| u32::from(q[c])).sum();
-                *oc = ((s + 2) / 4) as u8;
+        let row_a = &src[ya * w * 3..(ya + 1) * w * 3];
+        let row_b = &src[yb * w * 3..(yb + 1) * w * 3];
+        for (x, dst) in dst_row.chunks_exact_mut(3).enumerate() {
+            let xa = 6 * x;
+            let xb = if 2 * x + 1 < w { xa + 3 } else { xa };
+            for c in 0..3 {
+                let sum = u16::from(row_a[xa + c])
+                    + u16::from(row_a[xb + c])
+                    + u16::from(row_b[xa + c])
+                    + u16::from(row_b[xb + c]);
+                dst[c] = ((sum + 2) / 4) as u8;
             }
-            out.put_pixel(x, y, image::Rgb(o));
         }
     }
-    out
+    // The buffer has exactly nw × nh × 3 bytes, so this cannot fail; fall back to an
+    // empty image rather than panic.
+    RgbImage::from_raw(nw as u32, nh as u32, out).unwrap_or_default()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn halving_averages_blocks_and_replicates_odd_edges() {
+        let img = RgbImage::from_fn(5, 3, |x, y| image::Rgb([(x * 10 + y) as u8, 200, 0]));
+        let half = halve(&img);
+        assert_eq!(half.dimensions(), (3, 2));
+        // Block (0, 0): pixels x 0..2, y 0..2: (0 + 10 + 1 + 11) / 4 = 5.5 → 6.
+        assert_eq!(half.get_pixel(0, 0).0, [6, 200, 0]);
+        // Last column (x = 4 only) and last row (y = 2 only): the value itself.
+        assert_eq!(half.get_pixel(2, 1).0, [42, 200, 0]);
+    }
 
     #[test]
     fn identity_footprint_reproduces_pixels() {
