@@ -16,6 +16,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// The `format` field of a manifest file, if it can be read.
+fn manifest_format(path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let json: serde_json::Value = serde_json::from_str(&text).ok()?;
+    json.get("format")?.as_str().map(str::to_owned)
+}
+
 /// The repository root (the parent of this crate's folder).
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -24,15 +31,16 @@ pub fn repo_root() -> PathBuf {
         .expect("repo root")
 }
 
-/// Every bundle folder under `assets/models/` (those with a `manifest.json`), sorted;
-/// prints a skip note when there is none.
+/// Every face-model bundle folder under `assets/models/` (those whose `manifest.json` has
+/// `"format": "mien-bundle"`; networks such as `face-normals` are `"mien-network"`),
+/// sorted; prints a skip note when there is none.
 pub fn bundles() -> Vec<PathBuf> {
     let dir = repo_root().join("assets/models");
     let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map(|it| {
             it.filter_map(Result::ok)
                 .map(|e| e.path())
-                .filter(|p| p.join("manifest.json").is_file())
+                .filter(|p| manifest_format(&p.join("manifest.json")).as_deref() == Some("mien-bundle"))
                 .collect()
         })
         .unwrap_or_default();
