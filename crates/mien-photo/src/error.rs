@@ -57,6 +57,23 @@ pub enum PhotoError {
     #[error("{}: face model is missing. {hint}", path.display())]
     ModelMissing { path: PathBuf, hint: String },
 
+    /// The face-normal network bundle (its manifest or graph) is not where it was looked for.
+    #[error("{}: the face-normal network is missing. {hint}", path.display())]
+    NetworkMissing { path: PathBuf, hint: String },
+
+    /// The face-normal network bundle is there but unusable: a corrupt or wrong manifest,
+    /// a graph ONNX Runtime cannot open, or inputs and outputs of the wrong names or shapes.
+    #[error("{}: not a usable face-normal network: {message}", path.display())]
+    BadNetwork { path: PathBuf, message: String },
+
+    /// A normal map or mask could not be written.
+    #[error("{}: cannot write the file: {message}", path.display())]
+    Write { path: PathBuf, message: String },
+
+    /// The caller asked to stop.
+    #[error("cancelled")]
+    Cancelled,
+
     /// ONNX Runtime could not be loaded, a model could not be opened, or inference failed.
     #[error("{0}")]
     Runtime(String),

@@ -7,8 +7,11 @@
 //! face-mesh landmarks in a rotated ROI ([`landmarks`]); the entry point [`find_face`] /
 //! [`FaceFinder`] with per-stage timings ([`face_finder`]); and finding the converted
 //! MediaPipe models that `scripts/setup.sh` provisions in `third_party/mediapipe/`
-//! ([`models`]). Later: the landmark fit of the face model, the normal network, and the
-//! bake of normals onto the mesh.
+//! ([`models`]); the face-normal network (thesis §6.2) behind the shared crop rule
+//! ([`normal_net`], `docs/face-normals.md`), its 16-bit PNG encoding
+//! ([`normal_map_png`]) and the entry point photo → normal map [`estimate_normals`] /
+//! [`NormalEstimator`] ([`photo_normals`]). Later: the landmark fit of the face model and
+//! the bake of normals onto the mesh.
 //!
 //! Must not depend on egui, eframe, wgpu or `mien-render`, nor on `mien-editor` or the
 //! app: it runs headless (tests, CLI, worker threads). Among mien crates it depends only
@@ -25,7 +28,10 @@ pub mod face_finder;
 pub mod image_input;
 pub mod landmarks;
 pub mod models;
+pub mod normal_map_png;
+pub mod normal_net;
 mod onnx;
+pub mod photo_normals;
 pub mod resample;
 
 pub use detect::{BoundingBox, Detection, DetectorOptions, FaceDetector, Keypoint};
@@ -34,3 +40,8 @@ pub use face_finder::{FaceFinder, FoundFace, Options, RoiSource, StageTimings, f
 pub use image_input::{InputOptions, PhotoImage, decode_image, load_image};
 pub use landmarks::{FaceLandmarks, LandmarkModel, LandmarkOptions, Roi};
 pub use models::{ModelPaths, find_models};
+pub use normal_map_png::{read_normal_png, write_mask_png, write_normal_png};
+pub use normal_net::{CropBox, NetworkManifest, NormalNet, PhotoNormals, find_normal_net};
+pub use photo_normals::{
+    NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult, estimate_normals,
+};

@@ -1,0 +1,127 @@
+//! The face-normal network through [`mien_photo::estimate_normals`] on a Yale B crop
+//! (format only: the development network is untrained), and the typed error of a graph
+//! whose input has the wrong shape. Skips with a note when ONNX Runtime, the MediaPipe
+//! models, the bundle (`assets/models/face-normals/`) or the Yale B crops are absent.
+
+mod support;
+
+use std::sync::atomic::AtomicBool;
+
+use image::ImageFormat;
+use mien_photo::{NormalNet, NormalsOptions, PhotoError, estimate_normals};
+
+fn bundle_or_skip() -> Option<std::path::PathBuf> {
+    if let Err(e) = mien_model::init_onnx_runtime() {
+        eprintln!("SKIPPED: {e}");
+        return None;
+    }
+    match mien_photo::find_normal_net() {
+        Ok(b) => Some(b),
+        Err(e) => {
+            eprintln!("SKIPPED: {e}");
+            None
+        }
+    }
+}
+
+#[test]
+fn a_yale_b_crop_gets_unit_normals_inside_its_crop_and_zero_outside() {
+    let Some(bundle) = bundle_or_skip() else {
+        return;
+    };
+    let Some(models) = support::models_or_skip() else {
+        return;
+    };
+    let Some(face) = support::yaleb01() else {
+        return;
+    };
+    let dir = mien_tests::scratch!("photo-normal-net");
+    let path = dir.join("face.png");
+    std::fs::write(
+        &path,
+        support::encode(
+            &image::DynamicImage::ImageRgb8(face.clone()),
+            ImageFormat::Png,
+        ),
+    )
+    .expect("write");
+    let mut options = NormalsOptions {
+        network: Some(bundle),
+        ..Default::default()
+    };
+    options.face.models = Some(models);
+    let mut stages = Vec::new();
+    let result = estimate_normals(
+        &path,
+        &options,
+        &mut |f, s| stages.push((f, s.to_string())),
+        &AtomicBool::new(false),
+    )
+    .expect("normals");
+    let n = &result.normals;
+    assert_eq!((n.width, n.height), face.dimensions());
+    assert_eq!(n.normals.len(), (n.width * n.height) as usize);
+    assert!(stages.last().is_some_and(|(f, _)| *f == 1.0), "{stages:?}");
+    let c = n.crop;
+    for j in 0..n.height as usize {
+        for i in 0..n.width as usize {
+            let k = j * n.width as usize + i;
+            let (x, y) = (i as f32 + 0.5, j as f32 + 0.5);
+            let inside = x >= c.left && x <= c.left + c.side && y >= c.top && y <= c.top + c.side;
+            if n.mask[k] {
+                assert!(inside, "({i}, {j}) is face outside the crop {c:?}");
+                let len = glam::Vec3::from_array(n.normals[k]).length();
+                assert!((len - 1.0).abs() < 1e-4, "{len}");
+            } else {
+                assert_eq!(n.normals[k], [0.0; 3]);
+            }
+        }
+    }
+    let t = result.timings;
+    eprintln!(
+        "Yale B {}x{}: {} face pixels, crop side {:.1}; ms: decode {:.1}, detect {:.1}, \
+         landmarks {:.1}, crop {:.2}, network {:.1}, paste {:.2}",
+        n.width,
+        n.height,
+        n.face_pixels(),
+        c.side,
+        t.decode_ms,
+        t.detect_ms,
+        t.landmarks_ms,
+        t.crop_ms,
+        t.network_ms,
+        t.paste_ms
+    );
+}
+
+#[test]
+fn a_graph_with_the_wrong_input_shape_is_a_typed_error() {
+    let Some(_) = bundle_or_skip() else {
+        return;
+    };
+    let Some(models) = support::models_or_skip() else {
+        return;
+    };
+    // The landmark model as a "network": input [1, 192, 192, 3], no normals or mask.
+    let session =
+        mien_model::open_session(&models.landmarks, &Default::default()).expect("landmark model");
+    let input = session.inputs()[0].name().to_string();
+    drop(session);
+    let dir = mien_tests::scratch!("photo-normal-net-wrong");
+    std::fs::copy(&models.landmarks, dir.join("g.onnx")).expect("copy");
+    std::fs::write(
+        dir.join("manifest.json"),
+        format!(
+            r#"{{"format": "mien-network", "kind": "face_normals", "graph": "g.onnx",
+                "input": {{"name": "{input}"}}, "crop": {{"scale": 1.1, "resolution": 128}}}}"#
+        ),
+    )
+    .expect("write");
+    let e = NormalNet::open(&dir, &Default::default()).unwrap_err();
+    assert!(matches!(e, PhotoError::BadNetwork { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("g.onnx") && msg.contains("[B, 3, 128, 128]"),
+        "{msg}"
+    );
+}
