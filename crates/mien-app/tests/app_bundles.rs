@@ -119,3 +119,25 @@ fn the_bundles_are_found_by_one_search() {
     assert_eq!(resolved, dir.join("other"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_network_folder_is_not_listed_as_a_face_model() {
+    let shipped = find_default_bundle().expect("assets/models/ict-mae");
+    let text = std::fs::read_to_string(shipped.join("manifest.json")).expect("manifest");
+    let dir = std::env::temp_dir().join(format!("mien-bundles-network-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("ict-mae")).expect("dir");
+    std::fs::write(dir.join("ict-mae/manifest.json"), &text).expect("write");
+    std::fs::create_dir_all(dir.join("face-normals")).expect("dir");
+    std::fs::write(
+        dir.join("face-normals/manifest.json"),
+        r#"{"format": "mien-network", "format_version": 1, "id": "face-normals",
+            "kind": "face_normals", "graph": "face_normals.onnx"}"#,
+    )
+    .expect("write");
+    let found = list_bundles(&dir);
+    let ids: Vec<&str> = found.iter().map(|b| b.id.as_str()).collect();
+    assert_eq!(ids, vec!["ict-mae"]);
+    assert!(found[0].problem.is_none(), "{:?}", found[0].problem);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -13,6 +13,8 @@
 //! - `mien register INPUT... --out DIR [--bundle B] [--units U] [--sequence] [--method M]
 //!   [--glb FILE] [--fps N] [--batch]` (scan registration through `mien-register`,
 //!   docs/registration-format.md);
+//! - `mien normals IMAGE... --out DIR [--model DIR]` (face normal maps from photos through
+//!   `mien-photo`, docs/face-normals.md);
 //! - `mien help [SUBCOMMAND]`, `mien SUBCOMMAND --help`, `mien --version`.
 //!
 //! `BUNDLE` is a bundle folder, or the id of a bundle under `assets/models/`
@@ -34,9 +36,11 @@ use clap::{CommandFactory as _, Parser, Subcommand};
 
 use crate::editor::document::UnitSetting;
 
+pub(crate) mod normals;
 pub(crate) mod register;
 mod tools;
 
+pub use normals::NormalsCommand;
 pub use register::RegisterCommand;
 
 /// A mistake in what the user typed that is only found once the bundle is open (a
@@ -67,9 +71,12 @@ Examples:
     mien bake ict-mae --codes face.json --out rig.glb
     mien register scan.ply --out registered/       fit the face model to a raw scan
     mien register frames/ --out seq/ --glb seq.glb register a folder of frames as a sequence
+    mien normals photo.jpg --out maps/            face normal map of a photo
 
 Environment:
     MIEN_DEFAULT_MODEL    model bundle folder to open instead of assets/models/ict-mae
+    MIEN_MEDIAPIPE_DIR    folder of the MediaPipe face models for `mien normals`
+                          [default: third_party/mediapipe, from scripts/setup.sh]
     ORT_DYLIB_PATH        ONNX Runtime library to load [default: third_party/onnxruntime/lib,
                           searched next to and above the executable and the current folder]
 
@@ -267,6 +274,39 @@ enum Tool {
         /// already done (complete registration.json) are skipped
         #[arg(long)]
         batch: bool,
+    },
+
+    /// Estimate the face's normal map of photos (16-bit PNG normal map and mask per image)
+    #[command(
+        args_override_self = true,
+        override_usage = "mien normals <IMAGE>... --out DIR [--model DIR]",
+        long_about = "Estimates, for each photo (PNG or JPEG), the normals of the face's \
+            surface with the face-normal network (thesis ch. 6): finds the face and its 468 \
+            MediaPipe landmarks (the largest face when there are several; the whole picture \
+            when no face is detected, as for a tight face crop), crops it, runs the network \
+            and maps its output back onto the photo.\n\n\
+            Writes, for each IMAGE, DIR/<stem>.png: an RGB PNG of 16 bits per channel, of the \
+            photo's size (its EXIF orientation applied), channel c = round((n_c + 1) / 2 · \
+            65535) of the unit normal n in the camera frame — x to the image's right, y up in \
+            the image, z toward the viewer (a face seen from the front is (0, 0, 1)); pixels \
+            outside the face are (0, 0, 0). And DIR/<stem>_mask.png: 8-bit grey, 255 where \
+            the pixel carries a normal. See docs/face-normals.md.\n\n\
+            An image that cannot be used (not an image, truncated, too large, no face) is \
+            reported and the others are still processed; the exit status is then 1. The \
+            summary gives the time per image by stage."
+    )]
+    Normals {
+        /// Photo files (PNG or JPEG)
+        #[arg(value_name = "IMAGE", required = true, num_args = 1..)]
+        images: Vec<PathBuf>,
+        /// Output folder (created): <stem>.png and <stem>_mask.png per image
+        #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
+        out: PathBuf,
+        /// The face-normal network bundle folder [default: assets/models/face-normals,
+        /// searched like the face models (MIEN_MODELS_DIR, next to and above the
+        /// executable, the current folder)]
+        #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
+        model: Option<PathBuf>,
     },
 }
 
@@ -628,7 +668,9 @@ fn usage_message(e: &clap::Error, tool: Option<&str>) -> String {
         ErrorKind::MissingRequiredArgument => {
             if arg.contains("<BUNDLE>") {
                 format!("missing the model bundle (a folder, or an id such as ict-mae); {see}")
-            } else if arg.contains("--out") && tool == Some("register") {
+            } else if arg.contains("<IMAGE>") {
+                format!("missing the photo(s) to process; {see}")
+            } else if arg.contains("--out") && matches!(tool, Some("register" | "normals")) {
                 format!("missing --out DIR (the output folder); {see}")
             } else if arg.contains("--out") {
                 let formats = match tool {
@@ -734,6 +776,7 @@ pub enum ToolCommand {
         out: PathBuf,
     },
     Register(RegisterCommand),
+    Normals(NormalsCommand),
 }
 
 /// Output formats of `generate` and `bake`, from the extension of `--out`.
@@ -797,6 +840,9 @@ fn tool_command(tool: Tool) -> anyhow::Result<ToolCommand> {
             sigma,
             out: output_file(out, &["json"], "random-codes")?,
         },
+        Tool::Normals { images, out, model } => {
+            ToolCommand::Normals(NormalsCommand { images, out, model })
+        }
         Tool::Register {
             inputs,
             out,

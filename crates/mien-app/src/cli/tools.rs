@@ -1,5 +1,6 @@
 //! Running the headless subcommands of [`super::ToolCommand`]: `list`, `generate`,
-//! `bake` and `random-codes` (`register` is in [`super::register`]), each writing its file and a one-line report to `out`.
+//! `bake` and `random-codes` (`register` is in [`super::register`], `normals` in
+//! [`super::normals`]), each writing its file and a one-line report to `out`.
 //! Bundles are opened without ONNX Runtime where nothing is decoded (`list`), else with
 //! it when it loads and the native decoder otherwise.
 //!
@@ -97,6 +98,7 @@ pub fn run_tool(command: &ToolCommand, out: &mut dyn std::io::Write) -> anyhow::
             )
         }
         ToolCommand::Register(cmd) => super::register::run(cmd, out),
+        ToolCommand::Normals(cmd) => super::normals::run(cmd, out),
         ToolCommand::RandomCodes {
             bundle,
             seed,

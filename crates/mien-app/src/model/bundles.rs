@@ -157,7 +157,10 @@ pub fn read_manifest(dir: &Path) -> anyhow::Result<Manifest> {
     Ok(manifest)
 }
 
-/// Every sub-folder of `models_dir` with a `manifest.json`, sorted by folder name.
+/// Every sub-folder of `models_dir` with a `manifest.json`, sorted by folder name, but
+/// those whose manifest declares another `format` than `"mien-bundle"` (a network such as
+/// `face-normals`, `"mien-network"`, is no face model). A manifest that cannot be read
+/// as JSON is listed (with its problem), since it may be a damaged face model.
 pub fn list_bundles(models_dir: &Path) -> Vec<BundleListing> {
     let Ok(read) = std::fs::read_dir(models_dir) else {
         return Vec::new();
@@ -166,9 +169,23 @@ pub fn list_bundles(models_dir: &Path) -> Vec<BundleListing> {
         .filter_map(Result::ok)
         .map(|e| e.path())
         .filter(|p| p.join("manifest.json").is_file())
+        .filter(|p| !is_other_format(p))
         .collect();
     dirs.sort();
     dirs.into_iter().map(|dir| listing(&dir)).collect()
+}
+
+/// Whether `dir/manifest.json` is JSON with a `format` string other than `"mien-bundle"`.
+fn is_other_format(dir: &Path) -> bool {
+    let Ok(text) = std::fs::read_to_string(dir.join("manifest.json")) else {
+        return false;
+    };
+    let Ok(json) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    json.get("format")
+        .and_then(serde_json::Value::as_str)
+        .is_some_and(|f| f != "mien-bundle")
 }
 
 /// What the picker shows about one bundle folder.

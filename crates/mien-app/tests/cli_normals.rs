@@ -1,0 +1,257 @@
+//! `mien normals` through the real binary: usage errors (exit 2), the help's description
+//! of the outputs, and on a Yale B crop (converted to PNG here; the crops are read from
+//! the shared data folder, never committed) the two output files: the input's size,
+//! 16-bit RGB, a non-empty mask, unit normals inside it and exactly (0, 0, 0) outside; a
+//! bad file among good ones fails (exit 1) naming it while the good one is written.
+//!
+//! The network-dependent tests skip with a note when the face-normal bundle
+//! (`assets/models/face-normals/manifest.json`), the MediaPipe models or the Yale B
+//! crops are absent. The development network is untrained: nothing here checks the
+//! normals' accuracy, only their format.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn scratch(name: &str) -> PathBuf {
+    mien_tests::scratch!(format!("normals-{name}"))
+}
+
+fn ort_env(cmd: &mut Command) {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        let lib = mien_tests::repo_root().join("third_party/onnxruntime/lib");
+        if let Some(so) = std::fs::read_dir(&lib).ok().and_then(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .find(|p| p.to_string_lossy().contains("libonnxruntime.so."))
+        }) {
+            cmd.env("ORT_DYLIB_PATH", so);
+        }
+    }
+}
+
+fn mien(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
+    for a in args {
+        cmd.arg(a);
+    }
+    ort_env(&mut cmd);
+    let t0 = std::time::Instant::now();
+    let out = cmd.output().expect("run mien");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "mien panicked:\n{stderr}");
+    eprintln!(
+        "mien {:?}: {:.1} s\n{}{stderr}",
+        args.iter().map(|a| a.as_ref()).collect::<Vec<_>>(),
+        t0.elapsed().as_secs_f64(),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    out
+}
+
+fn text(out: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn code(out: &Output) -> Option<i32> {
+    out.status.code()
+}
+
+#[test]
+fn usage_errors_exit_2_and_the_help_describes_the_outputs() {
+    let out = mien(&[&"normals"]);
+    assert_eq!(code(&out), Some(2), "{:?}", text(&out));
+    let (_, stderr) = text(&out);
+    assert!(stderr.starts_with("mien: error: "), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+
+    let out = mien(&[&"normals", &"a.png"]);
+    assert_eq!(code(&out), Some(2), "{:?}", text(&out));
+    assert!(text(&out).1.contains("--out"), "{:?}", text(&out));
+
+    let out = mien(&[&"normals", &"a.png", &"--out", &"x", &"--uv"]);
+    assert_eq!(code(&out), Some(2), "{:?}", text(&out));
+
+    let out = mien(&[&"normals", &"--help"]);
+    assert_eq!(code(&out), Some(0), "{:?}", text(&out));
+    let (help, _) = text(&out);
+    for needle in [
+        "16 bits",
+        "_mask.png",
+        "x to the image's right",
+        "y up",
+        "toward the viewer",
+    ] {
+        assert!(help.contains(needle), "help lacks {needle:?}:\n{help}");
+    }
+    let (top, _) = text(&mien(&[&"--help"]));
+    assert!(top.contains("normals"), "{top}");
+}
+
+/// The bundle, the MediaPipe models and the Yale B crop, or `None` with a note.
+fn prerequisites() -> Option<(PathBuf, PathBuf)> {
+    let root = mien_tests::repo_root();
+    let bundle = root.join("assets/models/face-normals");
+    if !bundle.join("manifest.json").is_file() {
+        eprintln!(
+            "SKIPPED: no face-normal network at {} (it ships with the trained model)",
+            bundle.join("manifest.json").display()
+        );
+        return None;
+    }
+    if let Err(e) = mien_photo::find_models() {
+        eprintln!("SKIPPED: {e}");
+        return None;
+    }
+    let pgm = root.join("../shared/data/yaleb-cropped/yaleB01/yaleB01_P00A+000E+00.pgm");
+    let Ok(bytes) = std::fs::read(&pgm) else {
+        eprintln!(
+            "SKIPPED: no Yale B crop at {} (../shared is absent)",
+            pgm.display()
+        );
+        return None;
+    };
+    let img = read_pgm(&bytes).expect("the Yale B crop is a binary PGM");
+    let dir = scratch("yaleb-input");
+    let png = dir.join("yaleB01_P00A+000E+00.png");
+    img.save(&png).expect("write the PNG");
+    Some((bundle, png))
+}
+
+/// A binary 8-bit PGM (P5) as grey (the image crate is built without PNM).
+fn read_pgm(bytes: &[u8]) -> Option<image::GrayImage> {
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 && i < bytes.len() {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i < bytes.len() && bytes[i] == b'#' {
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        fields.push(std::str::from_utf8(&bytes[start..i]).ok()?.to_string());
+    }
+    if fields.len() < 4 || fields[0] != "P5" || fields[3] != "255" {
+        return None;
+    }
+    let w: u32 = fields[1].parse().ok()?;
+    let h: u32 = fields[2].parse().ok()?;
+    let data = bytes.get(i + 1..i + 1 + (w * h) as usize)?;
+    image::GrayImage::from_raw(w, h, data.to_vec())
+}
+
+/// Checks the two files of `stem` in `out` against an input of `size`.
+fn check_outputs(out: &Path, stem: &str, size: (u32, u32)) {
+    let normal_path = out.join(format!("{stem}.png"));
+    let mask_path = out.join(format!("{stem}_mask.png"));
+    let normals = image::open(&normal_path).expect("the normal map opens");
+    let color = normals.color();
+    let image::DynamicImage::ImageRgb16(normals) = normals else {
+        panic!("{} is {color:?}, not 16-bit RGB", normal_path.display());
+    };
+    assert_eq!(normals.dimensions(), size);
+    let mask = image::open(&mask_path).expect("the mask opens");
+    let color = mask.color();
+    let image::DynamicImage::ImageLuma8(mask) = mask else {
+        panic!("{} is {color:?}, not 8-bit grey", mask_path.display());
+    };
+    assert_eq!(mask.dimensions(), size);
+    let decoded = mien_photo::read_normal_png(&normal_path).expect("decode");
+    let mut inside = 0;
+    for ((code, &m), n) in normals
+        .as_raw()
+        .chunks_exact(3)
+        .zip(mask.as_raw())
+        .zip(&decoded.normals)
+    {
+        match m {
+            255 => {
+                inside += 1;
+                let v: Vec<f32> = code
+                    .iter()
+                    .map(|&c| f32::from(c) / 65535.0 * 2.0 - 1.0)
+                    .collect();
+                let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                assert!((len - 1.0).abs() < 1e-3, "|n| = {len} for {code:?}");
+                assert!((glam::Vec3::from_array(*n).length() - 1.0).abs() < 1e-5);
+            }
+            0 => assert_eq!(code, [0, 0, 0], "a pixel outside the mask is not (0, 0, 0)"),
+            other => panic!("mask value {other} is neither 0 nor 255"),
+        }
+    }
+    assert!(inside > 0, "the mask is empty");
+    eprintln!("{stem}: {inside} of {} pixels on the face", size.0 * size.1);
+}
+
+#[test]
+fn a_yale_b_crop_gives_a_16_bit_normal_map_and_its_mask() {
+    let Some((bundle, png)) = prerequisites() else {
+        return;
+    };
+    let size = image::image_dimensions(&png).expect("size");
+    let out = scratch("yaleb");
+    let run = mien(&[&"normals", &png, &"--out", &out, &"--model", &bundle]);
+    let (stdout, stderr) = text(&run);
+    assert_eq!(code(&run), Some(0), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    assert!(
+        stdout.contains("1 images: 1 with a face, 0 failed"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("mean per image"), "{stdout}");
+    check_outputs(&out, "yaleB01_P00A+000E+00", size);
+    // Nothing else (no temporary files) in the output folder.
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .expect("out")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["yaleB01_P00A+000E+00.png", "yaleB01_P00A+000E+00_mask.png"]
+    );
+}
+
+#[test]
+fn a_bad_file_among_good_ones_fails_naming_it_and_the_good_one_is_written() {
+    let Some((_bundle, png)) = prerequisites() else {
+        return;
+    };
+    let size = image::image_dimensions(&png).expect("size");
+    let dir = scratch("mixed-input");
+    let bad = dir.join("not-a-photo.png");
+    std::fs::write(&bad, "this is text, not a PNG\n").expect("write");
+    let truncated = dir.join("cut-off.png");
+    let bytes = std::fs::read(&png).expect("read");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).expect("write");
+    let out = scratch("mixed");
+    // No --model: the bundle is found by the search (CARGO_MANIFEST_DIR, the current
+    // folder's ancestors).
+    let run = mien(&[&"normals", &bad, &png, &truncated, &"--out", &out]);
+    let (stdout, stderr) = text(&run);
+    assert_eq!(code(&run), Some(1), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    let bad_lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("mien: error: ") && l.contains("not-a-photo.png"))
+        .collect();
+    assert!(!bad_lines.is_empty(), "{stderr}");
+    assert!(stderr.contains("cut-off.png"), "{stderr}");
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(last.contains("2 of 3 images failed"), "{last}");
+    assert!(
+        stdout.contains("3 images: 1 with a face, 2 failed"),
+        "{stdout}"
+    );
+    check_outputs(&out, "yaleB01_P00A+000E+00", size);
+    assert!(!out.join("not-a-photo.png").exists());
+    assert!(!out.join("cut-off.png").exists());
+}
