@@ -215,10 +215,11 @@ mod tests {
         let mut worst = 0.0f32;
         for ((a, b), &m) in normals.iter().zip(&back.normals).zip(&mask) {
             if m {
-                let dot = Vec3::from_array(*a)
-                    .dot(Vec3::from_array(*b))
-                    .clamp(-1.0, 1.0);
-                worst = worst.max(dot.acos().to_degrees());
+                // atan2(|a × b|, a · b): acos of an f32 dot product near 1 is itself off
+                // by ~0.02°.
+                let (a, b) = (Vec3::from_array(*a), Vec3::from_array(*b));
+                let angle = a.cross(b).length().atan2(a.dot(b));
+                worst = worst.max(angle.to_degrees());
             } else {
                 assert_eq!(*b, [0.0; 3]);
             }
