@@ -3,8 +3,8 @@
 Objective: the network sees every face through one crop rule (docs/face-normals.md): MediaPipe's
 468 landmarks (``landmarks.mediapipe_onnx``) on the photo, the square ``face_crop_box`` of their
 (x, y) scaled by ``crop_scale``, resampled to R x R. On a Yale B crop the detector has nothing to
-add (the picture is the face), so the landmarks run on the whole picture padded to a square, as the
-app does for a tight crop. One crop per subject (its frontal-light image ``A+000E+00``) serves all
+add (the picture is the face), so the landmarks run on the whole picture, refined once, as the app
+does for a tight crop (``LandmarkModel.run_tight_crop``). One crop per subject (its frontal-light image ``A+000E+00``) serves all
 its lights, since the pose is fixed.
 
 Output ``PairArrays`` (``synthetic_cache``): image (n, R, R, 3) uint8 (grey in three channels),
@@ -14,7 +14,10 @@ identity (n,) int32 = the subject's number.
 
 from __future__ import annotations
 
+import hashlib
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -22,12 +25,14 @@ from ..landmarks.mediapipe_onnx import LandmarkModel
 from .dataset import YaleNormalsDataset
 from .split import TRAIN_SUBJECTS, VALIDATION_SUBJECTS
 from .synthetic import face_crop_box
+from ..report_files import TRAINING_ROOT
 from .synthetic_cache import PairArrays
 
 __all__ = ["CropBox", "subject_crop", "crop_resample", "yaleb_pairs", "yaleb_training_pairs",
-           "yaleb_validation_pairs"]
+           "yaleb_validation_pairs", "cached_yaleb_pairs"]
 
 CROP_SCALE = 1.1
+DEFAULT_CACHE = TRAINING_ROOT / "runs" / "normals" / "yaleb_pairs"
 
 
 @dataclass(frozen=True)
@@ -37,23 +42,12 @@ class CropBox:
     side: float
 
 
-def _square_pad(image: np.ndarray) -> tuple[np.ndarray, float, float]:
-    h, w = image.shape[:2]
-    s = max(h, w)
-    out = np.full((s, s) + image.shape[2:], float(np.median(image)), np.float32)
-    oy, ox = (s - h) // 2, (s - w) // 2
-    out[oy:oy + h, ox:ox + w] = image
-    return out, float(ox), float(oy)
-
-
 def subject_crop(image: np.ndarray, model: LandmarkModel, *, scale: float = CROP_SCALE) -> tuple[CropBox, float]:
-    """The crop box of a grey (H, W) or RGB photo that is itself the face crop, and the landmark
-    model's face score."""
+    """The crop box of a grey (H, W) or RGB photo that is itself the face crop (the app's
+    whole-image landmarks, refined once: ``LandmarkModel.run_tight_crop``) and the face score."""
     rgb = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=-1)
-    sq, ox, oy = _square_pad(rgb)
-    pred = model.run(sq)
-    pts = pred.points[:, :2] - np.array([ox, oy])
-    left, top, side = face_crop_box(pts, scale=scale)
+    pred = model.run_tight_crop(rgb)
+    left, top, side = face_crop_box(pred.points[:, :2], scale=scale)
     return CropBox(left, top, side), pred.face_score
 
 
@@ -110,9 +104,27 @@ def yaleb_pairs(subjects, *, resolution: int, model: LandmarkModel | None = None
     return PairArrays(*(np.stack(out[k]) for k in ("image", "normals", "mask", "identity")))
 
 
+def cached_yaleb_pairs(subjects, *, resolution: int, cache_dir: Path = DEFAULT_CACHE) -> PairArrays:
+    """``yaleb_pairs``, kept in ``cache_dir`` under a key of the subjects, the resolution and the
+    sources of this module, the photometric stereo and the crop rule."""
+    here = Path(__file__).parent
+    src = b"".join((here / f).read_bytes() for f in ("real_pairs.py", "photometric_stereo.py", "synthetic.py"))
+    key = hashlib.sha1(repr((tuple(subjects), resolution, CROP_SCALE)).encode() + src).hexdigest()[:12]
+    path = Path(cache_dir) / f"yaleb_pairs_{resolution}_{key}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            return PairArrays(z["image"], z["normals"], z["mask"], z["identity"])
+    pairs = yaleb_pairs(subjects, resolution=resolution)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, image=pairs.image, normals=pairs.normals, mask=pairs.mask, identity=pairs.identity)
+    os.replace(tmp, path)
+    return pairs
+
+
 def yaleb_training_pairs(*, resolution: int) -> PairArrays:
-    return yaleb_pairs(TRAIN_SUBJECTS, resolution=resolution)
+    return cached_yaleb_pairs(TRAIN_SUBJECTS, resolution=resolution)
 
 
 def yaleb_validation_pairs(*, resolution: int) -> PairArrays:
-    return yaleb_pairs(VALIDATION_SUBJECTS, resolution=resolution)
+    return cached_yaleb_pairs(VALIDATION_SUBJECTS, resolution=resolution)

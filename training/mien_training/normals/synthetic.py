@@ -83,15 +83,21 @@ def rotation_ypr(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarra
     return ry @ rx @ rz
 
 
+def mapping_path():
+    """The landmark mapping file (``landmarks.template_vertices``) in the face-normals bundle."""
+    from ..report_files import TRAINING_ROOT
+
+    return TRAINING_ROOT.parent / "assets" / "models" / "face-normals" / "mediapipe_landmarks.json"
+
+
 def mediapipe_vertices() -> np.ndarray:
     """(468,) template vertex of each MediaPipe landmark (``landmarks.template_vertices``)."""
     import json
 
-    from ..landmarks.template_vertices import DEFAULT_OUT
-
-    if not DEFAULT_OUT.exists():
-        raise FileNotFoundError(f"{DEFAULT_OUT} missing: python -m mien_training.landmarks.template_vertices")
-    return np.array([e["vertex"] for e in json.loads(DEFAULT_OUT.read_text())["landmarks"]], np.int64)
+    path = mapping_path()
+    if not path.exists():
+        raise FileNotFoundError(f"{path} missing: python -m mien_training.landmarks.template_vertices")
+    return np.array([e["vertex"] for e in json.loads(path.read_text())["landmarks"]], np.int64)
 
 
 def face_crop_box(points_px: np.ndarray, *, scale: float = 1.2) -> tuple[float, float, float]:

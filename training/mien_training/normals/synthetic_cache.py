@@ -1,9 +1,10 @@
 """A resumable on-disk set of synthetic image/normal pairs (``normals.synthetic``).
 
 Objective: render a fixed, reproducible set once (chunk ``k`` is rendered with the seed
-``[seed, k]``) and let training read it as arrays. Chunks are written atomically, so an
-interrupted build resumes with the missing chunks; the folder name carries a hash of the settings
-and of the renderer's source, so a changed renderer never reuses stale pairs.
+``[seed, k]``, from ``identities_per_chunk`` train identities drawn with it) and let training read it as arrays. Chunks are written atomically, so an
+interrupted build resumes with the missing chunks; the folder name carries a hash of the settings,
+of the renderer's source and of the landmark mapping (the crop rule), so a changed renderer never
+reuses stale pairs.
 
 Arrays of a chunk (n pairs, resolution R): ``image`` (n, R, R, 3) uint8, ``normals`` (n, R, R, 3)
 int8 (round(127·n), 0 off the mask), ``mask`` (n, R, R) bool, ``identity`` (n,) int32.
@@ -29,13 +30,17 @@ __all__ = ["SyntheticSetConfig", "build_synthetic_set", "load_synthetic_set", "P
 class SyntheticSetConfig:
     pairs: int = 3000
     chunk: int = 100
+    identities_per_chunk: int = 10         # rigs cost ~1 s each: a chunk reuses a few identities
     seed: int = 0
     settings: SyntheticSettings = field(default_factory=SyntheticSettings)
     root: Path = TRAINING_ROOT / "runs" / "normals" / "synthetic"
 
     def key(self) -> str:
-        src = Path(__file__).with_name("synthetic.py").read_bytes()
-        blob = json.dumps({"chunk": self.chunk, "seed": self.seed, "settings": asdict(self.settings)},
+        from .synthetic import mapping_path
+
+        src = Path(__file__).with_name("synthetic.py").read_bytes() + mapping_path().read_bytes()
+        blob = json.dumps({"chunk": self.chunk, "identities": self.identities_per_chunk, "seed": self.seed,
+                           "settings": asdict(self.settings)},
                           sort_keys=True, default=str).encode()
         return hashlib.sha1(blob + src).hexdigest()[:12]
 
@@ -71,6 +76,8 @@ def _render_chunk(config: SyntheticSetConfig, k: int) -> None:
         return
     renderer = SyntheticRenderer(settings=config.settings)
     rng = np.random.default_rng([config.seed, k])
+    renderer.train_ids = rng.choice(renderer.train_ids, size=min(config.identities_per_chunk, len(renderer.train_ids)),
+                                    replace=False)
     n = min(config.chunk, config.pairs - k * config.chunk)
     out = {"image": [], "normals": [], "mask": [], "identity": []}
     while len(out["image"]) < n:

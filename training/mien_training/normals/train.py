@@ -239,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--batch", type=int, default=TrainConfig.batch)
     ap.add_argument("--pairs", type=int, default=SyntheticSetConfig.pairs)
     ap.add_argument("--workers", type=int, default=2, help="processes rendering the synthetic set")
+    ap.add_argument("--threads", type=int, default=TrainConfig.threads, help="PyTorch threads of the training")
     ap.add_argument("--run", type=Path, default=None, help="run folder (default runs/normals/<variant>_<skip mode>)")
     ap.add_argument("--build-only", action="store_true", help="only render the synthetic set")
     ap.add_argument("--no-real", action="store_true", help="train on synthetic pairs only")
@@ -249,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     run = a.run or TRAINING_ROOT / "runs" / "normals" / f"{a.variant}_{a.skip_mode}"
     cfg = TrainConfig(network=NetworkConfig(skip_mode=a.skip_mode), variant=a.variant, steps=a.steps,
-                      batch=a.batch, synthetic=synth, run_dir=run)
+                      batch=a.batch, threads=a.threads, synthetic=synth, run_dir=run)
     real = None
     if not a.no_real:
         from .real_pairs import yaleb_training_pairs
