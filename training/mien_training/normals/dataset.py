@@ -11,7 +11,7 @@ Objective: for a list of subjects, every (image, light) of those subjects with t
 The normals are the same for all images of a subject (fixed pose): photometric stereo over all of the
 subject's point-light images (``photometric_stereo``), cached per subject in
 ``training/runs/normals/yaleb_ps/<subject>.npz`` (float16 normals/albedo/residual, the mask, the gains;
-about 0.4 MB each). A cache holds the key of its photometric-stereo config (with ``PS_VERSION``) and of
+about 0.3 MB each). A cache holds the key of its photometric-stereo config (with ``PS_VERSION``) and of
 the input file names and sizes; one with another key is recomputed, so stale results are not used.
 
 The ambient image (no point light) is not an item by default (``include_ambient``); it is subtracted

@@ -14,8 +14,10 @@ image, z toward the viewer; ``yaleb.light_direction``) and w_kp a weight:
   fit puts in or near attached shadow (n . l <= ``min_shading``) is dropped: it is lit only by
   interreflected light, which the linear model would explain with a wrong normal.
 
-The lamps of Yale B are not equally bright (relative intensities measured here range about 0.7-1.4), so
-with ``calibrate_gains`` each light's relative intensity g_k is estimated from the data, alternating with
+The lamps of Yale B do not give equally bright images (on the face, the estimated relative intensities
+rise from about 0.9 near the camera to 1.1-1.3 at 60-95 deg azimuth and 1.4-2.5 behind the face plane:
+grazing light on skin departs from the cosine law, and the gain absorbs that too), so with
+``calibrate_gains`` each light's relative intensity g_k is estimated from the data, alternating with
 the normals: g_k = median of I_kp / (l_k . b_p) over well-lit pixels, normalised to median 1, and the
 solve uses g_k l_k. Only the scalar intensity is calibrated, never the direction (a free direction would
 open the generalised bas-relief ambiguity of uncalibrated photometric stereo).

@@ -6,8 +6,8 @@ unit vector in mien's camera frame: **x to the image's right, y up in the image,
 (from the face toward the camera).
 
 File names: ``yaleBxx_P00A+035E-20.pgm`` is azimuth +35 deg, elevation -20 deg; ``yaleBxx_P00_Ambient.pgm``
-has no point light (``light is None``). Some subjects miss a few lights (the release dropped corrupt
-frames): 61-66 images each.
+has no point light (``light is None``). Most subjects have 64 point-light images, some miss a few (59-63 in
+yaleB11, 12, 13, 15, 16, 17, 18; 1454 in all); the ambient image is 640x480 (uncropped) for yaleB11-24.
 
 Sign convention, measured from the images (``azimuth_sign_check``): **a positive azimuth lights the
 image's left half** (the subject's right cheek): over all 23 subjects, every one of the 276 images with
@@ -166,16 +166,18 @@ def azimuth_sign_check(subjects: list[str] | None = None, root: Path | None = No
                        min_abs_azimuth: float = 50.0, max_abs_azimuth: float = 90.0,
                        max_abs_elevation: float = 20.0) -> AzimuthSignCheck:
     """Which half of the image a large azimuth lights: for every image with ``min_abs_azimuth`` <= |A| <=
-    ``max_abs_azimuth`` (lamps behind the face plane leave nearly black frames) and |E| <= ``max_abs_elevation``, compare the mean grey level of the image's left and right halves. Agreement
-    means "left brighter for A > 0, right brighter for A < 0"; ``mean_ratio`` is the mean over images of
-    (brighter half)/(darker half) of the half the convention predicts lit (< 1 where it disagrees)."""
+    ``max_abs_azimuth`` (lamps behind the face plane leave nearly black frames) and |E| <=
+    ``max_abs_elevation``, compare the mean grey level of the image's left and right halves. Agreement means
+    "left brighter for A > 0, right brighter for A < 0"; ``mean_ratio`` is the mean over images of the mean
+    grey level of the half the convention predicts lit over the other half's (< 1 where it disagrees)."""
     root = Path(root) if root is not None else default_yaleb_path()
     subjects = subjects if subjects is not None else list_subjects(root)
     n = agree = 0
     ratios = []
     for s in subjects:
         for im in list_images(s, root):
-            if not (min_abs_azimuth <= abs(im.azimuth_deg) <= max_abs_azimuth) or abs(im.elevation_deg) > max_abs_elevation:
+            a, e = abs(im.azimuth_deg), abs(im.elevation_deg)
+            if not (min_abs_azimuth <= a <= max_abs_azimuth) or e > max_abs_elevation:
                 continue
             x = read_pgm(im.path).astype(np.float64)
             w = x.shape[1]
