@@ -160,6 +160,8 @@ def test_photometric_stereo_on_a_real_subject_points_the_face_outward(tmp_path):
     W = n.shape[1]
     left, right = n[:, : W // 4][m[:, : W // 4]], n[:, -W // 4:][m[:, -W // 4:]]
     assert np.median(left[:, 0]) < -0.3 and np.median(right[:, 0]) > 0.3   # cheeks turn away from the middle
+    flank_l, flank_r = n[85:110, 66:78][m[85:110, 66:78]], n[85:110, 90:102][m[85:110, 90:102]]
+    assert np.median(flank_l[:, 0]) < -0.2 and np.median(flank_r[:, 0]) > 0.2  # the nose stands out of the face
     chin = n[160:185, 60:108][m[160:185, 60:108]]
     assert np.median(chin[:, 1]) < 0                              # under the mouth the face turns down (y up)
     gt = ds.ground_truth("yaleB01")
