@@ -154,3 +154,30 @@ def test_the_exported_graph_matches_pytorch(tmp_path):
 
     model = onnx.load(str(path))
     assert any(i.data_type == onnx.TensorProto.FLOAT16 for i in model.graph.initializer)
+
+
+def _yale_and_mediapipe() -> bool:
+    from mien_training.landmarks.mediapipe_onnx import mediapipe_dir
+    from mien_training.normals.yaleb import default_yaleb_path
+
+    return default_yaleb_path().is_dir() and (mediapipe_dir() / "face_landmark.onnx").exists()
+
+
+def test_the_coarse_face_fits_a_yale_b_photo():
+    """The landmark-fitted coarse face lies on the photo's landmarks and its normals are those of a
+    face (far better than the constant normal's ~39° on these photos)."""
+    if not _yale_and_mediapipe() or not _ict_present():
+        pytest.skip("../shared data (Yale B, ICT) or third_party/mediapipe (scripts/setup.sh) not found")
+    from mien_training.evaluation.face_normals import CoarseFaceNormal
+    from mien_training.evaluation.normal_metrics import angular_error_deg
+    from mien_training.normals.dataset import YaleNormalsDataset
+
+    item = next(i for i in (YaleNormalsDataset(("yaleB01",))[k] for k in range(64)) if i.light_id == "A+000E+00")
+    est = CoarseFaceNormal()
+    lm = est.landmarks.run_tight_crop(item.image)
+    face = est.fitter.fit(lm.points)
+    assert face.rms_px < 6.0
+    pred = est(item.image)
+    assert pred.mask[item.mask].mean() > 0.9
+    err = angular_error_deg(pred.normals, item.normals, pred_mask=pred.mask)[item.mask]
+    assert err.mean() < 25.0

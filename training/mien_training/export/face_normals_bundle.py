@@ -71,6 +71,83 @@ def parity(net, path: Path, *, seed: int = 0) -> float:
     return float(np.degrees(np.arccos(cos)).max())
 
 
+YALE_CREDIT = ("Extended Yale Face Database B (research use): A. S. Georghiades, P. N. Belhumeur, D. J. Kriegman, "
+               "\"From Few to Many: Illumination Cone Models for Face Recognition under Variable Lighting and Pose\", "
+               "IEEE TPAMI 23(6), 2001; K.-C. Lee, J. Ho, D. Kriegman, \"Acquiring Linear Subspaces for Face "
+               "Recognition under Variable Lighting\", IEEE TPAMI 27(5), 2005.")
+
+
+def model_card(*, report: dict, train_config: dict, export: dict) -> str:
+    """MODEL_CARD.md from the evaluation report's JSON (``evaluation.face_normals``), the run's
+    training config and the export facts."""
+    res = report["results"]
+
+    def row(name: str) -> str:
+        m = res[name]
+        under = " | ".join(f"{p:.1f} %" for p in m["percent_under"])
+        return f"| {name} | {m['mean_deg']:.1f} ± {m['std_deg']:.1f} | {under} |"
+
+    net = train_config["network"]
+    syn = train_config["synthetic"]
+    lines = [
+        "# Face normals from one photo (cross-modal network, deactivable skips)",
+        "",
+        "Estimates a photo's per-pixel surface normals in the camera frame (x right, y up, z toward the "
+        "viewer) from a face crop, with a face probability; the app (`mien normals`) finds the face with "
+        "MediaPipe's landmarks and applies the crop rule of `docs/face-normals.md`. Method: thesis "
+        "\"Large-scale learning of shape and motion models for the 3D face\" (Fernandez-Abrevaya, 2020), §6.2: "
+        "image and normal encoders/decoders sharing one latent space, deactivable skip connections from the "
+        "image encoder to the normal decoder, the cosine loss (eq. 6.1) and the image L2 loss (eq. 6.2), "
+        "one data type per mini-batch.",
+        "",
+        "## Training data",
+        "",
+        f"* **Real pairs:** the 17 training subjects of the cropped {YALE_CREDIT} Normals by robust "
+        "photometric stereo over each subject's ~64 point-light images (`training/reports/face_normals.md` "
+        "describes the ground truth and its quality); every point-light image is a training pair. A model "
+        "trained on this data carries its research-use terms: check them before commercial use of the weights.",
+        f"* **Synthetic pairs:** {syn['pairs']} renders (`mien_training.normals.synthetic`) of heads of the "
+        "corpus synthesized from the **ICT Face Model** (ICT-FaceKit, USC Institute for Creative "
+        "Technologies, MIT license; https://github.com/ICT-VGL/ICT-FaceKit) — train identities only, expressions and visemes, poses up to 40° yaw, skin tones, "
+        "hair, one harsh light or several soft ones, cast shadows, backgrounds, grey or colour, blur, noise and "
+        "JPEG artefacts — with exact normals; the last tenth is used only as unpaired normals.",
+        "* No image of a validation subject and no test identity was trained on.",
+        "",
+        "## Settings",
+        "",
+        f"* Network: encoders of widths {tuple(net['widths'])} (stem at R/2, four stages of two ResNet blocks), "
+        f"latent {net['widths'][-1]} x R/32 x R/32, R = {net['resolution']}; skip mode `{net['skip_mode']}`.",
+        f"* {train_config['steps']} steps of batch {train_config['batch']} (paired batches: a normal→normal then an "
+        f"image→normal + image→image iteration; {train_config['normals_only_fraction']:.0%} normals-only batches), "
+        f"{train_config['real_fraction']:.0%} of paired batches real, Adam, learning rate "
+        f"{train_config['learning_rate']:g} cosine-decayed to {train_config['final_learning_rate']:g}, bf16 autocast "
+        "on 2 CPU cores, flips, crop jitter and photometric jitter on the real images.",
+        f"* Export: ONNX opset 17, float16 weights ({export['bytes'] / 2**20:.1f} MiB); largest angle between "
+        f"PyTorch and ONNX Runtime normals on a random input {export['parity_max_deg']:.3f}°.",
+        "",
+        "## Measured (validation subjects of Yale B, never trained on)",
+        "",
+        "`python -m mien_training.evaluation.face_normals` (`training/reports/face_normals.md`): mean angular "
+        "error ± std over images, % of face pixels under 20°, 25°, 30° (thesis Table 6.1's metrics).",
+        "",
+        "| method | mean ± std (°) | < 20° | < 25° | < 30° |",
+        "|---|---|---|---|---|",
+        *(row(n) for n in res),
+        "",
+        "## Limitations",
+        "",
+        "* Real training and evaluation data are frontal, greyscale, lab photos of 23 people (Yale B); "
+        "colour, pose and in-the-wild lighting come only from synthetic renders. Figures on other photos "
+        "are not measured.",
+        f"* The output is {net['resolution']} x {net['resolution']} over the face crop, upsampled to the photo: "
+        "detail finer than about 1/100 of the face is not recovered.",
+        "* The ground truth assumes Lambertian skin; its own noise floor is about 3.8° (half the lights against "
+        "the other half).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, card: str | None = None) -> dict:
     net = load_trained(checkpoint)
     onnx_path = export_face_normals(net, out / "face_normals.onnx")
@@ -105,8 +182,15 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Export the trained face-normal network as a bundle.")
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("--out", type=Path, default=DEFAULT_BUNDLE)
+    ap.add_argument("--report", type=Path, default=TRAINING_ROOT / "reports" / "face_normals.json",
+                    help="the evaluation's JSON, for the model card")
     a = ap.parse_args(argv)
-    print(json.dumps(write_face_normals_bundle(a.checkpoint, a.out), indent=1))
+    facts = write_face_normals_bundle(a.checkpoint, a.out)
+    if a.report.exists():
+        state = torch.load(a.checkpoint, map_location="cpu", weights_only=False)
+        card = model_card(report=json.loads(a.report.read_text()), train_config=state["train"], export=facts)
+        (a.out / "MODEL_CARD.md").write_text(card)
+    print(json.dumps(facts, indent=1))
     return 0
 
 
