@@ -298,9 +298,10 @@ def render_report(results: dict[str, NormalMetrics], quality: dict, *, n_lights:
         "training) see each photo as the app does (`docs/face-normals.md`): MediaPipe's landmarks on the whole "
         "picture, refined once, the crop rule's square (1.1 x the landmarks' box, 128 x 128), the output mapped "
         "back to the photo. The three rows are the ablation of thesis Figure 6.6, same data and steps: the "
-        "cross-modal network with deactivable skips (the shipped bundle), the same with ordinary skip "
+        "cross-modal network with deactivable skips, the same with ordinary skip "
         "connections (the normal autoencoder has skips too), and the image-to-normal branch alone (no normal "
-        "or image autoencoding). The landmark-fitted coarse face: the ICT linear model (40 identity modes, 53 "
+        "or image autoencoding); `assets/models/face-normals/` ships the best of the three (its model card "
+        "says which). The landmark-fitted coarse face: the ICT linear model (40 identity modes, 53 "
         "expression units) and a scaled-orthographic camera fitted to the same landmarks "
         "(`normals.coarse_face`), its normals rasterised; pixels it does not cover count as 90°.",
         "",

@@ -77,28 +77,42 @@ YALE_CREDIT = ("Extended Yale Face Database B (research use): A. S. Georghiades,
                "Recognition under Variable Lighting\", IEEE TPAMI 27(5), 2005.")
 
 
+def display_name(train_config: dict) -> str:
+    if train_config["variant"] == "cross_modal":
+        return f"Face normals from one photo (cross-modal network, {train_config['network']['skip_mode']} skips)"
+    return "Face normals from one photo (image-to-normal network with skip connections)"
+
+
 def model_card(*, report: dict, train_config: dict, export: dict) -> str:
     """MODEL_CARD.md from the evaluation report's JSON (``evaluation.face_normals``), the run's
     training config and the export facts."""
     res = report["results"]
 
-    def row(name: str) -> str:
+    def row(name: str, shipped: bool) -> str:
         m = res[name]
-        under = " | ".join(f"{p:.1f} %" for p in m["percent_under"])
-        return f"| {name} | {m['mean_deg']:.1f} ± {m['std_deg']:.1f} | {under} |"
+        under = " | ".join(f"{m[f'percent_under_{t}']:.1f} %" for t in (20, 25, 30))
+        label = f"**{name} (this bundle)**" if shipped else name
+        return f"| {label} | {m['mean_deg']:.1f} ± {m['std_deg']:.1f} | {under} |"
 
     net = train_config["network"]
     syn = train_config["synthetic"]
+    cross = train_config["variant"] == "cross_modal"
+    shipped_row = (("network (cross-modal, deactivable skips)" if net["skip_mode"] == "deactivable"
+                    else "network with ordinary skip connections") if cross else "image-to-normal branch alone")
+    method = ("image and normal encoders/decoders sharing one latent space, deactivable skip connections from the "
+              "image encoder to the normal decoder, the cosine loss (eq. 6.1) and the image L2 loss (eq. 6.2), "
+              "one data type per mini-batch" if cross else
+              "its image-to-normal branch alone (image encoder, normal decoder, the skip connections between "
+              "them, the cosine loss of eq. 6.1); in the ablation below it measured better than the full "
+              "cross-modal network trained with the same data and steps, so it is the one shipped")
     lines = [
-        "# Face normals from one photo (cross-modal network, deactivable skips)",
+        f"# {display_name(train_config)}",
         "",
         "Estimates a photo's per-pixel surface normals in the camera frame (x right, y up, z toward the "
         "viewer) from a face crop, with a face probability; the app (`mien normals`) finds the face with "
         "MediaPipe's landmarks and applies the crop rule of `docs/face-normals.md`. Method: thesis "
         "\"Large-scale learning of shape and motion models for the 3D face\" (Fernandez-Abrevaya, 2020), §6.2: "
-        "image and normal encoders/decoders sharing one latent space, deactivable skip connections from the "
-        "image encoder to the normal decoder, the cosine loss (eq. 6.1) and the image L2 loss (eq. 6.2), "
-        "one data type per mini-batch.",
+        f"{method}.",
         "",
         "## Training data",
         "",
@@ -111,14 +125,17 @@ def model_card(*, report: dict, train_config: dict, export: dict) -> str:
         "Technologies, MIT license; https://github.com/ICT-VGL/ICT-FaceKit) — train identities only, expressions and visemes, poses up to 40° yaw, skin tones, "
         "hair, one harsh light or several soft ones, cast shadows, backgrounds, grey or colour, blur, noise and "
         "JPEG artefacts — with exact normals; the last tenth is used only as unpaired normals.",
-        "* No image of a validation subject and no test identity was trained on.",
+        "* No image of a validation subject and no test identity was trained on." + (
+            "" if cross else " (This variant trains on the pairs only: the unpaired normals are not used.)"),
         "",
         "## Settings",
         "",
         f"* Network: encoders of widths {tuple(net['widths'])} (stem at R/2, four stages of two ResNet blocks), "
         f"latent {net['widths'][-1]} x R/32 x R/32, R = {net['resolution']}; skip mode `{net['skip_mode']}`.",
-        f"* {train_config['steps']} steps of batch {train_config['batch']} (paired batches: a normal→normal then an "
-        f"image→normal + image→image iteration; {train_config['normals_only_fraction']:.0%} normals-only batches), "
+        f"* {train_config['steps']} steps of batch {train_config['batch']} "
+        + ("(paired batches: a normal→normal then an image→normal + image→image iteration; "
+           f"{train_config['normals_only_fraction']:.0%} normals-only batches), " if cross else "(image→normal only), ")
+        + 
         f"{train_config['real_fraction']:.0%} of paired batches real, Adam, learning rate "
         f"{train_config['learning_rate']:g} cosine-decayed to {train_config['final_learning_rate']:g}, bf16 autocast "
         "on 2 CPU cores, flips, crop jitter and photometric jitter on the real images.",
@@ -132,10 +149,14 @@ def model_card(*, report: dict, train_config: dict, export: dict) -> str:
         "",
         "| method | mean ± std (°) | < 20° | < 25° | < 30° |",
         "|---|---|---|---|---|",
-        *(row(n) for n in res),
+        *(row(n, n == shipped_row) for n in res),
         "",
         "## Limitations",
         "",
+        f"* **Goal missed:** the shipped network's mean error ({res[shipped_row]['mean_deg']:.1f}°) is above the "
+        "12° goal and above the mean face of these aligned crops (a baseline that exists only because every "
+        "Yale B crop has the same framing; a photo in the app has none), though below the landmark-fitted "
+        "coarse face and the constant normal.",
         "* Real training and evaluation data are frontal, greyscale, lab photos of 23 people (Yale B); "
         "colour, pose and in-the-wild lighting come only from synthetic renders. Figures on other photos "
         "are not measured.",
@@ -150,6 +171,7 @@ def model_card(*, report: dict, train_config: dict, export: dict) -> str:
 
 def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, card: str | None = None) -> dict:
     net = load_trained(checkpoint)
+    train_config = torch.load(checkpoint, map_location="cpu", weights_only=False)["train"]
     onnx_path = export_face_normals(net, out / "face_normals.onnx")
     worst = parity(net, onnx_path)
     r = net.config.resolution
@@ -157,7 +179,7 @@ def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, c
         "format": "mien-network",
         "format_version": 1,
         "id": "face-normals",
-        "display_name": "Face normals from one photo (cross-modal, deactivable skips)",
+        "display_name": display_name(train_config),
         "kind": "face_normals",
         "model_card": "MODEL_CARD.md",
         "graph": "face_normals.onnx",
@@ -170,6 +192,7 @@ def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, c
                  "side scaled about its centre", "scale": CROP_SCALE, "resolution": r},
         "landmark_mapping": "mediapipe_landmarks.json",
         "skip_mode": net.config.skip_mode,
+        "variant": train_config["variant"],
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     if card is not None:
