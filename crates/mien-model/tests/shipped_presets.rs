@@ -1,5 +1,5 @@
 //! The bound on codes read from files (`MAX_CODE_SIGMA`) accepts every preset of the
-//! shipped bundles (`assets/models/*`) at every intensity the editor and the command line
+//! shipped face-model bundles (`assets/models/*` with `"format": "mien-bundle"`) at every intensity the editor and the command line
 //! offer (up to 10), written to a code file and read back. Prints the largest preset
 //! distance from the prior mean, in prior standard deviations.
 
@@ -20,6 +20,13 @@ fn every_shipped_preset_up_to_intensity_10_passes_the_code_file_bound() {
         let Ok(text) = std::fs::read_to_string(&path) else {
             continue;
         };
+        // Networks (`"format": "mien-network"`, e.g. face-normals) have no codes or presets.
+        let format = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("format").and_then(|f| f.as_str()).map(str::to_owned));
+        if format.as_deref() != Some("mien-bundle") {
+            continue;
+        }
         bundles += 1;
         let manifest = Manifest::parse(&text).unwrap();
         let space = CodeSpace::from_manifest(&manifest).unwrap();
