@@ -40,7 +40,9 @@ pub fn bundles() -> Vec<PathBuf> {
         .map(|it| {
             it.filter_map(Result::ok)
                 .map(|e| e.path())
-                .filter(|p| manifest_format(&p.join("manifest.json")).as_deref() == Some("mien-bundle"))
+                .filter(|p| {
+                    manifest_format(&p.join("manifest.json")).as_deref() == Some("mien-bundle")
+                })
                 .collect()
         })
         .unwrap_or_default();
