@@ -15,7 +15,8 @@
 //!
 //! Must not depend on egui, eframe, wgpu or `mien-render`, nor on `mien-editor` or the
 //! app: it runs headless (tests, CLI, worker threads). Among mien crates it depends only
-//! on `mien-model`, for ONNX Runtime ([`mien_model::open_session`]).
+//! on `mien-model`, for ONNX Runtime ([`mien_model::open_session`]), and `mien-mesh`, for
+//! the project's atomic file writes.
 //!
 //! Units and frames: photo pixels, continuous coordinates of the upright image, x right,
 //! y down, origin at the top-left corner, pixel centres at +0.5. Landmark z is in the

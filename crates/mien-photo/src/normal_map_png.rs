@@ -15,6 +15,8 @@
 use std::io::Write;
 use std::path::Path;
 
+use mien_mesh::io::{AtomicWriteError, write_atomically};
+
 use image::{ImageBuffer, Luma, Rgb};
 
 use crate::PhotoError;
@@ -85,39 +87,19 @@ pub fn write_mask_png(
     })
 }
 
+/// The PNG through mien-mesh's one atomic writer (temporary file, fsync, rename): a
+/// failed write leaves `path` as it was.
 fn write_png_atomically(
     path: &Path,
     encode: impl FnOnce(&mut dyn Write) -> image::ImageResult<()>,
 ) -> Result<(), PhotoError> {
-    let fail = |message: String| PhotoError::Write {
+    write_atomically(path, encode).map_err(|e| PhotoError::Write {
         path: path.to_path_buf(),
-        message,
-    };
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "normals.png".to_string());
-    let prefix = format!(".{name}.");
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(".tmp");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let mut tmp = builder.tempfile_in(dir).map_err(|e| fail(e.to_string()))?;
-    {
-        let mut w = std::io::BufWriter::new(tmp.as_file_mut());
-        encode(&mut w).map_err(|e| fail(e.to_string()))?;
-        w.flush().map_err(|e| fail(e.to_string()))?;
-    }
-    tmp.as_file().sync_all().map_err(|e| fail(e.to_string()))?;
-    tmp.persist(path).map_err(|e| fail(e.error.to_string()))?;
-    Ok(())
+        message: match e {
+            AtomicWriteError::Io(e) => e.to_string(),
+            AtomicWriteError::Content(e) => e.to_string(),
+        },
+    })
 }
 
 /// A normal map read back: unit normals (decoded, renormalised) and the mask of the
