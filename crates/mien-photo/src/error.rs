@@ -70,6 +70,15 @@ pub enum PhotoError {
     #[error("{}: cannot write the file: {message}", path.display())]
     Write { path: PathBuf, message: String },
 
+    /// The face model could not be fitted to the landmarks (bad input, a face model of
+    /// the wrong kind, a failed solve).
+    #[error("cannot fit the face to the photo: {0}")]
+    Fit(String),
+
+    /// The normals could not be baked onto the face's UV map.
+    #[error("cannot bake the normal map: {0}")]
+    Bake(String),
+
     /// The caller asked to stop.
     #[error("cancelled")]
     Cancelled,

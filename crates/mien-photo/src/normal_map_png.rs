@@ -89,7 +89,7 @@ pub fn write_mask_png(
 
 /// The PNG through mien-mesh's one atomic writer (temporary file, fsync, rename): a
 /// failed write leaves `path` as it was.
-fn write_png_atomically(
+pub(crate) fn write_png_atomically(
     path: &Path,
     encode: impl FnOnce(&mut dyn Write) -> image::ImageResult<()>,
 ) -> Result<(), PhotoError> {
