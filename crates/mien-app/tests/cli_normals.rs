@@ -71,7 +71,7 @@ fn usage_errors_exit_2_and_the_help_describes_the_outputs() {
     assert_eq!(code(&out), Some(2), "{:?}", text(&out));
     assert!(text(&out).1.contains("--out"), "{:?}", text(&out));
 
-    let out = mien(&[&"normals", &"a.png", &"--out", &"x", &"--uv"]);
+    let out = mien(&[&"normals", &"a.png", &"--out", &"x", &"--uv", &"--bundle"]);
     assert_eq!(code(&out), Some(2), "{:?}", text(&out));
 
     let out = mien(&[&"normals", &"--help"]);
@@ -254,4 +254,60 @@ fn a_bad_file_among_good_ones_fails_naming_it_and_the_good_one_is_written() {
     check_outputs(&out, "yaleB01_P00A+000E+00", size);
     assert!(!out.join("not-a-photo.png").exists());
     assert!(!out.join("cut-off.png").exists());
+}
+
+#[test]
+fn uv_writes_the_baked_map_the_codes_and_the_fitted_face() {
+    let Some((bundle, png)) = prerequisites() else {
+        return;
+    };
+    let out = scratch("uv");
+    let run = mien(&[
+        &"normals",
+        &png,
+        &"--out",
+        &out,
+        &"--model",
+        &bundle,
+        &"--uv",
+        &"--bundle",
+        &"ict-mae",
+    ]);
+    let (stdout, stderr) = text(&run);
+    assert_eq!(code(&run), Some(0), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    assert!(stdout.contains("UV coverage"), "{stdout}");
+    let stem = "yaleB01_P00A+000E+00";
+    // The UV map: 16-bit RGB, square, flat (0.5, 0.5, 1) off the face, unit normals
+    // with z > 0 on it, and a real share of the texels carrying detail.
+    let uv = image::open(out.join(format!("{stem}_uv.png"))).expect("uv map decodes");
+    let image::DynamicImage::ImageRgb16(uv) = uv else {
+        panic!("the UV map is not 16-bit RGB");
+    };
+    assert_eq!(uv.width(), uv.height());
+    let flat = [32768u16, 32768, 65535];
+    let mut detail = 0usize;
+    for p in uv.pixels() {
+        let n = glam::Vec3::from_array(p.0.map(|c| f32::from(c) / 65535.0 * 2.0 - 1.0));
+        assert!((n.length() - 1.0).abs() < 0.01 && n.z >= 0.09, "{n}");
+        if p.0 != flat {
+            detail += 1;
+        }
+    }
+    let share = detail as f64 / f64::from(uv.width() * uv.height());
+    assert!(share > 0.05 && share < 0.8, "{share}");
+    // The codes load as a code file of ict-mae; the face is the template's topology.
+    let codes = mien_model::CodeFile::load(out.join(format!("{stem}_codes.json"))).expect("codes");
+    assert_eq!(codes.model, "ict-mae");
+    let face = mien_mesh::load_mesh(
+        out.join(format!("{stem}_face.obj")),
+        &mien_mesh::LoadOptions::default(),
+    )
+    .expect("fitted face loads");
+    let template = mien_mesh::load_mesh(
+        mien_tests::repo_root().join("assets/models/ict-mae/template.obj"),
+        &mien_mesh::LoadOptions::default(),
+    )
+    .expect("template loads");
+    assert_eq!(face.mesh.positions.len(), template.mesh.positions.len());
+    assert!(face.mesh.uvs.is_some());
 }

@@ -1,7 +1,8 @@
 //! The README's command-line examples, run as written: every line of its `sh` blocks that
 //! starts with `mien ` runs with the real binary, in order, in one scratch folder (a later
 //! example reads the code file an earlier one wrote), and must exit 0 and write its
-//! `--out` file. Catches a README left behind by a changed flag or subcommand.
+//! `--out` file. Catches a README left behind by a changed flag or subcommand. They run
+//! as from the repository root: the scratch folder links `assets/` (the example photo).
 
 use std::path::Path;
 use std::process::Command;
@@ -60,6 +61,9 @@ fn every_readme_cli_example_runs_as_written() {
         Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("mien-readme-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
+    // The examples run from the repository root, where `assets/examples/` is.
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(root.join("assets"), dir.join("assets")).expect("assets link");
     for args in readme_examples(&readme) {
         let out = Command::new(env!("CARGO_BIN_EXE_mien"))
             .args(&args)

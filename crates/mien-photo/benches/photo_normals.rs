@@ -1,5 +1,6 @@
 //! Time from a photo to its normal map, by stage: decode, detect + landmarks, network
-//! (crop + ONNX Runtime run), paste-back.
+//! (crop + ONNX Runtime run), paste-back; then to the baked UV map: the landmark fit of
+//! `ict-mae`, the bake into a 1024² tangent-space map, and the whole photo → baked map.
 //!
 //! The photo is the Yale B crop `yaleB01_P00A+000E+00` (from `../shared/data`, or
 //! `MIEN_YALEB_DIR`) pasted at 1.6× into a 640 × 480 grey canvas and encoded as JPEG,
@@ -15,10 +16,14 @@ use std::sync::atomic::AtomicBool;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use image::ImageFormat;
+use mien_model::{Bundle, BundleOptions};
+use mien_photo::landmark_fit::MAPPING_FILE;
 use mien_photo::normal_net::paste_back;
 use mien_photo::{
-    FaceFinder, InputOptions, NormalEstimator, NormalNet, NormalsOptions, decode_image,
+    FaceFinder, InputOptions, LandmarkFitOptions, LandmarkMapping, NormalEstimator, NormalNet,
+    NormalsOptions, PhotoFaceEstimator, PhotoFaceOptions, decode_image, fit_landmarks,
 };
+use mien_register::face_model::FaceModel;
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -126,6 +131,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+    bench_fit_and_bake(c, &options, &decoded, &points, &bundle);
     if let Ok(one) =
         estimator.estimate_image(&decoded, &options, &mut |_, _| {}, &AtomicBool::new(false))
     {
@@ -142,6 +148,86 @@ fn bench(c: &mut Criterion) {
             one.normals.crop.side
         );
     }
+}
+
+/// The landmark fit, the bake and the whole photo → baked map.
+fn bench_fit_and_bake(
+    c: &mut Criterion,
+    options: &NormalsOptions,
+    decoded: &mien_photo::PhotoImage,
+    points: &[glam::Vec3],
+    network: &std::path::Path,
+) {
+    let face_bundle = match Bundle::open_with(
+        mien_tests::repo_root().join("assets/models/ict-mae"),
+        &BundleOptions {
+            onnx_runtime: false,
+            load_encoder: false,
+            ..Default::default()
+        },
+    ) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("SKIPPED fit and bake: {e}");
+            return;
+        }
+    };
+    let (Ok(model), Ok(mapping)) = (
+        FaceModel::new(&face_bundle),
+        LandmarkMapping::read(&network.join(MAPPING_FILE)),
+    ) else {
+        eprintln!("SKIPPED fit and bake: the face model or the landmark table does not open");
+        return;
+    };
+    let face_options = PhotoFaceOptions {
+        normals: options.clone(),
+        ..Default::default()
+    };
+    let Ok(mut estimator) = PhotoFaceEstimator::open(&face_options, &face_bundle) else {
+        eprintln!("SKIPPED fit and bake: the photo estimator does not open");
+        return;
+    };
+    let cancel = AtomicBool::new(false);
+    let Ok(first) = estimator.run_image(decoded.clone(), &face_options, &mut |_, _| {}, &cancel)
+    else {
+        eprintln!("SKIPPED fit and bake: the bench photo gives no fit");
+        return;
+    };
+    let fit_options = LandmarkFitOptions::default();
+    let mut g = c.benchmark_group("photo_face_640x480");
+    g.sample_size(10);
+    g.bench_function("landmark_fit", |b| {
+        b.iter(|| black_box(fit_landmarks(&model, &mapping, points, &fit_options).ok()))
+    });
+    g.bench_function("bake_1024", |b| {
+        b.iter(|| {
+            black_box(
+                estimator
+                    .bake(&first.fit, &first.normals, &face_options.bake)
+                    .ok(),
+            )
+        })
+    });
+    g.bench_function("whole_image_to_baked_map", |b| {
+        b.iter(|| {
+            black_box(
+                estimator
+                    .run_image(decoded.clone(), &face_options, &mut |_, _| {}, &cancel)
+                    .ok(),
+            )
+        })
+    });
+    g.finish();
+    let t = first.timings;
+    eprintln!(
+        "one run to the baked map (ms): normals {:.1}, fit {:.1}, bake {:.1}; landmarks {:.2} px \
+         off, UV coverage {:.1}%",
+        t.normals.total_ms(),
+        t.fit_ms,
+        t.bake_ms,
+        first.fit.rms_px,
+        100.0 * first.uv_map.coverage()
+    );
 }
 
 criterion_group!(benches, bench);

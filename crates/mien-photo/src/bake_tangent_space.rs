@@ -15,7 +15,8 @@
 //! camera and lands on face pixels, the photo normal `n` (bilinear over face pixels,
 //! rotated into the model frame by `Rᵀ`) becomes `m = (t·n, b·n, N·n)`. Towards grazing
 //! view (`N` turned from the camera by `grazing_start_deg` … `grazing_end_deg`) `m` fades
-//! to the flat normal, where the photo says little. Other texels hold (0, 0, 1).
+//! to the flat normal, where the photo says little; `m` stays within 84° of the face's
+//! normal (`m_z ≥ 0.1`). Other texels hold (0, 0, 1).
 
 use glam::{Vec2, Vec3, Vec4};
 
@@ -24,6 +25,10 @@ use crate::landmark_fit::FitPose;
 use crate::normal_net::PhotoNormals;
 use crate::photo_depth::DepthBuffer;
 pub use crate::uv_normal_map::UvNormalMap;
+
+/// Smallest tangent-space z kept: a photo normal more than 84° from the coarse face's is
+/// brought back to 84° (the shader, like glTF viewers, needs the upper hemisphere).
+const MIN_Z: f32 = 0.1;
 
 /// Everything [`bake_tangent_space`] can be told.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,7 +179,15 @@ pub fn bake_tangent_space(
                 };
                 let n_model = pose.unrotate(n_cam);
                 let m = frame.to_tangent(n_model);
-                let m = Vec3::Z.lerp(m, fade).normalize_or_zero();
+                let mut m = Vec3::Z.lerp(m, fade).normalize_or_zero();
+                if m.z < MIN_Z {
+                    let side = Vec3::new(m.x, m.y, 0.0).normalize_or_zero();
+                    m = if side == Vec3::ZERO {
+                        Vec3::Z
+                    } else {
+                        side * (1.0 - MIN_Z * MIN_Z).sqrt() + Vec3::Z * MIN_Z
+                    };
+                }
                 if m != Vec3::ZERO {
                     map.set(x, y, m, true);
                 }

@@ -140,7 +140,11 @@ impl PhotoFaceEstimator {
         let normals = self.normals.estimate_image(
             &photo,
             &options.normals,
-            &mut |f, stage| progress(0.6 * f, stage),
+            &mut |f, stage| {
+                if stage != "done" {
+                    progress(0.6 * f, stage)
+                }
+            },
             cancel,
         )?;
         check(cancel)?;

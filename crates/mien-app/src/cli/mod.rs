@@ -13,7 +13,8 @@
 //! - `mien register INPUT... --out DIR [--bundle B] [--units U] [--sequence] [--method M]
 //!   [--glb FILE] [--fps N] [--batch]` (scan registration through `mien-register`,
 //!   docs/registration-format.md);
-//! - `mien normals IMAGE... --out DIR [--model DIR]` (face normal maps from photos through
+//! - `mien normals IMAGE... --out DIR [--uv] [--bundle B] [--model DIR]` (face normal maps
+//!   from photos, with --uv the fitted face and its UV normal map, through
 //!   `mien-photo`, docs/face-normals.md);
 //! - `mien help [SUBCOMMAND]`, `mien SUBCOMMAND --help`, `mien --version`.
 //!
@@ -279,7 +280,7 @@ enum Tool {
     /// Estimate the face's normal map of photos (16-bit PNG normal map and mask per image)
     #[command(
         args_override_self = true,
-        override_usage = "mien normals <IMAGE>... --out DIR [--model DIR]",
+        override_usage = "mien normals <IMAGE>... --out DIR [--uv] [--bundle BUNDLE] [--model DIR]",
         long_about = "Estimates, for each photo (PNG or JPEG), the normals of the face's \
             surface with the face-normal network (thesis ch. 6): finds the face and its 468 \
             MediaPipe landmarks (the largest face when there are several; the whole picture \
@@ -291,6 +292,12 @@ enum Tool {
             the image, z toward the viewer (a face seen from the front is (0, 0, 1)); pixels \
             outside the face are (0, 0, 0). And DIR/<stem>_mask.png: 8-bit grey, 255 where \
             the pixel carries a normal. See docs/face-normals.md.\n\n\
+            With --uv, also fits the face model (--bundle, a multilinear model) to the \
+            landmarks and writes DIR/<stem>_uv.png, the normals baked into the model \
+            template's UV as a 16-bit tangent-space normal map relative to the fitted face \
+            (MikkTSpace frame, green = +v, flat (0.5, 0.5, 1) where the photo shows nothing), \
+            DIR/<stem>_codes.json (the fitted codes, a code file) and DIR/<stem>_face.obj \
+            (the fitted face, model frame, mm, with UVs).\n\n\
             An image that cannot be used (not an image, truncated, too large, no face) is \
             reported and the others are still processed; the exit status is then 1. The \
             summary gives the time per image by stage."
@@ -307,6 +314,14 @@ enum Tool {
         /// executable, the current folder)]
         #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
         model: Option<PathBuf>,
+        /// Also fit the face model and write <stem>_uv.png (tangent-space map in the
+        /// template's UV), <stem>_codes.json and <stem>_face.obj
+        #[arg(long)]
+        uv: bool,
+        /// The face model fitted with --uv (a multilinear bundle)
+        #[arg(long, value_name = "BUNDLE", help = BUNDLE_HELP, default_value = "ict-mae",
+              allow_hyphen_values = true)]
+        bundle: PathBuf,
     },
 }
 
@@ -840,9 +855,18 @@ fn tool_command(tool: Tool) -> anyhow::Result<ToolCommand> {
             sigma,
             out: output_file(out, &["json"], "random-codes")?,
         },
-        Tool::Normals { images, out, model } => {
-            ToolCommand::Normals(NormalsCommand { images, out, model })
-        }
+        Tool::Normals {
+            images,
+            out,
+            model,
+            uv,
+            bundle,
+        } => ToolCommand::Normals(NormalsCommand {
+            images,
+            out,
+            model,
+            uv: uv.then_some(bundle),
+        }),
         Tool::Register {
             inputs,
             out,

@@ -1,10 +1,14 @@
-//! `mien normals IMAGE... --out DIR [--model DIR]`: the face-normal network on photos
-//! (issue 26, thesis ch. 6) through `mien-photo` ([`mien_photo::NormalEstimator`]).
+//! `mien normals IMAGE... --out DIR [--uv] [--bundle B] [--model DIR]`: the face-normal
+//! network on photos (issue 26, thesis ch. 6) through `mien-photo`
+//! ([`mien_photo::NormalEstimator`]; with `--uv` [`mien_photo::PhotoFaceEstimator`]).
 //!
 //! For each image, `DIR/<stem>.png` (16-bit RGB normal map, the photo's size after its
 //! EXIF orientation, camera frame x right / y up / z toward the viewer,
 //! `round((n + 1) / 2 · 65535)`, (0, 0, 0) outside the face) and `DIR/<stem>_mask.png`
 //! (8-bit grey, 255 on the face), both written atomically (`docs/face-normals.md`).
+//! With `--uv`, the face model `B` is fitted to the landmarks and `DIR/<stem>_uv.png`
+//! (16-bit tangent-space normal map in the template's UV), `DIR/<stem>_codes.json` (the
+//! fitted codes) and `DIR/<stem>_face.obj` (the fitted face with UVs, mm) are written too.
 //!
 //! The network and the MediaPipe models are opened once. An image that fails (not an
 //! image, truncated, too large, no face) is reported on stderr as one line naming it and
@@ -22,9 +26,13 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use mien_photo::{NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult};
+use mien_photo::{
+    NormalEstimator, NormalsOptions, NormalsTimings, PhotoFace, PhotoFaceEstimator,
+    PhotoFaceOptions, PhotoNormalsResult,
+};
 
 use super::UsageError;
+use crate::model::bundles::resolve_bundle;
 
 /// `mien normals` as parsed.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +41,26 @@ pub struct NormalsCommand {
     pub out: PathBuf,
     /// The face-normal bundle folder; `None` searches `assets/models/face-normals`.
     pub model: Option<PathBuf>,
+    /// With `--uv`: the face model (bundle id or folder) to fit.
+    pub uv: Option<PathBuf>,
+}
+
+/// The estimator of a run: normals only, or with `--uv` the fit and the bake too.
+enum Estimator {
+    Normals(NormalEstimator),
+    Face {
+        estimator: Box<PhotoFaceEstimator>,
+        space: std::sync::Arc<mien_model::CodeSpace>,
+    },
+}
+
+/// The fit of one image, for the summary.
+#[derive(Debug, Clone, Copy, Default)]
+struct FitSummary {
+    rms_px: f64,
+    coverage: f32,
+    fit_ms: f64,
+    bake_ms: f64,
 }
 
 /// What happened to one image, for the summary.
@@ -42,6 +70,7 @@ struct Outcome {
     faces: Option<usize>,
     face_pixels: usize,
     timings: NormalsTimings,
+    fit: Option<FitSummary>,
     error: Option<String>,
 }
 
@@ -63,6 +92,16 @@ pub fn output_paths(out: &Path, image: &Path) -> (PathBuf, PathBuf) {
     (
         out.join(format!("{s}.png")),
         out.join(format!("{s}_mask.png")),
+    )
+}
+
+/// The three `--uv` output files of `image`: UV map, codes, fitted face.
+pub fn uv_output_paths(out: &Path, image: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let s = stem(image);
+    (
+        out.join(format!("{s}_uv.png")),
+        out.join(format!("{s}_codes.json")),
+        out.join(format!("{s}_face.obj")),
     )
 }
 
@@ -134,12 +173,11 @@ fn one_line(path: &Path, error: &anyhow::Error) -> String {
 }
 
 fn process(
-    estimator: &mut NormalEstimator,
-    options: &NormalsOptions,
+    estimator: &mut Estimator,
     image: &Path,
     out_dir: &Path,
     progress: &mut dyn FnMut(f32, &str),
-) -> anyhow::Result<PhotoNormalsResult> {
+) -> anyhow::Result<(PhotoNormalsResult, Option<FitSummary>)> {
     let (normal_path, mask_path) = output_paths(out_dir, image);
     if let (Ok(a), Ok(b)) = (image.canonicalize(), normal_path.canonicalize())
         && a == b
@@ -150,12 +188,60 @@ fn process(
         );
     }
     let cancel = AtomicBool::new(false);
-    let result = estimator.estimate(image, options, progress, &cancel)?;
+    let (result, face) = match estimator {
+        Estimator::Normals(e) => (
+            e.estimate(image, &NormalsOptions::default(), progress, &cancel)?,
+            None,
+        ),
+        Estimator::Face { estimator, space } => {
+            let face = estimator.run(image, &PhotoFaceOptions::default(), progress, &cancel)?;
+            (face.normals.clone(), Some((face, space.clone())))
+        }
+    };
     let n = &result.normals;
     progress(1.0, "writing");
     mien_photo::write_normal_png(&normal_path, n.width, n.height, &n.normals, &n.mask)?;
     mien_photo::write_mask_png(&mask_path, n.width, n.height, &n.mask)?;
-    Ok(result)
+    let summary = match face {
+        None => None,
+        Some((face, space)) => Some(write_fit(estimator, &face, &space, image, out_dir)?),
+    };
+    Ok((result, summary))
+}
+
+/// Writes the `--uv` outputs of one photo.
+fn write_fit(
+    estimator: &Estimator,
+    face: &PhotoFace,
+    space: &std::sync::Arc<mien_model::CodeSpace>,
+    image: &Path,
+    out_dir: &Path,
+) -> anyhow::Result<FitSummary> {
+    let Estimator::Face { estimator, .. } = estimator else {
+        bail!("internal: no face model open");
+    };
+    let (uv_path, codes_path, obj_path) = uv_output_paths(out_dir, image);
+    face.uv_map.write_png(&uv_path)?;
+    let codes = space
+        .codes(vec![face.fit.identity.clone(), face.fit.expression.clone()])
+        .context("the fitted codes do not fit the face model")?;
+    mien_model::CodeFile::from_codes(&face.model_id, &codes).save(&codes_path)?;
+    let mesh = mien_mesh::TriangleMesh {
+        positions: face.fit.vertices.clone(),
+        triangles: estimator.triangles().to_vec(),
+        uvs: Some(estimator.uvs().to_vec()),
+        normals: None,
+        tangents: None,
+        colors: None,
+    };
+    mien_mesh::save_obj(&obj_path, &mesh, &mien_mesh::ObjWriteOptions::default())
+        .with_context(|| format!("{}: cannot write the fitted face", obj_path.display()))?;
+    Ok(FitSummary {
+        rms_px: face.fit.rms_px,
+        coverage: face.uv_map.coverage(),
+        fit_ms: face.timings.fit_ms,
+        bake_ms: face.timings.bake_ms,
+    })
 }
 
 /// Runs `mien normals`.
@@ -169,10 +255,35 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
         network: cmd.model.clone(),
         ..Default::default()
     };
-    let mut estimator = NormalEstimator::open(&options).context(match &cmd.model {
+    let network_context = || match &cmd.model {
         Some(m) => format!("cannot open the face-normal network {}", m.display()),
         None => "cannot open the face-normal network".to_owned(),
-    })?;
+    };
+    let mut estimator = match &cmd.uv {
+        None => Estimator::Normals(NormalEstimator::open(&options).with_context(network_context)?),
+        Some(bundle) => {
+            let dir = resolve_bundle(bundle);
+            let model = mien_model::Bundle::open_with(
+                &dir,
+                &mien_model::BundleOptions {
+                    onnx_runtime: false,
+                    load_encoder: false,
+                    ..Default::default()
+                },
+            )
+            .with_context(|| format!("--bundle {}: cannot open the face model", dir.display()))?;
+            let face_options = PhotoFaceOptions {
+                normals: options.clone(),
+                ..Default::default()
+            };
+            let estimator = PhotoFaceEstimator::open(&face_options, &model)
+                .with_context(|| format!("--uv with {}", dir.display()))?;
+            Estimator::Face {
+                estimator: Box::new(estimator),
+                space: model.code_space().clone(),
+            }
+        }
+    };
     let mut line = ProgressLine {
         terminal: std::io::stderr().is_terminal(),
         last: String::new(),
@@ -182,16 +293,12 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
     let mut notes = Vec::new();
     for (i, image) in cmd.images.iter().enumerate() {
         let name = label(image);
-        let result = process(
-            &mut estimator,
-            &options,
-            image,
-            &cmd.out,
-            &mut |f, stage| line.show(i, count, &name, f, stage),
-        );
+        let result = process(&mut estimator, image, &cmd.out, &mut |f, stage| {
+            line.show(i, count, &name, f, stage)
+        });
         line.clear();
         outcomes.push(match result {
-            Ok(r) => {
+            Ok((r, fit)) => {
                 if let Some(m) = &r.message {
                     notes.push(format!("{}: {m}", image.display()));
                 }
@@ -201,6 +308,7 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
                     faces: Some(r.face.faces_detected),
                     face_pixels: r.normals.face_pixels(),
                     timings: r.timings,
+                    fit,
                     error: None,
                 }
             }
@@ -213,6 +321,7 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
                     faces: None,
                     face_pixels: 0,
                     timings: NormalsTimings::default(),
+                    fit: None,
                     error: Some(message),
                 }
             }
@@ -314,6 +423,28 @@ fn print_summary(
                 &mean
             )
         )?;
+    }
+    let fits: Vec<(&str, FitSummary)> = outcomes
+        .iter()
+        .filter_map(|o| o.fit.map(|f| (o.label.as_str(), f)))
+        .collect();
+    if !fits.is_empty() {
+        writeln!(
+            out,
+            "\n{:<28} {:>13} {:>12} {:>8} {:>8}",
+            "--uv", "landmarks px", "UV coverage", "fit ms", "bake ms"
+        )?;
+        for (label, f) in &fits {
+            let label: String = label.chars().take(28).collect();
+            writeln!(
+                out,
+                "{label:<28} {:>13.2} {:>11.1}% {:>8.1} {:>8.1}",
+                f.rms_px,
+                100.0 * f.coverage,
+                f.fit_ms,
+                f.bake_ms
+            )?;
+        }
     }
     writeln!(
         out,
