@@ -11,7 +11,7 @@
 //! ([`normal_net`], `docs/face-normals.md`), its 16-bit PNG encoding
 //! ([`normal_map_png`]) and the entry point photo → normal map [`estimate_normals`] /
 //! [`NormalEstimator`] ([`photo_normals`]); the coarse face: the multilinear model fitted
-//! to the landmarks ([`landmark_fit`]), what of it the photo sees ([`photo_depth`]), the
+//! to the landmarks ([`landmark_fit`]), what of it the photo sees ([`photo_depth`]), its own normal map ([`coarse_normals`]), the
 //! photo's normals baked into the template's UV as a tangent-space map relative to it
 //! ([`bake_tangent_space`], [`uv_normal_map`]) and the entry point photo → fitted,
 //! normal-mapped face [`PhotoFaceEstimator`] ([`photo_face`]; `mien normals --uv`, the
@@ -30,6 +30,7 @@
 //! the models' provenance: `docs/photo-landmarks.md`.
 
 pub mod bake_tangent_space;
+pub mod coarse_normals;
 pub mod detect;
 mod error;
 pub mod face_finder;
@@ -47,6 +48,7 @@ pub mod resample;
 pub mod uv_normal_map;
 
 pub use bake_tangent_space::{BakeMesh, BakeOptions, bake_tangent_space};
+pub use coarse_normals::{CameraNormals, render_camera_normals};
 pub use detect::{BoundingBox, Detection, DetectorOptions, FaceDetector, Keypoint};
 pub use error::PhotoError;
 pub use face_finder::{FaceFinder, FoundFace, Options, RoiSource, StageTimings, find_face};

@@ -19,6 +19,7 @@ use mien_register::face_model::FaceModel;
 
 use crate::PhotoError;
 use crate::bake_tangent_space::{BakeMesh, BakeOptions, UvNormalMap, bake_tangent_space};
+use crate::coarse_normals::{CameraNormals, render_camera_normals};
 use crate::image_input::{PhotoImage, load_image};
 use crate::landmark_fit::{
     LandmarkFit, LandmarkFitOptions, LandmarkMapping, MAPPING_FILE, fit_landmarks,
@@ -74,6 +75,8 @@ pub struct PhotoFaceEstimator {
     model: FaceModel,
     mapping: LandmarkMapping,
     uvs: Vec<Vec2>,
+    /// The triangles of the fit region (the narrow face).
+    face_triangles: Vec<[u32; 3]>,
 }
 
 impl PhotoFaceEstimator {
@@ -98,11 +101,19 @@ impl PhotoFaceEstimator {
         let normals = NormalEstimator::open(&options.normals)?;
         let mapping = LandmarkMapping::read(&normals.network().manifest().dir.join(MAPPING_FILE))?;
         mapping.check_fits(model.vertex_count)?;
+        let region = model.region_count as u32;
+        let face_triangles = model
+            .triangles
+            .iter()
+            .filter(|t| t.iter().all(|&v| v < region))
+            .copied()
+            .collect();
         Ok(PhotoFaceEstimator {
             normals,
             model,
             mapping,
             uvs,
+            face_triangles,
         })
     }
 
@@ -191,6 +202,16 @@ impl PhotoFaceEstimator {
             uvs: &self.uvs,
         };
         bake_tangent_space(mesh, &fit.pose, &normals.normals, options)
+    }
+
+    /// The fitted face's own normals over the narrow face, seen through the fit's camera,
+    /// in a photo of `size` ([`crate::coarse_normals`]).
+    pub fn coarse_normals(
+        &self,
+        fit: &LandmarkFit,
+        size: (u32, u32),
+    ) -> Result<CameraNormals, PhotoError> {
+        render_camera_normals(&fit.vertices, &self.face_triangles, &fit.pose, size)
     }
 
     /// The template's triangles (for writing the fitted face).

@@ -7,7 +7,7 @@ use mien_model::{Bundle, BundleOptions};
 use mien_photo::landmark_fit::MAPPING_FILE;
 use mien_photo::{
     BakeMesh, BakeOptions, FitPose, LandmarkFitOptions, LandmarkMapping, PhotoNormals,
-    bake_tangent_space, fit_landmarks,
+    bake_tangent_space, fit_landmarks, render_camera_normals,
 };
 use mien_register::face_model::FaceModel;
 
@@ -165,58 +165,19 @@ fn bad_landmarks_are_errors_not_panics() {
     assert!(fit_landmarks(&model, &map, &vec![Vec3::splat(5.0); 468], &o).is_err());
 }
 
-/// Renders the camera-frame normals of `vertices` seen through `pose` into a photo.
+/// The camera-frame normals of `vertices` seen through `pose`, as the photo's map.
 fn render_normals(
     vertices: &[Vec3],
     triangles: &[[u32; 3]],
     pose: &FitPose,
     size: (u32, u32),
 ) -> PhotoNormals {
-    let normals = mien_mesh::vertex_normals(vertices, triangles).unwrap();
-    let (w, h) = (size.0 as usize, size.1 as usize);
-    let mut depth = vec![f64::NEG_INFINITY; w * h];
-    let mut out = vec![[0.0_f32; 3]; w * h];
-    let p: Vec<(f64, f64, f64)> = vertices.iter().map(|&v| pose.project(v)).collect();
-    for t in triangles {
-        let [a, b, c] = t.map(|i| p[i as usize]);
-        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
-        if area.abs() < 1e-9 {
-            continue;
-        }
-        let x0 = a.0.min(b.0).min(c.0).floor().max(0.0) as usize;
-        let x1 = (a.0.max(b.0).max(c.0).ceil() as usize).min(w - 1);
-        let y0 = a.1.min(b.1).min(c.1).floor().max(0.0) as usize;
-        let y1 = (a.1.max(b.1).max(c.1).ceil() as usize).min(h - 1);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let wa = ((b.0 - px) * (c.1 - py) - (b.1 - py) * (c.0 - px)) / area;
-                let wb = ((c.0 - px) * (a.1 - py) - (c.1 - py) * (a.0 - px)) / area;
-                let wc = 1.0 - wa - wb;
-                if wa < 0.0 || wb < 0.0 || wc < 0.0 {
-                    continue;
-                }
-                let z = wa * a.2 + wb * b.2 + wc * c.2;
-                if z <= depth[y * w + x] {
-                    continue;
-                }
-                let [ia, ib, ic] = t.map(|i| i as usize);
-                let n = normals[ia] * wa as f32 + normals[ib] * wb as f32 + normals[ic] * wc as f32;
-                let n = pose.rotate(n.normalize());
-                if n.z <= 0.0 {
-                    continue;
-                }
-                depth[y * w + x] = z;
-                out[y * w + x] = n.to_array();
-            }
-        }
-    }
-    let mask: Vec<bool> = depth.iter().map(|d| d.is_finite()).collect();
+    let r = render_camera_normals(vertices, triangles, pose, size).unwrap();
     PhotoNormals {
-        width: size.0,
-        height: size.1,
-        normals: out,
-        mask,
+        width: r.width,
+        height: r.height,
+        normals: r.normals,
+        mask: r.mask,
         crop: mien_photo::CropBox {
             left: 0.0,
             top: 0.0,

@@ -296,8 +296,9 @@ enum Tool {
             landmarks and writes DIR/<stem>_uv.png, the normals baked into the model \
             template's UV as a 16-bit tangent-space normal map relative to the fitted face \
             (MikkTSpace frame, green = +v, flat (0.5, 0.5, 1) where the photo shows nothing), \
-            DIR/<stem>_codes.json (the fitted codes, a code file) and DIR/<stem>_face.obj \
-            (the fitted face, model frame, mm, with UVs).\n\n\
+            DIR/<stem>_codes.json (the fitted codes, a code file), DIR/<stem>_face.obj \
+            (the fitted face, model frame, mm, with UVs) and DIR/<stem>_coarse.png (the \
+            fitted face's own normals, encoded as <stem>.png).\n\n\
             An image that cannot be used (not an image, truncated, too large, no face) is \
             reported and the others are still processed; the exit status is then 1. The \
             summary gives the time per image by stage."
@@ -315,7 +316,7 @@ enum Tool {
         #[arg(long, value_name = "DIR", allow_hyphen_values = true)]
         model: Option<PathBuf>,
         /// Also fit the face model and write <stem>_uv.png (tangent-space map in the
-        /// template's UV), <stem>_codes.json and <stem>_face.obj
+        /// template's UV), <stem>_codes.json, <stem>_face.obj and <stem>_coarse.png
         #[arg(long)]
         uv: bool,
         /// The face model fitted with --uv (a multilinear bundle)

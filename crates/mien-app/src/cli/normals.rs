@@ -8,7 +8,8 @@
 //! (8-bit grey, 255 on the face), both written atomically (`docs/face-normals.md`).
 //! With `--uv`, the face model `B` is fitted to the landmarks and `DIR/<stem>_uv.png`
 //! (16-bit tangent-space normal map in the template's UV), `DIR/<stem>_codes.json` (the
-//! fitted codes) and `DIR/<stem>_face.obj` (the fitted face with UVs, mm) are written too.
+//! fitted codes), `DIR/<stem>_face.obj` (the fitted face with UVs, mm) and
+//! `DIR/<stem>_coarse.png` (the fitted face's own normals, encoded as `<stem>.png`) too.
 //!
 //! The network and the MediaPipe models are opened once. An image that fails (not an
 //! image, truncated, too large, no face) is reported on stderr as one line naming it and
@@ -47,7 +48,7 @@ pub struct NormalsCommand {
 
 /// The estimator of a run: normals only, or with `--uv` the fit and the bake too.
 enum Estimator {
-    Normals(NormalEstimator),
+    Normals(Box<NormalEstimator>),
     Face {
         estimator: Box<PhotoFaceEstimator>,
         space: std::sync::Arc<mien_model::CodeSpace>,
@@ -95,14 +96,27 @@ pub fn output_paths(out: &Path, image: &Path) -> (PathBuf, PathBuf) {
     )
 }
 
-/// The three `--uv` output files of `image`: UV map, codes, fitted face.
-pub fn uv_output_paths(out: &Path, image: &Path) -> (PathBuf, PathBuf, PathBuf) {
+/// The `--uv` output files of `image`.
+pub struct UvOutputs {
+    /// Tangent-space map in the template's UV.
+    pub uv: PathBuf,
+    /// The fitted codes.
+    pub codes: PathBuf,
+    /// The fitted face (OBJ, model frame).
+    pub face: PathBuf,
+    /// The fitted face's own normals in the camera frame, as `<stem>.png`.
+    pub coarse: PathBuf,
+}
+
+/// The `--uv` output files of `image`.
+pub fn uv_output_paths(out: &Path, image: &Path) -> UvOutputs {
     let s = stem(image);
-    (
-        out.join(format!("{s}_uv.png")),
-        out.join(format!("{s}_codes.json")),
-        out.join(format!("{s}_face.obj")),
-    )
+    UvOutputs {
+        uv: out.join(format!("{s}_uv.png")),
+        codes: out.join(format!("{s}_codes.json")),
+        face: out.join(format!("{s}_face.obj")),
+        coarse: out.join(format!("{s}_coarse.png")),
+    }
 }
 
 fn check_unique_stems(images: &[PathBuf]) -> Result<(), UsageError> {
@@ -220,12 +234,21 @@ fn write_fit(
     let Estimator::Face { estimator, .. } = estimator else {
         bail!("internal: no face model open");
     };
-    let (uv_path, codes_path, obj_path) = uv_output_paths(out_dir, image);
-    face.uv_map.write_png(&uv_path)?;
+    let paths = uv_output_paths(out_dir, image);
+    face.uv_map.write_png(&paths.uv)?;
+    let size = (face.normals.normals.width, face.normals.normals.height);
+    let coarse = estimator.coarse_normals(&face.fit, size)?;
+    mien_photo::write_normal_png(
+        &paths.coarse,
+        coarse.width,
+        coarse.height,
+        &coarse.normals,
+        &coarse.mask,
+    )?;
     let codes = space
         .codes(vec![face.fit.identity.clone(), face.fit.expression.clone()])
         .context("the fitted codes do not fit the face model")?;
-    mien_model::CodeFile::from_codes(&face.model_id, &codes).save(&codes_path)?;
+    mien_model::CodeFile::from_codes(&face.model_id, &codes).save(&paths.codes)?;
     let mesh = mien_mesh::TriangleMesh {
         positions: face.fit.vertices.clone(),
         triangles: estimator.triangles().to_vec(),
@@ -234,8 +257,8 @@ fn write_fit(
         tangents: None,
         colors: None,
     };
-    mien_mesh::save_obj(&obj_path, &mesh, &mien_mesh::ObjWriteOptions::default())
-        .with_context(|| format!("{}: cannot write the fitted face", obj_path.display()))?;
+    mien_mesh::save_obj(&paths.face, &mesh, &mien_mesh::ObjWriteOptions::default())
+        .with_context(|| format!("{}: cannot write the fitted face", paths.face.display()))?;
     Ok(FitSummary {
         rms_px: face.fit.rms_px,
         coverage: face.uv_map.coverage(),
@@ -260,7 +283,9 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
         None => "cannot open the face-normal network".to_owned(),
     };
     let mut estimator = match &cmd.uv {
-        None => Estimator::Normals(NormalEstimator::open(&options).with_context(network_context)?),
+        None => Estimator::Normals(Box::new(
+            NormalEstimator::open(&options).with_context(network_context)?,
+        )),
         Some(bundle) => {
             let dir = resolve_bundle(bundle);
             let model = mien_model::Bundle::open_with(
