@@ -16,7 +16,6 @@ use std::sync::atomic::AtomicBool;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use image::ImageFormat;
-use mien_model::{Bundle, BundleOptions};
 use mien_photo::landmark_fit::MAPPING_FILE;
 use mien_photo::normal_net::paste_back;
 use mien_photo::{
@@ -158,20 +157,7 @@ fn bench_fit_and_bake(
     points: &[glam::Vec3],
     network: &std::path::Path,
 ) {
-    let face_bundle = match Bundle::open_with(
-        mien_tests::repo_root().join("assets/models/ict-mae"),
-        &BundleOptions {
-            onnx_runtime: false,
-            load_encoder: false,
-            ..Default::default()
-        },
-    ) {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("SKIPPED fit and bake: {e}");
-            return;
-        }
-    };
+    let face_bundle = support::ict_mae_native();
     let (Ok(model), Ok(mapping)) = (
         FaceModel::new(&face_bundle),
         LandmarkMapping::read(&network.join(MAPPING_FILE)),

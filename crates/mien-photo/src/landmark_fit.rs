@@ -220,41 +220,46 @@ pub fn fit_landmarks(
         return Err(PhotoError::Fit("a landmark is not finite".into()));
     }
     mapping.check_fits(model.vertex_count)?;
-    let mut targets: Vec<DVec3> = landmarks
+    let targets: Vec<DVec3> = landmarks
         .iter()
         .map(|p| DVec3::new(f64::from(p.x), -f64::from(p.y), -f64::from(p.z)))
         .collect();
-    let weights = landmark_weights(mapping);
-    let beta = options.depth_weight.clamp(0.0, 1.0);
+    let mut problem = Problem {
+        mapping,
+        raw_depth: targets.iter().map(|t| t.z).collect(),
+        targets,
+        weights: landmark_weights(mapping),
+        beta: options.depth_weight.clamp(0.0, 1.0),
+    };
 
     let mut w_id = model.id_mean.clone();
     let mut w_exp = model.exp_mean.clone();
     let mut x = model.decode(&w_id, &w_exp);
-    let mut pose = solve_pose(&x, mapping, &targets, &weights, None, beta)?;
+    let mut pose = problem.solve_pose(&x, None)?;
     let mut data_terms = Vec::with_capacity(options.rounds);
-    let raw_depth: Vec<f64> = targets.iter().map(|t| t.z).collect();
     for _ in 0..options.rounds {
-        calibrate_depth(&x, mapping, &raw_depth, &weights, &pose, &mut targets);
+        problem.calibrate_depth(&x, &pose);
         for _ in 0..options.pose_iterations {
-            pose = solve_pose(&x, mapping, &targets, &weights, Some(&pose), beta)?;
+            pose = problem.solve_pose(&x, Some(&pose))?;
         }
         if options.fit_expression {
-            let system = axis_system(model, &x, mapping, &targets, &weights, &pose, beta);
+            let system = problem.axis_system(model, &x, &pose);
             w_exp = model
                 .solve_expression(&w_id, &system, options.expression_ridge)
                 .map_err(|e| PhotoError::Fit(format!("expression: {e}")))?;
             x = model.decode(&w_id, &w_exp);
         }
-        let system = axis_system(model, &x, mapping, &targets, &weights, &pose, beta);
+        let system = problem.axis_system(model, &x, &pose);
         w_id = model
             .solve_identity(&[(&w_exp, &system, 1.0)], options.identity_ridge)
             .map_err(|e| PhotoError::Fit(format!("identity: {e}")))?;
         x = model.decode(&w_id, &w_exp);
-        data_terms.push(data_term(&x, mapping, &targets, &weights, &pose, beta));
+        data_terms.push(problem.data_term(&x, &pose));
     }
     for _ in 0..options.pose_iterations {
-        pose = solve_pose(&x, mapping, &targets, &weights, Some(&pose), beta)?;
+        pose = problem.solve_pose(&x, Some(&pose))?;
     }
+    let targets = &problem.targets;
     let mut sq = 0.0;
     for (l, t) in targets.iter().enumerate() {
         let c = pose.camera(x[mapping.vertices[l]]);
@@ -272,40 +277,6 @@ pub fn fit_landmarks(
     })
 }
 
-/// Maps MediaPipe's relative depth onto the model's: `ζ_ℓ = κ z_ℓ + z₀` with `κ ≥ 0`,
-/// `z₀` the weighted least squares against the current camera-frame depths of the
-/// landmark vertices (MediaPipe's depth scale is only roughly that of x and y).
-fn calibrate_depth(
-    x: &[Vec3],
-    mapping: &LandmarkMapping,
-    raw: &[f64],
-    weights: &[f64],
-    pose: &FitPose,
-    targets: &mut [DVec3],
-) {
-    let depth: Vec<f64> = mapping
-        .vertices
-        .iter()
-        .map(|&v| pose.camera(x[v]).z)
-        .collect();
-    let sw: f64 = weights.iter().sum();
-    let mean = |v: &[f64]| v.iter().zip(weights).map(|(a, w)| a * w).sum::<f64>() / sw;
-    let (mr, md) = (mean(raw), mean(&depth));
-    let (mut cov, mut var) = (0.0, 0.0);
-    for ((r, d), w) in raw.iter().zip(&depth).zip(weights) {
-        cov += w * (r - mr) * (d - md);
-        var += w * (r - mr) * (r - mr);
-    }
-    let kappa = if var > 1e-12 {
-        (cov / var).max(0.0)
-    } else {
-        0.0
-    };
-    for (t, r) in targets.iter_mut().zip(raw) {
-        t.z = md + kappa * (r - mr);
-    }
-}
-
 /// `ω_ℓ = 1 / (1 + e_ℓ²)`, scaled to mean 1.
 fn landmark_weights(mapping: &LandmarkMapping) -> Vec<f64> {
     let raw: Vec<f64> = mapping
@@ -317,105 +288,132 @@ fn landmark_weights(mapping: &LandmarkMapping) -> Vec<f64> {
     raw.iter().map(|w| w / mean.max(1e-12)).collect()
 }
 
-/// One pose step: Umeyama onto the landmarks with completed depth (see the module doc);
-/// `previous: None` takes MediaPipe's depth alone.
-fn solve_pose(
-    x: &[Vec3],
-    mapping: &LandmarkMapping,
-    targets: &[DVec3],
-    weights: &[f64],
-    previous: Option<&FitPose>,
+/// The fit's data: landmark targets in the camera frame (px; z calibrated each round),
+/// MediaPipe's raw depth, the landmark weights `ω` and the depth weight `β`.
+struct Problem<'a> {
+    mapping: &'a LandmarkMapping,
+    targets: Vec<DVec3>,
+    raw_depth: Vec<f64>,
+    weights: Vec<f64>,
     beta: f64,
-) -> Result<FitPose, PhotoError> {
-    let source: Vec<Vec3> = mapping.vertices.iter().map(|&v| x[v]).collect();
-    let target: Vec<Vec3> = source
-        .iter()
-        .zip(targets)
-        .map(|(&p, t)| {
-            let z = match previous {
-                Some(pose) => (1.0 - beta) * pose.camera(p).z + beta * t.z,
-                None => t.z,
-            };
-            DVec3::new(t.x, t.y, z).as_vec3()
-        })
-        .collect();
-    let w: Vec<f32> = weights.iter().map(|&w| w as f32).collect();
-    let fit = kabsch(
-        &source,
-        &target,
-        Some(&w),
-        &KabschOptions { allow_scale: true },
-    )
-    .map_err(|e| PhotoError::Fit(format!("pose: {e}")))?;
-    let t = fit.target_from_source;
-    if !(t.scale.is_finite() && t.scale > 1e-6) {
-        return Err(PhotoError::Fit(format!(
-            "pose: degenerate scale {} px/mm",
-            t.scale
-        )));
-    }
-    Ok(FitPose {
-        scale: t.scale,
-        rotation: t.rotation,
-        translation: t.translation,
-    })
 }
 
-/// The point-to-plane normal equations of the pose-fixed objective: for each camera axis
-/// `k` one plane per landmark, normal `d_k = Rᵀ e_k` (model frame) at offset
-/// `(target_k − t_k)/s − d_k · x` (mm); the depth axis carries weight `β`.
-fn axis_system(
-    model: &FaceModel,
-    x: &[Vec3],
-    mapping: &LandmarkMapping,
-    targets: &[DVec3],
-    weights: &[f64],
-    pose: &FitPose,
-    beta: f64,
-) -> ProjectionSystem {
-    let r = DMat3::from_quat(pose.rotation);
-    let axis = |k: usize, axis_weight: f64| {
-        let d = r.row(k);
-        let normals = vec![d.as_vec3(); x.len()];
-        let offsets: Vec<f32> = mapping
+impl Problem<'_> {
+    /// Maps MediaPipe's relative depth onto the model's: `ζ_ℓ = κ z_ℓ + z₀` with `κ ≥ 0`,
+    /// `z₀` the weighted least squares against the current camera-frame depths of the
+    /// landmark vertices (MediaPipe's depth scale is only roughly that of x and y).
+    fn calibrate_depth(&mut self, x: &[Vec3], pose: &FitPose) {
+        let (raw, weights) = (&self.raw_depth, &self.weights);
+        let depth: Vec<f64> = self
+            .mapping
             .vertices
             .iter()
-            .zip(targets)
-            .map(|(&v, t)| {
-                let goal = (t[k] - pose.translation[k]) / pose.scale;
-                (goal - d.dot(x[v].as_dvec3())) as f32
+            .map(|&v| pose.camera(x[v]).z)
+            .collect();
+        let sw: f64 = weights.iter().sum();
+        let mean = |v: &[f64]| v.iter().zip(weights).map(|(a, w)| a * w).sum::<f64>() / sw;
+        let (mr, md) = (mean(raw), mean(&depth));
+        let (mut cov, mut var) = (0.0, 0.0);
+        for ((r, d), w) in raw.iter().zip(&depth).zip(weights) {
+            cov += w * (r - mr) * (d - md);
+            var += w * (r - mr) * (r - mr);
+        }
+        let kappa = if var > 1e-12 {
+            (cov / var).max(0.0)
+        } else {
+            0.0
+        };
+        for (t, r) in self.targets.iter_mut().zip(raw) {
+            t.z = md + kappa * (r - mr);
+        }
+    }
+
+    /// One pose step: Umeyama onto the landmarks with completed depth (see the module doc);
+    /// `previous: None` takes MediaPipe's depth alone.
+    fn solve_pose(&self, x: &[Vec3], previous: Option<&FitPose>) -> Result<FitPose, PhotoError> {
+        let beta = self.beta;
+        let source: Vec<Vec3> = self.mapping.vertices.iter().map(|&v| x[v]).collect();
+        let target: Vec<Vec3> = source
+            .iter()
+            .zip(&self.targets)
+            .map(|(&p, t)| {
+                let z = match previous {
+                    Some(pose) => (1.0 - beta) * pose.camera(p).z + beta * t.z,
+                    None => t.z,
+                };
+                DVec3::new(t.x, t.y, z).as_vec3()
             })
             .collect();
-        let w: Vec<f32> = weights.iter().map(|&w| (w * axis_weight) as f32).collect();
-        model.point_to_plane_system(x, &normals, &mapping.vertices, &offsets, &w)
-    };
-    let mut total = axis(0, 1.0);
-    let mut add = |system: ProjectionSystem| {
-        total.h += &system.h;
-        for (a, b) in total.q.iter_mut().zip(&system.q) {
-            *a += b;
+        let w: Vec<f32> = self.weights.iter().map(|&w| w as f32).collect();
+        let fit = kabsch(
+            &source,
+            &target,
+            Some(&w),
+            &KabschOptions { allow_scale: true },
+        )
+        .map_err(|e| PhotoError::Fit(format!("pose: {e}")))?;
+        let t = fit.target_from_source;
+        if !(t.scale.is_finite() && t.scale > 1e-6) {
+            return Err(PhotoError::Fit(format!(
+                "pose: degenerate scale {} px/mm",
+                t.scale
+            )));
         }
-    };
-    add(axis(1, 1.0));
-    if beta > 0.0 {
-        add(axis(2, beta));
+        Ok(FitPose {
+            scale: t.scale,
+            rotation: t.rotation,
+            translation: t.translation,
+        })
     }
-    total
-}
 
-/// The data term of the objective (mm²).
-fn data_term(
-    x: &[Vec3],
-    mapping: &LandmarkMapping,
-    targets: &[DVec3],
-    weights: &[f64],
-    pose: &FitPose,
-    beta: f64,
-) -> f64 {
-    let mut sum = 0.0;
-    for ((&v, t), w) in mapping.vertices.iter().zip(targets).zip(weights) {
-        let c = pose.camera(x[v]);
-        sum += w * ((c.x - t.x).powi(2) + (c.y - t.y).powi(2) + beta * (c.z - t.z).powi(2));
+    /// The point-to-plane normal equations of the pose-fixed objective: for each camera axis
+    /// `k` one plane per landmark, normal `d_k = Rᵀ e_k` (model frame) at offset
+    /// `(target_k − t_k)/s − d_k · x` (mm); the depth axis carries weight `β`.
+    fn axis_system(&self, model: &FaceModel, x: &[Vec3], pose: &FitPose) -> ProjectionSystem {
+        let (mapping, weights) = (self.mapping, &self.weights);
+        let r = DMat3::from_quat(pose.rotation);
+        let axis = |k: usize, axis_weight: f64| {
+            let d = r.row(k);
+            let normals = vec![d.as_vec3(); x.len()];
+            let offsets: Vec<f32> = mapping
+                .vertices
+                .iter()
+                .zip(&self.targets)
+                .map(|(&v, t)| {
+                    let goal = (t[k] - pose.translation[k]) / pose.scale;
+                    (goal - d.dot(x[v].as_dvec3())) as f32
+                })
+                .collect();
+            let w: Vec<f32> = weights.iter().map(|&w| (w * axis_weight) as f32).collect();
+            model.point_to_plane_system(x, &normals, &mapping.vertices, &offsets, &w)
+        };
+        let mut total = axis(0, 1.0);
+        let mut add = |system: ProjectionSystem| {
+            total.h += &system.h;
+            for (a, b) in total.q.iter_mut().zip(&system.q) {
+                *a += b;
+            }
+        };
+        add(axis(1, 1.0));
+        if self.beta > 0.0 {
+            add(axis(2, self.beta));
+        }
+        total
     }
-    sum / pose.scale.powi(2)
+
+    /// The data term of the objective (mm²).
+    fn data_term(&self, x: &[Vec3], pose: &FitPose) -> f64 {
+        let (mapping, beta) = (self.mapping, self.beta);
+        let mut sum = 0.0;
+        for ((&v, t), w) in mapping
+            .vertices
+            .iter()
+            .zip(&self.targets)
+            .zip(&self.weights)
+        {
+            let c = pose.camera(x[v]);
+            sum += w * ((c.x - t.x).powi(2) + (c.y - t.y).powi(2) + beta * (c.z - t.z).powi(2));
+        }
+        sum / pose.scale.powi(2)
+    }
 }

@@ -11,7 +11,7 @@
 //! name vertices of its template.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use glam::{Vec2, Vec3};
@@ -24,7 +24,9 @@ use crate::image_input::{PhotoImage, load_image};
 use crate::landmark_fit::{
     LandmarkFit, LandmarkFitOptions, LandmarkMapping, MAPPING_FILE, fit_landmarks,
 };
-use crate::photo_normals::{NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult};
+use crate::photo_normals::{
+    NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult, check,
+};
 
 /// Everything [`PhotoFaceEstimator::run`] can be told.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -227,14 +229,6 @@ impl PhotoFaceEstimator {
     /// The prior-mean face of the model, model frame, mm.
     pub fn mean_face(&self) -> &[Vec3] {
         &self.model.mean_face
-    }
-}
-
-fn check(cancel: &AtomicBool) -> Result<(), PhotoError> {
-    if cancel.load(Ordering::Relaxed) {
-        Err(PhotoError::Cancelled)
-    } else {
-        Ok(())
     }
 }
 

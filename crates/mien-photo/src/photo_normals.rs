@@ -147,7 +147,8 @@ impl NormalEstimator {
     }
 }
 
-fn check(cancel: &AtomicBool) -> Result<(), PhotoError> {
+/// [`PhotoError::Cancelled`] once `cancel` is set.
+pub(crate) fn check(cancel: &AtomicBool) -> Result<(), PhotoError> {
     if cancel.load(Ordering::Relaxed) {
         Err(PhotoError::Cancelled)
     } else {

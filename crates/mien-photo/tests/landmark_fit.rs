@@ -2,8 +2,10 @@
 //! are the projections of a known face through a known camera (with noise and a
 //! MediaPipe-like relative depth), the photo normals its rendered normals.
 
+mod support;
+
 use glam::{DQuat, DVec3, Vec2, Vec3};
-use mien_model::{Bundle, BundleOptions};
+use mien_model::Bundle;
 use mien_photo::landmark_fit::MAPPING_FILE;
 use mien_photo::{
     BakeMesh, BakeOptions, FitPose, LandmarkFitOptions, LandmarkMapping, PhotoNormals,
@@ -12,16 +14,7 @@ use mien_photo::{
 use mien_register::face_model::FaceModel;
 
 fn bundle() -> Bundle {
-    let dir = mien_tests::repo_root().join("assets/models/ict-mae");
-    Bundle::open_with(
-        &dir,
-        &BundleOptions {
-            onnx_runtime: false,
-            load_encoder: false,
-            ..Default::default()
-        },
-    )
-    .expect("open ict-mae (native decoder)")
+    support::ict_mae_native()
 }
 
 fn mapping() -> LandmarkMapping {

@@ -13,16 +13,7 @@ use mien_model::{Bundle, BundleOptions};
 use mien_photo::{PhotoError, PhotoFaceEstimator, PhotoFaceOptions};
 
 fn bundle() -> Bundle {
-    let dir = mien_tests::repo_root().join("assets/models/ict-mae");
-    Bundle::open_with(
-        &dir,
-        &BundleOptions {
-            onnx_runtime: false,
-            load_encoder: false,
-            ..Default::default()
-        },
-    )
-    .expect("open ict-mae (native decoder)")
+    support::ict_mae_native()
 }
 
 fn options_or_skip() -> Option<PhotoFaceOptions> {

@@ -209,3 +209,17 @@ pub fn rotated(img: &RgbImage, angle: f32, fill: u8) -> RgbImage {
         image::Rgb(out)
     })
 }
+
+/// The shipped `ict-mae` bundle with its native multilinear decoder (no ONNX Runtime).
+pub fn ict_mae_native() -> mien_model::Bundle {
+    let dir = mien_tests::repo_root().join("assets/models/ict-mae");
+    mien_model::Bundle::open_with(
+        &dir,
+        &mien_model::BundleOptions {
+            onnx_runtime: false,
+            load_encoder: false,
+            ..Default::default()
+        },
+    )
+    .expect("open ict-mae (native decoder)")
+}
