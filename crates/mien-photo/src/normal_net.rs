@@ -20,9 +20,20 @@
 //! **Paste-back** ([`paste_back`]): photo pixel (i, j) reads the crop at
 //! `c = ((i + 0.5 − left)·R/side − 0.5, (j + 0.5 − top)·R/side − 0.5)` (crop pixel
 //! indices), bilinearly with the taps clamped to the crop; a pixel whose `c` lies outside
-//! `[−0.5, R − 0.5]²` is outside the crop. Normals are renormalised after interpolation;
-//! a pixel is face when it is inside the crop and the interpolated mask probability is at
-//! least the manifest's threshold (0.5). Elsewhere the normal is exactly (0, 0, 0).
+//! `[−0.5, R − 0.5]²` is outside the crop. Normals are renormalised after interpolation.
+//!
+//! **Face region** ([`FaceRegion`], the manifest's `face_region`): a pixel inside the
+//! crop is face when its interpolated mask probability p reaches a threshold that depends
+//! on whether its centre lies inside the filled polygon of the landmarks' face oval
+//! ([`FACE_OVAL`], even-odd rule): `inside_min_probability` there (default 0: all of the
+//! oval), `outside_min_probability` elsewhere (default 0.5: where the network is sure,
+//! e.g. the upper forehead above the oval's top; `null`: never). The network's mask head
+//! alone is not the face region: it learned the holes of its photometric-stereo training
+//! targets (eyes, nostrils, the lips' parting), where a user wants detail; the oval fills
+//! them. `"polygon": "none"` is an empty polygon, so the network mask alone at
+//! `outside_min_probability` (by default the manifest's `outputs.mask.threshold`, 0.5),
+//! as before the face oval. Defaults measured on the Yale B validation subjects
+//! (`training/reports/app_normals.md`). Elsewhere the normal is exactly (0, 0, 0).
 //!
 //! **Frame of the normals**: camera frame, x to the image's right, y **up** in the image,
 //! z toward the viewer; stored row-major from the top row (so +y points to row 0).
@@ -62,8 +73,55 @@ pub struct NetworkManifest {
     pub resolution: usize,
     /// Side of the crop square over the landmarks' bounding square.
     pub crop_scale: f32,
-    /// Mask probability from which a pixel is face.
+    /// Mask probability from which a pixel is face by the network alone
+    /// (`outputs.mask.threshold`, 0.5).
     pub mask_threshold: f32,
+    /// Which pixels of the map are face (`face_region`; see the module documentation).
+    pub face_region: FaceRegion,
+}
+
+/// The 36 landmarks of the face oval, in order around it (starting at the forehead's top,
+/// 10, going to the image's right, down to the chin, 152, and back up): the loop of
+/// `FACEMESH_FACE_OVAL` in MediaPipe's face-mesh topology
+/// (`mediapipe/python/solutions/face_mesh_connections.py`, google/mediapipe).
+pub const FACE_OVAL: [usize; 36] = [
+    10, 338, 297, 332, 284, 251, 389, 356, 454, 323, 361, 288, 397, 365, 379, 378, 400, 377, 152,
+    148, 176, 149, 150, 136, 172, 58, 132, 93, 234, 127, 162, 21, 54, 103, 67, 109,
+];
+
+/// Mask probability a pixel inside the face oval needs when the manifest does not say
+/// (measured on the Yale B validation subjects: `training/reports/app_normals.md`).
+pub const DEFAULT_INSIDE_MIN_PROBABILITY: f32 = 0.0;
+/// Mask probability a pixel outside the face oval needs when the manifest does not say.
+pub const DEFAULT_OUTSIDE_MIN_PROBABILITY: f32 = 0.5;
+
+/// The polygon that bounds the face region.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RegionPolygon {
+    /// The filled polygon of the landmarks' face oval ([`FACE_OVAL`]).
+    FaceOval,
+    /// No polygon: the network's mask alone.
+    None,
+}
+
+/// Which pixels of the map are face: those whose mask probability reaches
+/// `inside_min_probability` inside `polygon`, `outside_min_probability` outside it (`None`:
+/// none outside).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceRegion {
+    pub polygon: RegionPolygon,
+    pub inside_min_probability: f32,
+    pub outside_min_probability: Option<f32>,
+}
+
+impl Default for FaceRegion {
+    fn default() -> Self {
+        FaceRegion {
+            polygon: RegionPolygon::FaceOval,
+            inside_min_probability: DEFAULT_INSIDE_MIN_PROBABILITY,
+            outside_min_probability: Some(DEFAULT_OUTSIDE_MIN_PROBABILITY),
+        }
+    }
 }
 
 impl NetworkManifest {
@@ -136,6 +194,53 @@ impl NetworkManifest {
             .pointer("/outputs/mask/threshold")
             .and_then(serde_json::Value::as_f64)
             .unwrap_or(0.5) as f32;
+        let polygon = match json
+            .pointer("/face_region/polygon")
+            .map(|v| v.as_str().ok_or(v))
+        {
+            None | Some(Ok("face_oval")) => RegionPolygon::FaceOval,
+            Some(Ok("none")) => RegionPolygon::None,
+            Some(other) => {
+                return Err(bad(format!(
+                    "face_region.polygon is {}, expected \"face_oval\" or \"none\"",
+                    match other {
+                        Ok(s) => format!("{s:?}"),
+                        Err(v) => v.to_string(),
+                    }
+                )));
+            }
+        };
+        let probability = |key: &str| -> Result<Option<Option<f32>>, PhotoError> {
+            match json.pointer(&format!("/face_region/{key}")) {
+                None => Ok(None),
+                Some(serde_json::Value::Null) => Ok(Some(None)),
+                Some(v) => v
+                    .as_f64()
+                    .map(|p| p as f32)
+                    .filter(|p| (0.0..=1.0).contains(p))
+                    .map(|p| Some(Some(p)))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "face_region.{key} is {v}, expected a number in [0, 1] or null"
+                        ))
+                    }),
+            }
+        };
+        let inside_min_probability = match probability("inside_min_probability")? {
+            Some(Some(p)) => p,
+            Some(None) => {
+                return Err(bad(
+                    "face_region.inside_min_probability is null, expected a number in [0, 1]"
+                        .to_string(),
+                ));
+            }
+            None => DEFAULT_INSIDE_MIN_PROBABILITY,
+        };
+        let outside_min_probability = match probability("outside_min_probability")? {
+            Some(p) => p,
+            None if polygon == RegionPolygon::None => Some(mask_threshold),
+            None => Some(DEFAULT_OUTSIDE_MIN_PROBABILITY),
+        };
         Ok(NetworkManifest {
             dir: dir.to_path_buf(),
             id: string("id").unwrap_or("face-normals").to_string(),
@@ -144,6 +249,11 @@ impl NetworkManifest {
             resolution: resolution as usize,
             crop_scale,
             mask_threshold,
+            face_region: FaceRegion {
+                polygon,
+                inside_min_probability,
+                outside_min_probability,
+            },
         })
     }
 }
@@ -337,8 +447,8 @@ pub fn crop_image(image: &RgbImage, crop: &CropBox, r: usize) -> Vec<f32> {
 }
 
 /// Maps the network's `normals` (`3 × r × r`, CHW) and `mask` (`r × r`) back onto a
-/// `width × height` photo (see the module documentation): unit normals inside the face,
-/// (0, 0, 0) elsewhere, and the face mask.
+/// `width × height` photo with the network's mask alone as the face (probability at
+/// least `threshold`): [`paste_back_in_region`] with an empty polygon.
 pub fn paste_back(
     normals: &[f32],
     mask: &[f32],
@@ -348,16 +458,98 @@ pub fn paste_back(
     height: u32,
     threshold: f32,
 ) -> (Vec<[f32; 3]>, Vec<bool>) {
+    let region = FaceRegion {
+        polygon: RegionPolygon::None,
+        inside_min_probability: threshold,
+        outside_min_probability: Some(threshold),
+    };
+    paste_back_in_region(normals, mask, r, crop, width, height, &region, None)
+}
+
+/// The pixels of a `width × height` photo whose centre lies inside `polygon` (photo
+/// pixels, closed implicitly; even-odd rule), row-major. A scanline fill: per row, the
+/// crossings of the edges with the row's centre line, sorted, filled pairwise.
+pub fn polygon_mask(polygon: &[Vec2], width: u32, height: u32) -> Vec<bool> {
+    let (w, h) = (width as usize, height as usize);
+    let mut inside = vec![false; w * h];
+    if polygon.len() < 3 || polygon.iter().any(|p| !p.is_finite()) {
+        return inside;
+    }
+    let (lo, hi) = polygon
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.y), hi.max(p.y))
+        });
+    // Rows whose centre j + 0.5 can lie in [lo, hi].
+    let first = (lo - 0.5).ceil().max(0.0) as usize;
+    let last = ((hi - 0.5).floor() + 1.0).clamp(0.0, h as f32) as usize;
+    let mut xs: Vec<f32> = Vec::with_capacity(polygon.len());
+    for j in first..last {
+        let y = j as f32 + 0.5;
+        xs.clear();
+        for (k, a) in polygon.iter().enumerate() {
+            let b = polygon[(k + 1) % polygon.len()];
+            if (a.y <= y) != (b.y <= y) {
+                xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
+            }
+        }
+        xs.sort_by(f32::total_cmp);
+        for pair in xs.chunks_exact(2) {
+            // Pixels i with pair[0] <= i + 0.5 < pair[1].
+            let from = (pair[0] - 0.5).ceil().clamp(0.0, w as f32) as usize;
+            let to = (pair[1] - 0.5).ceil().clamp(0.0, w as f32) as usize;
+            inside[j * w + from..j * w + to.max(from)].fill(true);
+        }
+    }
+    inside
+}
+
+/// The face-oval polygon ([`FACE_OVAL`]) of 468 landmarks, in photo pixels; `None` with
+/// fewer landmarks.
+pub fn face_oval(landmarks: &[Vec3]) -> Option<Vec<Vec2>> {
+    FACE_OVAL
+        .iter()
+        .map(|&i| landmarks.get(i).map(|p| p.truncate()))
+        .collect()
+}
+
+/// Maps the network's `normals` (`3 × r × r`, CHW) and `mask` (`r × r`) back onto a
+/// `width × height` photo (see the module documentation): unit normals inside the face,
+/// (0, 0, 0) elsewhere, and the face mask. A pixel is face when it is inside the crop and
+/// its interpolated mask probability reaches `region.inside_min_probability` if its
+/// centre lies inside `polygon` ([`polygon_mask`]; `None` is the empty polygon), else
+/// `region.outside_min_probability` (`None`: never). `region.polygon` is not read: the
+/// caller gives the polygon.
+#[allow(clippy::too_many_arguments)]
+pub fn paste_back_in_region(
+    normals: &[f32],
+    mask: &[f32],
+    r: usize,
+    crop: &CropBox,
+    width: u32,
+    height: u32,
+    region: &FaceRegion,
+    polygon: Option<&[Vec2]>,
+) -> (Vec<[f32; 3]>, Vec<bool>) {
     let (w, h) = (width as usize, height as usize);
     let mut out = vec![[0.0f32; 3]; w * h];
     let mut face = vec![false; w * h];
     if normals.len() < 3 * r * r || mask.len() < r * r || r == 0 {
         return (out, face);
     }
+    let inside = polygon.map(|p| polygon_mask(p, width, height));
     let plane = r * r;
     let lim = r as f32 - 0.5;
     for j in 0..h {
         for i in 0..w {
+            let threshold = if inside.as_ref().is_some_and(|m| m[j * w + i]) {
+                region.inside_min_probability
+            } else {
+                match region.outside_min_probability {
+                    Some(t) => t,
+                    None => continue,
+                }
+            };
             let c = crop.photo_to_crop(Vec2::new(i as f32 + 0.5, j as f32 + 0.5), r);
             if !(c.x >= -0.5 && c.x <= lim && c.y >= -0.5 && c.y <= lim) {
                 continue;
@@ -567,14 +759,28 @@ impl NormalNet {
         let network_ms = ms(t1);
         let t2 = Instant::now();
         let (width, height) = photo.dimensions();
-        let (normals, mask) = paste_back(
+        let region = self.manifest.face_region;
+        let oval = match region.polygon {
+            RegionPolygon::FaceOval => {
+                Some(face_oval(landmarks).ok_or_else(|| PhotoError::NoFace {
+                    detail: format!(
+                        "{} landmarks, the face oval needs {}",
+                        landmarks.len(),
+                        crate::landmarks::NUM_LANDMARKS
+                    ),
+                })?)
+            }
+            RegionPolygon::None => None,
+        };
+        let (normals, mask) = paste_back_in_region(
             &normals,
             &mask,
             r,
             &crop,
             width,
             height,
-            self.manifest.mask_threshold,
+            &region,
+            oval.as_deref(),
         );
         Ok(PhotoNormals {
             width,
@@ -714,6 +920,145 @@ mod tests {
     }
 
     #[test]
+    fn polygon_mask_fills_pixel_centres_inside() {
+        // A square 10..20 × 5..15: pixel centres 10.5..19.5 → columns 10..=19, rows 5..=14.
+        let square = [
+            Vec2::new(10.0, 5.0),
+            Vec2::new(20.0, 5.0),
+            Vec2::new(20.0, 15.0),
+            Vec2::new(10.0, 15.0),
+        ];
+        let (w, h) = (30u32, 20u32);
+        let m = polygon_mask(&square, w, h);
+        for j in 0..h as usize {
+            for i in 0..w as usize {
+                let want = (10..20).contains(&i) && (5..15).contains(&j);
+                assert_eq!(m[j * w as usize + i], want, "({i}, {j})");
+            }
+        }
+        // A triangle: inside where the pixel centre is, by the even-odd rule; clipped to
+        // the photo; reversed order gives the same.
+        let tri = [
+            Vec2::new(-5.0, -5.0),
+            Vec2::new(25.0, 2.0),
+            Vec2::new(3.0, 30.0),
+        ];
+        let m = polygon_mask(&tri, w, h);
+        let rev: Vec<Vec2> = tri.iter().rev().copied().collect();
+        assert_eq!(m, polygon_mask(&rev, w, h));
+        let cross = |a: Vec2, b: Vec2, p: Vec2| (b - a).perp_dot(p - a);
+        let mut n = 0;
+        for j in 0..h as usize {
+            for i in 0..w as usize {
+                let p = Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
+                let s = [
+                    cross(tri[0], tri[1], p),
+                    cross(tri[1], tri[2], p),
+                    cross(tri[2], tri[0], p),
+                ];
+                let inside = s.iter().all(|&v| v > 0.0) || s.iter().all(|&v| v < 0.0);
+                assert_eq!(m[j * w as usize + i], inside, "({i}, {j})");
+                n += usize::from(inside);
+            }
+        }
+        assert!(n > 100, "{n}");
+        assert!(!polygon_mask(&square[..2], w, h).iter().any(|&b| b));
+    }
+
+    #[test]
+    fn the_face_region_keeps_the_oval_and_drops_the_rest() {
+        // A synthetic oval: the 36 oval landmarks on an ellipse about (50, 40).
+        let mut landmarks = vec![Vec3::new(50.0, 40.0, 0.0); 468];
+        for (k, &i) in FACE_OVAL.iter().enumerate() {
+            let a = std::f32::consts::TAU * k as f32 / FACE_OVAL.len() as f32;
+            landmarks[i] = Vec3::new(50.0 + 20.0 * a.sin(), 40.0 - 30.0 * a.cos(), 0.0);
+        }
+        let oval = face_oval(&landmarks).unwrap();
+        assert_eq!(oval[0], Vec2::new(50.0, 10.0));
+        assert!(face_oval(&landmarks[..400]).is_none());
+        let (w, h) = (100u32, 80u32);
+        let r = 16;
+        let crop = CropBox {
+            left: 10.0,
+            top: 0.0,
+            side: 80.0,
+        };
+        let mut planes = vec![0.0f32; 3 * r * r];
+        planes[2 * r * r..].fill(1.0);
+        // The network's mask has a hole in the middle (an "eye") at probability 0.2.
+        let mask: Vec<f32> = (0..r * r)
+            .map(|k| {
+                let (u, v) = (k % r, k / r);
+                if (6..10).contains(&u) && (6..10).contains(&v) {
+                    0.2
+                } else {
+                    0.9
+                }
+            })
+            .collect();
+        let (_, alone) = paste_back(&planes, &mask, r, &crop, w, h, 0.5);
+        let centre = 40 * w as usize + 50;
+        assert!(!alone[centre], "the network's hole");
+        let oval_only = FaceRegion {
+            polygon: RegionPolygon::FaceOval,
+            inside_min_probability: 0.1,
+            outside_min_probability: None,
+        };
+        let (n, face) = paste_back_in_region(
+            &planes,
+            &mask,
+            r,
+            &crop,
+            w,
+            h,
+            &oval_only,
+            Some(oval.as_slice()),
+        );
+        assert!(face[centre], "the oval fills the hole");
+        let poly = polygon_mask(&oval, w, h);
+        for k in 0..(w * h) as usize {
+            assert!(!face[k] || poly[k], "{k}: face outside the oval");
+            if !face[k] {
+                assert_eq!(n[k], [0.0, 0.0, 0.0]);
+            }
+        }
+        // Inside the oval every pixel is face at this threshold (the crop covers it).
+        assert_eq!(face, poly);
+        let strict = FaceRegion {
+            inside_min_probability: 0.5,
+            ..oval_only
+        };
+        let (_, strict) = paste_back_in_region(
+            &planes,
+            &mask,
+            r,
+            &crop,
+            w,
+            h,
+            &strict,
+            Some(oval.as_slice()),
+        );
+        assert!(!strict[centre]);
+        // The default: all of the oval, and outside it where the network is sure (0.9
+        // inside the crop, which reaches beyond the oval).
+        let (_, union) = paste_back_in_region(
+            &planes,
+            &mask,
+            r,
+            &crop,
+            w,
+            h,
+            &FaceRegion::default(),
+            Some(oval.as_slice()),
+        );
+        let (_, crop_only) = paste_back(&planes, &vec![1.0; r * r], r, &crop, w, h, 0.5);
+        for k in 0..(w * h) as usize {
+            assert_eq!(union[k], poly[k] || (alone[k] && crop_only[k]), "{k}");
+        }
+        assert!(union.iter().filter(|&&b| b).count() > poly.iter().filter(|&&b| b).count());
+    }
+
+    #[test]
     fn crop_reads_zero_outside_the_photo() {
         let img = RgbImage::from_pixel(40, 40, image::Rgb([255, 255, 255]));
         let crop = CropBox {
@@ -757,6 +1102,46 @@ mod tests {
         assert_eq!(m.resolution, 128);
         assert_eq!(m.input, "image");
         assert_eq!(m.mask_threshold, 0.5);
+        assert_eq!(m.face_region, FaceRegion::default());
+        let with_region = |region: &str| {
+            std::fs::write(
+                dir.join("manifest.json"),
+                format!(
+                    r#"{{"format": "mien-network", "kind": "face_normals", "graph": "g.onnx",
+                        "crop": {{"scale": 1.1, "resolution": 128}}, "face_region": {region}}}"#
+                ),
+            )
+            .unwrap();
+            NetworkManifest::read(&dir)
+        };
+        let m = with_region(r#"{"polygon": "none"}"#).unwrap();
+        assert_eq!(m.face_region.polygon, RegionPolygon::None);
+        assert_eq!(m.face_region.outside_min_probability, Some(0.5));
+        let m = with_region(
+            r#"{"polygon": "face_oval", "inside_min_probability": 0.25,
+                "outside_min_probability": null}"#,
+        )
+        .unwrap();
+        assert_eq!(m.face_region.polygon, RegionPolygon::FaceOval);
+        assert_eq!(m.face_region.inside_min_probability, 0.25);
+        assert_eq!(m.face_region.outside_min_probability, None);
+        for bad in [
+            r#"{"polygon": "hull"}"#,
+            r#"{"polygon": 3}"#,
+            r#"{"inside_min_probability": 1.5}"#,
+            r#"{"inside_min_probability": null}"#,
+            r#"{"outside_min_probability": "low"}"#,
+        ] {
+            let e = with_region(bad).unwrap_err();
+            assert!(matches!(e, PhotoError::BadNetwork { .. }), "{bad}: {e}");
+            assert!(e.to_string().contains("face_region"), "{bad}: {e}");
+        }
+        std::fs::write(
+            dir.join("manifest.json"),
+            r#"{"format": "mien-network", "kind": "face_normals", "graph": "g.onnx",
+                "crop": {"scale": 1.1, "resolution": 128}}"#,
+        )
+        .unwrap();
         let e = NormalNet::open(&dir, &SessionOptions::default()).unwrap_err();
         assert!(matches!(e, PhotoError::NetworkMissing { .. }), "{e}");
         std::fs::write(dir.join("g.onnx"), b"not a graph").unwrap();
