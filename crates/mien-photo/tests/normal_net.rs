@@ -125,3 +125,83 @@ fn a_graph_with_the_wrong_input_shape_is_a_typed_error() {
         "{msg}"
     );
 }
+
+/// The two ways to the landmarks of a Yale B crop: the detector's ROI (what
+/// `FaceFinder::find` takes when BlazeFace finds the face) and the whole photo as the ROI
+/// (the fallback, and what the Python side's `LandmarkModel.run_tight_crop` does), both
+/// refined once; their crop boxes (`docs/face-normals.md`) and landmarks compared on the
+/// frontal image of each validation subject. Prints the numbers (`--nocapture`).
+#[test]
+fn detector_and_whole_image_rois_give_nearby_crops_on_yale_b() {
+    use mien_photo::normal_net::CropBox;
+    use mien_photo::resample::Pyramid;
+    use mien_photo::{FaceFinder, LandmarkOptions, PhotoImage, Roi, RoiSource};
+
+    let Some(models) = support::models_or_skip() else {
+        return;
+    };
+    if support::yaleb_dir().is_none() {
+        return;
+    }
+    let mut options = mien_photo::Options {
+        models: Some(models.clone()),
+        ..Default::default()
+    };
+    options.landmarks = LandmarkOptions::default();
+    let mut finder = FaceFinder::open(&options).expect("models");
+    let mut landmarks = mien_photo::LandmarkModel::open(&models.landmarks, &options.session)
+        .expect("landmark model");
+    let mut detected = 0;
+    for subject in [
+        "yaleB02", "yaleB06", "yaleB10", "yaleB15", "yaleB19", "yaleB23",
+    ] {
+        let Some(rgb) = support::yaleb(subject, &format!("{subject}_P00A+000E+00.pgm")) else {
+            return;
+        };
+        let (w, h) = rgb.dimensions();
+        let photo = PhotoImage {
+            rgb: rgb.clone(),
+            stored_size: (w, h),
+            orientation: image::metadata::Orientation::NoTransforms,
+            format: "Pgm".to_string(),
+            color: "L8".to_string(),
+            had_alpha: false,
+        };
+        let found = finder.find(&photo, &options).expect("a face");
+        let pyramid = Pyramid::new(&rgb);
+        let whole = landmarks
+            .run_refined(
+                &pyramid,
+                &Roi::whole_image(w, h, options.landmarks.roi_scale),
+                &options.landmarks,
+            )
+            .expect("whole-image landmarks");
+        let crop = |p: &[glam::Vec3]| CropBox::of_points(p.iter().map(|q| q.truncate()), 1.1);
+        let (a, b) = (
+            crop(&found.landmarks.points).unwrap(),
+            crop(&whole.points).unwrap(),
+        );
+        let mean_px = found
+            .landmarks
+            .points
+            .iter()
+            .zip(&whole.points)
+            .map(|(p, q)| (p.truncate() - q.truncate()).length())
+            .sum::<f32>()
+            / whole.points.len() as f32;
+        detected += usize::from(found.source == RoiSource::Detector);
+        eprintln!(
+            "{subject}: app path {:?} ({} detections); crop app ({:.1}, {:.1}, side {:.1}) vs \
+             whole image ({:.1}, {:.1}, side {:.1}); landmarks differ by {mean_px:.2} px on average",
+            found.source, found.faces_detected, a.left, a.top, a.side, b.left, b.top, b.side
+        );
+        // Both paths find the same face: crops within a tenth of their side.
+        assert!(
+            (a.left - b.left).abs() < 0.1 * b.side
+                && (a.top - b.top).abs() < 0.1 * b.side
+                && (a.side - b.side).abs() < 0.1 * b.side,
+            "{subject}: {a:?} vs {b:?}"
+        );
+    }
+    eprintln!("{detected} of 6 frontal validation crops go through the detector in the app");
+}
