@@ -555,7 +555,8 @@ pub fn paste_back_in_region(
                 continue;
             }
             let [m] = bilinear::<1>(r, r, c.x, c.y, false, |x, y| [mask[y * r + x]]);
-            if !(m >= threshold) {
+            // A NaN probability is not face.
+            if m.is_nan() || m < threshold {
                 continue;
             }
             let n = bilinear::<3>(r, r, c.x, c.y, false, |x, y| {
@@ -905,7 +906,7 @@ mod tests {
         for j in 0..h as usize {
             for i in 0..w as usize {
                 let (x, y) = (i as f32 + 0.5, j as f32 + 0.5);
-                let inside = x >= 30.0 && x <= 62.0 && y >= 20.0 && y <= 52.0;
+                let inside = (30.0..=62.0).contains(&x) && (20.0..=52.0).contains(&y);
                 let k = j * w as usize + i;
                 if !inside || x > 47.0 {
                     assert!(!face[k], "({i}, {j})");
