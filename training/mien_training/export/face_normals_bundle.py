@@ -7,7 +7,8 @@
   camera frame (x right, y up, z toward the viewer) and ``mask`` (B, 1, R, R), the face
   probability. Opset 17, batch norm folded, float16 weights with Casts (ONNX Runtime folds them).
 * ``manifest.json``: ``format`` ``"mien-network"``, ``kind`` ``"face_normals"``, the crop rule,
-  the graph's inputs and outputs, the landmark mapping file.
+  the graph's inputs and outputs, the face region (the landmarks' face oval, docs/face-normals.md),
+  the landmark mapping file.
 * ``mediapipe_landmarks.json``: ``landmarks.template_vertices``' mapping (written there by it).
 * ``MODEL_CARD.md``: data with credits, settings, the evaluation table.
 """
@@ -23,6 +24,7 @@ import onnx
 import torch
 from torch import nn
 
+from ..normals.predict import DEFAULT_INSIDE_MIN_PROBABILITY, DEFAULT_OUTSIDE_MIN_PROBABILITY
 from ..normals.real_pairs import CROP_SCALE
 from ..normals.train import load_trained
 from ..report_files import TRAINING_ROOT, shown_path
@@ -190,6 +192,8 @@ def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, c
                     "mask": {"shape": [-1, 1, r, r], "meaning": "face probability", "threshold": 0.5}},
         "crop": {"landmarks": "mediapipe_landmarks.json", "rule": "square bounding box of the 468 landmarks' (x, y), "
                  "side scaled about its centre", "scale": CROP_SCALE, "resolution": r},
+        "face_region": {"polygon": "face_oval", "inside_min_probability": DEFAULT_INSIDE_MIN_PROBABILITY,
+                        "outside_min_probability": DEFAULT_OUTSIDE_MIN_PROBABILITY},
         "landmark_mapping": "mediapipe_landmarks.json",
         "skip_mode": net.config.skip_mode,
         "variant": train_config["variant"],
