@@ -193,3 +193,31 @@ def test_the_app_on_two_validation_images(tmp_path):
     assert s.coverage_percent > 50.0, s.coverage_percent
     assert s.covered_mean_deg < 30.0, s.covered_mean_deg
     assert s.metrics.mean_deg < 45.0, s.metrics.mean_deg
+
+
+def test_roi_sources_and_region_specs_are_parsed():
+    from mien_training.evaluation.app_normals import parse_region, roi_sources
+
+    text = "\n".join([
+        "/in/a.png: the face detector found no face; the whole photo was taken as the face",
+        "mien: error: /in/c.png: no face found in the photo: the detector found 1 face(s), but the landmark "
+        "model did not confirm any (face scores 0.107; 0.5 needed)",
+        "mien: error: /in/d.png: no face found in the photo: the face detector found none, and the landmark "
+        "model's face score on the whole photo is 0.396 (0.5 needed)",
+        "",
+        "image                               size  faces   face px   decode   detect  landmark  network",
+        "a.png                            168x192  whole     32044      0.6      4.6      17.7     13.9",
+        "b.png                            168x192      2     32058      0.6      3.7      15.0     14.6",
+        "c.png                        (FAILED)",
+        "mean per image                                                 0.6      4.4      19.3     14.9",
+        "mien: error: 2 of 4 images failed (the others were written to out): ...",
+    ])
+    assert roi_sources(text) == {"a": "whole", "b": "detector", "c": "failed: detection not confirmed",
+                                 "d": "failed: low face score"}
+    assert parse_region("face_oval:0:0.5") == {"polygon": "face_oval", "inside_min_probability": 0.0,
+                                                "outside_min_probability": 0.5}
+    assert parse_region("face_oval:0.1:-")["outside_min_probability"] is None
+    assert parse_region("none:0.5:0.5")["polygon"] == "none"
+    for bad in ("hull:0:0.5", "face_oval:0", "face_oval:x:0.5", "face_oval:0:1.5", "face_oval:-:0.5"):
+        with pytest.raises(ValueError):
+            parse_region(bad)

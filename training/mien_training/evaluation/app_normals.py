@@ -13,8 +13,8 @@ grey PNG (lossless: the app reads PNG and JPEG, not PGM), one ``mien normals`` r
 configuration, then each output read back (``read_normal_png``; an output whose normal map and mask disagree
 is an error, not a figure) and scored against the subject's photometric-stereo normals
 (``normals.dataset``). A configuration is the shipped bundle, or a copy of it whose manifest sets another
-``face_region`` (``--region POLYGON:INSIDE:OUTSIDE``, ``parse_region``; ``none:0.5:0.5`` is the network's mask alone, as the app
-did before the face oval). ``--python`` adds the Python twin of the app (``normals.predict.BundlePredictor``:
+``face_region`` (``--region POLYGON:INSIDE:OUTSIDE``, ``parse_region``; ``none:0.5:0.5`` is the network's
+mask alone, as the app did before the face oval). ``--python`` adds the Python twin of the app (``normals.predict.BundlePredictor``:
 the same ONNX graph behind ``LandmarkModel.run_tight_crop``) and the per-pixel angle between its map and the
 app's.
 
@@ -238,8 +238,8 @@ def write_inputs(dataset: YaleNormalsDataset, folder: Path) -> list[Path]:
 
 
 def run_mien(mien: Path, images: list[Path], out: Path, *, model: Path | None = None) -> tuple[float, str]:
-    """``mien normals IMAGES --out OUT [--model MODEL]``; (seconds, its stdout). Exit status 1 (some images
-    failed) is not an error here: their outputs are missing and score as empty."""
+    """``mien normals IMAGES --out OUT [--model MODEL]``; (seconds, its stdout and stderr). Exit status 1
+    (some images failed) is not an error here: their outputs are missing and score as empty."""
     cmd = [str(mien), "normals", *map(str, images), "--out", str(out)]
     if model is not None:
         cmd += ["--model", str(model)]
@@ -248,7 +248,7 @@ def run_mien(mien: Path, images: list[Path], out: Path, *, model: Path | None = 
     seconds = time.time() - t0
     if proc.returncode not in (0, 1):
         raise RuntimeError(f"{' '.join(cmd[:2])} ... exited {proc.returncode}: {proc.stderr.strip()[-2000:]}")
-    return seconds, proc.stdout
+    return seconds, proc.stdout + proc.stderr
 
 
 def parse_region(spec: str) -> dict:
@@ -271,15 +271,27 @@ def parse_region(spec: str) -> dict:
 _SUMMARY_ROW = re.compile(r"^(\S+)\s+\d+x\d+\s+(whole|\d+)\s+\d+\s")
 
 
-def roi_sources(stdout: str) -> dict[str, str]:
-    """Image stem -> how the app found its landmarks, from the summary table ``mien normals`` prints:
-    ``"detector"`` (a BlazeFace detection's ROI) or ``"whole"`` (no detection: the whole photo as the ROI,
-    as ``LandmarkModel.run_tight_crop`` does)."""
+_FAILED = re.compile(r"^mien: error: (\S+?): (.*)$")
+
+
+def roi_sources(output: str) -> dict[str, str]:
+    """Image stem -> how the app found its landmarks, from what ``mien normals`` prints (its summary table,
+    and its error lines): ``"detector"`` (a BlazeFace detection's ROI), ``"whole"`` (no detection: the whole
+    photo as the ROI, as ``LandmarkModel.run_tight_crop`` does), ``"failed: detection not confirmed"`` (the
+    landmark model rejected every detection), ``"failed: low face score"`` (the whole photo's landmark face
+    score under the threshold), ``"failed: other"``."""
     out = {}
-    for line in stdout.splitlines():
+    for line in output.splitlines():
         m = _SUMMARY_ROW.match(line)
         if m:
             out[Path(m.group(1)).stem] = "whole" if m.group(2) == "whole" else "detector"
+            continue
+        f = _FAILED.match(line)
+        if f and f.group(1).endswith((".png", ".jpg", ".jpeg")):
+            why = f.group(2)
+            out[Path(f.group(1)).stem] = ("failed: detection not confirmed" if "did not confirm" in why
+                                          else "failed: low face score" if "face score on the whole photo" in why
+                                          else "failed: other")
     return out
 
 
@@ -318,7 +330,7 @@ def compare_with_python(dataset: YaleNormalsDataset, outputs: Path, bundle: Path
         e_twin = acc.add(p.normals, gt.normals, gt.mask, pred_mask=p.mask).mean_deg
         cov_px += int((p.mask & gt.mask).sum())
         face_px += int(gt.mask.sum())
-        g = groups.setdefault(sources.get(im.path.stem, "failed"),
+        g = groups.setdefault(sources.get(im.path.stem, "failed: other"),
                               {"images": 0, "twin": [], "app": [], "medians": [], "pooled": []})
         g["images"] += 1
         g["twin"].append(e_twin)
@@ -356,12 +368,17 @@ def _row(name: str, s: AppScore) -> str:
             f"{s.covered_mean_deg:.1f} ± {s.covered_std_deg:.1f} | {out} |")
 
 
+def _num(v: float, digits: int) -> str:
+    return "–" if not np.isfinite(v) else f"{v:.{digits}f}"
+
+
 def render_report(scores: dict[str, AppScore], *, command: str, seconds: dict[str, float], images: int,
-                  python: dict | None = None) -> str:
+                  python: dict | None = None, total_seconds: float | None = None) -> str:
     lines = [
         "# What `mien normals` writes, against photometric stereo (Yale B validation subjects)",
         "",
-        f"Generated by `{command}`. Issue 26 / thesis ch. 6, metrics of Table 6.1 "
+        f"Generated by `{command}`" + (f" ({total_seconds:.0f} s)" if total_seconds is not None else "")
+        + ". Issue 26 / thesis ch. 6, metrics of Table 6.1 "
         "(`mien_training.evaluation.normal_metrics`), the same as `reports/face_normals.md`.",
         "",
         f"**Data.** Every point-light image of the validation subjects ({', '.join(VALIDATION_SUBJECTS)}; "
@@ -391,10 +408,13 @@ def render_report(scores: dict[str, AppScore], *, command: str, seconds: dict[st
         + "; ".join(f"{k} {v:.0f} s" for k, v in seconds.items()) + ".",
         "",
     ]
+    missing: dict[tuple, list[str]] = {}
     for name, s in scores.items():
         if s.missing:
-            lines += [f"No output for {len(s.missing)} image(s) with `{name}` (scored as empty): "
-                      + ", ".join(s.missing[:12]) + (" ..." if len(s.missing) > 12 else "") + ".", ""]
+            missing.setdefault(tuple(s.missing), []).append(f"`{name}`")
+    for names, rows in missing.items():
+        lines += [f"No output for {len(names)} image(s) with {', '.join(rows)} (scored as empty): "
+                  + ", ".join(names[:12]) + (" ..." if len(names) > 12 else "") + ".", ""]
     if python is not None:
         pm = python["metrics"]
         pct = ", ".join(f"{pm[f'percent_under_{t:g}']:.1f} % < {t:g}°" for t in THRESHOLDS_DEG)
@@ -404,13 +424,14 @@ def render_report(scores: dict[str, AppScore], *, command: str, seconds: dict[st
             f"{pm['mean_deg']:.1f} ± {pm['std_deg']:.1f}°, {pct}, coverage {python['coverage_percent']:.1f} %. "
             "Against the app's maps (first row), by how the app found the landmarks (`detector`: a BlazeFace "
             "detection's ROI; `whole`: none, the whole photo as the ROI, as the twin always does; `failed`: no "
-            "output):",
+            "output, because the landmark model confirmed none of the detections (the whole photo is then not "
+            "tried) or because the whole photo's landmark face score stayed under 0.5):",
             "",
             "| app's ROI | images | twin mean (°) | app mean (°) | app vs twin per pixel: median of medians (°) "
             "| 90th pct (°) |",
             "|---|---|---|---|---|---|",
             *(f"| {k} | {g['images']} | {g['twin_mean_deg']:.1f} | {g['app_mean_deg']:.1f} | "
-              f"{g['difference_median_deg']:.2f} | {g['difference_p90_deg']:.2f} |"
+              f"{_num(g['difference_median_deg'], 3)} | {_num(g['difference_p90_deg'], 2)} |"
               for k, g in python["by_roi"].items()),
             "",
         ]
@@ -438,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.mien).is_file():
         print(f"error: no mien binary at {args.mien} (cargo build -p mien-app --bin mien)", file=sys.stderr)
         return 2
+    t0 = time.time()
     dataset = YaleNormalsDataset(VALIDATION_SUBJECTS, root=root, cache_dir=args.cache_dir)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="mien-app-normals-"))
     try:
@@ -445,7 +467,8 @@ def main(argv: list[str] | None = None) -> int:
         shipped = json.loads((Path(args.model) / "manifest.json").read_text()).get("face_region")
         configs: dict[str, Path] = {f"as shipped ({_region_text(shipped)})": args.model}
         for region in args.region:
-            configs[_region_text(parse_region(region))] = region_bundle(args.model, region, work / f"bundle-{region.replace(':', '_')}")
+            folder = work / f"bundle-{region.replace(':', '_')}"
+            configs[_region_text(parse_region(region))] = region_bundle(args.model, region, folder)
         scores, seconds, first_out, sources = {}, {}, None, {}
         for name, model in configs.items():
             out = work / f"out-{len(scores)}"
@@ -462,9 +485,12 @@ def main(argv: list[str] | None = None) -> int:
     command = ("python -m mien_training.evaluation.app_normals --mien " + shown_path(args.mien)
                + "".join(f" --region {r}" for r in args.region) + (" --python" if args.python else "")
                + ("" if args.out.resolve() == DEFAULT_OUT.resolve() else f" --out {args.out}"))
-    md = render_report(scores, command=command, seconds=seconds, images=len(dataset), python=python)
-    data = {"validation_subjects": list(VALIDATION_SUBJECTS), "images": len(dataset), "thresholds_deg": list(THRESHOLDS_DEG),
-            "seconds": seconds, "roi_sources": sources, "results": {k: v.as_dict() for k, v in scores.items()},
+    md = render_report(scores, command=command, seconds=seconds, images=len(dataset), python=python,
+                       total_seconds=time.time() - t0)
+    first = next(iter(scores))
+    results = {k: {**v.as_dict(), "per_image": v.per_image if k == first else None} for k, v in scores.items()}
+    data = {"validation_subjects": list(VALIDATION_SUBJECTS), "images": len(dataset),
+            "thresholds_deg": list(THRESHOLDS_DEG), "seconds": seconds, "roi_sources": sources, "results": results,
             "python_twin": python}
     write_markdown_and_json(args.out, markdown=md, data=data)
     print(md)
