@@ -77,6 +77,25 @@ fn a_yale_b_crop_gets_unit_normals_inside_its_crop_and_zero_outside() {
             }
         }
     }
+    // The face region (docs/face-normals.md): all of the landmarks' face oval is face,
+    // the eyes and the lips' parting included (where the mask head has holes).
+    let oval = mien_photo::normal_net::face_oval(&result.face.landmarks.points).expect("468");
+    let inside = mien_photo::normal_net::polygon_mask(&oval, n.width, n.height);
+    let in_oval = inside.iter().filter(|&&b| b).count();
+    assert!(in_oval > 5000, "{in_oval}");
+    for (k, (&o, &m)) in inside.iter().zip(&n.mask).enumerate() {
+        assert!(!o || m, "pixel {k} is in the face oval but not face");
+    }
+    // Upper eyelids (159, 386) and the inner lips (13, 14).
+    for i in [159usize, 386, 13, 14] {
+        let p = result.face.landmarks.points[i];
+        let k = p.y as usize * n.width as usize + p.x as usize;
+        assert!(
+            n.mask[k],
+            "landmark {i} at ({:.1}, {:.1}) is not face",
+            p.x, p.y
+        );
+    }
     let t = result.timings;
     eprintln!(
         "Yale B {}x{}: {} face pixels, crop side {:.1}; ms: decode {:.1}, detect {:.1}, \
