@@ -221,3 +221,21 @@ def test_roi_sources_and_region_specs_are_parsed():
     for bad in ("hull:0:0.5", "face_oval:0", "face_oval:x:0.5", "face_oval:0:1.5", "face_oval:-:0.5"):
         with pytest.raises(ValueError):
             parse_region(bad)
+
+
+def test_the_python_twin_shares_the_face_oval_and_defaults_with_the_app():
+    """``normals.predict`` mirrors ``crates/mien-photo/src/normal_net.rs``: the same 36 oval landmarks in the
+    same order and the same default thresholds (read from the Rust source)."""
+    import re as _re
+
+    from mien_training.normals import predict
+
+    src = (REPO / "crates" / "mien-photo" / "src" / "normal_net.rs").read_text()
+    oval = _re.search(r"pub const FACE_OVAL: \[usize; 36\] = \[([^\]]*)\]", src)
+    assert oval is not None
+    assert tuple(int(v) for v in oval.group(1).replace("\n", " ").split(",") if v.strip()) == predict.FACE_OVAL
+    for name in ("DEFAULT_INSIDE_MIN_PROBABILITY", "DEFAULT_OUTSIDE_MIN_PROBABILITY"):
+        m = _re.search(rf"pub const {name}: f32 = ([0-9.]+);", src)
+        assert m is not None, name
+        assert float(m.group(1)) == getattr(predict, name), name
+    assert len(set(predict.FACE_OVAL)) == 36 and max(predict.FACE_OVAL) < 468
