@@ -119,6 +119,22 @@ def test_scores_count_empty_face_pixels_as_90_degrees_and_as_lost_coverage(tmp_p
     assert [p["coverage_percent"] for p in s.per_image] == pytest.approx([100.0, 50.0, 0.0])
 
 
+def test_a_coarse_map_without_a_mask_file_is_masked_by_its_nonzero_pixels(tmp_path):
+    shape = (6, 6)
+    truth = _tilted(0.0, shape)
+    face = np.ones(shape, bool)
+    mask = np.zeros(shape, bool)
+    mask[:, :3] = True                                         # the coarse face covers the left half, 20 deg off
+    _write_output(tmp_path, "a", _tilted(20.0, shape), mask)
+    (tmp_path / "a.png").rename(tmp_path / "a_coarse.png")
+    (tmp_path / "a_mask.png").unlink()
+    s = score_outputs([("a", truth, face)], tmp_path, suffix="_coarse")
+    assert s.coverage_percent == pytest.approx(50.0)
+    assert s.per_image[0]["mean_deg"] == pytest.approx((18 * 20.0 + 18 * NO_PREDICTION_DEG) / 36, abs=0.01)
+    assert s.missing == []
+    assert score_outputs([("a", truth, face)], tmp_path).missing == ["a"]   # no <stem>.png: empty
+
+
 def test_outputs_that_break_the_contract_are_errors(tmp_path):
     shape = (4, 5)
     n = _tilted(5.0, shape)
@@ -206,7 +222,7 @@ def test_roi_sources_and_region_specs_are_parsed():
         "model's face score on the whole photo is 0.396 (0.5 needed)",
         "",
         "image                               size  faces   face px   decode   detect  landmark  network",
-        "a.png                            168x192  whole     32044      0.6      4.6      17.7     13.9",
+        "a.png                            168x192  0/whole   32044      0.6      4.6      17.7     13.9",
         "b.png                            168x192      2     32058      0.6      3.7      15.0     14.6",
         "c.png                        (FAILED)",
         "mean per image                                                 0.6      4.4      19.3     14.9",

@@ -4,12 +4,22 @@
 //! for the UI (how many faces, which was used, how long each stage took).
 //!
 //! Steps: decode ([`crate::image_input`]); build the resampling pyramid; detect all
-//! faces ([`crate::detect`]); take the largest detection (by box area) and its ROI,
-//! or, when the detector finds none, the whole photo as the ROI (a tight face crop,
-//! like the Yale B crops, is often too close for the short-range detector); landmarks
-//! with refinement ([`crate::landmarks`]). If the landmark model's face score stays
-//! under `min_face_score` the next detection is tried, and with none left the result
-//! is [`PhotoError::NoFace`].
+//! faces ([`crate::detect`]); take the largest detection (by box area) and its ROI;
+//! landmarks with refinement ([`crate::landmarks`]). If the landmark model's face score
+//! stays under `min_face_score` the next detection is tried.
+//!
+//! The whole photo is the ROI instead ([`RoiSource::WholeImage`]) when
+//! - no detection is confirmed (none found, or the landmark model rejects them all): a
+//!   tight face crop, like the Yale B crops, is often too close for the short-range
+//!   detector; the face score must then reach [`WholeImageOptions::min_score`], lower
+//!   than `min_face_score` because harsh side light lowers it on real faces (a note says
+//!   so below `min_face_score`); or
+//! - the confirmed face spans [`WholeImageOptions::tight_span`] of the photo or more, and
+//!   the whole-photo landmarks reach `min_face_score`: on tight crops the detector's box
+//!   is often partial, and the whole-photo landmarks match the ground truth better
+//!   (`docs/face-normals.md`, "Which ROI").
+//!
+//! With neither, the result is [`PhotoError::NoFace`].
 //!
 //! All coordinates are continuous pixels of the upright photo (EXIF orientation
 //! applied): x right, y down, pixel centres at +0.5.
@@ -36,6 +46,29 @@ pub struct Options {
     pub session: SessionOptions,
     /// Where the two model files are; `None` searches ([`crate::models::find_models`]).
     pub models: Option<ModelPaths>,
+    /// When the whole photo is the landmarks' ROI.
+    pub whole_image: WholeImageOptions,
+}
+
+/// When [`FaceFinder::find`] takes the whole photo as the face (see the module doc).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WholeImageOptions {
+    /// Face score the whole-photo landmarks need when no detection is confirmed.
+    pub min_score: f32,
+    /// Share of the photo's width or height a confirmed face must span for the photo to
+    /// count as a tight crop.
+    pub tight_span: f32,
+}
+
+impl Default for WholeImageOptions {
+    fn default() -> Self {
+        Self {
+            // Non-face images score under 0.002; 95 % of Yale B faces, lit from anywhere,
+            // score above 0.05.
+            min_score: 0.05,
+            tight_span: 0.6,
+        }
+    }
 }
 
 /// Where the landmark ROI came from.
@@ -43,7 +76,7 @@ pub struct Options {
 pub enum RoiSource {
     /// A face detection (the largest that the landmark model confirmed).
     Detector,
-    /// The detector found no face; the whole photo was taken as the face.
+    /// The whole photo was taken as the face: a tight crop, or no confirmed detection.
     WholeImage,
 }
 
@@ -69,7 +102,7 @@ pub struct FoundFace {
     /// The detection used, if any.
     pub detection: Option<Detection>,
     pub source: RoiSource,
-    /// How many faces the detector found (0 with [`RoiSource::WholeImage`]).
+    /// How many faces the detector found.
     pub faces_detected: usize,
     /// A note for the user: several faces (which one was used), or the whole-image
     /// fallback.
@@ -119,54 +152,96 @@ impl FaceFinder {
         let t1 = Instant::now();
         let lm = &options.landmarks;
         let mut tried: Vec<f32> = Vec::new();
+        let mut confirmed = None;
         for (i, d) in detections.iter().enumerate() {
             let found =
                 self.landmarks
                     .run_refined(&pyramid, &Roi::from_detection(d, lm.roi_scale), lm)?;
             if found.score >= lm.min_face_score {
-                let message = several_message(&detections, i);
-                return Ok(FoundFace {
-                    landmarks: found,
-                    face_box: d.bbox,
-                    detection: Some(d.clone()),
-                    source: RoiSource::Detector,
-                    faces_detected: detections.len(),
-                    message,
-                    image_size,
-                    timings: StageTimings {
-                        decode_ms: 0.0,
-                        detect_ms,
-                        landmarks_ms: ms(t1),
-                    },
-                });
+                confirmed = Some((i, found));
+                break;
             }
             tried.push(found.score);
         }
-        if !detections.is_empty() {
-            return Err(PhotoError::NoFace {
-                detail: format!(
+        let timings = |t1: Instant| StageTimings {
+            decode_ms: 0.0,
+            detect_ms,
+            landmarks_ms: ms(t1),
+        };
+        let whole_roi = Roi::whole_image(image_size.0, image_size.1, lm.roi_scale);
+        let wo = &options.whole_image;
+        if let Some((i, found)) = confirmed {
+            let d = &detections[i];
+            let span = span_of(&bounding_box(&found), image_size);
+            if span >= wo.tight_span {
+                let whole = self.landmarks.run_refined(&pyramid, &whole_roi, lm)?;
+                if whole.score >= lm.min_face_score {
+                    let face_box = bounding_box(&whole);
+                    return Ok(FoundFace {
+                        landmarks: whole,
+                        face_box,
+                        detection: Some(d.clone()),
+                        source: RoiSource::WholeImage,
+                        faces_detected: detections.len(),
+                        message: Some(format!(
+                            "the face fills {:.0} % of the photo, so its landmarks were found on \
+                             the whole photo (a tight crop)",
+                            100.0 * span.min(1.0)
+                        )),
+                        image_size,
+                        timings: timings(t1),
+                    });
+                }
+            }
+            return Ok(FoundFace {
+                landmarks: found,
+                face_box: d.bbox,
+                detection: Some(d.clone()),
+                source: RoiSource::Detector,
+                faces_detected: detections.len(),
+                message: several_message(&detections, i),
+                image_size,
+                timings: timings(t1),
+            });
+        }
+        let found = self.landmarks.run_refined(&pyramid, &whole_roi, lm)?;
+        if found.score < wo.min_score {
+            let detector = if detections.is_empty() {
+                "the face detector found none".to_string()
+            } else {
+                format!(
                     "the detector found {} face(s), but the landmark model did not confirm \
                      any (face scores {}; {} needed)",
                     detections.len(),
                     scores(&tried),
                     lm.min_face_score
+                )
+            };
+            return Err(PhotoError::NoFace {
+                detail: format!(
+                    "{detector}, and the landmark model's face score on the whole photo is \
+                     {:.3} ({} needed). Use a photo with one face, seen from the front, \
+                     filling a good part of the picture",
+                    found.score, wo.min_score
                 ),
             });
         }
-        let found = self.landmarks.run_refined(
-            &pyramid,
-            &Roi::whole_image(image_size.0, image_size.1, lm.roi_scale),
-            lm,
-        )?;
+        let mut message = if detections.is_empty() {
+            "the face detector found no face; the whole photo was taken as the face (fine for \
+             a tight face crop)"
+                .to_string()
+        } else {
+            format!(
+                "the landmark model did not confirm the detector's {} box(es); the whole photo \
+                 was taken as the face (fine for a tight face crop)",
+                detections.len()
+            )
+        };
         if found.score < lm.min_face_score {
-            return Err(PhotoError::NoFace {
-                detail: format!(
-                    "the face detector found none, and the landmark model's face score on \
-                     the whole photo is {:.3} ({} needed). Use a photo with one face, seen \
-                     from the front, filling a good part of the picture",
-                    found.score, lm.min_face_score
-                ),
-            });
+            message.push_str(&format!(
+                "; the landmark model is unsure it is a face (score {:.2}): check the landmarks",
+                found.score
+            ));
         }
         let face_box = bounding_box(&found);
         Ok(FoundFace {
@@ -174,20 +249,17 @@ impl FaceFinder {
             face_box,
             detection: None,
             source: RoiSource::WholeImage,
-            faces_detected: 0,
-            message: Some(
-                "the face detector found no face; the whole photo was taken as the face \
-                 (fine for a tight face crop)"
-                    .to_string(),
-            ),
+            faces_detected: detections.len(),
+            message: Some(message),
             image_size,
-            timings: StageTimings {
-                decode_ms: 0.0,
-                detect_ms,
-                landmarks_ms: ms(t1),
-            },
+            timings: timings(t1),
         })
     }
+}
+
+/// The larger share of the photo's width or height the box spans.
+fn span_of(b: &BoundingBox, (w, h): (u32, u32)) -> f32 {
+    (b.width() / w.max(1) as f32).max(b.height() / h.max(1) as f32)
 }
 
 /// Reads the photo at `path` and finds its face: [`load_image`], [`FaceFinder::open`],

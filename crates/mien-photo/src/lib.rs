@@ -51,7 +51,9 @@ pub use bake_tangent_space::{BakeMesh, BakeOptions, bake_tangent_space};
 pub use coarse_normals::{CameraNormals, render_camera_normals};
 pub use detect::{BoundingBox, Detection, DetectorOptions, FaceDetector, Keypoint};
 pub use error::PhotoError;
-pub use face_finder::{FaceFinder, FoundFace, Options, RoiSource, StageTimings, find_face};
+pub use face_finder::{
+    FaceFinder, FoundFace, Options, RoiSource, StageTimings, WholeImageOptions, find_face,
+};
 pub use image_input::{InputOptions, PhotoImage, decode_image, load_image};
 pub use landmark_fit::{FitPose, LandmarkFit, LandmarkFitOptions, LandmarkMapping, fit_landmarks};
 pub use landmarks::{FaceLandmarks, LandmarkModel, LandmarkOptions, Roi};

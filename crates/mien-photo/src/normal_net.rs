@@ -78,6 +78,9 @@ pub struct NetworkManifest {
     pub mask_threshold: f32,
     /// Which pixels of the map are face (`face_region`; see the module documentation).
     pub face_region: FaceRegion,
+    /// Average the prediction with that of the mirrored crop, mirrored back
+    /// (`test_time_flip`; default false).
+    pub test_time_flip: bool,
 }
 
 /// The 36 landmarks of the face oval, in order around it (starting at the forehead's top,
@@ -253,6 +256,12 @@ impl NetworkManifest {
                 polygon,
                 inside_min_probability,
                 outside_min_probability,
+            },
+            test_time_flip: match json.get("test_time_flip") {
+                None => false,
+                Some(v) => v
+                    .as_bool()
+                    .ok_or_else(|| bad(format!("test_time_flip is {v}, expected true or false")))?,
             },
         })
     }
@@ -714,26 +723,10 @@ impl NormalNet {
         )
     }
 
-    /// The normal map of `photo` (8-bit RGB, upright) whose face has `landmarks` (468
-    /// points, x and y in photo pixels).
-    pub fn run(
-        &mut self,
-        photo: &RgbImage,
-        landmarks: &[Vec3],
-    ) -> Result<PhotoNormals, PhotoError> {
+    /// One network run on an NCHW `[1, 3, R, R]` crop: normals `[3 R R]`, mask `[R R]`.
+    fn infer(&mut self, tensor: &[f32]) -> Result<(Vec<f32>, Vec<f32>), PhotoError> {
         let r = self.manifest.resolution;
-        let t0 = Instant::now();
-        let crop = self
-            .crop_box(landmarks)
-            .filter(|c| c.side > 1.0)
-            .ok_or_else(|| PhotoError::NoFace {
-                detail: "the landmarks give no crop (none, non-finite, or all in one place)"
-                    .to_string(),
-            })?;
-        let tensor = crop_image(photo, &crop, r);
-        let crop_ms = ms(t0);
-        let t1 = Instant::now();
-        let input = TensorRef::from_array_view(([1usize, 3, r, r], &tensor[..]))
+        let input = TensorRef::from_array_view(([1usize, 3, r, r], tensor))
             .map_err(|e| PhotoError::Runtime(format!("face-normal network input: {e}")))?;
         let outputs = self
             .session
@@ -756,7 +749,48 @@ impl NormalNet {
         };
         let normals = read(&self.normals_output, 3 * r * r)?;
         let mask = read(&self.mask_output, r * r)?;
-        drop(outputs);
+        Ok((normals, mask))
+    }
+
+    /// The normal map of `photo` (8-bit RGB, upright) whose face has `landmarks` (468
+    /// points, x and y in photo pixels).
+    pub fn run(
+        &mut self,
+        photo: &RgbImage,
+        landmarks: &[Vec3],
+    ) -> Result<PhotoNormals, PhotoError> {
+        let r = self.manifest.resolution;
+        let t0 = Instant::now();
+        let crop = self
+            .crop_box(landmarks)
+            .filter(|c| c.side > 1.0)
+            .ok_or_else(|| PhotoError::NoFace {
+                detail: "the landmarks give no crop (none, non-finite, or all in one place)"
+                    .to_string(),
+            })?;
+        let tensor = crop_image(photo, &crop, r);
+        let crop_ms = ms(t0);
+        let t1 = Instant::now();
+        let (mut normals, mut mask) = self.infer(&tensor)?;
+        if self.manifest.test_time_flip {
+            let (flipped_normals, flipped_mask) = self.infer(&mirror_planes(&tensor, r))?;
+            let back = mirror_planes(&flipped_normals, r);
+            let mask_back = mirror_planes(&flipped_mask, r);
+            let plane = r * r;
+            for i in 0..plane {
+                // Mirrored back, the flipped prediction's x points the other way.
+                let n = Vec3::new(
+                    normals[i] - back[i],
+                    normals[plane + i] + back[plane + i],
+                    normals[2 * plane + i] + back[2 * plane + i],
+                )
+                .normalize_or_zero();
+                normals[i] = n.x;
+                normals[plane + i] = n.y;
+                normals[2 * plane + i] = n.z;
+                mask[i] = 0.5 * (mask[i] + mask_back[i]);
+            }
+        }
         let network_ms = ms(t1);
         let t2 = Instant::now();
         let (width, height) = photo.dimensions();
@@ -818,6 +852,17 @@ fn check_shape(dtype: &ValueType, want: &[i64]) -> Result<(), String> {
     if ok { Ok(()) } else { Err(format!("{dims:?}")) }
 }
 
+/// Each `R × R` plane of `data` mirrored left to right.
+fn mirror_planes(data: &[f32], r: usize) -> Vec<f32> {
+    let mut out = vec![0.0; data.len()];
+    for (src, dst) in data.chunks_exact(r).zip(out.chunks_exact_mut(r)) {
+        for (d, s) in dst.iter_mut().zip(src.iter().rev()) {
+            *d = *s;
+        }
+    }
+    out
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
@@ -825,6 +870,16 @@ fn ms(t: Instant) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mirroring_reverses_each_row_and_twice_is_identity() {
+        let r = 3;
+        let data: Vec<f32> = (0..2 * r * r).map(|v| v as f32).collect();
+        let m = mirror_planes(&data, r);
+        assert_eq!(&m[..3], &[2.0, 1.0, 0.0]);
+        assert_eq!(&m[9..12], &[11.0, 10.0, 9.0]);
+        assert_eq!(mirror_planes(&m, r), data);
+    }
 
     #[test]
     fn crop_box_of_known_points() {

@@ -130,8 +130,10 @@ fn tight_yale_crop_finds_the_face() {
     report(&f, "tight crop");
     support::save_overlay(&img, &f, "tight_crop");
     assert!(f.landmarks.score > 0.9, "{}", f.landmarks.score);
-    if f.source == RoiSource::WholeImage {
-        assert_eq!(f.faces_detected, 0);
+    // The face fills the crop: its landmarks come from the whole photo, whether the
+    // detector saw it or not.
+    assert_eq!(f.source, RoiSource::WholeImage);
+    {
         assert!(
             f.message
                 .as_deref()

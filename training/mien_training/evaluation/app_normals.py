@@ -50,6 +50,7 @@ __all__ = ["AppOutputError", "read_png", "read_normal_png", "read_app_output", "
 
 DEFAULT_OUT = TRAINING_ROOT / "reports" / "app_normals.md"
 DEFAULT_BUNDLE = TRAINING_ROOT.parent / "assets" / "models" / "face-normals"
+COARSE_ROW = "fitted coarse face (`mien normals --uv`: `<stem>_coarse.png`, ict-mae)"
 
 
 class AppOutputError(ValueError):
@@ -144,11 +145,15 @@ def read_normal_png(path: Path) -> np.ndarray:
     return np.where((codes == 0).all(-1, keepdims=True), 0.0, n).astype(np.float32)
 
 
-def read_app_output(normal_path: Path, mask_path: Path) -> tuple[np.ndarray, np.ndarray]:
+def read_app_output(normal_path: Path, mask_path: Path | None) -> tuple[np.ndarray, np.ndarray]:
     """The normals (H, W, 3) and mask (H, W) bool of one output pair, checked against each other: inside the
-    mask unit vectors, outside exactly (0, 0, 0)."""
+    mask unit vectors, outside exactly (0, 0, 0). Without a mask file (``<stem>_coarse.png``) the mask is the
+    pixels that are not (0, 0, 0)."""
     n = read_normal_png(normal_path)
-    m = read_png(mask_path)
+    if mask_path is None:
+        m = np.where(np.linalg.norm(n, axis=-1) > 0, 255, 0).astype(np.uint8)
+    else:
+        m = read_png(mask_path)
     if m.ndim != 2 or m.dtype != np.uint8 or not np.isin(m, (0, 255)).all():
         raise AppOutputError(f"{mask_path}: a mask is an 8-bit grey PNG of 0 and 255")
     mask = m == 255
@@ -187,16 +192,18 @@ class AppScore:
                 "missing": self.missing, "per_image": self.per_image}
 
 
-def score_outputs(items, outputs: Path) -> AppScore:
-    """Scores the outputs in ``outputs`` (``<name>.png``, ``<name>_mask.png``) of ``items``: an iterable of
-    (name, truth normals (H, W, 3), truth face mask (H, W) bool). A missing pair counts as an empty map."""
+def score_outputs(items, outputs: Path, *, suffix: str = "") -> AppScore:
+    """Scores the outputs in ``outputs`` (``<name>.png``, ``<name>_mask.png``; with ``suffix`` ``<name><suffix>.png``
+    alone, its non-zero pixels the mask) of ``items``: an iterable of (name, truth normals (H, W, 3), truth face
+    mask (H, W) bool). A missing output counts as an empty map."""
     acc, acc_out = NormalErrorAccumulator(), NormalErrorAccumulator()
     covered_px = face_px = 0
     covered_means, missing, per_image = [], [], []
     for name, truth, face in items:
         face = np.asarray(face, bool)
-        normal_path, mask_path = outputs / f"{name}.png", outputs / f"{name}_mask.png"
-        if normal_path.is_file() and mask_path.is_file():
+        normal_path = outputs / f"{name}{suffix}.png"
+        mask_path = None if suffix else outputs / f"{name}_mask.png"
+        if normal_path.is_file() and (mask_path is None or mask_path.is_file()):
             pred, pred_mask = read_app_output(normal_path, mask_path)
             if pred.shape != np.shape(truth):
                 raise AppOutputError(f"{normal_path}: size {pred.shape[:2]}, the photo is {np.shape(truth)[:2]}")
@@ -237,10 +244,11 @@ def write_inputs(dataset: YaleNormalsDataset, folder: Path) -> list[Path]:
     return paths
 
 
-def run_mien(mien: Path, images: list[Path], out: Path, *, model: Path | None = None) -> tuple[float, str]:
-    """``mien normals IMAGES --out OUT [--model MODEL]``; (seconds, its stdout and stderr). Exit status 1
-    (some images failed) is not an error here: their outputs are missing and score as empty."""
-    cmd = [str(mien), "normals", *map(str, images), "--out", str(out)]
+def run_mien(mien: Path, images: list[Path], out: Path, *, model: Path | None = None,
+             extra: tuple[str, ...] = ()) -> tuple[float, str]:
+    """``mien normals IMAGES --out OUT [--model MODEL] [EXTRA...]``; (seconds, its stdout and stderr). Exit
+    status 1 (some images failed) is not an error here: their outputs are missing and score as empty."""
+    cmd = [str(mien), "normals", *map(str, images), "--out", str(out), *extra]
     if model is not None:
         cmd += ["--model", str(model)]
     t0 = time.time()
@@ -268,7 +276,7 @@ def parse_region(spec: str) -> dict:
     return region
 
 
-_SUMMARY_ROW = re.compile(r"^(\S+)\s+\d+x\d+\s+(whole|\d+)\s+\d+\s")
+_SUMMARY_ROW = re.compile(r"^(\S+)\s+\d+x\d+\s+(\d+/whole|\d+)\s+\d+\s")
 
 
 _FAILED = re.compile(r"^mien: error: (\S+?): (.*)$")
@@ -276,15 +284,15 @@ _FAILED = re.compile(r"^mien: error: (\S+?): (.*)$")
 
 def roi_sources(output: str) -> dict[str, str]:
     """Image stem -> how the app found its landmarks, from what ``mien normals`` prints (its summary table,
-    and its error lines): ``"detector"`` (a BlazeFace detection's ROI), ``"whole"`` (no detection: the whole
-    photo as the ROI, as ``LandmarkModel.run_tight_crop`` does), ``"failed: detection not confirmed"`` (the
+    and its error lines): ``"detector"`` (a BlazeFace detection's ROI), ``"whole"`` (the whole photo as the ROI,
+    as ``LandmarkModel.run_tight_crop`` does: a tight crop, or no confirmed detection), ``"failed: detection not confirmed"`` (the
     landmark model rejected every detection), ``"failed: low face score"`` (the whole photo's landmark face
     score under the threshold), ``"failed: other"``."""
     out = {}
     for line in output.splitlines():
         m = _SUMMARY_ROW.match(line)
         if m:
-            out[Path(m.group(1)).stem] = "whole" if m.group(2) == "whole" else "detector"
+            out[Path(m.group(1)).stem] = "whole" if m.group(2).endswith("/whole") else "detector"
             continue
         f = _FAILED.match(line)
         if f and f.group(1).endswith((".png", ".jpg", ".jpeg")):
@@ -295,15 +303,19 @@ def roi_sources(output: str) -> dict[str, str]:
     return out
 
 
-def region_bundle(bundle: Path, region: str, folder: Path) -> Path:
-    """A copy of ``bundle`` in ``folder`` whose manifest's ``face_region`` is ``parse_region(region)``."""
-    face_region = parse_region(region)
+def bundle_variant(bundle: Path, folder: Path, **manifest_keys) -> Path:
+    """A copy of ``bundle`` in ``folder`` whose manifest has ``manifest_keys`` set."""
     dest = folder / "face-normals"
     shutil.copytree(bundle, dest, dirs_exist_ok=True)
     manifest = json.loads((dest / "manifest.json").read_text())
-    manifest["face_region"] = face_region
+    manifest.update(manifest_keys)
     (dest / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return dest
+
+
+def region_bundle(bundle: Path, region: str, folder: Path) -> Path:
+    """A copy of ``bundle`` in ``folder`` whose manifest's ``face_region`` is ``parse_region(region)``."""
+    return bundle_variant(bundle, folder, face_region=parse_region(region))
 
 
 def _truth_items(dataset: YaleNormalsDataset):
@@ -390,16 +402,18 @@ def render_report(scores: dict[str, AppScore], *, command: str, seconds: dict[st
         "face pixels under 20°, 25°, 30°. **Coverage**: % of pooled ground-truth face pixels inside the app's "
         "mask. **Covered only**: the per-image mean over the covered face pixels, mean ± std over images (not "
         "comparable across rows of different coverage by itself: a smaller mask can drop hard pixels). "
-        "**With output**: the images the app wrote a map for (it refuses a photo whose landmark face score "
-        "stays under 0.5: no face), their count and their Table 6.1 figures (mean ± std, < 20/25/30°).",
+        "**With output**: the images the app wrote a map for (it refuses a photo in which it finds no face), "
+        "their count and their Table 6.1 figures (mean ± std, < 20/25/30°).",
         "",
-        "**Rows.** The face region of the map (`docs/face-normals.md`, manifest `face_region`), as "
-        "polygon: inside: outside. A pixel is face where the network's mask probability reaches *inside* within "
-        "the polygon, *outside* elsewhere (`-`: never). `face_oval` is the filled polygon of MediaPipe's 36 "
-        "face-oval landmarks; `none` no polygon, so `none: 0.5: 0.5` is the network's mask head alone, what the "
-        "app wrote before the face oval.",
+        "**Rows.** The shipped bundle (its manifest's `test_time_flip`: the prediction averaged with that of "
+        "the mirrored crop, mirrored back) and variants of it: without the flip; other face regions of the map "
+        "(`docs/face-normals.md`, manifest `face_region`), as polygon: inside: outside — a pixel is face where "
+        "the network's mask probability reaches *inside* within the polygon, *outside* elsewhere (`-`: never); "
+        "`face_oval` is the filled polygon of MediaPipe's 36 face-oval landmarks, `none` no polygon, so "
+        "`none: 0.5: 0.5` is the network's mask head alone. The fitted coarse face is the app's landmark fit of "
+        "`ict-mae` (`docs/face-normals.md`), its narrow face's normals through the fitted camera.",
         "",
-        "| face region (polygon: inside: outside) | images | mean ± std (°) | < 20° | < 25° | < 30° | coverage | "
+        "| configuration | images | mean ± std (°) | < 20° | < 25° | < 30° | coverage | "
         "covered only (°) | with output: images: mean ± std (°), < 20/25/30° |",
         "|---|---|---|---|---|---|---|---|---|",
         *(_row(name, s) for name, s in scores.items()),
@@ -423,9 +437,9 @@ def render_report(scores: dict[str, AppScore], *, command: str, seconds: dict[st
             "on the whole picture refined once, the same crop and face region): "
             f"{pm['mean_deg']:.1f} ± {pm['std_deg']:.1f}°, {pct}, coverage {python['coverage_percent']:.1f} %. "
             "Against the app's maps (first row), by how the app found the landmarks (`detector`: a BlazeFace "
-            "detection's ROI; `whole`: none, the whole photo as the ROI, as the twin always does; `failed`: no "
-            "output, because the landmark model confirmed none of the detections (the whole photo is then not "
-            "tried) or because the whole photo's landmark face score stayed under 0.5):",
+            "detection's ROI; `whole`: the whole photo as the ROI, as the twin always does; `failed`: no "
+            "output, because no detection was confirmed and the whole photo's landmark face score stayed under "
+            "the app's threshold):",
             "",
             "| app's ROI | images | twin mean (°) | app mean (°) | app vs twin per pixel: median of medians (°) "
             "| 90th pct (°) |",
@@ -450,6 +464,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="also score the bundle with this face_region, POLYGON:INSIDE:OUTSIDE (e.g. none:0.5:0.5, "
                          "face_oval:0:-, face_oval:0:0.5); repeatable. Without it, only the bundle as it is")
     ap.add_argument("--python", action="store_true", help="also run the Python twin and compare its maps")
+    ap.add_argument("--no-flip", action="store_true",
+                    help="also score the bundle without its test-time flip (manifest test_time_flip false)")
+    ap.add_argument("--coarse", action="store_true",
+                    help="run the shipped bundle with --uv and also score the fitted coarse face (<stem>_coarse.png)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the inputs and outputs in this folder")
     args = ap.parse_args(argv)
     root = args.data or default_yaleb_path()
@@ -466,6 +484,9 @@ def main(argv: list[str] | None = None) -> int:
         images = write_inputs(dataset, work / "inputs")
         shipped = json.loads((Path(args.model) / "manifest.json").read_text()).get("face_region")
         configs: dict[str, Path] = {f"as shipped ({_region_text(shipped)})": args.model}
+        if args.no_flip:
+            configs["as shipped, without the test-time flip"] = bundle_variant(args.model, work / "bundle-no-flip",
+                                                                               test_time_flip=False)
         for region in args.region:
             folder = work / f"bundle-{region.replace(':', '_')}"
             configs[_region_text(parse_region(region))] = region_bundle(args.model, region, folder)
@@ -473,17 +494,24 @@ def main(argv: list[str] | None = None) -> int:
         for name, model in configs.items():
             out = work / f"out-{len(scores)}"
             out.mkdir(parents=True, exist_ok=True)
-            seconds[name], stdout = run_mien(Path(args.mien), images, out, model=model)
+            uv = args.coarse and first_out is None
+            seconds[name], stdout = run_mien(Path(args.mien), images, out, model=model,
+                                             extra=("--uv",) if uv else ())
             scores[name] = score_outputs(_truth_items(dataset), out)
+            print(_row(name, scores[name]), flush=True)
+            if uv:
+                coarse = COARSE_ROW
+                scores[coarse] = score_outputs(_truth_items(dataset), out, suffix="_coarse")
+                print(_row(coarse, scores[coarse]), flush=True)
             if first_out is None:
                 first_out, sources = out, roi_sources(stdout)
-            print(_row(name, scores[name]), flush=True)
         python = compare_with_python(dataset, first_out, args.model, sources) if args.python else None
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
     command = ("python -m mien_training.evaluation.app_normals --mien " + shown_path(args.mien)
                + "".join(f" --region {r}" for r in args.region) + (" --python" if args.python else "")
+               + (" --no-flip" if args.no_flip else "") + (" --coarse" if args.coarse else "")
                + ("" if args.out.resolve() == DEFAULT_OUT.resolve() else f" --out {args.out}"))
     md = render_report(scores, command=command, seconds=seconds, images=len(dataset), python=python,
                        total_seconds=time.time() - t0)

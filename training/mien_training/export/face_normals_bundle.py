@@ -194,6 +194,7 @@ def write_face_normals_bundle(checkpoint: Path, out: Path = DEFAULT_BUNDLE, *, c
                  "side scaled about its centre", "scale": CROP_SCALE, "resolution": r},
         "face_region": {"polygon": "face_oval", "inside_min_probability": DEFAULT_INSIDE_MIN_PROBABILITY,
                         "outside_min_probability": DEFAULT_OUTSIDE_MIN_PROBABILITY},
+        "test_time_flip": True,
         "landmark_mapping": "mediapipe_landmarks.json",
         "skip_mode": net.config.skip_mode,
         "variant": train_config["variant"],

@@ -146,7 +146,12 @@ class BundlePredictor:
         opts.intra_op_num_threads = threads
         self.session = ort.InferenceSession(str(bundle / manifest["graph"]), opts, providers=["CPUExecutionProvider"])
         self.input = manifest.get("input", {}).get("name", "image")
+        self.test_time_flip = bool(manifest.get("test_time_flip", False))
         self.landmarks = landmarks or LandmarkModel()
+
+    def _run(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        names = [o.name for o in self.session.get_outputs()]
+        return dict(zip(names, self.session.run(None, {self.input: np.ascontiguousarray(x)})))
 
     def __call__(self, photo: np.ndarray) -> BundleNormals:
         from .synthetic import face_crop_box
@@ -157,9 +162,18 @@ class BundlePredictor:
         box = CropBox(*face_crop_box(points[:, :2], scale=self.scale))
         crop = np.clip(crop_resample(rgb, box, self.resolution), 0, 1)
         x = crop.astype(np.float32).transpose(2, 0, 1)[None]
-        outs = dict(zip([o.name for o in self.session.get_outputs()], self.session.run(None, {self.input: x})))
-        n_c = outs["normals"][0].transpose(1, 2, 0).astype(np.float64)
-        f_c = outs["mask"][0, 0].astype(np.float64)[..., None]
+        outs = self._run(x)
+        n, f = outs["normals"][0].astype(np.float64), outs["mask"][0, 0].astype(np.float64)
+        if self.test_time_flip:
+            # The mirrored crop's prediction, mirrored back (its x then points the other way).
+            flipped = self._run(x[..., ::-1])
+            nf = flipped["normals"][0, :, :, ::-1].astype(np.float64)
+            nf[0] *= -1
+            n = n + nf
+            n = n / np.maximum(np.linalg.norm(n, axis=0, keepdims=True), 1e-12)
+            f = 0.5 * (f + flipped["mask"][0, 0, :, ::-1].astype(np.float64))
+        n_c = n.transpose(1, 2, 0)
+        f_c = f[..., None]
         both, inside = paste_back(np.concatenate([n_c, f_c], axis=-1), box, rgb.shape[:2])
         nrm = both[..., :3]
         length = np.linalg.norm(nrm, axis=-1, keepdims=True)

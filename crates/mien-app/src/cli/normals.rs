@@ -69,6 +69,8 @@ struct Outcome {
     label: String,
     size: Option<(u32, u32)>,
     faces: Option<usize>,
+    /// The landmarks were found on the whole photo.
+    whole: bool,
     face_pixels: usize,
     timings: NormalsTimings,
     fit: Option<FitSummary>,
@@ -331,6 +333,7 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
                     label: name,
                     size: Some((r.normals.width, r.normals.height)),
                     faces: Some(r.face.faces_detected),
+                    whole: r.face.source == mien_photo::RoiSource::WholeImage,
                     face_pixels: r.normals.face_pixels(),
                     timings: r.timings,
                     fit,
@@ -344,6 +347,7 @@ pub fn run(cmd: &NormalsCommand, out: &mut dyn std::io::Write) -> anyhow::Result
                     label: name,
                     size: None,
                     faces: None,
+                    whole: false,
                     face_pixels: 0,
                     timings: NormalsTimings::default(),
                     fit: None,
@@ -410,10 +414,10 @@ fn print_summary(
                 row(
                     &o.label,
                     o.size.map(|(w, h)| format!("{w}x{h}")).unwrap_or_default(),
-                    match o.faces {
-                        Some(0) => "whole".to_owned(),
-                        Some(n) => n.to_string(),
-                        None => "-".to_owned(),
+                    match (o.faces, o.whole) {
+                        (Some(n), true) => format!("{n}/whole"),
+                        (Some(n), false) => n.to_string(),
+                        (None, _) => "-".to_owned(),
                     },
                     o.face_pixels.to_string(),
                     &o.timings
@@ -473,8 +477,8 @@ fn print_summary(
     }
     writeln!(
         out,
-        "{} images: {} with a face, {} failed; {:.2} s in all (\"whole\": no detection, the \
-         whole photo taken as the face)",
+        "{} images: {} with a face, {} failed; {:.2} s in all (faces: detected; \"/whole\": \
+         landmarks on the whole photo, a tight crop)",
         outcomes.len(),
         ok.len(),
         failed,
