@@ -29,7 +29,7 @@ struct Frame {
     view_from_world: mat4x4<f32>,  // rigid, so its 3x3 part also transforms normals
     lights: array<Light, 3>,       // key, fill, rim
     wire: vec4<f32>,               // rgb: wire colour, a: width in pixels
-    params: vec4<f32>,             // x: ambient, y: encode sRGB (0/1), z: back-face brightness
+    params: vec4<f32>,             // x: ambient, y: encode sRGB (0/1), z: back-face brightness, w: normal-map strength
     bg_top: vec4<f32>,             // background gradient, linear RGBA, top of the target
     bg_bottom: vec4<f32>,          // ... and bottom
 }
@@ -262,8 +262,11 @@ fn fs_main(in: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f
         if dot(t_raw, t_raw) > 1e-12 {
             let t = normalize(t_raw);
             let b = in.view_tangent.w * cross(n, t);
+            // Strength scales the tangent-space slope (xy) before normalising: 0 is flat,
+            // 1 the map as authored, above 1 exaggerated.
             let m = map_texel * 2.0 - 1.0;
-            n = normalize(t * m.x + b * m.y + n * max(m.z, 0.0));
+            let xy = m.xy * frame.params.w;
+            n = normalize(t * xy.x + b * xy.y + n * max(m.z, 1e-4));
         }
     }
     var rgb = shade_surface(n, in.view_pos, in.scalar, front);

@@ -456,7 +456,7 @@ impl Renderer {
                     0.0
                 },
                 BACK_FACE_BRIGHTNESS,
-                0.0,
+                normal_map_strength(style),
             ],
             bg_top: sanitize_color(style.background),
             bg_bottom: sanitize_color(style.background_bottom.unwrap_or(style.background)),
@@ -484,6 +484,7 @@ impl Renderer {
                     bits |= flags::WIREFRAME;
                 }
                 if style.use_normal_map
+                    && normal_map_strength(style) > 0.0
                     && matches!(self.normal_map_status(), NormalMapStatus::Active { .. })
                 {
                     bits |= flags::NORMAL_MAP;
@@ -505,4 +506,11 @@ impl Renderer {
             flags: [bits, 0, 0, 0],
         }
     }
+}
+
+/// The style's normal-map strength, `0` for negative or non-finite values (a strength of
+/// `0` also leaves the map's flag off, so it renders exactly like no map).
+fn normal_map_strength(style: &SceneStyle) -> f32 {
+    let s = style.normal_map_strength;
+    if s.is_finite() { s.max(0.0) } else { 0.0 }
 }

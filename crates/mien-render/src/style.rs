@@ -17,6 +17,11 @@ pub struct SceneStyle {
     pub overlay_opacity: f32,
     /// Apply the normal map (if one is set and the primary mesh has UVs).
     pub use_normal_map: bool,
+    /// Strength of the normal map: the map's tangent-space slope (xy) is scaled by this
+    /// before the normal is renormalised, so `0` is flat (renders exactly as without a map),
+    /// `1` the map as authored and `> 1` exaggerates it. Negative or non-finite values count
+    /// as `0`.
+    pub normal_map_strength: f32,
     /// Colour meshes by their per-vertex scalars (if set) instead of the base colour.
     pub show_scalars: bool,
     /// Clear colour, linear RGBA (alpha is stored as is); the top colour of the gradient
@@ -37,6 +42,7 @@ impl Default for SceneStyle {
             show_overlay: true,
             overlay_opacity: 0.45,
             use_normal_map: true,
+            normal_map_strength: 1.0,
             show_scalars: true,
             background: [0.018, 0.02, 0.024, 1.0],
             background_bottom: None,

@@ -32,7 +32,8 @@ pub(crate) struct FrameUniforms {
     pub lights: [LightUniform; 3],
     /// rgb: wire colour (linear), a: wire width in pixels.
     pub wire: [f32; 4],
-    /// x: ambient, y: 1 if the shader must encode sRGB, z: back-face brightness, w: 0.
+    /// x: ambient, y: 1 if the shader must encode sRGB, z: back-face brightness, w: normal-map
+    /// strength (scale of the map's tangent-space xy before normalising; see [`crate::SceneStyle`]).
     pub params: [f32; 4],
     /// Background gradient, linear RGBA: top and bottom of the target.
     pub bg_top: [f32; 4],

@@ -335,3 +335,48 @@ fn normal_map_golden() {
     assert_eq!(off, plain);
     check_golden("normal_map_sphere", &img);
 }
+
+#[test]
+fn normal_map_strength_scales_the_map() {
+    let Some(ctx) = gpu() else { return };
+    let mesh = uv_sphere(80.0, 64, 32);
+    let style = SceneStyle::default();
+    let mut r = renderer_with(ctx, &mesh);
+    let cam = camera_for(&mesh, 0.0);
+    let opts = RendererOptions::default();
+    let plain = render_image(ctx, &mut r, &opts, &cam, &style);
+    r.set_normal_map(&ctx.device, &ctx.queue, Some(&bump_normal_map(256, 8)))
+        .expect("map");
+    let at = |r: &mut Renderer, strength: f32| {
+        render_image(
+            ctx,
+            r,
+            &opts,
+            &cam,
+            &SceneStyle {
+                normal_map_strength: strength,
+                ..style.clone()
+            },
+        )
+    };
+    // Strength 0 (and nonsense strengths) render exactly like no map.
+    assert_eq!(at(&mut r, 0.0), plain);
+    assert_eq!(at(&mut r, -1.0), plain);
+    assert_eq!(at(&mut r, f32::NAN), plain);
+    // Strength 1 is the default look; half and double strength move away from it in order.
+    let full = at(&mut r, 1.0);
+    assert_eq!(full, render_image(ctx, &mut r, &opts, &cam, &style));
+    let (d_full, _) = diff_stats(&plain, &full);
+    let (d_half, _) = diff_stats(&plain, &at(&mut r, 0.5));
+    let (d_double, _) = diff_stats(&plain, &at(&mut r, 2.0));
+    assert!(
+        d_full > 3.0 / 255.0,
+        "strength 1: mean diff {}",
+        d_full * 255.0
+    );
+    assert!(
+        d_half > 0.0 && d_half < d_full && d_full < d_double,
+        "mean diffs from the plain render not increasing with strength: \
+         0.5 → {d_half}, 1 → {d_full}, 2 → {d_double}"
+    );
+}
