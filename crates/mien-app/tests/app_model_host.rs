@@ -246,6 +246,7 @@ fn export_writes_a_glb_rig_and_an_obj_or_a_clear_error() {
         onnx_runtime: false,
         bake: mien_rig::BakeOptions::default(),
         detail: None,
+        normal_map: None,
     };
     let glb = tmp.join("face.glb");
     let summary = run_export(&request(ExportKind::Glb, glb.clone(), dir.clone())).expect("glb");

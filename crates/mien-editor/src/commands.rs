@@ -22,6 +22,7 @@ pub use crate::faces::ModelState;
 use crate::faces::{FaceLayout, FacesState, ModelInfo, face_label};
 use crate::interpolation::Endpoints;
 use crate::loader::{JobKind, LoadOutcome, LoadRequest, display_name};
+use crate::normal_map_layer::NormalMapLayer;
 use crate::registration::RegistrationView;
 use crate::transfer::TransferOptions;
 
@@ -108,6 +109,22 @@ pub enum Command {
         face: usize,
         detail: Option<Arc<DetailLayer>>,
     },
+    /// Set or remove the normal-map layer of face slot `face`.
+    SetFaceNormalMap {
+        face: usize,
+        layer: Option<Arc<NormalMapLayer>>,
+    },
+    /// Draw the faces' normal maps (`enabled`) at `strength` (0 = flat, 1 = as baked;
+    /// clamped to `0..=`[`MAX_NORMAL_MAP_STRENGTH`]); also the strength of the exported
+    /// GLB's `normalTexture`. Successive commands with the same `merge` key (one slider
+    /// drag) form one undo step.
+    SetNormalMapView {
+        enabled: bool,
+        strength: f32,
+        merge: Option<String>,
+    },
+    /// Normal maps on/off (strength unchanged).
+    ToggleNormalMap,
     /// Show a registration (or none) in the Register tool.
     SetRegistration(Option<Arc<RegistrationView>>),
     /// The frame of the registration on the timeline (not an undo step).
@@ -151,6 +168,14 @@ impl Command {
                 Some(d) => format!("detail {} on face {}", d.name, face_label(*face)),
                 None => format!("remove the detail of face {}", face_label(*face)),
             },
+            Command::SetFaceNormalMap { face, layer } => match layer {
+                Some(l) => format!("normal map {} on face {}", l.name, face_label(*face)),
+                None => format!("remove the normal map of face {}", face_label(*face)),
+            },
+            Command::SetNormalMapView {
+                enabled, strength, ..
+            } => format!("normal maps {} (strength {strength:.2})", on_off(*enabled)),
+            Command::ToggleNormalMap => "toggle normal maps".to_owned(),
             Command::SetRegistration(r) => match r {
                 Some(r) => format!(
                     "registration of {}",
@@ -212,6 +237,7 @@ impl Command {
                 | Command::StoreCode { .. }
                 | Command::RestoreFaces { .. }
                 | Command::SetFaceDetail { .. }
+                | Command::SetFaceNormalMap { .. }
         ) || matches!(self, Command::Batch { commands, .. } if commands.iter().any(Command::touches_model))
     }
 }
@@ -234,7 +260,16 @@ pub struct ViewSettings {
     pub show_registration: bool,
     /// Colour the registration by its distance to the scan.
     pub registration_heatmap: bool,
+    /// Draw the faces' normal maps (and export the active face's with the rig GLB).
+    pub normal_map: bool,
+    /// Strength of the normal maps, `0..=`[`MAX_NORMAL_MAP_STRENGTH`] (0 = flat, 1 = as
+    /// baked): `mien_render::SceneStyle::normal_map_strength` and the GLB's
+    /// `normalTexture.scale`.
+    pub normal_map_strength: f32,
 }
+
+/// Largest normal-map strength the view accepts.
+pub const MAX_NORMAL_MAP_STRENGTH: f32 = 2.0;
 
 impl Default for ViewSettings {
     fn default() -> Self {
@@ -246,6 +281,8 @@ impl Default for ViewSettings {
             show_difference: false,
             show_registration: true,
             registration_heatmap: true,
+            normal_map: true,
+            normal_map_strength: 1.0,
         }
     }
 }
@@ -333,7 +370,8 @@ impl Editor {
             Command::SetCodes { merge, .. }
             | Command::SetFaceCodes { merge, .. }
             | Command::ApplyPreset { merge, .. }
-            | Command::Interpolate { merge, .. } => merge.clone(),
+            | Command::Interpolate { merge, .. }
+            | Command::SetNormalMapView { merge, .. } => merge.clone(),
             _ => None,
         };
         if let Command::SetActiveFace(face) = command {
@@ -471,6 +509,73 @@ impl Editor {
             });
         }
         Ok(Command::Batch { label, commands })
+    }
+
+    /// The command of "Apply to face X" of the Photo panel: the photo's fitted identity and
+    /// expression codes into face slot `face`, its baked normal map as the face's
+    /// normal-map layer, and the model faces back in the viewport; one undo step
+    /// ("fit face A to photo.jpg"). Refused when the fit is of another model or its codes
+    /// do not fit the open model's factors.
+    pub fn use_photo_fit(
+        &self,
+        face: usize,
+        fit: &crate::photo_job::PhotoFit,
+    ) -> anyhow::Result<Command> {
+        let model = self
+            .model
+            .as_ref()
+            .ok_or_else(|| anyhow::anyhow!("no model is open"))?;
+        if model.info.id != fit.model_id {
+            anyhow::bail!(
+                "the photo was fitted with model {:?}, the open model is {:?}: open {} first",
+                fit.model_id,
+                model.info.id,
+                fit.model_id
+            );
+        }
+        if model.face(face).is_none() {
+            anyhow::bail!("there is no face slot {face}");
+        }
+        let space = &model.info.space;
+        if space.factors().len() != 2 {
+            anyhow::bail!(
+                "a photo fit has an identity and an expression code, the model has {} factors",
+                space.factors().len()
+            );
+        }
+        let codes = space
+            .codes(vec![fit.identity.clone(), fit.expression.clone()])
+            .map_err(|e| anyhow::Error::new(e).context("the photo's codes do not fit the model"))?;
+        let label = format!("fit face {} to {}", face_label(face), fit.name);
+        let mut commands = vec![
+            Command::SetFaceCodes {
+                face,
+                codes,
+                label: label.clone(),
+                merge: None,
+            },
+            Command::SetFaceNormalMap {
+                face,
+                layer: Some(Arc::clone(&fit.layer)),
+            },
+        ];
+        if !self.primary_is_model() {
+            commands.push(Command::ReplaceMesh {
+                slot: Slot::Primary,
+                entry: Some(Arc::clone(&model.faces[0].entry)),
+            });
+        }
+        Ok(Command::Batch { label, commands })
+    }
+
+    /// The normal map an export of the active face carries: its layer and the view's
+    /// strength, when the view draws normal maps (`None` otherwise, or without a map).
+    pub fn export_normal_map(&self) -> Option<(Arc<NormalMapLayer>, f32)> {
+        if !self.view.normal_map {
+            return None;
+        }
+        let layer = self.model.as_ref()?.active_face().normal_map.clone()?;
+        Some((layer, self.view.normal_map_strength))
     }
 
     /// Whether the viewport shows the registration over its scan.

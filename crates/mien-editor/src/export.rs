@@ -1,5 +1,7 @@
 //! Export of a face as a blendshape rig (GLB: base face + one morph target per preset)
-//! or OBJ, through `mien-rig`, on a background thread. The export opens its own copy of
+//! or OBJ, through `mien-rig`, on a background thread. A GLB carries the face's normal
+//! map (8-bit PNG, `normalTexture.scale` = the view's strength) when one is given
+//! ([`ExportRequest::normal_map`], from [`crate::commands::Editor::export_normal_map`]). The export opens its own copy of
 //! the bundle (the model worker keeps serving the sliders meanwhile); progress and the
 //! result are shown in the status bar.
 //!
@@ -59,6 +61,8 @@ pub struct ExportRequest {
     pub bake: BakeOptions,
     /// The face's detail layer, put on the base and every target.
     pub detail: Option<std::sync::Arc<crate::detail_layer::DetailLayer>>,
+    /// The face's normal map and its strength (`normalTexture.scale`), GLB only.
+    pub normal_map: Option<(std::sync::Arc<crate::normal_map_layer::NormalMapLayer>, f32)>,
 }
 
 /// What an export wrote.
@@ -117,7 +121,14 @@ pub fn run_export(request: &ExportRequest) -> anyhow::Result<ExportSummary> {
     }
     let paths = match request.kind {
         ExportKind::Glb => {
-            mien_rig::write_rig_glb(&rig, &request.path, &RigGlbOptions::default())?;
+            let mut glb = RigGlbOptions::default();
+            if let Some((layer, scale)) = &request.normal_map {
+                let png = layer.map.to_png8().with_context(|| {
+                    format!("could not encode the normal map {} for the GLB", layer.name)
+                })?;
+                glb.normal_map = Some(mien_rig::mien_gltf::NormalMap { png, scale: *scale });
+            }
+            mien_rig::write_rig_glb(&rig, &request.path, &glb)?;
             vec![request.path.clone()]
         }
         ExportKind::Obj => mien_rig::write_rig_obj(&rig, &request.path, &RigObjOptions::default())?,

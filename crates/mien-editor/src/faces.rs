@@ -17,6 +17,7 @@ use mien_model::{CodeSpace, Codes, Preset, RandomOptions};
 
 use crate::detail_layer::DetailLayer;
 use crate::document::{MeshEntry, next_entry_id};
+use crate::normal_map_layer::NormalMapLayer;
 
 /// What the UI needs to know about an open model.
 #[derive(Debug, Clone)]
@@ -124,6 +125,9 @@ pub struct Face {
     /// Scan detail added along the normals after every decode (a registered scan's
     /// refinement), if any.
     pub detail: Option<Arc<DetailLayer>>,
+    /// Tangent-space normal map in the template's UV (a photo's detail), drawn on the
+    /// face and exported with it, if any.
+    pub normal_map: Option<Arc<NormalMapLayer>>,
 }
 
 impl Face {
@@ -149,6 +153,8 @@ pub struct FacesState {
     pub stored: Vec<StoredCode>,
     /// The detail layer of each slot.
     pub details: Vec<Option<Arc<DetailLayer>>>,
+    /// The normal-map layer of each slot.
+    pub normal_maps: Vec<Option<Arc<NormalMapLayer>>>,
 }
 
 /// The open learned model and its face slots.
@@ -171,6 +177,7 @@ impl ModelState {
                 codes: codes.clone(),
                 locked: BTreeSet::new(),
                 detail: None,
+                normal_map: None,
                 entry: if i == 0 {
                     Arc::clone(&entry)
                 } else {
@@ -225,6 +232,7 @@ impl ModelState {
             active: self.active,
             stored: self.stored.clone(),
             details: self.faces.iter().map(|f| f.detail.clone()).collect(),
+            normal_maps: self.faces.iter().map(|f| f.normal_map.clone()).collect(),
         }
     }
 }

@@ -3,7 +3,10 @@
 //! model ([`faces`]), edits as commands with undo/redo ([`commands`]), expression
 //! transfer ([`transfer`]), interpolation ([`interpolation`]), session files
 //! ([`session`]), autosave ([`autosave`]), background mesh loading ([`loader`],
-//! [`mesh_io`]) and rig/OBJ exports ([`export`]).
+//! [`mesh_io`]), rig/OBJ exports ([`export`]), the Register tool's job and view
+//! ([`registration_job`], [`registration`]), per-face detail layers ([`detail_layer`]),
+//! per-face normal maps ([`normal_map_layer`]) and the photo job, photo → fitted face +
+//! normal map through `mien-photo` ([`photo_job`]).
 //!
 //! Must not depend on egui, eframe or the app (`mien-app`'s window, model worker or
 //! command line): its Cargo.toml has no egui or eframe, so the compiler enforces it, and
@@ -20,6 +23,8 @@ pub mod faces;
 pub mod interpolation;
 pub mod loader;
 pub mod mesh_io;
+pub mod normal_map_layer;
+pub mod photo_job;
 pub mod registration;
 pub mod registration_job;
 pub mod session;

@@ -1,5 +1,6 @@
-//! Session files (`*.mien.json`): the model id, the codes and locks of every face slot,
-//! the active slot, the camera and the face layout, so that work can be saved and
+//! Session files (`*.mien.json`, `docs/session-format.md`): the model id, the codes,
+//! locks, detail and normal maps of every face slot, the active slot, the camera and the
+//! view settings, so that work can be saved and
 //! reopened (File › Save session, Ctrl+S; File › Open, Ctrl+O; `mien x.mien.json`), and
 //! the autosave format ([`crate::autosave`]).
 //!
@@ -9,10 +10,18 @@
 //!   "active_face": 0,
 //!   "faces": [ { "codes": { "format": "mien-codes", "format_version": 1, "model": "ict-mae",
 //!                           "codes": { "identity": [...], "expression": [...] } },
-//!                "locked": ["identity"] }, ... ],
+//!                "locked": ["identity"],
+//!                "normal_map": { "name": "photo.jpg", "png_base64": "iVBORw0KGgo..." } }, ... ],
 //!   "camera": { "target": [0, 0, 0], "distance": 600, "yaw": 0, "pitch": 0, "fov_y_deg": 30 },
-//!   "view": { "layout": "side_by_side", "show_difference": false, "wireframe": false } }
+//!   "view": { "layout": "side_by_side", "show_difference": false, "wireframe": false,
+//!             "normal_map": true, "normal_map_strength": 1.0 } }
 //! ```
+//!
+//! A face's normal map (a photo's detail, [`crate::normal_map_layer`]) is stored inside the
+//! session as its 16-bit RGB PNG in base64, not as a file beside it: the session (and the
+//! autosave) stays one file written with one atomic rename, and it can be moved or mailed
+//! on its own. The PNG is encoded once per layer (the photo job does it), so autosave only
+//! re-encodes the base64. A PNG that does not decode is a [`SessionError::NormalMap`].
 //!
 //! The codes of each face are a code file (`mien_model::CodeFile`, docs/code-file.md) and
 //! are validated by it. Reading is strict and never touches the open document: a file
@@ -32,6 +41,7 @@ use crate::commands::{Command, Editor, Effect};
 use crate::detail_layer::DetailLayer;
 use crate::faces::ModelInfo;
 use crate::faces::{FaceLayout, FacesState, StoredCode, face_label};
+use crate::normal_map_layer::NormalMapLayer;
 
 /// `format` of a session file.
 pub const SESSION_FORMAT: &str = "mien-session";
@@ -89,6 +99,13 @@ pub enum SessionError {
     /// A locked factor the model does not have.
     #[error("face {face}: {message}")]
     Factors { face: String, message: String },
+    /// A face's normal map that is not valid base64 or not a readable PNG.
+    #[error("face {face}: normal map {name:?}: {message}")]
+    NormalMap {
+        face: String,
+        name: String,
+        message: String,
+    },
     /// No faces, or an active slot that does not exist.
     #[error("{0}")]
     Faces(String),
@@ -151,6 +168,12 @@ pub struct ViewFile {
     pub show_difference: bool,
     #[serde(default)]
     pub wireframe: bool,
+    /// Draw the normal maps; absent in older files (the default stays).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_map: Option<bool>,
+    /// Strength of the normal maps (0..=2); absent in older files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_map_strength: Option<f32>,
 }
 
 /// One face of a session.
@@ -163,6 +186,39 @@ pub struct FaceFile {
     /// The face's detail layer (a registered scan's refinement), if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detail: Option<DetailFile>,
+    /// The face's normal-map layer (a photo's detail), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_map: Option<NormalMapFile>,
+}
+
+/// A normal-map layer as stored: its name and its 16-bit RGB PNG in base64 (standard
+/// alphabet, padded).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NormalMapFile {
+    pub name: String,
+    pub png_base64: String,
+}
+
+impl NormalMapFile {
+    /// The stored form of `layer` (encodes its PNG if that was not done yet).
+    pub fn from_layer(layer: &NormalMapLayer) -> Result<Self, mien_photo::PhotoError> {
+        Ok(Self {
+            name: layer.name.clone(),
+            png_base64: base64::encode(&*layer.png16()?),
+        })
+    }
+
+    /// The layer, or why not (`face` names the slot in the error).
+    pub fn to_layer(&self, face: &str) -> Result<NormalMapLayer, SessionError> {
+        let error = |message: String| SessionError::NormalMap {
+            face: face.to_owned(),
+            name: self.name.clone(),
+            message,
+        };
+        let png = base64::decode(self.png_base64.trim())
+            .map_err(|e| error(format!("not base64: {e}")))?;
+        NormalMapLayer::from_png(self.name.clone(), &png).map_err(|e| error(e.to_string()))
+    }
 }
 
 /// A detail layer as stored: one displacement per template vertex along the face's
@@ -233,6 +289,8 @@ pub struct ValidSession {
     pub layout: Option<FaceLayout>,
     pub show_difference: Option<bool>,
     pub wireframe: Option<bool>,
+    pub normal_map: Option<bool>,
+    pub normal_map_strength: Option<f32>,
     /// The registration to show again (read in the background by the app).
     pub registration: Option<RegistrationFile>,
 }
@@ -258,6 +316,13 @@ impl SessionFile {
                         name: d.name.clone(),
                         displacement_mm: d.displacement_mm().to_vec(),
                     }),
+                    normal_map: f.normal_map.as_ref().and_then(|m| {
+                        NormalMapFile::from_layer(m)
+                            .inspect_err(|e| {
+                                log::error!("the normal map {} is not saved: {e}", m.name)
+                            })
+                            .ok()
+                    }),
                 })
                 .collect(),
             stored: model
@@ -273,6 +338,8 @@ impl SessionFile {
                 layout: editor.view.layout.key().to_owned(),
                 show_difference: editor.view.show_difference,
                 wireframe: editor.view.wireframe,
+                normal_map: Some(editor.view.normal_map),
+                normal_map_strength: Some(editor.view.normal_map_strength),
             }),
             registration: editor.registration.as_ref().and_then(|r| {
                 Some(RegistrationFile {
@@ -369,6 +436,7 @@ impl SessionFile {
         let mut codes = Vec::with_capacity(face_count);
         let mut locked = Vec::with_capacity(face_count);
         let mut details = Vec::with_capacity(face_count);
+        let mut normal_maps = Vec::with_capacity(face_count);
         for (i, face) in self.faces.iter().enumerate() {
             let label = face_label(i);
             if face.codes.model != self.model {
@@ -405,6 +473,11 @@ impl SessionFile {
                 None => None,
             };
             details.push(detail);
+            let normal_map = match &face.normal_map {
+                Some(m) => Some(Arc::new(m.to_layer(&label)?)),
+                None => None,
+            };
+            normal_maps.push(normal_map);
         }
         let mut stored = Vec::with_capacity(self.stored.len());
         for entry in &self.stored {
@@ -430,6 +503,7 @@ impl SessionFile {
             codes.push(space.prior_mean());
             locked.push(BTreeSet::new());
             details.push(None);
+            normal_maps.push(None);
         }
         let view = self.view.as_ref();
         Ok(ValidSession {
@@ -439,11 +513,17 @@ impl SessionFile {
                 active: self.active_face,
                 stored,
                 details,
+                normal_maps,
             },
             camera: self.camera.as_ref().and_then(CameraFile::to_camera),
             layout: view.and_then(|v| FaceLayout::from_key(&v.layout)),
             show_difference: view.map(|v| v.show_difference),
             wireframe: view.map(|v| v.wireframe),
+            normal_map: view.and_then(|v| v.normal_map),
+            normal_map_strength: view
+                .and_then(|v| v.normal_map_strength)
+                .filter(|s| s.is_finite())
+                .map(|s| s.clamp(0.0, crate::commands::MAX_NORMAL_MAP_STRENGTH)),
             registration: self.registration.clone(),
         })
     }
@@ -469,7 +549,7 @@ pub fn restore_into(
     Ok((valid, effects))
 }
 
-/// Puts the session's layout, heatmap and wireframe settings into the editor.
+/// Puts the session's layout, heatmap, wireframe and normal-map settings into the editor.
 pub fn apply_view(editor: &mut Editor, valid: &ValidSession) {
     if let Some(layout) = valid.layout {
         editor.view.layout = layout;
@@ -479,6 +559,12 @@ pub fn apply_view(editor: &mut Editor, valid: &ValidSession) {
     }
     if let Some(on) = valid.wireframe {
         editor.view.wireframe = on;
+    }
+    if let Some(on) = valid.normal_map {
+        editor.view.normal_map = on;
+    }
+    if let Some(strength) = valid.normal_map_strength {
+        editor.view.normal_map_strength = strength;
     }
 }
 

@@ -378,6 +378,7 @@ impl MienApp {
             onnx_runtime: self.host.options().onnx_runtime,
             bake: mien_rig::BakeOptions::default(),
             detail: model.active_face().detail.clone(),
+            normal_map: self.editor.export_normal_map(),
         };
         let repaint = ctx.clone();
         match ExportJob::spawn(request, move || repaint.request_repaint()) {

@@ -78,6 +78,19 @@ impl Editor {
             Command::StoreCode { name, codes } => self.apply_store_code(name, codes),
             Command::RestoreFaces { state, label } => self.apply_restore_faces(&state, label),
             Command::SetFaceDetail { face, detail } => self.apply_set_face_detail(face, detail),
+            Command::SetFaceNormalMap { face, layer } => {
+                self.apply_set_face_normal_map(face, layer)
+            }
+            Command::SetNormalMapView {
+                enabled,
+                strength,
+                merge,
+            } => self.apply_set_normal_map_view(enabled, strength, merge),
+            Command::ToggleNormalMap => self.apply_set_normal_map_view(
+                !self.view.normal_map,
+                self.view.normal_map_strength,
+                None,
+            ),
             Command::SetRegistration(r) => self.apply_set_registration(r),
             Command::SetRegistrationFrame(t) => {
                 self.set_registration_frame(t);
@@ -399,6 +412,7 @@ impl Editor {
         let fits = state.codes.len() == model.faces.len()
             && state.locked.len() == model.faces.len()
             && state.details.len() == model.faces.len()
+            && state.normal_maps.len() == model.faces.len()
             && state
                 .details
                 .iter()
@@ -420,12 +434,20 @@ impl Editor {
             return unchanged();
         }
         let mut effects = Vec::new();
-        for (i, (face, ((codes, locked), detail))) in model
+        for (i, (face, (((codes, locked), detail), normal_map))) in model
             .faces
             .iter_mut()
-            .zip(state.codes.iter().zip(&state.locked).zip(&state.details))
+            .zip(
+                state
+                    .codes
+                    .iter()
+                    .zip(&state.locked)
+                    .zip(&state.details)
+                    .zip(&state.normal_maps),
+            )
             .enumerate()
         {
+            face.normal_map.clone_from(normal_map);
             if face.codes != *codes || face.detail != *detail {
                 face.codes = codes.clone();
                 face.detail.clone_from(detail);
@@ -483,6 +505,67 @@ impl Editor {
                 detail: previous,
             }),
         )
+    }
+
+    /// [`Command::SetFaceNormalMap`]: the map is drawn, not decoded, so there is no
+    /// effect; the viewport picks the active face's map up.
+    fn apply_set_face_normal_map(
+        &mut self,
+        face: usize,
+        layer: Option<Arc<crate::normal_map_layer::NormalMapLayer>>,
+    ) -> Applied {
+        let label = format!("set the normal map of face {}", face_label(face));
+        let Some(model) = &mut self.model else {
+            self.report_error(&anyhow::anyhow!("No model is open: {label} ignored"));
+            return unchanged();
+        };
+        let Some(slot) = model.faces.get_mut(face) else {
+            let e = anyhow::anyhow!("there is no face slot {face}");
+            self.report_error(&e.context(format!("Could not {label}")));
+            return unchanged();
+        };
+        let same = match (&slot.normal_map, &layer) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if same {
+            return unchanged();
+        }
+        let previous = std::mem::replace(&mut slot.normal_map, layer);
+        (
+            Vec::new(),
+            Some(Command::SetFaceNormalMap {
+                face,
+                layer: previous,
+            }),
+        )
+    }
+
+    /// [`Command::SetNormalMapView`] (and [`Command::ToggleNormalMap`]); the strength is
+    /// clamped to `0..=MAX_NORMAL_MAP_STRENGTH`, a non-finite one is ignored.
+    fn apply_set_normal_map_view(
+        &mut self,
+        enabled: bool,
+        strength: f32,
+        _merge: Option<String>,
+    ) -> Applied {
+        let strength = if strength.is_finite() {
+            strength.clamp(0.0, super::MAX_NORMAL_MAP_STRENGTH)
+        } else {
+            self.view.normal_map_strength
+        };
+        if self.view.normal_map == enabled && self.view.normal_map_strength == strength {
+            return unchanged();
+        }
+        let inverse = Command::SetNormalMapView {
+            enabled: self.view.normal_map,
+            strength: self.view.normal_map_strength,
+            merge: None,
+        };
+        self.view.normal_map = enabled;
+        self.view.normal_map_strength = strength;
+        (Vec::new(), Some(inverse))
     }
 
     /// [`Command::SetRegistration`]: the timeline starts at the first frame.
