@@ -58,6 +58,7 @@ fn face_scene<'a>(
         } else {
             None
         },
+        normal_map: f.normal_map.as_ref(),
     }
 }
 
@@ -455,6 +456,7 @@ fn registration_scene<'a>(
                     values: &f.scan_distance_mm,
                     range,
                 }),
+            normal_map: None,
         },
         overlay: SlotScene {
             entry: f.scan.as_ref(),

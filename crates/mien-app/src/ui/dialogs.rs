@@ -1,5 +1,5 @@
 //! Native file dialogs, each on its own thread so the UI keeps drawing: open a mesh or
-//! session, pick a bundle folder, save a session, choose an export file.
+//! session or a face photo, pick a bundle folder, save a session, choose an export file.
 //!
 //! Must not touch the editor: results go back to the app.
 
@@ -31,6 +31,8 @@ pub enum DialogPurpose {
     OpenScanFolder,
     /// Choose where to write the registered sequence as GLB.
     ExportSequenceGlb,
+    /// Open a face photo for the Photo tool.
+    OpenImage,
 }
 
 /// What a finished dialog returned.
@@ -97,6 +99,11 @@ impl PendingDialog {
                     DialogPurpose::OpenScanFolder => dialog
                         .set_title("Open a folder of scan frames or a registration")
                         .pick_folder(),
+                    DialogPurpose::OpenImage => dialog
+                        .set_title("Open a face photo")
+                        .add_filter("Images", &crate::editor::photo_job::PHOTO_EXTENSIONS)
+                        .add_filter("All files", &["*"])
+                        .pick_file(),
                     DialogPurpose::ExportSequenceGlb => dialog
                         .set_title("Export the registered sequence (GLB)")
                         .add_filter("glTF binary (.glb)", &["glb"])

@@ -40,6 +40,19 @@ impl MienApp {
             }
             PanelRequest::PickScanFolder => self.open_dialog(DialogPurpose::OpenScanFolder),
             PanelRequest::ExportSequenceGlb => self.open_dialog(DialogPurpose::ExportSequenceGlb),
+            PanelRequest::PickImage => self.open_dialog(DialogPurpose::OpenImage),
+            PanelRequest::CancelPhoto => self.photo.cancel(),
+            PanelRequest::ApplyPhoto(face) => {
+                let Some(done) = &self.photo.last else { return };
+                match self.editor.use_photo_fit(face, &done.fit) {
+                    Ok(command) => self.command(ctx, command),
+                    Err(e) => self.editor.report_error(&e.context(format!(
+                        "Could not apply the photo {} to face {}",
+                        done.fit.name,
+                        crate::editor::faces::face_label(face)
+                    ))),
+                }
+            }
         }
     }
 
@@ -60,7 +73,8 @@ impl MienApp {
 
     /// Opens a path typed by the user, dropped on the window or given on the command
     /// line: a session (`*.mien.json`), a folder (a bundle, a registration, or scan
-    /// frames: [`Self::open_folder`]), a `registration.json`, or a mesh.
+    /// frames: [`Self::open_folder`]), a `registration.json`, a face photo (the Photo
+    /// tool: [`Self::open_photo`]), or a mesh.
     pub(super) fn open_path(&mut self, ctx: &egui::Context, path: PathBuf, slot: Slot) {
         self.files.path_text = path.display().to_string();
         let result_file = path
@@ -72,6 +86,8 @@ impl MienApp {
             self.open_folder(ctx, &dir);
         } else if path.is_dir() {
             self.open_folder(ctx, &path);
+        } else if crate::editor::photo_job::is_photo_path(&path) {
+            self.open_photo(ctx, path);
         } else {
             self.command(ctx, Command::OpenFile { path, slot });
         }
@@ -302,7 +318,9 @@ impl MienApp {
                 Some(PathBuf::from(format!("mien_face.{}", kind.extension())))
             }
             DialogPurpose::OpenBundle => crate::model::bundles::models_dir(),
-            DialogPurpose::Open(_) | DialogPurpose::OpenScanFolder => None,
+            DialogPurpose::Open(_) | DialogPurpose::OpenScanFolder | DialogPurpose::OpenImage => {
+                None
+            }
             DialogPurpose::ExportSequenceGlb => Some(PathBuf::from("registration.glb")),
         };
         match PendingDialog::spawn(purpose, suggested) {
@@ -351,6 +369,7 @@ impl MienApp {
                 self.start_export(ctx, with_extension(&path, kind), kind)
             }
             DialogPurpose::OpenScanFolder => self.open_folder(ctx, &path),
+            DialogPurpose::OpenImage => self.open_photo(ctx, path),
             DialogPurpose::ExportSequenceGlb => self.export_sequence_glb(with_extension(
                 &path,
                 crate::editor::export::ExportKind::Glb,

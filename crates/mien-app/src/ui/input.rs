@@ -1,4 +1,5 @@
-//! Keyboard shortcuts (open, save, undo/redo, quit, camera views, wireframe, overlay)
+//! Keyboard shortcuts (open, save, undo/redo, quit, camera views, wireframe, overlay,
+//! normal maps)
 //! and files dropped on the window.
 //!
 //! Changes the editor only through commands.
@@ -20,7 +21,8 @@ impl MienApp {
                 .map(|f| f.path().to_path_buf())
                 .collect()
         });
-        // First file → mesh (or session), a second one → overlay.
+        // First file → mesh (or session, or a photo for the Photo tool), a second one →
+        // overlay.
         for (i, path) in dropped.into_iter().take(2).enumerate() {
             let slot = if i == 0 { Slot::Primary } else { Slot::Overlay };
             self.open_path(ctx, path, slot);
@@ -67,7 +69,7 @@ impl MienApp {
             self.undo(ctx);
         }
 
-        let (f, one, three, w, o) = ctx.input(|i| {
+        let (f, one, three, w, o, n) = ctx.input(|i| {
             let plain = i.modifiers.is_none();
             (
                 plain && i.key_pressed(Key::F),
@@ -75,6 +77,7 @@ impl MienApp {
                 plain && i.key_pressed(Key::Num3),
                 plain && i.key_pressed(Key::W),
                 plain && i.key_pressed(Key::O),
+                plain && i.key_pressed(Key::N),
             )
         });
         if f {
@@ -88,6 +91,9 @@ impl MienApp {
         }
         if w {
             self.command(ctx, Command::ToggleWireframe);
+        }
+        if n {
+            self.command(ctx, Command::ToggleNormalMap);
         }
         if o && (self.editor.document.overlay.is_some() || self.editor.showing_registration()) {
             self.command(ctx, Command::ToggleOverlay);

@@ -37,6 +37,13 @@ impl MienApp {
                         },
                     );
                 }
+                if ui
+                    .button("Open image…")
+                    .on_hover_text("A face photo: fit the model to it and bake its normal map")
+                    .clicked()
+                {
+                    self.open_dialog(DialogPurpose::OpenImage);
+                }
                 ui.separator();
                 if ui.button("Open model bundle folder…").clicked() {
                     self.open_dialog(DialogPurpose::OpenBundle);
@@ -132,6 +139,17 @@ impl MienApp {
                 let mut wire = self.editor.view.wireframe;
                 if ui.checkbox(&mut wire, "Wireframe  (W)").changed() {
                     self.command(&ctx, Command::SetWireframe(wire));
+                }
+                let mut normal_map = self.editor.view.normal_map;
+                if ui.checkbox(&mut normal_map, "Normal map  (N)").changed() {
+                    self.command(
+                        &ctx,
+                        Command::SetNormalMapView {
+                            enabled: normal_map,
+                            strength: self.editor.view.normal_map_strength,
+                            merge: None,
+                        },
+                    );
                 }
                 let has_overlay = self.editor.document.overlay.is_some();
                 let mut overlay = self.editor.view.show_overlay && has_overlay;

@@ -5,7 +5,8 @@
 //! their toolbar row in `toolbar`, the 3D widget in [`viewport`] and its preview
 //! scheduling in [`preview`]), error toasts and offers (`notices`), files, sessions,
 //! bundles and exports (`documents`, native dialogs in [`dialogs`]), the status bar
-//! ([`status`]), the theme (`theme`) and the test and benchmark hooks (`hooks`:
+//! ([`status`]), the Photo tool ([`photo`]: a dropped image → the fitted face and its
+//! normal map), the theme (`theme`) and the test and benchmark hooks (`hooks`:
 //! `--screenshot`, the frame log of [`frame_log`]).
 //!
 //! The only layer that uses egui and eframe; it reads [`crate::editor`] and
@@ -24,6 +25,7 @@ mod menus;
 mod model_events;
 mod notices;
 pub mod panels;
+pub mod photo;
 pub mod preview;
 mod registration;
 mod side_panel;
@@ -207,6 +209,8 @@ pub struct MienApp {
     export: Option<ExportJob>,
     /// The Register tool: its job, the opened sequence, playback.
     register: registration::RegisterTool,
+    /// The Photo tool: its job, the last result.
+    photo: photo::PhotoTool,
     views: Views,
     files: Files,
     panels: Panels,
@@ -327,6 +331,7 @@ impl MienApp {
             autosave: Autosave::disabled(),
             export: None,
             register: registration::RegisterTool::default(),
+            photo: photo::PhotoTool::default(),
             views: Views {
                 viewport,
                 viewport_b: None,
@@ -512,6 +517,9 @@ impl MienApp {
         if let Some(label) = self.registration_busy_label() {
             return Some(label);
         }
+        if let Some(label) = self.photo.busy_label() {
+            return Some(label);
+        }
         if let Some(job) = &self.export {
             return Some(format!(
                 "{}… {:.0} s",
@@ -567,6 +575,7 @@ impl eframe::App for MienApp {
         self.poll_dialog(&ctx);
         self.poll_export();
         self.poll_registration(&ctx);
+        self.poll_photo(&ctx);
         self.handle_dropped_files(&ctx);
         self.handle_shortcuts(&ctx);
         self.update_title(&ctx);

@@ -1,4 +1,5 @@
-//! The side panel: its sections in order (File, Model, Faces, View, Mesh info), the File
+//! The side panel: its sections in order (File, Model, Faces, Register, Photo, View, Mesh
+//! info), the File
 //! section (open, save, the typed-path field, units), the View section and the mesh
 //! information grid. The Model and Faces sections are drawn by [`crate::ui::panels`].
 //!
@@ -9,7 +10,7 @@ use std::path::PathBuf;
 use egui::{Color32, Key, RichText, Vec2};
 
 use super::{CameraAction, MienApp};
-use crate::editor::commands::Command;
+use crate::editor::commands::{Command, MAX_NORMAL_MAP_STRENGTH};
 use crate::editor::document::{MeshEntry, Slot, UnitSetting};
 use crate::editor::export::ExportKind;
 use crate::ui::dialogs::DialogPurpose;
@@ -76,6 +77,30 @@ impl MienApp {
                 );
                 self.panel_output(&ctx, out);
             });
+            section(ui, "Photo", |ui| {
+                let mut out = PanelOutput::default();
+                let job =
+                    self.photo
+                        .job
+                        .as_ref()
+                        .map(|j| crate::ui::panels::photo_panel::PhotoJobView {
+                            label: &j.label,
+                            progress: j.progress(),
+                            cancelling: j.is_cancelling(),
+                        });
+                let input = crate::ui::panels::photo_panel::PhotoPanelInput {
+                    editor: &self.editor,
+                    job,
+                    last: self.photo.last.as_ref(),
+                };
+                crate::ui::panels::photo_panel::photo_panel(
+                    ui,
+                    &input,
+                    &mut self.photo.textures,
+                    &mut out,
+                );
+                self.panel_output(&ctx, out);
+            });
             section(ui, "View", |ui| self.view_section(ui, &ctx));
             section(ui, "Mesh info", |ui| {
                 match self.editor.document.primary.clone() {
@@ -134,6 +159,7 @@ impl MienApp {
                 DialogPurpose::SaveSession => "to save the session to",
                 DialogPurpose::Export(_) | DialogPurpose::ExportSequenceGlb => "to export to",
                 DialogPurpose::OpenScanFolder => "of a folder of scan frames",
+                DialogPurpose::OpenImage => "of a face photo",
             };
             ui.horizontal(|ui| {
                 ui.label(
@@ -173,6 +199,7 @@ impl MienApp {
                     DialogPurpose::Export(ExportKind::Glb) => ("Export", "/path/to/face.glb"),
                     DialogPurpose::Export(ExportKind::Obj) => ("Export", "/path/to/face.obj"),
                     DialogPurpose::OpenScanFolder => ("Open", "/path/to/scan/frames/"),
+                    DialogPurpose::OpenImage => ("Open", "/path/to/photo.jpg"),
                     DialogPurpose::ExportSequenceGlb => ("Export", "/path/to/registration.glb"),
                 };
                 let clicked = ui
@@ -276,12 +303,61 @@ impl MienApp {
         {
             self.command(ctx, Command::SetShowOverlay(overlay));
         }
+        self.normal_map_row(ui, ctx);
         ui.add_space(2.0);
         ui.label(
             RichText::new("Left drag: orbit · Right/middle or Shift+left: pan · Wheel: zoom")
                 .small()
                 .weak(),
         );
+    }
+}
+
+impl MienApp {
+    /// "Normal map" on/off and its strength (0–2; one undo step per drag).
+    fn normal_map_row(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        let has_map = self
+            .editor
+            .model
+            .as_ref()
+            .is_some_and(|m| m.faces.iter().any(|f| f.normal_map.is_some()));
+        let view = &self.editor.view;
+        let (mut on, mut strength) = (view.normal_map, view.normal_map_strength);
+        let mut end_merge = false;
+        let command = ui
+            .horizontal(|ui| {
+                let toggled = ui
+                    .checkbox(&mut on, "Normal map")
+                    .on_hover_text("N — draw the faces' normal maps (a photo's detail)")
+                    .changed();
+                let slider = ui
+                    .add_enabled(
+                        on,
+                        egui::Slider::new(&mut strength, 0.0..=MAX_NORMAL_MAP_STRENGTH)
+                            .fixed_decimals(2),
+                    )
+                    .on_hover_text("Strength: 0 flat, 1 as baked (also the exported GLB's)");
+                end_merge = slider.drag_stopped();
+                (toggled || slider.changed()).then(|| Command::SetNormalMapView {
+                    enabled: on,
+                    strength,
+                    merge: slider.dragged().then(|| "normal map strength".to_owned()),
+                })
+            })
+            .inner;
+        if !has_map {
+            ui.label(
+                RichText::new("No face has a normal map yet: drop a face photo")
+                    .small()
+                    .weak(),
+            );
+        }
+        if let Some(command) = command {
+            self.command(ctx, command);
+        }
+        if end_merge {
+            self.editor.end_merge();
+        }
     }
 }
 

@@ -10,6 +10,10 @@
 //! single-sample target at a fraction of the resolution and shows that one; once the
 //! interaction has settled it draws the full-quality frame ([`crate::ui::preview`]).
 //!
+//! The primary slot's normal-map layer (a face's photo detail) is uploaded with
+//! `Renderer::set_normal_map` when it changes (and cleared for a mesh without one); the
+//! view settings turn it on and off and set its strength.
+//!
 //! Navigation: left drag orbits, right or middle drag (or shift + left drag) pans, the
 //! wheel or a pinch zooms, double-click frames the mesh.
 
@@ -26,6 +30,7 @@ use mien_render::{
 
 use crate::editor::commands::ViewSettings;
 use crate::editor::document::{Document, MeshEntry, Slot};
+use crate::editor::normal_map_layer::NormalMapLayer;
 use crate::ui::preview::{FrameQuality, PreviewOptions, PreviewScheduler};
 
 /// Decoded positions (and normals) to show in a slot instead of the entry's own, with
@@ -51,6 +56,8 @@ pub struct SlotScene<'a> {
     pub entry: Option<&'a Arc<MeshEntry>>,
     pub positions: Option<SlotPositions<'a>>,
     pub scalars: Option<SlotScalars<'a>>,
+    /// The tangent-space normal map drawn on the mesh (primary slot only).
+    pub normal_map: Option<&'a Arc<NormalMapLayer>>,
 }
 
 /// What the viewport shows this frame.
@@ -227,8 +234,10 @@ pub struct Viewport {
     drawn: (Option<u64>, u32),
     /// What the full-quality target currently shows.
     last_render: Option<RenderKey>,
-    /// Bumped by every in-place position or scalar update.
+    /// Bumped by every in-place position or scalar update (and normal-map change).
     content_version: u64,
+    /// The normal-map layer on the GPU (compared by identity).
+    normal_map: Option<Arc<NormalMapLayer>>,
     /// Model generation of the positions on the GPU, per slot (0: the entry's own).
     positions_generation: [u64; 2],
     /// Version of the scalars on the GPU, per slot (`None`: no scalars).
@@ -299,6 +308,7 @@ impl Viewport {
             drawn: (None, 0),
             last_render: None,
             content_version: 0,
+            normal_map: None,
             positions_generation: [0, 0],
             scalars_version: [None, None],
         })
@@ -369,7 +379,9 @@ impl Viewport {
         };
 
         let upload = self.sync_meshes(rs, scene);
-        let content = self.sync_content(rs, scene);
+        let content = self
+            .sync_content(rs, scene)
+            .and_then(|updated| Ok(self.sync_normal_map(rs, scene)? || updated));
         report.updated = matches!(content, Ok(true));
 
         if self.frame_all_pending {
@@ -390,6 +402,8 @@ impl Viewport {
             show_overlay: view.show_overlay,
             overlay_opacity: view.overlay_opacity,
             show_scalars: self.scalars_version.iter().any(Option::is_some),
+            use_normal_map: view.normal_map,
+            normal_map_strength: view.normal_map_strength,
             // The renderer draws the gradient in its own pass, so egui paints one opaque
             // image over the widget instead of a gradient plus a blended image (on a
             // software rasterizer every full-widget layer egui paints costs a frame's
@@ -550,6 +564,37 @@ impl Viewport {
             self.content_version += 1;
         }
         result.map(|()| updated)
+    }
+
+    /// Uploads the primary slot's normal map when it changed (or clears it). Returns
+    /// whether anything was sent.
+    fn sync_normal_map(
+        &mut self,
+        rs: &egui_wgpu::RenderState,
+        scene: &Scene<'_>,
+    ) -> anyhow::Result<bool> {
+        let wanted = scene.primary.normal_map;
+        let same = match (&self.normal_map, wanted) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if same {
+            return Ok(false);
+        }
+        // Marked as handled even on failure, so a bad map is reported once.
+        self.normal_map = wanted.cloned();
+        self.content_version += 1;
+        let image = wanted.map(|layer| layer.map.to_rgba8());
+        self.renderer
+            .set_normal_map(&rs.device, &rs.queue, image.as_ref())
+            .with_context(|| {
+                format!(
+                    "Could not upload the normal map {} to the GPU",
+                    wanted.map_or("", |l| l.name.as_str())
+                )
+            })?;
+        Ok(true)
     }
 
     /// Uploads meshes whose entry changed since the last frame.

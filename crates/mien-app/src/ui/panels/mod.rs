@@ -5,6 +5,7 @@
 
 pub mod faces_panel;
 pub mod model_panel;
+pub mod photo_panel;
 pub mod register_panel;
 
 use std::path::PathBuf;
@@ -28,6 +29,12 @@ pub enum PanelRequest {
     PickScanFolder,
     /// Show a save dialog for the registered sequence's GLB.
     ExportSequenceGlb,
+    /// Show a dialog to pick a face photo for the Photo tool.
+    PickImage,
+    /// Stop the running photo.
+    CancelPhoto,
+    /// Put the last photo's fit (codes + normal map) into this face slot (undoable).
+    ApplyPhoto(usize),
 }
 
 /// What a panel produced this frame.
