@@ -72,7 +72,10 @@ impl MienApp {
         let views_drawn = self.views.shown[0].is_some()
             && drawn(&self.views.viewport, self.views.shown[0])
             && drawn(&self.views.viewport_b, self.views.shown[1]);
-        let loading = self.editor.is_loading() || self.registration_busy();
+        let loading = self.editor.is_loading()
+            || self.registration_busy()
+            || self.photo.job.is_some()
+            || self.photo.pending.is_some();
         let Some(job) = &mut self.hooks.screenshot else {
             return;
         };

@@ -401,6 +401,11 @@ impl MienApp {
                     app.open_default_model();
                 }
             }
+            // A face photo is fitted with the default model.
+            Some(path) if crate::editor::photo_job::is_photo_path(&path) => {
+                app.open_default_model();
+                app.open_path(&cc.egui_ctx, path, Slot::Primary);
+            }
             Some(path) => {
                 app.register.register_when_loaded = options.cli.register;
                 app.open_path(&cc.egui_ctx, path, Slot::Primary);

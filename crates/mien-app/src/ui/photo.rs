@@ -32,6 +32,8 @@ pub struct PhotoTool {
     pub last: Option<PhotoDone>,
     /// Its images as egui textures, made when the section first shows them.
     pub textures: Option<PhotoTextures>,
+    /// A photo given before the model was open (the command line): started once it is.
+    pub pending: Option<PathBuf>,
 }
 
 impl PhotoTool {
@@ -165,9 +167,15 @@ impl PhotoTool {
 }
 
 impl MienApp {
-    /// Starts the photo job on `path` (an image file).
+    /// Starts the photo job on `path` (an image file); while the model is still opening
+    /// the photo waits for it.
     pub(super) fn open_photo(&mut self, ctx: &egui::Context, path: PathBuf) {
         let name = crate::editor::loader::display_name(&path);
+        if self.editor.model.is_none() && self.host.opening().is_some() {
+            self.editor.notice = Some(format!("{name}: waiting for the model to open…"));
+            self.photo.pending = Some(path);
+            return;
+        }
         let repaint = ctx.clone();
         match self
             .photo
@@ -182,6 +190,12 @@ impl MienApp {
 
     /// Takes the result of a finished photo and runs the edit's effects.
     pub(super) fn poll_photo(&mut self, ctx: &egui::Context) {
+        if self.photo.job.is_none()
+            && (self.editor.model.is_some() || self.host.opening().is_none())
+            && let Some(path) = self.photo.pending.take()
+        {
+            self.open_photo(ctx, path);
+        }
         if self.photo.job.is_none() {
             return;
         }
