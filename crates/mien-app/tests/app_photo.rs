@@ -5,7 +5,7 @@
 //! the notices and the open work is kept. Skips with a note where the Yale B crops
 //! (`../shared/data/yaleb-cropped`, `MIEN_YALEB_DIR`) or the MediaPipe models are missing.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -13,6 +13,9 @@ use mien_app::editor::commands::{Command, Editor, Effect};
 use mien_app::model::{ModelInfo, find_default_bundle};
 use mien_app::ui::photo::PhotoTool;
 use mien_model::{CodeSpace, Manifest};
+
+mod common;
+use common::{mediapipe_or_skip, yaleb_png};
 
 const TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -35,56 +38,6 @@ fn ict_mae_editor() -> Editor {
     let mut editor = Editor::default();
     editor.set_model(Arc::clone(&info), info.space.prior_mean(), 1);
     editor
-}
-
-/// The frontal Yale B crop of subject 01 as a PNG in `dir`, or `None` with a note.
-fn yaleb_png(dir: &Path) -> Option<PathBuf> {
-    let root = std::env::var_os("MIEN_YALEB_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| mien_tests::repo_root().join("../shared/data/yaleb-cropped"));
-    let pgm = root.join("yaleB01/yaleB01_P00A+000E+00.pgm");
-    let Ok(bytes) = std::fs::read(&pgm) else {
-        eprintln!(
-            "SKIPPED: no Yale B crop at {} (set MIEN_YALEB_DIR)",
-            pgm.display()
-        );
-        return None;
-    };
-    // Binary PGM: "P5 <w> <h> 255", one whitespace, then the pixels.
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 {
-        while bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        let start = i;
-        while !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
-    }
-    assert_eq!(fields[0], "P5");
-    let (w, h): (u32, u32) = (fields[1].parse().expect("w"), fields[2].parse().expect("h"));
-    let pixels = bytes[i + 1..i + 1 + (w * h) as usize].to_vec();
-    let path = dir.join("portrait.png");
-    image::GrayImage::from_raw(w, h, pixels)
-        .expect("pixels")
-        .save(&path)
-        .expect("png");
-    Some(path)
-}
-
-fn mediapipe_or_skip() -> bool {
-    match mien_photo::find_models() {
-        Ok(_) => true,
-        Err(e) if std::env::var("MIEN_REQUIRE_MEDIAPIPE").as_deref() == Ok("1") => {
-            panic!("MIEN_REQUIRE_MEDIAPIPE=1 but the models are missing: {e}")
-        }
-        Err(e) => {
-            eprintln!("SKIPPED: {e}");
-            false
-        }
-    }
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! Helpers shared by the window tests: a private Xvfb server per test, timeouts, pixel
-//! comparisons. Tests skip with a message when Xvfb is not installed, unless
+//! comparisons; and for the Photo tool's tests a Yale B crop as PNG and the MediaPipe
+//! skip policy. Tests skip with a message when Xvfb is not installed, unless
 //! `MIEN_REQUIRE_XVFB=1`.
 #![allow(dead_code)] // each test binary uses a different subset
 
@@ -194,4 +195,56 @@ pub fn tool_or_skip(program: &str, test: &str) -> bool {
     );
     eprintln!("SKIPPED {test}: {program} not found (install it with scripts/setup.sh --dev)");
     false
+}
+
+/// The frontal Yale B crop of subject 01 as a PNG in `dir`, or `None` with a note.
+pub fn yaleb_png(dir: &Path) -> Option<PathBuf> {
+    let root = std::env::var_os("MIEN_YALEB_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| mien_tests::repo_root().join("../shared/data/yaleb-cropped"));
+    let pgm = root.join("yaleB01/yaleB01_P00A+000E+00.pgm");
+    let Ok(bytes) = std::fs::read(&pgm) else {
+        eprintln!(
+            "SKIPPED: no Yale B crop at {} (set MIEN_YALEB_DIR)",
+            pgm.display()
+        );
+        return None;
+    };
+    // Binary PGM: "P5 <w> <h> 255", one whitespace, then the pixels.
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 {
+        while bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        let start = i;
+        while !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
+    }
+    assert_eq!(fields[0], "P5");
+    let (w, h): (u32, u32) = (fields[1].parse().expect("w"), fields[2].parse().expect("h"));
+    let pixels = bytes[i + 1..i + 1 + (w * h) as usize].to_vec();
+    let path = dir.join("portrait.png");
+    image::GrayImage::from_raw(w, h, pixels)
+        .expect("pixels")
+        .save(&path)
+        .expect("png");
+    Some(path)
+}
+
+/// Whether the MediaPipe models are there (a note when not; a panic with
+/// `MIEN_REQUIRE_MEDIAPIPE=1`).
+pub fn mediapipe_or_skip() -> bool {
+    match mien_photo::find_models() {
+        Ok(_) => true,
+        Err(e) if std::env::var("MIEN_REQUIRE_MEDIAPIPE").as_deref() == Ok("1") => {
+            panic!("MIEN_REQUIRE_MEDIAPIPE=1 but the models are missing: {e}")
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: {e}");
+            false
+        }
+    }
 }

@@ -104,7 +104,8 @@ pub fn photo_panel(
     if let Some(job) = &input.job {
         ui.horizontal(|ui| {
             ui.add(egui::Spinner::new().size(12.0));
-            ui.label(format!(
+            // Truncated: a long stage name must not widen the side panel.
+            let text = format!(
                 "{}: {}",
                 job.label,
                 if job.progress.stage.is_empty() {
@@ -112,7 +113,9 @@ pub fn photo_panel(
                 } else {
                     &job.progress.stage
                 }
-            ));
+            );
+            ui.add(egui::Label::new(text.as_str()).truncate())
+                .on_hover_text(text);
         });
         ui.add(egui::ProgressBar::new(job.progress.fraction).show_percentage());
         if ui
@@ -135,16 +138,17 @@ pub fn photo_panel(
     let textures = textures.get_or_insert_with(|| PhotoTextures::new(ui.ctx(), done));
     ui.add_space(4.0);
     ui.label(RichText::new(&done.fit.name).strong());
-    let width = ((ui.available_width() - 8.0) / 2.0).max(60.0);
+    // Two images side by side in exactly the width there is (anything wider would grow
+    // the side panel a little every frame).
+    let gap = ui.spacing().item_spacing.x;
+    let width = ((ui.available_width() - gap) / 2.0 - 1.0).floor().max(40.0);
     ui.horizontal(|ui| {
         photo_with_landmarks(ui, done, &textures.photo, width);
         let size = textures.normals.size_vec2();
         let height = width * size.y / size.x.max(1.0);
-        ui.add(egui::Image::new((
-            textures.normals.id(),
-            egui::vec2(width, height),
-        )))
-        .on_hover_text("Camera-frame normals estimated from the photo");
+        let size = egui::vec2(width, height);
+        ui.add(egui::Image::new((textures.normals.id(), size)).fit_to_exact_size(size))
+            .on_hover_text("Camera-frame normals estimated from the photo");
     });
     if let Some(message) = &done.face.message {
         ui.label(RichText::new(message).small().color(warn_color()));
@@ -199,7 +203,10 @@ fn photo_with_landmarks(
     let (w, h) = done.face.photo.rgb.dimensions();
     let height = width * h as f32 / (w as f32).max(1.0);
     let response = ui
-        .add(egui::Image::new((texture.id(), egui::vec2(width, height))))
+        .add(
+            egui::Image::new((texture.id(), egui::vec2(width, height)))
+                .fit_to_exact_size(egui::vec2(width, height)),
+        )
         .on_hover_text("The photo and the 468 landmarks the model was fitted to");
     let rect = response.rect;
     let scale = rect.width() / (w as f32).max(1.0);
