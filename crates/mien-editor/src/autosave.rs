@@ -2,9 +2,10 @@
 //! a crash loses at most the last edit; the next start offers to restore it.
 //!
 //! Path: `$MIEN_AUTOSAVE` if set, else `$XDG_STATE_HOME/mien/autosave.mien.json`, else
-//! `~/.local/state/mien/autosave.mien.json`. The JSON is built on the UI thread (a few
-//! kB) and written by a writer thread that always writes the newest text (older pending
-//! texts are dropped), through a temporary file and a rename. A clean exit removes the
+//! `~/.local/state/mien/autosave.mien.json`. The session is taken on the UI thread (its
+//! parts copied: a face's normal map is a PNG text of about 1.6 MB, encoded once per map)
+//! and serialised and written by a writer thread that always writes the newest session
+//! (older pending ones are dropped), through a temporary file and a rename. A clean exit removes the
 //! file; at start an existing file is moved to `autosave.previous.mien.json` and offered
 //! for restore (so that new edits do not overwrite what is being offered).
 //!
@@ -77,7 +78,9 @@ pub struct AutosaveOptions {
 }
 
 enum Job {
-    Write(String),
+    /// The session to serialise and write (serialised on the writer thread: a face's
+    /// normal map makes it megabytes of JSON).
+    Write(Box<SessionFile>),
     Remove,
     /// Reply once everything before has been written.
     Flush(Sender<()>),
@@ -156,13 +159,7 @@ impl Autosave {
             return false;
         };
         self.saved_revision = Some(editor.revision);
-        match session.to_json() {
-            Ok(text) => jobs.send(Job::Write(text)).is_ok(),
-            Err(e) => {
-                log::error!("autosave: {e}");
-                false
-            }
-        }
+        jobs.send(Job::Write(Box::new(session))).is_ok()
     }
 
     /// Errors of finished writes since the last call (each distinct message once).
@@ -221,8 +218,11 @@ fn writer_main(path: &Path, jobs: &Receiver<Job>, results: &Sender<Result<(), St
         let newest_write = batch.iter().rposition(|j| matches!(j, Job::Write(_)));
         for (i, job) in batch.into_iter().enumerate() {
             match job {
-                Job::Write(text) if Some(i) == newest_write => {
-                    let result = write(path, &text);
+                Job::Write(session) if Some(i) == newest_write => {
+                    let result = session
+                        .to_json()
+                        .map_err(|e| format!("could not autosave: {e}"))
+                        .and_then(|text| write(path, &text));
                     let _ = results.send(result);
                 }
                 Job::Write(_) => {}

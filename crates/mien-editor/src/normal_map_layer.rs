@@ -5,8 +5,9 @@
 //! and sessions store it as its 16-bit PNG (see [`crate::session`]).
 //!
 //! A layer is immutable and shared (`Arc`): commands, undo steps and sessions hold the
-//! same layer. Its 16-bit PNG is encoded at most once ([`NormalMapLayer::png16`]) and
-//! kept, so autosave does not re-encode the map after every edit; the photo job encodes
+//! same layer. Its 16-bit PNG and that PNG's base64 are encoded at most once
+//! ([`NormalMapLayer::png16`], [`NormalMapLayer::png16_base64`]) and kept, so autosave
+//! does not re-encode the map after every edit; the photo job encodes
 //! it on its own thread, and a layer read from a session keeps the bytes it was read from.
 //!
 //! Must not depend on egui or the GPU.
@@ -22,6 +23,8 @@ pub struct NormalMapLayer {
     pub map: Arc<UvNormalMap>,
     /// The map as a 16-bit RGB PNG, once encoded (or as read).
     png16: OnceLock<Arc<[u8]>>,
+    /// That PNG in base64 (sessions), once encoded.
+    base64: OnceLock<Arc<str>>,
 }
 
 impl NormalMapLayer {
@@ -30,6 +33,7 @@ impl NormalMapLayer {
             name,
             map,
             png16: OnceLock::new(),
+            base64: OnceLock::new(),
         }
     }
 
@@ -51,6 +55,16 @@ impl NormalMapLayer {
         }
         let bytes: Arc<[u8]> = self.map.to_png16()?.into();
         Ok(Arc::clone(self.png16.get_or_init(|| bytes)))
+    }
+
+    /// [`Self::png16`] in base64 (standard alphabet, padded), as sessions store it
+    /// (encoded on the first call, then kept: autosave writes it after every edit).
+    pub fn png16_base64(&self) -> Result<Arc<str>, PhotoError> {
+        if let Some(text) = self.base64.get() {
+            return Ok(Arc::clone(text));
+        }
+        let text: Arc<str> = base64::encode(&*self.png16()?).into();
+        Ok(Arc::clone(self.base64.get_or_init(|| text)))
     }
 
     /// Fraction of the texels that carry photo detail.
@@ -79,10 +93,15 @@ impl Clone for NormalMapLayer {
         if let Some(bytes) = self.png16.get() {
             let _ = png16.set(Arc::clone(bytes));
         }
+        let base64 = OnceLock::new();
+        if let Some(text) = self.base64.get() {
+            let _ = base64.set(Arc::clone(text));
+        }
         Self {
             name: self.name.clone(),
             map: Arc::clone(&self.map),
             png16,
+            base64,
         }
     }
 }

@@ -1,8 +1,8 @@
 //! A photo running on its own thread: the editor's Photo tool (issue 26). It runs
 //! [`mien_photo::PhotoFaceEstimator::run`] (find the face, estimate its normals, fit the
 //! face model to the landmarks, bake the normals into the template's UV) with progress and
-//! cancel, encodes the baked map's 16-bit PNG on that thread (so sessions never encode it
-//! on the UI thread) and hands back a [`PhotoDone`]: the [`PhotoFace`] to show and the
+//! cancel, encodes the baked map's 16-bit PNG (and its base64) on that thread (so sessions
+//! never encode it on the UI thread) and hands back a [`PhotoDone`]: the [`PhotoFace`] to show and the
 //! [`PhotoFit`] that [`crate::commands::Editor::use_photo_fit`] puts into a face slot. The
 //! opened estimator (ONNX Runtime sessions, the face model) is kept between runs, so the
 //! next photo does not reopen the models.
@@ -239,7 +239,7 @@ pub fn run_photo(
     report(1.0, "encoding the normal map");
     let fit = PhotoFit::of(&name, &face);
     fit.layer
-        .png16()
+        .png16_base64()
         .with_context(|| format!("could not encode the normal map of {name}"))?;
     Ok(PhotoDone {
         path: request.photo.clone(),

@@ -20,8 +20,8 @@
 //! A face's normal map (a photo's detail, [`crate::normal_map_layer`]) is stored inside the
 //! session as its 16-bit RGB PNG in base64, not as a file beside it: the session (and the
 //! autosave) stays one file written with one atomic rename, and it can be moved or mailed
-//! on its own. The PNG is encoded once per layer (the photo job does it), so autosave only
-//! re-encodes the base64. A PNG that does not decode is a [`SessionError::NormalMap`].
+//! on its own. The PNG and its base64 are encoded once per layer (the photo job does it),
+//! so autosave only copies the text. A PNG that does not decode is a [`SessionError::NormalMap`].
 //!
 //! The codes of each face are a code file (`mien_model::CodeFile`, docs/code-file.md) and
 //! are validated by it. Reading is strict and never touches the open document: a file
@@ -200,11 +200,11 @@ pub struct NormalMapFile {
 }
 
 impl NormalMapFile {
-    /// The stored form of `layer` (encodes its PNG if that was not done yet).
+    /// The stored form of `layer` (encodes its PNG and base64 if that was not done yet).
     pub fn from_layer(layer: &NormalMapLayer) -> Result<Self, mien_photo::PhotoError> {
         Ok(Self {
             name: layer.name.clone(),
-            png_base64: base64::encode(&*layer.png16()?),
+            png_base64: layer.png16_base64()?.to_string(),
         })
     }
 

@@ -553,6 +553,20 @@ fn the_photo_job_fits_a_yale_b_crop_and_keeps_its_estimator() {
     );
     editor.apply(editor.use_photo_fit(0, &done.fit).expect("fits the model"));
     assert!(normal_map_of(&editor, 0).is_some());
+    // What autosave does after every edit (taking the session on the UI thread, writing
+    // its JSON on the writer thread), with the map on a face.
+    for _ in 0..2 {
+        let started = std::time::Instant::now();
+        let session = SessionFile::from_editor(&editor, None).expect("session");
+        let built = started.elapsed();
+        let text = session.to_json().expect("json");
+        eprintln!(
+            "session with the photo's normal map: {:.1} MB, from_editor {:.1} ms, to_json {:.1} ms",
+            text.len() as f64 / 1e6,
+            built.as_secs_f64() * 1000.0,
+            (started.elapsed() - built).as_secs_f64() * 1000.0
+        );
+    }
     editor.undo();
     assert!(normal_map_of(&editor, 0).is_none());
     assert_eq!(
