@@ -38,11 +38,11 @@ impl NormalMapLayer {
     }
 
     /// A layer read from PNG bytes (8- or 16-bit RGB(A)); the bytes are kept when they
-    /// are a 16-bit PNG, so saving the layer again writes them as they were.
+    /// are a 16-bit RGB PNG, so saving the layer again writes them as they were.
     pub fn from_png(name: String, png: &[u8]) -> Result<Self, PhotoError> {
         let map = UvNormalMap::from_png(png, &name)?;
         let layer = Self::new(name, Arc::new(map));
-        if is_png16(png) {
+        if is_png16_rgb(png) {
             let _ = layer.png16.set(png.into());
         }
         Ok(layer)
@@ -78,13 +78,15 @@ impl NormalMapLayer {
     }
 }
 
-/// Whether `png` is a PNG whose IHDR says 16 bits per channel.
-fn is_png16(png: &[u8]) -> bool {
-    // Signature (8) + chunk length (4) + "IHDR" (4) + width (4) + height (4) + bit depth.
-    png.len() > 24
+/// Whether `png` is a PNG whose IHDR says RGB, 16 bits per channel.
+fn is_png16_rgb(png: &[u8]) -> bool {
+    // Signature (8) + chunk length (4) + "IHDR" (4) + width (4) + height (4), then the bit
+    // depth and the colour type (2: RGB).
+    png.len() > 25
         && png.starts_with(b"\x89PNG\r\n\x1a\n")
         && &png[12..16] == b"IHDR"
         && png[24] == 16
+        && png[25] == 2
 }
 
 impl Clone for NormalMapLayer {
@@ -145,7 +147,7 @@ mod tests {
     fn png16_round_trips_and_is_kept() {
         let layer = NormalMapLayer::new("photo.jpg".into(), Arc::new(bumpy(8, 4)));
         let png = layer.png16().expect("encodes");
-        assert!(is_png16(&png), "a 16-bit PNG");
+        assert!(is_png16_rgb(&png), "a 16-bit PNG");
         assert!(
             Arc::ptr_eq(&png, &layer.png16().expect("kept")),
             "encoded once"
@@ -164,7 +166,7 @@ mod tests {
     fn eight_bit_pngs_are_read_and_corrupt_ones_refused() {
         let layer = NormalMapLayer::new("a".into(), Arc::new(bumpy(4, 4)));
         let png8 = layer.map.to_png8().expect("8-bit");
-        assert!(!is_png16(&png8));
+        assert!(!is_png16_rgb(&png8));
         let back = NormalMapLayer::from_png("a".into(), &png8).expect("8-bit reads");
         assert_eq!(back.size(), (4, 4));
         assert!(NormalMapLayer::from_png("a".into(), b"not a png").is_err());

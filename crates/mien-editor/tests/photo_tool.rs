@@ -307,6 +307,16 @@ fn a_corrupt_normal_map_in_a_session_is_a_clear_error() {
         assert_eq!(target.revision, before, "{what}: nothing changed");
         assert!(normal_map_of(&target, 0).is_none());
     }
+    // A normal map without its PNG is not a session.
+    let mut text = session.to_json().expect("json");
+    let start = text.find("\"png_base64\"").expect("field");
+    let end = start + text[start..].find('\n').expect("line end");
+    text.replace_range(start..end, "\"png\": null");
+    let err = SessionFile::parse(&text).expect_err("missing PNG");
+    assert!(
+        matches!(&err, SessionError::Syntax(m) if m.contains("png_base64")),
+        "{err}"
+    );
 }
 
 fn base64_decode(text: &str) -> Vec<u8> {
