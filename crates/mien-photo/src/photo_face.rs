@@ -11,7 +11,7 @@
 //! name vertices of its template.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use glam::{Vec2, Vec3};
@@ -19,11 +19,14 @@ use mien_register::face_model::FaceModel;
 
 use crate::PhotoError;
 use crate::bake_tangent_space::{BakeMesh, BakeOptions, UvNormalMap, bake_tangent_space};
+use crate::coarse_normals::{CameraNormals, render_camera_normals};
 use crate::image_input::{PhotoImage, load_image};
 use crate::landmark_fit::{
     LandmarkFit, LandmarkFitOptions, LandmarkMapping, MAPPING_FILE, fit_landmarks,
 };
-use crate::photo_normals::{NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult};
+use crate::photo_normals::{
+    NormalEstimator, NormalsOptions, NormalsTimings, PhotoNormalsResult, check,
+};
 
 /// Everything [`PhotoFaceEstimator::run`] can be told.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -74,6 +77,8 @@ pub struct PhotoFaceEstimator {
     model: FaceModel,
     mapping: LandmarkMapping,
     uvs: Vec<Vec2>,
+    /// The triangles of the fit region (the narrow face).
+    face_triangles: Vec<[u32; 3]>,
 }
 
 impl PhotoFaceEstimator {
@@ -98,11 +103,19 @@ impl PhotoFaceEstimator {
         let normals = NormalEstimator::open(&options.normals)?;
         let mapping = LandmarkMapping::read(&normals.network().manifest().dir.join(MAPPING_FILE))?;
         mapping.check_fits(model.vertex_count)?;
+        let region = model.region_count as u32;
+        let face_triangles = model
+            .triangles
+            .iter()
+            .filter(|t| t.iter().all(|&v| v < region))
+            .copied()
+            .collect();
         Ok(PhotoFaceEstimator {
             normals,
             model,
             mapping,
             uvs,
+            face_triangles,
         })
     }
 
@@ -140,7 +153,11 @@ impl PhotoFaceEstimator {
         let normals = self.normals.estimate_image(
             &photo,
             &options.normals,
-            &mut |f, stage| progress(0.6 * f, stage),
+            &mut |f, stage| {
+                if stage != "done" {
+                    progress(0.6 * f, stage)
+                }
+            },
             cancel,
         )?;
         check(cancel)?;
@@ -189,6 +206,16 @@ impl PhotoFaceEstimator {
         bake_tangent_space(mesh, &fit.pose, &normals.normals, options)
     }
 
+    /// The fitted face's own normals over the narrow face, seen through the fit's camera,
+    /// in a photo of `size` ([`crate::coarse_normals`]).
+    pub fn coarse_normals(
+        &self,
+        fit: &LandmarkFit,
+        size: (u32, u32),
+    ) -> Result<CameraNormals, PhotoError> {
+        render_camera_normals(&fit.vertices, &self.face_triangles, &fit.pose, size)
+    }
+
     /// The template's triangles (for writing the fitted face).
     pub fn triangles(&self) -> &[[u32; 3]] {
         &self.model.triangles
@@ -202,14 +229,6 @@ impl PhotoFaceEstimator {
     /// The prior-mean face of the model, model frame, mm.
     pub fn mean_face(&self) -> &[Vec3] {
         &self.model.mean_face
-    }
-}
-
-fn check(cancel: &AtomicBool) -> Result<(), PhotoError> {
-    if cancel.load(Ordering::Relaxed) {
-        Err(PhotoError::Cancelled)
-    } else {
-        Ok(())
     }
 }
 
