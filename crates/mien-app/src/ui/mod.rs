@@ -5,7 +5,8 @@
 //! their toolbar row in `toolbar`, the 3D widget in [`viewport`] and its preview
 //! scheduling in [`preview`]), error toasts and offers (`notices`), files, sessions,
 //! bundles and exports (`documents`, native dialogs in [`dialogs`]), the status bar
-//! ([`status`]), the theme (`theme`) and the test and benchmark hooks (`hooks`:
+//! ([`status`]), the Photo tool ([`photo`]: a dropped image → the fitted face and its
+//! normal map), the theme (`theme`) and the test and benchmark hooks (`hooks`:
 //! `--screenshot`, the frame log of [`frame_log`]).
 //!
 //! The only layer that uses egui and eframe; it reads [`crate::editor`] and
@@ -24,6 +25,7 @@ mod menus;
 mod model_events;
 mod notices;
 pub mod panels;
+pub mod photo;
 pub mod preview;
 mod registration;
 mod side_panel;
@@ -207,6 +209,8 @@ pub struct MienApp {
     export: Option<ExportJob>,
     /// The Register tool: its job, the opened sequence, playback.
     register: registration::RegisterTool,
+    /// The Photo tool: its job, the last result.
+    photo: photo::PhotoTool,
     views: Views,
     files: Files,
     panels: Panels,
@@ -327,6 +331,7 @@ impl MienApp {
             autosave: Autosave::disabled(),
             export: None,
             register: registration::RegisterTool::default(),
+            photo: photo::PhotoTool::default(),
             views: Views {
                 viewport,
                 viewport_b: None,
@@ -395,6 +400,11 @@ impl MienApp {
                 if !app.open_session_path(&cc.egui_ctx, &path) && !app.host_busy() {
                     app.open_default_model();
                 }
+            }
+            // A face photo is fitted with the default model.
+            Some(path) if crate::editor::photo_job::is_photo_path(&path) => {
+                app.open_default_model();
+                app.open_path(&cc.egui_ctx, path, Slot::Primary);
             }
             Some(path) => {
                 app.register.register_when_loaded = options.cli.register;
@@ -512,6 +522,9 @@ impl MienApp {
         if let Some(label) = self.registration_busy_label() {
             return Some(label);
         }
+        if let Some(label) = self.photo.busy_label() {
+            return Some(label);
+        }
         if let Some(job) = &self.export {
             return Some(format!(
                 "{}… {:.0} s",
@@ -567,6 +580,7 @@ impl eframe::App for MienApp {
         self.poll_dialog(&ctx);
         self.poll_export();
         self.poll_registration(&ctx);
+        self.poll_photo(&ctx);
         self.handle_dropped_files(&ctx);
         self.handle_shortcuts(&ctx);
         self.update_title(&ctx);
