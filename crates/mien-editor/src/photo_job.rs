@@ -20,8 +20,9 @@ use mien_photo::{PhotoError, PhotoFace, PhotoFaceEstimator, PhotoFaceOptions};
 
 use crate::normal_map_layer::NormalMapLayer;
 
-/// Extensions of the image files the Photo tool accepts (lower case).
-pub const PHOTO_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "webp"];
+/// Extensions of the image files the Photo tool accepts (lower case): the formats
+/// mien-photo decodes.
+pub const PHOTO_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
 
 /// Whether `path` names an image the Photo tool accepts (by its extension).
 pub fn is_photo_path(path: &Path) -> bool {

@@ -16,7 +16,8 @@
 //! rotated into the model frame by `Rᵀ`) becomes `m = (t·n, b·n, N·n)`. Towards grazing
 //! view (`N` turned from the camera by `grazing_start_deg` … `grazing_end_deg`) `m` fades
 //! to the flat normal, where the photo says little; `m` stays within 84° of the face's
-//! normal (`m_z ≥ 0.1`). Other texels hold (0, 0, 1).
+//! normal (`m_z ≥ 0.1`). Other texels hold (0, 0, 1); within `feather` of them the
+//! detail fades to flat, so the map has no seam where the photo's coverage ends.
 
 use glam::{Vec2, Vec3, Vec4};
 
@@ -44,6 +45,9 @@ pub struct BakeOptions {
     pub depth_tolerance_mm: f32,
     /// Most cells per side of the visibility buffer.
     pub depth_buffer_side: usize,
+    /// Width of the fade to flat at the edge of the covered texels, as a share of the
+    /// map's side (no seam where the photo's detail ends).
+    pub feather: f32,
 }
 
 impl Default for BakeOptions {
@@ -54,6 +58,7 @@ impl Default for BakeOptions {
             grazing_end_deg: 80.0,
             depth_tolerance_mm: 2.0,
             depth_buffer_side: 1024,
+            feather: 0.012,
         }
     }
 }
@@ -194,7 +199,74 @@ pub fn bake_tangent_space(
             }
         }
     }
+    feather_edges(&mut map, options.feather * size as f32);
     Ok(map)
+}
+
+/// Fades covered texels to flat within `width` texels of an uncovered one (chamfer
+/// distance, 1 / √2 steps), with a smoothstep.
+fn feather_edges(map: &mut UvNormalMap, width: f32) {
+    if width <= 0.0 {
+        return;
+    }
+    let (w, h) = (map.width as usize, map.height as usize);
+    let mut d: Vec<f32> = map
+        .covered
+        .iter()
+        .map(|&c| if c { f32::INFINITY } else { 0.0 })
+        .collect();
+    let diag = std::f32::consts::SQRT_2;
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let mut v = d[i];
+            if x > 0 {
+                v = v.min(d[i - 1] + 1.0);
+            }
+            if y > 0 {
+                v = v.min(d[i - w] + 1.0);
+                if x > 0 {
+                    v = v.min(d[i - w - 1] + diag);
+                }
+                if x + 1 < w {
+                    v = v.min(d[i - w + 1] + diag);
+                }
+            }
+            d[i] = v;
+        }
+    }
+    for y in (0..h).rev() {
+        for x in (0..w).rev() {
+            let i = y * w + x;
+            let mut v = d[i];
+            if x + 1 < w {
+                v = v.min(d[i + 1] + 1.0);
+            }
+            if y + 1 < h {
+                v = v.min(d[i + w] + 1.0);
+                if x + 1 < w {
+                    v = v.min(d[i + w + 1] + diag);
+                }
+                if x > 0 {
+                    v = v.min(d[i + w - 1] + diag);
+                }
+            }
+            d[i] = v;
+        }
+    }
+    for y in 0..map.height {
+        for x in 0..map.width {
+            let dist = d[y as usize * w + x as usize];
+            if dist > 0.0 && dist < width {
+                if let Some(n) = map.normal(x, y) {
+                    let blended = Vec3::Z
+                        .lerp(n, smoothstep(0.0, width, dist))
+                        .normalize_or_zero();
+                    map.set(x, y, blended, true);
+                }
+            }
+        }
+    }
 }
 
 /// The renderer's per-pixel tangent frame.
@@ -275,6 +347,22 @@ fn sample_normal(photo: &PhotoNormals, x: f64, y: f64) -> Option<Vec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn feathering_fades_the_edge_and_keeps_the_inside() {
+        let mut map = UvNormalMap::flat(40, 1);
+        let tilted = Vec3::new(0.5, 0.0, 0.8).normalize();
+        for x in 10..40 {
+            map.set(x, 0, tilted, true);
+        }
+        feather_edges(&mut map, 8.0);
+        let angle = |x: u32| map.normal(x, 0).unwrap().angle_between(Vec3::Z);
+        assert!(angle(9) < 1e-3);
+        assert!(angle(10) < 0.1 * tilted.angle_between(Vec3::Z));
+        assert!(angle(12) < angle(14) && angle(14) < angle(16));
+        assert!((angle(30) - tilted.angle_between(Vec3::Z)).abs() < 1e-3);
+        assert!(map.covered[12]);
+    }
 
     #[test]
     fn the_tangent_frame_is_orthonormal_and_right_handed_for_positive_w() {
