@@ -14,10 +14,10 @@
 //!   detector; the face score must then reach [`WholeImageOptions::min_score`], lower
 //!   than `min_face_score` because harsh side light lowers it on real faces (a note says
 //!   so below `min_face_score`); or
-//! - the confirmed face spans [`WholeImageOptions::tight_span`] of the photo or more, and
-//!   the whole-photo landmarks reach `min_face_score`: on tight crops the detector's box
-//!   is often partial, and the whole-photo landmarks match the ground truth better
-//!   (`docs/face-normals.md`, "Which ROI").
+//! - the landmarks found on the whole photo reach `min_face_score` and span
+//!   [`WholeImageOptions::tight_span`] of it or more (a tight crop): there the
+//!   detector's box is often partial or on a wrong face, and the whole-photo landmarks
+//!   match the ground truth better (`docs/face-normals.md`, "Which landmarks").
 //!
 //! With neither, the result is [`PhotoError::NoFace`].
 //!
@@ -55,8 +55,8 @@ pub struct Options {
 pub struct WholeImageOptions {
     /// Face score the whole-photo landmarks need when no detection is confirmed.
     pub min_score: f32,
-    /// Share of the photo's width or height a confirmed face must span for the photo to
-    /// count as a tight crop.
+    /// Share of the photo's width or height the whole-photo landmarks must span for the
+    /// photo to count as a tight crop.
     pub tight_span: f32,
 }
 
@@ -172,26 +172,26 @@ impl FaceFinder {
         let wo = &options.whole_image;
         if let Some((i, found)) = confirmed {
             let d = &detections[i];
-            let span = span_of(&bounding_box(&found), image_size);
-            if span >= wo.tight_span {
-                let whole = self.landmarks.run_refined(&pyramid, &whole_roi, lm)?;
-                if whole.score >= lm.min_face_score {
-                    let face_box = bounding_box(&whole);
-                    return Ok(FoundFace {
-                        landmarks: whole,
-                        face_box,
-                        detection: Some(d.clone()),
-                        source: RoiSource::WholeImage,
-                        faces_detected: detections.len(),
-                        message: Some(format!(
-                            "the face fills {:.0} % of the photo, so its landmarks were found on \
-                             the whole photo (a tight crop)",
-                            100.0 * span.min(1.0)
-                        )),
-                        image_size,
-                        timings: timings(t1),
-                    });
-                }
+            // A tight crop: the whole photo's landmarks are confident and fill it. (A photo
+            // with a small face gives no confident whole-photo face.)
+            let whole = self.landmarks.run_refined(&pyramid, &whole_roi, lm)?;
+            let span = span_of(&bounding_box(&whole), image_size);
+            if whole.score >= lm.min_face_score && span >= wo.tight_span {
+                let face_box = bounding_box(&whole);
+                return Ok(FoundFace {
+                    landmarks: whole,
+                    face_box,
+                    detection: Some(d.clone()),
+                    source: RoiSource::WholeImage,
+                    faces_detected: detections.len(),
+                    message: Some(format!(
+                        "the face fills {:.0} % of the photo, so its landmarks were found on \
+                         the whole photo (a tight crop)",
+                        100.0 * span.min(1.0)
+                    )),
+                    image_size,
+                    timings: timings(t1),
+                });
             }
             return Ok(FoundFace {
                 landmarks: found,
