@@ -277,12 +277,20 @@ mod tests {
 
     #[test]
     fn photo_paths_by_extension() {
-        for ok in [
-            "a.png", "b.JPG", "c.jpeg", "d.bmp", "e.tif", "f.webp", "g.TIFF",
-        ] {
+        for ok in ["a.png", "b.JPG", "c.jpeg"] {
             assert!(is_photo_path(Path::new(ok)), "{ok}");
         }
-        for no in ["a.ply", "b.obj", "c", "d.mien.json", "png"] {
+        // Formats mien-photo does not decode are not offered.
+        for no in [
+            "a.ply",
+            "b.obj",
+            "c",
+            "d.mien.json",
+            "png",
+            "e.bmp",
+            "f.webp",
+            "g.TIFF",
+        ] {
             assert!(!is_photo_path(Path::new(no)), "{no}");
         }
     }
