@@ -1,7 +1,8 @@
 //! Frame time of a ~10k-vertex face at 1280×800 with 4× MSAA on the headless adapter
 //! (lavapipe in CI): render + submit + wait (`device.poll(wait)`), the same with a
 //! slider update (`update_positions`) first, the same with readback to an image, plus
-//! two reference points (no MSAA; an empty frame).
+//! two reference points (no MSAA; an empty frame); and applying a photo's baked normal
+//! map: uploading a 1024² map with its mip chain, and a normal-mapped frame.
 //!
 //! Run: `cargo bench -p mien-render --bench frame -- --warm-up-time 1 --measurement-time 5`
 
@@ -130,6 +131,32 @@ fn frame(c: &mut Criterion) {
     group.bench_function("empty_frame_submit_wait", |b| {
         b.iter(|| {
             let s = empty
+                .try_render(&ctx.device, &ctx.queue, &target, &camera, &style)
+                .expect("render");
+            wait(&ctx, s);
+        })
+    });
+    group.finish();
+
+    // A photo's baked map is 1024² (mien-photo's `BakeOptions::size`).
+    let map = common::bump_normal_map(1024, 16);
+    let mut mapped = Renderer::new(&ctx.device, &options).expect("renderer");
+    mapped
+        .set_mesh(&ctx.device, &ctx.queue, MeshSlot::Primary, Some(&mesh))
+        .expect("mesh");
+    let mut group = c.benchmark_group("normal_map_1024");
+    group.bench_function("set_normal_map_upload_wait", |b| {
+        b.iter(|| {
+            mapped
+                .set_normal_map(&ctx.device, &ctx.queue, Some(&map))
+                .expect("map");
+            let s = ctx.queue.submit(std::iter::empty::<wgpu::CommandBuffer>());
+            wait(&ctx, s);
+        })
+    });
+    group.bench_function("render_normal_mapped_submit_wait", |b| {
+        b.iter(|| {
+            let s = mapped
                 .try_render(&ctx.device, &ctx.queue, &target, &camera, &style)
                 .expect("render");
             wait(&ctx, s);
