@@ -6,7 +6,9 @@
 //! test with the install instruction, unless `MIEN_SKIP_EXTERNAL_TOOLS=1`, where the test
 //! skips): the Khronos glTF validator (`tools/gltf-validator/validate.mjs`) and Blender's
 //! glTF importer (`scripts/blender_check_glb.py`, followed by this crate's
-//! `scripts/blender_shape_key_displacements.py`, which measures every shape key).
+//! `scripts/blender_shape_key_displacements.py`, which measures every shape key); and the
+//! cropped Extended Yale B photos in `../shared/data` (never committed), read from their
+//! binary PGM files.
 //!
 //! Must not depend on any mien crate (only on `serde_json`), so that every crate can take
 //! it as a dev-dependency without a cycle; the cross-crate tests in `tests/tests/` take
@@ -268,9 +270,99 @@ pub fn shape_key_displacements(report: &str) -> Vec<ShapeKeyDisplacement> {
     keys
 }
 
+/// Points a `mien` child process at the project's ONNX Runtime library
+/// (`third_party/onnxruntime/lib`, provisioned by `scripts/setup.sh`) unless
+/// `ORT_DYLIB_PATH` is already set.
+pub fn ort_env(cmd: &mut Command) {
+    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
+        let lib = repo_root().join("third_party/onnxruntime/lib");
+        if let Some(so) = std::fs::read_dir(&lib).ok().and_then(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .find(|p| p.to_string_lossy().contains("libonnxruntime.so."))
+        }) {
+            cmd.env("ORT_DYLIB_PATH", so);
+        }
+    }
+}
+
+/// The cropped Extended Yale B folder: `$MIEN_YALEB_DIR`, else
+/// `<repo>/../shared/data/yaleb-cropped`; `None`, with a SKIPPED note, when it is absent.
+pub fn yaleb_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("MIEN_YALEB_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/data/yaleb-cropped"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: no Yale B crops at {} (set MIEN_YALEB_DIR)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// A binary 8-bit PGM (`P5`, maxval 255, `#` comments in the header) as width, height
+/// and row-major grey pixels; `None` for anything else.
+pub fn read_pgm(bytes: &[u8]) -> Option<(u32, u32, Vec<u8>)> {
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 && i < bytes.len() {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i < bytes.len() && bytes[i] == b'#' {
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        fields.push(std::str::from_utf8(&bytes[start..i]).ok()?.to_string());
+    }
+    if fields.len() < 4 || fields[0] != "P5" || fields[3] != "255" {
+        return None;
+    }
+    let w: u32 = fields[1].parse().ok()?;
+    let h: u32 = fields[2].parse().ok()?;
+    let data = bytes.get(i + 1..i + 1 + (w as usize) * (h as usize))?;
+    Some((w, h, data.to_vec()))
+}
+
+/// The grey pixels of Yale B crop `subject/file` (width, height, pixels), or `None` with a
+/// SKIPPED note when the data is absent. Panics on a file that is not a binary PGM (the
+/// test data is broken).
+pub fn yaleb_grey(subject: &str, file: &str) -> Option<(u32, u32, Vec<u8>)> {
+    let path = yaleb_dir()?.join(subject).join(file);
+    let Ok(bytes) = std::fs::read(&path) else {
+        eprintln!("SKIPPED: cannot read {}", path.display());
+        return None;
+    };
+    Some(read_pgm(&bytes).unwrap_or_else(|| panic!("{} is not a binary PGM", path.display())))
+}
+
+/// The frontal, evenly lit crop of subject 01 (see [`yaleb_grey`]).
+pub fn yaleb01_grey() -> Option<(u32, u32, Vec<u8>)> {
+    yaleb_grey("yaleB01", "yaleB01_P00A+000E+00.pgm")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pgm_headers_with_comments_parse_and_other_files_do_not() {
+        let mut pgm = b"P5\n# a comment\n3 2\n255\n".to_vec();
+        pgm.extend([1, 2, 3, 4, 5, 6]);
+        assert_eq!(read_pgm(&pgm), Some((3, 2, vec![1, 2, 3, 4, 5, 6])));
+        assert_eq!(read_pgm(&pgm[..pgm.len() - 1]), None);
+        assert_eq!(read_pgm(b"P2\n3 2\n255\n123456"), None);
+        assert_eq!(read_pgm(b""), None);
+    }
 
     #[test]
     fn shape_key_displacements_are_read_in_order_with_spaces_in_names() {

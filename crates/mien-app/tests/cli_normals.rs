@@ -16,25 +16,12 @@ fn scratch(name: &str) -> PathBuf {
     mien_tests::scratch!(format!("normals-{name}"))
 }
 
-fn ort_env(cmd: &mut Command) {
-    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
-        let lib = mien_tests::repo_root().join("third_party/onnxruntime/lib");
-        if let Some(so) = std::fs::read_dir(&lib).ok().and_then(|d| {
-            d.filter_map(Result::ok)
-                .map(|e| e.path())
-                .find(|p| p.to_string_lossy().contains("libonnxruntime.so."))
-        }) {
-            cmd.env("ORT_DYLIB_PATH", so);
-        }
-    }
-}
-
 fn mien(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
     for a in args {
         cmd.arg(a);
     }
-    ort_env(&mut cmd);
+    mien_tests::ort_env(&mut cmd);
     let t0 = std::time::Instant::now();
     let out = cmd.output().expect("run mien");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -105,48 +92,12 @@ fn prerequisites() -> Option<(PathBuf, PathBuf)> {
         eprintln!("SKIPPED: {e}");
         return None;
     }
-    let pgm = root.join("../shared/data/yaleb-cropped/yaleB01/yaleB01_P00A+000E+00.pgm");
-    let Ok(bytes) = std::fs::read(&pgm) else {
-        eprintln!(
-            "SKIPPED: no Yale B crop at {} (../shared is absent)",
-            pgm.display()
-        );
-        return None;
-    };
-    let img = read_pgm(&bytes).expect("the Yale B crop is a binary PGM");
+    let (w, h, grey) = mien_tests::yaleb01_grey()?;
+    let img = image::GrayImage::from_raw(w, h, grey).expect("the crop's pixels");
     let dir = scratch("yaleb-input");
     let png = dir.join("yaleB01_P00A+000E+00.png");
     img.save(&png).expect("write the PNG");
     Some((bundle, png))
-}
-
-/// A binary 8-bit PGM (P5) as grey (the image crate is built without PNM).
-fn read_pgm(bytes: &[u8]) -> Option<image::GrayImage> {
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 && i < bytes.len() {
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i < bytes.len() && bytes[i] == b'#' {
-            while i < bytes.len() && bytes[i] != b'\n' {
-                i += 1;
-            }
-            continue;
-        }
-        let start = i;
-        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        fields.push(std::str::from_utf8(&bytes[start..i]).ok()?.to_string());
-    }
-    if fields.len() < 4 || fields[0] != "P5" || fields[3] != "255" {
-        return None;
-    }
-    let w: u32 = fields[1].parse().ok()?;
-    let h: u32 = fields[2].parse().ok()?;
-    let data = bytes.get(i + 1..i + 1 + (w * h) as usize)?;
-    image::GrayImage::from_raw(w, h, data.to_vec())
 }
 
 /// Checks the two files of `stem` in `out` against an input of `size`.

@@ -256,26 +256,13 @@ fn distances(got: &[Vec3], truth: &[Vec3]) -> (f32, f32) {
     (d[d.len() / 2], d[d.len() * 9 / 10])
 }
 
-fn ort_env(cmd: &mut Command) {
-    if std::env::var_os("ORT_DYLIB_PATH").is_none() {
-        let lib = mien_tests::repo_root().join("third_party/onnxruntime/lib");
-        if let Some(so) = std::fs::read_dir(&lib).ok().and_then(|d| {
-            d.filter_map(Result::ok)
-                .map(|e| e.path())
-                .find(|p| p.to_string_lossy().contains("libonnxruntime.so."))
-        }) {
-            cmd.env("ORT_DYLIB_PATH", so);
-        }
-    }
-}
-
 fn register(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mien"));
     cmd.arg("register");
     for a in args {
         cmd.arg(a);
     }
-    ort_env(&mut cmd);
+    mien_tests::ort_env(&mut cmd);
     let t0 = std::time::Instant::now();
     let out = cmd.output().expect("run mien register");
     eprintln!(
@@ -343,7 +330,7 @@ fn registration_view_shows_the_heatmap(dir: &Path, args: &[&std::ffi::OsStr], wh
     let (w, h) = (1000, 680);
     let mut command = common::screenshot_command(&server.display, args, &png, (w, h));
     command.env("MIEN_REGISTRATIONS_DIR", dir.join("editor-registrations"));
-    ort_env(&mut command);
+    mien_tests::ort_env(&mut command);
     let run = common::run_to_end(command, Duration::from_secs(180));
     assert!(
         run.status.success(),

@@ -458,37 +458,12 @@ fn the_rig_glb_carries_the_normal_map_at_the_view_strength() {
 
 /// A Yale B crop written as PNG into `dir`, or `None` with a SKIPPED note.
 fn yaleb_png(dir: &Path) -> Option<PathBuf> {
-    let root = std::env::var_os("MIEN_YALEB_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| mien_tests::repo_root().join("../shared/data/yaleb-cropped"));
-    let pgm = root.join("yaleB01/yaleB01_P00A+000E+00.pgm");
-    let Ok(bytes) = std::fs::read(&pgm) else {
-        eprintln!(
-            "SKIPPED: no Yale B crop at {} (set MIEN_YALEB_DIR)",
-            pgm.display()
-        );
-        return None;
-    };
-    // Binary PGM: "P5 <w> <h> 255" and one whitespace, then the pixels.
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 {
-        while bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        let start = i;
-        while !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
-    }
-    assert_eq!(fields[0], "P5", "{} is a binary PGM", pgm.display());
-    let w: u32 = fields[1].parse().expect("width");
-    let h: u32 = fields[2].parse().expect("height");
-    let pixels = bytes[i + 1..i + 1 + (w * h) as usize].to_vec();
-    let img = image::GrayImage::from_raw(w, h, pixels).expect("pixels");
+    let (w, h, grey) = mien_tests::yaleb01_grey()?;
     let path = dir.join("yaleB01.png");
-    img.save(&path).expect("png");
+    image::GrayImage::from_raw(w, h, grey)
+        .expect("the crop's pixels")
+        .save(&path)
+        .expect("png");
     Some(path)
 }
 

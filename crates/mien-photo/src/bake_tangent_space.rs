@@ -257,13 +257,14 @@ fn feather_edges(map: &mut UvNormalMap, width: f32) {
     for y in 0..map.height {
         for x in 0..map.width {
             let dist = d[y as usize * w + x as usize];
-            if dist > 0.0 && dist < width {
-                if let Some(n) = map.normal(x, y) {
-                    let blended = Vec3::Z
-                        .lerp(n, smoothstep(0.0, width, dist))
-                        .normalize_or_zero();
-                    map.set(x, y, blended, true);
-                }
+            if dist > 0.0
+                && dist < width
+                && let Some(n) = map.normal(x, y)
+            {
+                let blended = Vec3::Z
+                    .lerp(n, smoothstep(0.0, width, dist))
+                    .normalize_or_zero();
+                map.set(x, y, blended, true);
             }
         }
     }

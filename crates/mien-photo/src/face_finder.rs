@@ -63,8 +63,8 @@ pub struct WholeImageOptions {
 impl Default for WholeImageOptions {
     fn default() -> Self {
         Self {
-            // Non-face images score under 0.002; 95 % of Yale B faces, lit from anywhere,
-            // score above 0.05.
+            // Far below the detector-confirmed 0.5: harsh light lowers real faces' scores
+            // (docs/face-normals.md, "Which landmarks").
             min_score: 0.05,
             tight_span: 0.6,
         }

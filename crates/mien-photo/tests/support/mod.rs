@@ -44,67 +44,23 @@ pub fn models_or_skip() -> Option<ModelPaths> {
     }
 }
 
-/// The Yale B cropped folder: `MIEN_YALEB_DIR`, else `<repo>/../shared/data/yaleb-cropped`.
+/// The Yale B cropped folder (see [`mien_tests::yaleb_dir`]).
 pub fn yaleb_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MIEN_YALEB_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| mien_tests::repo_root().join("../shared/data/yaleb-cropped"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: no Yale B crops at {} (set MIEN_YALEB_DIR)",
-            dir.display()
-        );
-        None
-    }
+    mien_tests::yaleb_dir()
 }
 
-/// A Yale B crop (binary PGM, P5, 8-bit) as RGB, or `None` with a SKIPPED note.
+/// A Yale B crop as RGB, or `None` with a SKIPPED note.
 pub fn yaleb(subject: &str, file: &str) -> Option<RgbImage> {
-    let path = yaleb_dir()?.join(subject).join(file);
-    let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("SKIPPED: cannot read {}", path.display());
-        return None;
-    };
-    Some(read_pgm(&bytes).unwrap_or_else(|| panic!("{} is not a binary PGM", path.display())))
+    let (w, h, grey) = mien_tests::yaleb_grey(subject, file)?;
+    Some(RgbImage::from_fn(w, h, |x, y| {
+        let v = grey[(y * w + x) as usize];
+        image::Rgb([v, v, v])
+    }))
 }
 
 /// The frontal, evenly lit crop of subject 01.
 pub fn yaleb01() -> Option<RgbImage> {
     yaleb("yaleB01", "yaleB01_P00A+000E+00.pgm")
-}
-
-fn read_pgm(bytes: &[u8]) -> Option<RgbImage> {
-    // Header: "P5", width, height, maxval, each separated by whitespace (comments '#').
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 && i < bytes.len() {
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if i < bytes.len() && bytes[i] == b'#' {
-            while i < bytes.len() && bytes[i] != b'\n' {
-                i += 1;
-            }
-            continue;
-        }
-        let start = i;
-        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        fields.push(std::str::from_utf8(&bytes[start..i]).ok()?.to_string());
-    }
-    if fields.len() < 4 || fields[0] != "P5" || fields[3] != "255" {
-        return None;
-    }
-    let w: u32 = fields[1].parse().ok()?;
-    let h: u32 = fields[2].parse().ok()?;
-    let data = bytes.get(i + 1..i + 1 + (w * h) as usize)?;
-    Some(RgbImage::from_fn(w, h, |x, y| {
-        let v = data[(y * w + x) as usize];
-        image::Rgb([v, v, v])
-    }))
 }
 
 /// A `w × h` canvas of flat grey.
